@@ -1,0 +1,37 @@
+# mjtestbed: `make demo` (install + main job) and `make test` (install + tests) from a clean clone.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+export MUJOCO_GL ?= disable
+
+.PHONY: install lint format test pytest demo clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev,ray]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+lint: install
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+format: install
+	$(BIN)/ruff format .
+	$(BIN)/ruff check --fix .
+
+pytest: install
+	$(BIN)/pytest
+
+test: lint pytest
+
+demo: install
+	mkdir -p out
+	$(BIN)/mjtestbed terrain analyze --preset high_relief --seed 7 --json --out out/terrain
+
+clean:
+	rm -rf $(VENV) out build *.egg-info

@@ -1,0 +1,50 @@
+"""The ``mjtestbed`` command: one Typer app with a sub-app or command per area."""
+
+from __future__ import annotations
+
+import logging
+import sys
+
+import typer
+from rich.console import Console
+
+from mjtestbed.errors import TestbedError
+
+app = typer.Typer(
+    name="mjtestbed",
+    help="MuJoCo-backed physics testbed for autonomous ground vehicles and logistics planners.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+_stderr = Console(stderr=True)
+
+
+@app.callback()
+def _root(
+    verbose: bool = typer.Option(False, "--verbose", "-v", help="Log diagnostics to stderr."),
+) -> None:
+    logging.basicConfig(
+        level=logging.INFO if verbose else logging.WARNING, format="%(name)s: %(message)s"
+    )
+
+
+def _register() -> None:
+    """Attach each area's commands; every module owns its own sub-app."""
+    # Each area adds exactly one line here, in this order.
+    from mjtestbed.cli import terrain as terrain_cli
+
+    app.add_typer(terrain_cli.app, name="terrain")
+
+
+_register()
+
+
+def main() -> None:
+    """Console-script entry point: known errors print one clear line and exit 2."""
+    try:
+        app()
+    except TestbedError as exc:
+        _stderr.print(f"[bold red]error:[/] {exc}", highlight=False)
+        sys.exit(2)

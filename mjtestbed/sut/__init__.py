@@ -1,0 +1,1 @@
+"""sut subpackage."""
