@@ -1,0 +1,712 @@
+"""The Interface Control Document: pydantic v2 wire models of every message mjtestbed exchanges.
+
+Every message carries the header ``schema_version``, ``scenario_id``, ``tick`` and
+``sim_time_s``. Models are frozen and strict: unknown fields are rejected, floats must be finite,
+integers and booleans are not coerced from other types, enums accept only their listed values.
+Construction from Python raises :class:`pydantic.ValidationError` (it names the field location
+and the rule); a UDP message too large for one datagram raises :class:`IcdError` naming the
+entity count; the ``parse_*`` helpers raise :class:`IcdParseError` (an ``IcdError``) whose
+``reason`` tells why bytes from the wire were refused. ``bridge/README.md`` is the prose ICD.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from enum import StrEnum
+from typing import Annotated, Any, ClassVar, Literal, Self, TypeVar
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    StrictBool,
+    StrictFloat,
+    StrictInt,
+    ValidationError,
+    ValidationInfo,
+    model_validator,
+)
+
+from mjtestbed.enums import EventTopic, EventType, OperationalStatus, ThreatLevel
+from mjtestbed.errors import IcdError
+
+__all__ = [
+    "MAX_DATAGRAM_BYTES",
+    "SCHEMA_VERSION",
+    "WIRE_MESSAGES",
+    "ActiveConstraints",
+    "DropReason",
+    "EntityKind",
+    "EntityState",
+    "EntityTelemetry",
+    "EnvironmentState",
+    "Event",
+    "EventPayload",
+    "EventTopic",
+    "EventType",
+    "IcdError",
+    "IcdParseError",
+    "Message",
+    "OperationalStatus",
+    "ScenarioManifest",
+    "SutCommand",
+    "TelemetryPacket",
+    "TelemetrySource",
+    "ThreatLevel",
+    "WorldBounds",
+    "format_validation_error",
+    "parse_command",
+    "parse_event",
+    "parse_manifest",
+    "parse_message",
+    "parse_telemetry",
+]
+
+SCHEMA_VERSION = "1.0"
+"""Wire schema version (``MAJOR.MINOR``); receivers accept exactly this string."""
+
+MAX_DATAGRAM_BYTES = 65_507
+"""Largest UDP payload over IPv4 (65,535 − 8 UDP header − 20 IP header)."""
+
+QUAT_NORM_TOLERANCE = 1e-3
+"""A quaternion is accepted when ``|‖q‖ − 1| <= QUAT_NORM_TOLERANCE``."""
+
+_ID_PATTERN = r"^[!-~]+$"  # printable ASCII, no whitespace: trivially safe in C++ and file names
+_EVENT_TYPE_PATTERN = r"^[A-Z][A-Z0-9]*(_[A-Z0-9]+)*$"
+_MAX_ID_LEN = 64
+
+_CONFIG = ConfigDict(
+    extra="forbid",
+    frozen=True,
+    strict=True,
+    allow_inf_nan=False,
+    use_enum_values=False,
+    validate_default=False,
+    ser_json_inf_nan="null",
+)
+
+
+class EntityKind(StrEnum):
+    """What an entity of the manifest is (the Unreal plugin picks a mesh by kind)."""
+
+    TRACKED_VEHICLE = "TRACKED_VEHICLE"
+    WHEELED_VEHICLE = "WHEELED_VEHICLE"
+    SUPPLY_DEPOT = "SUPPLY_DEPOT"
+    THREAT = "THREAT"
+    OBSTACLE = "OBSTACLE"
+    WAYPOINT = "WAYPOINT"
+    GOAL = "GOAL"
+
+
+class TelemetrySource(StrEnum):
+    """Which physics engine produced a telemetry packet."""
+
+    MUJOCO = "MUJOCO"
+    CHAOS = "CHAOS"
+
+
+class DropReason(StrEnum):
+    """Why a received datagram was refused (receivers count drops under these names)."""
+
+    OVERSIZED = "oversized"
+    NON_UTF8 = "non_utf8"
+    TRUNCATED = "truncated"
+    MALFORMED_JSON = "malformed_json"
+    NAN = "nan"
+    VERSION = "version"
+    SCHEMA_INVALID = "schema_invalid"
+
+
+class IcdParseError(IcdError):
+    """Bytes from the wire are not a valid message; ``reason`` is a :class:`DropReason`."""
+
+    def __init__(self, reason: DropReason, message: str) -> None:
+        super().__init__(message)
+        self.reason = reason
+
+
+# --------------------------------------------------------------------------- field types
+
+_Finite = StrictFloat
+Vec3 = Annotated[
+    tuple[StrictFloat, StrictFloat, StrictFloat],
+    Field(strict=False),  # lists, tuples and numpy arrays of 3 numbers are accepted
+]
+Vec2 = Annotated[tuple[StrictFloat, StrictFloat], Field(strict=False)]
+Quat = Annotated[tuple[StrictFloat, StrictFloat, StrictFloat, StrictFloat], Field(strict=False)]
+Identifier = Annotated[str, Field(min_length=1, max_length=_MAX_ID_LEN, pattern=_ID_PATTERN)]
+
+
+def _enum_field(default: Any, description: str) -> Any:
+    # Enums are lax so Python callers may pass the string value; JSON only ever has strings.
+    return Field(default, strict=False, description=description)
+
+
+def _check_quat(q: tuple[float, float, float, float], field: str) -> None:
+    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if abs(norm - 1.0) > QUAT_NORM_TOLERANCE:
+        raise ValueError(
+            f"{field}={list(q)} has norm {norm:.6g}; a unit quaternion (w, x, y, z) is required "
+            f"(|norm - 1| <= {QUAT_NORM_TOLERANCE})"
+        )
+
+
+def format_validation_error(exc: ValidationError, limit: int = 3) -> str:
+    """One line naming each failing field location and its rule (at most ``limit`` of them)."""
+    parts = []
+    for err in exc.errors(include_url=False)[:limit]:
+        loc = ".".join(str(p) for p in err["loc"]) or "<message>"
+        value = err.get("input")
+        shown = repr(value) if not isinstance(value, dict | list | tuple) else type(value).__name__
+        if len(shown) > 60:
+            shown = shown[:57] + "..."
+        parts.append(f"{loc}={shown}: {err['msg']}")
+    more = exc.error_count() - limit
+    return "; ".join(parts) + (f"; and {more} more" if more > 0 else "")
+
+
+# --------------------------------------------------------------------------- base classes
+
+
+class _Part(BaseModel):
+    """A nested part of a message (no header)."""
+
+    model_config = _CONFIG
+
+
+class Message(BaseModel):
+    """Common header of every message and the validated-bytes cache.
+
+    The JSON is serialised once, during validation, and cached: :meth:`to_json_bytes` returns
+    it, and the transport refuses any instance that did not pass validation (for example one made
+    by ``model_construct``).
+    """
+
+    model_config = _CONFIG
+
+    DATAGRAM: ClassVar[bool] = False
+    """True for messages sent as one UDP datagram (size-checked at construction)."""
+
+    schema_version: Literal["1.0"] = Field(
+        SCHEMA_VERSION,
+        description="Wire schema version, MAJOR.MINOR; receivers accept exactly this value.",
+    )
+    scenario_id: Identifier = Field(
+        description="Scenario (episode) identifier: 1-64 printable ASCII characters, no spaces."
+    )
+    tick: StrictInt = Field(
+        ge=0, le=2**53, description="Kernel tick counter, starting at 0 (ticks, not seconds)."
+    )
+    sim_time_s: StrictFloat = Field(ge=0.0, description="Simulated time since episode start (s).")
+
+    _json: bytes | None = PrivateAttr(default=None)
+    _validated: bool = PrivateAttr(default=False)
+
+    @model_validator(mode="after")
+    def _finish(self, info: ValidationInfo) -> Self:
+        self._check()
+        ctx = info.context
+        if ctx is not None and ctx.get("wire"):
+            # Parsed from bytes already bounded by the receiver: skip re-serialising.
+            object.__setattr__(self, "__pydantic_private__", {"_json": None, "_validated": True})
+            return self
+        data = self.__pydantic_serializer__.to_json(self, exclude_none=True)
+        if (
+            self.DATAGRAM
+            and len(data) > MAX_DATAGRAM_BYTES
+            and not (ctx is not None and ctx.get("unbounded"))
+        ):
+            raise IcdError(self._oversize_message(len(data)))
+        object.__setattr__(self, "__pydantic_private__", {"_json": data, "_validated": True})
+        return self
+
+    def _check(self) -> None:
+        """Cross-field rules of the subclass (raise ValueError naming the field and rule)."""
+
+    def _oversize_message(self, n_bytes: int) -> str:
+        return (
+            f"{type(self).__name__} serialises to {n_bytes:,} bytes, over the UDP datagram limit "
+            f"of {MAX_DATAGRAM_BYTES:,} bytes"
+        )
+
+    @property
+    def validated(self) -> bool:
+        """True when this instance passed validation (False for ``model_construct``)."""
+        return bool(self.__pydantic_private__ and self.__pydantic_private__.get("_validated"))
+
+    def to_json_bytes(self) -> bytes:
+        """The message as compact UTF-8 JSON (``None`` fields omitted), as sent on the wire.
+
+        Raises:
+            IcdError: the instance was not validated (built with ``model_construct``).
+        """
+        private = self.__pydantic_private__
+        if not private or not private.get("_validated"):
+            raise IcdError(
+                f"{type(self).__name__} was not validated (model_construct?); build it with the "
+                "constructor or model_validate before sending"
+            )
+        data = private.get("_json")
+        if data is None:
+            data = self.__pydantic_serializer__.to_json(self, exclude_none=True)
+            private["_json"] = data
+        return data
+
+    def __eq__(self, other: object) -> bool:
+        # Field values only: the private byte cache and fields_set do not make two messages differ.
+        if type(other) is not type(self):
+            return NotImplemented
+        return self.__dict__ == other.__dict__
+
+    __hash__ = BaseModel.__hash__
+
+    def to_json(self) -> str:
+        """The wire JSON as ``str``."""
+        return self.to_json_bytes().decode("utf-8")
+
+    def model_copy(self, *, update: dict[str, Any] | None = None, deep: bool = False) -> Self:
+        """Copy; with ``update`` the result is validated again (pydantic's default skips that)."""
+        if not update:
+            return super().model_copy(deep=deep)
+        fields = {name: getattr(self, name) for name in type(self).model_fields}
+        fields.update(update)
+        return type(self)(**fields)
+
+    @classmethod
+    def unbounded(cls, **fields: Any) -> Self:
+        """Build and validate without the datagram size limit (files, benchmarks, recordings).
+
+        The transport still refuses to send such a message when it is over the limit.
+        """
+        return cls.model_validate(fields, context={"unbounded": True})
+
+
+_M = TypeVar("_M", bound=Message)
+
+
+def _unique_ids(ids: Iterable[str], field: str) -> None:
+    seen: set[str] = set()
+    for i, ident in enumerate(ids):
+        if ident in seen:
+            raise ValueError(f"{field}[{i}] id {ident!r} is a duplicate; ids must be unique")
+        seen.add(ident)
+
+
+# --------------------------------------------------------------------------- manifest
+
+
+class WorldBounds(_Part):
+    """Axis-aligned box of the world, ENU metres; every entity lies inside it (inclusive)."""
+
+    x_min_m: StrictFloat = Field(description="West edge, x of ENU (m).")
+    y_min_m: StrictFloat = Field(description="South edge, y of ENU (m).")
+    x_max_m: StrictFloat = Field(description="East edge (m); > x_min_m.")
+    y_max_m: StrictFloat = Field(description="North edge (m); > y_min_m.")
+    z_min_m: StrictFloat = Field(description="Lowest allowed z (m), below the terrain minimum.")
+    z_max_m: StrictFloat = Field(description="Highest allowed z (m); > z_min_m.")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Self:
+        for lo, hi in (("x_min_m", "x_max_m"), ("y_min_m", "y_max_m"), ("z_min_m", "z_max_m")):
+            if not getattr(self, lo) < getattr(self, hi):
+                raise ValueError(f"{lo}={getattr(self, lo)} must be below {hi}={getattr(self, hi)}")
+        return self
+
+
+class EnvironmentState(_Part):
+    """Environment of the operating area at this tick."""
+
+    time_of_day_h: StrictFloat = Field(
+        ge=0.0, lt=24.0, description="Local solar time of day (hours), [0, 24)."
+    )
+    visibility_m: StrictFloat = Field(gt=0.0, description="Meteorological visibility (m), > 0.")
+    fog_density: StrictFloat = Field(
+        ge=0.0, le=1.0, description="Fog density, dimensionless [0, 1] (0 clear, 1 opaque)."
+    )
+    sun_azimuth_deg: StrictFloat = Field(
+        ge=0.0, lt=360.0, description="Sun azimuth, degrees clockwise from north, [0, 360)."
+    )
+    sun_elevation_deg: StrictFloat = Field(
+        ge=-90.0, le=90.0, description="Sun elevation above the horizon (deg), [-90, 90]."
+    )
+    threat_level: ThreatLevel = _enum_field(..., "Threat level of the operating area.")
+
+
+class ActiveConstraints(_Part):
+    """Logistics constraints in force at this tick (defaults: none active, permissive)."""
+
+    interdiction_rate: StrictFloat = Field(
+        0.0, ge=0.0, le=1.0, description="Probability p that a resupply is interdicted, [0, 1]."
+    )
+    latency_ticks: StrictInt = Field(
+        0, ge=0, le=1_000_000, description="Delay of a delayed resupply (ticks), >= 0."
+    )
+    fuel_leak_pct_per_tick: StrictFloat = Field(
+        0.0, ge=0.0, le=100.0, description="Extra fuel lost per tick (percentage points / tick)."
+    )
+    speed_limit_factor: StrictFloat = Field(
+        1.0, ge=0.0, le=1.0, description="Multiplier on commanded speed, [0, 1] (1 = no limit)."
+    )
+
+
+class EntityState(_Part):
+    """One entity of the manifest: pose, motion and logistics state."""
+
+    id: Identifier = Field(description="Entity id, unique within the manifest.")
+    kind: EntityKind = _enum_field(..., "What the entity is.")
+    position_m: Vec3 = Field(description="Position [x, y, z] in the world ENU frame (m).")
+    quat_wxyz: Quat = Field(
+        (1.0, 0.0, 0.0, 0.0),
+        description="Orientation body-to-ENU as a unit quaternion [w, x, y, z] (MuJoCo order).",
+    )
+    velocity_mps: Vec3 = Field(
+        (0.0, 0.0, 0.0), description="Linear velocity [vx, vy, vz] in the ENU frame (m/s)."
+    )
+    fuel_pct: StrictFloat = Field(100.0, ge=0.0, le=100.0, description="Fuel (%), [0, 100].")
+    ammo: StrictInt = Field(0, ge=0, description="Ammunition (rounds), >= 0.")
+    status: OperationalStatus = _enum_field(OperationalStatus.NOMINAL, "Operational status.")
+    speed_mps: StrictFloat | None = Field(
+        None, ge=0.0, description="Optional ground speed (m/s), >= 0."
+    )
+    slope_deg: StrictFloat | None = Field(
+        None, ge=0.0, le=90.0, description="Optional terrain slope under the entity (deg)."
+    )
+    heading_deg: StrictFloat | None = Field(
+        None,
+        ge=0.0,
+        lt=360.0,
+        description="Optional heading, degrees clockwise from north (y), [0, 360).",
+    )
+
+    @model_validator(mode="after")
+    def _unit_quat(self) -> Self:
+        _check_quat(self.quat_wxyz, "quat_wxyz")
+        return self
+
+
+class ScenarioManifest(Message):
+    """One tick of the scenario, broadcast on UDP 3000: environment, entities, constraints."""
+
+    DATAGRAM: ClassVar[bool] = True
+
+    world_bounds: WorldBounds = Field(description="World box; all entities lie inside it.")
+    environment: EnvironmentState = Field(description="Environment at this tick.")
+    entities: tuple[EntityState, ...] = Field(
+        max_length=4096,
+        strict=False,
+        description="Entities, unique ids (at most ~280 fit a datagram).",
+    )
+    constraints: ActiveConstraints = Field(
+        default_factory=ActiveConstraints, description="Constraints in force."
+    )
+
+    def _check(self) -> None:
+        b = self.world_bounds
+        seen: set[str] = set()
+        for i, e in enumerate(self.entities):
+            x, y, z = e.position_m
+            if not (
+                b.x_min_m <= x <= b.x_max_m
+                and b.y_min_m <= y <= b.y_max_m
+                and b.z_min_m <= z <= b.z_max_m
+            ):
+                raise ValueError(
+                    f"entities[{i}] ({e.id!r}) position_m={list(e.position_m)} lies outside "
+                    f"world_bounds x [{b.x_min_m}, {b.x_max_m}], y [{b.y_min_m}, {b.y_max_m}], "
+                    f"z [{b.z_min_m}, {b.z_max_m}]"
+                )
+            if e.id in seen:
+                raise ValueError(f"entities[{i}] id {e.id!r} is a duplicate; ids must be unique")
+            seen.add(e.id)
+
+    def _oversize_message(self, n_bytes: int) -> str:
+        return (
+            f"ScenarioManifest with {len(self.entities)} entities serialises to {n_bytes:,} bytes, "
+            f"over the UDP datagram limit of {MAX_DATAGRAM_BYTES:,} bytes; send fewer entities "
+            "per manifest (see bridge/README.md for the measured maximum)"
+        )
+
+
+# --------------------------------------------------------------------------- telemetry
+
+
+class EntityTelemetry(_Part):
+    """Physics telemetry of one vehicle at one tick."""
+
+    entity_id: Identifier = Field(description="Id of the entity (as in the manifest).")
+    position_m: Vec3 = Field(description="Hull position [x, y, z], ENU (m).")
+    quat_wxyz: Quat = Field(description="Hull orientation, unit quaternion [w, x, y, z].")
+    velocity_mps: Vec3 = Field(description="Hull linear velocity [vx, vy, vz], ENU (m/s).")
+    speed_mps: StrictFloat = Field(ge=0.0, description="Ground speed |v_xy| (m/s), >= 0.")
+    slope_deg: StrictFloat = Field(
+        ge=0.0, le=90.0, description="Terrain slope under the vehicle (deg), [0, 90]."
+    )
+    pitch_deg: StrictFloat = Field(
+        ge=-90.0, le=90.0, description="Hull pitch, nose up positive (deg), [-90, 90]."
+    )
+    roll_deg: StrictFloat = Field(
+        ge=-180.0, le=180.0, description="Hull roll, right side down positive (deg)."
+    )
+    slip_left: StrictFloat = Field(
+        ge=0.0,
+        le=1.0,
+        description="Left track slip ratio |v_track - v_ground| / max(|v_track|, |v_ground|), "
+        "clamped to [0, 1] by the producer (0 = no slip, 1 = full spin or skid).",
+    )
+    slip_right: StrictFloat = Field(
+        ge=0.0, le=1.0, description="Right track slip ratio, as slip_left, [0, 1]."
+    )
+    hull_collision_count: StrictInt = Field(
+        ge=0, description="Active hull contacts at this tick (count)."
+    )
+    hull_max_force_n: StrictFloat = Field(
+        ge=0.0, description="Largest normal force among hull contacts (N), >= 0."
+    )
+    hull_collision_geoms: tuple[Annotated[str, Field(max_length=_MAX_ID_LEN)], ...] = Field(
+        (),
+        max_length=32,
+        strict=False,
+        description="Names of the geoms the hull touches (at most 32).",
+    )
+    wheel_contacts: StrictInt = Field(ge=0, description="Road wheels touching the ground (count).")
+    immobilised: StrictBool = Field(description="True when the vehicle is stuck (immobilised).")
+
+    @model_validator(mode="after")
+    def _unit_quat(self) -> Self:
+        _check_quat(self.quat_wxyz, "quat_wxyz")
+        return self
+
+
+class TelemetryPacket(Message):
+    """Physics telemetry of every vehicle at one tick, sent to the kernel on UDP 3001."""
+
+    DATAGRAM: ClassVar[bool] = True
+
+    source: TelemetrySource = _enum_field(..., "Physics engine that produced the packet.")
+    entities: tuple[EntityTelemetry, ...] = Field(
+        max_length=4096, strict=False, description="Per-entity telemetry, unique entity_id."
+    )
+
+    def _check(self) -> None:
+        _unique_ids((e.entity_id for e in self.entities), "entities")
+
+    def _oversize_message(self, n_bytes: int) -> str:
+        return (
+            f"TelemetryPacket with {len(self.entities)} entities serialises to {n_bytes:,} bytes, "
+            f"over the UDP datagram limit of {MAX_DATAGRAM_BYTES:,} bytes"
+        )
+
+
+# --------------------------------------------------------------------------- SUT command
+
+_CONTROL_MODES = {
+    "tracks": ("left_track_mps", "right_track_mps"),
+    "speed_yaw": ("speed_mps", "yaw_rate_rps"),
+    "waypoint": ("waypoint_m",),
+}
+
+
+def _command_schema_extra(schema: dict[str, Any]) -> None:
+    # JSON Schema form of the exactly-one-mode rule, for external SUTs and the C++ core.
+    def present(names: tuple[str, ...]) -> dict[str, Any]:
+        return {
+            "required": list(names),
+            "properties": {n: {"not": {"type": "null"}} for n in names},
+        }
+
+    branches = []
+    for mode, names in _CONTROL_MODES.items():
+        others = [n for m, ns in _CONTROL_MODES.items() if m != mode for n in ns]
+        branches.append(
+            {
+                "title": mode,
+                "allOf": [present(names)] + [{"not": present((n,))} for n in others],
+            }
+        )
+    schema["oneOf"] = branches
+
+
+class SutCommand(Message):
+    """A command from the system under test, received on UDP 3002.
+
+    Exactly one control mode: tracks (``left_track_mps`` + ``right_track_mps``), speed and yaw
+    rate (``speed_mps`` + ``yaw_rate_rps``) or a waypoint (``waypoint_m``). ``null`` counts as
+    absent.
+    """
+
+    model_config = ConfigDict(**_CONFIG, json_schema_extra=_command_schema_extra)
+    DATAGRAM: ClassVar[bool] = True
+
+    entity_id: Identifier = Field(description="Vehicle the command is for.")
+    left_track_mps: StrictFloat | None = Field(
+        None, ge=-30.0, le=30.0, description="Left track surface speed (m/s), [-30, 30]."
+    )
+    right_track_mps: StrictFloat | None = Field(
+        None, ge=-30.0, le=30.0, description="Right track surface speed (m/s), [-30, 30]."
+    )
+    speed_mps: StrictFloat | None = Field(
+        None, ge=-30.0, le=30.0, description="Forward speed (m/s, negative = reverse), [-30, 30]."
+    )
+    yaw_rate_rps: StrictFloat | None = Field(
+        None, ge=-10.0, le=10.0, description="Yaw rate, counter-clockwise positive (rad/s)."
+    )
+    waypoint_m: Vec2 | None = Field(None, description="Goal point [x, y] in the ENU frame (m).")
+    request_resupply: StrictBool = Field(False, description="Ask for a resupply this tick.")
+
+    def _check(self) -> None:
+        complete = []
+        for mode, names in _CONTROL_MODES.items():
+            given = [getattr(self, n) is not None for n in names]
+            if any(given) and not all(given):
+                missing = [n for n, g in zip(names, given, strict=True) if not g]
+                raise ValueError(f"control mode {mode!r} is incomplete: {missing} missing")
+            if all(given):
+                complete.append(mode)
+        if len(complete) != 1:
+            raise ValueError(
+                f"exactly one control mode is required (tracks, speed_yaw or waypoint); "
+                f"got {complete or 'none'}"
+            )
+
+    @property
+    def mode(self) -> str:
+        """The control mode: ``"tracks"``, ``"speed_yaw"`` or ``"waypoint"``."""
+        for mode, names in _CONTROL_MODES.items():
+            if getattr(self, names[0]) is not None:
+                return mode
+        raise IcdError("SutCommand has no control mode")  # unreachable for validated commands
+
+
+# --------------------------------------------------------------------------- event
+
+
+class EventPayload(_Part):
+    """Data of an injected event; every field is optional."""
+
+    threat_level: ThreatLevel | None = _enum_field(None, "New threat level.")
+    visibility_m: StrictFloat | None = Field(None, gt=0.0, description="New visibility (m), > 0.")
+    fog_density: StrictFloat | None = Field(
+        None, ge=0.0, le=1.0, description="New fog density, [0, 1]."
+    )
+    interdiction_rate: StrictFloat | None = Field(
+        None, ge=0.0, le=1.0, description="New interdiction rate p, [0, 1]."
+    )
+    position_m: Vec2 | None = Field(None, description="Where the event happens [x, y], ENU (m).")
+    radius_m: StrictFloat | None = Field(None, gt=0.0, description="Radius of effect (m), > 0.")
+    note: str | None = Field(None, max_length=256, description="Free text, at most 256 chars.")
+
+
+class Event(Message):
+    """An event injected over ZeroMQ (topics ``ENVIRONMENT_UPDATE`` and ``THREAT_VECTOR``).
+
+    ``event_type`` is any upper-snake name; the known ones are :class:`EventType`, and unknown
+    ones pass validation (TriggerManager counts them).
+    """
+
+    event_id: StrictInt = Field(ge=0, le=2**53, description="Event id, unique per injector.")
+    topic: EventTopic = _enum_field(..., "ZeroMQ topic the event is published on.")
+    event_type: str = Field(
+        min_length=1,
+        max_length=_MAX_ID_LEN,
+        pattern=_EVENT_TYPE_PATTERN,
+        strict=False,
+        description="Upper-snake event type, e.g. THREAT_LEVEL_INCREASE (see EventType).",
+    )
+    payload: EventPayload = Field(default_factory=EventPayload, description="Event data.")
+
+    @property
+    def known_type(self) -> EventType | None:
+        """The :class:`EventType` member, or ``None`` for an unknown type."""
+        try:
+            return EventType(self.event_type)
+        except ValueError:
+            return None
+
+
+# --------------------------------------------------------------------------- parsing
+
+WIRE_MESSAGES: tuple[type[Message], ...] = (
+    ScenarioManifest,
+    TelemetryPacket,
+    SutCommand,
+    Event,
+)
+"""Every top-level message type (one JSON Schema file each in ``bridge/schemas``)."""
+
+_WIRE_CONTEXT = {"wire": True}
+
+
+def parse_message(cls: type[_M], data: bytes | bytearray | memoryview | str) -> _M:
+    """Validate one message received from the wire.
+
+    Args:
+        cls: the expected message type.
+        data: UTF-8 JSON bytes (or text) of one message.
+
+    Returns:
+        The validated message.
+
+    Raises:
+        IcdParseError: with ``reason`` set to the :class:`DropReason`.
+    """
+    if isinstance(data, str):
+        text = data
+    else:
+        try:
+            text = bytes(data).decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise IcdParseError(
+                DropReason.NON_UTF8, f"not UTF-8 at byte {exc.start}: {exc.reason}"
+            ) from None
+    try:
+        msg = cls.model_validate_json(text, context=_WIRE_CONTEXT)
+    except ValidationError as exc:
+        raise IcdParseError(
+            _classify(exc), f"{cls.__name__}: {format_validation_error(exc)}"
+        ) from None
+    except IcdError as exc:  # pragma: no cover - the size check is skipped on the wire path
+        raise IcdParseError(DropReason.OVERSIZED, str(exc)) from None
+    if "schema_version" not in msg.model_fields_set:
+        raise IcdParseError(
+            DropReason.VERSION, f"{cls.__name__}: schema_version is missing (required on the wire)"
+        )
+    return msg
+
+
+def _classify(exc: ValidationError) -> DropReason:
+    errors = exc.errors(include_url=False, include_input=False)
+    first = errors[0]
+    if first["type"] == "json_invalid":
+        msg = first["msg"]
+        if "EOF while parsing" in msg:
+            return DropReason.TRUNCATED
+        if "NaN" in msg or "Infinity" in msg or "nan" in msg.lower().split():
+            return DropReason.NAN
+        return DropReason.MALFORMED_JSON
+    if any(e["type"] == "finite_number" for e in errors):
+        return DropReason.NAN
+    if any(e["loc"] == ("schema_version",) for e in errors):
+        return DropReason.VERSION
+    return DropReason.SCHEMA_INVALID
+
+
+def parse_manifest(data: bytes | str) -> ScenarioManifest:
+    """Parse a :class:`ScenarioManifest` from wire JSON (raises :class:`IcdParseError`)."""
+    return parse_message(ScenarioManifest, data)
+
+
+def parse_telemetry(data: bytes | str) -> TelemetryPacket:
+    """Parse a :class:`TelemetryPacket` from wire JSON (raises :class:`IcdParseError`)."""
+    return parse_message(TelemetryPacket, data)
+
+
+def parse_command(data: bytes | str) -> SutCommand:
+    """Parse a :class:`SutCommand` from wire JSON (raises :class:`IcdParseError`)."""
+    return parse_message(SutCommand, data)
+
+
+def parse_event(data: bytes | str) -> Event:
+    """Parse an :class:`Event` from wire JSON (raises :class:`IcdParseError`)."""
+    return parse_message(Event, data)
