@@ -1,0 +1,417 @@
+"""LogisticsManager: per-entity fuel, ammo and status, terrain-coupled burn and resupply trials.
+
+The kernel drives it once per tick::
+
+    lm = LogisticsManager(config, constraints, rng=seed_seq_child)
+    lm.add_entity("ugv0")
+    lm.request_service("ugv0", tick)                  # when the SUT asks for resupply
+    lm.tick(tick, {"ugv0": (speed_mps, slope_deg)})   # every tick, every entity
+    lm.state("ugv0")                                  # fuel_pct, ammo, status for the manifest
+
+Within ``tick(t)`` the order is fixed: deliveries due at ``t`` first, then the burn
+(``consumption`` + the constraint table's fuel leak), then the status update. Status is
+DISABLED when fuel is 0 (terminal: no burn, no service, pending deliveries cancelled), else
+RESUPPLYING while a LATENCY delivery is pending, else CRITICAL below ``critical_fuel_pct`` or
+while immobilised, else NOMINAL. Random draws happen only in ``request_service`` and only for an
+engaged trial, so the outcome log is a function of the seed and the order of the kernel's calls.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import Counter
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal, NamedTuple
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from mjtestbed.enums import OperationalStatus, ServiceOutcome
+from mjtestbed.errors import ConfigError
+from mjtestbed.logistics._toml import read_toml, validate
+from mjtestbed.logistics.constraints import ConstraintManager
+from mjtestbed.logistics.energy import DEFAULT_PROFILE, PowertrainProfile, consumption, get_profile
+from mjtestbed.logistics.service import resupply_trial
+
+log = logging.getLogger(__name__)
+
+FUEL_MAX_PCT = 100.0
+
+
+class LogisticsConfig(BaseModel):
+    """Logistics parameters shared by every entity (per-entity overrides in ``add_entity``)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    r_base: float = Field(
+        0.01, ge=0.0, description="R_base of eq. 5: fuel-% per (m/s) per tick on flat ground."
+    )
+    profile: str = Field(DEFAULT_PROFILE, description="Powertrain profile name (energy.py).")
+    idle_burn_pct_per_tick: float = Field(
+        0.0, ge=0.0, description="Burn every tick regardless of speed, fuel-% per tick."
+    )
+    critical_fuel_pct: float = Field(
+        20.0, ge=0.0, le=100.0, description="Below this fuel-% the status is CRITICAL."
+    )
+    initial_fuel_pct: float = Field(100.0, ge=0.0, le=100.0, description="Fuel at spawn, %.")
+    initial_ammo: int = Field(100, ge=0, description="Ammunition at spawn, rounds.")
+    refill_fuel_pct: float = Field(
+        100.0, ge=0.0, le=100.0, description="A delivered service fills fuel up to this %."
+    )
+    refill_ammo: int = Field(100, ge=0, description="A delivered service fills ammo up to this.")
+    denial_cooldown_ticks: int = Field(
+        50, ge=0, description="Ticks after a DENIAL during which new requests are rejected."
+    )
+
+    @field_validator("profile")
+    @classmethod
+    def _known_profile(cls, name: str) -> str:
+        get_profile(name)
+        return name
+
+    @classmethod
+    def from_toml(cls, path: str | Path, table: str | None = "logistics") -> LogisticsConfig:
+        """Load from a TOML file, from ``[table]`` (or the whole file when ``table`` is None).
+
+        Raises:
+            ConfigError: the file is missing, not TOML, or breaks a field rule.
+        """
+        raw = read_toml(path)
+        data = raw.get(table, {}) if table is not None else raw
+        return validate(cls, data, f"{path}" + (f" [{table}]" if table else ""))
+
+
+class Motion(NamedTuple):
+    """What the kernel reports for one entity in one tick."""
+
+    speed_mps: float
+    slope_deg: float
+    immobilised: bool = False
+
+
+class EntityLogistics(BaseModel):
+    """Snapshot of one entity's logistic state (manifest fields ``fuel``, ``ammo``, ``status``)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    entity_id: str = Field(description="Entity id.")
+    fuel_pct: float = Field(ge=0.0, le=100.0, description="Fuel, % of tank.")
+    ammo: int = Field(ge=0, description="Ammunition, rounds.")
+    status: OperationalStatus = Field(description="Operational status.")
+    pending_delivery_tick: int | None = Field(description="Tick a LATENCY delivery arrives.")
+    cooldown_until_tick: int | None = Field(description="Requests before this tick are rejected.")
+
+
+EventKind = Literal["SERVICE", "DELIVERY", "REJECTED", "CANCELLED", "STATUS"]
+
+
+class LogisticsEvent(BaseModel):
+    """One entry of the outcome log."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    tick: int = Field(description="Tick of the entry.")
+    entity_id: str = Field(description="Entity id.")
+    kind: EventKind = Field(description="What happened.")
+    outcome: ServiceOutcome | None = Field(None, description="Trial outcome (SERVICE only).")
+    reason: str = Field(description="Why, in words.")
+    interdiction_p: float | None = Field(None, description="p used by the trial (SERVICE only).")
+    due_tick: int | None = Field(None, description="Delivery tick of a LATENCY outcome.")
+    fuel_pct: float = Field(description="Fuel after the entry, %.")
+    status: OperationalStatus = Field(description="Status after the entry.")
+
+
+@dataclass
+class _Entity:
+    entity_id: str
+    profile: PowertrainProfile
+    fuel_pct: float
+    ammo: int
+    status: OperationalStatus = OperationalStatus.NOMINAL
+    immobilised: bool = False
+    pending_due: int | None = None
+    pending_requested: int | None = None
+    cooldown_until: int | None = None
+
+
+class LogisticsManager:
+    """Ground truth of fuel, ammo and status for every entity.
+
+    Args:
+        config: logistics parameters; ``None`` uses the defaults.
+        constraints: where interdiction p, δ and the fuel leak come from; ``None`` makes a
+            ConstraintManager over the shipped table (LOW, permissive).
+        rng: generator (or seed) for service trials; give it its own SeedSequence child.
+    """
+
+    def __init__(
+        self,
+        config: LogisticsConfig | None = None,
+        constraints: ConstraintManager | None = None,
+        rng: np.random.Generator | int | None = None,
+    ) -> None:
+        self.config = config if config is not None else LogisticsConfig()
+        self.constraints = constraints if constraints is not None else ConstraintManager()
+        self._rng = np.random.default_rng(rng)
+        self._entities: dict[str, _Entity] = {}
+        self._log: list[LogisticsEvent] = []
+
+    # -- entities -------------------------------------------------------------------------
+
+    def add_entity(
+        self,
+        entity_id: str,
+        *,
+        fuel_pct: float | None = None,
+        ammo: int | None = None,
+        profile: str | PowertrainProfile | None = None,
+        tick: int = 0,
+    ) -> EntityLogistics:
+        """Register an entity; values default to the config's.
+
+        Raises:
+            ConfigError: the id is taken, fuel is outside [0, 100] or ammo is negative.
+        """
+        if entity_id in self._entities:
+            raise ConfigError(f"entity_id={entity_id!r} is already registered")
+        fuel = self.config.initial_fuel_pct if fuel_pct is None else float(fuel_pct)
+        if not 0.0 <= fuel <= FUEL_MAX_PCT:
+            raise ConfigError(f"fuel_pct={fuel} is outside [0.0, 100.0]")
+        rounds = self.config.initial_ammo if ammo is None else int(ammo)
+        if rounds < 0:
+            raise ConfigError(f"ammo={rounds} is below 0")
+        prof = get_profile(profile if profile is not None else self.config.profile)
+        ent = _Entity(entity_id, prof, fuel, rounds)
+        ent.status = self._status_of(ent)
+        self._entities[entity_id] = ent
+        return self.state(entity_id)
+
+    @property
+    def entity_ids(self) -> list[str]:
+        """Registered ids in registration order."""
+        return list(self._entities)
+
+    def state(self, entity_id: str) -> EntityLogistics:
+        """Snapshot of one entity.
+
+        Raises:
+            ConfigError: unknown entity.
+        """
+        e = self._get(entity_id)
+        return EntityLogistics(
+            entity_id=e.entity_id,
+            fuel_pct=e.fuel_pct,
+            ammo=e.ammo,
+            status=e.status,
+            pending_delivery_tick=e.pending_due,
+            cooldown_until_tick=e.cooldown_until,
+        )
+
+    def states(self) -> dict[str, EntityLogistics]:
+        """Snapshots of all entities, in registration order."""
+        return {eid: self.state(eid) for eid in self._entities}
+
+    # -- the tick -------------------------------------------------------------------------
+
+    def tick(
+        self,
+        tick: int,
+        motion: Mapping[str, Motion | tuple[float, float] | tuple[float, float, bool]],
+    ) -> list[LogisticsEvent]:
+        """Advance every entity by one tick.
+
+        Args:
+            tick: the kernel's tick number (non-decreasing between calls).
+            motion: ``{entity_id: (speed_mps, slope_deg[, immobilised])}``; an entity left out
+                stood still on flat ground (idle burn and leak only).
+
+        Returns:
+            The log entries this tick produced (deliveries, cancellations, status changes).
+
+        Raises:
+            ConfigError: ``motion`` names an unknown entity or holds a non-finite value.
+        """
+        for eid in motion:
+            if eid not in self._entities:
+                raise ConfigError(f"motion names entity_id={eid!r}, which is not registered")
+        start = len(self._log)
+        leak = self.constraints.table.fuel_leak_pct_per_tick
+        cfg = self.config
+        for e in self._entities.values():
+            if e.status is OperationalStatus.DISABLED:
+                continue
+            if e.pending_due is not None and tick >= e.pending_due:
+                self._deliver(e, tick)
+            m = Motion(*motion.get(e.entity_id, (0.0, 0.0)))
+            e.immobilised = bool(m.immobilised)
+            burn = consumption(
+                cfg.r_base,
+                m.speed_mps,
+                m.slope_deg,
+                e.profile,
+                soc_pct=e.fuel_pct,
+                idle_burn=cfg.idle_burn_pct_per_tick,
+            )
+            e.fuel_pct = max(0.0, e.fuel_pct - burn - leak)
+            self._update_status(e, tick)
+        return self._log[start:]
+
+    # -- services -------------------------------------------------------------------------
+
+    def request_service(self, entity_id: str, tick: int) -> LogisticsEvent:
+        """Ask for resupply of one entity now.
+
+        Permissive (interdiction not engaged): SUCCESS, no random draw. Engaged: one trial at the
+        ConstraintManager's p: SUCCESS refills now, DENIAL delivers nothing and starts the
+        cooldown, LATENCY delivers in ``tick(tick + δ)``. A request while DISABLED, while a
+        delivery is pending or during a cooldown is REJECTED without a draw.
+
+        Returns:
+            The log entry (kind SERVICE or REJECTED).
+
+        Raises:
+            ConfigError: unknown entity.
+        """
+        e = self._get(entity_id)
+        if e.status is OperationalStatus.DISABLED:
+            return self._record(e, tick, "REJECTED", reason="entity is DISABLED (fuel exhausted)")
+        if e.pending_due is not None:
+            return self._record(
+                e, tick, "REJECTED", reason=f"a delivery is already due at tick {e.pending_due}"
+            )
+        if e.cooldown_until is not None and tick < e.cooldown_until:
+            return self._record(
+                e, tick, "REJECTED", reason=f"denial cooldown until tick {e.cooldown_until}"
+            )
+        c = self.constraints
+        engaged = c.interdiction_engaged
+        p = c.interdiction_p
+        outcome = resupply_trial(p, self._rng)
+        level = c.threat_level.value
+        due = None
+        if outcome is ServiceOutcome.SUCCESS:
+            self._refill(e)
+            reason = (
+                f"trial at p={p:g} ({level}): success, refilled now"
+                if engaged
+                else f"permissive ({level}): always success, refilled now"
+            )
+        elif outcome is ServiceOutcome.DENIAL:
+            e.cooldown_until = tick + self.config.denial_cooldown_ticks
+            reason = (
+                f"trial at p={p:g} ({level}): denied, nothing delivered, "
+                f"cooldown until tick {e.cooldown_until}"
+            )
+        else:
+            delta = c.table.latency_ticks
+            due = tick + delta
+            e.pending_due, e.pending_requested = due, tick
+            reason = f"trial at p={p:g} ({level}): latency, delivery in {delta} ticks"
+        entry = self._record(
+            e, tick, "SERVICE", outcome=outcome, reason=reason, interdiction_p=p, due_tick=due
+        )
+        self._update_status(e, tick)
+        return entry
+
+    def expend_ammo(self, entity_id: str, rounds: int) -> int:
+        """Use up to ``rounds`` of ammunition (never below 0); returns the rounds expended.
+
+        Raises:
+            ConfigError: unknown entity or negative ``rounds``.
+        """
+        if rounds < 0:
+            raise ConfigError(f"rounds={rounds} is below 0")
+        e = self._get(entity_id)
+        used = min(rounds, e.ammo)
+        e.ammo -= used
+        return used
+
+    # -- the log --------------------------------------------------------------------------
+
+    @property
+    def log(self) -> tuple[LogisticsEvent, ...]:
+        """Every entry so far, in order."""
+        return tuple(self._log)
+
+    def log_records(self) -> list[dict[str, Any]]:
+        """The log as JSON-ready dicts."""
+        return [entry.model_dump(mode="json") for entry in self._log]
+
+    def outcome_counts(self) -> Counter[ServiceOutcome]:
+        """How many SERVICE trials ended in each outcome."""
+        return Counter(x.outcome for x in self._log if x.kind == "SERVICE" and x.outcome)
+
+    # -- internals ------------------------------------------------------------------------
+
+    def _get(self, entity_id: str) -> _Entity:
+        try:
+            return self._entities[entity_id]
+        except KeyError:
+            raise ConfigError(f"entity_id={entity_id!r} is not registered") from None
+
+    def _refill(self, e: _Entity) -> None:
+        e.fuel_pct = max(e.fuel_pct, self.config.refill_fuel_pct)
+        e.ammo = max(e.ammo, self.config.refill_ammo)
+
+    def _deliver(self, e: _Entity, tick: int) -> None:
+        requested, due = e.pending_requested, e.pending_due
+        e.pending_due = e.pending_requested = None
+        self._refill(e)
+        self._record(
+            e,
+            tick,
+            "DELIVERY",
+            outcome=ServiceOutcome.LATENCY,
+            reason=f"latency delivery requested at tick {requested}, due at tick {due}",
+            due_tick=due,
+        )
+
+    def _status_of(self, e: _Entity) -> OperationalStatus:
+        if e.fuel_pct <= 0.0:
+            return OperationalStatus.DISABLED
+        if e.pending_due is not None:
+            return OperationalStatus.RESUPPLYING
+        if e.fuel_pct < self.config.critical_fuel_pct or e.immobilised:
+            return OperationalStatus.CRITICAL
+        return OperationalStatus.NOMINAL
+
+    def _update_status(self, e: _Entity, tick: int) -> None:
+        new = self._status_of(e)
+        if new is OperationalStatus.DISABLED and e.pending_due is not None:
+            due = e.pending_due
+            e.pending_due = e.pending_requested = None
+            self._record(
+                e, tick, "CANCELLED", reason=f"ran dry before the delivery due at tick {due}"
+            )
+        if new is not e.status:
+            old, e.status = e.status, new
+            why = {
+                OperationalStatus.DISABLED: "fuel exhausted",
+                OperationalStatus.RESUPPLYING: "waiting on a delivery",
+                OperationalStatus.CRITICAL: (
+                    "immobilised"
+                    if e.immobilised and e.fuel_pct >= self.config.critical_fuel_pct
+                    else f"fuel below {self.config.critical_fuel_pct:g} %"
+                ),
+                OperationalStatus.NOMINAL: "fuel and mobility nominal",
+            }[new]
+            self._record(e, tick, "STATUS", reason=f"{old.value} -> {new.value}: {why}")
+        e.status = new
+
+    def _record(
+        self, e: _Entity, tick: int, kind: EventKind, *, reason: str, **fields: Any
+    ) -> LogisticsEvent:
+        # Entries carry the status the entity has once the entry took effect.
+        entry = LogisticsEvent(
+            tick=tick,
+            entity_id=e.entity_id,
+            kind=kind,
+            reason=reason,
+            fuel_pct=e.fuel_pct,
+            status=self._status_of(e) if kind != "CANCELLED" else OperationalStatus.DISABLED,
+            **fields,
+        )
+        self._log.append(entry)
+        return entry
