@@ -36,6 +36,12 @@ def _register() -> None:
     from mjtestbed.cli import terrain as terrain_cli
 
     app.add_typer(terrain_cli.app, name="terrain")
+    from mjtestbed.cli import experiment as experiment_cli
+
+    app.add_typer(experiment_cli.app, name="experiment")
+    from mjtestbed.cli import inject as inject_cli
+
+    app.command(name="inject")(inject_cli.inject)
 
 
 _register()

@@ -26,6 +26,13 @@ from mjtestbed.logistics.manager import (
     Motion,
 )
 from mjtestbed.logistics.service import draw_outcomes, outcome_probabilities, resupply_trial
+from mjtestbed.logistics.triggers import (
+    EnvironmentConditions,
+    TriggerManager,
+    TriggerRecord,
+    TriggerRule,
+    TriggerRules,
+)
 
 __all__ = [
     "DEFAULT_PROFILE",
@@ -33,12 +40,17 @@ __all__ = [
     "ConstraintManager",
     "ConstraintSnapshot",
     "EntityLogistics",
+    "EnvironmentConditions",
     "LogisticsConfig",
     "LogisticsEvent",
     "LogisticsManager",
     "Motion",
     "PowertrainProfile",
     "ThreatConstraints",
+    "TriggerManager",
+    "TriggerRecord",
+    "TriggerRule",
+    "TriggerRules",
     "consumption",
     "draw_outcomes",
     "get_profile",
