@@ -11,6 +11,23 @@ from mjtestbed.enums import TerrainClass
 from mjtestbed.errors import ConfigError
 from mjtestbed.terrain.heightmap import Heightmap
 
+
+def _fused():
+    """The numba kernels module, imported on first use (numba's import costs ~0.5 s), or None
+    when numba is missing (the numpy path then answers, 3-4x slower)."""
+    global _KERNELS
+    if _KERNELS is None:
+        try:
+            from mjtestbed.terrain import _kernels
+        except ImportError:  # pragma: no cover
+            _KERNELS = False
+        else:
+            _KERNELS = _kernels
+    return _KERNELS or None
+
+
+_KERNELS = None
+
 SlopeMethod = Literal["central", "horn"]
 METHODS: tuple[str, ...] = ("central", "horn")
 
@@ -240,6 +257,8 @@ def analyze(
     slope_max_deg: float = 30.0,
     key_percentile: float = 80.0,
     method: str = "central",
+    *,
+    use_numba: bool = True,
 ) -> TerrainAnalysis:
     """Slope field and mobility classes (paper section 4).
 
@@ -260,24 +279,24 @@ def analyze(
         slope_max_deg: θ_max in degrees, in (0, 90).
         key_percentile: k in [0, 100].
         method: ``"central"`` or ``"horn"``.
+        use_numba: use the fused numba kernel when numba is installed (default); False runs the
+            preallocated numpy path (same classes, slope equal within 1e-4 deg).
 
     Raises:
         ConfigError: a threshold or the method is out of range.
     """
     _check_method(method)
     _check_thresholds(slope_max_deg, key_percentile)
-    g2 = gradient_sq(hm, method)
-    tan2 = np.float32(np.tan(np.radians(slope_max_deg)) ** 2)
-    no_go = g2 > tan2
-    no_go |= hm.nodata
-    threshold = _percentile_valid(hm.elevation_m, hm.nodata, key_percentile)
-    classes = np.where(hm.elevation_m >= _f32_at_least(threshold), _KEY, _CORRIDOR)
-    classes[no_go] = _NO_GO
-    np.sqrt(g2, out=g2)
-    np.arctan(g2, out=g2)
-    g2 *= np.float32(180.0 / np.pi)
+    tan2 = float(np.tan(np.radians(slope_max_deg)) ** 2)
+    kernels = _fused() if use_numba else None
+    if kernels is not None:
+        slope, classes, threshold = kernels.analyze_fused(
+            hm.elevation_m, hm.dx_m, hm.dy_m, hm.nodata, tan2, key_percentile, method
+        )
+    else:
+        slope, classes, threshold = _analyze_numpy(hm, tan2, key_percentile, method)
     return TerrainAnalysis(
-        slope_deg=g2,
+        slope_deg=slope,
         classes=classes,
         slope_max_deg=float(slope_max_deg),
         key_percentile=float(key_percentile),
@@ -285,6 +304,22 @@ def analyze(
         method=method,
         heightmap=hm,
     )
+
+
+def _analyze_numpy(
+    hm: Heightmap, tan2: float, key_percentile: float, method: str
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """The preallocated, in-place numpy path (used when numba is not installed)."""
+    g2 = gradient_sq(hm, method)
+    no_go = g2 > np.float32(tan2)
+    no_go |= hm.nodata
+    threshold = _percentile_valid(hm.elevation_m, hm.nodata, key_percentile)
+    classes = np.where(hm.elevation_m >= _f32_at_least(threshold), _KEY, _CORRIDOR)
+    classes[no_go] = _NO_GO
+    np.sqrt(g2, out=g2)
+    np.arctan(g2, out=g2)
+    g2 *= np.float32(180.0 / np.pi)
+    return g2, classes, threshold
 
 
 def analyze_reference(
