@@ -11,12 +11,14 @@ entity count; the ``parse_*`` helpers raise :class:`IcdParseError` (an ``IcdErro
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Iterable
 from enum import StrEnum
 from typing import Annotated, Any, ClassVar, Literal, Self, TypeVar
 
 from pydantic import (
+    AfterValidator,
     BaseModel,
     ConfigDict,
     Field,
@@ -56,12 +58,18 @@ __all__ = [
     "TelemetrySource",
     "ThreatLevel",
     "WorldBounds",
+    "example_manifest",
+    "example_messages",
     "format_validation_error",
+    "json_schema",
+    "json_schemas",
+    "message_type_of",
     "parse_command",
     "parse_event",
     "parse_manifest",
     "parse_message",
     "parse_telemetry",
+    "schema_text",
 ]
 
 SCHEMA_VERSION = "1.0"
@@ -135,7 +143,6 @@ Vec3 = Annotated[
     Field(strict=False),  # lists, tuples and numpy arrays of 3 numbers are accepted
 ]
 Vec2 = Annotated[tuple[StrictFloat, StrictFloat], Field(strict=False)]
-Quat = Annotated[tuple[StrictFloat, StrictFloat, StrictFloat, StrictFloat], Field(strict=False)]
 Identifier = Annotated[str, Field(min_length=1, max_length=_MAX_ID_LEN, pattern=_ID_PATTERN)]
 
 
@@ -144,13 +151,21 @@ def _enum_field(default: Any, description: str) -> Any:
     return Field(default, strict=False, description=description)
 
 
-def _check_quat(q: tuple[float, float, float, float], field: str) -> None:
+def _unit_quat(q: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
     norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     if abs(norm - 1.0) > QUAT_NORM_TOLERANCE:
         raise ValueError(
-            f"{field}={list(q)} has norm {norm:.6g}; a unit quaternion (w, x, y, z) is required "
-            f"(|norm - 1| <= {QUAT_NORM_TOLERANCE})"
+            f"quaternion {list(q)} has norm {norm:.6g}; a unit quaternion [w, x, y, z] is "
+            f"required (|norm - 1| <= {QUAT_NORM_TOLERANCE})"
         )
+    return q
+
+
+UnitQuat = Annotated[
+    tuple[StrictFloat, StrictFloat, StrictFloat, StrictFloat],
+    Field(strict=False),
+    AfterValidator(_unit_quat),
+]
 
 
 def format_validation_error(exc: ValidationError, limit: int = 3) -> str:
@@ -357,7 +372,7 @@ class EntityState(_Part):
     id: Identifier = Field(description="Entity id, unique within the manifest.")
     kind: EntityKind = _enum_field(..., "What the entity is.")
     position_m: Vec3 = Field(description="Position [x, y, z] in the world ENU frame (m).")
-    quat_wxyz: Quat = Field(
+    quat_wxyz: UnitQuat = Field(
         (1.0, 0.0, 0.0, 0.0),
         description="Orientation body-to-ENU as a unit quaternion [w, x, y, z] (MuJoCo order).",
     )
@@ -379,11 +394,6 @@ class EntityState(_Part):
         lt=360.0,
         description="Optional heading, degrees clockwise from north (y), [0, 360).",
     )
-
-    @model_validator(mode="after")
-    def _unit_quat(self) -> Self:
-        _check_quat(self.quat_wxyz, "quat_wxyz")
-        return self
 
 
 class ScenarioManifest(Message):
@@ -437,7 +447,7 @@ class EntityTelemetry(_Part):
 
     entity_id: Identifier = Field(description="Id of the entity (as in the manifest).")
     position_m: Vec3 = Field(description="Hull position [x, y, z], ENU (m).")
-    quat_wxyz: Quat = Field(description="Hull orientation, unit quaternion [w, x, y, z].")
+    quat_wxyz: UnitQuat = Field(description="Hull orientation, unit quaternion [w, x, y, z].")
     velocity_mps: Vec3 = Field(description="Hull linear velocity [vx, vy, vz], ENU (m/s).")
     speed_mps: StrictFloat = Field(ge=0.0, description="Ground speed |v_xy| (m/s), >= 0.")
     slope_deg: StrictFloat = Field(
@@ -472,11 +482,6 @@ class EntityTelemetry(_Part):
     )
     wheel_contacts: StrictInt = Field(ge=0, description="Road wheels touching the ground (count).")
     immobilised: StrictBool = Field(description="True when the vehicle is stuck (immobilised).")
-
-    @model_validator(mode="after")
-    def _unit_quat(self) -> Self:
-        _check_quat(self.quat_wxyz, "quat_wxyz")
-        return self
 
 
 class TelemetryPacket(Message):
@@ -710,3 +715,220 @@ def parse_command(data: bytes | str) -> SutCommand:
 def parse_event(data: bytes | str) -> Event:
     """Parse an :class:`Event` from wire JSON (raises :class:`IcdParseError`)."""
     return parse_message(Event, data)
+
+
+# --------------------------------------------------------------------------- JSON Schema
+
+_SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
+
+
+def json_schema(cls: type[Message]) -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of one top-level message, as committed in ``bridge/``.
+
+    ``schema_version`` is required on the wire (Python callers may omit it and get the default).
+    """
+    body = cls.model_json_schema(mode="validation")
+    required = body.setdefault("required", [])
+    if "schema_version" not in required:
+        required.insert(0, "schema_version")
+    return {
+        "$schema": _SCHEMA_DIALECT,
+        "$id": f"https://mjtestbed.invalid/bridge/schemas/{cls.__name__}.schema.json",
+        "x-schema-version": SCHEMA_VERSION,
+        **body,
+    }
+
+
+def json_schemas() -> dict[str, dict[str, Any]]:
+    """File name (``<Message>.schema.json``) to schema, for every message in ``WIRE_MESSAGES``."""
+    return {f"{cls.__name__}.schema.json": json_schema(cls) for cls in WIRE_MESSAGES}
+
+
+def schema_text(schema: dict[str, Any]) -> str:
+    """Canonical text of a schema file: 2-space indent, trailing newline."""
+    return json.dumps(schema, indent=2, ensure_ascii=False) + "\n"
+
+
+# --------------------------------------------------------------------------- examples
+
+
+def example_manifest(
+    n_entities: int = 3,
+    *,
+    seed: int = 0,
+    scenario_id: str = "example-0001",
+    tick: int = 42,
+    unbounded: bool = False,
+) -> ScenarioManifest:
+    """A valid, deterministic manifest with ``n_entities`` entities (examples, tests, benchmarks).
+
+    Entities cycle through tracked vehicles, wheeled vehicles, a supply depot and threats on a
+    2 km x 2 km world; values are rounded to millimetres so the example files stay readable.
+
+    Args:
+        n_entities: number of entities.
+        seed: seed of the value stream.
+        scenario_id: header scenario id.
+        tick: header tick (``sim_time_s`` is ``tick / 10``).
+        unbounded: build without the datagram size limit (for more than ~200 entities).
+    """
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    kinds = (
+        EntityKind.TRACKED_VEHICLE,
+        EntityKind.TRACKED_VEHICLE,
+        EntityKind.WHEELED_VEHICLE,
+        EntityKind.SUPPLY_DEPOT,
+        EntityKind.THREAT,
+    )
+    entities = []
+    for i in range(n_entities):
+        kind = kinds[i % len(kinds)]
+        mobile = kind in (EntityKind.TRACKED_VEHICLE, EntityKind.WHEELED_VEHICLE)
+        yaw = float(rng.uniform(-np.pi, np.pi))
+        speed = float(rng.uniform(0.0, 8.0)) if mobile else 0.0
+        fuel = round(float(rng.uniform(5.0, 100.0)), 3)
+        entities.append(
+            EntityState(
+                id=f"{kind.value.lower().replace('_', '-')}-{i:04d}",
+                kind=kind,
+                position_m=(
+                    round(float(rng.uniform(-1000.0, 1000.0)), 3),
+                    round(float(rng.uniform(-1000.0, 1000.0)), 3),
+                    round(float(rng.uniform(0.0, 180.0)), 3),
+                ),
+                quat_wxyz=(round(np.cos(yaw / 2), 6), 0.0, 0.0, round(np.sin(yaw / 2), 6)),
+                velocity_mps=(
+                    round(speed * np.cos(yaw), 3),
+                    round(speed * np.sin(yaw), 3),
+                    0.0,
+                ),
+                fuel_pct=fuel if mobile else 100.0,
+                ammo=int(rng.integers(0, 400)) if kind != EntityKind.SUPPLY_DEPOT else 0,
+                status=OperationalStatus.CRITICAL if fuel < 15.0 and mobile else "NOMINAL",
+                speed_mps=round(speed, 3) if mobile else None,
+                slope_deg=round(float(rng.uniform(0.0, 25.0)), 2) if mobile else None,
+                heading_deg=round(float(np.degrees(np.pi / 2 - yaw)) % 360.0, 2)
+                if mobile
+                else None,
+            )
+        )
+    fields = dict(
+        scenario_id=scenario_id,
+        tick=tick,
+        sim_time_s=tick / 10.0,
+        world_bounds=WorldBounds(
+            x_min_m=-1000.0,
+            y_min_m=-1000.0,
+            x_max_m=1000.0,
+            y_max_m=1000.0,
+            z_min_m=-50.0,
+            z_max_m=500.0,
+        ),
+        environment=EnvironmentState(
+            time_of_day_h=14.5,
+            visibility_m=6000.0,
+            fog_density=0.15,
+            sun_azimuth_deg=215.0,
+            sun_elevation_deg=38.5,
+            threat_level=ThreatLevel.ELEVATED,
+        ),
+        entities=entities,
+        constraints=ActiveConstraints(
+            interdiction_rate=0.4,
+            latency_ticks=20,
+            fuel_leak_pct_per_tick=0.0,
+            speed_limit_factor=0.8,
+        ),
+    )
+    if unbounded:
+        return ScenarioManifest.unbounded(**fields)
+    return ScenarioManifest(**fields)
+
+
+def example_messages() -> dict[str, Message]:
+    """One valid example per message type (and per SUT control mode), keyed by file stem."""
+    header = dict(scenario_id="example-0001", tick=42, sim_time_s=4.2)
+    telemetry_item = dict(
+        position_m=(120.5, -340.25, 61.8),
+        quat_wxyz=(0.995004, 0.0, 0.049979, 0.087156),
+        velocity_mps=(3.2, 1.1, 0.05),
+        speed_mps=3.384,
+        slope_deg=11.7,
+        pitch_deg=5.73,
+        roll_deg=-1.2,
+        slip_left=0.08,
+        slip_right=0.11,
+        hull_collision_count=0,
+        hull_max_force_n=0.0,
+        hull_collision_geoms=(),
+        wheel_contacts=12,
+        immobilised=False,
+    )
+    stuck = dict(
+        telemetry_item,
+        velocity_mps=(0.0, 0.0, 0.0),
+        speed_mps=0.0,
+        slip_left=1.0,
+        slip_right=0.97,
+        hull_collision_count=2,
+        hull_max_force_n=18350.0,
+        hull_collision_geoms=("terrain",),
+        wheel_contacts=4,
+        immobilised=True,
+    )
+    return {
+        "scenario_manifest": example_manifest(5),
+        "scenario_manifest_100": example_manifest(100),
+        "telemetry_packet": TelemetryPacket(
+            **header,
+            source=TelemetrySource.MUJOCO,
+            entities=(
+                EntityTelemetry(entity_id="tracked-vehicle-0000", **telemetry_item),
+                EntityTelemetry(entity_id="tracked-vehicle-0001", **stuck),
+            ),
+        ),
+        "sut_command_tracks": SutCommand(
+            **header, entity_id="tracked-vehicle-0000", left_track_mps=2.0, right_track_mps=2.5
+        ),
+        "sut_command_speed_yaw": SutCommand(
+            **header, entity_id="tracked-vehicle-0000", speed_mps=4.0, yaw_rate_rps=-0.15
+        ),
+        "sut_command_waypoint": SutCommand(
+            **header,
+            entity_id="tracked-vehicle-0000",
+            waypoint_m=(350.0, 410.0),
+            request_resupply=True,
+        ),
+        "event": Event(
+            **header,
+            event_id=7,
+            topic=EventTopic.THREAT_VECTOR,
+            event_type=EventType.POPUP_THREAT,
+            payload=EventPayload(
+                threat_level=ThreatLevel.HIGH,
+                position_m=(250.0, -120.0),
+                radius_m=400.0,
+                note="ambush reported on the northern corridor",
+            ),
+        ),
+    }
+
+
+def message_type_of(name: str) -> type[Message]:
+    """The message class for a name such as ``manifest``, ``ScenarioManifest`` or a file stem."""
+    key = name.lower().replace("-", "_")
+    for prefix, cls in (
+        ("scenario_manifest", ScenarioManifest),
+        ("scenariomanifest", ScenarioManifest),
+        ("manifest", ScenarioManifest),
+        ("telemetry", TelemetryPacket),
+        ("sut_command", SutCommand),
+        ("sutcommand", SutCommand),
+        ("command", SutCommand),
+        ("event", Event),
+    ):
+        if key.startswith(prefix):
+            return cls
+    raise IcdError(f"message type {name!r} is unknown; use manifest, telemetry, command or event")

@@ -1,0 +1,200 @@
+"""``mjtestbed listen``: validate a ScenarioManifest stream on UDP and print a verdict."""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from types import FrameType
+from typing import Annotated, Any
+
+import typer
+
+from mjtestbed.icd import DropReason, ScenarioManifest
+from mjtestbed.transport.udp import DEFAULT_HOST, MANIFEST_PORT, ManifestReceiver
+
+
+@dataclass
+class StreamSummary:
+    """What a listener saw: counts, rate, entity counts, tick continuity, invalid datagrams."""
+
+    manifests: int = 0
+    first_s: float | None = None
+    last_s: float | None = None
+    entities_min: int | None = None
+    entities_max: int | None = None
+    entities_last: int | None = None
+    scenario_ids: list[str] = field(default_factory=list)
+    last_tick: dict[str, int] = field(default_factory=dict)
+    tick_gaps: int = 0
+    ticks_missing: int = 0
+    ticks_out_of_order: int = 0
+
+    def add(self, msg: ScenarioManifest, t: float) -> None:
+        """Account for one valid manifest that arrived at monotonic time ``t``."""
+        self.manifests += 1
+        self.first_s = t if self.first_s is None else self.first_s
+        self.last_s = t
+        n = len(msg.entities)
+        self.entities_last = n
+        self.entities_min = n if self.entities_min is None else min(self.entities_min, n)
+        self.entities_max = n if self.entities_max is None else max(self.entities_max, n)
+        sid = msg.scenario_id
+        prev = self.last_tick.get(sid)
+        if prev is None:
+            if len(self.scenario_ids) < 32:
+                self.scenario_ids.append(sid)
+        elif msg.tick > prev + 1:
+            self.tick_gaps += 1
+            self.ticks_missing += msg.tick - prev - 1
+        elif msg.tick <= prev:
+            self.ticks_out_of_order += 1
+        if prev is None or msg.tick > prev:
+            self.last_tick[sid] = msg.tick
+
+    @property
+    def rate_hz(self) -> float | None:
+        """Mean arrival rate of valid manifests (needs two of them)."""
+        if self.manifests < 2 or self.first_s is None or self.last_s is None:
+            return None
+        span = self.last_s - self.first_s
+        return (self.manifests - 1) / span if span > 0 else None
+
+
+def _verdict(summary: StreamSummary, dropped: dict[str, int]) -> tuple[str, int]:
+    invalid = sum(dropped.values())
+    if invalid:
+        reasons = ", ".join(f"{k}={v}" for k, v in dropped.items() if v)
+        return f"FAIL: {invalid} invalid datagram(s) ({reasons})", 1
+    if summary.manifests == 0:
+        return "NO DATA: no manifest received", 1
+    return f"PASS: {summary.manifests} valid manifest(s), no invalid datagrams", 0
+
+
+def listen(
+    port: Annotated[int, typer.Option("--port", "-p", help="UDP port to bind (0 = any).")] = (
+        MANIFEST_PORT
+    ),
+    host: Annotated[
+        str, typer.Option("--host", help="Address to bind (loopback unless you say otherwise).")
+    ] = DEFAULT_HOST,
+    count: Annotated[
+        int | None, typer.Option("--count", "-n", min=1, help="Stop after N valid manifests.")
+    ] = None,
+    duration: Annotated[
+        float | None, typer.Option("--duration", "-d", min=0.0, help="Stop after S seconds.")
+    ] = None,
+    json_lines: Annotated[
+        bool,
+        typer.Option("--json", help="Print each valid manifest as one JSON line on stdout."),
+    ] = False,
+) -> None:
+    """Validate the ScenarioManifest stream on UDP and print a summary and a verdict.
+
+    Stops after --count valid manifests, after --duration seconds, or on Ctrl-C (SIGINT) or
+    SIGTERM. Exit status: 0 when every datagram was a valid manifest, 1 when any was refused
+    or nothing arrived. With --json, the summary goes to stderr as one JSON line.
+    """
+    rx = ManifestReceiver(host, port)
+    bound_host, bound_port = rx.address
+    print(f"listening on {bound_host}:{bound_port} (UDP)", file=sys.stderr, flush=True)
+
+    stop = {"flag": False}
+
+    def _on_signal(signum: int, frame: FrameType | None) -> None:
+        stop["flag"] = True
+
+    previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    summary = StreamSummary()
+    start = time.monotonic()
+    next_status = start + 1.0
+    out = sys.stdout
+    try:
+        while not stop["flag"]:
+            now = time.monotonic()
+            remaining = None if duration is None else start + duration - now
+            if remaining is not None and remaining <= 0:
+                break
+            rx.wait(0.1 if remaining is None else min(0.1, remaining))
+            arrived = time.monotonic()
+            for msg in rx.poll():
+                summary.add(msg, arrived)
+                if json_lines:
+                    out.write(msg.to_json())
+                    out.write("\n")
+                if count is not None and summary.manifests >= count:
+                    stop["flag"] = True
+                    break
+            if json_lines:
+                out.flush()
+            elif arrived >= next_status:
+                next_status = arrived + 1.0
+                rate = summary.rate_hz
+                ents = "-" if summary.entities_last is None else summary.entities_last
+                print(
+                    f"t={arrived - start:6.1f}s manifests={summary.manifests} "
+                    f"rate={'-' if rate is None else f'{rate:.1f} Hz'} "
+                    f"entities={ents} invalid={rx.stats.dropped_total}",
+                    file=sys.stderr,
+                    flush=True,
+                )
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        elapsed = time.monotonic() - start
+        stats = rx.stats.as_dict()
+        rx.close()
+
+    dropped: dict[str, int] = stats["dropped"]  # type: ignore[assignment]
+    verdict, code = _verdict(summary, dropped)
+    report: dict[str, Any] = {
+        "listened_s": round(elapsed, 3),
+        "address": f"{bound_host}:{bound_port}",
+        "datagrams": stats["datagrams"],
+        "valid_manifests": summary.manifests,
+        "rate_hz": None if summary.rate_hz is None else round(summary.rate_hz, 3),
+        "entities": {
+            "last": summary.entities_last,
+            "min": summary.entities_min,
+            "max": summary.entities_max,
+        },
+        "scenario_ids": summary.scenario_ids,
+        "tick_gaps": summary.tick_gaps,
+        "ticks_missing": summary.ticks_missing,
+        "ticks_out_of_order": summary.ticks_out_of_order,
+        "invalid": dropped,
+        "invalid_total": sum(dropped.values()),
+        "verdict": verdict,
+    }
+    if json_lines:
+        print(json.dumps({"summary": report}), file=sys.stderr, flush=True)
+    else:
+        _print_summary(report, rx.stats.last_error)
+    raise typer.Exit(code)
+
+
+def _print_summary(report: dict[str, Any], last_error: dict[str, str]) -> None:
+    rate = report["rate_hz"]
+    ents = report["entities"]
+    lines = [
+        f"address:          {report['address']}",
+        f"listened:         {report['listened_s']:.2f} s",
+        f"datagrams:        {report['datagrams']}",
+        f"valid manifests:  {report['valid_manifests']}",
+        f"rate:             {'-' if rate is None else f'{rate:.2f} Hz'}",
+        f"entities:         last {ents['last']}, min {ents['min']}, max {ents['max']}",
+        f"scenario ids:     {', '.join(report['scenario_ids']) or '-'}",
+        f"tick gaps:        {report['tick_gaps']} ({report['ticks_missing']} ticks missing, "
+        f"{report['ticks_out_of_order']} out of order)",
+        f"invalid total:    {report['invalid_total']}",
+    ]
+    for reason in DropReason:
+        n = report["invalid"].get(reason.value, 0)
+        line = f"  {reason.value + ':':16s}{n}"
+        if n and reason.value in last_error:
+            line += f"  (last: {last_error[reason.value][:120]})"
+        lines.append(line)
+    lines.append(f"verdict:          {report['verdict']}")
+    print("\n".join(lines), flush=True)
