@@ -42,6 +42,9 @@ def _register() -> None:
     from mjtestbed.cli import inject as inject_cli
 
     app.command(name="inject")(inject_cli.inject)
+    from mjtestbed.cli import icd as icd_cli
+
+    icd_cli.register(app)  # `mjtestbed icd ...` and `mjtestbed listen`
 
 
 _register()
