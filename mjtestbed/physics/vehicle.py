@@ -1,0 +1,272 @@
+"""The tracked vehicle: its MJCF (from models/tracked_vehicle) and the handle that drives it."""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from dm_control import mjcf
+
+from mjtestbed.errors import PhysicsError
+from mjtestbed.paths import data_dir
+from mjtestbed.physics.config import GRAVITY_MPS2, VehicleConfig
+
+SIDES = ("left", "right")
+N_ROAD_WHEELS = 5
+"""Sprung road wheels a side; each track also has an unsprung sprocket (front) and idler."""
+
+_XML_HULL_MASS_KG = 9880.0
+_XML_HULL_INERTIA = (5230.0, 16000.0, 17700.0)
+_XML_SUSP_STIFFNESS = 105000.0
+_XML_SUSP_DAMPING = 8500.0
+_UNSPRUNG_ON_HULL_KG = 4 * 80.0  # sprockets and idlers ride on the hull, on the springs
+
+
+def vehicle_xml_path() -> Path:
+    """Path of the shipped ``models/tracked_vehicle/vehicle.xml``."""
+    return data_dir("models") / "tracked_vehicle" / "vehicle.xml"
+
+
+@lru_cache(maxsize=1)
+def _vehicle_xml_text() -> str:
+    return vehicle_xml_path().read_text()
+
+
+def vehicle_mjcf(config: VehicleConfig | None = None, name: str = "tracked_vehicle"):
+    """Load vehicle.xml as a dm_control MJCF model and apply ``config``.
+
+    The config sets friction μ = tan(θ_max) on the wheels and hull, the hull mass and inertia,
+    the suspension (scaled with mass so that the static sag stays the XML's) and the track
+    actuators' gain, force limit and speed limit.
+
+    Args:
+        config: vehicle parameters (defaults: M113-class, θ_max = 30°).
+        name: the model name; compiled elements are named ``<name>/hull`` and so on.
+
+    Returns:
+        An ``mjcf.RootElement`` ready to attach to an arena (through a frame with a free joint).
+    """
+    config = config or VehicleConfig()
+    model = mjcf.from_xml_string(_vehicle_xml_text(), model_dir=str(vehicle_xml_path().parent))
+    model.model = name
+    mu = config.friction
+    for cls in ("track_wheel", "hull"):
+        model.find("default", cls).geom.friction = [mu, 0.005, 0.0001]
+    hull = model.find("body", "hull")
+    hull.inertial.mass = config.hull_mass_kg
+    scale = config.hull_mass_kg / _XML_HULL_MASS_KG
+    hull.inertial.diaginertia = [v * scale for v in _XML_HULL_INERTIA]
+    susp = model.find("default", "suspension").joint
+    k = _XML_SUSP_STIFFNESS * config.mass_scale
+    susp.stiffness = k
+    susp.damping = _XML_SUSP_DAMPING * config.mass_scale
+    sprung_n = (config.hull_mass_kg + _UNSPRUNG_ON_HULL_KG) * GRAVITY_MPS2
+    susp.springref = -sprung_n / (2 * N_ROAD_WHEELS * k)  # static load leaves q = 0
+    f = config.track_force_limit_n
+    v = config.max_track_speed_mps
+    for side in SIDES:
+        act = model.find("actuator", f"{side}_track")
+        act.kv = config.track_kv_ns_per_m
+        act.forcerange = [-f, f]
+        act.ctrlrange = [-v, v]
+    return model
+
+
+class TrackedVehicle:
+    """Handle on one vehicle inside a compiled world: commands, state and telemetry inputs.
+
+    Built by :class:`mjtestbed.physics.world.PhysicsWorld`; do not construct directly.
+
+    Attributes:
+        vehicle_id: index in the world.
+        name: model name (``vehicle_0`` ...).
+        config: the vehicle's config.
+        wheel_radius_m: road-wheel radius read from the compiled model.
+        track_gauge_m: lateral distance between the track centre lines.
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        vehicle_id: int,
+        name: str,
+        config: VehicleConfig,
+    ) -> None:
+        self.vehicle_id = vehicle_id
+        self.name = name
+        self.config = config
+        self._model = model
+        self._data = data
+
+        def _id(obj: mujoco.mjtObj, element: str) -> int:
+            i = mujoco.mj_name2id(model, obj, f"{name}/{element}")
+            if i < 0:
+                raise PhysicsError(f"vehicle model lacks {obj.name} '{name}/{element}'")
+            return i
+
+        self.hull_body_id = _id(mujoco.mjtObj.mjOBJ_BODY, "hull")
+        self.hull_geom_id = _id(mujoco.mjtObj.mjOBJ_GEOM, "hull")
+        wheels = {
+            side: [f"{side}_sprocket"]
+            + [f"{side}_wheel_{k}" for k in range(1, N_ROAD_WHEELS + 1)]
+            + [f"{side}_idler"]
+            for side in SIDES
+        }
+        self.wheel_geom_ids = {
+            side: np.array([_id(mujoco.mjtObj.mjOBJ_GEOM, w) for w in wheels[side]])
+            for side in SIDES
+        }
+        self.road_wheel_body_ids = np.array(
+            [
+                _id(mujoco.mjtObj.mjOBJ_BODY, f"{side}_wheel_{k}")
+                for side in SIDES
+                for k in range(1, N_ROAD_WHEELS + 1)
+            ]
+        )
+        self.actuator_ids = {
+            side: _id(mujoco.mjtObj.mjOBJ_ACTUATOR, f"{side}_track") for side in SIDES
+        }
+        free = int(model.body_jntadr[model.body_rootid[self.hull_body_id]])
+        if free < 0 or model.jnt_type[free] != mujoco.mjtJoint.mjJNT_FREE:
+            raise PhysicsError(f"{name} has no free joint on its attachment frame")
+        self.root_body_id = int(model.body_rootid[self.hull_body_id])
+        self.qpos_adr = int(model.jnt_qposadr[free])
+        self.dof_adr = int(model.jnt_dofadr[free])
+        self.wheel_radius_m = float(model.geom_size[self.wheel_geom_ids["left"][0], 0])
+        y_left = float(model.body_pos[self.road_wheel_body_ids[0], 1])
+        y_right = float(model.body_pos[self.road_wheel_body_ids[N_ROAD_WHEELS], 1])
+        self.side_y_m = {"left": y_left, "right": y_right}
+        self.track_gauge_m = y_left - y_right
+        # Road-wheel centres in the hull frame (x, y, z) for placing the vehicle on terrain.
+        self.road_wheel_pos_hull = np.array(
+            [model.body_pos[b] for b in self.road_wheel_body_ids], dtype=np.float64
+        )
+        self._immobile_s = 0.0
+
+    # commands -----------------------------------------------------------------------------
+    @property
+    def max_track_speed_mps(self) -> float:
+        """Track speed limit in m/s (the actuators' ctrlrange)."""
+        return self.config.max_track_speed_mps
+
+    @property
+    def max_yaw_rate_radps(self) -> float:
+        """Largest commandable yaw rate in rad/s (tracks at ± the speed limit)."""
+        return 2.0 * self.config.max_track_speed_mps / self.track_gauge_m
+
+    def set_tracks(self, left_mps: float, right_mps: float) -> None:
+        """Command the left and right track surface speeds in m/s.
+
+        Raises:
+            PhysicsError: if a value is not finite or outside ± ``max_track_speed_mps``.
+        """
+        vmax = self.config.max_track_speed_mps
+        for field_name, value in (("left_mps", left_mps), ("right_mps", right_mps)):
+            if not math.isfinite(value) or abs(value) > vmax:
+                raise PhysicsError(
+                    f"{self.name}: {field_name}={value!r} is outside [-{vmax}, {vmax}] m/s"
+                )
+        self._data.ctrl[self.actuator_ids["left"]] = left_mps
+        self._data.ctrl[self.actuator_ids["right"]] = right_mps
+
+    def set_twist(self, speed_mps: float, yaw_rate_radps: float) -> None:
+        """Command a forward speed (m/s) and yaw rate (rad/s, counter-clockwise positive).
+
+        Skid steering: track speeds ``v ∓ ω·gauge/2``. The yaw rate the hull achieves is
+        lower than commanded where the tracks skid (that is the physics).
+
+        Raises:
+            PhysicsError: if a value is not finite, outside its limit, or needs a track
+                faster than ``max_track_speed_mps``.
+        """
+        vmax = self.config.max_track_speed_mps
+        wmax = self.max_yaw_rate_radps
+        if not math.isfinite(speed_mps) or abs(speed_mps) > vmax:
+            raise PhysicsError(
+                f"{self.name}: speed_mps={speed_mps!r} is outside [-{vmax}, {vmax}] m/s"
+            )
+        if not math.isfinite(yaw_rate_radps) or abs(yaw_rate_radps) > wmax:
+            raise PhysicsError(
+                f"{self.name}: yaw_rate_radps={yaw_rate_radps!r} is outside "
+                f"[-{wmax:.4g}, {wmax:.4g}] rad/s"
+            )
+        half = 0.5 * yaw_rate_radps * self.track_gauge_m
+        left, right = speed_mps - half, speed_mps + half
+        if max(abs(left), abs(right)) > vmax + 1e-9:
+            raise PhysicsError(
+                f"{self.name}: speed_mps={speed_mps!r} with yaw_rate_radps={yaw_rate_radps!r} "
+                f"needs track speeds ({left:.3g}, {right:.3g}) m/s, outside [-{vmax}, {vmax}] m/s"
+            )
+        self.set_tracks(float(np.clip(left, -vmax, vmax)), float(np.clip(right, -vmax, vmax)))
+
+    def stop(self) -> None:
+        """Command both tracks to zero speed (the velocity actuators then brake)."""
+        self.set_tracks(0.0, 0.0)
+
+    @property
+    def command_mps(self) -> tuple[float, float]:
+        """Current (left, right) track speed commands in m/s."""
+        return (
+            float(self._data.ctrl[self.actuator_ids["left"]]),
+            float(self._data.ctrl[self.actuator_ids["right"]]),
+        )
+
+    # state --------------------------------------------------------------------------------
+    @property
+    def position_m(self) -> np.ndarray:
+        """Hull origin in world metres, shape (3,)."""
+        return self._data.xpos[self.hull_body_id].copy()
+
+    def track_speeds_mps(self) -> tuple[float, float]:
+        """(left, right) track surface speeds in m/s from the actuator (tendon) velocity."""
+        v = self._data.actuator_velocity
+        return float(v[self.actuator_ids["left"]]), float(v[self.actuator_ids["right"]])
+
+    def side_ground_speeds_mps(self) -> tuple[float, float]:
+        """(left, right) forward ground speed of the hull at each track's centre line, m/s."""
+        vel = np.empty(6)
+        mujoco.mj_objectVelocity(
+            self._model, self._data, mujoco.mjtObj.mjOBJ_BODY, self.hull_body_id, vel, 1
+        )
+        wz, vx = vel[2], vel[3]  # local frame: [angular(3), linear(3)]
+        return vx - wz * self.side_y_m["left"], vx - wz * self.side_y_m["right"]
+
+    def tilt_deg(self) -> float:
+        """Angle between the hull's up axis and world up, degrees."""
+        return math.degrees(math.acos(float(np.clip(self._data.xmat[self.hull_body_id][8], -1, 1))))
+
+    def tipped_over(self) -> bool:
+        """True when the hull tilt exceeds ``tip_over_deg``."""
+        return self.tilt_deg() > self.config.tip_over_deg
+
+    def _update_immobile(self, dt_s: float) -> None:
+        """Advance the commanded-but-stalled timer by ``dt_s`` seconds."""
+        left, right = self.command_mps
+        commanded = max(abs(left), abs(right)) > self.config.immobile_command_mps
+        lin = self._data.qvel[self.dof_adr : self.dof_adr + 3]
+        speed = math.sqrt(float(lin[0] ** 2 + lin[1] ** 2 + lin[2] ** 2))
+        if commanded and speed < self.config.immobile_speed_mps:
+            self._immobile_s += dt_s
+        else:
+            self._immobile_s = 0.0
+
+    @property
+    def immobilised(self) -> bool:
+        """Commanded to move yet barely moving for ``immobile_time_s``, or tipped over."""
+        return self._immobile_s >= self.config.immobile_time_s or self.tipped_over()
+
+
+def slip_ratio(track_mps: float, ground_mps: float, eps_mps: float = 0.05) -> float:
+    """Slip ratio (v_track − v_ground) / max(|v_track|, |v_ground|), clipped to [−1, 1].
+
+    0 for free rolling, 1 for a spinning track on a stalled hull, 0 when both are below
+    ``eps_mps`` (standing still).
+    """
+    denom = max(abs(track_mps), abs(ground_mps))
+    if denom < eps_mps:
+        return 0.0
+    return float(np.clip((track_mps - ground_mps) / denom, -1.0, 1.0))
