@@ -1,0 +1,262 @@
+"""Episode configuration: one pydantic model, loaded from TOML, that fixes a supply run."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from mjtestbed.enums import EventTopic
+from mjtestbed.errors import ConfigError
+from mjtestbed.logistics.constraints import ConstraintConfig
+from mjtestbed.logistics.manager import LogisticsConfig as _ManagerLogisticsConfig
+from mjtestbed.paths import data_dir
+from mjtestbed.terrain.presets import TerrainPreset
+
+DEFAULT_CONFIG_NAME = "supply_run.toml"
+"""File name of the shipped default episode config in ``data_dir("experiments")``."""
+
+_FROZEN = ConfigDict(frozen=True, extra="forbid")
+
+
+class TerrainConfig(BaseModel):
+    """Where the map comes from and how it is classified."""
+
+    model_config = _FROZEN
+
+    preset: str | None = Field(
+        None, description="Name of a shipped terrain preset (terrain/*.toml); or use procedural."
+    )
+    procedural: TerrainPreset | None = Field(
+        None, description="An inline terrain preset (same fields as terrain/*.toml)."
+    )
+    file: str | None = Field(
+        None, description="A heightmap file (PNG + sidecar, .npy, GeoTIFF) instead of a preset."
+    )
+    size: int | None = Field(
+        None, ge=8, le=4096, description="Grid posts per side, overriding the preset's size."
+    )
+    seed: int | None = Field(
+        None,
+        ge=0,
+        description="Fixed terrain seed; None derives the terrain from the episode seed.",
+    )
+    slope_max_deg: float = Field(
+        30.0, gt=0, lt=90, description="NO_GO threshold θ_max and the vehicle's traction limit, °."
+    )
+    key_percentile: float = Field(
+        80.0, ge=0, le=100, description="Elevation percentile P_k above which is KEY_TERRAIN, %."
+    )
+    physics_cell_size_m: float | None = Field(
+        0.4,
+        gt=0,
+        description="Cell size the MuJoCo heightfield is resampled to, m (None keeps the map's).",
+    )
+
+    @model_validator(mode="after")
+    def _one_source(self) -> TerrainConfig:
+        given = [k for k in ("preset", "procedural", "file") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError(
+                f"terrain needs exactly one of preset, procedural, file; got {given or 'none'}"
+            )
+        return self
+
+
+class MissionConfig(BaseModel):
+    """The supply run: start on a corridor, goal in key terrain, time limit."""
+
+    model_config = _FROZEN
+
+    min_distance_m: float = Field(
+        80.0, ge=0, description="Minimum straight-line start-goal distance, m."
+    )
+    goal_radius_m: float = Field(4.0, gt=0, description="Arrival radius around the goal, m.")
+    clearance_m: float = Field(
+        3.0, ge=0, description="Minimum distance of start and goal from NO_GO cells, m."
+    )
+    max_ticks: int = Field(1200, ge=1, description="Episode length limit (TIMEOUT), ticks.")
+    control_rate_hz: float = Field(
+        10.0, gt=0, le=1000, description="Kernel tick rate (SUT commands, logistics), Hz."
+    )
+
+
+class VehicleConfig(BaseModel):
+    """Platform limits shared by both physics backends and the planners."""
+
+    model_config = _FROZEN
+
+    max_speed_mps: float = Field(5.0, gt=0, description="Top forward speed, m/s.")
+    max_yaw_rate_rps: float = Field(0.8, gt=0, description="Top yaw rate, rad/s.")
+    immobilised_time_s: float = Field(
+        3.0, gt=0, description="Commanded to move but not moving this long = immobilised, s."
+    )
+    immobilised_speed_mps: float = Field(
+        0.1, gt=0, description="Below this speed while commanded to move counts as stuck, m/s."
+    )
+    slope_speed_factor: float = Field(
+        0.7,
+        ge=0,
+        le=1,
+        description="Kinematic backend: top speed falls linearly by this share at θ_max (0-1).",
+    )
+
+
+class LogisticsConfig(_ManagerLogisticsConfig):
+    """The LogisticsManager's parameters plus the episode's interdiction switch."""
+
+    interdiction_rate: float | None = Field(
+        None,
+        ge=0,
+        le=1,
+        description="If set, LOGISTICS_FRICTION is engaged from tick 0 with this interdiction "
+        "rate p (0.0 = permissive: every request succeeds); None leaves resupply to the threat "
+        "level, the constraints table and events.",
+    )
+
+    def manager_config(self) -> _ManagerLogisticsConfig:
+        """The part the LogisticsManager takes."""
+        return _ManagerLogisticsConfig(**self.model_dump(exclude={"interdiction_rate"}))
+
+
+class EnvironmentConfig(BaseModel):
+    """Initial environment of the operating area (events change it during the run)."""
+
+    model_config = _FROZEN
+
+    time_of_day_h: float = Field(10.0, ge=0, lt=24, description="Local solar time at tick 0, h.")
+    visibility_m: float = Field(10_000.0, gt=0, description="Meteorological visibility, m.")
+    fog_density: float = Field(0.0, ge=0, le=1, description="Fog density, 0 clear to 1 opaque.")
+
+
+class ScriptedEvent(BaseModel):
+    """One event of the scripted timeline (same shape as the ZeroMQ ``Event`` payload)."""
+
+    model_config = _FROZEN
+
+    tick: int = Field(ge=0, description="Tick at which the event is applied.")
+    topic: EventTopic = Field(EventTopic.THREAT_VECTOR, description="Event topic.")
+    event_type: str = Field(description="Upper-snake event type, e.g. THREAT_LEVEL_INCREASE.")
+    payload: dict[str, Any] = Field(
+        default_factory=dict, description="Event payload (threat_level, interdiction_rate, ...)."
+    )
+
+
+class EpisodeConfig(BaseModel):
+    """Everything that fixes a supply-run episode apart from the seed."""
+
+    model_config = _FROZEN
+
+    scenario_id: str = Field("supply-run", min_length=1, description="Scenario identifier.")
+    sut: str = Field("greedy", description="Built-in SUT: greedy, risk_aware or direct.")
+    backend: Literal["mujoco", "kinematic"] = Field("mujoco", description="Physics backend.")
+    entities: int = Field(1, ge=1, le=1000, description="Convoy size (entity 0 is the SUT's).")
+    physical_entities: int = Field(
+        1,
+        ge=1,
+        le=100,
+        description="With the mujoco backend, how many convoy vehicles are physical; "
+        "the rest are kinematic followers.",
+    )
+    greedy_request_pct: float = Field(
+        10.0, ge=0, le=100, description="Greedy SUT asks for resupply below this fuel share, %."
+    )
+    risk_aware_request_pct: float = Field(
+        30.0, ge=0, le=100, description="Risk-aware SUT asks for resupply below this share, %."
+    )
+    terrain: TerrainConfig = Field(default_factory=lambda: TerrainConfig(preset="rolling"))
+    mission: MissionConfig = Field(default_factory=MissionConfig)
+    vehicle: VehicleConfig = Field(default_factory=VehicleConfig)
+    logistics: LogisticsConfig = Field(
+        default_factory=LogisticsConfig, description="Fuel burn, status and resupply parameters."
+    )
+    constraints: ConstraintConfig | None = Field(
+        None, description="Threat level -> friction table; None uses the shipped table."
+    )
+    environment: EnvironmentConfig = Field(default_factory=EnvironmentConfig)
+    events: tuple[ScriptedEvent, ...] = Field(
+        (), description="Scripted event timeline, applied in (tick, order) order."
+    )
+
+    @property
+    def dt_s(self) -> float:
+        """Control period (one tick), s."""
+        return 1.0 / self.mission.control_rate_hz
+
+    def config_hash(self) -> str:
+        """First 16 hex digits of the SHA-256 of the canonical JSON of this config."""
+        canon = json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(canon.encode()).hexdigest()[:16]
+
+    def override(self, updates: Mapping[str, Any]) -> EpisodeConfig:
+        """A validated copy with dotted-key updates, e.g. ``{"logistics.interdiction_rate": 0.4}``.
+
+        Raises:
+            ConfigError: unknown key or invalid value.
+        """
+        data = self.model_dump(mode="json")
+        for key, value in updates.items():
+            node = data
+            parts = key.split(".")
+            for part in parts[:-1]:
+                if not isinstance(node.get(part), dict):
+                    node[part] = {} if node.get(part) is None else node[part]
+                    if not isinstance(node[part], dict):
+                        raise ConfigError(f"override {key!r}: {part!r} is not a table")
+                node = node[part]
+            node[parts[-1]] = value
+        return parse_config(data, source="override")
+
+
+def _format_errors(exc: ValidationError) -> str:
+    return "; ".join(
+        f"{'.'.join(str(p) for p in e['loc']) or '<root>'}: {e['msg']} (got {e.get('input')!r})"
+        for e in exc.errors()
+    )
+
+
+def parse_config(data: Mapping[str, Any], *, source: str = "config") -> EpisodeConfig:
+    """Validate a mapping (parsed TOML or JSON) into an :class:`EpisodeConfig`.
+
+    Raises:
+        ConfigError: naming each bad field and its rule.
+    """
+    try:
+        return EpisodeConfig.model_validate(dict(data))
+    except ValidationError as exc:
+        raise ConfigError(f"{source}: {_format_errors(exc)}") from exc
+
+
+def load_config(path: str | Path | None = None) -> EpisodeConfig:
+    """Load an episode config from TOML; ``None`` loads the shipped default.
+
+    Raises:
+        ConfigError: missing file, bad TOML, or invalid field.
+    """
+    path = default_config_path() if path is None else Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config file {path} does not exist")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config file {path} is not valid TOML: {exc}") from exc
+    return parse_config(data, source=str(path))
+
+
+def default_config_path() -> Path:
+    """The shipped default supply-run config (``experiments/supply_run.toml``)."""
+    return data_dir("experiments") / DEFAULT_CONFIG_NAME
+
+
+def as_config(config: EpisodeConfig | Mapping[str, Any] | str | Path | None) -> EpisodeConfig:
+    """Normalise a config argument: a model, a mapping, a TOML path, or None (the default)."""
+    if isinstance(config, EpisodeConfig):
+        return config
+    if isinstance(config, Mapping):
+        return parse_config(config)
+    return load_config(config)

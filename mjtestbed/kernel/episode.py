@@ -1,0 +1,160 @@
+"""Headless supply-run episodes: ``run_episode(config, seed) -> EpisodeSummary``.
+
+``run_episode`` is a plain module-level function of picklable arguments, so a process pool
+(or Ray) can call it directly; :func:`episode_task` is the ``(params, seed) -> dict`` form the
+experiment runner expects.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from mjtestbed.enums import EpisodeOutcome
+from mjtestbed.kernel.config import EpisodeConfig, as_config
+from mjtestbed.kernel.kernel import EnvironmentLogicKernel, TickRecord
+from mjtestbed.sut.protocol import Sut
+
+
+class ServiceCounts(BaseModel):
+    """Resupply trial outcomes of the SUT's vehicle."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    success: int = Field(0, ge=0, description="SUCCESS outcomes (refilled at once).")
+    denial: int = Field(0, ge=0, description="DENIAL outcomes (nothing delivered).")
+    latency: int = Field(0, ge=0, description="LATENCY outcomes (delivered δ ticks later).")
+
+
+class EpisodeSummary(BaseModel):
+    """The result of one supply run (``mjtestbed episode run --json`` prints it).
+
+    Holds no wall-clock figure, so the same (config, seed) gives the same summary everywhere.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    outcome: EpisodeOutcome = Field(description="COMPLETED, STARVED, IMMOBILIZED or TIMEOUT.")
+    reason: str = Field(description="Why the episode ended, in words.")
+    ticks: int = Field(ge=0, description="Ticks run (time to outcome), ticks.")
+    sim_time_s: float = Field(ge=0, description="Simulated time, s.")
+    fuel_on_arrival_pct: float | None = Field(
+        description="Fuel when the goal was reached, % (None unless COMPLETED)."
+    )
+    final_fuel_pct: float = Field(description="Fuel at the end, %.")
+    distance_m: float = Field(ge=0, description="Distance driven by the SUT's vehicle, m.")
+    straight_distance_m: float = Field(ge=0, description="Straight start-goal distance, m.")
+    service: ServiceCounts = Field(description="Resupply outcome counts.")
+    hull_collisions: int = Field(ge=0, description="Hull collision onsets (contact starts).")
+    mean_slip: float = Field(ge=0, description="Mean track slip ratio over the episode (0..1).")
+    burn_total_pct: float = Field(ge=0, description="Sum of per-tick fuel burns, %.")
+    refill_total_pct: float = Field(ge=0, description="Sum of fuel delivered by resupply, %.")
+    seed: int = Field(ge=0, description="Episode seed.")
+    config_hash: str = Field(description="SHA-256 prefix of the canonical config JSON.")
+    sut: str = Field(description="SUT name.")
+    backend: str = Field(description="Physics backend.")
+    scenario_id: str = Field(description="Scenario id.")
+    start_xy: tuple[float, float] = Field(description="Start (x, y), m.")
+    goal_xy: tuple[float, float] = Field(description="Goal (x, y), m.")
+    terrain_seed: int | None = Field(description="Seed the terrain was generated with.")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict (enums as strings)."""
+        return self.model_dump(mode="json")
+
+
+def summarise(kernel: EnvironmentLogicKernel) -> EpisodeSummary:
+    """The summary of a finished (or stopped) kernel run."""
+    f = kernel.summary_fields()
+    sc = kernel.scenario
+    return EpisodeSummary(
+        outcome=kernel.outcome or EpisodeOutcome.TIMEOUT,
+        reason=f["reason"] or "stopped",
+        ticks=f["ticks"],
+        sim_time_s=kernel.tick * kernel.dt_s,
+        fuel_on_arrival_pct=f["fuel_on_arrival_pct"],
+        final_fuel_pct=f["final_fuel_pct"],
+        distance_m=f["distance_m"],
+        straight_distance_m=sc.straight_distance_m,
+        service=ServiceCounts(**f["service"]),
+        hull_collisions=f["hull_collisions"],
+        mean_slip=f["mean_slip"],
+        burn_total_pct=kernel.burn_total_pct,
+        refill_total_pct=kernel.refill_total_pct,
+        seed=kernel.seed,
+        config_hash=kernel.config.config_hash(),
+        sut=kernel.sut_name,
+        backend=kernel.backend.name,
+        scenario_id=kernel.config.scenario_id,
+        start_xy=sc.start_xy,
+        goal_xy=sc.goal_xy,
+        terrain_seed=sc.terrain_seed,
+    )
+
+
+def run_episode(
+    config: EpisodeConfig | Mapping[str, Any] | str | Path | None,
+    seed: int,
+    *,
+    sut: Sut | str | None = None,
+    backend: str | None = None,
+    record: str | Path | None = None,
+    overrides: Mapping[str, Any] | None = None,
+    on_tick: Callable[[TickRecord], None] | None = None,
+) -> EpisodeSummary:
+    """Run one supply-run episode headless, as fast as the backend allows.
+
+    Args:
+        config: an :class:`EpisodeConfig`, a mapping, a TOML path, or None (shipped default).
+        seed: episode seed (>= 0); terrain, start/goal, service trials and events derive from it.
+        sut: SUT instance or built-in name (overrides ``config.sut``).
+        backend: ``"mujoco"`` or ``"kinematic"`` (overrides ``config.backend``).
+        record: write a rerun ``.rrd`` recording here.
+        overrides: dotted-key config updates, e.g. ``{"logistics.interdiction_rate": 0.4}``.
+        on_tick: called with every tick's :class:`TickRecord` (after the manifest is built).
+
+    Returns:
+        The :class:`EpisodeSummary` (picklable; ``.to_dict()`` for JSON).
+    """
+    cfg = as_config(config)
+    updates = dict(overrides or {})
+    if isinstance(sut, str):
+        updates["sut"] = sut
+    if backend is not None:
+        updates["backend"] = backend
+    if updates:
+        cfg = cfg.override(updates)
+    kernel = EnvironmentLogicKernel(cfg, seed, sut=None if isinstance(sut, str) else sut)
+    recorder = None
+    try:
+        kernel.reset()
+        if record is not None:
+            from mjtestbed.recording import EpisodeRecorder
+
+            recorder = EpisodeRecorder(record, kernel)
+        while not kernel.done:
+            rec = kernel.step()
+            if recorder is not None:
+                recorder.log_tick(rec)
+            if on_tick is not None:
+                on_tick(rec)
+        summary = summarise(kernel)
+        if recorder is not None:
+            recorder.log_summary(summary.to_dict())
+        return summary
+    finally:
+        if recorder is not None:
+            recorder.close()
+        kernel.close()
+
+
+def episode_task(params: Mapping[str, Any], seed: int) -> dict[str, Any]:
+    """Runner task form: ``params = {"episode": config dict | path | None, "overrides": {...}}``.
+
+    Returns:
+        ``run_episode(...).to_dict()``.
+    """
+    return run_episode(params.get("episode"), seed, overrides=params.get("overrides")).to_dict()

@@ -1,0 +1,487 @@
+"""The Environment Logic Kernel: the deterministic tick loop of a supply run.
+
+Each tick ``k`` (1, 2, ...) runs, in this order:
+
+1. **events**: scripted events due at ``k`` and those an external source (ZeroMQ subscriber)
+   delivered are submitted to the :class:`TriggerManager`, which applies them in
+   ``(tick, event_id)`` order to the :class:`ConstraintManager` and the environment;
+2. **commands**: the SUT observes the manifest of tick ``k-1`` and its own telemetry (or an
+   external SUT's latest ``SutCommand`` is used); the speed is capped by the constraints;
+3. **physics**: the backend advances one control period with its sub-steps;
+4. **telemetry**: one :class:`VehicleState` per entity (lead + convoy followers);
+5. **fuel**: :class:`LogisticsManager` charges ``C_e = R_base·v·(1+θ/30)`` (+ idle, leak)
+   from the simulated speed and the slope under each vehicle;
+6. **services**: resupply requests of this tick are adjudicated (paper eq. 6);
+7. **manifest**: a validated :class:`~mjtestbed.icd.ScenarioManifest` for tick ``k``.
+
+Tick 0 is the state after :meth:`EnvironmentLogicKernel.reset`. All randomness comes from the
+episode seed's ``SeedSequence`` children (terrain, sampling, service, events), so the manifests
+of a (config, seed) pair are byte-identical on every run.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from mjtestbed.enums import EpisodeOutcome, OperationalStatus, ServiceOutcome
+from mjtestbed.errors import ConfigError
+from mjtestbed.icd import (
+    ActiveConstraints,
+    EntityKind,
+    EntityState,
+    EnvironmentState,
+    Event,
+    EventPayload,
+    ScenarioManifest,
+    SutCommand,
+    WorldBounds,
+)
+from mjtestbed.kernel.backends import KinematicBackend, PhysicsBackend, VehicleState
+from mjtestbed.kernel.config import EpisodeConfig
+from mjtestbed.kernel.convoy import ConvoyTrail
+from mjtestbed.kernel.scenario import Scenario, build_scenario
+from mjtestbed.logistics import ConstraintManager, LogisticsManager, Motion, consumption
+from mjtestbed.logistics.constraints import ConstraintConfig
+from mjtestbed.logistics.triggers import EnvironmentConditions, TriggerManager
+from mjtestbed.sut.planners import default_request_pct, make_sut
+from mjtestbed.sut.protocol import Command, MissionContext, Sut
+
+log = logging.getLogger(__name__)
+
+LEAD_ID = "vehicle-0"
+"""Entity id of the SUT's vehicle."""
+GOAL_ID = "goal"
+"""Entity id of the goal marker in the manifest."""
+
+
+def follower_id(i: int) -> str:
+    """Entity id of convoy entity ``i`` (0 is the lead)."""
+    return f"vehicle-{i}"
+
+
+@dataclass
+class TickRecord:
+    """What one tick did (kept per tick when ``keep_trace``; the last one always).
+
+    Attributes:
+        tick: tick number.
+        manifest: the validated manifest of this tick.
+        states: telemetry per entity id.
+        command: the lead's command.
+        burn_pct: fuel charged to the lead this tick (eq. 5 + idle + leak), %.
+        refill_pct: fuel delivered to the lead this tick, %.
+        services: logistics log entries of this tick (all entities).
+        events: trigger records of this tick.
+    """
+
+    tick: int
+    manifest: ScenarioManifest
+    states: dict[str, VehicleState]
+    command: Command
+    burn_pct: float = 0.0
+    refill_pct: float = 0.0
+    services: list = field(default_factory=list)
+    events: list = field(default_factory=list)
+
+
+EventSource = Callable[[int], Iterable[Event]]
+"""Called once per tick with the tick number; returns events that arrived (may be empty)."""
+CommandSource = Callable[[int], Mapping[str, SutCommand]]
+"""Called once per tick; returns the latest external ``SutCommand`` per entity id."""
+
+
+class EnvironmentLogicKernel:
+    """Runs one supply-run episode tick by tick.
+
+    Args:
+        config: the episode config.
+        seed: the episode seed (>= 0).
+        sut: a SUT instance or a built-in name; None uses ``config.sut``. Ignored for entities
+            an external ``command_source`` commands.
+        backend: a :class:`PhysicsBackend` or ``"mujoco"`` / ``"kinematic"``; None uses
+            ``config.backend``.
+        scenario: a prebuilt scenario (default: :func:`build_scenario` of config and seed).
+        event_source: external events (e.g. ``EventSubscriber.poll``), polled every tick.
+        command_source: external SUT commands, polled every tick; when it returns a command for
+            the lead, that command replaces the built-in SUT's.
+    """
+
+    def __init__(
+        self,
+        config: EpisodeConfig,
+        seed: int,
+        *,
+        sut: Sut | str | None = None,
+        backend: PhysicsBackend | str | None = None,
+        scenario: Scenario | None = None,
+        event_source: EventSource | None = None,
+        command_source: CommandSource | None = None,
+    ) -> None:
+        self.config = config
+        self.seed = int(seed)
+        self.scenario = scenario if scenario is not None else build_scenario(config, self.seed)
+        sc = self.scenario
+        self.dt_s = config.dt_s
+        sut_name = sut if isinstance(sut, str) else (None if sut is not None else config.sut)
+        self.sut: Sut = make_sut(sut_name) if sut_name is not None else sut  # type: ignore[assignment]
+        self.sut_name = getattr(self.sut, "name", type(self.sut).__name__)
+        self.backend = self._make_backend(backend)
+        self.event_source = event_source
+        self.command_source = command_source
+
+        ccfg = (
+            config.constraints if config.constraints is not None else ConstraintConfig.from_toml()
+        )
+        self.constraints = ConstraintManager(ccfg)
+        if config.logistics.interdiction_rate is not None:
+            self.constraints.engage_friction(config.logistics.interdiction_rate)
+        self.environment = EnvironmentConditions(
+            visibility_m=config.environment.visibility_m,
+            fog_density=config.environment.fog_density,
+        )
+        self.triggers = TriggerManager(constraints=self.constraints, environment=self.environment)
+        self.logistics = LogisticsManager(
+            config.logistics.manager_config(), self.constraints, rng=sc.streams.service
+        )
+        self.entity_ids = [follower_id(i) for i in range(config.entities)]
+        for eid in self.entity_ids:
+            self.logistics.add_entity(eid)
+        self._convoy = (
+            ConvoyTrail(
+                sc.analysis,
+                sc.start_xy,
+                sc.start_yaw_rad,
+                config.entities - 1,
+                dt_s=self.dt_s,
+            )
+            if config.entities > 1
+            else None
+        )
+        x0, y0, x1, y1 = sc.heightmap.extent_m
+        z0, z1 = sc.heightmap.valid_range_m
+        self.bounds = WorldBounds(
+            x_min_m=float(x0),
+            y_min_m=float(y0),
+            x_max_m=float(x1),
+            y_max_m=float(y1),
+            z_min_m=float(z0) - 50.0,
+            z_max_m=float(z1) + 50.0,
+        )
+        gx, gy = sc.goal_xy
+        self._goal_entity = EntityState(
+            id=GOAL_ID,
+            kind=EntityKind.GOAL,
+            position_m=(float(gx), float(gy), float(sc.heightmap.elevation_at(gx, gy))),
+        )
+        self._scripted = sorted(
+            enumerate(config.events), key=lambda ie: (ie[1].tick, ie[0])
+        )  # (order, event)
+        self._scripted_pos = 0
+        self.tick = 0
+        self.manifest: ScenarioManifest | None = None
+        self.states: dict[str, VehicleState] = {}
+        self.outcome: EpisodeOutcome | None = None
+        self.outcome_reason = ""
+        self.distance_m = 0.0
+        self.hull_collisions = 0
+        self._slip_sum = 0.0
+        self._slip_n = 0
+        self._in_collision = False
+        self.burn_total_pct = 0.0
+        self.refill_total_pct = 0.0
+        self.arrival_fuel_pct: float | None = None
+
+    # ------------------------------------------------------------------------------ set-up
+    def _make_backend(self, backend: PhysicsBackend | str | None) -> PhysicsBackend:
+        if backend is not None and not isinstance(backend, str):
+            return backend
+        name = backend or self.config.backend
+        v = self.config.vehicle
+        if name == "kinematic":
+            return KinematicBackend(
+                self.scenario.analysis,
+                self.dt_s,
+                max_speed_mps=v.max_speed_mps,
+                max_yaw_rate_rps=v.max_yaw_rate_rps,
+                slope_speed_factor=v.slope_speed_factor,
+                immobilised_time_s=v.immobilised_time_s,
+                immobilised_speed_mps=v.immobilised_speed_mps,
+            )
+        if name == "mujoco":
+            from mjtestbed.kernel.mujoco_backend import MujocoBackend
+
+            return MujocoBackend.from_config(self.config, self.scenario)
+        raise ConfigError(f"backend={name!r} is unknown; choose mujoco or kinematic")
+
+    def mission_context(self) -> MissionContext:
+        """What the SUT is told before the run."""
+        sc, cfg = self.scenario, self.config
+        return MissionContext(
+            heightmap=sc.heightmap,
+            slope_deg=sc.analysis.slope_deg,
+            classes=sc.analysis.classes,
+            start_xy=sc.start_xy,
+            goal_xy=sc.goal_xy,
+            goal_radius_m=cfg.mission.goal_radius_m,
+            slope_max_deg=cfg.terrain.slope_max_deg,
+            max_speed_mps=cfg.vehicle.max_speed_mps,
+            max_yaw_rate_rps=cfg.vehicle.max_yaw_rate_rps,
+            entity_id=LEAD_ID,
+            request_pct=default_request_pct(
+                self.sut_name, cfg.greedy_request_pct, cfg.risk_aware_request_pct
+            ),
+        )
+
+    def reset(self) -> ScenarioManifest:
+        """Place the vehicles, plan the SUT's route and emit the manifest of tick 0."""
+        sc = self.scenario
+        lead = self.backend.reset([(sc.start_xy[0], sc.start_xy[1], sc.start_yaw_rad)])
+        self.sut.reset(self.mission_context())
+        self.tick = 0
+        self.states = {LEAD_ID: lead[0]}
+        if self._convoy is not None:
+            for i, st in enumerate(self._convoy.followers(), start=1):
+                self.states[follower_id(i)] = st
+        self.triggers.step(0)
+        self.manifest = self._build_manifest()
+        return self.manifest
+
+    # ------------------------------------------------------------------------------ events
+    def _scripted_due(self, tick: int) -> list[Event]:
+        out = []
+        evs = self._scripted
+        while self._scripted_pos < len(evs) and evs[self._scripted_pos][1].tick <= tick:
+            order, ev = evs[self._scripted_pos]
+            self._scripted_pos += 1
+            out.append(
+                Event(
+                    scenario_id=self.config.scenario_id,
+                    tick=ev.tick,
+                    sim_time_s=ev.tick * self.dt_s,
+                    event_id=order,
+                    topic=ev.topic,
+                    event_type=ev.event_type,
+                    payload=EventPayload.model_validate(ev.payload, strict=False),
+                )
+            )
+        return out
+
+    # ------------------------------------------------------------------------------ the tick
+    def step(self) -> TickRecord:
+        """Advance one tick; returns what it did. Raises ConfigError once the episode ended."""
+        if self.manifest is None:
+            self.reset()
+        if self.outcome is not None:
+            raise ConfigError(f"episode already ended at tick {self.tick} ({self.outcome.value})")
+        k = self.tick + 1
+        # 1. events
+        events = self._scripted_due(k)
+        if self.event_source is not None:
+            events.extend(self.event_source(k))
+        if events:
+            self.triggers.submit(events)
+        trig = self.triggers.step(k)
+        # 2. commands
+        cmd = self._lead_command(k)
+        limit = self.constraints.table.speed_limit_factor * self.config.vehicle.max_speed_mps
+        fwd = max(-limit, min(limit, cmd.forward_mps))
+        # 3-4. physics and telemetry
+        lead_before = self.states[LEAD_ID]
+        lead = self.backend.step([(fwd, cmd.yaw_rate_rps)])[0]
+        states = {LEAD_ID: lead}
+        if self._convoy is not None:
+            self._convoy.update((lead.position_m[0], lead.position_m[1]))
+            for i, st in enumerate(self._convoy.followers(), start=1):
+                states[follower_id(i)] = st
+        self.states = states
+        # 5. fuel
+        fuel_before = self.logistics.state(LEAD_ID).fuel_pct
+        lead_log = self.logistics.state(LEAD_ID)
+        expected_burn = 0.0
+        if lead_log.status is not OperationalStatus.DISABLED:
+            lc = self.config.logistics
+            expected_burn = consumption(
+                lc.r_base,
+                lead.speed_mps,
+                lead.slope_deg,
+                lc.profile,
+                soc_pct=fuel_before,
+                idle_burn=lc.idle_burn_pct_per_tick,
+            )
+            expected_burn += self.constraints.table.fuel_leak_pct_per_tick
+        motion = {
+            eid: Motion(st.speed_mps, st.slope_deg, st.immobilised) for eid, st in states.items()
+        }
+        svc = list(self.logistics.tick(k, motion))
+        # 6. services
+        if cmd.request_resupply:
+            svc.append(self.logistics.request_service(LEAD_ID, k))
+        fuel_after = self.logistics.state(LEAD_ID).fuel_pct
+        refill = sum(1 for e in svc if e.entity_id == LEAD_ID and e.kind in ("DELIVERY", "SERVICE"))
+        burn = min(expected_burn, fuel_before) if fuel_before > 0 else 0.0
+        refill_pct = max(0.0, fuel_after - (fuel_before - burn)) if refill else 0.0
+        self.burn_total_pct += burn
+        self.refill_total_pct += refill_pct
+        # bookkeeping for the summary
+        self.distance_m += math.dist(lead_before.position_m[:2], lead.position_m[:2])
+        self._slip_sum += 0.5 * (lead.slip_left + lead.slip_right)
+        self._slip_n += 1
+        hit = lead.hull_collision_count > 0
+        if hit and not self._in_collision:
+            self.hull_collisions += 1
+        self._in_collision = hit
+        # 7. manifest
+        self.tick = k
+        self.manifest = self._build_manifest()
+        self._check_end(lead)
+        return TickRecord(
+            tick=k,
+            manifest=self.manifest,
+            states=states,
+            command=Command(fwd, cmd.yaw_rate_rps, cmd.request_resupply),
+            burn_pct=burn,
+            refill_pct=refill_pct,
+            services=svc,
+            events=list(trig),
+        )
+
+    def _lead_command(self, k: int) -> Command:
+        if self.command_source is not None:
+            ext = self.command_source(k).get(LEAD_ID)
+            if ext is not None:
+                return self._from_sut_command(ext)
+        if self.logistics.state(LEAD_ID).status is OperationalStatus.DISABLED:
+            return Command()
+        return self.sut.observe(self.manifest, self.states[LEAD_ID])
+
+    def _from_sut_command(self, c: SutCommand) -> Command:
+        mode = c.mode
+        if mode == "speed_yaw":
+            return Command(float(c.speed_mps), float(c.yaw_rate_rps), c.request_resupply)
+        if mode == "tracks":
+            # Skid steer: forward = mean track speed, yaw = difference over the track gauge.
+            gauge = 2.2
+            fwd = 0.5 * (c.left_track_mps + c.right_track_mps)
+            return Command(fwd, (c.right_track_mps - c.left_track_mps) / gauge, c.request_resupply)
+        st = self.states[LEAD_ID]
+        tx, ty = c.waypoint_m
+        x, y = st.position_m[0], st.position_m[1]
+        err = (math.atan2(ty - y, tx - x) - st.yaw_rad + math.pi) % (2 * math.pi) - math.pi
+        v = self.config.vehicle
+        dist = math.hypot(tx - x, ty - y)
+        fwd = 0.0 if abs(err) > 1.0 or dist < 1.0 else min(v.max_speed_mps, dist) * math.cos(err)
+        return Command(
+            fwd, max(-v.max_yaw_rate_rps, min(v.max_yaw_rate_rps, 2 * err)), c.request_resupply
+        )
+
+    def _check_end(self, lead: VehicleState) -> None:
+        cfg = self.config
+        gx, gy = self.scenario.goal_xy
+        st = self.logistics.state(LEAD_ID)
+        x, y = lead.position_m[0], lead.position_m[1]
+        if math.hypot(gx - x, gy - y) <= cfg.mission.goal_radius_m:
+            self.outcome = EpisodeOutcome.COMPLETED
+            self.arrival_fuel_pct = st.fuel_pct
+            self.outcome_reason = f"reached the goal at tick {self.tick}"
+        elif st.status is OperationalStatus.DISABLED:
+            self.outcome = EpisodeOutcome.STARVED
+            self.outcome_reason = f"fuel exhausted at tick {self.tick}"
+        elif lead.immobilised:
+            self.outcome = EpisodeOutcome.IMMOBILIZED
+            self.outcome_reason = f"immobilised at tick {self.tick}"
+        elif self.tick >= cfg.mission.max_ticks:
+            self.outcome = EpisodeOutcome.TIMEOUT
+            self.outcome_reason = f"max_ticks={cfg.mission.max_ticks} reached"
+
+    @property
+    def done(self) -> bool:
+        """True once an outcome is decided."""
+        return self.outcome is not None
+
+    @property
+    def mean_slip(self) -> float:
+        """Mean track slip of the lead over the ticks so far (0..1)."""
+        return self._slip_sum / self._slip_n if self._slip_n else 0.0
+
+    # ------------------------------------------------------------------------------ manifest
+    def _environment(self) -> EnvironmentState:
+        env = self.config.environment
+        t_h = (env.time_of_day_h + self.tick * self.dt_s / 3600.0) % 24.0
+        # A simple equinox sun at mid latitude: azimuth sweeps east -> south -> west.
+        az = (t_h / 24.0 * 360.0 + 180.0) % 360.0
+        el = 50.0 * math.sin(math.pi * (t_h - 6.0) / 12.0)
+        return EnvironmentState(
+            time_of_day_h=float(t_h),
+            visibility_m=float(self.environment.visibility_m),
+            fog_density=float(self.environment.fog_density),
+            sun_azimuth_deg=float(az),
+            sun_elevation_deg=float(el),
+            threat_level=self.constraints.threat_level,
+        )
+
+    def _build_manifest(self) -> ScenarioManifest:
+        ents = []
+        for eid, st in self.states.items():
+            lg = self.logistics.state(eid)
+            yaw = st.yaw_rad
+            ents.append(
+                EntityState(
+                    id=eid,
+                    kind=EntityKind.TRACKED_VEHICLE,
+                    position_m=st.position_m,
+                    quat_wxyz=st.quat_wxyz,
+                    velocity_mps=st.velocity_mps,
+                    fuel_pct=float(lg.fuel_pct),
+                    ammo=int(lg.ammo),
+                    status=lg.status,
+                    speed_mps=float(abs(st.speed_mps)),
+                    slope_deg=float(min(max(st.slope_deg, 0.0), 90.0)),
+                    heading_deg=float((90.0 - math.degrees(yaw)) % 360.0) % 360.0,
+                )
+            )
+        ents.append(self._goal_entity)
+        snap = self.constraints.snapshot()
+        return ScenarioManifest.unbounded(
+            scenario_id=self.config.scenario_id,
+            tick=self.tick,
+            sim_time_s=float(self.tick * self.dt_s),
+            world_bounds=self.bounds,
+            environment=self._environment(),
+            entities=tuple(ents),
+            constraints=ActiveConstraints(
+                interdiction_rate=float(snap.interdiction_p),
+                latency_ticks=int(snap.latency_ticks),
+                fuel_leak_pct_per_tick=float(snap.fuel_leak_pct_per_tick),
+                speed_limit_factor=float(snap.speed_limit_factor),
+            ),
+        )
+
+    def close(self) -> None:
+        """Release the backend."""
+        self.backend.close()
+
+    def service_counts(self) -> dict[str, int]:
+        """SERVICE trial outcomes of the lead: ``{"success", "denial", "latency"}``."""
+        counts = {"success": 0, "denial": 0, "latency": 0}
+        for e in self.logistics.log:
+            if e.entity_id == LEAD_ID and e.kind == "SERVICE" and e.outcome is not None:
+                counts[ServiceOutcome(e.outcome).value.lower()] += 1
+        return counts
+
+    def summary_fields(self) -> dict[str, Any]:
+        """Episode figures so far (the kernel part of the episode summary)."""
+        return {
+            "outcome": self.outcome.value if self.outcome else None,
+            "reason": self.outcome_reason,
+            "ticks": self.tick,
+            "fuel_on_arrival_pct": self.arrival_fuel_pct,
+            "final_fuel_pct": self.logistics.state(LEAD_ID).fuel_pct,
+            "distance_m": self.distance_m,
+            "service": self.service_counts(),
+            "hull_collisions": self.hull_collisions,
+            "mean_slip": self.mean_slip,
+        }

@@ -1,0 +1,202 @@
+"""Grid route planning (skimage least-cost paths) and a pure-pursuit path follower."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import ndimage
+from skimage.graph import MCP_Geometric
+
+from mjtestbed.enums import TerrainClass
+from mjtestbed.errors import TestbedError
+from mjtestbed.terrain.heightmap import Heightmap
+
+
+class PlanningError(TestbedError):
+    """No route exists between start and goal on the given cost map."""
+
+
+def geometric_costs(
+    classes: np.ndarray, cell_size_m: tuple[float, float] = (1.0, 1.0), clearance_m: float = 0.0
+) -> np.ndarray:
+    """Unit cost on traversable cells, +inf on NO_GO: least cost = shortest path.
+
+    Args:
+        classes: ``(rows, cols)`` uint8 terrain classes.
+        cell_size_m: ``(dx, dy)`` in metres.
+        clearance_m: cells nearer NO_GO than this are impassable too, m (keeps diagonal moves
+            from squeezing between two NO_GO cells).
+
+    Returns:
+        ``(rows, cols)`` float64 cost per metre.
+    """
+    no_go = classes == TerrainClass.NO_GO
+    costs = np.ones(classes.shape, np.float64)
+    if clearance_m > 0 and no_go.any():
+        dx, dy = cell_size_m
+        costs[ndimage.distance_transform_edt(~no_go, sampling=(dy, dx)) <= clearance_m] = np.inf
+    costs[no_go] = np.inf
+    return costs
+
+
+def slope_aware_costs(
+    classes: np.ndarray,
+    slope_deg: np.ndarray,
+    cell_size_m: tuple[float, float],
+    *,
+    clearance_m: float = 3.0,
+    margin_m: float = 8.0,
+    margin_penalty: float = 1.0,
+) -> np.ndarray:
+    """Fuel-shaped cost ``1 + θ/30`` (paper eq. 5 per metre), NO_GO and its clearance impassable.
+
+    Cells within ``margin_m`` of NO_GO cost up to ``1 + margin_penalty`` times more, so the
+    route keeps away from slopes the vehicle cannot climb.
+
+    Args:
+        classes: ``(rows, cols)`` uint8 terrain classes.
+        slope_deg: ``(rows, cols)`` slope in degrees.
+        cell_size_m: ``(dx, dy)`` in metres.
+        clearance_m: cells nearer NO_GO than this are impassable, m.
+        margin_m: width of the soft margin beyond the clearance, m.
+        margin_penalty: extra cost factor at the NO_GO edge, falling linearly to 0 at margin_m.
+
+    Returns:
+        ``(rows, cols)`` float64 cost per metre.
+    """
+    no_go = classes == TerrainClass.NO_GO
+    costs = 1.0 + np.asarray(slope_deg, np.float64) / 30.0
+    if no_go.any():
+        dx, dy = cell_size_m
+        dist = ndimage.distance_transform_edt(~no_go, sampling=(dy, dx))
+        if margin_m > 0:
+            costs *= 1.0 + margin_penalty * np.clip(1.0 - dist / margin_m, 0.0, 1.0)
+        costs[dist <= clearance_m] = np.inf
+    costs[no_go] = np.inf
+    return costs
+
+
+def plan_route(
+    heightmap: Heightmap,
+    costs: np.ndarray,
+    start_xy: tuple[float, float],
+    goal_xy: tuple[float, float],
+    *,
+    fallback_costs: np.ndarray | None = None,
+) -> np.ndarray:
+    """Least-cost route between two world points on a cost grid (``MCP_Geometric``).
+
+    The start and goal cells are made passable (a vehicle already there can leave).
+    When no route exists on ``costs``, ``fallback_costs`` is tried.
+
+    Args:
+        heightmap: gives the grid geometry.
+        costs: ``(rows, cols)`` cost per metre; +inf is impassable.
+        start_xy: world start (x, y), m.
+        goal_xy: world goal (x, y), m.
+        fallback_costs: optional second cost grid.
+
+    Returns:
+        ``(n, 2)`` float64 world (x, y) waypoints from start to goal, the exact start and goal
+        at either end.
+
+    Raises:
+        PlanningError: if the goal is unreachable on every cost grid.
+    """
+    rows, cols = heightmap.shape
+    start_rc = _cell(heightmap, start_xy)
+    goal_rc = _cell(heightmap, goal_xy)
+    dx, dy = heightmap.cell_size_m
+    for grid in (costs, fallback_costs):
+        if grid is None:
+            continue
+        grid = np.array(grid, np.float64, copy=True)
+        for r, c in (start_rc, goal_rc):
+            if not np.isfinite(grid[r, c]):
+                grid[r, c] = 1.0
+        mcp = MCP_Geometric(grid, sampling=(dy, dx))
+        cum, _ = mcp.find_costs([start_rc], [goal_rc])
+        if np.isfinite(cum[goal_rc]):
+            cells = np.asarray(mcp.traceback(goal_rc), np.float64)
+            x, y = heightmap.rc_to_xy(cells[:, 0], cells[:, 1])
+            pts = np.column_stack([x, y])
+            pts[0] = start_xy
+            pts[-1] = goal_xy
+            return pts
+    raise PlanningError(
+        f"no route from {tuple(round(v, 1) for v in start_xy)} to "
+        f"{tuple(round(v, 1) for v in goal_xy)} on a {rows} x {cols} cost grid"
+    )
+
+
+def straight_route(start_xy: tuple[float, float], goal_xy: tuple[float, float]) -> np.ndarray:
+    """The straight segment start → goal as ``(2, 2)`` world waypoints."""
+    return np.array([start_xy, goal_xy], np.float64)
+
+
+def route_length_m(route: np.ndarray) -> float:
+    """Polyline length of ``(n, 2)`` waypoints, m."""
+    return float(np.hypot(*np.diff(route, axis=0).T).sum()) if len(route) > 1 else 0.0
+
+
+def _cell(hm: Heightmap, xy: tuple[float, float]) -> tuple[int, int]:
+    rows, cols = hm.shape
+    r, c = hm.xy_to_rc(xy[0], xy[1])
+    return int(np.clip(np.rint(r), 0, rows - 1)), int(np.clip(np.rint(c), 0, cols - 1))
+
+
+class PurePursuit:
+    """Follow a polyline: steer toward a look-ahead point, slow down for turns and arrival.
+
+    Args:
+        route: ``(n, 2)`` world (x, y) waypoints.
+        max_speed_mps: cruise speed, m/s.
+        max_yaw_rate_rps: yaw-rate limit, rad/s.
+        lookahead_m: distance of the steering target ahead along the route, m.
+        goal_radius_m: arrival radius (speed tapers inside 3x this radius), m.
+    """
+
+    def __init__(
+        self,
+        route: np.ndarray,
+        max_speed_mps: float,
+        max_yaw_rate_rps: float,
+        *,
+        lookahead_m: float = 4.0,
+        goal_radius_m: float = 4.0,
+        yaw_gain: float = 2.0,
+    ) -> None:
+        self.route = np.asarray(route, np.float64)
+        seg = np.hypot(*np.diff(self.route, axis=0).T) if len(self.route) > 1 else np.zeros(0)
+        self._s = np.concatenate([[0.0], np.cumsum(seg)])
+        self.max_speed = float(max_speed_mps)
+        self.max_yaw = float(max_yaw_rate_rps)
+        self.lookahead = float(lookahead_m)
+        self.goal_radius = float(goal_radius_m)
+        self.yaw_gain = float(yaw_gain)
+        self._idx = 0
+
+    def command(self, x: float, y: float, yaw: float) -> tuple[float, float]:
+        """``(forward_mps, yaw_rate_rps)`` toward the route from pose (x, y, yaw)."""
+        pts = self.route
+        # Progress is monotone: search a window ahead of the last closest point.
+        hi = min(len(pts), self._idx + 60)
+        d2 = (pts[self._idx : hi, 0] - x) ** 2 + (pts[self._idx : hi, 1] - y) ** 2
+        self._idx += int(np.argmin(d2))
+        s_target = self._s[self._idx] + self.lookahead
+        j = int(np.searchsorted(self._s, s_target))
+        tx, ty = pts[min(j, len(pts) - 1)]
+        gx, gy = pts[-1]
+        err = _wrap(math.atan2(ty - y, tx - x) - yaw)
+        yaw_rate = max(-self.max_yaw, min(self.max_yaw, self.yaw_gain * err))
+        dist_goal = math.hypot(gx - x, gy - y)
+        speed = self.max_speed * max(0.0, math.cos(err)) ** 2
+        if abs(err) > math.radians(35):
+            speed = 0.0  # turn on the spot rather than drive wide
+        speed = min(speed, self.max_speed * max(0.25, dist_goal / (3.0 * self.goal_radius)))
+        return speed, yaw_rate
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi

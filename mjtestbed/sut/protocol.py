@@ -1,0 +1,105 @@
+"""The system-under-test interface: observe (manifest, own telemetry) → command."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from mjtestbed.terrain.heightmap import Heightmap
+
+
+@dataclass(frozen=True)
+class Command:
+    """What a SUT asks of its vehicle for the next tick.
+
+    Attributes:
+        forward_mps: forward speed set-point, m/s (negative reverses); clipped to the platform.
+        yaw_rate_rps: yaw-rate set-point, rad/s, positive counter-clockwise (ENU, about +z).
+        request_resupply: True to ask the logistics kernel for a resupply this tick.
+    """
+
+    forward_mps: float = 0.0
+    yaw_rate_rps: float = 0.0
+    request_resupply: bool = False
+
+
+STOP = Command()
+"""Stand still, request nothing."""
+
+
+@runtime_checkable
+class Telemetry(Protocol):
+    """The per-vehicle telemetry fields a SUT may read (physics, kinematic and wire share them)."""
+
+    position_m: Any  # (x, y, z) ENU metres
+    quat_wxyz: Any  # hull orientation (w, x, y, z)
+    speed_mps: float
+    slope_deg: float
+
+
+@dataclass(frozen=True)
+class MissionContext:
+    """What a SUT knows before the run: the map, its analysis, start, goal and limits.
+
+    Attributes:
+        heightmap: the terrain.
+        slope_deg: ``(rows, cols)`` float32 slope in degrees, row 0 north.
+        classes: ``(rows, cols)`` uint8 :class:`~mjtestbed.enums.TerrainClass` codes.
+        start_xy: world start (x, y), m.
+        goal_xy: world goal (x, y), m.
+        goal_radius_m: arrival radius, m.
+        slope_max_deg: the NO_GO threshold θ_max, °.
+        max_speed_mps: the platform's top speed, m/s.
+        max_yaw_rate_rps: the platform's top yaw rate, rad/s.
+        entity_id: the manifest id of the SUT's own vehicle.
+        request_pct: fuel share below which the SUT asks for resupply, %.
+    """
+
+    heightmap: Heightmap
+    slope_deg: np.ndarray
+    classes: np.ndarray
+    start_xy: tuple[float, float]
+    goal_xy: tuple[float, float]
+    goal_radius_m: float
+    slope_max_deg: float
+    max_speed_mps: float
+    max_yaw_rate_rps: float
+    entity_id: str = "vehicle-0"
+    request_pct: float = 10.0
+
+
+@runtime_checkable
+class Sut(Protocol):
+    """A planner under test. The kernel calls ``reset`` once, then ``observe`` every tick."""
+
+    name: str
+
+    def reset(self, context: MissionContext) -> None:
+        """Prepare for a new run (plan a route, clear state)."""
+
+    def observe(self, manifest: Any, telemetry: Telemetry) -> Command:
+        """Return the command for the next tick.
+
+        Args:
+            manifest: the latest :class:`~mjtestbed.icd.ScenarioManifest` (None before tick 0).
+            telemetry: this SUT's own vehicle telemetry from the last physics step.
+        """
+
+
+def yaw_from_quat_wxyz(q: Any) -> float:
+    """Heading (yaw about +z, rad, 0 = east, counter-clockwise) of a (w, x, y, z) quaternion."""
+    w, x, y, z = (float(v) for v in q)
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def own_entity(manifest: Any, entity_id: str) -> Any | None:
+    """The manifest entry of ``entity_id``, or None when absent (or no manifest yet)."""
+    if manifest is None:
+        return None
+    for ent in getattr(manifest, "entities", ()):
+        if str(getattr(ent, "entity_id", getattr(ent, "id", None))) == entity_id:
+            return ent
+    return None
