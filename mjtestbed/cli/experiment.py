@@ -1,0 +1,215 @@
+"""``mjtestbed experiment {a,b,sensitivity}``: the paper's experiments, one command each."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import typer
+from rich.console import Console
+
+from mjtestbed.errors import ConfigError
+
+app = typer.Typer(
+    help="Run the paper's experiments (A: spawn validity, B: logistics stress, sensitivity).",
+    no_args_is_help=True,
+)
+_err = Console(stderr=True)
+
+_CONFIG = typer.Option(None, "--config", help="Experiment TOML (default: the shipped one).")
+_SEED = typer.Option(None, "--seed", help="Root seed of the SeedSequence tree.")
+_RUNS = typer.Option(None, "--runs", help="Spawns per method (A) or runs per condition (B, sweep).")
+_WORKERS = typer.Option(None, "--workers", help="Worker processes (default: CPUs available).")
+_BACKEND = typer.Option("local", "--backend", help="local (process pool) or ray.")
+_RAY = typer.Option(None, "--ray-address", help="Ray address (default $RAY_ADDRESS, else local).")
+_PHYSICS = typer.Option(None, "--physics", help="mujoco or kinematic (default: the config's).")
+_OUT = typer.Option(None, "--out", help="Output folder (default out/experiments/<name>).")
+_RESUME = typer.Option(False, "--resume", help="Skip the episodes already finished in --out.")
+_JSON = typer.Option(False, "--json", help="Print the results as one JSON object on stdout.")
+_PROGRESS = typer.Option(True, "--progress/--no-progress", help="Show a progress bar.")
+
+
+def _load(name: str, config: Path | None, seed: int | None, runs: int | None) -> Any:
+    from mjtestbed.experiments.config import load_experiment_config
+
+    cfg = load_experiment_config(name, config)
+    updates: dict[str, Any] = {}
+    if seed is not None:
+        if seed < 0:
+            raise ConfigError(f"--seed={seed} is below 0")
+        updates["seed"] = seed
+    if runs is not None:
+        if runs < 1:
+            raise ConfigError(f"--runs={runs} is below 1")
+        updates["runs"] = runs
+    if updates:
+        from mjtestbed.experiments.config import parse_experiment_config
+
+        cfg = parse_experiment_config(name, {**cfg.model_dump(mode="json"), **updates})
+    return cfg
+
+
+def _check(backend: str, physics: str | None) -> None:
+    if backend not in ("local", "ray"):
+        raise ConfigError(f"--backend={backend!r} is not one of local, ray")
+    if physics is not None and physics not in ("mujoco", "kinematic"):
+        raise ConfigError(f"--physics={physics!r} is not one of mujoco, kinematic")
+
+
+def _run(
+    name: str,
+    config: Path | None,
+    seed: int | None,
+    runs: int | None,
+    workers: int | None,
+    backend: str,
+    ray_address: str | None,
+    physics: str | None,
+    out: Path | None,
+    resume: bool,
+    as_json: bool,
+    progress: bool,
+) -> None:
+    from mjtestbed.experiments import a, b, report, sensitivity
+
+    _check(backend, physics)
+    cfg = _load(name, config, seed, runs)
+    out_dir = Path(out) if out is not None else Path("out") / "experiments" / name
+    kwargs: dict[str, Any] = {
+        "out_dir": out_dir,
+        "resume": resume,
+        "workers": workers,
+        "backend": backend,
+        "ray_address": ray_address,
+        "progress": progress,
+    }
+    t0 = time.perf_counter()
+    try:
+        if name == "a":
+            res = a.run_a(cfg, physics=physics or "mujoco", **kwargs)
+        elif name == "b":
+            res = b.run_b(cfg, physics=physics, **kwargs)
+        else:
+            res = sensitivity.run_sensitivity(cfg, physics=physics, **kwargs)
+    except KeyboardInterrupt:
+        _err.print(
+            f"[yellow]interrupted:[/] finished episodes are saved in {out_dir}; "
+            "run the same command with --resume to finish"
+        )
+        raise typer.Exit(130) from None
+    wall = time.perf_counter() - t0
+    run = {
+        "workers": workers,
+        "backend": backend,
+        "physics": physics or ("mujoco" if name == "a" else cfg.physics),
+        "resume": resume,
+        "wall_s": round(wall, 2),
+        "out": str(out_dir),
+    }
+    files = report.write_outputs(
+        name, res, out_dir, config=cfg.model_dump(mode="json"), run=run, command=sys.argv
+    )
+    if as_json:
+        sys.stdout.write(json.dumps(report.public(res), indent=2) + "\n")
+        return
+    failed = [c for c in res["checks"] if not c["passed"]]
+    _err.print(f"wrote {len(files)} files to {out_dir} in {wall:.1f} s")
+    sys.stdout.write((out_dir / "tables.md").read_text())
+    if failed:
+        _err.print(f"[yellow]{len(failed)} shape check(s) failed[/]; see tables.md")
+
+
+@app.command("a")
+def experiment_a(
+    config: Path | None = _CONFIG,
+    seed: int | None = _SEED,
+    runs: int | None = _RUNS,
+    workers: int | None = _WORKERS,
+    backend: str = _BACKEND,
+    ray_address: str | None = _RAY,
+    physics: str | None = _PHYSICS,
+    out: Path | None = _OUT,
+    resume: bool = _RESUME,
+    as_json: bool = _JSON,
+    progress: bool = _PROGRESS,
+) -> None:
+    """Experiment A: uniform-random vs terrain-aware spawns on high_relief, plus MuJoCo probes."""
+    _run(
+        "a",
+        config,
+        seed,
+        runs,
+        workers,
+        backend,
+        ray_address,
+        physics,
+        out,
+        resume,
+        as_json,
+        progress,
+    )
+
+
+@app.command("b")
+def experiment_b(
+    config: Path | None = _CONFIG,
+    seed: int | None = _SEED,
+    runs: int | None = _RUNS,
+    workers: int | None = _WORKERS,
+    backend: str = _BACKEND,
+    ray_address: str | None = _RAY,
+    physics: str | None = _PHYSICS,
+    out: Path | None = _OUT,
+    resume: bool = _RESUME,
+    as_json: bool = _JSON,
+    progress: bool = _PROGRESS,
+) -> None:
+    """Experiment B: permissive (0%) vs contested (40% interdiction) supply runs."""
+    _run(
+        "b",
+        config,
+        seed,
+        runs,
+        workers,
+        backend,
+        ray_address,
+        physics,
+        out,
+        resume,
+        as_json,
+        progress,
+    )
+
+
+@app.command("sensitivity")
+def experiment_sensitivity(
+    config: Path | None = _CONFIG,
+    seed: int | None = _SEED,
+    runs: int | None = _RUNS,
+    workers: int | None = _WORKERS,
+    backend: str = _BACKEND,
+    ray_address: str | None = _RAY,
+    physics: str | None = _PHYSICS,
+    out: Path | None = _OUT,
+    resume: bool = _RESUME,
+    as_json: bool = _JSON,
+    progress: bool = _PROGRESS,
+) -> None:
+    """Sensitivity: θ_max 15-45°, key percentile 50-95, interdiction 0-60% for each planner."""
+    _run(
+        "sensitivity",
+        config,
+        seed,
+        runs,
+        workers,
+        backend,
+        ray_address,
+        physics,
+        out,
+        resume,
+        as_json,
+        progress,
+    )

@@ -1,0 +1,143 @@
+"""Experiment B (paper 6.3, 7.2): logistics stress, permissive vs contested supply runs."""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+from typing import Any
+
+from mjtestbed.experiments.config import ExperimentBConfig
+from mjtestbed.experiments.episodes import (
+    base_episode_dict,
+    condition_tasks,
+    episode_dict,
+    episode_rows,
+    summarise_condition,
+    supply_run,
+)
+from mjtestbed.experiments.runner import Task, run_tasks
+
+PAPER_B = {
+    "permissive": {
+        "completion_rate": 1.00,
+        "starvations": 0,
+        "mttf_ticks": None,
+        "mean_fuel_on_arrival": 55.4,
+        "service": {"success": 1.0, "denial": 0.0, "latency": 0.0},
+    },
+    "contested": {
+        "completion_rate": 0.82,
+        "starvations": 18,
+        "mttf_ticks": 104.4,
+        "mean_fuel_on_arrival": 53.2,
+        "service": {"success": 0.62, "denial": 0.20, "latency": 0.18},
+    },
+}
+"""The paper's Table 2, section 7.2 and Figure 4 (service shares are read off Figure 4)."""
+
+
+def b_tasks(cfg: ExperimentBConfig, physics: str | None = None) -> list[Task]:
+    """Every episode task of Experiment B, condition by condition."""
+    base = base_episode_dict(cfg.episode)
+    tasks: list[Task] = []
+    for j, cond in enumerate(cfg.conditions):
+        ep = episode_dict(
+            base,
+            interdiction_rate=cond.interdiction_rate,
+            sut=cfg.sut,
+            physics=physics or cfg.physics,
+        )
+        tasks += condition_tasks(cond.name, ep, cfg.runs, cfg.seed, paired=cfg.paired, branch=j)
+    return tasks
+
+
+def run_b(
+    cfg: ExperimentBConfig,
+    *,
+    physics: str | None = None,
+    out_dir: Path | None = None,
+    resume: bool = False,
+    workers: int | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
+    progress: bool = True,
+    limit: int | None = None,
+) -> dict[str, Any]:
+    """Run Experiment B and return its results (the ``--json`` object).
+
+    Args:
+        cfg: the experiment config.
+        physics: override of ``cfg.physics`` (``mujoco`` or ``kinematic``).
+        out_dir, resume, workers, backend, ray_address, progress, limit: see
+            :func:`mjtestbed.experiments.runner.run_tasks`.
+    """
+    tasks = b_tasks(cfg, physics)
+    results = run_tasks(
+        supply_run,
+        tasks,
+        out_dir=out_dir,
+        resume=resume,
+        workers=workers,
+        backend=backend,
+        ray_address=ray_address,
+        progress=progress,
+        description="B: supply runs",
+        limit=limit,
+    )
+    out: dict[str, Any] = {
+        "experiment": "b",
+        "seed": cfg.seed,
+        "sut": cfg.sut,
+        "physics": physics or cfg.physics,
+        "runs": cfg.runs,
+        "paired": cfg.paired,
+    }
+    for cond in cfg.conditions:
+        res = [r for t, r in zip(tasks, results, strict=True) if t.params["condition"] == cond.name]
+        out[cond.name] = summarise_condition(res, cond.interdiction_rate)
+    out["paper"] = PAPER_B
+    out["checks"] = checks_b(cfg, out)
+    out["_episodes"] = episode_rows(tasks, results)
+    return out
+
+
+def checks_b(cfg: ExperimentBConfig, res: dict[str, Any]) -> list[dict[str, Any]]:
+    """Shape checks: completion falls with interdiction; service shares match eq. 6."""
+    checks = []
+    conds = sorted(cfg.conditions, key=lambda c: c.interdiction_rate)
+    rates = [res[c.name]["completion_rate"] for c in conds]
+    checks.append(
+        {
+            "name": "completion does not rise with interdiction",
+            "passed": all(a >= b for a, b in itertools.pairwise(rates)),
+            "detail": ", ".join(
+                f"{c.name} (p={c.interdiction_rate:g}): {r:.0%}"
+                for c, r in zip(conds, rates, strict=True)
+            ),
+        }
+    )
+    if len(conds) >= 2:
+        lo, hi = res[conds[0].name], res[conds[-1].name]
+        checks.append(
+            {
+                "name": "interdiction induces failures (contested completion < permissive)",
+                "passed": hi["completion_rate"] < lo["completion_rate"],
+                "detail": f"{lo['completion_rate']:.0%} vs {hi['completion_rate']:.0%}",
+            }
+        )
+    for c in conds:
+        sc = res[c.name]["service_check"]
+        parts = [
+            f"{k} {sc[k]['observed']:.3f} [{sc[k]['ci_low']:.3f}, {sc[k]['ci_high']:.3f}] "
+            f"vs {sc[k]['expected']:.3f}"
+            for k in ("success", "denial", "latency")
+        ]
+        checks.append(
+            {
+                "name": f"{c.name}: service outcome shares inside binomial 95% CI of "
+                f"(1-p, p/2, p/2), p={c.interdiction_rate:g}",
+                "passed": sc["all_inside"],
+                "detail": f"{sc['requests']} requests: " + "; ".join(parts),
+            }
+        )
+    return checks

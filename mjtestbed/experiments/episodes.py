@@ -1,0 +1,157 @@
+"""Supply-run episodes as runner tasks, and the per-condition statistics of Experiment B.
+
+A condition (an interdiction rate, a planner) is a set of episodes with one episode config;
+run ``i`` of every condition shares the seed ``task_seed(root, i)`` when the experiment is
+*paired*, so conditions see the same starts, goals and random streams and differ only in their
+parameters (common random numbers: differences between conditions are not sampling noise).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from mjtestbed.experiments.config import deep_merge
+from mjtestbed.experiments.runner import Task, task_seed
+from mjtestbed.experiments.stats import service_share_checks, share
+
+OUTCOMES = ("COMPLETED", "STARVED", "IMMOBILIZED", "TIMEOUT")
+SERVICE = ("success", "denial", "latency")
+
+
+def base_episode_dict(overrides: dict[str, Any]) -> dict[str, Any]:
+    """The shipped supply-run config with the experiment's overrides merged in (validated)."""
+    from mjtestbed.kernel.config import load_config, parse_config
+
+    base = load_config(None).model_dump(mode="json")
+    merged = deep_merge(base, overrides)
+    return parse_config(merged, source="experiment episode overrides").model_dump(mode="json")
+
+
+def episode_dict(
+    base: dict[str, Any], *, interdiction_rate: float, sut: str, physics: str
+) -> dict[str, Any]:
+    """One condition's episode config as a JSON-ready dict (validated)."""
+    from mjtestbed.kernel.config import parse_config
+
+    data = deep_merge(
+        base,
+        {
+            "sut": sut,
+            "backend": physics,
+            "logistics": {"interdiction_rate": float(interdiction_rate)},
+        },
+    )
+    return parse_config(data, source="experiment condition").model_dump(mode="json")
+
+
+def condition_tasks(
+    prefix: str, episode: dict[str, Any], runs: int, root_seed: int, *, paired: bool, branch: int
+) -> list[Task]:
+    """``runs`` episode tasks of one condition, keys ``<prefix>/<run:04d>``.
+
+    Args:
+        prefix: condition name (unique in the sweep).
+        episode: the condition's episode config dict.
+        runs: episodes.
+        root_seed: the experiment's root seed.
+        paired: share run seeds across conditions (``task_seed(root, i)``); otherwise each
+            condition has its own branch (``task_seed(root, branch, i)``).
+        branch: the condition's index (used when not paired).
+    """
+    return [
+        Task(
+            key=f"{prefix}/{i:04d}",
+            params={"condition": prefix, "run": i, "episode": episode},
+            seed=task_seed(root_seed, i) if paired else task_seed(root_seed, 1000 + branch, i),
+        )
+        for i in range(runs)
+    ]
+
+
+def supply_run(params: dict[str, Any], seed: int) -> dict[str, Any]:
+    """Task: run one supply-run episode and return its JSON summary.
+
+    Args:
+        params: ``{"condition", "run", "episode": EpisodeConfig dict}``.
+        seed: the episode seed.
+    """
+    from mjtestbed.kernel import run_episode
+    from mjtestbed.kernel.config import parse_config
+
+    summary = run_episode(parse_config(params["episode"], source="task"), seed)
+    if hasattr(summary, "model_dump"):
+        summary = summary.model_dump(mode="json")
+    elif hasattr(summary, "to_dict"):
+        summary = summary.to_dict()
+    return dict(summary)
+
+
+def summarise_condition(
+    results: Sequence[dict[str, Any]], interdiction_rate: float
+) -> dict[str, Any]:
+    """The paper's Table 2 / Table 3 figures of one condition.
+
+    Returns:
+        ``{"runs", "completion_rate", "completed", "starvations", "immobilized", "timeouts",
+        "failures", "mttf_ticks", "mean_fuel_on_arrival", "service": {success, denial,
+        latency}, "service_check", "interdiction_rate"}``. ``mttf_ticks`` is the mean episode
+        length of the runs that failed (STARVED or IMMOBILIZED), None when none failed;
+        ``mean_fuel_on_arrival`` is over completed runs, in % of the tank.
+    """
+    results = [r for r in results if r is not None]
+    n = len(results)
+    counts = {o: sum(1 for r in results if r["outcome"] == o) for o in OUTCOMES}
+    failed = [r for r in results if r["outcome"] in ("STARVED", "IMMOBILIZED")]
+    arrived = [
+        float(r["fuel_on_arrival_pct"])
+        for r in results
+        if r["outcome"] == "COMPLETED" and r.get("fuel_on_arrival_pct") is not None
+    ]
+    service = {k: int(sum(int(r.get("service", {}).get(k, 0)) for r in results)) for k in SERVICE}
+    return {
+        "runs": n,
+        "interdiction_rate": float(interdiction_rate),
+        "completion_rate": share(counts["COMPLETED"], n),
+        "completed": counts["COMPLETED"],
+        "starvations": counts["STARVED"],
+        "immobilized": counts["IMMOBILIZED"],
+        "timeouts": counts["TIMEOUT"],
+        "failures": n - counts["COMPLETED"],
+        "mttf_ticks": float(np.mean([r["ticks"] for r in failed])) if failed else None,
+        "mean_fuel_on_arrival": float(np.mean(arrived)) if arrived else None,
+        "service": service,
+        "service_check": service_share_checks(service, interdiction_rate),
+    }
+
+
+def episode_rows(tasks: Sequence[Task], results: Sequence[dict[str, Any] | None]) -> list[dict]:
+    """One flat row per episode (for CSV and figures)."""
+    rows = []
+    for t, r in zip(tasks, results, strict=True):
+        if r is None:
+            continue
+        ep = t.params["episode"]
+        svc = r.get("service", {})
+        rows.append(
+            {
+                "condition": t.params["condition"],
+                "run": t.params["run"],
+                "seed": t.seed,
+                "sut": ep["sut"],
+                "physics": ep["backend"],
+                "interdiction_rate": ep["logistics"]["interdiction_rate"],
+                "outcome": r["outcome"],
+                "ticks": r["ticks"],
+                "fuel_on_arrival_pct": r.get("fuel_on_arrival_pct"),
+                "distance_m": r.get("distance_m"),
+                "service_success": svc.get("success", 0),
+                "service_denial": svc.get("denial", 0),
+                "service_latency": svc.get("latency", 0),
+                "hull_collisions": r.get("hull_collisions"),
+                "mean_slip": r.get("mean_slip"),
+            }
+        )
+    return rows

@@ -1,0 +1,224 @@
+"""Sensitivity sweeps (paper 6.4, Table 3): θ_max, key-terrain percentile, interdiction rate.
+
+The terrain sweeps are analyses of the one experiment map. The interdiction sweep runs supply
+runs for every planner in ``suts`` (the paper's baseline ``greedy`` and, beyond the paper,
+``risk_aware``), so the table shows whether the testbed separates a robust planner from a
+brittle one.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mjtestbed.enums import TerrainClass
+from mjtestbed.experiments.a import analysis_of, heightmap_of
+from mjtestbed.experiments.config import SensitivityConfig
+from mjtestbed.experiments.episodes import (
+    base_episode_dict,
+    condition_tasks,
+    episode_dict,
+    episode_rows,
+    summarise_condition,
+    supply_run,
+)
+from mjtestbed.experiments.runner import Task, run_tasks, task_seed
+from mjtestbed.experiments.stats import monotone, trend
+
+PAPER_TABLE3 = {
+    "interdiction_rate": [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
+    "completion_rate": [1.00, 0.92, 0.90, 0.84, 0.80, 0.79, 0.76],
+    "failures": [0, 8, 10, 16, 20, 21, 24],
+    "mean_fuel_on_arrival": [55.4, 55.7, 55.1, 53.6, 50.7, 50.7, 45.4],
+}
+"""The paper's Table 3 (baseline heuristic planner, 100 runs a row)."""
+PAPER_KEY_P95_FRACTION = 0.014
+"""Paper 6.4: at the 95th percentile only 1.4% of the map is KEY_TERRAIN."""
+
+
+def terrain_sweeps(cfg: SensitivityConfig) -> dict[str, Any]:
+    """C_free, random-spawn failure and key-terrain share over the θ_max and P_k sweeps."""
+    from mjtestbed.terrain.sampling import uniform_random
+
+    hm = heightmap_of(cfg.terrain)
+    rng = np.random.default_rng(task_seed(cfg.seed, 0))
+    rnd = uniform_random(hm, cfg.spawn_probe_n, rng, analysis=analysis_of(cfg.terrain, 30.0, 80.0))
+    rx, ry = np.asarray(rnd.x_m, np.float64), np.asarray(rnd.y_m, np.float64)
+    no_go, key = np.uint8(TerrainClass.NO_GO), TerrainClass.KEY_TERRAIN
+    slope_rows = []
+    for theta in sorted(cfg.slope_max_deg):
+        an = analysis_of(cfg.terrain, theta, 80.0)
+        invalid = int(np.count_nonzero(an.class_at(rx, ry) == no_go))
+        slope_rows.append(
+            {
+                "slope_max_deg": float(theta),
+                "traversable_fraction": an.c_free,
+                "random_invalid": invalid,
+                "random_n": int(rx.size),
+                "random_failure_rate": invalid / rx.size,
+                "key_fraction": an.fraction(key),
+            }
+        )
+    key_rows = []
+    for pct in sorted(cfg.key_percentile):
+        an = analysis_of(cfg.terrain, 30.0, pct)
+        key_rows.append(
+            {
+                "key_percentile": float(pct),
+                "key_threshold_m": an.key_threshold_m,
+                "key_fraction": an.fraction(key),
+                "corridor_fraction": an.fraction(TerrainClass.MOBILITY_CORRIDOR),
+            }
+        )
+    return {"slope_sweep": slope_rows, "key_sweep": key_rows}
+
+
+def sweep_tasks(cfg: SensitivityConfig, physics: str | None = None) -> list[Task]:
+    """Episode tasks of the interdiction sweep, planner by planner, rate by rate."""
+    base = base_episode_dict(cfg.episode)
+    tasks: list[Task] = []
+    branch = 0
+    for sut in cfg.suts:
+        for p in cfg.interdiction_rate:
+            ep = episode_dict(base, interdiction_rate=p, sut=sut, physics=physics or cfg.physics)
+            tasks += condition_tasks(
+                f"{sut}/p{round(p * 100):02d}",
+                ep,
+                cfg.runs,
+                cfg.seed,
+                paired=cfg.paired,
+                branch=branch,
+            )
+            branch += 1
+    return tasks
+
+
+def run_sensitivity(
+    cfg: SensitivityConfig,
+    *,
+    physics: str | None = None,
+    out_dir: Path | None = None,
+    resume: bool = False,
+    workers: int | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
+    progress: bool = True,
+    limit: int | None = None,
+) -> dict[str, Any]:
+    """Run the sensitivity sweeps and return their results (the ``--json`` object)."""
+    out: dict[str, Any] = {
+        "experiment": "sensitivity",
+        "seed": cfg.seed,
+        "terrain": cfg.terrain.model_dump(mode="json"),
+        "physics": physics or cfg.physics,
+        "runs": cfg.runs,
+        "paired": cfg.paired,
+    }
+    out.update(terrain_sweeps(cfg))
+    tasks = sweep_tasks(cfg, physics)
+    results = run_tasks(
+        supply_run,
+        tasks,
+        out_dir=out_dir,
+        resume=resume,
+        workers=workers,
+        backend=backend,
+        ray_address=ray_address,
+        progress=progress,
+        description="sensitivity: supply runs",
+        limit=limit,
+    )
+    sweep: dict[str, list[dict[str, Any]]] = {}
+    for sut in cfg.suts:
+        rows = []
+        for p in sorted(cfg.interdiction_rate):
+            name = f"{sut}/p{round(p * 100):02d}"
+            res = [r for t, r in zip(tasks, results, strict=True) if t.params["condition"] == name]
+            rows.append(summarise_condition(res, p))
+        sweep[sut] = rows
+    out["interdiction_sweep"] = sweep
+    out["paper"] = {"table3": PAPER_TABLE3, "key_p95_fraction": PAPER_KEY_P95_FRACTION}
+    out["checks"] = checks_sensitivity(out)
+    out["_episodes"] = episode_rows(tasks, results)
+    return out
+
+
+def checks_sensitivity(res: dict[str, Any]) -> list[dict[str, Any]]:
+    """Monotone-trend, planner-separation and service-share checks, stated plainly."""
+    checks = []
+    s = res["slope_sweep"]
+    cfree = [r["traversable_fraction"] for r in s]
+    checks.append(
+        {
+            "name": "C_free rises strictly with θ_max",
+            "passed": monotone(cfree, increasing=True, strict=True),
+            "detail": ", ".join(
+                f"{r['slope_max_deg']:g}°: {r['traversable_fraction']:.3f}" for r in s
+            ),
+        }
+    )
+    fr = [r["random_failure_rate"] for r in s]
+    checks.append(
+        {
+            "name": "random-spawn failure falls with θ_max",
+            "passed": monotone(fr, increasing=False),
+            "detail": ", ".join(
+                f"{r['slope_max_deg']:g}°: {r['random_failure_rate']:.3f}" for r in s
+            ),
+        }
+    )
+    k = res["key_sweep"]
+    kf = [r["key_fraction"] for r in k]
+    checks.append(
+        {
+            "name": "KEY_TERRAIN share falls with the percentile (scarcity curve)",
+            "passed": monotone(kf, increasing=False),
+            "detail": ", ".join(f"P{r['key_percentile']:g}: {r['key_fraction']:.3f}" for r in k),
+        }
+    )
+    for sut, rows in res["interdiction_sweep"].items():
+        ps = [r["interdiction_rate"] for r in rows]
+        cr = [r["completion_rate"] for r in rows]
+        tr = trend(ps, cr)
+        checks.append(
+            {
+                "name": f"{sut}: completion never rises with interdiction (monotone)",
+                "passed": monotone(cr, increasing=False),
+                "detail": ", ".join(f"{p:.0%}: {c:.0%}" for p, c in zip(ps, cr, strict=True))
+                + f"; Kendall τ={tr['kendall_tau']:.2f}"
+                + (f"; reversals {tr['reversals']}" if tr["reversals"] else ""),
+            }
+        )
+        bad = [
+            f"p={r['interdiction_rate']:g}" for r in rows if not r["service_check"]["all_inside"]
+        ]
+        n_req = sum(r["service_check"]["requests"] for r in rows)
+        checks.append(
+            {
+                "name": f"{sut}: service outcome shares inside binomial 95% CI at every rate",
+                "passed": not bad,
+                "detail": f"{n_req} requests in all; outside at {', '.join(bad)}"
+                if bad
+                else f"{n_req} requests in all",
+            }
+        )
+    suts = list(res["interdiction_sweep"])
+    if "greedy" in suts and "risk_aware" in suts:
+        g = res["interdiction_sweep"]["greedy"]
+        r = res["interdiction_sweep"]["risk_aware"]
+        contested = [i for i, row in enumerate(g) if row["interdiction_rate"] > 0]
+        wins = sum(1 for i in contested if r[i]["completion_rate"] >= g[i]["completion_rate"])
+        checks.append(
+            {
+                "name": "risk_aware completes at least as often as greedy at every p > 0",
+                "passed": wins == len(contested),
+                "detail": ", ".join(
+                    f"{g[i]['interdiction_rate']:.0%}: {g[i]['completion_rate']:.0%} vs "
+                    f"{r[i]['completion_rate']:.0%}"
+                    for i in contested
+                ),
+            }
+        )
+    return checks

@@ -1,0 +1,106 @@
+"""Statistical checks of the experiments' shape: binomial confidence and monotone trends."""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+from typing import Any
+
+from scipy import stats
+
+
+def share(k: int, n: int) -> float:
+    """``k / n``, or 0.0 when ``n`` is 0."""
+    return k / n if n else 0.0
+
+
+def binomial_check(k: int, n: int, p: float, confidence: float = 0.95) -> dict[str, Any]:
+    """Is ``k`` successes in ``n`` trials consistent with probability ``p``?
+
+    Uses the exact (Clopper-Pearson) interval of the observed share and the exact two-sided
+    binomial test.
+
+    Args:
+        k: observed count.
+        n: trials.
+        p: configured (expected) probability in [0, 1].
+        confidence: level of the interval.
+
+    Returns:
+        ``{"k", "n", "observed", "expected", "ci_low", "ci_high", "p_value", "inside"}``;
+        ``inside`` is True when ``p`` lies inside the interval (always True for ``n == 0``).
+    """
+    if n == 0:
+        return {
+            "k": 0,
+            "n": 0,
+            "observed": 0.0,
+            "expected": float(p),
+            "ci_low": 0.0,
+            "ci_high": 1.0,
+            "p_value": 1.0,
+            "inside": True,
+        }
+    res = stats.binomtest(int(k), int(n), float(p))
+    ci = res.proportion_ci(confidence_level=confidence, method="exact")
+    return {
+        "k": int(k),
+        "n": int(n),
+        "observed": k / n,
+        "expected": float(p),
+        "ci_low": float(ci.low),
+        "ci_high": float(ci.high),
+        "p_value": float(res.pvalue),
+        "inside": bool(ci.low <= p <= ci.high),
+    }
+
+
+def service_share_checks(
+    counts: dict[str, int], interdiction_rate: float, confidence: float = 0.95
+) -> dict[str, Any]:
+    """Binomial checks of the service outcome shares against paper eq. 6.
+
+    With interdiction rate p a request succeeds with 1 - p, is denied with p/2 and is delayed
+    with p/2.
+
+    Args:
+        counts: ``{"success", "denial", "latency"}`` request counts.
+        interdiction_rate: p.
+
+    Returns:
+        One :func:`binomial_check` per outcome, plus ``"requests"`` and ``"all_inside"``.
+    """
+    p = float(interdiction_rate)
+    expected = {"success": 1.0 - p, "denial": p / 2.0, "latency": p / 2.0}
+    n = sum(int(counts.get(k, 0)) for k in expected)
+    out: dict[str, Any] = {"requests": n}
+    for name, prob in expected.items():
+        out[name] = binomial_check(int(counts.get(name, 0)), n, prob, confidence)
+    out["all_inside"] = all(out[name]["inside"] for name in expected)
+    return out
+
+
+def monotone(values: Sequence[float], *, increasing: bool, strict: bool = False) -> bool:
+    """True when ``values`` never move against the stated direction."""
+    pairs = list(itertools.pairwise(values))
+    if increasing:
+        return all((b > a) if strict else (b >= a) for a, b in pairs)
+    return all((b < a) if strict else (b <= a) for a, b in pairs)
+
+
+def trend(xs: Sequence[float], ys: Sequence[float]) -> dict[str, Any]:
+    """Kendall's tau of ``ys`` against ``xs`` and the steps that go against its sign.
+
+    Returns:
+        ``{"kendall_tau", "p_value", "reversals": [[x_from, x_to, y_from, y_to], ...]}``.
+    """
+    if len(xs) < 2 or len(set(ys)) < 2:
+        return {"kendall_tau": 0.0, "p_value": 1.0, "reversals": []}
+    res = stats.kendalltau(xs, ys)
+    sign = -1.0 if res.statistic < 0 else 1.0
+    rev = [
+        [xs[i], xs[i + 1], ys[i], ys[i + 1]]
+        for i in range(len(xs) - 1)
+        if (ys[i + 1] - ys[i]) * sign < 0
+    ]
+    return {"kendall_tau": float(res.statistic), "p_value": float(res.pvalue), "reversals": rev}
