@@ -665,6 +665,8 @@ def parse_message(cls: type[_M], data: bytes | bytearray | memoryview | str) -> 
             raise IcdParseError(
                 DropReason.NON_UTF8, f"not UTF-8 at byte {exc.start}: {exc.reason}"
             ) from None
+    if not text.strip():
+        raise IcdParseError(DropReason.MALFORMED_JSON, f"{cls.__name__}: empty datagram")
     try:
         msg = cls.model_validate_json(text, context=_WIRE_CONTEXT)
     except ValidationError as exc:
@@ -681,7 +683,7 @@ def parse_message(cls: type[_M], data: bytes | bytearray | memoryview | str) -> 
 
 
 def _classify(exc: ValidationError) -> DropReason:
-    errors = exc.errors(include_url=False, include_input=False)
+    errors = exc.errors(include_url=False)
     first = errors[0]
     if first["type"] == "json_invalid":
         msg = first["msg"]
@@ -690,8 +692,10 @@ def _classify(exc: ValidationError) -> DropReason:
         if "NaN" in msg or "Infinity" in msg or "nan" in msg.lower().split():
             return DropReason.NAN
         return DropReason.MALFORMED_JSON
-    if any(e["type"] == "finite_number" for e in errors):
-        return DropReason.NAN
+    for e in errors:
+        value = e.get("input")
+        if e["type"] == "finite_number" or (isinstance(value, float) and not math.isfinite(value)):
+            return DropReason.NAN
     if any(e["loc"] == ("schema_version",) for e in errors):
         return DropReason.VERSION
     return DropReason.SCHEMA_INVALID
