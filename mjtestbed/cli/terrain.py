@@ -1,5 +1,292 @@
 """``mjtestbed terrain``: generate, analyze and sample terrain."""
 
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
 import typer
 
+from mjtestbed.errors import ConfigError
+
 app = typer.Typer(help="Generate, analyze and sample terrain.", no_args_is_help=True)
+
+CLASS_COLOURS_RGB = {
+    "NO_GO": (200, 30, 30),  # red
+    "KEY_TERRAIN": (255, 196, 0),  # gold
+    "MOBILITY_CORRIDOR": (40, 160, 60),  # green
+}
+"""Colours of the class PNG (paper Figure 2 style)."""
+
+# Shared options ------------------------------------------------------------------------------
+_SOURCE = typer.Argument(
+    None, help="Heightmap file: .png (with sidecar or --z-range), .npy, .tif, .dt0/1/2, .hgt."
+)
+_PRESET = typer.Option(None, "--preset", help="Generate this preset instead of reading a file.")
+_SEED = typer.Option(0, "--seed", min=0, help="Seed of the preset (and of the sampler).")
+_SIZE = typer.Option(None, "--size", min=2, help="Preset grid size (posts per side).")
+_BBOX = typer.Option(None, "--bbox", help="Crop W,S,E,N in the source CRS (metres or degrees).")
+_WINDOW = typer.Option(None, "--window", help="Pixel crop ROW0,COL0,ROWS,COLS.")
+_ZRANGE = typer.Option(None, "--z-range", help="PNG elevation range ZMIN,ZMAX in metres.")
+_CELL = typer.Option(
+    None, "--cell-size", min=0.0, help="Cell size (m) of a PNG/npy without sidecar."
+)
+_RESAMPLE = typer.Option(None, "--resample", min=0.0, help="Resample to this cell size (m).")
+_METHOD = typer.Option("central", "--method", help="Slope method: central or horn.")
+_SLOPE_MAX = typer.Option(30.0, "--slope-max", help="θ_max in degrees: steeper is NO_GO.")
+_KEY_P = typer.Option(80.0, "--key-percentile", help="Key terrain: traversable and E ≥ P_k.")
+
+_GEN_OUT = typer.Option(..., "--out", help="Output .png (16-bit + sidecar), .tif or .npy.")
+_ANALYZE_OUT = typer.Option(
+    None, "--out", help="Write slope_deg.tif, classes.tif, classes.png, summary.json here."
+)
+_CLASSES = typer.Option(
+    ["MOBILITY_CORRIDOR", "KEY_TERRAIN"],
+    "--classes",
+    help="Classes to draw from (repeat or comma-separate): NO_GO, KEY_TERRAIN, MOBILITY_CORRIDOR.",
+)
+
+
+def _floats(text: str | None, n: int, flag: str) -> tuple[float, ...] | None:
+    if text is None:
+        return None
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError as exc:
+        raise ConfigError(f"{flag}={text!r} must be {n} comma-separated numbers") from exc
+    if len(vals) != n:
+        raise ConfigError(f"{flag}={text!r} must be {n} comma-separated numbers")
+    return vals
+
+
+def _load(
+    source: Path | None,
+    preset: str | None,
+    seed: int,
+    size: int | None,
+    bbox: str | None,
+    window: str | None,
+    z_range: str | None,
+    cell_size: float | None,
+    resample: float | None,
+):
+    """The heightmap named by SOURCE or --preset, cropped and resampled as asked."""
+    from mjtestbed.terrain.io import parse_bbox, read_heightmap
+    from mjtestbed.terrain.presets import generate_preset
+
+    if (source is None) == (preset is None):
+        raise ConfigError("give exactly one of SOURCE (a heightmap file) or --preset NAME")
+    win = _floats(window, 4, "--window")
+    win_i = tuple(int(v) for v in win) if win else None
+    box = parse_bbox(bbox) if bbox else None
+    if source is not None:
+        return read_heightmap(
+            source,
+            z_range=_floats(z_range, 2, "--z-range"),
+            bbox=box,
+            window=win_i,
+            cell_size_m=cell_size,
+            resample_m=resample,
+        )
+    hm = generate_preset(preset, seed=seed, size=size)
+    if box is not None:
+        from mjtestbed.terrain.io import crop_heightmap
+
+        hm = crop_heightmap(hm, box)
+    if win_i is not None:
+        hm = hm.window(*win_i)
+    if resample is not None:
+        hm = hm.resample(resample)
+    return hm
+
+
+def _print_json(obj: object) -> None:
+    sys.stdout.write(json.dumps(obj) + "\n")
+    sys.stdout.flush()
+
+
+# generate ------------------------------------------------------------------------------------
+@app.command()
+def generate(
+    preset: str = typer.Option(..., "--preset", help="Preset name (terrain/*.toml) or TOML path."),
+    out: Path = _GEN_OUT,
+    seed: int = _SEED,
+    size: int | None = _SIZE,
+    bit_depth: int = typer.Option(16, "--bit-depth", help="PNG bit depth: 8 or 16."),
+) -> None:
+    """Generate a preset heightmap and write it (PNG16 + JSON sidecar, GeoTIFF or npy)."""
+    from mjtestbed.terrain.io import sidecar_path, write_heightmap
+    from mjtestbed.terrain.presets import generate_preset
+
+    hm = generate_preset(preset, seed=seed, size=size)
+    path = write_heightmap(hm, out, bit_depth=bit_depth)
+    z_min, z_max = hm.valid_range_m
+    extra = f" + {sidecar_path(path).name}" if sidecar_path(path).is_file() else ""
+    typer.echo(
+        f"wrote {path}{extra}: {hm.shape[0]} x {hm.shape[1]} posts, "
+        f"{hm.cell_size_m[0]:g} m cells, z {z_min:.2f}..{z_max:.2f} m"
+    )
+
+
+# analyze -------------------------------------------------------------------------------------
+@app.command()
+def analyze(
+    source: Path | None = _SOURCE,
+    preset: str | None = _PRESET,
+    seed: int = _SEED,
+    size: int | None = _SIZE,
+    method: str = _METHOD,
+    slope_max: float = _SLOPE_MAX,
+    key_percentile: float = _KEY_P,
+    bbox: str | None = _BBOX,
+    window: str | None = _WINDOW,
+    z_range: str | None = _ZRANGE,
+    cell_size: float | None = _CELL,
+    resample: float | None = _RESAMPLE,
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object to stdout."),
+    out: Path | None = _ANALYZE_OUT,
+) -> None:
+    """Slope field, NO_GO / KEY_TERRAIN / MOBILITY_CORRIDOR classes and statistics."""
+    from mjtestbed.terrain.analysis import analyze as run_analysis
+
+    hm = _load(source, preset, seed, size, bbox, window, z_range, cell_size, resample)
+    result = run_analysis(hm, slope_max, key_percentile, method)
+    summary = result.summary()
+    summary["source"] = str(source) if source is not None else f"preset:{preset}"
+    if preset is not None:
+        summary["seed"] = seed
+    if out is not None:
+        summary["outputs"] = [str(p) for p in write_analysis(result, out, summary)]
+    if as_json:
+        _print_json(summary)
+    else:
+        _print_table(summary)
+
+
+def write_analysis(result, out_dir: Path, summary: dict | None = None) -> list[Path]:
+    """Write ``slope_deg.tif`` (float32), ``classes.tif`` (uint8), ``classes.png`` (RGB) and
+    ``summary.json`` into ``out_dir``; the rasters share the heightmap's georeferencing."""
+    import numpy as np
+    import rasterio
+    from PIL import Image
+    from rasterio.transform import Affine
+
+    from mjtestbed.enums import TerrainClass
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    hm = result.heightmap
+    rows, cols = hm.shape
+    if hm.transform is not None:
+        transform = Affine.from_gdal(*hm.transform)
+    else:
+        dx, dy = hm.cell_size_m
+        x0, y0 = hm.origin_m
+        transform = Affine(dx, 0.0, x0 - 0.5 * dx, 0.0, -dy, y0 + (rows - 0.5) * dy)
+    common = {"driver": "GTiff", "width": cols, "height": rows, "count": 1}
+    common |= {"crs": hm.crs, "transform": transform, "compress": "deflate"}
+    paths = [out_dir / "slope_deg.tif", out_dir / "classes.tif", out_dir / "classes.png"]
+    slope = result.slope_deg.copy()
+    slope[hm.nodata] = np.nan
+    with rasterio.open(paths[0], "w", dtype="float32", nodata=float("nan"), **common) as dst:
+        dst.write(slope, 1)
+    with rasterio.open(paths[1], "w", dtype="uint8", **common) as dst:
+        dst.write(result.classes, 1)
+    lut = np.zeros((256, 3), np.uint8)
+    for tc in TerrainClass:
+        lut[int(tc)] = CLASS_COLOURS_RGB[tc.name]
+    Image.fromarray(lut[result.classes], mode="RGB").save(paths[2])
+    summary_path = out_dir / "summary.json"
+    summary_path.write_text(json.dumps(summary or result.summary(), indent=2) + "\n", "utf-8")
+    return [*paths, summary_path]
+
+
+def _print_table(summary: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"terrain analysis: {summary['source']}", show_header=False)
+    table.add_row("shape", f"{summary['shape'][0]} x {summary['shape'][1]}")
+    table.add_row("cell size (m)", "{:.3f} x {:.3f}".format(*summary["cell_size_m"]))
+    table.add_row("method", summary["method"])
+    table.add_row("nodata", f"{100 * summary['nodata_fraction']:.2f} %")
+    for name, frac in summary["fractions"].items():
+        table.add_row(name, f"{100 * frac:.2f} %")
+    table.add_row(f"C_free (θ ≤ {summary['slope_max_deg']:g}°)", f"{100 * summary['c_free']:.2f} %")
+    s = summary["slope_deg"]
+    table.add_row(
+        "slope (deg)",
+        f"mean {s['mean']:.2f}  p50 {s['p50']:.2f}  p95 {s['p95']:.2f}  max {s['max']:.2f}",
+    )
+    e = summary["elevation_m"]
+    table.add_row("elevation (m)", f"{e['min']:.2f} .. {e['max']:.2f}")
+    table.add_row(f"P{summary['key_percentile']:g} (m)", f"{summary['key_threshold_m']:.2f}")
+    for p in summary.get("outputs", []):
+        table.add_row("wrote", p)
+    Console().print(table)
+
+
+# sample --------------------------------------------------------------------------------------
+@app.command()
+def sample(
+    source: Path | None = _SOURCE,
+    preset: str | None = _PRESET,
+    seed: int = _SEED,
+    size: int | None = _SIZE,
+    n: int = typer.Option(..., "--n", min=0, help="Number of points."),
+    classes: list[str] = _CLASSES,
+    clearance_m: float = typer.Option(
+        0.0, "--clearance-m", min=0.0, help="Minimum clearance from NO_GO and the map edge (m)."
+    ),
+    uniform: bool = typer.Option(
+        False, "--uniform", help="Terrain-blind uniform baseline (Experiment A) instead."
+    ),
+    method: str = _METHOD,
+    slope_max: float = _SLOPE_MAX,
+    key_percentile: float = _KEY_P,
+    bbox: str | None = _BBOX,
+    window: str | None = _WINDOW,
+    z_range: str | None = _ZRANGE,
+    cell_size: float | None = _CELL,
+    resample: float | None = _RESAMPLE,
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object to stdout."),
+) -> None:
+    """Rejection-free uniform points over the admissible cells (x, y metres, row, col, class).
+
+    The sampler's stream is derived from --seed (SeedSequence spawn key 1), independent of the
+    terrain's stream, so the same seed gives the same map and the same points.
+    """
+    import numpy as np
+
+    from mjtestbed.terrain.analysis import analyze as run_analysis
+    from mjtestbed.terrain.sampling import TerrainSampler, uniform_random
+
+    hm = _load(source, preset, seed, size, bbox, window, z_range, cell_size, resample)
+    result = run_analysis(hm, slope_max, key_percentile, method)
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1,)))
+    names = [c.strip() for item in classes for c in item.split(",") if c.strip()]
+    if uniform:
+        pts = uniform_random(hm, n, rng, analysis=result)
+    else:
+        pts = TerrainSampler(hm, result, clearance_m=clearance_m).sample(n, names, rng)
+    records = pts.to_records()
+    if as_json:
+        _print_json(
+            {
+                "source": str(source) if source is not None else f"preset:{preset}",
+                "seed": seed,
+                "sampler": "uniform" if uniform else "terrain",
+                "classes": names,
+                "clearance_m": clearance_m,
+                "slope_max_deg": slope_max,
+                "key_percentile": key_percentile,
+                "n": len(records),
+                "points": records,
+            }
+        )
+    else:
+        for rec in records:
+            typer.echo(
+                f"{rec['x_m']:.3f}\t{rec['y_m']:.3f}\t{rec['row']}\t{rec['col']}\t{rec['cls']}"
+            )

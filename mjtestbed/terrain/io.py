@@ -99,9 +99,9 @@ def read_heightmap(
         bbox = _check_bbox(bbox)
     suffix = path.suffix.lower()
     if suffix in PNG_SUFFIXES:
-        hm = _crop(_read_png(path, z_range, cell_size_m), bbox)
+        hm = crop_heightmap(_read_png(path, z_range, cell_size_m), bbox)
     elif suffix in NPY_SUFFIXES:
-        hm = _crop(_read_npy(path, cell_size_m), bbox)
+        hm = crop_heightmap(_read_npy(path, cell_size_m), bbox)
     else:
         hm = _read_raster(path, bbox)
     if window is not None:
@@ -191,7 +191,7 @@ def _read_npy(path: Path, cell_size_m) -> Heightmap:
     return _from_meta(arr, nodata if nodata.any() else None, _read_sidecar(path), cell_size_m)
 
 
-def _crop(hm: Heightmap, bbox: BBox | None) -> Heightmap:
+def crop_heightmap(hm: Heightmap, bbox: BBox | None) -> Heightmap:
     """Crop a metric heightmap to the posts inside a world-metres bbox."""
     if bbox is None:
         return hm
