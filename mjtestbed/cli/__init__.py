@@ -45,9 +45,9 @@ def _register() -> None:
     from mjtestbed.cli import icd as icd_cli
 
     icd_cli.register(app)  # `mjtestbed icd ...` and `mjtestbed listen`
-    from mjtestbed.cli import episode as episode_cli, replay as replay_cli, sil as sil_cli
+    from mjtestbed.cli import episode as episode_cli
 
-    app.add_typer(episode_cli.app, name="episode"), app.command("replay")(replay_cli.replay), app.command("sil")(sil_cli.sil)  # noqa: E501
+    episode_cli.register(app)  # `mjtestbed episode run`, `mjtestbed replay`, `mjtestbed sil`
 
 
 _register()

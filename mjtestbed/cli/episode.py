@@ -1,0 +1,108 @@
+"""``mjtestbed episode run``: one headless supply-run episode, optionally recorded for rerun."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from mjtestbed.errors import ConfigError
+
+app = typer.Typer(help="Run supply-run episodes.", no_args_is_help=True)
+
+SUMMARY_KEYS = (
+    "outcome",
+    "ticks",
+    "fuel_on_arrival_pct",
+    "distance_m",
+    "service",
+    "hull_collisions",
+    "mean_slip",
+    "seed",
+    "config_hash",
+)
+"""The keys the issue asks ``--json`` to print (it prints a few more after them)."""
+
+
+def _parse_set(items: list[str]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--set {item!r} must look like dotted.key=value")
+        try:
+            out[key.strip()] = json.loads(raw)
+        except json.JSONDecodeError:
+            out[key.strip()] = raw
+    return out
+
+
+@app.command("run")
+def run(
+    config: Annotated[
+        Path | None,
+        typer.Option(help="Episode TOML (default: the shipped experiments/supply_run.toml)."),
+    ] = None,
+    preset: Annotated[
+        str | None, typer.Option(help="Terrain preset, replacing the config's terrain.")
+    ] = None,
+    seed: Annotated[int, typer.Option(min=0, help="Episode seed.")] = 0,
+    sut: Annotated[str | None, typer.Option(help="SUT: greedy, risk_aware or direct.")] = None,
+    backend: Annotated[
+        str | None, typer.Option(help="Physics backend: mujoco or kinematic.")
+    ] = None,
+    record: Annotated[
+        Path | None, typer.Option(help="Write a rerun recording (.rrd) here.")
+    ] = None,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option("--set", help="Config override dotted.key=value (JSON value), repeatable."),
+    ] = None,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the summary as one JSON object.")
+    ] = False,
+) -> None:
+    """Run one supply run: start on a corridor, reach key terrain, resupply on request."""
+    from mjtestbed.kernel import load_config, run_episode
+
+    cfg = load_config(config)
+    updates = _parse_set(set_ or [])
+    if preset is not None:
+        updates.update({"terrain.preset": preset, "terrain.procedural": None, "terrain.file": None})
+    if sut is not None:
+        updates["sut"] = sut
+    if backend is not None:
+        if backend not in ("mujoco", "kinematic"):
+            raise ConfigError(f"--backend {backend!r} must be mujoco or kinematic")
+        updates["backend"] = backend
+    if updates:
+        cfg = cfg.override(updates)
+    summary = run_episode(cfg, seed, record=record).to_dict()
+    ordered = {k: summary[k] for k in SUMMARY_KEYS}
+    ordered.update({k: v for k, v in summary.items() if k not in ordered})
+    if as_json:
+        sys.stdout.write(json.dumps(ordered) + "\n")
+        return
+    table = Table(title=f"supply run: {ordered['outcome']}", show_header=False)
+    for key, value in ordered.items():
+        if isinstance(value, float):
+            value = f"{value:.2f}"
+        table.add_row(key, str(value))
+    Console().print(table)
+    if record is not None:
+        Console().print(f"recording: {record}  (replay: mjtestbed replay {record})")
+
+
+def register(root: typer.Typer) -> None:
+    """Attach ``episode``, ``replay`` and ``sil`` to the root app."""
+    from mjtestbed.cli.replay import replay
+    from mjtestbed.cli.sil import sil
+
+    root.add_typer(app, name="episode")
+    root.command("replay")(replay)
+    root.command("sil")(sil)

@@ -1,0 +1,112 @@
+"""The ``mujoco`` physics backend: the physics :class:`PhysicsWorld` behind the protocol."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from mjtestbed.kernel.backends import DriveCommand, Pose2D, VehicleState
+from mjtestbed.kernel.config import EpisodeConfig
+from mjtestbed.kernel.scenario import Scenario
+from mjtestbed.physics import PhysicsConfig, PhysicsWorld, Spawn, VehicleConfig
+from mjtestbed.terrain.heightmap import Heightmap
+
+
+class MujocoBackend:
+    """Tracked vehicles on the terrain heightfield in MuJoCo (the reference backend).
+
+    The world is built at :meth:`reset` (scene compile plus a settle with tracks braked). Each
+    :meth:`step` commands forward speed and yaw rate (skid steering, clipped to the platform
+    limits) and advances one control tick of whole physics sub-steps.
+
+    Args:
+        heightmap: the terrain.
+        dt_s: control tick, s (a multiple of the physics timestep).
+        vehicle: physics vehicle config (θ_max sets μ).
+        physics: solver and resampling settings.
+        max_speed_mps: forward speed limit of the commands, m/s.
+        max_yaw_rate_rps: yaw-rate limit of the commands, rad/s.
+    """
+
+    name = "mujoco"
+
+    def __init__(
+        self,
+        heightmap: Heightmap,
+        dt_s: float,
+        *,
+        vehicle: VehicleConfig | None = None,
+        physics: PhysicsConfig | None = None,
+        max_speed_mps: float = 5.0,
+        max_yaw_rate_rps: float = 0.8,
+    ) -> None:
+        self.heightmap = heightmap
+        self.dt_s = float(dt_s)
+        self.vehicle = vehicle or VehicleConfig()
+        self.physics = physics or PhysicsConfig()
+        self.max_speed = float(max_speed_mps)
+        self.max_yaw = float(max_yaw_rate_rps)
+        self.world: PhysicsWorld | None = None
+
+    @classmethod
+    def from_config(cls, config: EpisodeConfig, scenario: Scenario) -> MujocoBackend:
+        """The backend an episode config asks for."""
+        v = config.vehicle
+        return cls(
+            scenario.heightmap,
+            config.dt_s,
+            vehicle=VehicleConfig(
+                slope_max_deg=config.terrain.slope_max_deg,
+                immobile_time_s=v.immobilised_time_s,
+                immobile_speed_mps=v.immobilised_speed_mps,
+            ),
+            physics=PhysicsConfig(physics_cell_size_m=config.terrain.physics_cell_size_m),
+            max_speed_mps=v.max_speed_mps,
+            max_yaw_rate_rps=v.max_yaw_rate_rps,
+        )
+
+    def reset(self, spawns: Sequence[Pose2D]) -> list[VehicleState]:
+        self.world = PhysicsWorld(
+            self.heightmap,
+            [Spawn(float(x), float(y), float(h)) for x, y, h in spawns],
+            vehicle=self.vehicle,
+            config=self.physics,
+        )
+        return self._states()
+
+    def _states(self) -> list[VehicleState]:
+        assert self.world is not None
+        return [_state(t) for t in self.world.telemetry()]
+
+    def step(self, commands: Sequence[DriveCommand]) -> list[VehicleState]:
+        world = self.world
+        if world is None:
+            raise RuntimeError("MujocoBackend.step before reset")
+        for i, (fwd, yaw_rate) in enumerate(commands):
+            v = max(-self.max_speed, min(self.max_speed, float(fwd)))
+            w = max(-self.max_yaw, min(self.max_yaw, float(yaw_rate)))
+            world.set_twist(i, v, w)
+        world.advance(self.dt_s)
+        return self._states()
+
+    def close(self) -> None:
+        self.world = None
+
+
+def _state(t) -> VehicleState:
+    """A kernel VehicleState from a physics VehicleTelemetry (slip as a magnitude in [0, 1])."""
+    return VehicleState(
+        position_m=tuple(float(v) for v in t.position_m),  # type: ignore[arg-type]
+        quat_wxyz=tuple(float(v) for v in t.quat_wxyz),  # type: ignore[arg-type]
+        velocity_mps=tuple(float(v) for v in t.velocity_mps),  # type: ignore[arg-type]
+        speed_mps=float(t.speed_mps),
+        slope_deg=float(t.slope_deg),
+        pitch_deg=float(t.pitch_deg),
+        roll_deg=float(t.roll_deg),
+        slip_left=min(1.0, abs(float(t.slip_left))),
+        slip_right=min(1.0, abs(float(t.slip_right))),
+        hull_collision_count=int(t.hull_collision_count),
+        hull_max_force_n=float(t.hull_max_force_n) if math.isfinite(t.hull_max_force_n) else 0.0,
+        wheel_contacts=int(t.wheel_contacts),
+        immobilised=bool(t.immobilised),
+    )
