@@ -15,6 +15,7 @@ from mjtestbed.physics.config import PhysicsConfig, VehicleConfig
 from mjtestbed.physics.scene import Scene, TerrainField, build_scene
 from mjtestbed.physics.telemetry import VehicleTelemetry
 from mjtestbed.physics.vehicle import TrackedVehicle, slip_ratio
+from mjtestbed.terrain import analysis
 from mjtestbed.terrain.heightmap import Heightmap
 
 log = logging.getLogger(__name__)
@@ -45,11 +46,9 @@ def _as_spawn(s: SpawnLike) -> Spawn:
 
 
 def slope_field_deg(hm: Heightmap) -> np.ndarray:
-    """Slope in degrees, ``(rows, cols)`` float32, row 0 north: central differences, one-sided
-    at the edges (the terrain analysis' default method, paper eq. 1-3)."""
-    dx, dy = hm.cell_size_m
-    gy, gx = np.gradient(hm.elevation_m.astype(np.float64), dy, dx)
-    return np.degrees(np.arctan(np.hypot(gx, gy))).astype(np.float32)
+    """Slope in degrees, ``(rows, cols)`` float32, row 0 north, as the terrain analysis computes
+    it (central differences, one-sided at the edges; paper eq. 1-3): the NO_GO criterion."""
+    return np.asarray(analysis.slope_deg(hm, "central"), np.float32)
 
 
 class PhysicsWorld:
@@ -260,6 +259,11 @@ class PhysicsWorld:
     def set_twist(self, vehicle_id: int, speed_mps: float, yaw_rate_radps: float) -> None:
         """Command one vehicle's forward speed (m/s) and yaw rate (rad/s, CCW positive)."""
         self.vehicle(vehicle_id).set_twist(speed_mps, yaw_rate_radps)
+
+    def stop_all(self) -> None:
+        """Command every vehicle's tracks to zero (they brake)."""
+        for v in self.vehicles:
+            v.stop()
 
     # stepping -----------------------------------------------------------------------------
     def step(self, n_substeps: int = 1) -> None:
