@@ -229,3 +229,26 @@ def test_cli_inject_dry_run_and_errors(tmp_path):
     assert res.returncode == 2
     assert "--rate applies to the random process" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_realtime_pacing_sends_each_event_no_earlier_than_its_tick(ctx):
+    base = _events(3)
+    events = [e.model_copy(update={"tick": t}) for e, t in zip(base, (0, 2, 6), strict=True)]
+    sent: list[float] = []
+    with (
+        EventInjector(ANY_PORT, context=ctx) as inj,
+        EventSubscriber(inj.endpoint, context=ctx) as sub,
+    ):
+        inj.wait_for_subscribers(1, timeout_s=10.0)
+        t0 = time.monotonic()
+        inj.run(
+            events,
+            tick_hz=20.0,
+            pace="realtime",
+            lead_ticks=2,
+            on_publish=lambda e: sent.append(time.monotonic() - t0),
+        )
+        got = sub.receive(3, timeout_s=10.0)
+    assert got == events
+    # Due at max(0, tick - lead) / tick_hz: 0, 0, 0.2 s (lower bounds only; the machine is shared).
+    assert sent[2] >= 0.2 - 1e-3
