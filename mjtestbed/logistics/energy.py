@@ -143,7 +143,20 @@ def consumption(
         raise ConfigError(f"r_base={r_base} is below 0.0")
     if idle_burn < 0.0:
         raise ConfigError(f"idle_burn={idle_burn} is below 0.0")
-    prof = get_profile(profile)
+    return burn_unchecked(r_base, speed_mps, slope_deg, get_profile(profile), soc_pct, idle_burn)
+
+
+def burn_unchecked(
+    r_base: float,
+    speed_mps: float,
+    slope_deg: float,
+    profile: PowertrainProfile,
+    soc_pct: float,
+    idle_burn: float,
+) -> float:
+    """``consumption`` without argument checks, for callers that validated once (the manager)."""
     theta = min(abs(slope_deg), MAX_SLOPE_DEG)
-    moving = r_base * prof.rate_scale * abs(speed_mps) * (1.0 + theta / prof.slope_ref_deg)
-    return idle_burn + moving * prof.soc_factor(soc_pct)
+    moving = r_base * profile.rate_scale * abs(speed_mps) * (1.0 + theta / profile.slope_ref_deg)
+    if moving == 0.0:
+        return idle_burn
+    return idle_burn + moving * profile.soc_factor(soc_pct)

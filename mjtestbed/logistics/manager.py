@@ -19,6 +19,7 @@ engaged trial, so the outcome log is a function of the seed and the order of the
 from __future__ import annotations
 
 import logging
+import math
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -32,12 +33,18 @@ from mjtestbed.enums import OperationalStatus, ServiceOutcome
 from mjtestbed.errors import ConfigError
 from mjtestbed.logistics._toml import read_toml, validate
 from mjtestbed.logistics.constraints import ConstraintManager
-from mjtestbed.logistics.energy import DEFAULT_PROFILE, PowertrainProfile, consumption, get_profile
+from mjtestbed.logistics.energy import (
+    DEFAULT_PROFILE,
+    PowertrainProfile,
+    burn_unchecked,
+    get_profile,
+)
 from mjtestbed.logistics.service import resupply_trial
 
 log = logging.getLogger(__name__)
 
 FUEL_MAX_PCT = 100.0
+_STILL = (0.0, 0.0)
 
 
 class LogisticsConfig(BaseModel):
@@ -244,15 +251,16 @@ class LogisticsManager:
                 continue
             if e.pending_due is not None and tick >= e.pending_due:
                 self._deliver(e, tick)
-            m = Motion(*motion.get(e.entity_id, (0.0, 0.0)))
-            e.immobilised = bool(m.immobilised)
-            burn = consumption(
-                cfg.r_base,
-                m.speed_mps,
-                m.slope_deg,
-                e.profile,
-                soc_pct=e.fuel_pct,
-                idle_burn=cfg.idle_burn_pct_per_tick,
+            m = motion.get(e.entity_id, _STILL)
+            speed, slope = float(m[0]), float(m[1])
+            if not (math.isfinite(speed) and math.isfinite(slope)):
+                raise ConfigError(
+                    f"motion[{e.entity_id!r}] speed_mps={speed}, slope_deg={slope}: "
+                    "both must be finite"
+                )
+            e.immobilised = len(m) > 2 and bool(m[2])
+            burn = burn_unchecked(
+                cfg.r_base, speed, slope, e.profile, e.fuel_pct, cfg.idle_burn_pct_per_tick
             )
             e.fuel_pct = max(0.0, e.fuel_pct - burn - leak)
             self._update_status(e, tick)
@@ -295,7 +303,7 @@ class LogisticsManager:
             self._refill(e)
             reason = (
                 f"trial at p={p:g} ({level}): success, refilled now"
-                if engaged
+                if engaged and p > 0.0
                 else f"permissive ({level}): always success, refilled now"
             )
         elif outcome is ServiceOutcome.DENIAL:

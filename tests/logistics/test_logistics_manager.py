@@ -211,6 +211,8 @@ def test_bad_entities_and_values_are_config_errors():
         lm.tick(0, {"ghost": (1.0, 0.0)})
     with pytest.raises(ConfigError, match="ghost"):
         lm.request_service("ghost", 0)
+    with pytest.raises(ConfigError, match=r"speed_mps=nan, slope_deg=0.0: both must be finite"):
+        lm.tick(0, {"a": (float("nan"), 0.0)})
     assert lm.expend_ammo("a", 30) == 30 and lm.expend_ammo("a", 500) == 70
     assert lm.state("a").ammo == 0
 
