@@ -379,16 +379,19 @@ class EventInjector:
 
     @property
     def subscribers(self) -> int:
-        """Subscribers whose READY handshake arrived (their topic filters are in place)."""
+        """Connected subscribers whose READY handshake arrived (their filters are in place)."""
         return len(self._ready)
 
     def _drain_subscriptions(self, timeout_ms: int = 0) -> None:
         while self._sock.poll(timeout_ms, zmq.POLLIN):
             timeout_ms = 0
             frame = self._sock.recv()
-            if not frame or frame[0] != 1:
-                continue  # an unsubscription
+            if not frame:
+                continue
             topic = frame[1:]
+            if frame[0] == 0:  # an unsubscription (a subscriber closed or left)
+                self._ready.discard(topic)
+                continue
             if topic.startswith(READY_PREFIX):
                 if topic not in self._ready:
                     log.info("subscriber ready: %s", topic.decode("ascii", "replace"))
