@@ -1,0 +1,47 @@
+# Engine-free core of the MJTestbed Unreal plugin: JSON, ICD manifest structs and validation,
+# interpolation, coordinate conversion, telemetry encoding; the mjtestbed_mirror tool; tests.
+#
+#   cmake -S unreal_plugin/core -B unreal_plugin/core/build && cmake --build unreal_plugin/core/build -j2
+#   ctest --test-dir unreal_plugin/core/build --output-on-failure
+cmake_minimum_required(VERSION 3.20)
+project(mjtestbed_core LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+# Default: -O1 without debug info, which keeps a clean build well under a minute on 2 cores.
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Quick)
+endif()
+set(CMAKE_CXX_FLAGS_QUICK "-O1")
+
+# Unreal compiles modules without exceptions or RTTI and treats shadowing as an error; build the
+# core the same way here so that what passes here compiles there.
+set(MJT_UE_LIKE_FLAGS -fno-exceptions -fno-rtti -Wall -Wextra -Wshadow -Wpedantic -Wundef
+    -Wnon-virtual-dtor -Werror)
+
+set(MJT_BRIDGE_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../../bridge" CACHE PATH "bridge/ folder (ICD)")
+
+add_library(mjt_core STATIC
+  src/json.cpp
+  src/interpolation.cpp
+  src/coords.cpp
+  src/icd.cpp
+  src/telemetry.cpp
+  src/entity_mirror.cpp
+)
+target_include_directories(mjt_core PUBLIC include)
+target_compile_options(mjt_core PRIVATE ${MJT_UE_LIKE_FLAGS})
+
+add_executable(mjtestbed_mirror tools/mjtestbed_mirror.cpp)
+target_link_libraries(mjtestbed_mirror PRIVATE mjt_core)
+target_compile_options(mjtestbed_mirror PRIVATE -Wall -Wextra -Wshadow -Werror)
+
+enable_testing()
+foreach(suite json interpolation coords icd examples telemetry entity_mirror)
+  add_executable(test_${suite} tests/test_${suite}.cpp)
+  target_link_libraries(test_${suite} PRIVATE mjt_core)
+  target_compile_options(test_${suite} PRIVATE -Wall -Wextra -Werror)
+  target_compile_definitions(test_${suite} PRIVATE MJT_BRIDGE_DIR="${MJT_BRIDGE_DIR}")
+  add_test(NAME core.${suite} COMMAND test_${suite})
+endforeach()
