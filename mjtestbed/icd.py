@@ -406,30 +406,41 @@ class ScenarioManifest(Message):
     entities: tuple[EntityState, ...] = Field(
         max_length=4096,
         strict=False,
-        description="Entities, unique ids (at most ~280 fit a datagram).",
+        description="Entities, unique ids (about 160 fit one datagram; see bridge/README.md).",
     )
     constraints: ActiveConstraints = Field(
         default_factory=ActiveConstraints, description="Constraints in force."
     )
 
     def _check(self) -> None:
+        entities = self.entities
+        if not entities:
+            return
         b = self.world_bounds
-        seen: set[str] = set()
-        for i, e in enumerate(self.entities):
-            x, y, z = e.position_m
-            if not (
-                b.x_min_m <= x <= b.x_max_m
-                and b.y_min_m <= y <= b.y_max_m
-                and b.z_min_m <= z <= b.z_max_m
-            ):
-                raise ValueError(
-                    f"entities[{i}] ({e.id!r}) position_m={list(e.position_m)} lies outside "
-                    f"world_bounds x [{b.x_min_m}, {b.x_max_m}], y [{b.y_min_m}, {b.y_max_m}], "
-                    f"z [{b.z_min_m}, {b.z_max_m}]"
-                )
-            if e.id in seen:
-                raise ValueError(f"entities[{i}] id {e.id!r} is a duplicate; ids must be unique")
-            seen.add(e.id)
+        # C-level passes (zip/min/max/set) first; the per-entity loop runs only to name an error.
+        xs, ys, zs = zip(*[e.position_m for e in entities], strict=True)
+        if not (
+            b.x_min_m <= min(xs)
+            and max(xs) <= b.x_max_m
+            and b.y_min_m <= min(ys)
+            and max(ys) <= b.y_max_m
+            and b.z_min_m <= min(zs)
+            and max(zs) <= b.z_max_m
+        ):
+            for i, e in enumerate(entities):
+                x, y, z = e.position_m
+                if not (
+                    b.x_min_m <= x <= b.x_max_m
+                    and b.y_min_m <= y <= b.y_max_m
+                    and b.z_min_m <= z <= b.z_max_m
+                ):
+                    raise ValueError(
+                        f"entities[{i}] ({e.id!r}) position_m={list(e.position_m)} lies outside "
+                        f"world_bounds x [{b.x_min_m}, {b.x_max_m}], "
+                        f"y [{b.y_min_m}, {b.y_max_m}], z [{b.z_min_m}, {b.z_max_m}]"
+                    )
+        if len({e.id for e in entities}) != len(entities):
+            _unique_ids((e.id for e in entities), "entities")
 
     def _oversize_message(self, n_bytes: int) -> str:
         return (
@@ -495,7 +506,8 @@ class TelemetryPacket(Message):
     )
 
     def _check(self) -> None:
-        _unique_ids((e.entity_id for e in self.entities), "entities")
+        if len({e.entity_id for e in self.entities}) != len(self.entities):
+            _unique_ids((e.entity_id for e in self.entities), "entities")
 
     def _oversize_message(self, n_bytes: int) -> str:
         return (

@@ -1,0 +1,327 @@
+"""ICD benchmark: build + validate + serialise manifests, parse them back, and UDP at 60 Hz.
+
+Run: ``.venv/bin/python benchmarks/icd.py [--quick] [--json]``. Prints medians (µs) of our paths
+beside a plain pydantic reference in the same process (vanilla models with the same fields and
+rules, ``model_validate`` from a dict + ``model_dump_json``), the largest entity count that fits a
+datagram, and loss / one-way latency of a 60 Hz manifest stream on loopback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import math
+import statistics
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel, Field, model_validator
+
+from mjtestbed.icd import (
+    MAX_DATAGRAM_BYTES,
+    EntityKind,
+    EntityState,
+    OperationalStatus,
+    ScenarioManifest,
+    ThreatLevel,
+    example_manifest,
+    parse_manifest,
+)
+from mjtestbed.transport import ManifestPublisher, ManifestReceiver
+
+# --------------------------------------------------------------------------- plain reference
+
+
+class RefEntity(BaseModel):
+    """The obvious pydantic model of an entity (default config, model validator for the quat)."""
+
+    id: str = Field(min_length=1, max_length=64)
+    kind: EntityKind
+    position_m: tuple[float, float, float]
+    quat_wxyz: tuple[float, float, float, float]
+    velocity_mps: tuple[float, float, float]
+    fuel_pct: float = Field(ge=0, le=100)
+    ammo: int = Field(ge=0)
+    status: OperationalStatus
+    speed_mps: float | None = Field(None, ge=0)
+    slope_deg: float | None = Field(None, ge=0, le=90)
+    heading_deg: float | None = Field(None, ge=0, lt=360)
+
+    @model_validator(mode="after")
+    def _quat(self) -> RefEntity:
+        if abs(math.sqrt(sum(c * c for c in self.quat_wxyz)) - 1.0) > 1e-3:
+            raise ValueError("quat_wxyz is not a unit quaternion")
+        return self
+
+
+class RefBounds(BaseModel):
+    x_min_m: float
+    y_min_m: float
+    x_max_m: float
+    y_max_m: float
+    z_min_m: float
+    z_max_m: float
+
+
+class RefEnvironment(BaseModel):
+    time_of_day_h: float = Field(ge=0, lt=24)
+    visibility_m: float = Field(gt=0)
+    fog_density: float = Field(ge=0, le=1)
+    sun_azimuth_deg: float = Field(ge=0, lt=360)
+    sun_elevation_deg: float = Field(ge=-90, le=90)
+    threat_level: ThreatLevel
+
+
+class RefConstraints(BaseModel):
+    interdiction_rate: float = Field(0.0, ge=0, le=1)
+    latency_ticks: int = Field(0, ge=0)
+    fuel_leak_pct_per_tick: float = Field(0.0, ge=0)
+    speed_limit_factor: float = Field(1.0, ge=0, le=1)
+
+
+class RefManifest(BaseModel):
+    schema_version: str = "1.0"
+    scenario_id: str = Field(min_length=1, max_length=64)
+    tick: int = Field(ge=0)
+    sim_time_s: float = Field(ge=0)
+    world_bounds: RefBounds
+    environment: RefEnvironment
+    entities: list[RefEntity]
+    constraints: RefConstraints
+
+    @model_validator(mode="after")
+    def _inside(self) -> RefManifest:
+        b = self.world_bounds
+        seen = set()
+        for e in self.entities:
+            x, y, z = e.position_m
+            if not (
+                b.x_min_m <= x <= b.x_max_m
+                and b.y_min_m <= y <= b.y_max_m
+                and b.z_min_m <= z <= b.z_max_m
+            ):
+                raise ValueError(f"{e.id} outside world bounds")
+            if e.id in seen:
+                raise ValueError(f"{e.id} duplicate")
+            seen.add(e.id)
+        return self
+
+
+# --------------------------------------------------------------------------- inputs
+
+
+def entity_rows(n: int, seed: int = 0, optional: bool = True) -> list[dict[str, Any]]:
+    """``n`` entities as plain Python values, full float64 precision (what physics produces)."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for i in range(n):
+        yaw = float(rng.uniform(-np.pi, np.pi))
+        row: dict[str, Any] = dict(
+            id=f"vehicle-{i:04d}",
+            kind="TRACKED_VEHICLE",
+            position_m=tuple(
+                (rng.uniform(-999.0, 999.0), rng.uniform(-999.0, 999.0), rng.uniform(0, 400))
+            ),
+            quat_wxyz=(math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)),
+            velocity_mps=tuple(float(v) for v in rng.normal(size=3)),
+            fuel_pct=float(rng.uniform(0.0, 100.0)),
+            ammo=int(rng.integers(0, 1000)),
+            status="NOMINAL",
+        )
+        row["position_m"] = tuple(float(v) for v in row["position_m"])
+        if optional:
+            row.update(
+                speed_mps=float(rng.uniform(0.0, 10.0)),
+                slope_deg=float(rng.uniform(0.0, 40.0)),
+                heading_deg=float(rng.uniform(0.0, 360.0)),
+            )
+        rows.append(row)
+    return rows
+
+
+def manifest_dict(rows: list[dict[str, Any]], tick: int = 0) -> dict[str, Any]:
+    base = json.loads(example_manifest(0).to_json_bytes())
+    base.update(tick=tick, entities=rows)
+    return base
+
+
+# --------------------------------------------------------------------------- timing
+
+
+def median_us(fn: Callable[[], object], repeat: int) -> float:
+    """Median wall time of ``fn`` in µs (GC paused while timing; best median of 3 rounds)."""
+    fn()
+    best = math.inf
+    for _ in range(3):
+        gc.disable()
+        try:
+            samples = []
+            for _ in range(repeat):
+                t = time.perf_counter()
+                fn()
+                samples.append(time.perf_counter() - t)
+        finally:
+            gc.enable()
+        best = min(best, statistics.median(samples))
+    return best * 1e6
+
+
+def bench_build(n: int, repeat: int) -> dict[str, float]:
+    rows = entity_rows(n)
+    data = manifest_dict(rows)
+    unbounded = n > 150
+    build = ScenarioManifest.unbounded if unbounded else ScenarioManifest
+
+    def ours_one_call() -> bytes:
+        return build(**data).to_json_bytes()
+
+    def ours_typed() -> bytes:
+        entities = [EntityState.model_validate(r) for r in rows]
+        return build(**dict(data, entities=entities)).to_json_bytes()
+
+    static = [EntityState.model_validate(r) for r in rows]
+
+    def ours_reused_entities() -> bytes:
+        return build(**dict(data, entities=static)).to_json_bytes()
+
+    def reference() -> str:
+        return RefManifest.model_validate(data).model_dump_json()
+
+    wire = build(**data).to_json_bytes()
+    ref_wire = reference().encode()
+
+    def ours_parse() -> ScenarioManifest:
+        return parse_manifest(wire)
+
+    def ref_parse() -> RefManifest:
+        return RefManifest.model_validate_json(ref_wire)
+
+    return {
+        "entities": n,
+        "bytes": len(wire),
+        "ours_dict_us": median_us(ours_one_call, repeat),
+        "ours_typed_us": median_us(ours_typed, repeat),
+        "ours_reused_entities_us": median_us(ours_reused_entities, repeat),
+        "reference_us": median_us(reference, repeat),
+        "ours_parse_us": median_us(ours_parse, repeat),
+        "reference_parse_us": median_us(ref_parse, repeat),
+    }
+
+
+def max_entities(optional: bool) -> int:
+    """Largest entity count whose manifest fits one datagram (full-precision floats)."""
+    rows = entity_rows(400, seed=1, optional=optional)
+    lo, hi = 1, 400
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        size = len(ScenarioManifest.unbounded(**manifest_dict(rows[:mid])).to_json_bytes())
+        if size <= MAX_DATAGRAM_BYTES:
+            lo = mid
+        else:
+            hi = mid - 1
+    return lo
+
+
+def bench_udp(rate_hz: float, duration_s: float, n_entities: int) -> dict[str, float]:
+    """Loss and one-way latency (send → validated message in the receiver) on loopback."""
+    n = int(rate_hz * duration_s)
+    base = ScenarioManifest(**manifest_dict(entity_rows(n_entities)))
+    msgs = [base.model_copy(update={"tick": k}) for k in range(n)]
+    sent_at: dict[int, float] = {}
+    recv_at: dict[int, float] = {}
+    done = threading.Event()
+    with ManifestReceiver(port=0) as rx:
+
+        def receive() -> None:
+            while not done.is_set():
+                if rx.wait(0.05):
+                    for m in rx.poll():
+                        recv_at[m.tick] = time.monotonic()
+
+        thread = threading.Thread(target=receive, daemon=True)
+        thread.start()
+        with ManifestPublisher(rx.address, rate_hz=rate_hz) as pub:
+            t0 = time.monotonic()
+            for m in msgs:
+                pub.publish(m)
+                sent_at[m.tick] = time.monotonic()
+            elapsed = time.monotonic() - t0
+            late = pub.stats.late_ticks
+        time.sleep(0.2)
+        done.set()
+        thread.join(2.0)
+        dropped = rx.stats.dropped_total
+    lat_ms = sorted((recv_at[k] - sent_at[k]) * 1e3 for k in recv_at if k in sent_at)
+    return {
+        "rate_hz": rate_hz,
+        "entities": n_entities,
+        "sent": n,
+        "received": len(recv_at),
+        "loss_pct": 100.0 * (n - len(recv_at)) / n,
+        "invalid": dropped,
+        "achieved_rate_hz": (n - 1) / elapsed if n > 1 else 0.0,
+        "late_ticks": late,
+        "latency_p50_ms": float(np.percentile(lat_ms, 50)) if lat_ms else math.nan,
+        "latency_p99_ms": float(np.percentile(lat_ms, 99)) if lat_ms else math.nan,
+        "latency_max_ms": lat_ms[-1] if lat_ms else math.nan,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repeats, 2 s of UDP")
+    parser.add_argument("--json", action="store_true", help="print the figures as JSON")
+    args = parser.parse_args()
+    repeat = 60 if args.quick else 300
+    results: dict[str, Any] = {
+        "build_100": bench_build(100, repeat),
+        "build_1000": bench_build(1000, max(repeat // 10, 10)),
+        "max_entities_per_datagram": {
+            "with_optional_fields": max_entities(True),
+            "without_optional_fields": max_entities(False),
+        },
+        "udp_60hz": bench_udp(60.0, 2.0 if args.quick else 5.0, 100),
+    }
+    if args.json:
+        print(json.dumps(results, indent=2))
+        return
+    targets = {100: 300.0, 1000: 3000.0}
+    print("build + validate + serialise one manifest (median, µs):")
+    hdr = f"  {'entities':>8} {'bytes':>8} {'ours(dict)':>11} {'ours(typed)':>12}"
+    print(hdr + f" {'ours(reused)':>13} {'reference':>10} {'ref/ours':>9} {'target':>7}")
+    for key in ("build_100", "build_1000"):
+        r = results[key]
+        print(
+            f"  {r['entities']:>8} {r['bytes']:>8} {r['ours_dict_us']:>11.0f} "
+            f"{r['ours_typed_us']:>12.0f} {r['ours_reused_entities_us']:>13.0f} "
+            f"{r['reference_us']:>10.0f} {r['reference_us'] / r['ours_dict_us']:>8.2f}x "
+            f"{targets[r['entities']]:>7.0f}"
+        )
+    print("parse + validate one manifest from wire bytes (median, µs):")
+    for key in ("build_100", "build_1000"):
+        r = results[key]
+        print(
+            f"  {r['entities']:>8} entities: ours {r['ours_parse_us']:.0f}, reference "
+            f"{r['reference_parse_us']:.0f} ({r['reference_parse_us'] / r['ours_parse_us']:.2f}x)"
+        )
+    mx = results["max_entities_per_datagram"]
+    print(
+        f"largest manifest in one {MAX_DATAGRAM_BYTES:,}-byte datagram: "
+        f"{mx['with_optional_fields']} entities with speed/slope/heading, "
+        f"{mx['without_optional_fields']} without"
+    )
+    u = results["udp_60hz"]
+    print(
+        f"UDP loopback at {u['rate_hz']:.0f} Hz, {u['entities']} entities: sent {u['sent']}, "
+        f"received {u['received']} (loss {u['loss_pct']:.2f}%), rate {u['achieved_rate_hz']:.2f} "
+        f"Hz, late ticks {u['late_ticks']}, one-way latency p50 {u['latency_p50_ms']:.3f} ms, "
+        f"p99 {u['latency_p99_ms']:.3f} ms, max {u['latency_max_ms']:.3f} ms"
+    )
+
+
+if __name__ == "__main__":
+    main()
