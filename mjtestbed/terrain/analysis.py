@@ -8,7 +8,7 @@ from typing import Literal
 import numpy as np
 
 from mjtestbed.enums import TerrainClass
-from mjtestbed.errors import ConfigError
+from mjtestbed.errors import ConfigError, TerrainError
 from mjtestbed.terrain.heightmap import Heightmap
 
 
@@ -304,6 +304,40 @@ def analyze(
         method=method,
         heightmap=hm,
     )
+
+
+def classify(
+    slope_deg: np.ndarray,
+    elevation_m: np.ndarray,
+    nodata: np.ndarray | None = None,
+    slope_max_deg: float = 30.0,
+    key_percentile: float = 80.0,
+) -> tuple[np.ndarray, float]:
+    """Classes from a given slope field (the rule of :func:`analyze`, applied to degrees).
+
+    Args:
+        slope_deg: ``(rows, cols)`` slope in degrees.
+        elevation_m: ``(rows, cols)`` elevation in metres.
+        nodata: optional ``(rows, cols)`` bool mask; nodata cells are NO_GO and are left out of
+            the percentile.
+        slope_max_deg: θ_max; cells with ``slope_deg > slope_max_deg`` are NO_GO.
+        key_percentile: k of P_k over all valid elevations.
+
+    Returns:
+        ``(classes, P_k)``: ``(rows, cols)`` uint8 TerrainClass codes and the threshold (m).
+    """
+    _check_thresholds(slope_max_deg, key_percentile)
+    slope_deg = np.asarray(slope_deg)
+    elev = np.asarray(elevation_m, np.float32)
+    if slope_deg.shape != elev.shape:
+        raise TerrainError(f"slope shape {slope_deg.shape} differs from elevation {elev.shape}")
+    nodata = np.zeros(elev.shape, bool) if nodata is None else np.asarray(nodata, bool)
+    if nodata.all():
+        raise TerrainError("every cell is nodata: no valid elevation to classify")
+    threshold = _percentile_valid(elev, nodata, key_percentile)
+    classes = np.where(elev >= _f32_at_least(threshold), _KEY, _CORRIDOR)
+    classes[(slope_deg > slope_max_deg) | nodata] = _NO_GO
+    return classes, threshold
 
 
 def _analyze_numpy(

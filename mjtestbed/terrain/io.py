@@ -218,6 +218,7 @@ def _window_or_error(hm: Heightmap, r0: int, c0: int, r1: int, c1: int, bbox: BB
 def _read_raster(path: Path, bbox: BBox | None) -> Heightmap:
     import rasterio
     from rasterio.errors import RasterioIOError
+    from rasterio.transform import Affine
     from rasterio.windows import Window as RWindow
 
     try:
@@ -244,7 +245,8 @@ def _read_raster(path: Path, bbox: BBox | None) -> Heightmap:
                     f"(bounds {tuple(src.bounds)})"
                 )
             rwin = RWindow(c0, r0, c1 - c0 + 1, r1 - r0 + 1)
-            t = src.window_transform(rwin)
+            # (src.window_transform uses affine's deprecated `*`; shift the origin directly)
+            t = Affine(t.a, 0.0, t.c + c0 * t.a, 0.0, t.e, t.f + r0 * t.e)
         band = src.read(1, window=rwin, masked=True)
         crs = src.crs
     data = np.ma.getdata(band).astype(np.float64)

@@ -86,9 +86,10 @@ class TerrainSampler:
 
     A cell is admissible for a request when its class is one of the requested classes and,
     with ``clearance_m > 0``, its centre lies at least ``clearance_m + r_j`` metres from every
-    NO_GO cell centre and from the map border, where ``r_j`` (half a cell diagonal) covers the
-    jitter inside the cell. Every returned point is therefore at least ``clearance_m`` from any
-    NO_GO cell centre and from the map edge.
+    NO_GO cell centre, where ``r_j`` (half a cell diagonal) covers the jitter inside the cell,
+    and the map is treated as ringed by NO_GO one cell outside its edge posts. Every returned
+    point is therefore at least ``clearance_m`` from any NO_GO cell centre and at least
+    ``clearance_m - dx`` from the map edge.
 
     Args:
         hm: the heightmap that was analysed.
