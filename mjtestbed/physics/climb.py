@@ -50,7 +50,7 @@ class ClimbResult:
         distance_m: signed distance travelled along the ramp surface (up positive), metres.
         mean_slip: mean of the two tracks' slip ratios over the run.
         max_pitch_deg: largest nose-up pitch seen, degrees.
-        duration_s: simulated drive time in seconds.
+        duration_s: simulated drive time in seconds (shorter when it slid back).
         command_mps: commanded track speed in m/s.
     """
 
@@ -74,14 +74,17 @@ def climb(
     config: PhysicsConfig | None = None,
     speed_mps: float = 2.0,
     duration_s: float = 8.0,
-    min_progress: float = 0.5,
+    min_progress: float = 0.2,
+    slide_back_m: float = 3.0,
 ) -> ClimbResult:
     """Spawn at rest on a planar ramp facing up-slope, drive forward, measure the progress.
 
     The vehicle is placed on the slope and settled with its tracks braked (on a slope beyond
     the traction limit it already slides back), then commanded ``speed_mps`` for
     ``duration_s``. It climbed when it advanced up-slope at least ``min_progress`` x
-    ``speed_mps`` x ``duration_s``.
+    ``speed_mps`` x ``duration_s`` (a steady climb at a fifth of the commanded speed or
+    better; near the limit the tracks slip heavily but the hull still gains height). A run
+    stops early once the vehicle has slid ``slide_back_m`` down the ramp.
 
     Raises:
         PhysicsError: for a bad slope or a ramp too short for the run.
@@ -101,20 +104,23 @@ def climb(
     tick = 0.1
     n_ticks = round(duration_s / tick)
     slips, pitch_max = [], -90.0
+    cos_s = math.cos(math.radians(slope_deg))
     for _ in range(n_ticks):
         world.advance(tick)
         t = world.telemetry()[0]
         slips.append(0.5 * (t.slip_left + t.slip_right))
         pitch_max = max(pitch_max, t.pitch_deg)
+        if (t.position_m[0] - x0) / cos_s < -slide_back_m:
+            break
     x1 = world.telemetry()[0].position_m[0]
-    distance = (x1 - x0) / math.cos(math.radians(slope_deg))
+    distance = (x1 - x0) / cos_s
     return ClimbResult(
         slope_deg=float(slope_deg),
         climbed=bool(distance >= min_progress * speed_mps * duration_s),
         distance_m=float(distance),
         mean_slip=float(np.mean(slips)),
         max_pitch_deg=float(pitch_max),
-        duration_s=float(n_ticks * tick),
+        duration_s=float(world.time_s),
         command_mps=float(speed_mps),
     )
 
