@@ -48,6 +48,9 @@ def _register() -> None:
     from mjtestbed.cli import episode as episode_cli
 
     episode_cli.register(app)  # `mjtestbed episode run`, `mjtestbed replay`, `mjtestbed sil`
+    from mjtestbed.cli import vehicle as vehicle_cli
+
+    vehicle_cli.register(app)  # `mjtestbed vehicle climb|gradeability`, `mjtestbed scene export`
 
 
 _register()
