@@ -1,8 +1,86 @@
-"""``mjtestbed sil``: a real-time software-in-the-loop session (placeholder until it lands)."""
+"""``mjtestbed sil``: a real-time software-in-the-loop session (physics telemetry over UDP)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+from pathlib import Path
+from typing import Annotated
 
 import typer
+from rich.console import Console
+from rich.table import Table
 
 
-def sil() -> None:
-    """Run the kernel in real time against UDP physics telemetry."""
-    raise typer.Exit(1)
+def sil(
+    config: Annotated[
+        Path | None, typer.Option(help="Episode TOML (default: experiments/supply_run.toml).")
+    ] = None,
+    seed: Annotated[int, typer.Option(min=0, help="Scenario seed.")] = 0,
+    rate: Annotated[float, typer.Option(help="Tick and manifest rate, Hz (1-1000).")] = 60.0,
+    duration: Annotated[
+        float | None, typer.Option(help="Stop after this many seconds (default: until Ctrl-C).")
+    ] = None,
+    entities: Annotated[
+        int, typer.Option(min=1, help="Convoy size: 1 physical lead + N-1 kinematic followers.")
+    ] = 1,
+    manifest_to: Annotated[
+        list[str] | None,
+        typer.Option(help="Manifest target HOST:PORT, repeatable (default 127.0.0.1:3000)."),
+    ] = None,
+    telemetry_port: Annotated[
+        int, typer.Option(help="UDP port the kernel receives physics telemetry on (0 = any).")
+    ] = 3001,
+    command_port: Annotated[
+        int, typer.Option(help="UDP port the kernel receives external SUT commands on (0 = any).")
+    ] = 3002,
+    events: Annotated[
+        str | None, typer.Option(help="ZeroMQ endpoint of an event injector (tcp://host:port).")
+    ] = None,
+    physics: Annotated[
+        str,
+        typer.Option(
+            help="Runner engine: mujoco, kinematic, or external (no runner: an Unreal Chaos "
+            "client sends the telemetry)."
+        ),
+    ] = "mujoco",
+    runner_command_to: Annotated[
+        str | None,
+        typer.Option(help="physics=external: HOST:PORT to send drive commands to."),
+    ] = None,
+    sut: Annotated[
+        str | None, typer.Option(help="Built-in SUT for the lead (external commands override).")
+    ] = None,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the statistics as one JSON object.")
+    ] = False,
+) -> None:
+    """Run the kernel in real time: physics telemetry in on UDP, manifests out, events in."""
+    from mjtestbed.kernel import load_config
+    from mjtestbed.kernel.sil import SilSession
+
+    session = SilSession(
+        load_config(config),
+        seed,
+        rate_hz=rate,
+        duration_s=duration,
+        entities=entities,
+        manifest_to=manifest_to or ["127.0.0.1:3000"],
+        telemetry_port=telemetry_port,
+        command_port=command_port,
+        events=events,
+        physics=physics,
+        runner_command_to=runner_command_to,
+        sut=sut,
+    )
+    signal.signal(signal.SIGINT, session.stop)
+    signal.signal(signal.SIGTERM, session.stop)
+    stats = session.run().as_dict()
+    if as_json:
+        sys.stdout.write(json.dumps(stats) + "\n")
+        return
+    table = Table(title="SIL session", show_header=False)
+    for key, value in stats.items():
+        table.add_row(key, f"{value:.2f}" if isinstance(value, float) else str(value))
+    Console().print(table)

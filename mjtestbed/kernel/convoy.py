@@ -9,9 +9,8 @@ map). Followers are cheap (no physics), so a 100-entity SIL session runs at 60 H
 
 from __future__ import annotations
 
+import bisect
 import math
-
-import numpy as np
 
 from mjtestbed.kernel.backends import SurfaceGrid, VehicleState, quat_from_ypr
 from mjtestbed.terrain.analysis import TerrainAnalysis
@@ -65,7 +64,7 @@ class ConvoyTrail:
 
     def _at(self, s: float) -> tuple[float, float, float]:
         s_arr = self._s
-        j = int(np.searchsorted(s_arr, s))
+        j = bisect.bisect_left(s_arr, s)
         j = min(max(j, 1), len(s_arr) - 1)
         (ax, ay), (bx, by) = self._pts[j - 1], self._pts[j]
         seg = s_arr[j] - s_arr[j - 1]

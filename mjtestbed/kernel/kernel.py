@@ -56,6 +56,8 @@ LEAD_ID = "vehicle-0"
 """Entity id of the SUT's vehicle."""
 GOAL_ID = "goal"
 """Entity id of the goal marker in the manifest."""
+SCRIPTED_EVENT_ID_BASE = 1 << 40
+"""Scripted events get ids from here, so they never collide with an injector's ids."""
 
 
 def follower_id(i: int) -> str:
@@ -108,6 +110,8 @@ class EnvironmentLogicKernel:
         event_source: external events (e.g. ``EventSubscriber.poll``), polled every tick.
         command_source: external SUT commands, polled every tick; when it returns a command for
             the lead, that command replaces the built-in SUT's.
+        stop_at_outcome: end the episode at its outcome (headless); False keeps ticking with
+            the lead stopped (a live SIL session runs for its duration).
     """
 
     def __init__(
@@ -120,8 +124,10 @@ class EnvironmentLogicKernel:
         scenario: Scenario | None = None,
         event_source: EventSource | None = None,
         command_source: CommandSource | None = None,
+        stop_at_outcome: bool = True,
     ) -> None:
         self.config = config
+        self.stop_at_outcome = bool(stop_at_outcome)
         self.seed = int(seed)
         self.scenario = scenario if scenario is not None else build_scenario(config, self.seed)
         sc = self.scenario
@@ -262,7 +268,7 @@ class EnvironmentLogicKernel:
                     scenario_id=self.config.scenario_id,
                     tick=ev.tick,
                     sim_time_s=ev.tick * self.dt_s,
-                    event_id=order,
+                    event_id=SCRIPTED_EVENT_ID_BASE + order,
                     topic=ev.topic,
                     event_type=ev.event_type,
                     payload=EventPayload.model_validate(ev.payload, strict=False),
@@ -275,7 +281,7 @@ class EnvironmentLogicKernel:
         """Advance one tick; returns what it did. Raises ConfigError once the episode ended."""
         if self.manifest is None:
             self.reset()
-        if self.outcome is not None:
+        if self.outcome is not None and self.stop_at_outcome:
             raise ConfigError(f"episode already ended at tick {self.tick} ({self.outcome.value})")
         k = self.tick + 1
         # 1. events
@@ -354,7 +360,9 @@ class EnvironmentLogicKernel:
             ext = self.command_source(k).get(LEAD_ID)
             if ext is not None:
                 return self._from_sut_command(ext)
-        if self.logistics.state(LEAD_ID).status is OperationalStatus.DISABLED:
+        if self.outcome is not None or (
+            self.logistics.state(LEAD_ID).status is OperationalStatus.DISABLED
+        ):
             return Command()
         return self.sut.observe(self.manifest, self.states[LEAD_ID])
 
@@ -379,6 +387,8 @@ class EnvironmentLogicKernel:
         )
 
     def _check_end(self, lead: VehicleState) -> None:
+        if self.outcome is not None:
+            return
         cfg = self.config
         gx, gy = self.scenario.goal_xy
         st = self.logistics.state(LEAD_ID)
@@ -393,9 +403,24 @@ class EnvironmentLogicKernel:
         elif lead.immobilised:
             self.outcome = EpisodeOutcome.IMMOBILIZED
             self.outcome_reason = f"immobilised at tick {self.tick}"
+        elif not self._inside(lead.position_m):
+            self.outcome = EpisodeOutcome.IMMOBILIZED
+            self.outcome_reason = f"left the map at tick {self.tick}"
         elif self.tick >= cfg.mission.max_ticks:
             self.outcome = EpisodeOutcome.TIMEOUT
             self.outcome_reason = f"max_ticks={cfg.mission.max_ticks} reached"
+
+    def _inside(self, p: tuple[float, float, float]) -> bool:
+        b = self.bounds
+        return b.x_min_m <= p[0] <= b.x_max_m and b.y_min_m <= p[1] <= b.y_max_m
+
+    def _clamped(self, p: tuple[float, float, float]) -> tuple[float, float, float]:
+        b = self.bounds
+        return (
+            min(max(float(p[0]), b.x_min_m), b.x_max_m),
+            min(max(float(p[1]), b.y_min_m), b.y_max_m),
+            min(max(float(p[2]), b.z_min_m), b.z_max_m),
+        )
 
     @property
     def done(self) -> bool:
@@ -432,7 +457,9 @@ class EnvironmentLogicKernel:
                 EntityState(
                     id=eid,
                     kind=EntityKind.TRACKED_VEHICLE,
-                    position_m=st.position_m,
+                    # Clamped so a vehicle that just drove off the map (an IMMOBILIZED end)
+                    # still gives a valid manifest; inside the map this is the identity.
+                    position_m=self._clamped(st.position_m),
                     quat_wxyz=st.quat_wxyz,
                     velocity_mps=st.velocity_mps,
                     fuel_pct=float(lg.fuel_pct),

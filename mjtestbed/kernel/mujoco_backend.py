@@ -47,6 +47,7 @@ class MujocoBackend:
         self.max_speed = float(max_speed_mps)
         self.max_yaw = float(max_yaw_rate_rps)
         self.world: PhysicsWorld | None = None
+        self._k = 0
 
     @classmethod
     def from_config(cls, config: EpisodeConfig, scenario: Scenario) -> MujocoBackend:
@@ -72,6 +73,7 @@ class MujocoBackend:
             vehicle=self.vehicle,
             config=self.physics,
         )
+        self._k = 0
         return self._states()
 
     def _states(self) -> list[VehicleState]:
@@ -86,7 +88,14 @@ class MujocoBackend:
             v = max(-self.max_speed, min(self.max_speed, float(fwd)))
             w = max(-self.max_yaw, min(self.max_yaw, float(yaw_rate)))
             world.set_twist(i, v, w)
-        world.advance(self.dt_s)
+        # Whole physics sub-steps on a fixed schedule: tick k ends at round(k·dt/timestep)
+        # sub-steps, so rates whose period is not a multiple of the timestep (60 Hz at 5 ms)
+        # keep exact long-run time.
+        ts = world.timestep_s
+        n = round((self._k + 1) * self.dt_s / ts) - round(self._k * self.dt_s / ts)
+        self._k += 1
+        if n > 0:
+            world.step(n)
         return self._states()
 
     def close(self) -> None:
