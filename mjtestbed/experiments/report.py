@@ -542,18 +542,29 @@ def figures_b(res: dict[str, Any], out_dir: Path) -> list[str]:
 
 
 def _service_bars(ax: Any, conds: Sequence[tuple[str, dict[str, Any]]]) -> None:
+    """Stacked observed shares per condition, with the configured (eq. 6) boundaries as ticks."""
     cols = {"success": "#2e8b57", "denial": "#c0392b", "latency": "#e0a800"}
     xs = np.arange(len(conds))
     bottom = np.zeros(len(conds))
+    exp_bottom = np.zeros(len(conds))
     for k, col in cols.items():
         vals = np.array([c["service_check"][k]["observed"] * 100 for _, c in conds])
         ax.bar(xs, vals, 0.6, bottom=bottom, color=col, label=k)
-        for x, b, v, (_, c) in zip(xs, bottom, vals, conds, strict=True):
+        for x, b, v in zip(xs, bottom, vals, strict=True):
             if v > 3:
                 ax.text(x, b + v / 2, f"{v:.0f}%", ha="center", va="center", fontsize=7)
-            exp = c["service_check"][k]["expected"] * 100
-            ax.plot([x + 0.32, x + 0.42], [b + exp] * 2, color="black", lw=1)
         bottom += vals
+        exp_bottom += np.array([c["service_check"][k]["expected"] * 100 for _, c in conds])
+        if k != "latency":
+            ax.hlines(
+                exp_bottom,
+                xs - 0.34,
+                xs + 0.34,
+                colors="black",
+                linestyles="dashed",
+                lw=1,
+                label="configured (eq. 6)" if k == "success" else None,
+            )
     ax.set_xticks(
         xs,
         [
