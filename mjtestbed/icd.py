@@ -460,7 +460,7 @@ class EntityTelemetry(_Part):
     position_m: Vec3 = Field(description="Hull position [x, y, z], ENU (m).")
     quat_wxyz: UnitQuat = Field(description="Hull orientation, unit quaternion [w, x, y, z].")
     velocity_mps: Vec3 = Field(description="Hull linear velocity [vx, vy, vz], ENU (m/s).")
-    speed_mps: StrictFloat = Field(ge=0.0, description="Ground speed |v_xy| (m/s), >= 0.")
+    speed_mps: StrictFloat = Field(ge=0.0, description="Speed, the norm of velocity_mps (m/s).")
     slope_deg: StrictFloat = Field(
         ge=0.0, le=90.0, description="Terrain slope under the vehicle (deg), [0, 90]."
     )
@@ -473,8 +473,9 @@ class EntityTelemetry(_Part):
     slip_left: StrictFloat = Field(
         ge=0.0,
         le=1.0,
-        description="Left track slip ratio |v_track - v_ground| / max(|v_track|, |v_ground|), "
-        "clamped to [0, 1] by the producer (0 = no slip, 1 = full spin or skid).",
+        description="Left track slip magnitude |v_track - v_ground| / max(|v_track|, |v_ground|)"
+        ", [0, 1]: 0 free rolling (or both speeds below 0.05 m/s), 1 track spinning on a "
+        "stalled hull or a locked track skidding.",
     )
     slip_right: StrictFloat = Field(
         ge=0.0, le=1.0, description="Right track slip ratio, as slip_left, [0, 1]."
