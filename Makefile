@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= disable
 
-.PHONY: install lint format test pytest demo clean
+.PHONY: install lint format test pytest cpp demo clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -27,7 +27,14 @@ format: install
 pytest: install
 	$(BIN)/pytest
 
-test: lint pytest
+# Engine-free C++ core of the Unreal plugin: CMake build (no third-party packages) and ctest.
+CORE_BUILD := unreal_plugin/core/build
+cpp:
+	cmake -S unreal_plugin/core -B $(CORE_BUILD)
+	cmake --build $(CORE_BUILD) -j2
+	ctest --test-dir $(CORE_BUILD) --output-on-failure
+
+test: lint cpp pytest
 
 demo: install
 	mkdir -p out

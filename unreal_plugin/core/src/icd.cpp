@@ -626,6 +626,11 @@ Verdict icd_decode(std::string_view bytes, const char* model, json::Value* root)
         v.error = std::string(model) + ": not UTF-8";
         return v;
     }
+    if (bytes.find_first_not_of(" \t\r\n") == std::string_view::npos) {
+        v.reason = DropReason::MalformedJson;
+        v.error = std::string(model) + ": empty datagram";
+        return v;
+    }
     json::ParseOptions opts;
     opts.allow_non_finite = true;  // refused by validation as "nan", as pydantic does
     json::ParseResult r = json::parse(bytes, opts);

@@ -171,7 +171,9 @@ MJT_TEST(wire_level_reasons) {
     MJT_CHECK(icd::parse_manifest(text.substr(0, text.size() / 2), nullptr).reason == icd::DropReason::Truncated);
     MJT_CHECK(icd::parse_manifest("{\"tick\": 01}", nullptr).reason == icd::DropReason::MalformedJson);
     MJT_CHECK(icd::parse_manifest("garbage", nullptr).reason == icd::DropReason::MalformedJson);
-    MJT_CHECK(icd::parse_manifest("", nullptr).reason == icd::DropReason::Truncated);
+    MJT_CHECK(icd::parse_manifest("", nullptr).reason == icd::DropReason::MalformedJson);  // "empty datagram"
+    MJT_CHECK(icd::parse_manifest(" \n", nullptr).reason == icd::DropReason::MalformedJson);
+    MJT_CHECK(icd::parse_manifest("{", nullptr).reason == icd::DropReason::Truncated);
     MJT_CHECK(icd::parse_manifest("[1, 2]", nullptr).reason == icd::DropReason::SchemaInvalid);
     std::string bad_utf8 = text;
     bad_utf8[bad_utf8.find("unit-0001")] = '\xff';
