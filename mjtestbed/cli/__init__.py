@@ -51,6 +51,9 @@ def _register() -> None:
     from mjtestbed.cli import vehicle as vehicle_cli
 
     vehicle_cli.register(app)  # `mjtestbed vehicle climb|gradeability`, `mjtestbed scene export`
+    from mjtestbed.cli import twin as twin_cli
+
+    app.command(name="twin")(twin_cli.twin)
 
 
 _register()
