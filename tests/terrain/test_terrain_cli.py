@@ -1,0 +1,100 @@
+"""``mjtestbed terrain`` as a user runs it: real subprocesses, real files."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import rasterio
+from PIL import Image
+
+from mjtestbed.cli.terrain import CLASS_COLOURS_RGB
+from mjtestbed.enums import TerrainClass
+from mjtestbed.terrain.io import read_heightmap
+
+
+def run(*args: str, check: bool = True) -> subprocess.CompletedProcess:
+    proc = subprocess.run(
+        [sys.executable, "-m", "mjtestbed", "terrain", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    if check and proc.returncode != 0:
+        pytest.fail(f"exit {proc.returncode}\nstdout:\n{proc.stdout}\nstderr:\n{proc.stderr}")
+    return proc
+
+
+def test_analyze_json_and_out_dir(tmp_path):
+    out = tmp_path / "terrain"
+    proc = run("analyze", "--preset", "small_test", "--seed", "3", "--json", "--out", str(out))
+    s = json.loads(proc.stdout)
+    assert s["shape"] == [128, 128] and s["cell_size_m"] == [1.0, 1.0]
+    assert s["nodata_fraction"] == 0.0
+    assert set(s["fractions"]) == {"NO_GO", "KEY_TERRAIN", "MOBILITY_CORRIDOR"}
+    assert sum(s["fractions"].values()) == pytest.approx(1.0)
+    assert set(s["slope_deg"]) >= {"mean", "p50", "p95", "max"}
+    assert s["elevation_m"]["min"] < s["elevation_m"]["max"]
+    with rasterio.open(out / "classes.tif") as src:
+        classes = src.read(1)
+    with rasterio.open(out / "slope_deg.tif") as src:
+        slope = src.read(1)
+    assert classes.shape == slope.shape == (128, 128)
+    assert (classes == TerrainClass.NO_GO).mean() == pytest.approx(s["fractions"]["NO_GO"])
+    assert np.all((slope > 30.0) == (classes == TerrainClass.NO_GO))
+    with Image.open(out / "classes.png") as img:
+        rgb = np.asarray(img.convert("RGB"))
+    for tc in TerrainClass:
+        assert np.all(rgb[classes == tc] == CLASS_COLOURS_RGB[tc.name])
+    assert json.loads((out / "summary.json").read_text())["shape"] == [128, 128]
+
+
+def test_generate_then_analyze_and_sample_the_file(tmp_path):
+    png = tmp_path / "map.png"
+    run("generate", "--preset", "small_test", "--seed", "4", "--size", "96", "--out", str(png))
+    assert png.is_file() and (tmp_path / "map.png.json").is_file()
+    hm = read_heightmap(png)
+    assert hm.shape == (96, 96)
+    from_file = json.loads(run("analyze", str(png), "--method", "horn", "--json").stdout)
+    from_preset = json.loads(
+        run("analyze", "--preset", "small_test", "--seed", "4", "--size", "96", "--method",
+            "horn", "--json").stdout
+    )  # fmt: skip
+    # a 16-bit PNG quantises elevation to ~1.5 mm: the classes barely move
+    for name, frac in from_preset["fractions"].items():
+        assert from_file["fractions"][name] == pytest.approx(frac, abs=0.01)
+    tif = tmp_path / "map.tif"
+    run("generate", "--preset", "small_test", "--seed", "4", "--size", "96", "--out", str(tif))
+    proc = run("sample", str(tif), "--n", "200", "--classes", "KEY_TERRAIN", "--clearance-m",
+               "1.5", "--seed", "9", "--json")  # fmt: skip
+    out = json.loads(proc.stdout)
+    assert out["n"] == 200 and len(out["points"]) == 200
+    from mjtestbed.terrain.analysis import analyze
+
+    a = analyze(read_heightmap(tif))
+    for p in out["points"]:
+        assert p["cls"] == "KEY_TERRAIN"
+        assert a.classes[p["row"], p["col"]] == TerrainClass.KEY_TERRAIN
+        r, c = hm.xy_to_rc(p["x_m"], p["y_m"])
+        assert (round(float(r)), round(float(c))) == (p["row"], p["col"])
+
+
+def _err(proc: subprocess.CompletedProcess) -> str:
+    # rich may wrap the one-line message at the console width: compare with spaces normalised
+    assert "Traceback" not in proc.stderr
+    return " ".join(proc.stderr.split())
+
+
+def test_user_errors_are_clear_and_exit_2(tmp_path):
+    proc = run("analyze", str(tmp_path / "missing.tif"), "--json", check=False)
+    assert proc.returncode == 2 and "does not exist" in _err(proc)
+    proc = run("sample", "--preset", "small_test", "--n", "5", "--classes", "KEY_TERRAIN",
+               "--clearance-m", "500", check=False)  # fmt: skip
+    assert proc.returncode == 2
+    msg = _err(proc)
+    assert "no admissible cell" in msg and "KEY_TERRAIN" in msg and "clearance_m=500" in msg
+    proc = run("analyze", "--preset", "no_such_preset", check=False)
+    assert proc.returncode == 2 and "unknown" in _err(proc)
