@@ -23,7 +23,7 @@
     <default class="suspension">
       <!-- Torsion-bar road-wheel station: vertical travel +-0.15 m, 1.6 Hz, damping ratio ~0.4.
            springref preloads the spring so that the static load leaves q = 0. -->
-      <joint type="slide" axis="0 0 1" stiffness="105000" springref="-0.1023" damping="8500"
+      <joint type="slide" axis="0 0 1" stiffness="105000" springref="-0.0953" damping="8500"
              range="-0.15 0.15" armature="10"/>
     </default>
     <default class="hull">
