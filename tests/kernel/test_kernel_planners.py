@@ -1,0 +1,100 @@
+"""SUT planners on analytic maps: shortest vs slope-aware routes, NO_GO avoidance."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from kernel_scenarios import designed, flat, ridge
+
+from mjtestbed.enums import TerrainClass
+from mjtestbed.sut import GreedySut, RiskAwareSut, make_sut
+from mjtestbed.sut.planning import PlanningError, plan_route, route_length_m
+from mjtestbed.sut.protocol import MissionContext
+
+
+def _context(sc, request_pct=10.0) -> MissionContext:
+    return MissionContext(
+        heightmap=sc.heightmap,
+        slope_deg=sc.analysis.slope_deg,
+        classes=sc.analysis.classes,
+        start_xy=sc.start_xy,
+        goal_xy=sc.goal_xy,
+        goal_radius_m=4.0,
+        slope_max_deg=30.0,
+        max_speed_mps=5.0,
+        max_yaw_rate_rps=0.8,
+        request_pct=request_pct,
+    )
+
+
+def _classes_on(sc, route):
+    return np.array([sc.analysis.class_at(x, y) for x, y in route])
+
+
+def test_greedy_takes_the_straight_line_on_flat_ground():
+    sc = designed(flat(), (10.0, 50.0), (90.0, 50.0))
+    sut = GreedySut()
+    sut.reset(_context(sc))
+    assert route_length_m(sut.route) == pytest.approx(80.0, abs=0.5)
+
+
+def test_routes_avoid_no_go_and_risk_aware_pays_for_slope():
+    # A north-south ridge (~25° flanks, traversable) with a low saddle 20 m south of the
+    # straight line: greedy climbs straight over, risk_aware detours through the saddle.
+    n = 101
+    yy, xx = np.mgrid[0:n, 0:n]
+    y_world = (n - 1) - yy
+    saddle = 1.0 - 0.9 * np.exp(-((y_world - 30.0) ** 2) / (2 * 6.0**2))
+    hill = 100.0 + 6.0 * saddle * np.exp(-((xx - 50.0) ** 2) / (2 * 8.0**2))
+    sc = designed(hill, (10.0, 50.0), (90.0, 50.0))
+    assert not (sc.analysis.classes == TerrainClass.NO_GO).any()
+    g, r = GreedySut(), RiskAwareSut()
+    g.reset(_context(sc))
+    r.reset(_context(sc, 30.0))
+    slope = lambda route: np.mean([sc.analysis.slope_at(x, y) for x, y in route])  # noqa: E731
+    assert route_length_m(g.route) < route_length_m(r.route)
+    assert slope(r.route) < slope(g.route)
+    # Both avoid a real NO_GO ridge with a gap.
+    elev = ridge()
+    elev[70:95, :] = 100.0
+    sc2 = designed(elev, (20.0, 50.0), (80.0, 50.0))
+    for sut in (GreedySut(), RiskAwareSut()):
+        sut.reset(_context(sc2))
+        assert (_classes_on(sc2, sut.route) != TerrainClass.NO_GO).all()
+
+
+def test_unreachable_goal_is_a_planning_error():
+    sc = designed(ridge(height_m=60.0), (20.0, 50.0), (80.0, 50.0))
+    costs = np.where(sc.analysis.classes == TerrainClass.NO_GO, np.inf, 1.0)
+    with pytest.raises(PlanningError, match="no route"):
+        plan_route(sc.heightmap, costs, sc.start_xy, sc.goal_xy)
+
+
+def test_resupply_policies():
+    sc = designed(flat(), (10.0, 50.0), (90.0, 50.0))
+
+    class _Ent:
+        def __init__(self, fuel, status="NOMINAL"):
+            self.id, self.fuel_pct, self.status = "vehicle-0", fuel, status
+
+    class _Manifest:
+        def __init__(self, fuel, status="NOMINAL"):
+            self.entities = (_Ent(fuel, status),)
+
+    class _Tel:
+        position_m = (10.0, 50.0, 100.0)
+        quat_wxyz = (1.0, 0.0, 0.0, 0.0)
+        speed_mps = 0.0
+        slope_deg = 0.0
+
+    g = make_sut("greedy")
+    g.reset(_context(sc, 10.0))
+    r = make_sut("risk_aware")
+    r.reset(_context(sc, 30.0))
+    assert not g.observe(_Manifest(25.0), _Tel()).request_resupply
+    assert g.observe(_Manifest(9.0), _Tel()).request_resupply
+    assert r.observe(_Manifest(25.0), _Tel()).request_resupply
+    assert not r.observe(_Manifest(25.0, "RESUPPLYING"), _Tel()).request_resupply
+    halted = r.observe(_Manifest(10.0, "RESUPPLYING"), _Tel())
+    assert halted.forward_mps == 0.0  # station-keeps while waiting on a delivery
+    assert g.observe(_Manifest(10.0, "RESUPPLYING"), _Tel()).forward_mps >= 0.0

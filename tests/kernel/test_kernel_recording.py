@@ -1,0 +1,96 @@
+"""rerun recordings: they verify, repeat byte-for-byte in content, and carry the manifests."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from mjtestbed.kernel import EnvironmentLogicKernel, run_episode
+from mjtestbed.recording import MANIFEST_PATH, read_manifests
+
+RERUN = str(Path(sys.executable).with_name("rerun"))
+
+
+def _rerun(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([RERUN, *args], capture_output=True, text=True, check=False, timeout=120)
+
+
+def test_recording_verifies_and_repeats_equal(base_config, rerun_home, tmp_path):
+    a, b, c = (tmp_path / f"{n}.rrd" for n in "abc")
+    sa = run_episode(base_config, 4, record=a)
+    sb = run_episode(base_config, 4, record=b)
+    run_episode(base_config, 5, record=c)
+    assert sa == sb
+    assert _rerun("rrd", "verify", str(a)).returncode == 0
+    same = _rerun("rrd", "compare", str(a), str(b))
+    assert same.returncode == 0, same.stderr
+    assert _rerun("rrd", "compare", str(a), str(c)).returncode != 0  # compare does see changes
+
+
+def test_recording_holds_each_tick_manifest_as_json(base_config, rerun_home, tmp_path):
+    path = tmp_path / "ep.rrd"
+    kernel_manifests = []
+
+    def keep(rec):
+        kernel_manifests.append(rec.manifest.to_json())
+
+    summary = run_episode(base_config, 2, record=path, on_tick=keep)
+    texts = read_manifests(path)
+    assert len(texts) == summary.ticks + 1  # tick 0 .. last
+    assert texts[1:] == kernel_manifests
+    ticks = [json.loads(t)["tick"] for t in texts]
+    assert ticks == list(range(summary.ticks + 1))
+    assert MANIFEST_PATH == "world/manifest"
+
+
+def test_recording_entities_and_media_type(base_config, rerun_home, tmp_path):
+    from rerun.chunk import RrdReader
+
+    path = tmp_path / "ep.rrd"
+    run_episode(base_config.override({"mission.max_ticks": 30}), 1, record=path)
+    paths = {}
+    for chunk in RrdReader(str(path)).stream().to_chunks():
+        paths.setdefault(str(chunk.entity_path), []).append(chunk)
+    for want in (
+        "/world/terrain",
+        "/map/classes",
+        "/map/elevation",
+        "/world/vehicle/0",
+        "/world/vehicle/0/trajectory",
+        "/vehicle/0/fuel_pct",
+        "/vehicle/0/slope_deg",
+        "/vehicle/0/speed_mps",
+        "/vehicle/0/slip_left",
+        "/episode/config",
+        "/episode/seed",
+        "/world/manifest",
+    ):
+        assert want in paths, want
+    batch = paths["/world/manifest"][0].to_record_batch()
+    media = batch.column("TextDocument:media_type").to_pylist()
+    assert media[0] == ["application/json"]
+    seed = paths["/episode/seed"][0].to_record_batch().column("TextDocument:text").to_pylist()
+    assert json.loads(seed[0][0])["seed"] == 1
+
+
+def test_recorded_quaternion_is_xyzw(base_config, rerun_home, tmp_path):
+    from rerun.chunk import RrdReader
+
+    path = tmp_path / "ep.rrd"
+    k = EnvironmentLogicKernel(base_config, 3)
+    k.reset()
+    w, x, y, z = k.states["vehicle-0"].quat_wxyz
+    run_episode(base_config.override({"mission.max_ticks": 3}), 3, record=path)
+    for chunk in RrdReader(str(path)).stream().to_chunks():
+        if str(chunk.entity_path) == "/world/vehicle/0":
+            batch = chunk.to_record_batch()
+            col = next(n for n in batch.schema.names if n.endswith("quaternion"))
+            q0 = batch.column(col).to_pylist()[0][0]
+            assert q0 == [float(v) for v in (x, y, z, w)] or all(
+                abs(a - b) < 1e-6 for a, b in zip(q0, (x, y, z, w), strict=True)
+            )
+            break
+    else:
+        raise AssertionError("no vehicle transform recorded")
