@@ -228,13 +228,14 @@ class Message(BaseModel):
             object.__setattr__(self, "__pydantic_private__", {"_json": None, "_validated": True})
             return self
         data = self.__pydantic_serializer__.to_json(self, exclude_none=True)
-        if (
-            self.DATAGRAM
-            and len(data) > MAX_DATAGRAM_BYTES
-            and not (ctx is not None and ctx.get("unbounded"))
-        ):
+        unbounded = bool(ctx is not None and ctx.get("unbounded"))
+        if self.DATAGRAM and len(data) > MAX_DATAGRAM_BYTES and not unbounded:
             raise IcdError(self._oversize_message(len(data)))
-        object.__setattr__(self, "__pydantic_private__", {"_json": data, "_validated": True})
+        object.__setattr__(
+            self,
+            "__pydantic_private__",
+            {"_json": data, "_validated": True, "_unbounded": unbounded},
+        )
         return self
 
     def _check(self) -> None:
@@ -282,12 +283,17 @@ class Message(BaseModel):
         return self.to_json_bytes().decode("utf-8")
 
     def model_copy(self, *, update: dict[str, Any] | None = None, deep: bool = False) -> Self:
-        """Copy; with ``update`` the result is validated again (pydantic's default skips that)."""
+        """Copy; with ``update`` the result is validated again (pydantic's default skips that).
+
+        A copy of a message built with :meth:`unbounded` is unbounded too.
+        """
         if not update:
             return super().model_copy(deep=deep)
         fields = {name: getattr(self, name) for name in type(self).model_fields}
         fields.update(update)
-        return type(self)(**fields)
+        private = self.__pydantic_private__ or {}
+        context = {"unbounded": True} if private.get("_unbounded") else None
+        return type(self).model_validate(fields, context=context)
 
     @classmethod
     def unbounded(cls, **fields: Any) -> Self:

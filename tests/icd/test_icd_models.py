@@ -300,3 +300,11 @@ def test_schema_version_is_required_on_the_wire():
     with pytest.raises(IcdParseError, match="schema_version is missing") as exc:
         parse_message(SutCommand, json.dumps(obj))
     assert exc.value.reason is DropReason.VERSION
+
+
+def test_copy_of_an_unbounded_manifest_stays_unbounded():
+    big = example_manifest(300, unbounded=True)
+    later = big.model_copy(update={"tick": 43})
+    assert later.tick == 43 and len(later.entities) == 300
+    with pytest.raises(IcdError, match="300 entities"):
+        ScenarioManifest(**{name: getattr(big, name) for name in ScenarioManifest.model_fields})
