@@ -148,6 +148,14 @@ class PhysicsConfig(BaseModel):
             "(impassable: higher than the hull's 1.85 m roof), never a hole."
         ),
     )
+    boundary_walls: bool = Field(
+        True,
+        description=(
+            "Put 1 m thick walls just outside the map edges (nodata_wall_height_m above the "
+            "highest point) so a vehicle cannot drive off the world and fall; geoms "
+            "boundary_west/east/south/north."
+        ),
+    )
     hfield_base_m: float = Field(
         1.0,
         gt=0.0,

@@ -227,6 +227,8 @@ def build_scene(
         material="terrain",
     )
     top = field_.z_min_m + field_.relief_m
+    if config.boundary_walls:
+        _add_boundary_walls(root, field_, top + config.nodata_wall_height_m, mu)
     root.worldbody.add(
         "light",
         name="sun",
@@ -249,3 +251,32 @@ def build_scene(
         names.append(name)
         frames.append(frame)
     return Scene(root=root, terrain=field_, vehicle_names=names, frames=frames)
+
+
+def _add_boundary_walls(root: mjcf.RootElement, field_: TerrainField, top_m: float, mu: float):
+    """Four 1 m thick boxes just outside the grid, from the hfield base up to ``top_m``."""
+    cx, cy = field_.center_xy_m
+    rx, ry = field_.half_size_m
+    bottom = field_.z_min_m - field_.base_m
+    hz = (top_m - bottom) / 2.0
+    zc = bottom + hz
+    t = 0.5  # half thickness
+    g = 0.01  # gap: the edge posts stay terrain (a ray there sees the hfield, not a wall)
+    for name, pos, size in (
+        ("boundary_west", [cx - rx - g - t, cy, zc], [t, ry + 2 * t, hz]),
+        ("boundary_east", [cx + rx + g + t, cy, zc], [t, ry + 2 * t, hz]),
+        ("boundary_south", [cx, cy - ry - g - t, zc], [rx, t, hz]),
+        ("boundary_north", [cx, cy + ry + g + t, zc], [rx, t, hz]),
+    ):
+        root.worldbody.add(
+            "geom",
+            name=name,
+            type="box",
+            pos=pos,
+            size=size,
+            friction=[mu, 0.005, 0.0001],
+            contype=TERRAIN_CONTYPE,
+            conaffinity=TERRAIN_CONTYPE,
+            condim=3,
+            rgba=[0.5, 0.5, 0.55, 0.25],
+        )

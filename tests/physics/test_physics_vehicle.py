@@ -180,3 +180,13 @@ def test_advance_runs_whole_substeps():
     world.step(5)
     assert world.time_s == pytest.approx(0.125)
     assert mujoco.mjtIntegrator(world.model.opt.integrator).name == "mjINT_IMPLICITFAST"
+
+
+def test_boundary_wall_keeps_vehicle_on_the_map():
+    hm = _flat(rows=21, cols=61)  # 30 x 10 m
+    world = PhysicsWorld(hm, [(20.0, 5.0, 0.0)])
+    world.set_tracks(0, 4.0, 4.0)
+    world.advance(4.0)
+    t = world.telemetry()[0]
+    assert "boundary_east" in t.hull_collision_geoms
+    assert t.position_m[0] < 30.0 and t.position_m[2] > 0.2  # stopped at the edge, not fallen
