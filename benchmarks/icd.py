@@ -12,6 +12,7 @@ import argparse
 import gc
 import json
 import math
+import os
 import statistics
 import threading
 import time
@@ -154,20 +155,29 @@ def manifest_dict(rows: list[dict[str, Any]], tick: int = 0) -> dict[str, Any]:
 
 def median_us(fn: Callable[[], object], repeat: int) -> float:
     """Median wall time of ``fn`` in µs (GC paused while timing; best median of 3 rounds)."""
+    return _medians(fn, repeat)[0]
+
+
+def _medians(fn: Callable[[], object], repeat: int) -> tuple[float, float]:
+    """(wall, thread CPU) medians of ``fn`` in µs, best of 3 rounds; CPU time ignores
+    preemption by other processes on a shared machine."""
     fn()
-    best = math.inf
+    best_wall = best_cpu = math.inf
     for _ in range(3):
         gc.disable()
         try:
-            samples = []
+            wall, cpu = [], []
             for _ in range(repeat):
                 t = time.perf_counter()
+                c = time.thread_time()
                 fn()
-                samples.append(time.perf_counter() - t)
+                cpu.append(time.thread_time() - c)
+                wall.append(time.perf_counter() - t)
         finally:
             gc.enable()
-        best = min(best, statistics.median(samples))
-    return best * 1e6
+        best_wall = min(best_wall, statistics.median(wall))
+        best_cpu = min(best_cpu, statistics.median(cpu))
+    return best_wall * 1e6, best_cpu * 1e6
 
 
 def bench_build(n: int, repeat: int) -> dict[str, float]:
@@ -200,13 +210,17 @@ def bench_build(n: int, repeat: int) -> dict[str, float]:
     def ref_parse() -> RefManifest:
         return RefManifest.model_validate_json(ref_wire)
 
+    ours_wall, ours_cpu = _medians(ours_one_call, repeat)
+    ref_wall, ref_cpu = _medians(reference, repeat)
     return {
         "entities": n,
         "bytes": len(wire),
-        "ours_dict_us": median_us(ours_one_call, repeat),
+        "ours_dict_us": ours_wall,
+        "ours_dict_cpu_us": ours_cpu,
+        "reference_cpu_us": ref_cpu,
         "ours_typed_us": median_us(ours_typed, repeat),
         "ours_reused_entities_us": median_us(ours_reused_entities, repeat),
-        "reference_us": median_us(reference, repeat),
+        "reference_us": ref_wall,
         "ours_parse_us": median_us(ours_parse, repeat),
         "reference_parse_us": median_us(ref_parse, repeat),
     }
@@ -278,6 +292,7 @@ def main() -> None:
     args = parser.parse_args()
     repeat = 60 if args.quick else 300
     results: dict[str, Any] = {
+        "load_average_1min": os.getloadavg()[0],
         "build_100": bench_build(100, repeat),
         "build_1000": bench_build(1000, max(repeat // 10, 10)),
         "max_entities_per_datagram": {
@@ -289,6 +304,8 @@ def main() -> None:
     if args.json:
         print(json.dumps(results, indent=2))
         return
+    load = os.getloadavg()[0]
+    print(f"machine: {os.cpu_count()} CPUs, load average {load:.2f} (timings are noisy when busy)")
     targets = {100: 300.0, 1000: 3000.0}
     print("build + validate + serialise one manifest (median, µs):")
     hdr = f"  {'entities':>8} {'bytes':>8} {'ours(dict)':>11} {'ours(typed)':>12}"
@@ -301,6 +318,14 @@ def main() -> None:
             f"{r['reference_us']:>10.0f} {r['reference_us'] / r['ours_dict_us']:>8.2f}x "
             f"{targets[r['entities']]:>7.0f}"
         )
+    print("same, thread CPU time (median, µs): ", end="")
+    print(
+        ", ".join(
+            f"{results[k]['entities']} entities ours {results[k]['ours_dict_cpu_us']:.0f} / "
+            f"reference {results[k]['reference_cpu_us']:.0f}"
+            for k in ("build_100", "build_1000")
+        )
+    )
     print("parse + validate one manifest from wire bytes (median, µs):")
     for key in ("build_100", "build_1000"):
         r = results[key]
