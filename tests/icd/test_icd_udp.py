@@ -103,15 +103,16 @@ def test_pacing_has_no_cumulative_drift_and_counts_late_ticks(manifest_rx):
     m = example_manifest(1)
     with ManifestPublisher(manifest_rx.address, rate_hz=100) as pub:
         t0 = time.monotonic()
-        for k in range(30):
+        for k in range(40):
             if k == 10:
-                time.sleep(0.05)  # a stall of 5 periods: the next ticks are late
+                time.sleep(0.15)  # a stall of 15 periods: the next ticks are late
             pub.publish(m)
         elapsed = time.monotonic() - t0
         assert pub.stats.late_ticks >= 1
-        assert pub.stats.max_lateness_s >= 0.03
-        # Deadlines stay t0 + k/rate: the stall is caught up, not added to the run time.
-        assert elapsed == pytest.approx(29 / 100, abs=0.03)
+        assert pub.stats.max_lateness_s >= 0.1
+        # Deadlines stay t0 + k/rate: the stall is caught up, not added to the run time
+        # (with drift the run would take 0.39 + 0.15 s).
+        assert elapsed == pytest.approx(39 / 100, abs=0.06)
 
 
 @pytest.mark.parametrize("rate", [0.5, 1000.5, 0])
