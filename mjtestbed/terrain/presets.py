@@ -6,7 +6,7 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from mjtestbed.errors import ConfigError
 from mjtestbed.paths import data_dir
@@ -34,8 +34,14 @@ class NoiseConfig(BaseModel):
 class TerrainPreset(BaseModel):
     """A procedural terrain: grid size, cell size, relief and noise.
 
-    Elevation is ``base_elevation_m + relief_m * n`` where ``n`` is the normalised fractal
-    noise (in ``[-1, 1]``, typically within ``±0.6``).
+    Elevation is ``base_elevation_m + a * n`` where ``n`` is the normalised fractal noise (in
+    ``[-1, 1]``, typically within ``±0.6``) and the amplitude ``a`` is set by one of:
+
+    * ``relief_m``: a fixed amplitude in metres (100 m when neither is given);
+    * ``rms_slope_deg``: the amplitude that gives this map a root-mean-square gradient
+      ``sqrt(mean |∇E|²) = tan(rms_slope_deg)`` (central differences). This fixes the roughness
+      of every generated map, so slope statistics such as C_free vary far less between seeds
+      and sizes than with a fixed amplitude.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -45,10 +51,34 @@ class TerrainPreset(BaseModel):
     size: int = Field(1000, ge=2, le=16384, description="Grid posts per side (rows = cols).")
     cell_size_m: float = Field(1.0, gt=0, description="Grid spacing dx = dy, metres.")
     base_elevation_m: float = Field(0.0, description="Elevation of the noise mean, metres.")
-    relief_m: float = Field(
-        100.0, gt=0, description="Elevation per unit of normalised noise, metres."
+    relief_m: float | None = Field(
+        None, gt=0, description="Elevation per unit of normalised noise, metres."
+    )
+    rms_slope_deg: float | None = Field(
+        None,
+        gt=0,
+        lt=90,
+        description="Scale each map to this RMS slope: sqrt(mean |grad E|^2) = tan(value), deg.",
     )
     noise: NoiseConfig = Field(default_factory=NoiseConfig, description="Noise parameters.")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _default_relief(cls, data: object) -> object:
+        # Neither amplitude given: the historical default, relief_m = 100 m.
+        if isinstance(data, dict) and data.get("relief_m") is None:
+            if data.get("rms_slope_deg") is None:
+                return {**data, "relief_m": 100.0}
+        return data
+
+    @model_validator(mode="after")
+    def _one_amplitude(self) -> TerrainPreset:
+        if self.relief_m is not None and self.rms_slope_deg is not None:
+            raise ValueError(
+                f"set only one of relief_m ({self.relief_m}) or rms_slope_deg "
+                f"({self.rms_slope_deg})"
+            )
+        return self
 
 
 def _preset_dir() -> Path:
@@ -116,7 +146,15 @@ def generate(
         persistence=cfg.persistence,
         rng=rng,
     )
-    noise *= preset.relief_m
+    if preset.relief_m is not None:
+        amplitude = preset.relief_m
+    else:
+        gy, gx = np.gradient(noise, preset.cell_size_m)
+        rms = float(np.sqrt(np.mean(gx * gx + gy * gy)))
+        if rms == 0.0:
+            raise ConfigError(f"preset {preset.name}: the noise is flat; cannot set rms_slope_deg")
+        amplitude = np.tan(np.radians(preset.rms_slope_deg)) / rms
+    noise *= amplitude
     noise += preset.base_elevation_m
     return Heightmap.from_array(noise.astype(np.float32), preset.cell_size_m)
 

@@ -89,6 +89,19 @@ def test_high_relief_c_free_matches_the_paper():
     assert 0.005 < key95 < 0.03  # paper: 1.4 % of the map at P95
 
 
+def test_rms_slope_amplitude_sets_the_roughness_of_every_map():
+    cfg = load_preset_config("high_relief").model_copy(update={"size": 200})
+    assert cfg.rms_slope_deg is not None and cfg.relief_m is None
+    for seed in (0, 1):
+        hm = generate(cfg, seed=seed)
+        gy, gx = np.gradient(hm.elevation_m.astype(np.float64), 1.0)
+        rms = np.sqrt(np.mean(gx**2 + gy**2))
+        assert rms == pytest.approx(np.tan(np.radians(cfg.rms_slope_deg)), rel=1e-4)
+    assert TerrainPreset(name="x").relief_m == 100.0  # the default amplitude
+    with pytest.raises(ValueError, match="only one of relief_m"):
+        TerrainPreset(name="x", relief_m=10.0, rms_slope_deg=20.0)
+
+
 def test_rolling_is_mostly_traversable():
     a = analyze(generate_preset("rolling", seed=1, size=500))
     assert a.c_free > 0.9
