@@ -137,7 +137,6 @@ class IcdParseError(IcdError):
 
 # --------------------------------------------------------------------------- field types
 
-_Finite = StrictFloat
 Vec3 = Annotated[
     tuple[StrictFloat, StrictFloat, StrictFloat],
     Field(strict=False),  # lists, tuples and numpy arrays of 3 numbers are accepted
@@ -275,8 +274,6 @@ class Message(BaseModel):
         if type(other) is not type(self):
             return NotImplemented
         return self.__dict__ == other.__dict__
-
-    __hash__ = BaseModel.__hash__
 
     def to_json(self) -> str:
         """The wire JSON as ``str``."""
