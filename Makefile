@@ -39,6 +39,8 @@ test: lint cpp pytest
 demo: install
 	mkdir -p out
 	$(BIN)/mjtestbed terrain analyze --preset high_relief --seed 7 --json --out out/terrain
+	set -o pipefail; $(BIN)/mjtestbed episode run --seed 3 --record out/episode.rrd --json | tee out/episode.json
+	@echo "replay the episode: $(BIN)/mjtestbed replay out/episode.rrd"
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

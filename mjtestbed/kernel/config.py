@@ -155,13 +155,12 @@ class EpisodeConfig(BaseModel):
     scenario_id: str = Field("supply-run", min_length=1, description="Scenario identifier.")
     sut: str = Field("greedy", description="Built-in SUT: greedy, risk_aware or direct.")
     backend: Literal["mujoco", "kinematic"] = Field("mujoco", description="Physics backend.")
-    entities: int = Field(1, ge=1, le=1000, description="Convoy size (entity 0 is the SUT's).")
-    physical_entities: int = Field(
+    entities: int = Field(
         1,
         ge=1,
-        le=100,
-        description="With the mujoco backend, how many convoy vehicles are physical; "
-        "the rest are kinematic followers.",
+        le=1000,
+        description="Convoy size: entity 0 is the SUT's vehicle (physical under mujoco), the "
+        "others are kinematic followers on its trail.",
     )
     greedy_request_pct: float = Field(
         10.0, ge=0, le=100, description="Greedy SUT asks for resupply below this fuel share, %."

@@ -170,7 +170,8 @@ class RemoteBackend:
 
 
 # ---------------------------------------------------------------------------- the runner
-def _make_physics(config: EpisodeConfig, seed: int, physics: str, dt_s: float):
+def _make_physics(config: EpisodeConfig, seed: int, physics: str):
+    """The scenario and a backend for it: the same (config, seed) the kernel uses."""
     from mjtestbed.kernel.kernel import EnvironmentLogicKernel
 
     kernel = EnvironmentLogicKernel(config, seed, backend=physics)
@@ -201,7 +202,7 @@ def run_physics_runner(
 
     dt = 1.0 / rate_hz
     cfg = config.override({"mission.control_rate_hz": rate_hz})
-    scenario, backend = _make_physics(cfg, seed, physics, dt)
+    scenario, backend = _make_physics(cfg, seed, physics)
     ids = [LEAD_ID]
     states = backend.reset([(scenario.start_xy[0], scenario.start_xy[1], scenario.start_yaw_rad)])
     commands = SutCommandReceiver(command_host, 0)
