@@ -10,6 +10,7 @@ import typer
 
 from mjtestbed.errors import IcdError
 from mjtestbed.icd import (
+    Message,
     example_messages,
     json_schemas,
     message_type_of,
@@ -73,7 +74,9 @@ def examples(
 
 @app.command("validate")
 def validate(
-    files: Annotated[list[Path], typer.Argument(help="JSON files, one message each.")],
+    files: Annotated[
+        list[Path], typer.Argument(help="JSON files (one message each) or .jsonl (one a line).")
+    ],
     message_type: Annotated[
         str,
         typer.Option(
@@ -83,19 +86,37 @@ def validate(
         ),
     ] = "",
 ) -> None:
-    """Validate message files against the ICD; exit 2 naming the field and rule on failure."""
+    """Validate message files against the ICD; exit 2 naming the field and rule on failure.
+
+    A ``.jsonl`` file (for example the output of ``mjtestbed listen --json``) holds one message
+    per line; every line is checked.
+    """
     for path in files:
         try:
             data = path.read_bytes()
         except OSError as exc:
             raise IcdError(f"{path}: cannot read ({exc.strerror})") from None
         cls = message_type_of(message_type or path.stem)
-        try:
-            msg = parse_message(cls, data)
-        except IcdError as exc:
-            raise IcdError(f"{path}: {exc}") from None
-        wire = len(msg.to_json_bytes())
-        typer.echo(f"{path}: valid {cls.__name__} ({wire:,} bytes on the wire)")
+        if path.suffix != ".jsonl":
+            msg = _parse_one(cls, data, str(path))
+            wire = len(msg.to_json_bytes())
+            typer.echo(f"{path}: valid {cls.__name__} ({wire:,} bytes on the wire)")
+            continue
+        n = 0
+        for lineno, line in enumerate(data.splitlines(), start=1):
+            if line.strip():
+                _parse_one(cls, line, f"{path}:{lineno}")
+                n += 1
+        if n == 0:
+            raise IcdError(f"{path}: no messages (empty .jsonl file)")
+        typer.echo(f"{path}: {n} valid {cls.__name__} message(s)")
+
+
+def _parse_one(cls: type[Message], data: bytes, where: str) -> Message:
+    try:
+        return parse_message(cls, data)
+    except IcdError as exc:
+        raise IcdError(f"{where}: {exc}") from None
 
 
 def register(root: typer.Typer) -> None:

@@ -128,3 +128,28 @@ def test_examples_are_current_with_the_generator():
     )
     assert res.returncode == 0, res.stderr
     assert ScenarioManifest  # the 100-entity example is built by example_manifest(100)
+
+
+def test_validate_cli_checks_every_line_of_a_jsonl_stream(tmp_path: Path):
+    good = (BRIDGE / "examples" / "scenario_manifest.json").read_bytes()
+    line = json.dumps(json.loads(good))
+    ok = tmp_path / "stream.jsonl"
+    ok.write_text(f"{line}\n{line}\n\n")
+    res = subprocess.run(
+        [sys.executable, "-m", "mjtestbed", "icd", "validate", "--type", "manifest", str(ok)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert res.returncode == 0, res.stderr
+    assert "2 valid ScenarioManifest message(s)" in res.stdout
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text(f"{line}\n{line[:-20]}\n")
+    res = subprocess.run(
+        [sys.executable, "-m", "mjtestbed", "icd", "validate", "-t", "manifest", str(bad)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert res.returncode == 2
+    assert "bad.jsonl:2:" in " ".join(res.stderr.split()).replace(" ", "")
