@@ -7,7 +7,7 @@ Runs, in one process on the same map (``high_relief``, seed 7):
 * the plain numpy reference (``np.gradient``, ``arctan``, ``hypot``, nested ``where``,
   ``np.percentile``), as the paper describes (~200 ms there).
 
-Each prints the median and the minimum over repeated runs, and the ratio to the reference.
+Each prints the median and the minimum over interleaved runs, and the ratio to the reference.
 The process is pinned to one CPU. Usage: ``.venv/bin/python benchmarks/terrain.py [--repeat N]``.
 """
 
@@ -20,14 +20,18 @@ import time
 import numpy as np
 
 
-def _time(fn, repeat: int) -> tuple[float, float]:
-    fn()  # warm-up (loads the numba cache, faults pages in)
-    times = []
+def _time_interleaved(fns: dict, repeat: int) -> dict[str, tuple[float, float]]:
+    """Median and minimum (ms) of each function, run in interleaved rounds so that load changes
+    on a shared machine hit every variant alike."""
+    for fn in fns.values():
+        fn()  # warm-up (loads the numba cache, faults pages in)
+    times: dict[str, list[float]] = {name: [] for name in fns}
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times)) * 1e3, float(np.min(times)) * 1e3
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t0)
+    return {n: (float(np.median(t)) * 1e3, float(np.min(t)) * 1e3) for n, t in times.items()}
 
 
 def main() -> None:
@@ -50,16 +54,13 @@ def main() -> None:
     t_first = time.perf_counter() - t0
     assert hm.elevation_m.dtype == np.float32
 
-    rows = [
-        ("ours (numba, fused)", lambda: analyze(hm)),
-        ("ours (numpy, in-place)", lambda: analyze(hm, use_numba=False)),
-        ("ours horn (numba)", lambda: analyze(hm, method="horn")),
-        ("reference (plain numpy)", lambda: analyze_reference(hm)),
-    ]
-    results = {
-        name: _time(fn, args.repeat if "reference" not in name else max(5, args.repeat // 3))
-        for name, fn in rows
+    fns = {
+        "ours (numba, fused)": lambda: analyze(hm),
+        "ours (numpy, in-place)": lambda: analyze(hm, use_numba=False),
+        "ours horn (numba)": lambda: analyze(hm, method="horn"),
+        "reference (plain numpy)": lambda: analyze_reference(hm),
     }
+    results = _time_interleaved(fns, args.repeat)
     ref = results["reference (plain numpy)"][0]
     print(
         f"terrain analysis, {hm.shape[0]} x {hm.shape[1]} float32, one core "

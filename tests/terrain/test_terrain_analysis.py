@@ -114,15 +114,16 @@ def _hm_from(z: np.ndarray, nodata: np.ndarray | None = None) -> Heightmap:
     return Heightmap.from_array(z.astype(np.float32), 1.0, nodata=nodata)
 
 
+@pytest.mark.parametrize("shape", [(60, 70), (400, 300)])  # the second takes the sub-sample path
 @pytest.mark.parametrize("k", [0.0, 50.0, 80.0, 95.0, 100.0])
-def test_key_threshold_is_the_percentile_of_valid_elevations(k):
+def test_key_threshold_is_the_percentile_of_valid_elevations(k, shape):
     rng = np.random.default_rng(3)
-    z = rng.normal(200.0, 30.0, (60, 70))
+    z = rng.normal(200.0, 30.0, shape)
     nodata = rng.random(z.shape) < 0.1
     z[nodata] = -9999.0  # must not count
     hm = _hm_from(z, nodata)
     a = analyze(hm, slope_max_deg=89.9, key_percentile=k)
-    expected = np.percentile(hm.elevation_m[~nodata], k)
+    expected = np.percentile(hm.elevation_m[~nodata].astype(np.float64), k)
     assert a.key_threshold_m == pytest.approx(float(expected), rel=1e-9, abs=1e-9)
     valid = ~nodata
     key = a.classes == KEY
