@@ -194,6 +194,7 @@ def build_scene(
     root.option.timestep = config.timestep_s
     root.option.integrator = config.integrator
     root.option.cone = config.cone
+    root.option.jacobian = config.jacobian
     root.visual.headlight.ambient = [0.3, 0.3, 0.3]
     root.visual.headlight.diffuse = [0.5, 0.5, 0.5]
     root.visual.headlight.specular = [0.0, 0.0, 0.0]
