@@ -37,8 +37,8 @@ class VehicleTelemetry:
         hull_max_force_n: largest normal force among those contacts in N (0 when none).
         hull_collision_geoms: sorted names of the other geoms touching the hull
             (``terrain`` or ``vehicle_3/hull``).
-        wheel_contacts: number of the vehicle's 14 track wheels (road wheels, sprockets,
-            idlers) in contact with anything.
+        wheel_contacts: number of the vehicle's 10 road wheels in contact with anything
+            (the raised sprockets and idlers are not counted).
         immobilised: commanded to move (a track command above ``immobile_command_mps``) yet
             slower than ``immobile_speed_mps`` for ``immobile_time_s``, or tipped over.
         tipped_over: hull tilt from vertical beyond ``tip_over_deg``.

@@ -107,7 +107,8 @@ class PhysicsWorld:
             self._geom_role[v.hull_geom_id] = _ROLE_HULL
             for ids in v.wheel_geom_ids.values():
                 self._geom_vehicle[ids] = v.vehicle_id
-                self._geom_role[ids] = _ROLE_WHEEL
+                # Road wheels count as wheel contacts; the raised sprocket and idler do not.
+                self._geom_role[ids[1:-1]] = _ROLE_WHEEL
         self._vehicle_joints = [self._joints_of(v) for v in self.vehicles]
         self._warnings_seen: dict[str, int] = {}
         mujoco.mj_forward(self.model, self.data)
