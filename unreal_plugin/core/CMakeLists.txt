@@ -45,3 +45,10 @@ foreach(suite json interpolation coords icd examples telemetry entity_mirror)
   target_compile_definitions(test_${suite} PRIVATE MJT_BRIDGE_DIR="${MJT_BRIDGE_DIR}")
   add_test(NAME core.${suite} COMMAND test_${suite})
 endforeach()
+
+# The same JSON tests against the <charconv>-free number path (what libc++ toolchains use).
+add_executable(test_json_fallback tests/test_json.cpp src/json.cpp)
+target_include_directories(test_json_fallback PRIVATE include)
+target_compile_definitions(test_json_fallback PRIVATE MJT_JSON_NO_FP_CHARCONV=1)
+target_compile_options(test_json_fallback PRIVATE ${MJT_UE_LIKE_FLAGS})
+add_test(NAME core.json_fallback COMMAND test_json_fallback)

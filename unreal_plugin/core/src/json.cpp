@@ -7,11 +7,18 @@
 #include <limits>
 #include <locale>
 #include <sstream>
+#if defined(__has_include)
+#if __has_include(<version>)
 #include <version>
+#endif
+#endif
 
-// Floating-point <charconv> is complete in libstdc++ 11+ and MSVC; libc++ lags, so fall back
-// to classic-locale streams there (locale-independent, correctly rounded).
-#if defined(__cpp_lib_to_chars) && __cpp_lib_to_chars >= 201611L
+// Floating-point <charconv> is complete in libstdc++ 11+ and MSVC; libc++ (which Unreal's Linux
+// toolchain ships) lags, so fall back to classic-locale streams there (locale-independent,
+// correctly rounded). MJT_JSON_NO_FP_CHARCONV forces the fallback (tested by ctest).
+#if defined(MJT_JSON_NO_FP_CHARCONV)
+#define MJT_JSON_HAS_FP_CHARCONV 0
+#elif defined(__cpp_lib_to_chars) && __cpp_lib_to_chars >= 201611L
 #define MJT_JSON_HAS_FP_CHARCONV 1
 #else
 #define MJT_JSON_HAS_FP_CHARCONV 0

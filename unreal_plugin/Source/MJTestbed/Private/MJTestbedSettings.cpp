@@ -1,0 +1,8 @@
+#include "MJTestbedSettings.h"
+
+#include "MJTestbedEntityActor.h"
+
+UMJTestbedSettings::UMJTestbedSettings()
+{
+	DefaultEntityClass = AMJTestbedEntityActor::StaticClass();
+}

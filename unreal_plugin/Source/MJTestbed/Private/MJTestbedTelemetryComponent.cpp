@@ -1,0 +1,6 @@
+#include "MJTestbedTelemetryComponent.h"
+
+UMJTestbedTelemetryComponent::UMJTestbedTelemetryComponent()
+{
+	PrimaryComponentTick.bCanEverTick = false;
+}
