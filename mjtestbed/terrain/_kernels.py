@@ -52,18 +52,21 @@ def _atan_pos_deg(t):
 
 
 @njit(cache=True)
-def _finish_row(g2_row, slope_row, cls_row, tan2):
-    corridor = np.uint8(2)
+def _finish_row(g2_row, e_row, slope_row, cls_row, tan2, hi):
+    """Slope in degrees and provisional classes: NO_GO if steep, else KEY above the bracket,
+    else CORRIDOR (cells inside the bracket are settled once P_k is known)."""
     no_go = np.uint8(0)
+    key = np.uint8(1)
+    corridor = np.uint8(2)
     for c in range(g2_row.shape[0]):
         g2 = g2_row[c]
         slope_row[c] = _atan_pos_deg(np.float32(math.sqrt(g2)))
-        cls_row[c] = no_go if g2 > tan2 else corridor
+        cls_row[c] = no_go if g2 > tan2 else (key if e_row[c] > hi else corridor)
 
 
 @njit(cache=True)
-def _rank_row(e_row, nd_row, has_nodata, cls_row, lo, hi, buf, state):
-    """Count valid elevations below ``lo``; gather those in ``[lo, hi]`` into ``buf``.
+def _rank_row(e_row, nd_row, has_nodata, cls_row, lo, hi, offset, buf, idx, state):
+    """Count valid elevations below ``lo``; gather those in ``[lo, hi]`` (value and flat index).
 
     ``state`` is ``[n_below, n_inside]``; values past ``buf``'s end are counted, not stored.
     The count is branch-free; the gather branch is rare (a few % of cells), so well predicted.
@@ -82,6 +85,7 @@ def _rank_row(e_row, nd_row, has_nodata, cls_row, lo, hi, buf, state):
                 if e >= lo and e <= hi:
                     if n < cap:
                         buf[n] = e
+                        idx[n] = offset + c
                     n += 1
     else:
         for c in range(cols):
@@ -91,14 +95,17 @@ def _rank_row(e_row, nd_row, has_nodata, cls_row, lo, hi, buf, state):
             if e >= lo and e <= hi:
                 if n < cap:
                     buf[n] = e
+                    idx[n] = offset + c
                 n += 1
     state[0] += below
     state[1] = n
 
 
 @njit(cache=True)
-def slope_classes_central(elev, dx, dy, nodata, has_nodata, tan2, lo, hi, slope, cls, buf, state):
-    """Central differences (one-sided at the edges): slope (deg), 0/2 classes, rank bracket."""
+def slope_classes_central(
+    elev, dx, dy, nodata, has_nodata, tan2, lo, hi, slope, cls, buf, idx, state
+):
+    """Central differences (one-sided at the edges): slope (deg), classes, rank bracket."""
     rows, cols = elev.shape
     g2_row = np.empty(cols, np.float32)
     inv2dy = np.float32(0.5 / dy)
@@ -122,12 +129,14 @@ def slope_classes_central(elev, dx, dy, nodata, has_nodata, tan2, lo, hi, slope,
             gx = (er[c1] - er[c0]) * two * sx
             gy = (en[c] - es[c]) * sy
             g2_row[c] = gx * gx + gy * gy
-        _finish_row(g2_row, slope[r], cls[r], tan2)
-        _rank_row(er, nodata[r], has_nodata, cls[r], lo, hi, buf, state)
+        _finish_row(g2_row, er, slope[r], cls[r], tan2, hi)
+        _rank_row(er, nodata[r], has_nodata, cls[r], lo, hi, r * cols, buf, idx, state)
 
 
 @njit(cache=True)
-def slope_classes_horn(padded, dx, dy, nodata, has_nodata, tan2, lo, hi, slope, cls, buf, state):
+def slope_classes_horn(
+    padded, dx, dy, nodata, has_nodata, tan2, lo, hi, slope, cls, buf, idx, state
+):
     """Horn's 3x3 method on the ``(rows + 2, cols + 2)`` linearly extrapolated map."""
     rows = padded.shape[0] - 2
     cols = padded.shape[1] - 2
@@ -145,19 +154,32 @@ def slope_classes_horn(padded, dx, dy, nodata, has_nodata, tan2, lo, hi, slope, 
             gx *= sx
             gy *= sy
             g2_row[c] = gx * gx + gy * gy
-        _finish_row(g2_row, slope[r], cls[r], tan2)
-        _rank_row(mid[1:-1], nodata[r], has_nodata, cls[r], lo, hi, buf, state)
+        e_row = mid[1:-1]
+        _finish_row(g2_row, e_row, slope[r], cls[r], tan2, hi)
+        _rank_row(e_row, nodata[r], has_nodata, cls[r], lo, hi, r * cols, buf, idx, state)
+
+
+@njit(cache=True)
+def settle_bracket(elev_flat, cls_flat, idx, threshold):
+    """Cells gathered inside the bracket: traversable ones become KEY if ``E >= threshold``."""
+    key = np.uint8(1)
+    corridor = np.uint8(2)
+    for i in range(idx.shape[0]):
+        j = idx[i]
+        if cls_flat[j] != 0:
+            cls_flat[j] = key if elev_flat[j] >= threshold else corridor
 
 
 @njit(cache=True)
 def mark_key(elev, cls, threshold):
-    """Traversable cells with ``E >= threshold`` become KEY_TERRAIN (1)."""
+    """All traversable cells: KEY_TERRAIN if ``E >= threshold``, else MOBILITY_CORRIDOR."""
     rows, cols = elev.shape
     key = np.uint8(1)
+    corridor = np.uint8(2)
     for r in range(rows):
         for c in range(cols):
-            if cls[r, c] != 0 and elev[r, c] >= threshold:
-                cls[r, c] = key
+            if cls[r, c] != 0:
+                cls[r, c] = key if elev[r, c] >= threshold else corridor
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -211,31 +233,22 @@ def analyze_fused(
     slope = np.empty((rows, cols), np.float32)
     cls = np.empty((rows, cols), np.uint8)
     buf = np.empty(cap, np.float32)
+    idx = np.empty(cap, np.int64)
     state = np.zeros(2, np.int64)
-    args = (
-        dx,
-        float(dy),
-        nodata,
-        has_nodata,
-        np.float32(tan2),
-        np.float32(lo),
-        np.float32(hi),
-        slope,
-        cls,
-        buf,
-        state,
-    )
+    lo32, hi32 = np.float32(lo), np.float32(hi)
+    args = (dx, float(dy), nodata, has_nodata, np.float32(tan2), lo32, hi32, slope, cls, buf, idx)
     if method == "horn":
         padded = _readonly(np.pad(elev, 1, mode="reflect", reflect_type="odd"))
-        slope_classes_horn(padded, *args)
+        slope_classes_horn(padded, *args, state)
     else:
-        slope_classes_central(elev, *args)
+        slope_classes_central(elev, *args, state)
     below, inside = int(state[0]), int(state[1])
     n_valid = int(rows * cols - np.count_nonzero(nodata)) if has_nodata else rows * cols
     h = (n_valid - 1) * q
     k_lo = math.floor(h)
     k_hi = min(k_lo + 1, n_valid - 1)
-    if below <= k_lo and k_hi < below + inside and inside <= cap:
+    bracket_ok = below <= k_lo and k_hi < below + inside and inside <= cap
+    if bracket_ok:
         part = np.partition(buf[:inside], (k_lo - below, k_hi - below))
         a, b = float(part[k_lo - below]), float(part[k_hi - below])
     else:  # the sub-sample bracket missed: exact full selection
@@ -246,5 +259,8 @@ def analyze_fused(
     t32 = np.float32(threshold)  # smallest float32 >= threshold: e >= t32 iff e >= threshold
     if float(t32) < threshold:
         t32 = np.nextafter(t32, np.float32(np.inf))
-    mark_key(elev, cls, t32)
+    if bracket_ok:  # cells above the bracket are KEY and below it CORRIDOR already
+        settle_bracket(elev.reshape(-1), cls.reshape(-1), idx[:inside], t32)
+    else:
+        mark_key(elev, cls, t32)
     return slope, cls, threshold
