@@ -126,18 +126,27 @@ def checks_b(cfg: ExperimentBConfig, res: dict[str, Any]) -> list[dict[str, Any]
             }
         )
     for c in conds:
-        sc = res[c.name]["service_check"]
-        parts = [
-            f"{k} {sc[k]['observed']:.3f} [{sc[k]['ci_low']:.3f}, {sc[k]['ci_high']:.3f}] "
-            f"vs {sc[k]['expected']:.3f}"
-            for k in ("success", "denial", "latency")
-        ]
-        checks.append(
-            {
-                "name": f"{c.name}: service outcome shares inside binomial 95% CI of "
-                f"(1-p, p/2, p/2), p={c.interdiction_rate:g}",
-                "passed": sc["all_inside"],
-                "detail": f"{sc['requests']} requests: " + "; ".join(parts),
-            }
-        )
+        for key, what in (
+            ("first_service_check", "first request of each run"),
+            ("service_check", "all requests pooled (descriptive: optional stopping biases it)"),
+        ):
+            sc = res[c.name][key]
+            checks.append(
+                {
+                    "name": f"{c.name}: service outcome shares inside binomial 95% CI of "
+                    f"(1-p, p/2, p/2), p={c.interdiction_rate:g}; {what}",
+                    "passed": sc["all_inside"],
+                    "detail": share_detail(sc),
+                }
+            )
     return checks
+
+
+def share_detail(sc: dict[str, Any]) -> str:
+    """``n requests: success 0.62 [0.52, 0.71] vs 0.60; ...`` for a service share check."""
+    parts = [
+        f"{k} {sc[k]['observed']:.3f} [{sc[k]['ci_low']:.3f}, {sc[k]['ci_high']:.3f}] "
+        f"vs {sc[k]['expected']:.3f}"
+        for k in ("success", "denial", "latency")
+    ]
+    return f"{sc['requests']} requests: " + "; ".join(parts)

@@ -80,13 +80,20 @@ def supply_run(params: dict[str, Any], seed: int) -> dict[str, Any]:
     """
     from mjtestbed.kernel import run_episode
     from mjtestbed.kernel.config import parse_config
+    from mjtestbed.kernel.kernel import LEAD_ID
 
-    summary = run_episode(parse_config(params["episode"], source="task"), seed)
-    if hasattr(summary, "model_dump"):
-        summary = summary.model_dump(mode="json")
-    elif hasattr(summary, "to_dict"):
-        summary = summary.to_dict()
-    return dict(summary)
+    sequence: list[str] = []
+
+    def on_tick(rec: Any) -> None:
+        # The order of the SUT's trial outcomes: the first one is free of optional stopping.
+        for e in rec.services:
+            if e.kind == "SERVICE" and e.entity_id == LEAD_ID and e.outcome is not None:
+                sequence.append(str(getattr(e.outcome, "value", e.outcome)).lower())
+
+    summary = run_episode(parse_config(params["episode"], source="task"), seed, on_tick=on_tick)
+    out = summary.to_dict()
+    out["service_sequence"] = sequence
+    return out
 
 
 def summarise_condition(
@@ -97,9 +104,16 @@ def summarise_condition(
     Returns:
         ``{"runs", "completion_rate", "completed", "starvations", "immobilized", "timeouts",
         "failures", "mttf_ticks", "mean_fuel_on_arrival", "service": {success, denial,
-        latency}, "service_check", "interdiction_rate"}``. ``mttf_ticks`` is the mean episode
-        length of the runs that failed (STARVED or IMMOBILIZED), None when none failed;
-        ``mean_fuel_on_arrival`` is over completed runs, in % of the tank.
+        latency}, "service_check", "first_service", "first_service_check",
+        "interdiction_rate"}``. ``mttf_ticks`` is the mean episode length of the runs that
+        failed (STARVED or IMMOBILIZED), None when none failed; ``mean_fuel_on_arrival`` is over
+        completed runs, in % of the tank.
+
+        ``service_check`` pools every request (the paper's Figure 4). Pooled shares are biased
+        whenever an outcome changes how many requests follow (a DENIAL that starves the vehicle
+        ends its requests; a SUCCESS lets it live to ask again): that is optional stopping.
+        ``first_service_check`` uses only each run's first request, one independent trial a
+        run, so it is the unbiased test of eq. 6.
     """
     results = [r for r in results if r is not None]
     n = len(results)
@@ -111,6 +125,8 @@ def summarise_condition(
         if r["outcome"] == "COMPLETED" and r.get("fuel_on_arrival_pct") is not None
     ]
     service = {k: int(sum(int(r.get("service", {}).get(k, 0)) for r in results)) for k in SERVICE}
+    firsts = [r["service_sequence"][0] for r in results if r.get("service_sequence")]
+    first = {k: sum(1 for f in firsts if f == k) for k in SERVICE}
     return {
         "runs": n,
         "interdiction_rate": float(interdiction_rate),
@@ -124,6 +140,8 @@ def summarise_condition(
         "mean_fuel_on_arrival": float(np.mean(arrived)) if arrived else None,
         "service": service,
         "service_check": service_share_checks(service, interdiction_rate),
+        "first_service": first,
+        "first_service_check": service_share_checks(first, interdiction_rate),
     }
 
 

@@ -372,11 +372,7 @@ def write_a(res: dict[str, Any], out_dir: Path) -> list[str]:
 # --------------------------------------------------------------------------------------------
 # Experiment B
 # --------------------------------------------------------------------------------------------
-def _service_cells(c: dict[str, Any]) -> list[str]:
-    sc = c["service_check"]
-    return [
-        f"{pct(sc[k]['observed'])} ({c['service'][k]})" for k in ("success", "denial", "latency")
-    ]
+_SVC = ("success", "denial", "latency")
 
 
 def tables_b(res: dict[str, Any]) -> str:
@@ -442,29 +438,41 @@ def tables_b(res: dict[str, Any]) -> str:
     for n in names:
         c = res[n]
         pp = paper.get(n, {}).get("service", {})
-        srows.append(
-            [
-                n,
-                c["service_check"]["requests"],
-                *_service_cells(c),
-                " / ".join(pct(pp.get(k), 0) for k in ("success", "denial", "latency")) or "—",
-                "yes" if c["service_check"]["all_inside"] else "**no**",
-            ]
-        )
+        for key, label in (("service_check", "all (pooled)"), ("first_service_check", "first")):
+            sc = c[key]
+            srows.append(
+                [
+                    n,
+                    label,
+                    sc["requests"],
+                    *[f"{pct(sc[k]['observed'])} ({sc[k]['k']})" for k in _SVC],
+                    " / ".join(pct(sc[k]["expected"], 0) for k in _SVC),
+                    " / ".join(pct(pp.get(k), 0) for k in _SVC) if key == "service_check" else "—",
+                    "yes" if sc["all_inside"] else "**no**",
+                ]
+            )
     out.append(
         md_table(
             [
                 "condition",
-                "requests",
+                "requests counted",
+                "n",
                 "success",
                 "denial",
                 "latency",
+                "configured (eq. 6)",
                 "paper (S / D / L)",
-                "inside 95% CI of (1-p, p/2, p/2)",
+                "inside 95% CI",
             ],
             srows,
         )
         + "\n"
+    )
+    out.append(
+        "Pooled shares count every request (as the paper's Figure 4 does). They are biased by "
+        "optional stopping: a DENIAL can starve a run and end its requests, while a SUCCESS "
+        "lets it live to ask again. The first request of each run is one independent trial a "
+        "run, so its shares are the unbiased test of eq. 6.\n"
     )
     out.append("### Shape checks\n")
     out.append(checks_md(res["checks"]) + "\n")
@@ -672,6 +680,7 @@ def tables_sensitivity(res: dict[str, Any]) -> str:
     for s in suts:
         for r in sweep[s]:
             sc = r["service_check"]
+            fc = r["first_service_check"]
             frows.append(
                 [
                     s,
@@ -681,8 +690,11 @@ def tables_sensitivity(res: dict[str, Any]) -> str:
                     r["timeouts"],
                     num(r["mttf_ticks"]),
                     sc["requests"],
-                    " / ".join(pct(sc[k]["observed"], 0) for k in ("success", "denial", "latency")),
+                    " / ".join(pct(sc[k]["observed"], 0) for k in _SVC),
                     "yes" if sc["all_inside"] else "**no**",
+                    fc["requests"],
+                    " / ".join(pct(fc[k]["observed"], 0) for k in _SVC),
+                    "yes" if fc["all_inside"] else "**no**",
                 ]
             )
     out.append(
@@ -695,7 +707,10 @@ def tables_sensitivity(res: dict[str, Any]) -> str:
                 "timeout",
                 "MTTF",
                 "requests",
-                "S / D / L",
+                "S / D / L (pooled)",
+                "inside 95% CI",
+                "runs asking",
+                "S / D / L (first request)",
                 "inside 95% CI",
             ],
             frows,
