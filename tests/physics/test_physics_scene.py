@@ -108,3 +108,29 @@ def test_scene_attaches_vehicles_through_frames_with_free_joints():
     assert scene.vehicle_names == ["vehicle_0", "vehicle_1", "vehicle_2"]
     assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "vehicle_2/hull") >= 0
     assert model.nlight >= 1
+
+
+def test_geographic_grid_needs_resampling():
+    elev = np.zeros((11, 11), np.float32)
+    hm = Heightmap(elev, np.linspace(30.0, 31.0, 11), 30.0)  # one dx per row (lat/lon grid)
+    with pytest.raises(PhysicsError, match="physics_cell_size_m"):
+        TerrainField.from_heightmap(hm)
+    field = TerrainField.from_heightmap(hm, PhysicsConfig(physics_cell_size_m=10.0))
+    assert field.heightmap.cell_size_m[0] == pytest.approx(field.heightmap.cell_size_m[1], rel=0.1)
+
+
+def test_configs_load_from_toml_and_name_bad_fields(tmp_path):
+    from mjtestbed.errors import ConfigError
+    from mjtestbed.physics import VehicleConfig, load_config
+
+    path = tmp_path / "platform.toml"
+    path.write_text("[vehicle]\nslope_max_deg = 20.0\nmass_kg = 12000.0\n")
+    cfg = load_config(VehicleConfig, path, table="vehicle")
+    assert cfg.friction == pytest.approx(np.tan(np.radians(20.0)))
+    assert cfg.track_force_limit_n == pytest.approx(1.5 * cfg.friction * 12000.0 * 9.81 / 2)
+    path.write_text("[vehicle]\nslope_max_deg = -5.0\n")
+    with pytest.raises(ConfigError, match=r"slope_max_deg=-5\.0"):
+        load_config(VehicleConfig, path, table="vehicle")
+    path.write_text("[vehicle]\nwheels = 6\n")
+    with pytest.raises(ConfigError, match="wheels"):
+        load_config(VehicleConfig, path, table="vehicle")
