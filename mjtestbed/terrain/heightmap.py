@@ -73,12 +73,14 @@ class Heightmap:
         if not (np.isfinite(self.dy_m) and self.dy_m > 0):
             raise TerrainError(f"dy_m={self.dy_m!r} must be finite and > 0 m")
         elev32 = _fill_nodata(elev.astype(np.float32, copy=True), nodata)
+        if nodata is self.nodata:  # our own copy: never freeze (or share) the caller's mask
+            nodata = nodata.copy()
         for arr in (elev32, dx, nodata):
             arr.setflags(write=False)
         object.__setattr__(self, "elevation_m", elev32)
         object.__setattr__(self, "dx_m", dx)
         object.__setattr__(self, "dy_m", float(self.dy_m))
-        object.__setattr__(self, "nodata", nodata if nodata is not self.nodata else nodata.copy())
+        object.__setattr__(self, "nodata", nodata)
         object.__setattr__(self, "origin_m", (float(self.origin_m[0]), float(self.origin_m[1])))
 
     # construction -----------------------------------------------------------------------

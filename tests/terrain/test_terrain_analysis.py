@@ -232,3 +232,14 @@ def test_bad_input_gives_clear_errors():
         analyze(hm, key_percentile=101)
     with pytest.raises(ConfigError, match="method='sobel'"):
         analyze(hm, method="sobel")
+
+
+def test_heightmap_copies_and_freezes_its_arrays_not_the_callers():
+    mask = np.zeros((4, 4), bool)
+    mask[0, 0] = True
+    elev = np.ones((4, 4), np.float32)
+    hm = Heightmap.from_array(elev, 1.0, nodata=mask)
+    assert mask.flags.writeable and elev.flags.writeable  # the caller's arrays are untouched
+    assert not hm.nodata.flags.writeable and not hm.elevation_m.flags.writeable
+    mask[1, 1] = True
+    assert not hm.nodata[1, 1]
