@@ -24,7 +24,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from mjtestbed.enums import EpisodeOutcome, OperationalStatus, ServiceOutcome
@@ -292,7 +292,7 @@ class EnvironmentLogicKernel:
             self.triggers.submit(events)
         trig = self.triggers.step(k)
         # 2. commands
-        cmd = self._lead_command(k)
+        cmd = self._steer_to(self._lead_command(k))
         limit = self.constraints.table.speed_limit_factor * self.config.vehicle.max_speed_mps
         fwd = max(-limit, min(limit, cmd.forward_mps))
         # 3-4. physics and telemetry
@@ -302,7 +302,12 @@ class EnvironmentLogicKernel:
         if self._convoy is not None:
             self._convoy.update((lead.position_m[0], lead.position_m[1]))
             for i, st in enumerate(self._convoy.followers(), start=1):
-                states[follower_id(i)] = st
+                fid = follower_id(i)
+                if self.logistics.state(fid).status is OperationalStatus.DISABLED:
+                    # Out of fuel: it stays where it stopped (the trail moves on without it).
+                    old = self.states[fid]
+                    st = replace(old, velocity_mps=(0.0, 0.0, 0.0), speed_mps=0.0)
+                states[fid] = st
         self.states = states
         # 5. fuel
         fuel_before = self.logistics.state(LEAD_ID).fuel_pct
@@ -375,16 +380,22 @@ class EnvironmentLogicKernel:
             gauge = 2.2
             fwd = 0.5 * (c.left_track_mps + c.right_track_mps)
             return Command(fwd, (c.right_track_mps - c.left_track_mps) / gauge, c.request_resupply)
-        st = self.states[LEAD_ID]
         tx, ty = c.waypoint_m
+        return Command(request_resupply=c.request_resupply, waypoint_xy=(float(tx), float(ty)))
+
+    def _steer_to(self, cmd: Command) -> Command:
+        """Turn a waypoint command into forward speed and yaw rate for the lead."""
+        if cmd.waypoint_xy is None:
+            return cmd
+        st = self.states[LEAD_ID]
+        tx, ty = cmd.waypoint_xy
         x, y = st.position_m[0], st.position_m[1]
         err = (math.atan2(ty - y, tx - x) - st.yaw_rad + math.pi) % (2 * math.pi) - math.pi
         v = self.config.vehicle
         dist = math.hypot(tx - x, ty - y)
         fwd = 0.0 if abs(err) > 1.0 or dist < 1.0 else min(v.max_speed_mps, dist) * math.cos(err)
-        return Command(
-            fwd, max(-v.max_yaw_rate_rps, min(v.max_yaw_rate_rps, 2 * err)), c.request_resupply
-        )
+        yaw = max(-v.max_yaw_rate_rps, min(v.max_yaw_rate_rps, 2 * err)) if dist >= 1.0 else 0.0
+        return Command(fwd, yaw, cmd.request_resupply)
 
     def _check_end(self, lead: VehicleState) -> None:
         if self.outcome is not None:

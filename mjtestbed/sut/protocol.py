@@ -19,11 +19,15 @@ class Command:
         forward_mps: forward speed set-point, m/s (negative reverses); clipped to the platform.
         yaw_rate_rps: yaw-rate set-point, rad/s, positive counter-clockwise (ENU, about +z).
         request_resupply: True to ask the logistics kernel for a resupply this tick.
+        waypoint_xy: instead of speeds, a world (x, y) point to drive toward, m; when set the
+            kernel steers to it (turn on the spot beyond ~57° of heading error, slow down
+            within a few metres) and ignores ``forward_mps`` and ``yaw_rate_rps``.
     """
 
     forward_mps: float = 0.0
     yaw_rate_rps: float = 0.0
     request_resupply: bool = False
+    waypoint_xy: tuple[float, float] | None = None
 
 
 STOP = Command()
