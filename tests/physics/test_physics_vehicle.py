@@ -190,3 +190,16 @@ def test_boundary_wall_keeps_vehicle_on_the_map():
     t = world.telemetry()[0]
     assert "boundary_east" in t.hull_collision_geoms
     assert t.position_m[0] < 30.0 and t.position_m[2] > 0.2  # stopped at the edge, not fallen
+
+
+def test_respawn_reuses_the_world():
+    world = PhysicsWorld(_hills(), [(25.0, 25.0, 0.0)])
+    world.set_tracks(0, 3.0, 3.0)
+    world.advance(1.0)
+    world.respawn(0, (50.0, 40.0, math.pi / 2))
+    t = world.telemetry()[0]
+    assert t.position_m[:2] == pytest.approx((50.0, 40.0), abs=0.3)
+    assert t.heading_rad == pytest.approx(math.pi / 2, abs=0.05)
+    assert t.commanded_left_mps == 0.0 and t.speed_mps < 0.3
+    z_ground = float(world.terrain.height_at(*t.position_m[:2]))
+    assert 0.15 < t.position_m[2] - z_ground < 0.45  # axle about one wheel radius up
