@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
+from importlib import resources
 from pathlib import Path
 
 import mujoco
@@ -32,7 +33,13 @@ def vehicle_xml_path() -> Path:
 
 @lru_cache(maxsize=1)
 def _vehicle_xml_text() -> str:
-    return vehicle_xml_path().read_text()
+    path = vehicle_xml_path()
+    if path.is_file():
+        return path.read_text()
+    # Installed wheel: the data folder is a namespace package, whose files() is a
+    # MultiplexedPath that does not survive str(); read through importlib.resources instead.
+    ref = resources.files("mjtestbed.shipped.models") / "tracked_vehicle" / "vehicle.xml"
+    return ref.read_text()
 
 
 def vehicle_mjcf(config: VehicleConfig | None = None, name: str = "tracked_vehicle"):
@@ -50,7 +57,7 @@ def vehicle_mjcf(config: VehicleConfig | None = None, name: str = "tracked_vehic
         An ``mjcf.RootElement`` ready to attach to an arena (through a frame with a free joint).
     """
     config = config or VehicleConfig()
-    model = mjcf.from_xml_string(_vehicle_xml_text(), model_dir=str(vehicle_xml_path().parent))
+    model = mjcf.from_xml_string(_vehicle_xml_text())  # self-contained: no includes or files
     model.model = name
     mu = config.friction
     for cls in ("track_wheel", "hull"):
