@@ -10,10 +10,12 @@ from __future__ import annotations
 import copy
 import json
 import math
+import os
 import selectors
 import shutil
 import socket
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +33,7 @@ from mjtestbed.icd import (
 from mjtestbed.icd import Event as IcdEvent
 from mjtestbed.icd import SutCommand as IcdSutCommand
 from mjtestbed.icd import TelemetryPacket as IcdTelemetryPacket
-from mjtestbed.transport.udp import ManifestPublisher, TelemetryReceiver
+from mjtestbed.transport.udp import ManifestPublisher, ManifestReceiver, TelemetryReceiver
 
 REPO = Path(__file__).resolve().parents[2]
 CORE = REPO / "unreal_plugin" / "core"
@@ -275,6 +277,77 @@ def test_mirror_follows_a_live_stream_and_sends_telemetry_back(mirror_bin: Path)
             assert t.pitch_deg == pytest.approx(0.0, abs=1e-9)
         # The same bytes re-parsed by the strict parser (what the kernel's receiver does).
         assert parse_telemetry(p.to_json_bytes()) == p
+
+
+def test_mirror_follows_a_live_sil_session(mirror_bin: Path, tmp_path: Path) -> None:
+    """`mjtestbed sil` streams to the mirror and to a Python receiver; both see the same."""
+    proc = subprocess.Popen(
+        [str(mirror_bin), "--port", "0", "--duration", "90", "--idle-timeout", "1.5", "--json"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        port = _read_listening_port(proc)
+        with ManifestReceiver(port=0) as python_side:
+            sil = subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "mjtestbed",
+                    "sil",
+                    "--physics",
+                    "kinematic",
+                    "--rate",
+                    "30",
+                    "--duration",
+                    "2",
+                    "--entities",
+                    "5",
+                    "--manifest-to",
+                    f"127.0.0.1:{port}",
+                    "--manifest-to",
+                    f"127.0.0.1:{python_side.address[1]}",
+                    "--telemetry-port",
+                    "0",
+                    "--command-port",
+                    "0",
+                    "--json",
+                ],
+                capture_output=True,
+                text=True,
+                timeout=120,
+                env={**os.environ, "MUJOCO_GL": "disable"},
+                cwd=tmp_path,
+            )
+            assert sil.returncode == 0, sil.stdout[-2000:] + sil.stderr[-2000:]
+            received = python_side.poll()
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, err
+    stats = json.loads(sil.stdout.strip().splitlines()[-1])
+    summary = json.loads(out)
+    # manifests_sent counts datagrams: one per tick to each of the two targets.
+    assert stats["manifests_sent"] == 2 * len(received)
+    assert summary["manifests_received"] == len(received) == stats["ticks"] + 1
+    assert summary["invalid_packets"] == 0, summary["first_invalid_error"]
+    assert summary["ticks_missing"] == 0
+    assert summary["entities"] == stats["entities"] == len(received[-1].entities)
+    assert summary["scenario_id"] == received[-1].scenario_id
+    last = received[-1]
+    for e in last.entities:
+        pose = summary["poses"][e.id]
+        assert pose["tick"] == last.tick
+        assert pose["raw_position_m"] == list(e.position_m)
+        assert pose["position_m"] == pytest.approx(list(e.position_m), abs=1e-9)
+        assert pose["fuel_pct"] == e.fuel_pct
+        assert pose["status"] == e.status.value
+    env = summary["environment"]
+    assert env["fog_density"] == last.environment.fog_density
+    assert env["sun_azimuth_deg"] == last.environment.sun_azimuth_deg
 
 
 # ------------------------------------------------------------------ validator agreement
