@@ -1,42 +1,55 @@
-"""Line of sight over a Heightmap: entity-to-entity visibility and viewsheds, vectorised in numpy.
+"""Line of sight over a Heightmap: entity-to-entity visibility and viewsheds, vectorised.
 
-Model (both functions):
+Model (every function):
 
-* Heights are above ground level (AGL): a sensor sits ``sensor_height_m`` above the terrain
-  under the observer's ``(x, y)`` and a target is seen when the point ``target_height_m`` above
-  the terrain under it is. The entity's own ``z`` is ignored, so vehicles' body offsets and
-  physics jitter never change what is visible.
-* The effective range is ``min(max_range_m, visibility_m)`` where ``visibility_m`` comes from the
-  manifest's ``EnvironmentState`` (fog, night). Targets farther than it are never seen.
-* A sight line is clear when no terrain sample between the two ends rises above it
-  (grazing counts as clear). Nodata cells hold their nearest valid neighbour's height
-  (see :class:`~mjtestbed.terrain.heightmap.Heightmap`); in a viewshed they are never visible.
-  The Earth's curvature is ignored (8 cm at 1 km).
+* Heights are above ground level (AGL): a sensor sits ``sensor_height_m`` above the bilinear
+  terrain under the observer's ``(x, y)``, and a target is seen when the point
+  ``target_height_m`` above the terrain under it is. The entity's own ``z`` is ignored, so a
+  vehicle's body offset or physics jitter never changes what is visible.
+* The effective range is ``min(max_range_m, visibility_m)``, ``visibility_m`` from the
+  manifest's ``EnvironmentState`` (fog, night). Nothing farther is seen.
+* A sight line is clear when no terrain sample between its ends rises above it (grazing counts
+  as clear). Nodata cells hold their nearest valid neighbour's height (see
+  :class:`~mjtestbed.terrain.heightmap.Heightmap`); in a viewshed they are never visible. The
+  Earth's curvature is ignored (8 cm at 1 km).
 
-Entity-to-entity (:func:`visibility_matrix`, :func:`visible_entities`): every pair's segment is
-sampled at the same ``K`` interior fractions ``t = k / (K + 1)`` at once, as one ``(pairs, K)``
-array, with bilinear terrain heights. ``K = ceil(longest in-range pair / step_m)`` capped at
-``max_samples``; ``step_m`` defaults to one cell, so a pair is checked at grid resolution until
-the cap. Past the cap the samples are ``d / (K + 1)`` apart and a blocking feature narrower than
-that can be missed (the only approximation). Both directions of a pair share one terrain profile:
-only the line heights differ, so ``N`` entities cost ``N (N - 1) / 2`` profiles.
+Entity to entity (:func:`visibility_matrix`, :func:`visible_entities`): a segment is sampled at
+``K`` interior fractions ``t = k / (K + 1)`` with bilinear heights, where
+``K = ceil(min(range, map diagonal) / step_m)`` (``step_m`` defaults to one cell) capped at
+``max_samples`` (64). Until the cap a ray is checked at grid resolution; past it the samples are
+``d / (K + 1)`` apart and a blocking feature narrower than that can be missed: the only
+approximation (``max_samples`` trades it for time). Both directions of a pair share one terrain
+profile; only the sight lines differ (they differ when sensor and target heights differ).
+Two implementations give identical answers (same float32 arithmetic and sample fractions):
+
+* a fused numba kernel (default): per pair, the midpoint sample first, then a certainly-clear
+  test (the lower end of each sight line at or above the terrain maximum under the pair's
+  bounding box, from a 2-D sparse table of block maxima), then the other samples in
+  bit-reversed (coarse-to-fine) order, stopping at the first blocking one;
+* numpy (``use_numba=False``): all pairs at once as ``(K, pairs)`` arrays in stages — 3
+  samples, the bound, 7 samples, all ``K`` — each stage only for the pairs still undecided.
+  The coarse samples are a subset of the fine ones, so the stages only skip work.
 
 Viewshed (:func:`viewshed`): an R2-style radial sweep. The map is split into four wedges around
-the observer's post (east, west, north, south, by the dominant axis). In a wedge of depth ``L``
+the observer's post by the dominant axis (east, west, north, south). In a wedge of depth ``L``
 posts, ``2 L + 1`` rays leave the observer towards the posts at depth ``L``; at step ``k`` a ray
-samples the post nearest to it (nearest-neighbour along the minor axis). Along each ray the
-elevation-angle tangent ``(z - z_obs) / k`` is computed for all rays at once and a cumulative
-maximum (``np.maximum.accumulate`` over the step axis) gives the horizon; a post is visible when
-its target point's tangent reaches the horizon of the steps before it. Each post takes the value
-of the ray passing closest to it. The per-ray distance factor cancels within a ray, so no square
-roots are needed. Cost is ``O(L^2)`` per wedge (about twice the cells), with no Python loop per
-cell or per ray; the index templates are cached per wedge depth and grid stride.
+crosses the post line ``k`` at the exact minor offset ``k m / L`` and reads the terrain there by
+linear interpolation between the two posts it passes. All rays advance together: the
+elevation-angle tangent ``(z - z_obs) / k`` of every ray is one array row, and a running maximum
+over the steps (a Python loop over steps, each ``np.maximum`` over all rays; never a loop per
+cell or per ray) gives each ray's horizon. A post is visible when the tangent of its own target
+point (its height plus ``target_height_m``) reaches the horizon, at step ``k - 1``, of the ray
+passing nearest to it. The per-ray distance factor cancels within a ray, so no square roots are
+needed. Steps are processed in blocks that drop the rays that left the grid, so the cost is
+about twice the cells of the map whatever the observer's position; index templates are cached
+per wedge depth (rounded up to 32) and grid stride.
 
 Approximation error of the viewshed: the exact reference (:func:`viewshed_reference`) tests the
-straight segment from the observer to every post, with bilinear heights sampled four times per
-cell. The sweep differs from it only where a ray's nearest-post profile differs from the exact
-segment, i.e. on horizon edges; on smooth terrain it agrees on >= 97 % of posts (the tests and
-``benchmarks/sensing.py`` report the measured figure, usually 98-99.5 %).
+straight segment from the observer to every post with bilinear heights sampled four times per
+cell. The sweep differs from it only because a post is judged on its nearest ray's profile (at
+most half a cell to the side of the exact segment at the post, less nearer the observer), i.e.
+on horizon edges. On smooth random terrain it agrees on 98.1-99.9 % of posts (the tests require
+>= 97 %), on 121 x 121 windows of the presets on 99.75 % (``benchmarks/sensing.py``).
 """
 
 from __future__ import annotations
@@ -61,6 +74,32 @@ __all__ = [
     "visibility_matrix",
     "visible_entities",
 ]
+
+
+def _fused():
+    """The numba kernels module, imported on first use, or None without numba (the numpy
+    path then answers with the same result, several times slower)."""
+    global _KERNELS
+    if _KERNELS is None:
+        try:
+            from mjtestbed import _sensing_kernels
+        except ImportError:  # pragma: no cover - numba is a dependency
+            _KERNELS = False
+        else:
+            _KERNELS = _sensing_kernels
+    return _KERNELS or None
+
+
+_KERNELS: Any = None
+
+
+@lru_cache(maxsize=8)
+def _sample_plan(k: int) -> tuple[np.ndarray, np.ndarray]:
+    """``t_all`` (k + 1,) float32 (``t_all[i] = i / (k + 1)``) and the coarse-to-fine order."""
+    t_all = np.arange(0, k + 1, dtype=np.float32) / np.float32(k + 1)
+    kern = _fused()
+    order = kern.coarse_to_fine(k) if kern else np.arange(1, k + 1)
+    return t_all, order
 
 
 class SensorParams(BaseModel):
@@ -123,15 +162,18 @@ class _Grid:
         self.x0, self.y0 = hm.origin_m
         self.rmax = self.rows - 1  # row = (rows - 1) - (y - y0) / dy
         self._table: np.ndarray | None = None
-        self._quad: np.ndarray | None = None
+        self._coef: np.ndarray | None = None
 
     @property
-    def quad(self) -> np.ndarray:
-        """(rows * cols, 4) float32: the four posts of the cell whose north-west post is i.
+    def coef(self) -> np.ndarray:
+        """(rows * cols, 4) float32 bilinear coefficients of the cell whose north-west post is i.
 
-        One gather of 16 contiguous bytes per bilinear sample instead of four scattered ones.
+        ``z(fr, fc) = a + fc b + fr (c + fc d)`` with ``a = z00, b = z01 - z00, c = z10 - z00,
+        d = z11 - z10 - z01 + z00``; one gather of 16 contiguous bytes per sample instead of
+        four scattered ones. Cells of the last row/column repeat their edge posts, so a sample
+        on the far edge needs no clipping.
         """
-        if self._quad is None:
+        if self._coef is None:
             e = np.asarray(self.elev, np.float32)
             q = np.empty((self.rows, self.cols, 4), np.float32)
             q[..., 0] = e
@@ -142,11 +184,16 @@ class _Grid:
             q[:-1, :-1, 3] = e[1:, 1:]
             q[-1, :-1, 3] = e[-1, 1:]
             q[:, -1, 3] = q[:, -1, 2]
-            self._quad = q.reshape(-1, 4)
-        return self._quad
+            coef = np.empty_like(q)
+            coef[..., 0] = q[..., 0]
+            coef[..., 1] = q[..., 1] - q[..., 0]
+            coef[..., 2] = q[..., 2] - q[..., 0]
+            coef[..., 3] = q[..., 3] - q[..., 2] - q[..., 1] + q[..., 0]
+            self._coef = coef.reshape(-1, 4)
+        return self._coef
 
     def _build_table(self) -> np.ndarray:
-        self.block = max(1, -(-max(self.rows, self.cols) // 64))
+        self.block = max(1, -(-max(self.rows, self.cols) // 128))
         b = self.block
         nbr, nbc = -(-self.rows // b), -(-self.cols // b)
         pad = np.full((nbr * b, nbc * b), -np.inf, np.float32)
@@ -170,13 +217,18 @@ class _Grid:
         )
         return table
 
+    @property
+    def table(self) -> np.ndarray:
+        """The (levels_r, levels_c, blocks_r, blocks_c) float32 sparse table of block maxima."""
+        if self._table is None:
+            self._table = self._build_table()
+        return self._table
+
     def box_max(
         self, r_lo: np.ndarray, r_hi: np.ndarray, c_lo: np.ndarray, c_hi: np.ndarray
     ) -> np.ndarray:
-        """Upper bound of the bilinear terrain over fractional-post boxes, (P,) float32."""
-        if self._table is None:
-            self._table = self._build_table()
-        t, b = self._table.ravel(), self.block
+        """Upper bound of the bilinear terrain over fractional-post boxes (any shape), float32."""
+        t, b = self.table.ravel(), self.block
         nbr, nbc = self.nbr, self.nbc
         br1 = r_lo.astype(np.int32) // b
         br2 = np.minimum(np.ceil(r_hi).astype(np.int32) // b, nbr - 1)
@@ -271,38 +323,27 @@ def _profile_clear(
     t = t[:, None]
     r = ra[None, :] + (rb - ra)[None, :] * t
     c = ca[None, :] + (cb - ca)[None, :] * t
-    # Interior samples lie inside the grid when both ends do: only the far edge needs care.
-    r0 = r.astype(np.int32)
+    r0 = r.astype(np.int32)  # samples lie inside the grid: truncation is the floor
     c0 = c.astype(np.int32)
-    np.minimum(r0, g.rows - 2, out=r0)
-    np.minimum(c0, g.cols - 2, out=c0)
     r -= r0
     c -= c0
-    i = r0
-    i *= g.cols
-    i += c0
-    q = np.take(g.quad, i, axis=0)  # (K, P, 4): NW, NE, SW, SE posts
-    h = q[..., 0]
-    bot = q[..., 2]
-    h2 = q[..., 1] - h
-    h2 *= c
-    h = h + h2
-    h2 = q[..., 3] - bot
-    h2 *= c
-    bot = bot + h2
-    bot -= h
-    bot *= r
-    h += bot
-    # Terrain relative to the ground chord between the two ends; the sight line relative to
-    # the same chord is h_a (1 - t) + h_b t for every pair, so both directions share ``h``.
-    h -= ga[None, :]
-    h -= (gb - ga)[None, :] * t
+    r0 *= g.cols
+    r0 += c0
+    q = np.take(g.coef, r0, axis=0)  # (K, P, 4)
+    h = q[..., 3] * c
+    h += q[..., 2]
+    h *= r
+    c *= q[..., 1]
+    h += c
+    h += q[..., 0]
+    # Clear when h_k <= A + t_k B for all samples k, with the sight line from A = ground_a +
+    # height_a to ground_b + height_b; both directions share the terrain samples ``h``.
     out = []
     for h_a, h_b in heights:
-        line = np.float32(h_a) + np.float32(h_b - h_a) * t
-        h -= line
-        out.append(h.max(axis=0) <= 0.0)
-        h += line
+        a_ = ga + np.float32(h_a)
+        slope = (gb + np.float32(h_b)) - a_
+        u = h - slope[None, :] * t
+        out.append(u.max(axis=0) <= a_)
     return out
 
 
@@ -347,18 +388,11 @@ def _segments_clear(
     for t in stages:
         sub = [np.take(x, todo) for x in ends] if todo.size < ra.size else ends
         if t is None:
-            sra, sca, srb, scb, sga, sgb = sub
-            bound = g.box_max(
-                np.minimum(sra, srb),
-                np.maximum(sra, srb),
-                np.minimum(sca, scb),
-                np.maximum(sca, scb),
-            )
+            sure = _certainly_clear(g, *sub, heights)
             still = np.zeros(todo.size, bool)
-            for r, cert, (h_a, h_b) in zip(res, certain, heights, strict=True):
-                sure = np.minimum(sga + np.float32(h_a), sgb + np.float32(h_b)) >= bound
-                cert[todo] = sure
-                still |= r[todo] & ~sure
+            for r, cert, sr in zip(res, certain, sure, strict=True):
+                cert[todo] = sr
+                still |= r[todo] & ~sr
         else:
             clear = _profile_clear(g, *sub, t, heights)
             # a blocked sample decides; a clear profile is final only at the last stage (a pair
@@ -373,11 +407,52 @@ def _segments_clear(
     return res
 
 
+_PIECES = 1
+"""Pieces a segment is cut into for the certainly-clear bound. More pieces certify few more
+pairs on real terrain (a sight line near the ground rarely clears a box maximum), so one."""
+
+
+def _certainly_clear(
+    g: _Grid,
+    ra: np.ndarray,
+    ca: np.ndarray,
+    rb: np.ndarray,
+    cb: np.ndarray,
+    ga: np.ndarray,
+    gb: np.ndarray,
+    heights: list[tuple[float, float]],
+) -> list[np.ndarray]:
+    """Pairs whose sight line is certainly clear, per ``(height at a, height at b)``.
+
+    The segment is cut into :data:`_PIECES` pieces; a piece is clear when the lower end of the
+    sight line over it is at or above the terrain maximum under the piece's bounding box
+    (bilinear heights never exceed the posts around them). Exact: never claims a blocked pair.
+    """
+    t = (np.arange(_PIECES + 1, dtype=np.float32) / np.float32(_PIECES))[:, None]
+    r = ra[None, :] + (rb - ra)[None, :] * t
+    c = ca[None, :] + (cb - ca)[None, :] * t
+    bound = g.box_max(
+        np.minimum(r[:-1], r[1:]),
+        np.maximum(r[:-1], r[1:]),
+        np.minimum(c[:-1], c[1:]),
+        np.maximum(c[:-1], c[1:]),
+    )
+    out = []
+    for h_a, h_b in heights:
+        line = (ga + np.float32(h_a))[None, :] + ((gb + np.float32(h_b)) - (ga + np.float32(h_a)))[
+            None, :
+        ] * t
+        out.append((np.minimum(line[:-1], line[1:]) >= bound).all(axis=0))
+    return out
+
+
 def visibility_matrix(
     hm: Heightmap,
     positions: np.ndarray,
     params: SensorParams | None = None,
     visibility_m: float | Any | None = None,
+    *,
+    use_numba: bool = True,
 ) -> np.ndarray:
     """Who sees whom among ``n`` entities.
 
@@ -386,6 +461,8 @@ def visibility_matrix(
         positions: ``(n, 2)`` or ``(n, 3)`` world ENU metres (``z`` is ignored: heights are AGL).
         params: the sensor (the same for every entity); defaults to :class:`SensorParams`.
         visibility_m: visibility distance in metres or an ``EnvironmentState``.
+        use_numba: use the fused numba kernel (default); False runs the staged numpy path.
+            Both give the same answer.
 
     Returns:
         ``(n, n)`` bool, ``[i, j]`` True when entity ``i`` sees entity ``j``; the diagonal is
@@ -400,6 +477,35 @@ def visibility_matrix(
         return out
     g = _grid(hm)
     rng = effective_range_m(params, visibility_m)
+    kern = _fused() if use_numba else None
+    if kern is not None:
+        x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
+        inside = hm.contains(x, y)
+        row, col = _rc(g, xy)
+        ground = _bilinear(g, row, col)
+        k = _n_samples(g, params, rng)
+        t_all, order = _sample_plan(k)
+        table = g.table
+        kern.pair_matrix(
+            g.coef,
+            g.cols,
+            table,
+            g.log2,
+            g.block,
+            row.astype(np.float32),
+            col.astype(np.float32),
+            ground,
+            inside,
+            x,
+            y,
+            rng * rng,
+            params.sensor_height_m,
+            params.target_height_m,
+            t_all,
+            order,
+            out,
+        )
+        return out
     a, b = _pairs(n)
     x, y = xy[:, 0], xy[:, 1]
     d2 = np.square(np.take(x, a) - np.take(x, b))
@@ -416,7 +522,7 @@ def visibility_matrix(
     row, col = _rc(g, xy)
     ground = _bilinear(g, row, col)
     hs, ht = params.sensor_height_m, params.target_height_m
-    k = _n_samples(g, params, math.sqrt(float(d2.max())))
+    k = _n_samples(g, params, rng)
     heights = [(hs, ht)] if hs == ht else [(hs, ht), (ht, hs)]
     row32, col32 = row.astype(np.float32), col.astype(np.float32)
     res = _segments_clear(
@@ -442,6 +548,8 @@ def visible_entities(
     targets_xyz: np.ndarray,
     params: SensorParams | None = None,
     visibility_m: float | Any | None = None,
+    *,
+    use_numba: bool = True,
 ) -> np.ndarray:
     """Which targets one observer sees: the partial-observability hook for the kernel.
 
@@ -451,6 +559,7 @@ def visible_entities(
         targets_xyz: ``(m, 2)`` or ``(m, 3)`` world ENU metres of the targets (``z`` ignored).
         params: the sensor; defaults to :class:`SensorParams`.
         visibility_m: visibility distance in metres or the manifest's ``EnvironmentState``.
+        use_numba: use the fused numba kernel (default) or the numpy path (same answer).
 
     Returns:
         ``(m,)`` bool, True where the observer sees the target. A target at the observer's
@@ -475,9 +584,31 @@ def visible_entities(
         return out
     row, col = _rc(g, np.concatenate([obs, tgt[sel]]))
     ground = _bilinear(g, row, col)
-    k = _n_samples(g, params, float(np.sqrt(d2[sel].max())))
+    k = _n_samples(g, params, rng)
     p = sel.size
     row32, col32 = row.astype(np.float32), col.astype(np.float32)
+    kern = _fused() if use_numba else None
+    if kern is not None:
+        t_all, order = _sample_plan(k)
+        res = np.zeros(p, bool)
+        kern.one_to_many(
+            g.coef,
+            g.cols,
+            row32[0],
+            col32[0],
+            ground[0],
+            row32[1:],
+            col32[1:],
+            ground[1:],
+            np.ones(p, bool),
+            params.sensor_height_m,
+            params.target_height_m,
+            t_all,
+            order,
+            res,
+        )
+        out[sel] = res
+        return out
     (res,) = _segments_clear(
         g,
         np.repeat(row32[0], p),
@@ -493,9 +624,15 @@ def visible_entities(
     return out
 
 
-def _n_samples(g: _Grid, params: SensorParams, longest_m: float) -> int:
+def _n_samples(g: _Grid, params: SensorParams, range_m: float) -> int:
+    """Samples per ray: ``ceil(min(range, map diagonal) / step)``, capped at ``max_samples``.
+
+    It depends only on the map and the sensor, so every call (matrix or one observer, numba
+    or numpy) samples a pair at the same fractions and gives the same answer.
+    """
     step = params.step_m if params.step_m is not None else min(g.dx, g.dy)
-    k = int(min(params.max_samples, max(1, math.ceil(longest_m / step))))
+    diag = math.hypot((g.rows - 1) * g.dy, (g.cols - 1) * g.dx)
+    k = int(min(params.max_samples, max(1, math.ceil(min(range_m, diag) / step))))
     if k + 1 > _COARSE:  # make the coarse samples a subset of the fine ones
         k = (k + 1) // _COARSE * _COARSE - 1
     return k

@@ -193,3 +193,20 @@ def test_box_max_bounds_the_terrain():
         c0, c1 = math.floor(c[0, i]), math.ceil(c[1, i])
         true = hm.elevation_m[r0 : r1 + 1, c0 : c1 + 1].max()
         assert bound[i] >= true
+
+
+@pytest.mark.parametrize(("hs", "ht"), [(2.0, 1.0), (1.5, 1.5)])
+def test_numba_and_numpy_paths_agree_exactly(hs, ht):
+    hm = rough(300, 11, sigma=8.0, amp=30.0)
+    rng = np.random.default_rng(5)
+    xy = np.concatenate([rng.uniform(0, 299, (60, 2)), [[-5.0, 10.0]]])  # one off the map
+    p = SensorParams(sensor_height_m=hs, target_height_m=ht, max_range_m=250.0)
+    fast = visibility_matrix(hm, xy, p)
+    plain = visibility_matrix(hm, xy, p, use_numba=False)
+    np.testing.assert_array_equal(fast, plain)
+    assert 0.05 < fast.mean() < 0.9
+    assert not visible_entities(hm, xy[60], xy[:60], p).any()  # off the map: sees nothing
+    for i in (0, 7, 33):
+        row_fast = visible_entities(hm, xy[i], xy, p)
+        np.testing.assert_array_equal(row_fast, visible_entities(hm, xy[i], xy, p, use_numba=False))
+        np.testing.assert_array_equal(row_fast, fast[i])
