@@ -29,7 +29,7 @@ class TerrainField:
 
     Attributes:
         heightmap: the map the physics uses (resampled when asked), row 0 north.
-        elevation_m: ``(rows, cols)`` float64 physics elevation, row 0 north: the heightmap
+        elevation_m: ``(rows, cols)`` float32 physics elevation, row 0 north: the heightmap
             with nodata cells raised into walls.
         hfield_data: ``(rows, cols)`` float32 in [0, 1], MuJoCo order (row 0 south).
         z_min_m: world z of hfield value 0 (the hfield geom's z).
@@ -37,6 +37,8 @@ class TerrainField:
         base_m: ``bz``, depth of the solid base below ``z_min_m``.
         center_xy_m: world (x, y) of the hfield geom (the grid centre).
         half_size_m: ``(rx, ry)`` half extents of the grid in metres.
+        source_heightmap: the map before physics resampling (its slope is the NO_GO criterion
+            the telemetry reports).
     """
 
     heightmap: Heightmap
@@ -47,7 +49,7 @@ class TerrainField:
     base_m: float
     center_xy_m: tuple[float, float]
     half_size_m: tuple[float, float]
-    _h_world: np.ndarray = field(repr=False, default=None)  # type: ignore[assignment]
+    source_heightmap: Heightmap = field(repr=False, default=None)  # type: ignore[assignment]
 
     @classmethod
     def from_heightmap(cls, hm: Heightmap, config: PhysicsConfig | None = None) -> TerrainField:
@@ -61,6 +63,7 @@ class TerrainField:
             PhysicsError: if the map has non-uniform ``dx`` and no resampling was asked for.
         """
         config = config or PhysicsConfig()
+        source = hm
         if config.physics_cell_size_m is not None:
             try:
                 hm = hm.resample(config.physics_cell_size_m)
@@ -71,21 +74,20 @@ class TerrainField:
                 "heightmap has one dx per row (a geographic grid): set physics_cell_size_m to "
                 "resample it to a uniform metric grid"
             )
-        elev = hm.elevation_m.astype(np.float64)
+        elev = hm.elevation_m
         if hm.nodata.any():
             # A wall above the nearest valid elevation: impassable, and never a hole to fall in.
             elev = elev.copy()
-            elev[hm.nodata] += config.nodata_wall_height_m
+            elev[hm.nodata] += np.float32(config.nodata_wall_height_m)
+            elev.setflags(write=False)
         z_min = float(elev.min())
-        relief = float(elev.max() - z_min)
+        relief = float(elev.max()) - z_min
         ez = relief if relief > 1e-6 else 1.0
-        norm = ((elev - z_min) / ez).astype(np.float32)
-        np.clip(norm, 0.0, 1.0, out=norm)  # MuJoCo clips collision above 1: keep exactly [0, 1]
-        data = np.ascontiguousarray(norm[::-1])  # MuJoCo row 0 is south (-y)
+        # Flip rows (MuJoCo row 0 is south, -y) and normalise in float64, one copy out.
+        data = ((elev[::-1].astype(np.float64) - z_min) / ez).astype(np.float32)
+        np.clip(data, 0.0, 1.0, out=data)  # MuJoCo clips collision above 1: keep exactly [0, 1]
+        data.setflags(write=False)
         x0, y0, x1, y1 = hm.extent_m
-        h_world = data.astype(np.float64) * ez + z_min
-        for arr in (elev, data, h_world):
-            arr.setflags(write=False)
         return cls(
             heightmap=hm,
             elevation_m=elev,
@@ -95,7 +97,7 @@ class TerrainField:
             base_m=config.hfield_base_m,
             center_xy_m=((x0 + x1) / 2.0, (y0 + y1) / 2.0),
             half_size_m=((x1 - x0) / 2.0, (y1 - y0) / 2.0),
-            _h_world=h_world,
+            source_heightmap=source,
         )
 
     @property
@@ -122,9 +124,13 @@ class TerrainField:
         r = np.minimum(np.floor(v).astype(np.int64), rows - 2)
         fx = u - c
         fy = v - r
-        h = self._h_world
-        h00, h01 = h[r, c], h[r, c + 1]
-        h10, h11 = h[r + 1, c], h[r + 1, c + 1]
+        d = self.hfield_data  # float32 as MuJoCo stores it; MuJoCo scales it in float64
+
+        def h(rr: np.ndarray, cc: np.ndarray) -> np.ndarray:
+            return d[rr, cc].astype(np.float64) * self.relief_m + self.z_min_m
+
+        h00, h01 = h(r, c), h(r, c + 1)
+        h10, h11 = h(r + 1, c), h(r + 1, c + 1)
         lower = fx >= fy  # triangle (r,c), (r,c+1), (r+1,c+1)
         z_lower = h00 + fx * (h01 - h00) + fy * (h11 - h01)
         z_upper = h00 + fy * (h10 - h00) + fx * (h11 - h10)

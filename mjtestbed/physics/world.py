@@ -98,7 +98,8 @@ class PhysicsWorld:
             TrackedVehicle(self.model, self.data, i, name, self.vehicle_config)
             for i, name in enumerate(self.scene.vehicle_names)
         ]
-        self._slope_deg = slope_field_deg(self.terrain.heightmap)
+        # Slope of the source map (before any physics resampling): the NO_GO criterion itself.
+        self._slope_deg = slope_field_deg(self.terrain.source_heightmap)
         ngeom = self.model.ngeom
         self._geom_vehicle = np.full(ngeom, -1, np.int64)
         self._geom_role = np.zeros(ngeom, np.int64)
@@ -319,8 +320,8 @@ class PhysicsWorld:
         return out
 
     def slope_at(self, x: float, y: float) -> float:
-        """Terrain slope (degrees) of the nearest heightmap sample; 0 outside the map."""
-        hm = self.terrain.heightmap
+        """Terrain slope (degrees) of the nearest source-heightmap sample; 0 outside the map."""
+        hm = self.terrain.source_heightmap
         if not bool(hm.contains(x, y)):
             return 0.0
         r, c = hm.xy_to_rc(x, y)
