@@ -549,7 +549,9 @@ def figures_b(res: dict[str, Any], out_dir: Path) -> list[str]:
     return ["fig3_endurance.png", "fig4_service.png"]
 
 
-def _service_bars(ax: Any, conds: Sequence[tuple[str, dict[str, Any]]]) -> None:
+def _service_bars(
+    ax: Any, conds: Sequence[tuple[str, dict[str, Any]]], *, show_p: bool = True
+) -> None:
     """Stacked observed shares per condition, with the configured (eq. 6) boundaries as ticks."""
     cols = {"success": "#2e8b57", "denial": "#c0392b", "latency": "#e0a800"}
     xs = np.arange(len(conds))
@@ -577,6 +579,8 @@ def _service_bars(ax: Any, conds: Sequence[tuple[str, dict[str, Any]]]) -> None:
         xs,
         [
             f"{n}\n(p = {c['interdiction_rate']:.0%}, {c['service_check']['requests']} req)"
+            if show_p
+            else f"{n}\n{c['service_check']['requests']} req"
             for n, c in conds
         ],
         fontsize=7,
@@ -782,7 +786,8 @@ def figures_sensitivity(res: dict[str, Any], out_dir: Path) -> list[str]:
     fig, axes = _figure(12.0, 4.0, ncols=len(res["interdiction_sweep"]))
     axes = np.atleast_1d(axes)
     for ax, (sut, rows) in zip(axes, res["interdiction_sweep"].items(), strict=True):
-        _service_bars(ax, [(f"{r['interdiction_rate']:.0%}", r) for r in rows])
+        _service_bars(ax, [(f"{r['interdiction_rate']:.0%}", r) for r in rows], show_p=False)
+        ax.set_xlabel("interdiction rate p (all requests pooled)")
         ax.set_title(f"{sut}: service outcomes by interdiction rate")
     fig.savefig(out_dir / "fig_sensitivity_service.png")
     return ["fig_sensitivity.png", "fig_sensitivity_service.png"]
