@@ -203,3 +203,19 @@ def test_respawn_reuses_the_world():
     assert t.commanded_left_mps == 0.0 and t.speed_mps < 0.3
     z_ground = float(world.terrain.height_at(*t.position_m[:2]))
     assert 0.15 < t.position_m[2] - z_ground < 0.45  # axle about one wheel radius up
+
+
+def test_telemetry_slope_pitch_and_roll_on_a_ramp():
+    from mjtestbed.physics.climb import ramp_heightmap
+
+    hm = ramp_heightmap(20.0)  # rises to the east
+    world = PhysicsWorld(
+        hm, [(20.0, 8.0, 0.0), (30.0, 8.0, math.pi / 2)], config=PhysicsConfig(settle_time_s=0.2)
+    )
+    east, north = world.telemetry()
+    assert east.slope_deg == pytest.approx(20.0, abs=0.1)
+    assert east.pitch_deg == pytest.approx(20.0, abs=2.0)  # facing up-slope: nose up
+    assert abs(east.roll_deg) < 1.0
+    assert north.pitch_deg == pytest.approx(0.0, abs=2.0)  # facing north: across the slope
+    # facing north the right side is east, up-slope: roll is negative (right side down is +)
+    assert north.roll_deg == pytest.approx(-20.0, abs=2.0)
