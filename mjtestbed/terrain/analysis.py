@@ -214,7 +214,7 @@ class TerrainAnalysis:
         return {
             "shape": [int(self.shape[0]), int(self.shape[1])],
             "cell_size_m": [float(hm.cell_size_m[0]), float(hm.cell_size_m[1])],
-            "nodata_fraction": float(1.0 - valid.mean()),
+            "nodata_fraction": float(np.count_nonzero(hm.nodata) / n),
             "fractions": {tc.name: float(counts[int(tc)] / n) for tc in TerrainClass},
             "c_free": float(1.0 - counts[int(TerrainClass.NO_GO)] / n),
             "slope_deg": {

@@ -98,3 +98,24 @@ def test_user_errors_are_clear_and_exit_2(tmp_path):
     assert "no admissible cell" in msg and "KEY_TERRAIN" in msg and "clearance_m=500" in msg
     proc = run("analyze", "--preset", "no_such_preset", check=False)
     assert proc.returncode == 2 and "unknown" in _err(proc)
+
+
+def test_analyze_and_sample_a_real_srtm_tile_with_bbox(tmp_path):
+    n = 1201
+    y, x = np.mgrid[0:n, 0:n]
+    tile = (800 + 40 * np.sin(x / 15.0) + 30 * np.cos(y / 11.0)).astype(">i2")
+    tile[500:510, 500:520] = -32768  # a void
+    hgt = tmp_path / "N45E006.hgt"
+    tile.tofile(hgt)
+    s = json.loads(run("analyze", str(hgt), "--bbox", "6.4,45.55,6.5,45.6", "--json").stdout)
+    assert s["shape"] == [61, 121]
+    dx, dy = s["cell_size_m"]
+    assert dy == pytest.approx(92.66, abs=0.01) and dx == pytest.approx(64.9, abs=0.2)
+    s = json.loads(run("analyze", str(hgt), "--window", "480,480,60,60", "--json").stdout)
+    assert s["nodata_fraction"] == pytest.approx(200 / 3600)
+    assert s["fractions"]["NO_GO"] >= s["nodata_fraction"]
+    out = json.loads(
+        run("sample", str(hgt), "--window", "480,480,60,60", "--n", "50", "--json").stdout
+    )
+    rows_cols = {(p["row"], p["col"]) for p in out["points"]}
+    assert not any(500 - 480 <= r < 510 - 480 and 500 - 480 <= c < 520 - 480 for r, c in rows_cols)

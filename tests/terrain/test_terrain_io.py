@@ -162,6 +162,19 @@ def test_srtm_hgt_tile_with_voids(tmp_path):
     assert crop.shape == (121, 121)
 
 
+def test_geographic_map_round_trips_through_png_and_npy(tmp_path):
+    n = 1201
+    tile = (1000 + np.add.outer(np.arange(n) % 37, np.arange(n) % 23)).astype(">i2")
+    tile.tofile(tmp_path / "S10W070.hgt")
+    hm = read_heightmap(tmp_path / "S10W070.hgt", window=(0, 0, 200, 300))
+    assert hm.dx_m[0] > hm.dx_m[-1]  # rows run south from 9° S, away from the equator
+    for name in ("geo.png", "geo.npy"):
+        back = read_heightmap(write_heightmap(hm, tmp_path / name))
+        np.testing.assert_allclose(back.dx_m, hm.dx_m, rtol=1e-12)  # per-row spacing kept
+        assert back.dy_m == hm.dy_m and back.crs == "EPSG:4326"
+        assert np.abs(back.elevation_m - hm.elevation_m).max() < 0.01
+
+
 def test_dted_written_with_rasterio(tmp_path):
     n = 121  # DTED level 0: 30 arc-second posts, 121 x 121 for latitudes below 50°
     res = 1.0 / (n - 1)

@@ -154,3 +154,32 @@ def test_uniform_random_baseline_fails_at_the_no_go_share(relief):
     # records for the CLI / JSON
     rec = pts.to_records()[0]
     assert set(rec) == {"x_m", "y_m", "row", "col", "cls"}
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    relief=st.floats(0.5, 40.0),
+    clearance=st.sampled_from([0.0, 1.0, 2.5]),
+    classes=st.sampled_from([(CORRIDOR,), (KEY,), (CORRIDOR, KEY), (NO_GO,)]),
+    cell=st.sampled_from([0.5, 1.0, 2.0]),
+)
+def test_any_map_any_request_gives_admissible_points_or_a_clear_error(
+    seed, relief, clearance, classes, cell
+):
+    from mjtestbed.terrain.noise import fractal_perlin
+
+    z = relief * fractal_perlin((40, 50), cell_size_m=cell, scale_m=20.0, octaves=3, rng=seed)
+    hm = Heightmap.from_array(z.astype(np.float32), cell)
+    a = analyze(hm)
+    sampler = TerrainSampler(hm, a, clearance_m=clearance)
+    try:
+        pts = sampler.sample(500, classes, rng=seed)
+    except SamplingError as exc:
+        assert sampler.n_admissible(classes) == 0
+        assert "classes=" in str(exc) and f"clearance_m={clearance:g}" in str(exc)
+        return
+    r, c = _nearest_cell(hm, pts.x_m, pts.y_m)
+    assert np.all(np.isin(a.classes[r, c], [int(k) for k in classes]))
+    if clearance and NO_GO not in classes:
+        assert np.all(sampler.clearance_field_m[r, c] >= clearance)
