@@ -125,3 +125,23 @@ def test_scene_export_needs_exactly_one_source(tmp_path):
     res = _cli("scene", "export", "--out", str(tmp_path / "x"))
     assert res.returncode == 2
     assert "exactly one of SOURCE" in res.stderr
+
+
+def test_export_with_nodata_writes_nan_and_a_wall(tmp_path):
+    from mjtestbed.physics.export import export_scene
+
+    elev = np.full((30, 40), 10.0, np.float32)
+    nodata = np.zeros(elev.shape, bool)
+    nodata[5:8, 30:34] = True
+    hm = Heightmap.from_array(elev, 1.0, nodata=nodata)
+    meta = export_scene(hm, tmp_path, spawns=[(15.0, 15.0, 0.0)])
+    assert meta["nodata_cells"] == 12
+    saved = np.load(tmp_path / "heightmap.npy")
+    assert np.isnan(saved[nodata]).all() and (saved[~nodata] == 10.0).all()
+    back = read_heightmap(tmp_path / "heightmap.npy")
+    assert (back.nodata == nodata).all()
+    model = mujoco.MjModel.from_xml_path(str(tmp_path / "scene.xml"))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    x, y = hm.rc_to_xy(6, 31)
+    assert _ray_heights(model, data, [x], [y])[0] == pytest.approx(14.0, abs=0.01)  # 4 m wall
