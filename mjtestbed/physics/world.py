@@ -57,7 +57,7 @@ class PhysicsWorld:
     Deterministic: the same heightmap, spawns, configs and command sequence give bitwise
     identical states (single-threaded MuJoCo, no randomness). Time advances only in whole
     physics sub-steps of ``timestep_s``; a 10 Hz control loop calls ``advance(0.1)``
-    (25 sub-steps at the default 4 ms).
+    (20 sub-steps at the default 5 ms); :meth:`step` takes a sub-step count.
 
     Args:
         heightmap: the terrain (row 0 north, world ENU metres).

@@ -1,6 +1,6 @@
 <!-- The tracked vehicle on a flat floor with a light: `python -m mujoco.viewer --mjcf scene.xml`. -->
 <mujoco model="tracked_vehicle_scene">
-  <option timestep="0.004" integrator="implicitfast" cone="elliptic"/>
+  <option timestep="0.005" integrator="implicitfast" cone="elliptic" jacobian="sparse"/>
   <visual>
     <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>
   </visual>
