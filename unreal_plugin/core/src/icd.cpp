@@ -1,6 +1,7 @@
 #include "mjt/icd.hpp"
 
 #include <cmath>
+#include <initializer_list>
 #include <limits>
 #include <set>
 

@@ -35,12 +35,8 @@ void UMJTestbedActorSubsystem::Initialize(FSubsystemCollectionBase& Collection)
 
 void UMJTestbedActorSubsystem::Deinitialize()
 {
-	TArray<FString> Ids;
-	Actors.GetKeys(Ids);
-	for (const FString& Id : Ids)
-	{
-		RemoveEntityActor(Id);
-	}
+	// The world is going away with its actors; only forget them.
+	Actors.Reset();
 	Mirror.Reset();
 	Super::Deinitialize();
 }

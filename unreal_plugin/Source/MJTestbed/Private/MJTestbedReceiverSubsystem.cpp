@@ -22,7 +22,7 @@ const TCHAR* ReasonName(int32 Index)
 	}
 	static const TCHAR* Names[] = {TEXT("ok"), TEXT("oversized"), TEXT("non_utf8"), TEXT("truncated"),
 								   TEXT("malformed_json"), TEXT("nan"), TEXT("version"), TEXT("schema_invalid")};
-	return (Index >= 0 && Index < UE_ARRAY_COUNT(Names)) ? Names[Index] : TEXT("unknown");
+	return (Index >= 0 && Index < static_cast<int32>(UE_ARRAY_COUNT(Names))) ? Names[Index] : TEXT("unknown");
 }
 }  // namespace
 

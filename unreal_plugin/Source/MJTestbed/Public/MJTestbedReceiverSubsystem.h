@@ -24,7 +24,7 @@ struct FMJTestbedQueuedManifest
 };
 
 /** The receive loop: non-blocking socket, Wait() with a 50 ms timeout, drain, validate, enqueue. */
-class MJTESTBED_API FMJTestbedReceiverWorker final : public FRunnable
+class FMJTestbedReceiverWorker final : public FRunnable
 {
 public:
 	/** Index of the "queue_full" counter after the core's DropReason values. */
