@@ -199,6 +199,8 @@ def _bracket(
     if has_nodata:
         sub = sub[~nodata.ravel()[::step]]
     m = sub.size
+    if m < 64:  # (almost) no valid cell on the stride: gather every valid cell instead
+        return -np.inf, np.inf, flat.size
     j = q * (m - 1)
     margin = 6.0 * math.sqrt(max(m * q * (1.0 - q), 1.0)) + 2.0
     j_lo = max(0, math.floor(j - margin))

@@ -243,3 +243,15 @@ def test_heightmap_copies_and_freezes_its_arrays_not_the_callers():
     assert not hm.nodata.flags.writeable and not hm.elevation_m.flags.writeable
     mask[1, 1] = True
     assert not hm.nodata[1, 1]
+
+
+def test_mostly_nodata_map_still_gets_an_exact_percentile():
+    # A large map whose few valid cells all fall between the percentile sub-sample's stride.
+    z = np.arange(600 * 600, dtype=np.float32).reshape(600, 600) * 1e-3
+    nodata = np.ones(z.shape, bool)
+    nodata[300:303, 301:304] = False
+    hm = _hm_from(z, nodata)
+    a = analyze(hm, key_percentile=50.0)
+    assert a.key_threshold_m == pytest.approx(float(np.median(z[~nodata].astype(np.float64))))
+    assert np.all(a.classes[nodata] == NO_GO)
+    assert a.summary()["nodata_fraction"] == pytest.approx(1.0 - 9 / 360000)
