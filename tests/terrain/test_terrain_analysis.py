@@ -249,7 +249,7 @@ def test_mostly_nodata_map_still_gets_an_exact_percentile():
     # A large map whose few valid cells all fall between the percentile sub-sample's stride.
     z = np.arange(600 * 600, dtype=np.float32).reshape(600, 600) * 1e-3
     nodata = np.ones(z.shape, bool)
-    nodata[300:303, 301:304] = False
+    nodata[300:303, 300:303] = False  # none of these 9 lies on the stride of 21
     hm = _hm_from(z, nodata)
     a = analyze(hm, key_percentile=50.0)
     assert a.key_threshold_m == pytest.approx(float(np.median(z[~nodata].astype(np.float64))))
