@@ -9,8 +9,9 @@ Run: ``.venv/bin/python benchmarks/sensing.py [--quick]``
 * visibility among 100 entities: :func:`~mjtestbed.sensing.visibility_matrix` against a plain
   loop over ordered pairs sampling each segment (:func:`~mjtestbed.sensing.los_reference`).
 
-Timings are medians (and minima) of repeated calls on a shared machine; the ratio is the
-reference's median over ours.
+Timings are medians of repeated calls: wall clock and, in brackets, the process's CPU time
+(``time.process_time``), which is what one core spends even when other jobs share the machine.
+The ratio is the reference's wall median over ours.
 """
 
 from __future__ import annotations
@@ -38,14 +39,16 @@ from mjtestbed.terrain.presets import generate_preset
 
 
 def timed(fn, repeat: int) -> tuple[float, float, object]:
-    """(median ms, min ms, last result) of ``repeat`` calls after one warm-up."""
+    """(median wall ms, median CPU ms, last result) of ``repeat`` calls after one warm-up."""
     out = fn()
-    ts = []
+    ts, cs = [], []
     for _ in range(repeat):
+        c0 = time.process_time()
         t0 = time.perf_counter()
         out = fn()
         ts.append((time.perf_counter() - t0) * 1e3)
-    return statistics.median(ts), min(ts), out
+        cs.append((time.process_time() - c0) * 1e3)
+    return statistics.median(ts), statistics.median(cs), out
 
 
 def viewshed_per_ray(hm: Heightmap, xy: tuple[float, float], p: SensorParams) -> np.ndarray:
@@ -100,7 +103,7 @@ def bench_viewshed(quick: bool) -> None:
                 extra = f"{ref_ms:>16.1f} {ref_ms / med:>6.1f}  (agree {agree:.1f} %)"
             else:
                 extra = ""
-            print(f"{name:<12} {label:<18} {med:>8.1f} (min {mn:>4.1f}){extra}")
+            print(f"{name:<12} {label:<18} {med:>8.1f} (cpu {mn:>4.1f}){extra}")
     print("\n== viewshed vs the exact brute force (one segment per post), 121 x 121 crop ==")
     for name in ("high_relief", "rolling"):
         hm = generate_preset(name, seed=0).window(400, 400, 121, 121)
@@ -116,7 +119,10 @@ def bench_viewshed(quick: bool) -> None:
 
 def bench_los(quick: bool) -> None:
     print("\n== visibility among 100 entities (9900 ordered pairs), 1000 x 1000 map ==")
-    print(f"{'terrain':<12} {'range m':>8} {'matrix ms':>20} {'pair loop ms':>13} {'ratio':>7}")
+    print(
+        f"{'terrain':<12} {'range m':>8} {'numba ms':>18} {'numpy ms':>18} "
+        f"{'pair loop ms':>13} {'ratio':>7}"
+    )
     rng = np.random.default_rng(1)
     xy = rng.uniform(0, 999, (100, 2))
     for name in ("high_relief", "rolling", "flat"):
@@ -129,7 +135,13 @@ def bench_los(quick: bool) -> None:
             p = SensorParams(max_range_m=rng_m)
             reps = 20 if quick else 100
             med, mn, m = timed(lambda hm=hm, p=p: visibility_matrix(hm, xy, p), reps)
-            line = f"{name:<12} {rng_m:>8.0f} {med:>9.3f} (min {mn:.3f})"
+            med_np, mn_np, m_np = timed(
+                lambda hm=hm, p=p: visibility_matrix(hm, xy, p, use_numba=False), reps
+            )
+            if not (m_np == m).all():
+                raise SystemExit("numba and numpy paths disagree")
+            line = f"{name:<12} {rng_m:>8.0f} {med:>8.3f} (cpu {mn:.3f})"
+            line += f" {med_np:>8.3f} (cpu {mn_np:.3f})"
             if not quick and rng_m == 2000.0:
                 n_pairs = 300 if name != "flat" else 100
                 idx = rng.integers(0, 100, (n_pairs, 2))
@@ -150,7 +162,7 @@ def bench_los(quick: bool) -> None:
     for m_t in (10, 100, 1000):
         tgt = rng.uniform(0, 999, (m_t, 2))
         med, mn, _ = timed(lambda tgt=tgt: visible_entities(hm, (500.0, 500.0), tgt, p), 50)
-        print(f"high_relief  {m_t:>5} targets   {med:7.3f} ms (min {mn:.3f})")
+        print(f"high_relief  {m_t:>5} targets   {med:7.3f} ms (cpu {mn:.3f})")
 
 
 def main() -> None:

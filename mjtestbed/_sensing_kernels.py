@@ -71,6 +71,35 @@ def _clear(coef, cols, ra, ca, dr, dc, a1, s1, a2, s2, t_all, order, q0, q1, ok1
 
 
 @njit(cache=True)
+def prepare(flat, rows, cols, x0, y0, dx, dy, x, y, row, col, ground, inside):
+    """Post coordinates (float32), bilinear ground (float32) and in-extent flags of points.
+
+    The same arithmetic as ``sensing._rc``, ``sensing._bilinear`` and ``Heightmap.contains``.
+    """
+    x_max = x0 + (cols - 1) * dx
+    y_max = y0 + (rows - 1) * dy
+    for n in range(x.size):
+        inside[n] = x0 <= x[n] <= x_max and y0 <= y[n] <= y_max
+        c64 = (x[n] - x0) / dx
+        r64 = (rows - 1) - (y[n] - y0) / dy
+        row[n] = np.float32(r64)
+        col[n] = np.float32(c64)
+        r = min(max(r64, 0.0), rows - 1.0)
+        c = min(max(c64, 0.0), cols - 1.0)
+        r0 = min(np.int64(r), rows - 2)
+        c0 = min(np.int64(c), cols - 2)
+        fr = np.float32(r - r0)
+        fc = np.float32(c - c0)
+        i = r0 * cols + c0
+        top = flat[i]
+        top += fc * (flat[i + 1] - top)
+        bot = flat[i + cols]
+        bot += fc * (flat[i + cols + 1] - bot)
+        top += fr * (bot - top)
+        ground[n] = top
+
+
+@njit(cache=True)
 def pair_matrix(
     coef,
     cols,

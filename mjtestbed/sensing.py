@@ -480,20 +480,21 @@ def visibility_matrix(
     kern = _fused() if use_numba else None
     if kern is not None:
         x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
-        inside = hm.contains(x, y)
-        row, col = _rc(g, xy)
-        ground = _bilinear(g, row, col)
+        row32, col32, ground = (np.empty(n, np.float32) for _ in range(3))
+        inside = np.empty(n, bool)
+        kern.prepare(
+            g.flat, g.rows, g.cols, g.x0, g.y0, g.dx, g.dy, x, y, row32, col32, ground, inside
+        )
         k = _n_samples(g, params, rng)
         t_all, order = _sample_plan(k)
-        table = g.table
         kern.pair_matrix(
             g.coef,
             g.cols,
-            table,
+            g.table,
             g.log2,
             g.block,
-            row.astype(np.float32),
-            col.astype(np.float32),
+            row32,
+            col32,
             ground,
             inside,
             x,
