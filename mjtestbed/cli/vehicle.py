@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import typer
+from pydantic import ValidationError
+
+from mjtestbed.errors import ConfigError
 
 app = typer.Typer(
     help="Self-checks of the tracked vehicle: ramp climbs and gradeability.", no_args_is_help=True
@@ -20,8 +24,28 @@ def register(root: typer.Typer) -> None:
 
 
 _SLOPE_MAX = typer.Option(
-    30.0, "--slope-max-deg", help="θ_max in degrees: sets μ = tan θ_max on wheels and terrain."
+    None,
+    "--slope-max-deg",
+    help="θ_max in degrees (default 30, or the config's): μ = tan θ_max on wheels and terrain.",
 )
+_CONFIG = typer.Option(
+    None, "--config", help="TOML file whose [vehicle] table is a VehicleConfig (a platform)."
+)
+
+
+def _vehicle(config: Path | None, slope_max_deg: float | None):
+    """The VehicleConfig from --config and --slope-max-deg (the flag wins)."""
+    from mjtestbed.physics import VehicleConfig, load_config
+
+    base = load_config(VehicleConfig, config, table="vehicle") if config else VehicleConfig()
+    if slope_max_deg is None:
+        return base
+    try:
+        return VehicleConfig.model_validate({**base.model_dump(), "slope_max_deg": slope_max_deg})
+    except ValidationError as exc:
+        raise ConfigError(f"--slope-max-deg={slope_max_deg}: {exc.errors()[0]['msg']}") from exc
+
+
 _SPEED = typer.Option(2.0, "--speed", min=0.1, help="Commanded track speed in m/s.")
 _DURATION = typer.Option(8.0, "--duration", min=1.0, help="Drive time on the ramp in seconds.")
 _JSON = typer.Option(False, "--json", help="Print one JSON object instead of text.")
@@ -30,16 +54,17 @@ _JSON = typer.Option(False, "--json", help="Print one JSON object instead of tex
 @app.command()
 def climb(
     slope_deg: float = typer.Option(..., "--slope-deg", help="Ramp slope in degrees."),
-    slope_max_deg: float = _SLOPE_MAX,
+    slope_max_deg: float | None = _SLOPE_MAX,
+    config: Path | None = _CONFIG,
     speed: float = _SPEED,
     duration: float = _DURATION,
     as_json: bool = _JSON,
 ) -> None:
     """Drive up a planar ramp of SLOPE degrees from rest; report whether it climbed."""
-    from mjtestbed.physics import VehicleConfig
     from mjtestbed.physics.climb import climb as run_climb
 
-    vehicle = VehicleConfig(slope_max_deg=slope_max_deg)
+    vehicle = _vehicle(config, slope_max_deg)
+    slope_max_deg = vehicle.slope_max_deg
     r = run_climb(slope_deg, vehicle=vehicle, speed_mps=speed, duration_s=duration)
     out = {
         "climbed": r.climbed,
@@ -64,15 +89,16 @@ def climb(
 
 @app.command()
 def gradeability(
-    slope_max_deg: float = _SLOPE_MAX,
+    slope_max_deg: float | None = _SLOPE_MAX,
+    config: Path | None = _CONFIG,
     tol_deg: float = typer.Option(0.25, "--tol-deg", min=0.01, help="Bisection tolerance (°)."),
     as_json: bool = _JSON,
 ) -> None:
     """Bisect the steepest ramp the vehicle climbs (target: θ_max within ±2°)."""
-    from mjtestbed.physics import VehicleConfig
     from mjtestbed.physics.climb import gradeability as run_gradeability
 
-    vehicle = VehicleConfig(slope_max_deg=slope_max_deg)
+    vehicle = _vehicle(config, slope_max_deg)
+    slope_max_deg = vehicle.slope_max_deg
     res = run_gradeability(vehicle=vehicle, tol_deg=tol_deg)
     out = {k: res[k] for k in ("max_climbable_deg", "slope_max_deg", "error_deg", "friction")}
     out["within_2_deg"] = abs(res["error_deg"]) <= 2.0

@@ -120,7 +120,7 @@ def climb(
         distance_m=float(distance),
         mean_slip=float(np.mean(slips)),
         max_pitch_deg=float(pitch_max),
-        duration_s=float(world.time_s),
+        duration_s=round(world.time_s, 6),
         command_mps=float(speed_mps),
     )
 
