@@ -33,6 +33,13 @@ add_library(mjt_core STATIC
 target_include_directories(mjt_core PUBLIC include)
 target_compile_options(mjt_core PRIVATE ${MJT_UE_LIKE_FLAGS})
 
+# Unreal 5.3+ compiles modules as C++20: build the same sources that way too (objects only, -O0).
+add_library(mjt_core_cxx20_check OBJECT
+  src/json.cpp src/interpolation.cpp src/coords.cpp src/icd.cpp src/telemetry.cpp src/entity_mirror.cpp)
+target_include_directories(mjt_core_cxx20_check PRIVATE include)
+set_target_properties(mjt_core_cxx20_check PROPERTIES CXX_STANDARD 20)
+target_compile_options(mjt_core_cxx20_check PRIVATE ${MJT_UE_LIKE_FLAGS} -O0)
+
 add_executable(mjtestbed_mirror tools/mjtestbed_mirror.cpp)
 target_link_libraries(mjtestbed_mirror PRIVATE mjt_core)
 target_compile_options(mjtestbed_mirror PRIVATE -Wall -Wextra -Wshadow -Werror)
