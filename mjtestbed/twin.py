@@ -221,9 +221,10 @@ class TwinRenderer:
             bg = Image.fromarray(rgb).resize((self.map_w, self.map_h), Image.Resampling.BILINEAR)
         self._bg = bg
         arr = np.asarray(bg).astype(np.float32)
-        # hidden terrain: darkened; visible terrain: a light blue tint (precomputed once)
-        self._bg_hidden = (arr * 0.45 + 25).astype(np.uint8)
-        self._bg_visible = np.minimum(arr * 0.85 + np.array([20, 32, 50]), 255).astype(np.uint8)
+        # terrain the SUT cannot see: dark grey (its hillshade kept); visible: the colour map
+        lum = arr.mean(axis=2, keepdims=True)
+        self._bg_hidden = np.repeat(lum * 0.4 + 15, 3, axis=2).astype(np.uint8)
+        self._bg_visible = np.asarray(bg)
         if self.terrain is not None:
             rows, cols = self.terrain.heightmap.shape
             # nearest post of every pixel centre (for the viewshed overlay)
@@ -329,7 +330,9 @@ class TwinRenderer:
         return Image.fromarray(np.where(vis_px[..., None], self._bg_visible, self._bg_hidden))
 
     def _draw_trails(self, d: ImageDraw.ImageDraw, sut: Any | None) -> None:
-        for eid, pts in self.trails.items():
+        sut_id = sut.id if sut is not None else None
+        # the SUT's trail last, so followers on the same track do not hide it
+        for eid, pts in sorted(self.trails.items(), key=lambda kv: kv[0] == sut_id):
             if len(pts) < 2:
                 continue
             px = [self.to_px(x, y) for x, y in pts]
@@ -422,11 +425,11 @@ class TwinRenderer:
             d.text((x + 14, y - 1), name, fill=(220, 220, 220), font=self._small)
             x += 26 + 8 * len(name)
         d.ellipse((x, y, x + 10, y + 10), outline=(220, 220, 220), width=2)
-        d.text((x + 14, y - 1), "hidden from SUT", fill=(220, 220, 220), font=self._small)
-        x += 120
+        d.text((x + 14, y - 1), "unseen entity", fill=(220, 220, 220), font=self._small)
+        x += 110
         if self.show_viewshed:
-            d.rectangle((x, y, x + 10, y + 10), fill=(60, 60, 60))
-            d.text((x + 14, y - 1), "not visible terrain", fill=(220, 220, 220), font=self._small)
+            d.rectangle((x, y, x + 10, y + 10), fill=(45, 45, 45), outline=(120, 120, 120))
+            d.text((x + 14, y - 1), "hidden from SUT", fill=(220, 220, 220), font=self._small)
 
 
 # ------------------------------------------------------------------------------------------
