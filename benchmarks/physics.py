@@ -4,6 +4,7 @@ Run: ``.venv/bin/python benchmarks/physics.py [--quick] [--json]``.
 
 One process, one thread (MuJoCo steps single-threaded). For one vehicle on the 1000 x 1000
 ``high_relief`` and ``rolling`` presets (1 m cells, as generated) and for ten vehicles on each,
+plus one vehicle on ``rolling`` resampled to 0.4 m physics cells (as experiments/supply_run.toml),
 the vehicles start on sampled MOBILITY_CORRIDOR points and drive varied speed / yaw-rate
 commands (new ones every 2 s) through the same 10 Hz tick loop the kernel runs: ``advance(0.1)``
 (20 sub-steps of 5 ms) then ``telemetry()``. Real-time factor = simulated s / CPU s of this
@@ -48,10 +49,12 @@ def _spawns(hm: Heightmap, n: int, seed: int, min_gap_m: float = 25.0) -> list[S
     return [Spawn(x, y, float(h)) for (x, y), h in zip(chosen, headings, strict=True)]
 
 
-def _drive(hm: Heightmap, spawns: list[Spawn], sim_s: float, seed: int) -> dict[str, Any]:
+def _drive(
+    hm: Heightmap, spawns: list[Spawn], sim_s: float, seed: int, cell_m: float | None = None
+) -> dict[str, Any]:
     """Build, settle, then run the 10 Hz loop for ``sim_s``; return the timings."""
     t0 = time.perf_counter()
-    world = PhysicsWorld(hm, spawns, config=PhysicsConfig())
+    world = PhysicsWorld(hm, spawns, config=PhysicsConfig(physics_cell_size_m=cell_m))
     build_s = time.perf_counter() - t0
     rng = np.random.default_rng(seed)
     n_ticks = round(sim_s / TICK_S)
@@ -98,16 +101,17 @@ def main() -> None:
     for preset in ("high_relief", "rolling"):
         hm = generate_preset(preset, seed=args.seed)
         flat = Heightmap.from_array(np.zeros(hm.shape, np.float32), hm.cell_size_m)
-        for n in (1, 10):
+        cases = [(1, None), (10, None)] + ([(1, 0.4)] if preset == "rolling" else [])
+        for n, cell in cases:
             spawns = _spawns(hm, n, args.seed)
-            res = _drive(hm, spawns, sim_s, args.seed)
-            ref = _drive(flat, spawns, sim_s, args.seed)
+            res = _drive(hm, spawns, sim_s, args.seed, cell)
+            ref = _drive(flat, spawns, sim_s, args.seed, cell)
             target = 25.0 if n == 1 else 3.0
             rows.append(
                 {
                     "preset": preset,
                     "shape": list(hm.shape),
-                    "cell_m": hm.cell_size_m[0],
+                    "cell_m": cell or hm.cell_size_m[0],
                     **res,
                     "target_rtf": target,
                     "meets_target": res["rtf"] >= target,
@@ -124,16 +128,17 @@ def main() -> None:
         "rtf = simulated s / CPU s (one core)"
     )
     head = (
-        f"{'preset':12s} {'veh':>3s} {'steps/s':>8s} {'rtf':>6s} {'wall':>6s} {'target':>6s} "
-        f"{'flat rtf':>8s} {'vs flat':>7s} {'contacts':>8s} {'immob':>5s}"
+        f"{'preset':12s} {'cell':>4s} {'veh':>3s} {'steps/s':>8s} {'rtf':>6s} {'wall':>6s} "
+        f"{'target':>6s} {'flat rtf':>8s} {'vs flat':>7s} {'contacts':>8s} {'immob':>5s}"
     )
     print(head)
     for r in rows:
         ok = "ok" if r["meets_target"] else "MISS"
         print(
-            f"{r['preset']:12s} {r['vehicles']:3d} {r['steps_per_s']:8.0f} {r['rtf']:6.1f} "
-            f"{r['rtf_wall']:6.1f} {r['target_rtf']:5.0f}{ok[0]} {r['reference_flat_rtf']:8.1f} "
-            f"{r['ratio_vs_flat']:7.2f} {r['mean_contacts']:8.1f} {r['immobilised']:5d}"
+            f"{r['preset']:12s} {r['cell_m']:4.1f} {r['vehicles']:3d} {r['steps_per_s']:8.0f} "
+            f"{r['rtf']:6.1f} {r['rtf_wall']:6.1f} {r['target_rtf']:5.0f}{ok[0]} "
+            f"{r['reference_flat_rtf']:8.1f} {r['ratio_vs_flat']:7.2f} "
+            f"{r['mean_contacts']:8.1f} {r['immobilised']:5d}"
         )
 
 
