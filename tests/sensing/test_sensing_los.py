@@ -210,3 +210,40 @@ def test_numba_and_numpy_paths_agree_exactly(hs, ht):
         row_fast = visible_entities(hm, xy[i], xy, p)
         np.testing.assert_array_equal(row_fast, visible_entities(hm, xy[i], xy, p, use_numba=False))
         np.testing.assert_array_equal(row_fast, fast[i])
+
+
+def test_observed_manifest_drops_what_the_observer_cannot_see():
+    from mjtestbed.icd import EntityKind, EntityState, ScenarioManifest, WorldBounds
+
+    hm = wall(height=3.0)
+
+    def ent(eid, x, y, kind=EntityKind.TRACKED_VEHICLE):
+        return EntityState(id=eid, kind=kind, position_m=(x, y, 0.5))
+
+    m = ScenarioManifest(
+        scenario_id="po",
+        tick=3,
+        sim_time_s=0.3,
+        world_bounds=WorldBounds(
+            x_min_m=0, y_min_m=0, x_max_m=59, y_max_m=59, z_min_m=-5, z_max_m=20
+        ),
+        environment=EnvironmentState(
+            time_of_day_h=12.0,
+            visibility_m=1000.0,
+            fog_density=0.0,
+            sun_azimuth_deg=0.0,
+            sun_elevation_deg=45.0,
+            threat_level="LOW",
+        ),
+        entities=[
+            ent("vehicle-0", 10, 30),
+            ent("near", 20, 20),
+            ent("behind", 50, 30),
+            ent("goal", 55, 35, EntityKind.GOAL),
+        ],
+    )
+    seen = sensing.observed_manifest(m, hm, "vehicle-0")
+    assert [e.id for e in seen.entities] == ["vehicle-0", "near", "goal"]
+    assert seen.tick == 3 and seen.validated
+    with pytest.raises(ConfigError, match="observer_id"):
+        sensing.observed_manifest(m, hm, "nobody")
