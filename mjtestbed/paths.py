@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from importlib import resources
 from pathlib import Path
 
-_REPO_ROOT = Path(__file__).resolve().parent.parent
+_PACKAGE_DIR = Path(__file__).resolve().parent
+_REPO_ROOT = _PACKAGE_DIR.parent
 
 
 def data_dir(name: str) -> Path:
@@ -16,9 +16,11 @@ def data_dir(name: str) -> Path:
 
     Returns:
         The folder in a source checkout (``<repo>/<name>``) when it exists, otherwise the copy
-        installed as ``mjtestbed.shipped.<name>``.
+        a wheel installs as ``mjtestbed/shipped/<name>``. The wheel's copy is a plain folder
+        (no ``__init__.py``), so it is found by path rather than through importlib.resources,
+        whose namespace-package paths do not convert to a usable ``Path``.
     """
     checkout = _REPO_ROOT / name
     if checkout.is_dir() and (_REPO_ROOT / "pyproject.toml").is_file():
         return checkout
-    return Path(str(resources.files(f"mjtestbed.shipped.{name}")))
+    return _PACKAGE_DIR / "shipped" / name
