@@ -323,8 +323,8 @@ class TwinRenderer:
             return self._bg  # type: ignore[return-value]
         hm = self.terrain.heightmap
         x, y = float(sut.position_m[0]), float(sut.position_m[1])
-        x0, y0, x1, y1 = hm.extent_m
-        x, y = min(max(x, x0), x1), min(max(y, y0), y1)
+        if not hm.contains(x, y):  # the SUT is off this map: nothing to sweep from
+            return self._bg  # type: ignore[return-value]
         vs = viewshed(hm, (x, y), self.sensor, env)
         vis_px = np.take(np.take(vs, self._pr, axis=0), self._pc, axis=1)
         return Image.fromarray(np.where(vis_px[..., None], self._bg_visible, self._bg_hidden))
@@ -655,7 +655,12 @@ def _rrd_static(path: Path) -> dict[str, Any]:
         if buf is None or fmt is None:
             continue
         f = batch.column(fmt).to_pylist()[-1][-1]
-        raw = np.asarray(batch.column(buf).to_pylist()[-1][-1], np.uint8).tobytes()
+        col = batch.column(buf)
+        while str(col.type).startswith(("list", "large_list")):
+            col = col.flatten()  # one row of one image: the bytes of the last image remain
+        raw = np.asarray(col.to_numpy(zero_copy_only=False), np.uint8)
+        raw = raw[raw.size - f["width"] * f["height"] * (4 if ep == "/map/elevation" else 1) :]
+        raw = raw.tobytes()
         dtype = np.float32 if ep == "/map/elevation" else np.uint8
         arr = np.frombuffer(raw, dtype)
         if arr.size == f["width"] * f["height"]:
@@ -700,6 +705,8 @@ def terrain_from_rrd(path: str | Path, manifest: ScenarioManifest | None = None)
             hm = None
     if hm is None:
         elev = st.get("/map/elevation")
+        if elev is not None and manifest is None:
+            manifest = first_valid(manifests_from_rrd(p))
         if elev is None or manifest is None:
             raise ConfigError(
                 f"recording {p} has no usable episode/config nor map/elevation with a manifest; "

@@ -173,3 +173,26 @@ def test_no_terrain_draws_on_world_bounds(tmp_path):
     assert len(report.frames) == 3
     with Image.open(report.frames[0]) as im:
         assert im.size == renderer.frame_size
+
+
+def test_rrd_without_a_usable_config_falls_back_to_the_logged_elevation(tmp_path, monkeypatch):
+    import rerun as rr
+
+    for var in ("XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME"):
+        monkeypatch.setenv(var, str(tmp_path / var.lower()))
+    hm = walled_terrain().heightmap
+    path = tmp_path / "old.rrd"
+    rec = rr.RecordingStream("mjtestbed", recording_id="old", send_properties=False)
+    rec.save(str(path))
+    rec.log("episode/config", rr.TextDocument('{"no_such_field": 1}'), static=True)
+    rec.log("episode/seed", rr.TextDocument('{"seed": 0}'), static=True)
+    rec.log("map/elevation", rr.DepthImage(hm.elevation_m, meter=1.0), static=True)
+    for k, m in enumerate(episode(3)):
+        rec.set_time("tick", sequence=k)
+        rec.log("world/manifest", rr.TextDocument(m.to_json(), media_type="application/json"))
+    rec.flush()
+    rec.disconnect()
+    terrain = terrain_from_rrd(path)
+    np.testing.assert_array_equal(terrain.heightmap.elevation_m, hm.elevation_m)
+    assert terrain.heightmap.extent_m == hm.extent_m  # placed on the manifests' world_bounds
+    assert terrain.classes is not None and terrain.classes.shape == hm.shape
