@@ -83,3 +83,33 @@ def test_bad_usage_is_one_clear_error(tmp_path):
     bad.write_text("{}\n")
     r = twin(str(bad), "--out", str(tmp_path / "f"))
     assert r.returncode == 1 and "no valid manifest" in " ".join(r.stderr.split())
+
+
+def test_listen_renders_a_live_stream(tmp_path):
+    import re
+    import socket
+
+    out = tmp_path / "live"
+    args = ["--listen", "0", "--out", str(out), "--idle-timeout", "1.0", "--duration", "60"]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mjtestbed", "twin", *args, "--json", "--max-px", "128"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ENV,
+    )
+    try:
+        line = proc.stderr.readline()
+        port = int(re.search(r"udp://[\d.]+:(\d+)", line).group(1))
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            for m in episode(4):
+                sock.sendto(m.to_json_bytes(), ("127.0.0.1", port))
+            sock.sendto(b"not json", ("127.0.0.1", port))
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, stderr
+    rep = json.loads(stdout)
+    assert rep["valid"] == 4 and rep["frames"] == 4
+    assert rep["invalid_by_reason"] == {"malformed_json": 1}
+    assert len(list(out.glob("frame_*.png"))) == 4
