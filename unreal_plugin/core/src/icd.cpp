@@ -245,27 +245,41 @@ std::string icd_join(const std::string& path, const std::string& key) {
     return path.empty() ? key : path + "." + key;
 }
 
-bool icd_check_range(Errors& errs, const std::string& loc, const Value& v, double d, const Range& r) {
+// Where a value sits ("entities.3.position_m.1"), built as a string only when an error needs it.
+struct LocRef {
+    const std::string* path = nullptr;
+    const char* key = nullptr;
+    long index = -1;
+    LocRef at(long i) const { return LocRef{path, key, i}; }
+    std::string str() const {
+        std::string s = path ? *path : std::string();
+        if (key) s = icd_join(s, key);
+        if (index >= 0) s = icd_join(s, std::to_string(index));
+        return s;
+    }
+};
+
+bool icd_check_range(Errors& errs, const LocRef& loc, const Value& v, double d, const Range& r) {
     if (r.lo_strict ? !(d > r.lo) : !(d >= r.lo)) {
-        errs.add(loc, &v, std::string("Input should be greater than ") + (r.lo_strict ? "" : "or equal to ") + icd_bound(r.lo));
+        errs.add(loc.str(), &v, std::string("Input should be greater than ") + (r.lo_strict ? "" : "or equal to ") + icd_bound(r.lo));
         return false;
     }
     if (r.hi_strict ? !(d < r.hi) : !(d <= r.hi)) {
-        errs.add(loc, &v, std::string("Input should be less than ") + (r.hi_strict ? "" : "or equal to ") + icd_bound(r.hi));
+        errs.add(loc.str(), &v, std::string("Input should be less than ") + (r.hi_strict ? "" : "or equal to ") + icd_bound(r.hi));
         return false;
     }
     return true;
 }
 
 // A finite float from JSON: a number (integer literals too), never a boolean.
-bool icd_float_value(Errors& errs, const std::string& loc, const Value& v, const Range& r, double* out) {
+bool icd_float_value(Errors& errs, const LocRef& loc, const Value& v, const Range& r, double* out) {
     if (!v.is_number()) {
-        errs.add(loc, &v, "Input should be a valid number");
+        errs.add(loc.str(), &v, "Input should be a valid number");
         return false;
     }
     const double d = v.as_double();
     if (!std::isfinite(d)) {
-        errs.add(loc, &v, "Input should be a finite number", ErrorKind::NonFinite);
+        errs.add(loc.str(), &v, "Input should be a finite number", ErrorKind::NonFinite);
         return false;
     }
     if (!icd_check_range(errs, loc, v, d, r)) return false;
@@ -284,18 +298,18 @@ IntRange icd_int_ge(std::int64_t lo) {
 }
 IntRange icd_int_between(std::int64_t lo, std::int64_t hi) { return IntRange{lo, hi}; }
 
-bool icd_int_value(Errors& errs, const std::string& loc, const Value& v, const IntRange& r, std::int64_t* out) {
+bool icd_int_value(Errors& errs, const LocRef& loc, const Value& v, const IntRange& r, std::int64_t* out) {
     if (!v.is_number() || !v.is_integer_literal()) {
-        errs.add(loc, &v, "Input should be a valid integer");
+        errs.add(loc.str(), &v, "Input should be a valid integer");
         return false;
     }
     const std::int64_t i = v.as_int();
     if (i < r.lo) {
-        errs.add(loc, &v, "Input should be greater than or equal to " + std::to_string(r.lo));
+        errs.add(loc.str(), &v, "Input should be greater than or equal to " + std::to_string(r.lo));
         return false;
     }
     if (i > r.hi) {
-        errs.add(loc, &v, "Input should be less than or equal to " + std::to_string(r.hi));
+        errs.add(loc.str(), &v, "Input should be less than or equal to " + std::to_string(r.hi));
         return false;
     }
     *out = i;
@@ -308,12 +322,12 @@ public:
     ObjectReader(const Value& obj, std::string path, Errors& errs) : obj_(obj), path_(std::move(path)), errs_(errs) {}
 
     const Value* get(const char* key, bool required) {
-        used_.insert(key);
+        used_.push_back(key);
         const Value* v = obj_.find(key);
         if (!v && required) errs_.add(icd_join(path_, key), nullptr, "Field required");
         return v;
     }
-    std::string loc(const char* key) const { return icd_join(path_, key); }
+    LocRef loc(const char* key) const { return LocRef{&path_, key, -1}; }
 
     void float_field(const char* key, double* out, const Range& r, bool required = true) {
         const Value* v = get(key, required);
@@ -333,23 +347,23 @@ public:
         const Value* v = get(key, required);
         if (!v) return;
         if (!v->is_bool()) {
-            errs_.add(loc(key), v, "Input should be a valid boolean");
+            errs_.add(loc(key).str(), v, "Input should be a valid boolean");
             return;
         }
         *out = v->as_bool();
     }
-    bool string_value(const std::string& l, const Value& v, std::size_t min_len, std::size_t max_len, std::string* out) {
+    bool string_value(const LocRef& l, const Value& v, std::size_t min_len, std::size_t max_len, std::string* out) {
         if (!v.is_string()) {
-            errs_.add(l, &v, "Input should be a valid string");
+            errs_.add(l.str(), &v, "Input should be a valid string");
             return false;
         }
         const std::size_t n = icd_codepoints(v.as_string());
         if (n < min_len) {
-            errs_.add(l, &v, "String should have at least " + std::to_string(min_len) + " character" + (min_len == 1 ? "" : "s"));
+            errs_.add(l.str(), &v, "String should have at least " + std::to_string(min_len) + " character" + (min_len == 1 ? "" : "s"));
             return false;
         }
         if (n > max_len) {
-            errs_.add(l, &v, "String should have at most " + std::to_string(max_len) + " characters");
+            errs_.add(l.str(), &v, "String should have at most " + std::to_string(max_len) + " characters");
             return false;
         }
         *out = v.as_string();
@@ -361,13 +375,13 @@ public:
         std::string s;
         if (!string_value(loc(key), *v, 1, kMaxIdLength, &s)) return;
         if (!icd_printable_ascii(s)) {
-            errs_.add(loc(key), v, "String should match pattern '^[!-~]+$'");
+            errs_.add(loc(key).str(), v, "String should match pattern '^[!-~]+$'");
             return;
         }
         *out = s;
     }
     template <typename E, std::size_t N>
-    bool enum_value(const std::string& l, const Value& v, const EnumName<E> (&table)[N], E* out) {
+    bool enum_value(const LocRef& l, const Value& v, const EnumName<E> (&table)[N], E* out) {
         if (v.is_string()) {
             for (const auto& e : table) {
                 if (v.as_string() == e.name) {
@@ -381,7 +395,7 @@ public:
             if (i) msg += (i + 1 == N) ? " or " : ", ";
             msg += std::string("'") + table[i].name + "'";
         }
-        errs_.add(l, &v, msg);
+        errs_.add(l.str(), &v, msg);
         return false;
     }
     template <typename E, std::size_t N>
@@ -402,18 +416,18 @@ public:
         if (!v) return false;
         return float_array_value(loc(key), *v, n, out);
     }
-    bool float_array_value(const std::string& l, const Value& v, std::size_t n, double* out) {
+    bool float_array_value(const LocRef& l, const Value& v, std::size_t n, double* out) {
         if (!v.is_array()) {
-            errs_.add(l, &v, "Input should be a valid tuple");
+            errs_.add(l.str(), &v, "Input should be a valid tuple");
             return false;
         }
         if (v.items().size() != n) {
-            errs_.add(l, &v, "Tuple should have " + std::to_string(n) + " items, not " + std::to_string(v.items().size()));
+            errs_.add(l.str(), &v, "Tuple should have " + std::to_string(n) + " items, not " + std::to_string(v.items().size()));
             return false;
         }
         bool ok = true;
         for (std::size_t i = 0; i < n; ++i) {
-            ok = icd_float_value(errs_, l + "." + std::to_string(i), v.items()[i], icd_any(), &out[i]) && ok;
+            ok = icd_float_value(errs_, l.at(static_cast<long>(i)), v.items()[i], icd_any(), &out[i]) && ok;
         }
         return ok;
     }
@@ -435,7 +449,7 @@ public:
         const Value* v = get(key, required);
         if (!v) return nullptr;
         if (!v->is_object()) {
-            errs_.add(loc(key), v, "Input should be an object");
+            errs_.add(loc(key).str(), v, "Input should be an object");
             return nullptr;
         }
         return v;
@@ -444,11 +458,11 @@ public:
         const Value* v = get(key, required);
         if (!v) return nullptr;
         if (!v->is_array()) {
-            errs_.add(loc(key), v, "Input should be a valid tuple");
+            errs_.add(loc(key).str(), v, "Input should be a valid tuple");
             return nullptr;
         }
         if (v->items().size() > max_items) {
-            errs_.add(loc(key), v, "Tuple should have at most " + std::to_string(max_items) + " items after validation, not " + std::to_string(v->items().size()));
+            errs_.add(loc(key).str(), v, "Tuple should have at most " + std::to_string(max_items) + " items after validation, not " + std::to_string(v->items().size()));
             return nullptr;
         }
         return v;
@@ -456,7 +470,9 @@ public:
     /// Reports every member that no getter asked for.
     void forbid_extra() {
         for (const auto& m : obj_.members()) {
-            if (used_.count(m.first) == 0) errs_.add(icd_join(path_, m.first), &m.second, "Extra inputs are not permitted");
+            bool known = false;
+            for (const char* k : used_) known = known || m.first == k;
+            if (!known) errs_.add(icd_join(path_, m.first), &m.second, "Extra inputs are not permitted");
         }
     }
     Errors& errors() { return errs_; }
@@ -466,7 +482,7 @@ private:
     const Value& obj_;
     std::string path_;
     Errors& errs_;
-    std::set<std::string> used_;
+    std::vector<const char*> used_;  // the model's field names asked for so far
 };
 
 bool icd_is_object(const Value& v, const std::string& loc, Errors& errs) {
@@ -593,7 +609,7 @@ void icd_read_entity_telemetry(const Value& v, const std::string& path, Errors& 
     if (const Value* geoms = r.array("hull_collision_geoms", 32, false)) {
         for (std::size_t i = 0; i < geoms->items().size(); ++i) {
             std::string s;
-            if (r.string_value(r.loc("hull_collision_geoms") + "." + std::to_string(i), geoms->items()[i], 0, kMaxIdLength, &s)) {
+            if (r.string_value(r.loc("hull_collision_geoms").at(static_cast<long>(i)), geoms->items()[i], 0, kMaxIdLength, &s)) {
                 e->hull_collision_geoms.push_back(s);
             }
         }
@@ -774,7 +790,7 @@ Verdict validate_event(const json::Value& root, Event* out) {
     r.enum_field("topic", kTopics, &e.topic);
     if (const Value* t = r.get("event_type", true)) {
         std::string s;
-        if (r.string_value("event_type", *t, 1, kMaxIdLength, &s)) {
+        if (r.string_value(r.loc("event_type"), *t, 1, kMaxIdLength, &s)) {
             if (icd_upper_snake(s)) {
                 e.event_type = s;
             } else {
@@ -793,7 +809,7 @@ Verdict validate_event(const json::Value& root, Event* out) {
         if (const Value* n = pr.get("note", false)) {
             if (!n->is_null()) {
                 std::string s;
-                if (pr.string_value("payload.note", *n, 0, 256, &s)) e.payload.note = s;
+                if (pr.string_value(pr.loc("note"), *n, 0, 256, &s)) e.payload.note = s;
             }
         }
         pr.forbid_extra();

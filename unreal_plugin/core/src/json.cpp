@@ -411,6 +411,18 @@ private:
                 return true;
             }
             if (c < 0x20) return fail("control character in string");
+            if (c < 0x80 && c != '\\') {
+                // Fast path: a run of plain ASCII, appended at once.
+                std::size_t end = pos_ + 1;
+                while (end < text_.size()) {
+                    const unsigned char d = static_cast<unsigned char>(text_[end]);
+                    if (d < 0x20 || d >= 0x80 || d == '"' || d == '\\') break;
+                    ++end;
+                }
+                out.append(text_.data() + pos_, end - pos_);
+                pos_ = end;
+                continue;
+            }
             if (c == '\\') {
                 ++pos_;
                 if (pos_ >= text_.size()) return fail("unterminated escape");
@@ -457,6 +469,7 @@ private:
     bool parse_array(Value& out, int depth) {
         ++pos_;
         out = Value::array();
+        out.items().reserve(4);
         skip_ws();
         if (pos_ < text_.size() && text_[pos_] == ']') {
             ++pos_;
@@ -484,6 +497,7 @@ private:
     bool parse_object(Value& out, int depth) {
         ++pos_;
         out = Value::object();
+        out.members().reserve(12);
         skip_ws();
         if (pos_ < text_.size() && text_[pos_] == '}') {
             ++pos_;
