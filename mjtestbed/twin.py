@@ -227,12 +227,12 @@ class TwinRenderer:
         self._bg_visible = np.asarray(bg)
         if self.terrain is not None:
             rows, cols = self.terrain.heightmap.shape
-            # nearest post of every pixel centre (for the viewshed overlay)
-            self._pr = np.clip(
-                ((np.arange(self.map_h) + 0.5) / self.map_h * rows).astype(np.intp), 0, rows - 1
+            # nearest post of every pixel, with the same mapping as to_px (for the overlay)
+            self._pr = np.rint(np.arange(self.map_h) / (self.map_h - 1) * (rows - 1)).astype(
+                np.intp
             )
-            self._pc = np.clip(
-                ((np.arange(self.map_w) + 0.5) / self.map_w * cols).astype(np.intp), 0, cols - 1
+            self._pc = np.rint(np.arange(self.map_w) / (self.map_w - 1) * (cols - 1)).astype(
+                np.intp
             )
 
     @property
