@@ -218,7 +218,14 @@ class TwinRenderer:
         if rgb is None:
             bg = Image.new("RGB", (self.map_w, self.map_h), (120, 120, 120))
         else:
-            bg = Image.fromarray(rgb).resize((self.map_w, self.map_h), Image.Resampling.BILINEAR)
+            # the source box that puts post (r, c) at to_px's pixel: u = x_px (n - 1) / (w - 1)
+            rows, cols = rgb.shape[:2]
+            sx, sy = (cols - 1) / (self.map_w - 1), (rows - 1) / (self.map_h - 1)
+            bx, by = 0.5 - 0.5 * sx, 0.5 - 0.5 * sy
+            box = (bx, by, bx + sx * self.map_w, by + sy * self.map_h)
+            bg = Image.fromarray(rgb).resize(
+                (self.map_w, self.map_h), Image.Resampling.BILINEAR, box=box
+            )
         self._bg = bg
         arr = np.asarray(bg).astype(np.float32)
         # terrain the SUT cannot see: dark grey (its hillshade kept); visible: the colour map
