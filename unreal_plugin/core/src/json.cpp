@@ -259,12 +259,7 @@ private:
         switch (c) {
             case '{': return parse_object(out, depth);
             case '[': return parse_array(out, depth);
-            case '"': {
-                std::string s;
-                if (!parse_string(s)) return false;
-                out = Value::string(std::move(s));
-                return true;
-            }
+            case '"': return parse_string(out.assign_string());
             case 't':
                 if (!literal("true")) return false;
                 out = Value::boolean(true);
@@ -323,7 +318,7 @@ private:
             std::int64_t i = 0;
             const auto res = std::from_chars(token.data(), token.data() + token.size(), i);
             if (res.ec == std::errc() && res.ptr == token.data() + token.size()) {
-                out = Value::integer(i);
+                out.assign_integer(i);
                 return true;
             }
             // Too large for int64: keep it as a double below.
@@ -334,7 +329,7 @@ private:
             // huge ones are infinite.
             const bool negative = token[0] == '-';
             if (decimal_exponent(token) <= 0) {
-                out = Value::number(negative ? -0.0 : 0.0);
+                out.assign_number(negative ? -0.0 : 0.0);
                 return true;
             }
             if (!options_.allow_non_finite) {
@@ -342,10 +337,10 @@ private:
                 return fail("number out of range", ParseError::NonFinite);
             }
             const double inf = std::numeric_limits<double>::infinity();
-            out = Value::number(negative ? -inf : inf);
+            out.assign_number(negative ? -inf : inf);
             return true;
         }
-        out = Value::number(d);
+        out.assign_number(d);
         return true;
     }
 
@@ -477,9 +472,8 @@ private:
         }
         while (true) {
             skip_ws();
-            Value item;
-            if (!parse_value(item, depth + 1)) return false;
-            out.push_back(std::move(item));
+            // Parsed in place: nothing below touches `out` until the item is complete.
+            if (!parse_value(out.push_back(Value()), depth + 1)) return false;
             skip_ws();
             if (pos_ >= text_.size()) return fail("unterminated array");
             if (text_[pos_] == ',') {
@@ -497,7 +491,7 @@ private:
     bool parse_object(Value& out, int depth) {
         ++pos_;
         out = Value::object();
-        out.members().reserve(12);
+        out.members().reserve(8);
         skip_ws();
         if (pos_ < text_.size() && text_[pos_] == '}') {
             ++pos_;
@@ -512,18 +506,18 @@ private:
             if (pos_ >= text_.size() || text_[pos_] != ':') return fail("expected ':' after object key");
             ++pos_;
             skip_ws();
-            Value v;
-            if (!parse_value(v, depth + 1)) return false;
-            // A repeated key keeps the last value, as Python's json and pydantic do.
-            bool replaced = false;
+            // A repeated key keeps the last value (at the first one's place), as Python's json
+            // and pydantic do.
+            Value* slot = nullptr;
             for (Member& m : out.members()) {
                 if (m.first == key) {
-                    m.second = std::move(v);
-                    replaced = true;
+                    m.second = Value();
+                    slot = &m.second;
                     break;
                 }
             }
-            if (!replaced) out.set(std::move(key), std::move(v));
+            if (slot == nullptr) slot = &out.set(std::move(key), Value());
+            if (!parse_value(*slot, depth + 1)) return false;
             skip_ws();
             if (pos_ >= text_.size()) return fail("unterminated object");
             if (text_[pos_] == ',') {

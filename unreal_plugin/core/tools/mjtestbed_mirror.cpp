@@ -60,7 +60,8 @@ int usage(const char* msg) {
                  "                        [--idle-timeout S] [--telemetry-to HOST:PORT]\n"
                  "                        [--delay-ms MS] [--render-hz HZ] [--json]\n"
                  "       mjtestbed_mirror validate [--type manifest|telemetry|command|event]\n"
-                 "                        (FILE... | --lines)\n");
+                 "                        (FILE... | --lines)\n"
+                 "       mjtestbed_mirror bench MANIFEST_FILE\n");
     return 2;
 }
 
@@ -170,6 +171,64 @@ int run_validate(int argc, char** argv) {
         print_verdict(f, t, v);
     }
     return all_ok ? 0 : 1;
+}
+
+// ------------------------------------------------------------------------------- bench mode
+
+// Median over `reps` of the mean time of `batch` calls, microseconds.
+template <typename F>
+double bench_us(F&& f, int reps, int batch) {
+    std::vector<double> t;
+    for (int r = 0; r < reps; ++r) {
+        const auto t0 = std::chrono::steady_clock::now();
+        for (int i = 0; i < batch; ++i) f();
+        t.push_back(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count() / batch);
+    }
+    std::sort(t.begin(), t.end());
+    return t[t.size() / 2];
+}
+
+int run_bench(int argc, char** argv) {
+    if (argc < 3) return usage("bench needs a manifest FILE");
+    std::ifstream in(argv[2], std::ios::binary);
+    std::ostringstream ss;
+    ss << in.rdbuf();
+    // The wire form: compact JSON, as the publisher sends it.
+    const mjt::json::ParseResult doc = mjt::json::parse(ss.str());
+    if (!doc.ok) return usage("bench: FILE is not JSON");
+    const std::string wire = mjt::json::dump(doc.value);
+    mjt::icd::ScenarioManifest m;
+    const mjt::icd::Verdict v = mjt::icd::parse_manifest(wire, &m);
+    if (!v.ok()) {
+        std::fprintf(stderr, "mjtestbed_mirror: bench: %s\n", v.error.c_str());
+        return 1;
+    }
+    volatile std::size_t sink = 0;
+    const double parse = bench_us([&] { sink = sink + mjt::json::parse(wire).value.members().size(); }, 15, 50);
+    const double full = bench_us([&] {
+        mjt::icd::ScenarioManifest x;
+        sink = sink + (mjt::icd::parse_manifest(wire, &x).ok() ? x.entities.size() : 0);
+    }, 15, 50);
+    mjt::EntityMirror mirror;
+    std::int64_t tick = 0;
+    const double apply = bench_us([&] {
+        m.header.tick = ++tick;
+        m.header.sim_time_s = 0.01 * static_cast<double>(tick);
+        mirror.apply(m, m.header.sim_time_s);
+    }, 15, 50);
+    const double render = bench_us([&] {
+        const double t = mirror.render_time(0.01 * static_cast<double>(tick));
+        for (const auto& kv : mirror.tracks()) sink = sink + static_cast<std::size_t>(kv.second.buffer.sample(t).mode);
+    }, 15, 50);
+    Value o = Value::object();
+    o.set("bytes", Value::integer(static_cast<std::int64_t>(wire.size())));
+    o.set("entities", Value::integer(static_cast<std::int64_t>(m.entities.size())));
+    o.set("json_parse_us", Value::number(parse));
+    o.set("parse_validate_us", Value::number(full));
+    o.set("mirror_apply_us", Value::number(apply));
+    o.set("render_all_entities_us", Value::number(render));
+    std::cout << mjt::json::dump(o) << std::endl;
+    return 0;
 }
 
 // ------------------------------------------------------------------------------- mirror mode
@@ -447,6 +506,7 @@ int run_mirror(const Options& opt) {
 
 int main(int argc, char** argv) {
     if (argc > 1 && std::string(argv[1]) == "validate") return run_validate(argc, argv);
+    if (argc > 1 && std::string(argv[1]) == "bench") return run_bench(argc, argv);
     Options opt;
     for (int i = 1; i < argc; ++i) {
         const std::string a = argv[i];

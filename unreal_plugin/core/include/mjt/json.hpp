@@ -62,6 +62,24 @@ public:
     /// Appends an object member (this must be an object; the caller keeps keys unique).
     Value& set(std::string key, Value v);
 
+    /// In-place setters (the parser fills values where they will live, without temporaries).
+    void assign_integer(std::int64_t i) {
+        type_ = Type::Number;
+        number_ = static_cast<double>(i);
+        int_ = i;
+        is_int_ = true;
+    }
+    void assign_number(double d) {
+        type_ = Type::Number;
+        number_ = d;
+        is_int_ = false;
+    }
+    std::string& assign_string() {
+        type_ = Type::String;
+        string_.clear();
+        return string_;
+    }
+
 private:
     Type type_ = Type::Null;
     bool bool_ = false;
