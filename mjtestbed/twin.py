@@ -520,8 +520,8 @@ class TwinSession:
     Args:
         renderer: the renderer (holds terrain and trajectories).
         out_dir: where ``frame_00000.png``... go (created).
-        every: draw one frame every ``every`` valid manifests (all are validated and extend
-            the trajectories).
+        every: draw one frame every ``every`` valid manifests, and the last one (all are
+            validated and extend the trajectories).
         gif: also write ``twin.gif`` (Pillow) from the frames at :meth:`finish`.
         source: label for the report.
         gif_fps: GIF frame rate.
@@ -546,6 +546,7 @@ class TwinSession:
         self.gif = gif
         self.gif_fps = gif_fps
         self.report = TwinReport(source=source)
+        self._pending: ScenarioManifest | None = None
 
     def feed_text(self, data: str | bytes, index: int = -1) -> ScenarioManifest | None:
         """Validate one manifest's JSON and, if valid, feed it; returns it or None."""
@@ -568,7 +569,12 @@ class TwinSession:
         self.report.valid += 1
         if (self.report.valid - 1) % self.every:
             self.renderer.observe(manifest)
+            self._pending = manifest
             return
+        self._pending = None
+        self._draw(manifest)
+
+    def _draw(self, manifest: ScenarioManifest) -> None:
         t0 = time.perf_counter()
         img = self.renderer.render(manifest)
         path = self.out_dir / f"frame_{len(self.report.frames):05d}.png"
@@ -578,7 +584,11 @@ class TwinSession:
         self.report.render_s += time.perf_counter() - t0
 
     def finish(self) -> TwinReport:
-        """Write the GIF (if asked) and ``twin_report.json``; return the report."""
+        """Draw the last valid manifest if ``every`` skipped it (the episode's end state), write
+        the GIF (if asked) and ``twin_report.json``; return the report."""
+        if self._pending is not None:
+            self._draw(self._pending)
+            self._pending = None
         if self.gif and self.report.frames:
             first, *rest = (Image.open(p) for p in self.report.frames)
             path = self.out_dir / "twin.gif"

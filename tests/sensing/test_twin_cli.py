@@ -47,11 +47,11 @@ def test_jsonl_with_a_heightmap_file_writes_frames_and_reports_invalid(tmp_path)
     )
     assert r.returncode == 0, r.stderr
     rep = json.loads(r.stdout)
-    assert rep["valid"] == 6 and rep["invalid"] == 1 and rep["frames"] == 3
+    assert rep["valid"] == 6 and rep["invalid"] == 1 and rep["frames"] == 4  # 0, 2, 4, last
     assert rep["invalid_by_reason"] == {"schema_invalid": 1}
     assert "fuel_pct" in rep["invalid_examples"][0]["message"]
     frames = sorted(out.glob("frame_*.png"))
-    assert len(frames) == 3
+    assert len(frames) == 4
     with Image.open(frames[0]) as im:
         assert im.size[0] == 200
     # --strict turns an invalid manifest into a failing exit code

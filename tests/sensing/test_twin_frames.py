@@ -50,7 +50,8 @@ def test_frames_have_the_expected_size_and_change_as_the_episode_moves(walled, t
         session.feed_text(m.to_json())
     report = session.finish()
     assert report.valid == 12 and report.invalid_total == 0
-    assert len(report.frames) == 4 and report.frame_ticks == [0, 3, 6, 9]
+    # every 3rd manifest, and the last one (the end state)
+    assert len(report.frames) == 5 and report.frame_ticks == [0, 3, 6, 9, 11]
     w, h = renderer.frame_size
     assert w == 256 and h > 256
     imgs = []
@@ -71,9 +72,9 @@ def test_frames_have_the_expected_size_and_change_as_the_episode_moves(walled, t
     assert first[int(y_px) + 4, int(x_hidden)].sum() < first[int(y_px) + 4, int(x_open)].sum()
     assert report.gif is not None
     with Image.open(report.gif) as gif:
-        assert gif.n_frames == 4
+        assert gif.n_frames == 5
     saved = json.loads((tmp_path / "twin_report.json").read_text())
-    assert saved["frames"] == 4 and saved["invalid"] == 0
+    assert saved["frames"] == 5 and saved["invalid"] == 0
 
 
 def test_invalid_manifest_is_reported_not_drawn(walled, tmp_path):
@@ -101,7 +102,7 @@ def test_rrd_with_the_recorder_layout_round_trips(walled, tmp_path, monkeypatch)
     back = manifests_from_rrd(path)
     assert back == texts  # tick order, whatever the logging order
     report = render_texts(back, tmp_path / "frames", walled, every=2)
-    assert report.valid == 6 and len(report.frames) == 3
+    assert report.valid == 6 and report.frame_ticks == [0, 2, 4, 5]
 
 
 def test_recorded_kernel_episode_gives_its_terrain_and_frames(tmp_path, monkeypatch):
@@ -129,7 +130,9 @@ def test_recorded_kernel_episode_gives_its_terrain_and_frames(tmp_path, monkeypa
     assert terrain.heightmap.origin_m == sc.heightmap.origin_m
     np.testing.assert_array_equal(terrain.classes, sc.analysis.classes)
     report = render_texts(texts, tmp_path / "frames", terrain, every=10, max_px=200)
-    assert report.invalid_total == 0 and len(report.frames) == math.ceil(len(texts) / 10)
+    n = len(texts)
+    assert report.invalid_total == 0
+    assert len(report.frames) == math.ceil(n / 10) + (1 if (n - 1) % 10 else 0)
 
 
 def test_live_udp_stream_counts_invalid_datagrams(walled, tmp_path):
