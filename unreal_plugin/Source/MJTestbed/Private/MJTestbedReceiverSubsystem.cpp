@@ -110,8 +110,14 @@ mjt::icd::Verdict FMJTestbedReceiverWorker::ParseWithUnrealJson(std::string_view
 	TSharedPtr<FJsonValue> Root;
 	if (!FJsonSerializer::Deserialize(Reader, Root) || !Root.IsValid())
 	{
-		V.reason = mjt::icd::DropReason::MalformedJson;
-		V.error = "ScenarioManifest: invalid JSON: " + MJTestbed::ToUtf8(Reader->GetErrorMessage());
+		// Let the core tell why (truncated, malformed_json, or a NaN/Infinity token: nan), so the
+		// counters use the ICD's reasons; it refuses whatever FJsonSerializer refused for cause.
+		V = mjt::icd::parse_manifest(Bytes, Out);
+		if (V.ok())
+		{
+			V.reason = mjt::icd::DropReason::MalformedJson;
+			V.error = "ScenarioManifest: invalid JSON for FJsonSerializer: " + MJTestbed::ToUtf8(Reader->GetErrorMessage());
+		}
 		return V;
 	}
 	return mjt::icd::validate_manifest(MJTestbed::ToCoreJson(Root), Out);
