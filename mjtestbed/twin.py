@@ -70,6 +70,7 @@ THREAT_COLORS: dict[str, tuple[int, int, int]] = {
     ThreatLevel.HIGH.value: (220, 40, 40),
 }
 _VEHICLES = (EntityKind.TRACKED_VEHICLE, EntityKind.WHEELED_VEHICLE)
+_MARKERS = (EntityKind.GOAL, EntityKind.WAYPOINT)
 _HEADER_PX = 46
 _FOOTER_PX = 22
 _SEEN = (255, 235, 60)
@@ -279,9 +280,17 @@ class TwinRenderer:
         return next((e for e in manifest.entities if e.kind in _VEHICLES), None)
 
     def sees(self, manifest: ScenarioManifest) -> tuple[Any | None, dict[str, bool]]:
-        """The SUT entity and, per other entity id, whether the SUT sees it (LOS and range)."""
+        """The SUT entity and, per other entity id, whether the SUT sees it (LOS and range).
+
+        Goal and waypoint markers are mission knowledge, not sensed, and are left out.
+        """
         sut = self._sut(manifest)
-        others = [e for e in manifest.entities if sut is None or e.id != sut.id]
+        # mission markers (goal, waypoints) are known, not sensed: they are not counted
+        others = [
+            e
+            for e in manifest.entities
+            if (sut is None or e.id != sut.id) and e.kind not in _MARKERS
+        ]
         if sut is None or not others:
             return sut, {e.id: False for e in others}
         if self.terrain is None:
