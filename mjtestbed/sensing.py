@@ -632,7 +632,7 @@ def observed_manifest(
     observer_id: str,
     params: SensorParams | None = None,
     *,
-    always: tuple[str, ...] = ("GOAL",),
+    always: tuple[str, ...] = ("GOAL", "WAYPOINT"),
 ) -> Any:
     """The manifest as the observer's sensors see it: partial observability for the kernel.
 
