@@ -153,7 +153,9 @@ class EpisodeConfig(BaseModel):
     model_config = _FROZEN
 
     scenario_id: str = Field("supply-run", min_length=1, description="Scenario identifier.")
-    sut: str = Field("greedy", description="Built-in SUT: greedy, risk_aware or direct.")
+    sut: Literal["greedy", "risk_aware", "direct"] = Field(
+        "greedy", description="Built-in SUT driving the lead vehicle."
+    )
     backend: Literal["mujoco", "kinematic"] = Field("mujoco", description="Physics backend.")
     entities: int = Field(
         1,

@@ -333,7 +333,9 @@ class EnvironmentLogicKernel:
             svc.append(self.logistics.request_service(LEAD_ID, k))
         fuel_after = self.logistics.state(LEAD_ID).fuel_pct
         refill = sum(1 for e in svc if e.entity_id == LEAD_ID and e.kind in ("DELIVERY", "SERVICE"))
-        burn = min(expected_burn, fuel_before) if fuel_before > 0 else 0.0
+        delivered = any(e.entity_id == LEAD_ID and e.kind == "DELIVERY" for e in svc)
+        # The manager never burns below 0: clip, unless a delivery refilled the tank first.
+        burn = expected_burn if delivered else min(expected_burn, fuel_before)
         refill_pct = max(0.0, fuel_after - (fuel_before - burn)) if refill else 0.0
         self.burn_total_pct += burn
         self.refill_total_pct += refill_pct
