@@ -34,7 +34,7 @@ def _timed_run(cfg, workers: int) -> tuple[float, dict]:
         return time.perf_counter() - t0, res
 
 
-def bench(physics: str, runs: int, scaling_runs: int, seed: int) -> dict:
+def bench(physics: str, runs: int, scaling_runs: int, seed: int, repeats: int = 2) -> dict:
     """Time one backend: plain loop (reference), runner 1 worker, runner 2 workers."""
     cfg = parse_experiment_config("b", {"runs": runs, "physics": physics, "seed": seed})
     small = parse_experiment_config("b", {"runs": scaling_runs, "physics": physics, "seed": seed})
@@ -45,12 +45,20 @@ def bench(physics: str, runs: int, scaling_runs: int, seed: int) -> dict:
     supply_run(b_tasks(small)[0].params, b_tasks(small)[0].seed)
 
     tasks = b_tasks(small)
-    t0 = time.perf_counter()
-    plain = [supply_run(t.params, t.seed) for t in tasks]
-    out["plain_loop_s"] = time.perf_counter() - t0
     out["scaling_episodes"] = n_small
-    w1, res1 = _timed_run(small, 1)
-    w2, res2 = _timed_run(small, 2)
+    # The machine is shared: interleave the three and keep each one's best of `repeats`.
+    plain_s, w1s, w2s = [], [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        plain = [supply_run(t.params, t.seed) for t in tasks]
+        plain_s.append(time.perf_counter() - t0)
+        w1, res1 = _timed_run(small, 1)
+        w1s.append(w1)
+        w2, res2 = _timed_run(small, 2)
+        w2s.append(w2)
+    out["plain_loop_s"] = min(plain_s)
+    w1, w2 = min(w1s), min(w2s)
+    out["repeats"] = repeats
     assert res1["_episodes"] == res2["_episodes"], "results differ between 1 and 2 workers"
     assert [r["outcome"] for r in plain] == [e["outcome"] for e in res1["_episodes"]]
     out["runner_1_worker_s"] = w1
@@ -83,7 +91,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--seed", type=int, default=2026)
     args = ap.parse_args(argv)
-    print(f"cores available: {default_workers()} (shared machine: timings are noisy)")
+    print(
+        f"cores available: {default_workers()}; load average {os.getloadavg()[0]:.1f} "
+        "(shared machine: timings are noisy; each scaling figure is the best of 2)"
+    )
     rows = [
         bench("kinematic", args.runs, args.runs, args.seed),
         bench(
@@ -103,7 +114,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{r['runner_2_workers_s']:.1f} s: speed-up 1->2 = {r['speedup_1_to_2']:.2f}x"
         )
         print(f"  completion: {r['completion']}")
-    print("\n" + json.dumps(rows))
+    print(f"\nload average at the end: {os.getloadavg()[0]:.1f}")
+    print(json.dumps(rows))
     return 0
 
 

@@ -116,7 +116,9 @@ class ExperimentBConfig(BaseModel):
     seed: int = Field(2026, ge=0, description="Root seed of the SeedSequence tree.")
     runs: int = Field(100, ge=1, description="Supply runs per condition.")
     sut: str = Field("greedy", description="Planner under test (the paper's baseline: greedy).")
-    physics: Physics = Field("kinematic", description="Physics backend of the episodes.")
+    physics: Physics = Field(
+        "mujoco", description="Physics backend of the episodes (mujoco: the reference)."
+    )
     paired: bool = Field(
         True,
         description="Run i of every condition uses the same episode seed (same start, goal and "
