@@ -170,16 +170,24 @@ class EpisodeConfig(BaseModel):
     risk_aware_request_pct: float = Field(
         30.0, ge=0, le=100, description="Risk-aware SUT asks for resupply below this share, %."
     )
-    terrain: TerrainConfig = Field(default_factory=lambda: TerrainConfig(preset="rolling"))
-    mission: MissionConfig = Field(default_factory=MissionConfig)
-    vehicle: VehicleConfig = Field(default_factory=VehicleConfig)
+    terrain: TerrainConfig = Field(
+        default_factory=lambda: TerrainConfig(preset="rolling"), description="Map source."
+    )
+    mission: MissionConfig = Field(
+        default_factory=MissionConfig, description="Start, goal, arrival and time limits."
+    )
+    vehicle: VehicleConfig = Field(
+        default_factory=VehicleConfig, description="Platform speed and immobilisation limits."
+    )
     logistics: LogisticsConfig = Field(
         default_factory=LogisticsConfig, description="Fuel burn, status and resupply parameters."
     )
     constraints: ConstraintConfig | None = Field(
         None, description="Threat level -> friction table; None uses the shipped table."
     )
-    environment: EnvironmentConfig = Field(default_factory=EnvironmentConfig)
+    environment: EnvironmentConfig = Field(
+        default_factory=EnvironmentConfig, description="Initial environment of the area."
+    )
     events: tuple[ScriptedEvent, ...] = Field(
         (), description="Scripted event timeline, applied in (tick, order) order."
     )

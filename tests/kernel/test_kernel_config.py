@@ -13,7 +13,8 @@ def test_shipped_default_loads_and_describes_the_supply_run():
     cfg = load_config(None)
     assert default_config_path().name == "supply_run.toml"
     assert cfg.backend == "mujoco" and cfg.sut == "greedy"
-    assert cfg.terrain.preset == "rolling" and cfg.mission.control_rate_hz == 10.0
+    assert cfg.terrain.procedural is not None and cfg.terrain.procedural.relief_m == 100.0
+    assert cfg.mission.control_rate_hz == 10.0
     assert cfg.logistics.interdiction_rate is None
     assert cfg.constraints is not None and cfg.constraints.levels["HIGH"].interdiction_p == 0.4
 
