@@ -254,6 +254,12 @@ def load_config(path: str | Path | None = None) -> EpisodeConfig:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"config file {path} is not valid TOML: {exc}") from exc
+    terrain = data.get("terrain")
+    if isinstance(terrain, dict) and isinstance(terrain.get("file"), str):
+        # A relative heightmap path is relative to the TOML file, not to the working directory.
+        f = Path(terrain["file"])
+        if not f.is_absolute():
+            terrain["file"] = str((path.parent / f).resolve())
     return parse_config(data, source=str(path))
 
 

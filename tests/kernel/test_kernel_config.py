@@ -64,3 +64,22 @@ def test_scenario_start_and_goal_follow_the_mission_rules():
     assert sc.straight_distance_m >= cfg.mission.min_distance_m
     fixed = cfg.override({"terrain.seed": 5})
     assert build_scenario(fixed, 1).terrain_seed == build_scenario(fixed, 2).terrain_seed == 5
+
+
+def test_terrain_from_a_heightmap_file_relative_to_the_toml(tmp_path):
+    from mjtestbed.kernel import run_episode
+    from mjtestbed.terrain.io import write_heightmap
+    from mjtestbed.terrain.presets import generate, load_preset_config
+
+    hm = generate(load_preset_config("rolling"), seed=3, size=161)
+    write_heightmap(hm, tmp_path / "maps" / "patch.npy")
+    toml = tmp_path / "episode.toml"
+    toml.write_text(
+        'backend = "kinematic"\n[terrain]\nfile = "maps/patch.npy"\n'
+        "[mission]\nmin_distance_m = 60.0\n"
+    )
+    cfg = load_config(toml)
+    assert cfg.terrain.file == str((tmp_path / "maps" / "patch.npy").resolve())
+    s = run_episode(cfg, 1)
+    assert s.terrain_seed is None
+    assert s.straight_distance_m >= 60.0
