@@ -23,8 +23,12 @@ def sil(
         float | None, typer.Option(help="Stop after this many seconds (default: until Ctrl-C).")
     ] = None,
     entities: Annotated[
-        int, typer.Option(min=1, help="Convoy size: 1 physical lead + N-1 kinematic followers.")
-    ] = 1,
+        int | None,
+        typer.Option(
+            min=1,
+            help="Convoy size: 1 physical lead + N-1 kinematic followers (default: the config's).",
+        ),
+    ] = None,
     manifest_to: Annotated[
         list[str] | None,
         typer.Option(help="Manifest target HOST:PORT, repeatable (default 127.0.0.1:3000)."),
