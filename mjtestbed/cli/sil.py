@@ -29,6 +29,12 @@ def sil(
             help="Convoy size: 1 physical lead + N-1 kinematic followers (default: the config's).",
         ),
     ] = None,
+    physical: Annotated[
+        int | None,
+        typer.Option(
+            min=0, help="How many followers are physical vehicles in the runner (default: 0)."
+        ),
+    ] = None,
     manifest_to: Annotated[
         list[str] | None,
         typer.Option(help="Manifest target HOST:PORT, repeatable (default 127.0.0.1:3000)."),
@@ -70,6 +76,7 @@ def sil(
         rate_hz=rate,
         duration_s=duration,
         entities=entities,
+        physical_followers=physical,
         manifest_to=manifest_to or ["127.0.0.1:3000"],
         telemetry_port=telemetry_port,
         command_port=command_port,

@@ -162,7 +162,15 @@ class EpisodeConfig(BaseModel):
         ge=1,
         le=1000,
         description="Convoy size: entity 0 is the SUT's vehicle (physical under mujoco), the "
-        "others are kinematic followers on its trail.",
+        "others follow its trail (physical_followers of them in the backend, the rest "
+        "kinematic).",
+    )
+    physical_followers: int = Field(
+        0,
+        ge=0,
+        le=20,
+        description="How many followers (the first behind the lead) the physics backend drives "
+        "as vehicles of their own, steering to their trail slot; the rest are kinematic.",
     )
     greedy_request_pct: float = Field(
         10.0, ge=0, le=100, description="Greedy SUT asks for resupply below this fuel share, %."

@@ -23,9 +23,11 @@ class ConvoyTrail:
         analysis: terrain (surface height, slope) the followers sit on.
         start_xy: the lead's start, m.
         start_yaw_rad: the lead's start heading, rad.
-        n_followers: followers behind the lead.
+        n_followers: followers behind the lead (numbered 1..n; follower i keeps i·spacing_m).
         spacing_m: gap between consecutive entities along the trail, m.
         dt_s: tick, s (to report follower speed).
+        first_kinematic: the lowest follower number placed kinematically by
+            :meth:`followers`; those below it are driven by a backend toward :meth:`slot`.
     """
 
     def __init__(
@@ -37,6 +39,7 @@ class ConvoyTrail:
         *,
         spacing_m: float = 12.0,
         dt_s: float = 0.1,
+        first_kinematic: int = 1,
     ) -> None:
         self.analysis = analysis
         self.hm = analysis.heightmap
@@ -44,7 +47,11 @@ class ConvoyTrail:
         self.spacing = float(spacing_m)
         self.dt_s = float(dt_s)
         self.grid = SurfaceGrid(analysis)
+        self.first_kinematic = int(first_kinematic)
         x0, y0, x1, y1 = self.hm.extent_m
+        # Keep the initial tail a vehicle footprint inside the map (physical followers spawn on it).
+        m = 4.0
+        x0, y0, x1, y1 = x0 + m, y0 + m, x1 - m, y1 - m
         back = self.n * self.spacing + 1.0
         bx = start_xy[0] - back * math.cos(start_yaw_rad)
         by = start_xy[1] - back * math.sin(start_yaw_rad)
@@ -52,7 +59,7 @@ class ConvoyTrail:
         self._pts: list[tuple[float, float]] = [tail, (float(start_xy[0]), float(start_xy[1]))]
         seg = math.dist(*self._pts)
         self._s: list[float] = [0.0, seg]
-        self._last_s = [max(0.0, seg - (i + 1) * self.spacing) for i in range(self.n)]
+        self._last_s = {i: max(0.0, seg - i * self.spacing) for i in range(1, self.n + 1)}
         self._yaw0 = float(start_yaw_rad)
 
     def update(self, lead_xy: tuple[float, float]) -> None:
@@ -72,13 +79,17 @@ class ConvoyTrail:
         yaw = math.atan2(by - ay, bx - ax) if seg > 0 else self._yaw0
         return ax + f * (bx - ax), ay + f * (by - ay), yaw
 
+    def slot(self, i: int) -> tuple[float, float, float]:
+        """World ``(x, y, yaw)`` of follower ``i``'s place on the trail (i·spacing behind)."""
+        return self._at(max(0.0, self._s[-1] - i * self.spacing))
+
     def followers(self) -> list[VehicleState]:
-        """States of the followers, nearest the lead first."""
+        """States of the kinematic followers (``first_kinematic`` .. n), nearest the lead first."""
         out = []
         head = self._s[-1]
         grid = self.grid
-        for i in range(self.n):
-            s = max(0.0, head - (i + 1) * self.spacing)
+        for i in range(self.first_kinematic, self.n + 1):
+            s = max(0.0, head - i * self.spacing)
             speed = max(0.0, s - self._last_s[i]) / self.dt_s
             self._last_s[i] = s
             x, y, yaw = self._at(s)

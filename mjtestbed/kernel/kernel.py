@@ -156,6 +156,8 @@ class EnvironmentLogicKernel:
         self.entity_ids = [follower_id(i) for i in range(config.entities)]
         for eid in self.entity_ids:
             self.logistics.add_entity(eid)
+        self.n_physical = 1 + min(config.physical_followers, config.entities - 1)
+        self.physical_ids = self.entity_ids[: self.n_physical]
         self._convoy = (
             ConvoyTrail(
                 sc.analysis,
@@ -163,6 +165,7 @@ class EnvironmentLogicKernel:
                 sc.start_yaw_rad,
                 config.entities - 1,
                 dt_s=self.dt_s,
+                first_kinematic=self.n_physical,
             )
             if config.entities > 1
             else None
@@ -242,15 +245,40 @@ class EnvironmentLogicKernel:
             ),
         )
 
+    def spawn_poses(self) -> list[tuple[float, float, float]]:
+        """``(x, y, heading)`` of the backend's vehicles: the lead, then physical followers."""
+        sc = self.scenario
+        poses = [(sc.start_xy[0], sc.start_xy[1], sc.start_yaw_rad)]
+        if self._convoy is not None:
+            poses.extend(self._convoy.slot(i) for i in range(1, self.n_physical))
+        return poses
+
+    def _follow_command(self, i: int) -> tuple[float, float]:
+        """Drive physical follower ``i`` toward its trail slot (lead speed + a pull ∝ distance)."""
+        fid = follower_id(i)
+        if self.logistics.state(fid).status is OperationalStatus.DISABLED:
+            return (0.0, 0.0)
+        st = self.states[fid]
+        tx, ty, _ = self._convoy.slot(i)  # type: ignore[union-attr]
+        x, y = st.position_m[0], st.position_m[1]
+        dist = math.hypot(tx - x, ty - y)
+        if dist < 1.5:
+            return (0.0, 0.0)
+        v = self.config.vehicle
+        err = (math.atan2(ty - y, tx - x) - st.yaw_rad + math.pi) % (2 * math.pi) - math.pi
+        # Feed-forward of the lead's speed plus a pull toward the slot: a small steady lag.
+        pull = self.states[LEAD_ID].speed_mps + 0.5 * (dist - 1.0)
+        fwd = 0.0 if abs(err) > 1.0 else min(v.max_speed_mps, max(0.0, pull)) * math.cos(err)
+        return (fwd, max(-v.max_yaw_rate_rps, min(v.max_yaw_rate_rps, 2.0 * err)))
+
     def reset(self) -> ScenarioManifest:
         """Place the vehicles, plan the SUT's route and emit the manifest of tick 0."""
-        sc = self.scenario
-        lead = self.backend.reset([(sc.start_xy[0], sc.start_xy[1], sc.start_yaw_rad)])
+        physical = self.backend.reset(self.spawn_poses())
         self.sut.reset(self.mission_context())
         self.tick = 0
-        self.states = {LEAD_ID: lead[0]}
+        self.states = dict(zip(self.physical_ids, physical, strict=True))
         if self._convoy is not None:
-            for i, st in enumerate(self._convoy.followers(), start=1):
+            for i, st in enumerate(self._convoy.followers(), start=self.n_physical):
                 self.states[follower_id(i)] = st
         self.triggers.step(0)
         self.manifest = self._build_manifest()
@@ -297,11 +325,14 @@ class EnvironmentLogicKernel:
         fwd = max(-limit, min(limit, cmd.forward_mps))
         # 3-4. physics and telemetry
         lead_before = self.states[LEAD_ID]
-        lead = self.backend.step([(fwd, cmd.yaw_rate_rps)])[0]
-        states = {LEAD_ID: lead}
+        drive = [(fwd, cmd.yaw_rate_rps)]
+        drive.extend(self._follow_command(i) for i in range(1, self.n_physical))
+        physical = self.backend.step(drive)
+        lead = physical[0]
+        states = dict(zip(self.physical_ids, physical, strict=True))
         if self._convoy is not None:
             self._convoy.update((lead.position_m[0], lead.position_m[1]))
-            for i, st in enumerate(self._convoy.followers(), start=1):
+            for i, st in enumerate(self._convoy.followers(), start=self.n_physical):
                 fid = follower_id(i)
                 if self.logistics.state(fid).status is OperationalStatus.DISABLED:
                     # Out of fuel: it stays where it stopped (the trail moves on without it).
@@ -331,6 +362,7 @@ class EnvironmentLogicKernel:
         # 6. services
         if cmd.request_resupply:
             svc.append(self.logistics.request_service(LEAD_ID, k))
+        svc.extend(self._follower_requests(k))
         fuel_after = self.logistics.state(LEAD_ID).fuel_pct
         refill = sum(1 for e in svc if e.entity_id == LEAD_ID and e.kind in ("DELIVERY", "SERVICE"))
         delivered = any(e.entity_id == LEAD_ID and e.kind == "DELIVERY" for e in svc)
@@ -361,6 +393,20 @@ class EnvironmentLogicKernel:
             services=svc,
             events=list(trig),
         )
+
+    def _follower_requests(self, k: int) -> list:
+        """Followers ask for resupply on their own below the convoy threshold (own trials)."""
+        out = []
+        threshold = self.config.greedy_request_pct
+        for eid in self.entity_ids[1:]:
+            st = self.logistics.state(eid)
+            if (
+                st.fuel_pct < threshold
+                and st.status not in (OperationalStatus.DISABLED, OperationalStatus.RESUPPLYING)
+                and (st.cooldown_until_tick is None or k >= st.cooldown_until_tick)
+            ):
+                out.append(self.logistics.request_service(eid, k))
+        return out
 
     def _lead_command(self, k: int) -> Command:
         if self.command_source is not None:

@@ -170,14 +170,6 @@ class RemoteBackend:
 
 
 # ---------------------------------------------------------------------------- the runner
-def _make_physics(config: EpisodeConfig, seed: int, physics: str):
-    """The scenario and a backend for it: the same (config, seed) the kernel uses."""
-    from mjtestbed.kernel.kernel import EnvironmentLogicKernel
-
-    kernel = EnvironmentLogicKernel(config, seed, backend=physics)
-    return kernel.scenario, kernel.backend
-
-
 def run_physics_runner(
     config: EpisodeConfig,
     seed: int,
@@ -197,14 +189,15 @@ def run_physics_runner(
     Returns:
         The number of telemetry packets sent.
     """
-    from mjtestbed.kernel.kernel import LEAD_ID
+    from mjtestbed.kernel.kernel import EnvironmentLogicKernel
     from mjtestbed.transport.udp import SutCommandReceiver, TelemetrySender
 
     dt = 1.0 / rate_hz
     cfg = config.override({"mission.control_rate_hz": rate_hz})
-    scenario, backend = _make_physics(cfg, seed, physics)
-    ids = [LEAD_ID]
-    states = backend.reset([(scenario.start_xy[0], scenario.start_xy[1], scenario.start_yaw_rad)])
+    kernel = EnvironmentLogicKernel(cfg, seed, backend=physics)
+    backend = kernel.backend
+    ids = kernel.physical_ids
+    states = backend.reset(kernel.spawn_poses())
     commands = SutCommandReceiver(command_host, 0)
     sender = TelemetrySender(telemetry_to)
     stop = {"flag": False}
@@ -310,7 +303,9 @@ class SilSession:
         seed: scenario seed.
         rate_hz: tick rate (manifests per second), 1-1000 Hz.
         duration_s: stop after this long (None: until SIGINT).
-        entities: convoy size (1 physical lead + kinematic followers).
+        entities: convoy size (the lead + followers on its trail).
+        physical_followers: how many followers the runner simulates as vehicles (the rest are
+            kinematic in the kernel).
         manifest_to: manifest targets ``host:port``.
         telemetry_port: kernel's telemetry bind port (0 = ephemeral).
         command_port: kernel's external SUT command port (0 = ephemeral).
@@ -330,6 +325,7 @@ class SilSession:
         rate_hz: float = 60.0,
         duration_s: float | None = None,
         entities: int | None = None,
+        physical_followers: int | None = None,
         manifest_to: Sequence[str] = ("127.0.0.1:3000",),
         telemetry_port: int = 3001,
         command_port: int = 3002,
@@ -349,6 +345,8 @@ class SilSession:
         }
         if entities is not None:
             updates["entities"] = int(entities)
+        if physical_followers is not None:
+            updates["physical_followers"] = int(physical_followers)
         if sut is not None:
             updates["sut"] = sut
         self.config = config.override(updates)
@@ -420,7 +418,7 @@ class SilSession:
 
     def run(self) -> SilStats:
         """Run the session; returns its statistics. Never leaves the runner behind."""
-        from mjtestbed.kernel.kernel import LEAD_ID, EnvironmentLogicKernel
+        from mjtestbed.kernel.kernel import EnvironmentLogicKernel
         from mjtestbed.transport.udp import (
             ManifestPublisher,
             SutCommandReceiver,
@@ -448,9 +446,10 @@ class SilSession:
                     cmd_target = (h, int(p))
             else:
                 cmd_target = self._start_runner(telemetry.address)
+            n_phys = 1 + min(self.config.physical_followers, self.config.entities - 1)
             backend = RemoteBackend(
                 telemetry,
-                [LEAD_ID],
+                [f"vehicle-{i}" for i in range(n_phys)],
                 1.0 / self.rate_hz,
                 scenario_id=self.config.scenario_id,
                 command_target=cmd_target,

@@ -77,3 +77,21 @@ def test_convoy_followers_trail_the_lead(base_config):
     assert all(f < 100.0 for f in fuels)  # every entity burns its own fuel
     statuses = [e.status for e in rec.manifest.entities if e.id != "goal"]
     assert all(s is OperationalStatus.NOMINAL for s in statuses)
+
+
+def test_physical_followers_drive_to_their_trail_slots(base_config):
+    cfg = base_config.override({"backend": "mujoco", "entities": 4, "physical_followers": 2})
+    k = EnvironmentLogicKernel(cfg, 3)
+    m0 = k.reset()
+    assert k.physical_ids == ["vehicle-0", "vehicle-1", "vehicle-2"]
+    assert len(k.backend.world.vehicles) == 3  # two followers are MuJoCo vehicles too
+    start = {e.id: e.position_m for e in m0.entities}
+    for _ in range(150):
+        rec = k.step()
+    for i in (1, 2):
+        st = rec.states[f"vehicle-{i}"]
+        sx, sy, _ = k._convoy.slot(i)
+        assert math.dist(st.position_m[:2], (sx, sy)) < 5.0  # keeping its place in the convoy
+        assert math.dist(st.position_m[:2], start[f"vehicle-{i}"][:2]) > 20.0
+    sx, sy, _ = k._convoy.slot(3)
+    assert math.dist(rec.states["vehicle-3"].position_m[:2], (sx, sy)) < 1e-6  # kinematic
