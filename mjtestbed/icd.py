@@ -11,10 +11,14 @@ entity count; the ``parse_*`` helpers raise :class:`IcdParseError` (an ``IcdErro
 
 from __future__ import annotations
 
+import copy
 import json
 import math
-from collections.abc import Iterable
+import re
+from collections.abc import Iterable, Mapping
 from enum import StrEnum
+from itertools import islice, starmap
+from operator import attrgetter
 from typing import Annotated, Any, ClassVar, Literal, Self, TypeVar
 
 from pydantic import (
@@ -22,7 +26,7 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
-    PrivateAttr,
+    GetPydanticSchema,
     StrictBool,
     StrictFloat,
     StrictInt,
@@ -30,6 +34,7 @@ from pydantic import (
     ValidationInfo,
     model_validator,
 )
+from pydantic_core import InitErrorDetails, core_schema
 
 from mjtestbed.enums import EventTopic, EventType, OperationalStatus, ThreatLevel
 from mjtestbed.errors import IcdError
@@ -84,6 +89,7 @@ QUAT_NORM_TOLERANCE = 1e-3
 _ID_PATTERN = r"^[!-~]+$"  # printable ASCII, no whitespace: trivially safe in C++ and file names
 _EVENT_TYPE_PATTERN = r"^[A-Z][A-Z0-9]*(_[A-Z0-9]+)*$"
 _MAX_ID_LEN = 64
+_MAX_ENTITIES = 4096  # per message (a datagram holds far fewer; files may hold more)
 
 _CONFIG = ConfigDict(
     extra="forbid",
@@ -148,6 +154,17 @@ Identifier = Annotated[str, Field(min_length=1, max_length=_MAX_ID_LEN, pattern=
 def _enum_field(default: Any, description: str) -> Any:
     # Enums are lax so Python callers may pass the string value; JSON only ever has strings.
     return Field(default, strict=False, description=description)
+
+
+def _str_enum_schema(source: Any, handler: Any) -> Any:
+    # Validation is the enum's own; serialisation is pydantic-core's str serialiser. Every enum
+    # of the ICD is a StrEnum, whose members *are* str holding their value, so the JSON is the
+    # same, while pydantic's enum serialiser calls the Python ``Enum.value`` property per member
+    # (about a quarter of a manifest's serialisation time). Python-mode dumps keep the members.
+    return {**handler(source), "serialization": core_schema.simple_ser_schema("str")}
+
+
+_AS_STR = GetPydanticSchema(_str_enum_schema)
 
 
 def _unit_quat(q: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
@@ -215,8 +232,9 @@ class Message(BaseModel):
     )
     sim_time_s: StrictFloat = Field(ge=0.0, description="Simulated time since episode start (s).")
 
-    _json: bytes | None = PrivateAttr(default=None)
-    _validated: bool = PrivateAttr(default=False)
+    # The validated-bytes cache lives in ``__pydantic_private__`` (``_json``, ``_validated``,
+    # ``_unbounded``), written by `_finish`; no ``PrivateAttr`` is declared, so pydantic does not
+    # fill in defaults after each validation only for `_finish` to replace them.
 
     @model_validator(mode="after")
     def _finish(self, info: ValidationInfo) -> Self:
@@ -312,6 +330,154 @@ def _unique_ids(ids: Iterable[str], field: str) -> None:
         seen.add(ident)
 
 
+# ----------------------------------------------------------- per-item rules checked in one pass
+#
+# A message validates its list of entities with the entity model's own core schema minus two
+# rules (the unit-quaternion check, a Python callback, and the id pattern), which the message
+# then applies to all entities at once in `_check_items`: C-level passes over the list, falling
+# back to the per-item rule only to name the offending entity. The error is the same one the
+# entity model raises (same type, location `entities.<i>.<field>` and message); the entity models
+# themselves keep both rules when they are validated on their own.
+
+_ID_FULL_RE = re.compile(_ID_PATTERN[1:-1])
+# Norms strictly inside the accepted band pass the fast filter (math.hypot and the sqrt of the
+# sum of squares differ by a few ulp); anything else is decided by `_unit_quat` itself.
+_QUAT_FAST_LO = 1.0 - QUAT_NORM_TOLERANCE + 1e-12
+_QUAT_FAST_HI = 1.0 + QUAT_NORM_TOLERANCE - 1e-12
+
+
+def _replace_node(node: dict[str, Any], node_type: str, fn: Any) -> dict[str, Any]:
+    """Copy of a core schema with the first ``node_type`` node on the ``schema`` chain replaced."""
+    if node.get("type") == node_type:
+        return fn(node)
+    inner = node.get("schema")
+    if not isinstance(inner, dict):  # pragma: no cover - a pydantic-core layout change
+        raise TypeError(f"no {node_type!r} node in core schema {node.get('type')!r}")
+    return {**node, "schema": _replace_node(inner, node_type, fn)}
+
+
+def _inline_definitions(node: Any, definitions: dict[str, Any]) -> Any:
+    """``node`` with every ``definition-ref`` replaced by its definition (less its ``ref``)."""
+    if isinstance(node, list):
+        return [_inline_definitions(v, definitions) for v in node]
+    if not isinstance(node, dict):
+        return node
+    if node.get("type") == "definition-ref":
+        target = {k: v for k, v in definitions[node["schema_ref"]].items() if k != "ref"}
+        extra = {k: v for k, v in node.items() if k not in ("type", "schema_ref")}
+        return _inline_definitions({**target, **extra}, definitions)
+    return {k: _inline_definitions(v, definitions) for k, v in node.items()}
+
+
+_JUST_DICT = frozenset({dict})
+
+
+def _entity_list(model: type[BaseModel], quat: str, ident: str, max_length: int) -> Any:
+    """``Annotated`` metadata of a message's ``tuple[model, ...]`` field, validated in batch.
+
+    Items are ``model`` instances built by pydantic-core from ``model``'s own schema (its class,
+    config and every constraint) less the two rules :func:`_check_items` applies to the whole list
+    afterwards. From Python, unknown keys are also refused for the whole list in one pass before
+    the items are validated (pydantic-core's per-key ``extra="forbid"`` walk is a sixth of an
+    entity's validation time), and the items then skip that walk; JSON input keeps it, as JSON
+    objects are walked anyway. The JSON Schema is the field's ordinary one.
+    """
+    base = model.__pydantic_core_schema__
+    node = copy.deepcopy(base)  # pydantic edits schemas in place while it builds a model
+    if node["type"] == "definitions":  # the enums: inline them, this schema stands alone
+        node = _inline_definitions(node["schema"], {d["ref"]: d for d in node["definitions"]})
+    fields = node["schema"]["fields"]
+
+    def drop_quat_check(node: dict[str, Any]) -> dict[str, Any]:
+        if node["function"]["function"] is not _unit_quat:  # pragma: no cover - guard
+            raise TypeError(f"{model.__name__}.{quat} has an unexpected validator")
+        return node["schema"]
+
+    def drop_pattern(node: dict[str, Any]) -> dict[str, Any]:
+        if node.get("pattern") != _ID_PATTERN:  # pragma: no cover - guard
+            raise TypeError(f"{model.__name__}.{ident} has an unexpected pattern")
+        return {k: v for k, v in node.items() if k != "pattern"}
+
+    fields[quat] = _replace_node(fields[quat], "function-after", drop_quat_check)
+    fields[ident] = _replace_node(fields[ident], "str", drop_pattern)
+    del node["ref"]  # a schema of its own, not the model's definition
+    node["metadata"] = {}
+    if node["config"].get("extra_fields_behavior") != "forbid":  # pragma: no cover - guard
+        raise TypeError(f"{model.__name__} must forbid extra fields")
+    keys_checked = copy.deepcopy(node)
+    keys_checked["schema"]["extra_behavior"] = "ignore"
+    names = frozenset(model.model_fields)
+
+    def refuse_unknown_keys(value: Any) -> Any:
+        if type(value) is not list and type(value) is not tuple:
+            if isinstance(value, str | bytes | bytearray | Mapping):
+                return value  # not a valid tuple; pydantic-core says so
+            try:
+                value = list(islice(value, max_length + 1))  # any other iterable, as lax tuples
+            except TypeError:
+                return value
+        # The common case, in two C-level passes: every item is a dict, with known keys only.
+        if set(map(type, value)) == _JUST_DICT and names.issuperset(set().union(*value)):
+            return value
+        for i, item in enumerate(value):
+            if isinstance(item, dict):
+                for key in dict.keys(item):
+                    if not isinstance(key, str):
+                        loc = key if isinstance(key, int) else str(key)
+                        raise _item_error(model.__name__, (i, loc), key, "invalid_key")
+                    if key not in names:
+                        raise _item_error(
+                            model.__name__, (i, key), dict.__getitem__(item, key), "extra_forbidden"
+                        )
+        return value
+
+    def items(item: dict[str, Any]) -> dict[str, Any]:
+        return core_schema.tuple_schema(
+            [item], variadic_item_index=0, max_length=max_length, strict=False
+        )
+
+    schema = core_schema.json_or_python_schema(
+        json_schema=items(node),
+        python_schema=core_schema.no_info_before_validator_function(
+            refuse_unknown_keys, items(keys_checked)
+        ),
+    )
+    # The JSON Schema: the model as a def (through a `definitions` schema) in a bounded array.
+    js_base = base if base["type"] == "definitions" else core_schema.definitions_schema(base, [])
+    js_schema = items(js_base)
+    return GetPydanticSchema(
+        lambda _source, _handler: schema, lambda _cs, handler: handler(js_schema)
+    )
+
+
+def _item_error(title: str, loc: tuple[str | int, ...], value: Any, kind: str, **ctx: Any) -> Any:
+    return ValidationError.from_exception_data(
+        title, [InitErrorDetails(type=kind, loc=loc, input=value, ctx=ctx)]
+    )
+
+
+def _check_items(title: str, items: tuple[Any, ...], field: str, quat: str, ident: str) -> None:
+    """The unit-quaternion and id-pattern rules for every item, then unique ids."""
+    ids = list(map(attrgetter(ident), items))
+    joined = "".join(ids)
+    if not (joined.isascii() and joined.isprintable()) or " " in joined:
+        for i, value in enumerate(ids):
+            if _ID_FULL_RE.fullmatch(value) is None:
+                raise _item_error(
+                    title, (field, i, ident), value, "string_pattern_mismatch", pattern=_ID_PATTERN
+                )
+    quats = list(map(attrgetter(quat), items))
+    norms = list(starmap(math.hypot, quats))
+    if min(norms) < _QUAT_FAST_LO or max(norms) > _QUAT_FAST_HI:
+        for i, q in enumerate(quats):
+            try:
+                _unit_quat(q)
+            except ValueError as exc:
+                raise _item_error(title, (field, i, quat), q, "value_error", error=exc) from None
+    if len(set(ids)) != len(ids):
+        _unique_ids(ids, field)
+
+
 # --------------------------------------------------------------------------- manifest
 
 
@@ -349,7 +515,9 @@ class EnvironmentState(_Part):
     sun_elevation_deg: StrictFloat = Field(
         ge=-90.0, le=90.0, description="Sun elevation above the horizon (deg), [-90, 90]."
     )
-    threat_level: ThreatLevel = _enum_field(..., "Threat level of the operating area.")
+    threat_level: Annotated[ThreatLevel, _AS_STR] = _enum_field(
+        ..., "Threat level of the operating area."
+    )
 
 
 class ActiveConstraints(_Part):
@@ -373,7 +541,7 @@ class EntityState(_Part):
     """One entity of the manifest: pose, motion and logistics state."""
 
     id: Identifier = Field(description="Entity id, unique within the manifest.")
-    kind: EntityKind = _enum_field(..., "What the entity is.")
+    kind: Annotated[EntityKind, _AS_STR] = _enum_field(..., "What the entity is.")
     position_m: Vec3 = Field(description="Position [x, y, z] in the world ENU frame (m).")
     quat_wxyz: UnitQuat = Field(
         (1.0, 0.0, 0.0, 0.0),
@@ -384,7 +552,9 @@ class EntityState(_Part):
     )
     fuel_pct: StrictFloat = Field(100.0, ge=0.0, le=100.0, description="Fuel (%), [0, 100].")
     ammo: StrictInt = Field(0, ge=0, description="Ammunition (rounds), >= 0.")
-    status: OperationalStatus = _enum_field(OperationalStatus.NOMINAL, "Operational status.")
+    status: Annotated[OperationalStatus, _AS_STR] = _enum_field(
+        OperationalStatus.NOMINAL, "Operational status."
+    )
     speed_mps: StrictFloat | None = Field(
         None, ge=0.0, description="Optional ground speed (m/s), >= 0."
     )
@@ -399,6 +569,9 @@ class EntityState(_Part):
     )
 
 
+_POSITION = attrgetter("position_m")
+
+
 class ScenarioManifest(Message):
     """One tick of the scenario, broadcast on UDP 3000: environment, entities, constraints."""
 
@@ -406,9 +579,9 @@ class ScenarioManifest(Message):
 
     world_bounds: WorldBounds = Field(description="World box; all entities lie inside it.")
     environment: EnvironmentState = Field(description="Environment at this tick.")
-    entities: tuple[EntityState, ...] = Field(
-        max_length=4096,
-        strict=False,
+    entities: Annotated[
+        tuple[EntityState, ...], _entity_list(EntityState, "quat_wxyz", "id", _MAX_ENTITIES)
+    ] = Field(
         description="Entities, unique ids (about 160 fit one datagram; see bridge/README.md).",
     )
     constraints: ActiveConstraints = Field(
@@ -419,9 +592,10 @@ class ScenarioManifest(Message):
         entities = self.entities
         if not entities:
             return
+        _check_items("ScenarioManifest", entities, "entities", "quat_wxyz", "id")
         b = self.world_bounds
-        # C-level passes (zip/min/max/set) first; the per-entity loop runs only to name an error.
-        xs, ys, zs = zip(*[e.position_m for e in entities], strict=True)
+        # C-level passes (zip/min/max) first; the per-entity loop runs only to name an error.
+        xs, ys, zs = zip(*map(_POSITION, entities), strict=True)
         if not (
             b.x_min_m <= min(xs)
             and max(xs) <= b.x_max_m
@@ -442,8 +616,6 @@ class ScenarioManifest(Message):
                         f"world_bounds x [{b.x_min_m}, {b.x_max_m}], "
                         f"y [{b.y_min_m}, {b.y_max_m}], z [{b.z_min_m}, {b.z_max_m}]"
                     )
-        if len({e.id for e in entities}) != len(entities):
-            _unique_ids((e.id for e in entities), "entities")
 
     def _oversize_message(self, n_bytes: int) -> str:
         return (
@@ -451,6 +623,13 @@ class ScenarioManifest(Message):
             f"over the UDP datagram limit of {MAX_DATAGRAM_BYTES:,} bytes; send fewer entities "
             "per manifest (see bridge/README.md for the measured maximum)"
         )
+
+
+# pydantic-core reuses a complete model's own validator wherever a schema names that model's
+# class, which would bring back the per-entity rules (and key walk) that the entity list handles
+# in batch; a forced rebuild makes it build the list from `_entity_list`'s schema instead.
+# (Were that reuse to happen anyway, validation would be the same, only slower.)
+ScenarioManifest.model_rebuild(force=True)
 
 
 # --------------------------------------------------------------------------- telemetry
@@ -504,20 +683,26 @@ class TelemetryPacket(Message):
 
     DATAGRAM: ClassVar[bool] = True
 
-    source: TelemetrySource = _enum_field(..., "Physics engine that produced the packet.")
-    entities: tuple[EntityTelemetry, ...] = Field(
-        max_length=4096, strict=False, description="Per-entity telemetry, unique entity_id."
+    source: Annotated[TelemetrySource, _AS_STR] = _enum_field(
+        ..., "Physics engine that produced the packet."
     )
+    entities: Annotated[
+        tuple[EntityTelemetry, ...],
+        _entity_list(EntityTelemetry, "quat_wxyz", "entity_id", _MAX_ENTITIES),
+    ] = Field(description="Per-entity telemetry, unique entity_id.")
 
     def _check(self) -> None:
-        if len({e.entity_id for e in self.entities}) != len(self.entities):
-            _unique_ids((e.entity_id for e in self.entities), "entities")
+        if self.entities:
+            _check_items("TelemetryPacket", self.entities, "entities", "quat_wxyz", "entity_id")
 
     def _oversize_message(self, n_bytes: int) -> str:
         return (
             f"TelemetryPacket with {len(self.entities)} entities serialises to {n_bytes:,} bytes, "
             f"over the UDP datagram limit of {MAX_DATAGRAM_BYTES:,} bytes"
         )
+
+
+TelemetryPacket.model_rebuild(force=True)  # see ScenarioManifest
 
 
 # --------------------------------------------------------------------------- SUT command
@@ -606,7 +791,7 @@ class SutCommand(Message):
 class EventPayload(_Part):
     """Data of an injected event; every field is optional."""
 
-    threat_level: ThreatLevel | None = _enum_field(None, "New threat level.")
+    threat_level: Annotated[ThreatLevel, _AS_STR] | None = _enum_field(None, "New threat level.")
     visibility_m: StrictFloat | None = Field(None, gt=0.0, description="New visibility (m), > 0.")
     fog_density: StrictFloat | None = Field(
         None, ge=0.0, le=1.0, description="New fog density, [0, 1]."
@@ -627,7 +812,9 @@ class Event(Message):
     """
 
     event_id: StrictInt = Field(ge=0, le=2**53, description="Event id, unique per injector.")
-    topic: EventTopic = _enum_field(..., "ZeroMQ topic the event is published on.")
+    topic: Annotated[EventTopic, _AS_STR] = _enum_field(
+        ..., "ZeroMQ topic the event is published on."
+    )
     event_type: str = Field(
         min_length=1,
         max_length=_MAX_ID_LEN,
