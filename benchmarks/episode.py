@@ -59,8 +59,10 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     base = load_config(None)
+    t = base.terrain
+    name = t.preset or (t.procedural.name if t.procedural is not None else t.file)
     print(
-        f"default episode: {base.terrain.preset} {base.terrain.size}x{base.terrain.size} "
+        f"default episode: {name} {t.size}x{t.size} "
         f"@ 1 m, physics cell {base.terrain.physics_cell_size_m} m, "
         f"{base.mission.control_rate_hz:g} Hz ticks, greedy SUT"
     )
