@@ -161,23 +161,37 @@ def median_us(fn: Callable[[], object], repeat: int) -> float:
 def _medians(fn: Callable[[], object], repeat: int) -> tuple[float, float]:
     """(wall, thread CPU) medians of ``fn`` in µs, best of 3 rounds; CPU time ignores
     preemption by other processes on a shared machine."""
-    fn()
-    best_wall = best_cpu = math.inf
-    for _ in range(3):
-        gc.disable()
-        try:
-            wall, cpu = [], []
-            for _ in range(repeat):
-                t = time.perf_counter()
-                c = time.thread_time()
-                fn()
-                cpu.append(time.thread_time() - c)
-                wall.append(time.perf_counter() - t)
-        finally:
-            gc.enable()
-        best_wall = min(best_wall, statistics.median(wall))
-        best_cpu = min(best_cpu, statistics.median(cpu))
-    return best_wall * 1e6, best_cpu * 1e6
+    return _interleaved([fn], repeat)[0]
+
+
+def _round(fn: Callable[[], object], repeat: int) -> tuple[float, float]:
+    gc.disable()
+    try:
+        wall, cpu = [], []
+        for _ in range(repeat):
+            t = time.perf_counter()
+            c = time.thread_time()
+            fn()
+            cpu.append(time.thread_time() - c)
+            wall.append(time.perf_counter() - t)
+    finally:
+        gc.enable()
+    return statistics.median(wall), statistics.median(cpu)
+
+
+def _interleaved(
+    fns: list[Callable[[], object]], repeat: int, rounds: int = 3
+) -> list[tuple[float, float]]:
+    """:func:`_medians` of several functions, their rounds interleaved (A, B, A, B, ...) so that
+    a busy spell on a shared machine hits all of them alike and their ratio stays fair."""
+    for fn in fns:
+        fn()
+    best = [[math.inf, math.inf] for _ in fns]
+    for _ in range(rounds):
+        for b, fn in zip(best, fns, strict=True):
+            wall, cpu = _round(fn, repeat)
+            b[0], b[1] = min(b[0], wall), min(b[1], cpu)
+    return [(w * 1e6, c * 1e6) for w, c in best]
 
 
 def bench_build(n: int, repeat: int) -> dict[str, float]:
@@ -210,8 +224,7 @@ def bench_build(n: int, repeat: int) -> dict[str, float]:
     def ref_parse() -> RefManifest:
         return RefManifest.model_validate_json(ref_wire)
 
-    ours_wall, ours_cpu = _medians(ours_one_call, repeat)
-    ref_wall, ref_cpu = _medians(reference, repeat)
+    (ours_wall, ours_cpu), (ref_wall, ref_cpu) = _interleaved([ours_one_call, reference], repeat)
     return {
         "entities": n,
         "bytes": len(wire),

@@ -456,9 +456,12 @@ def _item_error(title: str, loc: tuple[str | int, ...], value: Any, kind: str, *
     )
 
 
+_GETTERS = {name: attrgetter(name) for name in ("id", "entity_id", "quat_wxyz", "position_m")}
+
+
 def _check_items(title: str, items: tuple[Any, ...], field: str, quat: str, ident: str) -> None:
     """The unit-quaternion and id-pattern rules for every item, then unique ids."""
-    ids = list(map(attrgetter(ident), items))
+    ids = list(map(_GETTERS[ident], items))
     joined = "".join(ids)
     if not (joined.isascii() and joined.isprintable()) or " " in joined:
         for i, value in enumerate(ids):
@@ -466,7 +469,7 @@ def _check_items(title: str, items: tuple[Any, ...], field: str, quat: str, iden
                 raise _item_error(
                     title, (field, i, ident), value, "string_pattern_mismatch", pattern=_ID_PATTERN
                 )
-    quats = list(map(attrgetter(quat), items))
+    quats = list(map(_GETTERS[quat], items))
     norms = list(starmap(math.hypot, quats))
     if min(norms) < _QUAT_FAST_LO or max(norms) > _QUAT_FAST_HI:
         for i, q in enumerate(quats):
@@ -493,10 +496,16 @@ class WorldBounds(_Part):
 
     @model_validator(mode="after")
     def _ordered(self) -> Self:
+        if (
+            self.x_min_m < self.x_max_m
+            and self.y_min_m < self.y_max_m
+            and self.z_min_m < self.z_max_m
+        ):
+            return self
         for lo, hi in (("x_min_m", "x_max_m"), ("y_min_m", "y_max_m"), ("z_min_m", "z_max_m")):
             if not getattr(self, lo) < getattr(self, hi):
                 raise ValueError(f"{lo}={getattr(self, lo)} must be below {hi}={getattr(self, hi)}")
-        return self
+        return self  # pragma: no cover - unreachable
 
 
 class EnvironmentState(_Part):
@@ -569,9 +578,6 @@ class EntityState(_Part):
     )
 
 
-_POSITION = attrgetter("position_m")
-
-
 class ScenarioManifest(Message):
     """One tick of the scenario, broadcast on UDP 3000: environment, entities, constraints."""
 
@@ -595,7 +601,7 @@ class ScenarioManifest(Message):
         _check_items("ScenarioManifest", entities, "entities", "quat_wxyz", "id")
         b = self.world_bounds
         # C-level passes (zip/min/max) first; the per-entity loop runs only to name an error.
-        xs, ys, zs = zip(*map(_POSITION, entities), strict=True)
+        xs, ys, zs = zip(*map(_GETTERS["position_m"], entities), strict=True)
         if not (
             b.x_min_m <= min(xs)
             and max(xs) <= b.x_max_m
