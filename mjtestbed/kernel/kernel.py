@@ -135,6 +135,10 @@ class EnvironmentLogicKernel:
         sut_name = sut if isinstance(sut, str) else (None if sut is not None else config.sut)
         self.sut: Sut = make_sut(sut_name) if sut_name is not None else sut  # type: ignore[assignment]
         self.sut_name = getattr(self.sut, "name", type(self.sut).__name__)
+        # Fuel share below which the lead's SUT asks for resupply, % (the followers use it too).
+        self.request_pct = default_request_pct(
+            self.sut_name, config.greedy_request_pct, config.risk_aware_request_pct
+        )
         self.backend = self._make_backend(backend)
         self.event_source = event_source
         self.command_source = command_source
@@ -240,9 +244,7 @@ class EnvironmentLogicKernel:
             max_speed_mps=cfg.vehicle.max_speed_mps,
             max_yaw_rate_rps=cfg.vehicle.max_yaw_rate_rps,
             entity_id=LEAD_ID,
-            request_pct=default_request_pct(
-                self.sut_name, cfg.greedy_request_pct, cfg.risk_aware_request_pct
-            ),
+            request_pct=self.request_pct,
         )
 
     def spawn_poses(self) -> list[tuple[float, float, float]]:
@@ -395,9 +397,16 @@ class EnvironmentLogicKernel:
         )
 
     def _follower_requests(self, k: int) -> list:
-        """Followers ask for resupply on their own below the convoy threshold (own trials)."""
+        """Followers ask for resupply on their own, below the lead SUT's threshold.
+
+        Each follower is its own ``LogisticsManager`` entity: its request is one service trial
+        (SUCCESS, DENIAL with its cooldown, or LATENCY) like the lead's. It asks once its fuel
+        is below :attr:`request_pct` (the lead SUT's: ``greedy_request_pct`` or
+        ``risk_aware_request_pct``), unless it is waiting for a delivery, disabled, or in a
+        denial cooldown.
+        """
         out = []
-        threshold = self.config.greedy_request_pct
+        threshold = self.request_pct
         for eid in self.entity_ids[1:]:
             st = self.logistics.state(eid)
             if (
