@@ -52,7 +52,7 @@ def sil(
         str,
         typer.Option(
             help="Runner engine: mujoco, kinematic, or external (no runner: an Unreal Chaos "
-            "client sends the telemetry)."
+            "client sends the telemetry; until it does, the spawn manifest is repeated)."
         ),
     ] = "mujoco",
     runner_command_to: Annotated[

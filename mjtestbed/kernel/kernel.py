@@ -162,18 +162,8 @@ class EnvironmentLogicKernel:
             self.logistics.add_entity(eid)
         self.n_physical = 1 + min(config.physical_followers, config.entities - 1)
         self.physical_ids = self.entity_ids[: self.n_physical]
-        self._convoy = (
-            ConvoyTrail(
-                sc.analysis,
-                sc.start_xy,
-                sc.start_yaw_rad,
-                config.entities - 1,
-                dt_s=self.dt_s,
-                first_kinematic=self.n_physical,
-            )
-            if config.entities > 1
-            else None
-        )
+        self._convoy = self._new_convoy()
+        self._spawn_manifest: ScenarioManifest | None = None
         x0, y0, x1, y1 = sc.heightmap.extent_m
         z0, z1 = sc.heightmap.valid_range_m
         self.bounds = WorldBounds(
@@ -254,6 +244,40 @@ class EnvironmentLogicKernel:
         if self._convoy is not None:
             poses.extend(self._convoy.slot(i) for i in range(1, self.n_physical))
         return poses
+
+    def _new_convoy(self) -> ConvoyTrail | None:
+        """The followers' trail at the start (None without followers)."""
+        sc, n = self.scenario, self.config.entities
+        if n <= 1:
+            return None
+        return ConvoyTrail(
+            sc.analysis,
+            sc.start_xy,
+            sc.start_yaw_rad,
+            n - 1,
+            dt_s=self.dt_s,
+            first_kinematic=self.n_physical,
+        )
+
+    def spawn_manifest(self) -> ScenarioManifest:
+        """Tick 0 from the spawn poses alone, before any physics has run (no state changes).
+
+        The vehicles stand at rest on the terrain surface at :meth:`spawn_poses` (placed as the
+        kinematic backend places them), the followers on their initial trail slots; fuel,
+        environment and constraints are those of tick 0. An external physics engine learns the
+        spawn poses from it: ``mjtestbed sil --physics external`` publishes it until the first
+        telemetry arrives. Built on the first call and cached (call it before :meth:`step`).
+        """
+        if self._spawn_manifest is None:
+            placer = KinematicBackend(self.scenario.analysis, self.dt_s)
+            states = dict(zip(self.physical_ids, placer.reset(self.spawn_poses()), strict=True))
+            placer.close()
+            convoy = self._new_convoy()
+            if convoy is not None:
+                for i, st in enumerate(convoy.followers(), start=self.n_physical):
+                    states[follower_id(i)] = st
+            self._spawn_manifest = self._build_manifest(states, tick=0)
+        return self._spawn_manifest
 
     def _follow_command(self, i: int) -> tuple[float, float]:
         """Drive physical follower ``i`` toward its trail slot (lead speed + a pull ∝ distance)."""
@@ -501,9 +525,9 @@ class EnvironmentLogicKernel:
         return self._slip_sum / self._slip_n if self._slip_n else 0.0
 
     # ------------------------------------------------------------------------------ manifest
-    def _environment(self) -> EnvironmentState:
+    def _environment(self, tick: int) -> EnvironmentState:
         env = self.config.environment
-        t_h = (env.time_of_day_h + self.tick * self.dt_s / 3600.0) % 24.0
+        t_h = (env.time_of_day_h + tick * self.dt_s / 3600.0) % 24.0
         # A simple equinox sun at mid latitude: azimuth sweeps east -> south -> west.
         az = (t_h / 24.0 * 360.0 + 180.0) % 360.0
         el = 50.0 * math.sin(math.pi * (t_h - 6.0) / 12.0)
@@ -516,9 +540,13 @@ class EnvironmentLogicKernel:
             threat_level=self.constraints.threat_level,
         )
 
-    def _build_manifest(self) -> ScenarioManifest:
+    def _build_manifest(
+        self, states: Mapping[str, VehicleState] | None = None, tick: int | None = None
+    ) -> ScenarioManifest:
+        states = self.states if states is None else states
+        tick = self.tick if tick is None else tick
         ents = []
-        for eid, st in self.states.items():
+        for eid, st in states.items():
             lg = self.logistics.state(eid)
             yaw = st.yaw_rad
             ents.append(
@@ -542,10 +570,10 @@ class EnvironmentLogicKernel:
         snap = self.constraints.snapshot()
         return ScenarioManifest.unbounded(
             scenario_id=self.config.scenario_id,
-            tick=self.tick,
-            sim_time_s=float(self.tick * self.dt_s),
+            tick=tick,
+            sim_time_s=float(tick * self.dt_s),
             world_bounds=self.bounds,
-            environment=self._environment(),
+            environment=self._environment(tick),
             entities=tuple(ents),
             constraints=ActiveConstraints(
                 interdiction_rate=float(snap.interdiction_p),

@@ -12,8 +12,11 @@ the same scenario from (config, seed), steps the physical vehicles in real time 
 rate, publishes one ``TelemetryPacket`` per step and drives them with the ``SutCommand``
 datagrams the kernel sends to its command port. The kernel consumes telemetry only from its
 socket (:class:`RemoteBackend`), so an Unreal Chaos client that sends the same packets can take
-the runner's place. A convoy of ``--entities N`` is the physical lead plus N−1 kinematic
-followers on the lead's trail (see :mod:`mjtestbed.kernel.convoy`).
+the runner's place: with ``--physics external`` the kernel publishes the spawn manifest (tick 0)
+at the session rate until the first ``TelemetryPacket`` arrives, so that a client which places
+its vehicles from manifests (and answers each with telemetry) can start. A convoy of
+``--entities N`` is the physical lead plus N−1 kinematic followers on the lead's trail (see
+:mod:`mjtestbed.kernel.convoy`).
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -89,6 +92,9 @@ class RemoteBackend:
         scenario_id: header of the commands sent.
         command_target: the runner's command address ``(host, port)``, or None.
         first_packet_timeout_s: how long ``reset`` waits for the first packet.
+        while_waiting: called every ``dt_s`` while ``reset`` waits for the first packet (the
+            session publishes the spawn manifest with it, so that an external physics client
+            that places its vehicles from manifests can start), or None.
     """
 
     name = "remote"
@@ -102,6 +108,7 @@ class RemoteBackend:
         scenario_id: str,
         command_target: tuple[str, int] | None = None,
         first_packet_timeout_s: float = 120.0,
+        while_waiting: Callable[[], object] | None = None,
     ) -> None:
         from mjtestbed.transport.udp import SutCommandSender
 
@@ -111,6 +118,7 @@ class RemoteBackend:
         self.scenario_id = scenario_id
         self.sender = SutCommandSender(command_target) if command_target else None
         self.timeout_s = float(first_packet_timeout_s)
+        self.while_waiting = while_waiting
         self.stats = RemoteStats()
         self._states: list[VehicleState] = []
         self._k = 0
@@ -135,14 +143,22 @@ class RemoteBackend:
         return True
 
     def reset(self, spawns: Sequence[Pose2D]) -> list[VehicleState]:
-        deadline = time.monotonic() + self.timeout_s
+        now = time.monotonic()
+        deadline = now + self.timeout_s
+        due = now  # next while_waiting call
         while not self._take():
-            left = deadline - time.monotonic()
+            now = time.monotonic()
+            left = deadline - now
             if left <= 0:
                 raise PhysicsError(
                     f"no telemetry from the physics runner within {self.timeout_s:g} s on "
                     f"UDP {self.receiver.address[0]}:{self.receiver.address[1]}"
                 )
+            if self.while_waiting is not None:
+                if now >= due:
+                    self.while_waiting()
+                    due = max(due + self.dt_s, now)
+                left = min(left, max(due - now, 0.0))
             self.receiver.wait(min(left, 0.2))
         return list(self._states)
 
@@ -279,6 +295,7 @@ class SilStats:
     late_ticks: int = 0
     max_lateness_ms: float = 0.0
     manifests_sent: int = 0
+    spawn_manifests: int = 0
     entities: int = 0
     telemetry_packets: int = 0
     stale_telemetry_ticks: int = 0
@@ -477,6 +494,16 @@ class SilSession:
                 command_source=command_source,
                 stop_at_outcome=False,
             )
+            if self.physics == "external":
+                # An external engine learns the spawn poses only from a manifest: publish tick 0
+                # (the spawn state) at the session rate until its first telemetry arrives.
+                spawn = kernel.spawn_manifest()
+
+                def publish_spawn() -> None:
+                    publisher.send(spawn)
+                    self.stats.spawn_manifests += 1
+
+                backend.while_waiting = publish_spawn
             manifest = kernel.reset()
             self.stats.entities = len(manifest.entities)
             publisher.send(manifest)
