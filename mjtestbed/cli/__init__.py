@@ -31,29 +31,22 @@ def _root(
 
 
 def _register() -> None:
-    """Attach each area's commands; every module owns its own sub-app."""
-    # Each area adds exactly one line here, in this order.
-    from mjtestbed.cli import terrain as terrain_cli
-
-    app.add_typer(terrain_cli.app, name="terrain")
-    from mjtestbed.cli import experiment as experiment_cli
-
-    app.add_typer(experiment_cli.app, name="experiment")
-    from mjtestbed.cli import inject as inject_cli
-
-    app.command(name="inject")(inject_cli.inject)
-    from mjtestbed.cli import icd as icd_cli
-
-    icd_cli.register(app)  # `mjtestbed icd ...` and `mjtestbed listen`
+    """Attach each area's commands; every area module owns its own commands."""
     from mjtestbed.cli import episode as episode_cli
-
-    episode_cli.register(app)  # `mjtestbed episode run`, `mjtestbed replay`, `mjtestbed sil`
+    from mjtestbed.cli import experiment as experiment_cli
+    from mjtestbed.cli import icd as icd_cli
+    from mjtestbed.cli import inject as inject_cli
+    from mjtestbed.cli import terrain as terrain_cli
+    from mjtestbed.cli import twin as twin_cli
     from mjtestbed.cli import vehicle as vehicle_cli
 
-    vehicle_cli.register(app)  # `mjtestbed vehicle climb|gradeability`, `mjtestbed scene export`
-    from mjtestbed.cli import twin as twin_cli
-
+    app.add_typer(terrain_cli.app, name="terrain")
+    vehicle_cli.register(app)  # `vehicle climb|gradeability`, `scene export`
+    icd_cli.register(app)  # `icd ...`, `listen`
+    app.command(name="inject")(inject_cli.inject)
+    episode_cli.register(app)  # `episode run`, `replay`, `sil`
     app.command(name="twin")(twin_cli.twin)
+    app.add_typer(experiment_cli.app, name="experiment")
 
 
 _register()
