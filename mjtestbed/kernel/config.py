@@ -134,6 +134,33 @@ class EnvironmentConfig(BaseModel):
     fog_density: float = Field(0.0, ge=0, le=1, description="Fog density, 0 clear to 1 opaque.")
 
 
+class SensingConfig(BaseModel):
+    """Partial observability: what the SUT's sensor sees of each manifest (``[sensing]``).
+
+    When on, the SUT observes only itself, the goal marker and the entities in line of sight
+    (:func:`mjtestbed.sensing.observed_manifest`: terrain masking between a sensor
+    ``sensor_height_m`` above the ground under the SUT and a point ``target_height_m`` above the
+    ground under each entity, within ``min(max_range_m, visibility_m)``, ``visibility_m`` from
+    the manifest's environment, which WEATHER_DEGRADATION events lower). The published and
+    recorded manifests stay complete.
+    """
+
+    model_config = _FROZEN
+
+    partial_observability: bool = Field(
+        False, description="Filter the SUT's observation to the entities its sensor sees."
+    )
+    sensor_height_m: float = Field(
+        2.0, ge=0, description="Sensor height above the terrain under the SUT's vehicle, m."
+    )
+    target_height_m: float = Field(
+        1.0, ge=0, description="Height above the terrain of the point seen on an entity, m."
+    )
+    max_range_m: float = Field(
+        2000.0, gt=0, description="Sensor range, m (capped further by the visibility)."
+    )
+
+
 class ScriptedEvent(BaseModel):
     """One event of the scripted timeline (same shape as the ZeroMQ ``Event`` payload)."""
 
@@ -196,6 +223,9 @@ class EpisodeConfig(BaseModel):
     environment: EnvironmentConfig = Field(
         default_factory=EnvironmentConfig, description="Initial environment of the area."
     )
+    sensing: SensingConfig = Field(
+        default_factory=SensingConfig, description="Partial observability of the SUT."
+    )
     events: tuple[ScriptedEvent, ...] = Field(
         (), description="Scripted event timeline, applied in (tick, order) order."
     )
@@ -206,8 +236,15 @@ class EpisodeConfig(BaseModel):
         return 1.0 / self.mission.control_rate_hz
 
     def config_hash(self) -> str:
-        """First 16 hex digits of the SHA-256 of the canonical JSON of this config."""
-        canon = json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+        """First 16 hex digits of the SHA-256 of the canonical JSON of this config.
+
+        ``sensing`` is left out while it has its defaults, so configs written before the
+        section existed keep their hash.
+        """
+        data = self.model_dump(mode="json")
+        if self.sensing == SensingConfig():
+            del data["sensing"]
+        canon = json.dumps(data, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(canon.encode()).hexdigest()[:16]
 
     def override(self, updates: Mapping[str, Any]) -> EpisodeConfig:

@@ -47,6 +47,7 @@ from mjtestbed.kernel.scenario import Scenario, build_scenario
 from mjtestbed.logistics import ConstraintManager, LogisticsManager, Motion, consumption
 from mjtestbed.logistics.constraints import ConstraintConfig
 from mjtestbed.logistics.triggers import EnvironmentConditions, TriggerManager
+from mjtestbed.sensing import SensorParams, observed_manifest
 from mjtestbed.sut.planners import default_request_pct, make_sut
 from mjtestbed.sut.protocol import Command, MissionContext, Sut
 
@@ -140,6 +141,16 @@ class EnvironmentLogicKernel:
             self.sut_name, config.greedy_request_pct, config.risk_aware_request_pct
         )
         self.backend = self._make_backend(backend)
+        sensing = config.sensing
+        self.sensor: SensorParams | None = (
+            SensorParams(
+                sensor_height_m=sensing.sensor_height_m,
+                target_height_m=sensing.target_height_m,
+                max_range_m=sensing.max_range_m,
+            )
+            if sensing.partial_observability
+            else None
+        )
         self.event_source = event_source
         self.command_source = command_source
 
@@ -450,7 +461,20 @@ class EnvironmentLogicKernel:
             self.logistics.state(LEAD_ID).status is OperationalStatus.DISABLED
         ):
             return Command()
-        return self.sut.observe(self.manifest, self.states[LEAD_ID])
+        return self.sut.observe(self.observation(), self.states[LEAD_ID])
+
+    def observation(self, manifest: ScenarioManifest | None = None) -> ScenarioManifest:
+        """What the built-in SUT observes of ``manifest`` (default: the latest one).
+
+        With ``[sensing] partial_observability`` on: the manifest without the entities the
+        lead's sensor does not see (line of sight over the terrain, range, the manifest's
+        visibility; the goal marker is always kept); otherwise the manifest itself. An
+        external SUT (UDP commands) receives the complete published manifest.
+        """
+        m = self.manifest if manifest is None else manifest
+        if self.sensor is None or m is None:
+            return m  # type: ignore[return-value]
+        return observed_manifest(m, self.scenario.heightmap, LEAD_ID, self.sensor)
 
     def _from_sut_command(self, c: SutCommand) -> Command:
         mode = c.mode
