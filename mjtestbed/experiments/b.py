@@ -12,6 +12,8 @@ from mjtestbed.experiments.episodes import (
     condition_tasks,
     episode_dict,
     episode_rows,
+    first_service_draws,
+    stream_check,
     summarise_condition,
     supply_run,
 )
@@ -95,8 +97,16 @@ def run_b(
     for cond in cfg.conditions:
         res = [r for t, r in zip(tasks, results, strict=True) if t.params["condition"] == cond.name]
         out[cond.name] = summarise_condition(res, cond.interdiction_rate)
+    out["episode_base"] = base_episode_dict(cfg.episode)
     out["paper"] = PAPER_B
     out["checks"] = checks_b(cfg, out)
+    if cfg.paired:
+        out["service_stream"] = first_service_draws(
+            [t.seed for t in tasks if t.params["condition"] == cfg.conditions[0].name]
+        )
+        row = stream_check(out["service_stream"])
+        if row is not None:
+            out["checks"].append(row)
     out["_episodes"] = episode_rows(tasks, results)
     return out
 

@@ -173,3 +173,44 @@ def episode_rows(tasks: Sequence[Task], results: Sequence[dict[str, Any] | None]
             }
         )
     return rows
+
+
+def first_service_draws(seeds: Sequence[int]) -> dict[str, Any] | None:
+    """Diagnostic: the first uniform draw of each episode's service stream, and its KS test.
+
+    A run's first resupply trial is SUCCESS when this draw ``u < 1 - p`` (paper eq. 6), so the
+    first-request success share at every p is the empirical CDF of these draws at ``1 - p``.
+    In a paired design every rate and planner reuses the same draws: one unlucky sample of
+    seeds moves all first-request checks together. This names that case instead of hiding it.
+
+    Returns:
+        ``{"n", "ks_p_value", "ecdf": {"0.4": share of u < 0.4, ...}}``, or None when the kernel
+        does not expose its seed streams.
+    """
+    from scipy import stats
+
+    try:
+        from mjtestbed.kernel.scenario import SeedStreams
+    except ImportError:  # pragma: no cover - kernel internals moved
+        return None
+    u = np.array([np.random.default_rng(SeedStreams.from_seed(s).service).random() for s in seeds])
+    if u.size == 0:
+        return None
+    return {
+        "n": int(u.size),
+        "ks_p_value": float(stats.kstest(u, "uniform").pvalue),
+        "ecdf": {f"{q:.1f}": float(np.mean(u < q)) for q in (0.4, 0.5, 0.6, 0.7, 0.8, 0.9)},
+    }
+
+
+def stream_check(diag: dict[str, Any] | None) -> dict[str, Any] | None:
+    """The check row of :func:`first_service_draws` (None when there is no diagnostic)."""
+    if diag is None:
+        return None
+    return {
+        "name": "diagnostic: the first service draws of the run seeds are uniform "
+        "(Kolmogorov-Smirnov, 5%)",
+        "passed": diag["ks_p_value"] >= 0.05,
+        "detail": f"{diag['n']} draws, KS p = {diag['ks_p_value']:.4f}; share below 0.4 / 0.6 / "
+        f"0.8: {diag['ecdf']['0.4']:.2f} / {diag['ecdf']['0.6']:.2f} / {diag['ecdf']['0.8']:.2f}",
+    }

@@ -21,6 +21,8 @@ from mjtestbed.experiments.episodes import (
     condition_tasks,
     episode_dict,
     episode_rows,
+    first_service_draws,
+    stream_check,
     summarise_condition,
     supply_run,
 )
@@ -140,7 +142,15 @@ def run_sensitivity(
         sweep[sut] = rows
     out["interdiction_sweep"] = sweep
     out["paper"] = {"table3": PAPER_TABLE3, "key_p95_fraction": PAPER_KEY_P95_FRACTION}
+    out["episode_base"] = base_episode_dict(cfg.episode)
     out["checks"] = checks_sensitivity(out)
+    if cfg.paired:
+        out["service_stream"] = first_service_draws(
+            [task_seed(cfg.seed, i) for i in range(cfg.runs)]
+        )
+        row = stream_check(out["service_stream"])
+        if row is not None:
+            out["checks"].append(row)
     out["_episodes"] = episode_rows(tasks, results)
     return out
 
@@ -191,19 +201,22 @@ def checks_sensitivity(res: dict[str, Any]) -> list[dict[str, Any]]:
                 + (f"; reversals {tr['reversals']}" if tr["reversals"] else ""),
             }
         )
-        bad = [
-            f"p={r['interdiction_rate']:g}" for r in rows if not r["service_check"]["all_inside"]
-        ]
-        n_req = sum(r["service_check"]["requests"] for r in rows)
-        checks.append(
-            {
-                "name": f"{sut}: service outcome shares inside binomial 95% CI at every rate",
-                "passed": not bad,
-                "detail": f"{n_req} requests in all; outside at {', '.join(bad)}"
-                if bad
-                else f"{n_req} requests in all",
-            }
-        )
+        for key, what in (
+            ("first_service_check", "first request of each run"),
+            ("service_check", "all requests pooled (descriptive: optional stopping biases it)"),
+        ):
+            bad = [f"p={r['interdiction_rate']:g}" for r in rows if not r[key]["all_inside"]]
+            n_req = sum(r[key]["requests"] for r in rows)
+            checks.append(
+                {
+                    "name": f"{sut}: service outcome shares inside binomial 95% CI of "
+                    f"(1-p, p/2, p/2) at every rate; {what}",
+                    "passed": not bad,
+                    "detail": f"{n_req} requests in all; outside at {', '.join(bad)}"
+                    if bad
+                    else f"{n_req} requests in all",
+                }
+            )
     suts = list(res["interdiction_sweep"])
     if "greedy" in suts and "risk_aware" in suts:
         g = res["interdiction_sweep"]["greedy"]
