@@ -168,6 +168,7 @@ def episode_rows(tasks: Sequence[Task], results: Sequence[dict[str, Any] | None]
                 "service_success": svc.get("success", 0),
                 "service_denial": svc.get("denial", 0),
                 "service_latency": svc.get("latency", 0),
+                "first_service": (r.get("service_sequence") or [None])[0],
                 "hull_collisions": r.get("hull_collisions"),
                 "mean_slip": r.get("mean_slip"),
             }
