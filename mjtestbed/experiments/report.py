@@ -309,8 +309,8 @@ def figures_a(res: dict[str, Any], out_dir: Path) -> list[str]:
     if not ph.get("skipped"):
         fig, ax = _figure(6.4, 4.0)
         groups = [
-            ("random on NO_GO", ph["random"]["on_no_go"]),
-            ("random on traversable", ph["random"]["on_traversable"]),
+            ("random\non NO_GO", ph["random"]["on_no_go"]),
+            ("random\non traversable", ph["random"]["on_traversable"]),
             ("terrain-aware", ph["terrain_aware"]["on_traversable"]),
         ]
         if "terrain_aware_clearance" in ph:
