@@ -171,8 +171,9 @@ def test_classes_disjoint_cover_and_follow_the_rule(z, slope_max, k, method, nod
     assert np.array_equal((a.classes == NO_GO)[~near], (steep | nodata)[~near])
     assert np.all(a.classes[nodata] == NO_GO)
     trav = a.classes != NO_GO
-    assert np.all(hm.elevation_m[trav & (a.classes == KEY)] >= a.key_threshold_m)
-    assert np.all(hm.elevation_m[trav & (a.classes == CORRIDOR)] < a.key_threshold_m)
+    elev = hm.elevation_m.astype(np.float64)  # the threshold is float64, as in the kernel
+    assert np.all(elev[trav & (a.classes == KEY)] >= a.key_threshold_m)
+    assert np.all(elev[trav & (a.classes == CORRIDOR)] < a.key_threshold_m)
     assert sum(a.summary()["fractions"].values()) == pytest.approx(1.0)
     # the numpy path gives the same classes and the same slopes
     b = analyze(hm, slope_max, k, method, use_numba=False)
