@@ -167,6 +167,25 @@ def _yaw_rad(e: Any) -> float:
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
+def _resample_rgb(rgb: np.ndarray, width: int, height: int) -> Image.Image:
+    """Scale ``(rows, cols, 3)`` uint8 posts to ``width x height`` pixels, up or down.
+
+    Post ``(r, c)`` lands on pixel ``(c (width - 1) / (cols - 1), r (height - 1) / (rows - 1))``,
+    the mapping of :meth:`TwinRenderer.to_px`. PIL's source box for that mapping starts half a
+    scale step before the first post, which is outside the image when downsampling (more posts
+    than pixels), and PIL refuses a box outside its image: the posts are padded with their edge
+    values so the box always lies inside.
+    """
+    rows, cols = rgb.shape[:2]
+    sx, sy = (cols - 1) / max(width - 1, 1), (rows - 1) / max(height - 1, 1)
+    # the filter's support reaches up to one scale step past the box: pad by that, plus one
+    px, py = math.ceil(sx) + 1, math.ceil(sy) + 1
+    padded = np.pad(rgb, ((py, py), (px, px), (0, 0)), mode="edge")
+    bx, by = px + 0.5 - 0.5 * sx, py + 0.5 - 0.5 * sy
+    box = (bx, by, bx + sx * width, by + sy * height)
+    return Image.fromarray(padded).resize((width, height), Image.Resampling.BILINEAR, box=box)
+
+
 class TwinRenderer:
     """Draws frames of manifests over one terrain; keeps the trajectories between frames.
 
@@ -220,13 +239,7 @@ class TwinRenderer:
             bg = Image.new("RGB", (self.map_w, self.map_h), (120, 120, 120))
         else:
             # the source box that puts post (r, c) at to_px's pixel: u = x_px (n - 1) / (w - 1)
-            rows, cols = rgb.shape[:2]
-            sx, sy = (cols - 1) / (self.map_w - 1), (rows - 1) / (self.map_h - 1)
-            bx, by = 0.5 - 0.5 * sx, 0.5 - 0.5 * sy
-            box = (bx, by, bx + sx * self.map_w, by + sy * self.map_h)
-            bg = Image.fromarray(rgb).resize(
-                (self.map_w, self.map_h), Image.Resampling.BILINEAR, box=box
-            )
+            bg = _resample_rgb(rgb, self.map_w, self.map_h)
         self._bg = bg
         arr = np.asarray(bg).astype(np.float32)
         # terrain the SUT cannot see: dark grey (its hillshade kept); visible: the colour map

@@ -113,3 +113,16 @@ def test_listen_renders_a_live_stream(tmp_path):
     assert rep["valid"] == 4 and rep["frames"] == 4
     assert rep["invalid_by_reason"] == {"malformed_json": 1}
     assert len(list(out.glob("frame_*.png"))) == 4
+
+
+def test_preset_larger_than_max_px_renders(tmp_path):
+    # high_relief is 1000 x 1000 posts, more than the default 768 px: this used to crash with
+    # "ValueError: box offset can't be negative"
+    src = tmp_path / "ep.jsonl"
+    src.write_text("\n".join(m.to_json() for m in episode(2)) + "\n")
+    out = tmp_path / "frames"
+    r = twin(str(src), "--preset", "high_relief", "--out", str(out), "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["frames"] == 2
+    with Image.open(sorted(out.glob("frame_*.png"))[0]) as im:
+        assert im.size[0] == 768

@@ -199,3 +199,32 @@ def test_rrd_without_a_usable_config_falls_back_to_the_logged_elevation(tmp_path
     np.testing.assert_array_equal(terrain.heightmap.elevation_m, hm.elevation_m)
     assert terrain.heightmap.extent_m == hm.extent_m  # placed on the manifests' world_bounds
     assert terrain.classes is not None and terrain.classes.shape == hm.shape
+
+
+@pytest.mark.parametrize(("cols", "width"), [(1000, 768), (2000, 100), (769, 768), (40, 300)])
+def test_background_resampling_keeps_the_post_to_pixel_mapping(cols, width):
+    # more posts than pixels used to put PIL's source box at a negative offset (ValueError);
+    # a linear ramp must land on to_px's mapping: post c at pixel c (width - 1) / (cols - 1)
+    from mjtestbed.twin import _resample_rgb
+
+    ramp = np.arange(cols) * 200.0 / (cols - 1)
+    rgb = np.rint(np.broadcast_to(ramp[None, :, None], (7, cols, 3))).astype(np.uint8)
+    img = np.asarray(_resample_rgb(rgb, width, 64))
+    assert img.shape == (64, width, 3)
+    expected = np.arange(width) * 200.0 / (width - 1)
+    assert np.abs(img[32, :, 0] - expected).max() < 1.5
+
+
+def test_a_map_with_more_posts_than_pixels_renders(tmp_path):
+    from mjtestbed.terrain.heightmap import Heightmap
+    from mjtestbed.twin import TwinTerrain
+
+    rng = np.random.default_rng(0)
+    z = np.cumsum(rng.normal(size=(1000, 1000)), axis=1).astype(np.float32)
+    terrain = TwinTerrain.from_heightmap(Heightmap.from_array(z, 1.0))
+    renderer = TwinRenderer(terrain, max_px=768)
+    assert renderer.frame_size[0] == 768
+    m = manifest(0, (10.0, 30.0), {"near": (20.0, 45.0)})
+    frame = np.asarray(renderer.render(m))
+    assert frame.shape == (renderer.frame_size[1], 768, 3)
+    assert frame[60:-30].std() > 5  # the terrain is drawn, not a flat fill
