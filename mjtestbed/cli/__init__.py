@@ -7,6 +7,7 @@ import sys
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from mjtestbed.errors import TestbedError
 
@@ -57,5 +58,6 @@ def main() -> None:
     try:
         app()
     except TestbedError as exc:
-        _stderr.print(f"[bold red]error:[/] {exc}", highlight=False)
+        # escape: messages quote values like "[w, x, y, z]" that Rich would eat as markup tags
+        _stderr.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
         sys.exit(2)

@@ -10,7 +10,11 @@ import typer
 
 from mjtestbed.errors import IcdError
 from mjtestbed.icd import (
+    Event,
     Message,
+    ScenarioManifest,
+    SutCommand,
+    TelemetryPacket,
     example_messages,
     json_schemas,
     message_type_of,
@@ -18,24 +22,29 @@ from mjtestbed.icd import (
     schema_text,
 )
 
-_CHECK_HELP = "Fail (exit 2) if the files differ from the models; write nothing."
+_CHECK_HELP = "Fail (exit 2) if the files are missing or differ from the models; write nothing."
 
 app = typer.Typer(
     help="Interface Control Document: JSON Schemas, examples, validation.", no_args_is_help=True
 )
 
 
-def _write_or_check(files: dict[str, str], out_dir: Path, check: bool) -> None:
+def _write_or_check(files: dict[str, str], out_dir: Path, check: bool, command: str) -> None:
     if check:
-        stale = []
-        for name, text in files.items():
-            path = out_dir / name
-            if not path.is_file() or path.read_text(encoding="utf-8") != text:
-                stale.append(name)
-        if stale:
+        if not out_dir.is_dir():
+            raise IcdError(f"{out_dir}: folder not found (nothing to check)")
+        missing = [name for name in files if not (out_dir / name).is_file()]
+        stale = [
+            name
+            for name, text in files.items()
+            if name not in missing and (out_dir / name).read_text(encoding="utf-8") != text
+        ]
+        if missing or stale:
+            parts = [f"{', '.join(missing)} not found"] if missing else []
+            parts += [f"{', '.join(stale)} differ from the models"] if stale else []
             raise IcdError(
-                f"{out_dir}: {', '.join(stale)} differ from the models; "
-                f"run `mjtestbed icd export {out_dir}` and commit the result"
+                f"{out_dir}: {'; '.join(parts)}; "
+                f"run `mjtestbed icd {command} {out_dir}` and commit the result"
             )
         typer.echo(f"{out_dir}: {len(files)} files match the models")
         return
@@ -45,31 +54,42 @@ def _write_or_check(files: dict[str, str], out_dir: Path, check: bool) -> None:
     typer.echo(f"wrote {len(files)} files to {out_dir}")
 
 
+def _bridge(sub: str) -> Path:
+    """The shipped ``bridge/<sub>`` folder (the checkout's, or the wheel's copy)."""
+    from mjtestbed.paths import data_dir
+
+    return data_dir("bridge") / sub
+
+
 @app.command("export")
 def export(
-    out_dir: Annotated[Path, typer.Argument(help="Folder for *.schema.json.")] = Path(
-        "bridge/schemas"
-    ),
+    out_dir: Annotated[
+        Path | None,
+        typer.Argument(help="Folder for *.schema.json (default: the shipped bridge/schemas)."),
+    ] = None,
     check: Annotated[bool, typer.Option("--check", help=_CHECK_HELP)] = False,
 ) -> None:
     """Write one JSON Schema (draft 2020-12) per message type, generated from the models."""
+    out_dir = _bridge("schemas") if out_dir is None else out_dir
     files = {name: schema_text(schema) for name, schema in json_schemas().items()}
-    _write_or_check(files, out_dir, check)
+    _write_or_check(files, out_dir, check, "export")
 
 
 @app.command("examples")
 def examples(
-    out_dir: Annotated[Path, typer.Argument(help="Folder for example *.json.")] = Path(
-        "bridge/examples"
-    ),
+    out_dir: Annotated[
+        Path | None,
+        typer.Argument(help="Folder for example *.json (default: the shipped bridge/examples)."),
+    ] = None,
     check: Annotated[bool, typer.Option("--check", help=_CHECK_HELP)] = False,
 ) -> None:
     """Write one valid example per message type (and a 100-entity manifest)."""
+    out_dir = _bridge("examples") if out_dir is None else out_dir
     files = {}
     for stem, msg in example_messages().items():
         obj = json.loads(msg.to_json_bytes())
         files[f"{stem}.json"] = json.dumps(obj, indent=2, ensure_ascii=False) + "\n"
-    _write_or_check(files, out_dir, check)
+    _write_or_check(files, out_dir, check, "examples")
 
 
 @app.command("validate")
@@ -82,34 +102,84 @@ def validate(
         typer.Option(
             "--type",
             "-t",
-            help="manifest | telemetry | command | event (default: from the file name).",
+            help=(
+                "manifest | telemetry | command | event (default: from the file name, "
+                "else from the message's keys)."
+            ),
         ),
     ] = "",
 ) -> None:
     """Validate message files against the ICD; exit 2 naming the field and rule on failure.
 
-    A ``.jsonl`` file (for example the output of ``mjtestbed listen --json``) holds one message
-    per line; every line is checked.
+    The message type is ``--type``, else the file-name prefix (``manifest_*.json``,
+    ``telemetry*.jsonl``, ...), else detected per message from its keys (``world_bounds`` or
+    ``environment``: manifest; ``source``: telemetry; ``entity_id``: command; ``event_id``,
+    ``topic`` or ``event_type``: event). A ``.jsonl`` file (for example the output of
+    ``mjtestbed listen --json``) holds one message per line; every line is checked.
     """
+    forced = message_type_of(message_type) if message_type else None
     for path in files:
+        if path.is_dir():
+            raise IcdError(f"{path}: is a directory; give message files (.json or .jsonl)")
         try:
             data = path.read_bytes()
         except OSError as exc:
             raise IcdError(f"{path}: cannot read ({exc.strerror})") from None
-        cls = message_type_of(message_type or path.stem)
+        cls = forced or _type_from_name(path.stem)
         if path.suffix != ".jsonl":
-            msg = _parse_one(cls, data, str(path))
+            msg = _parse_one(cls or _type_from_keys(data, str(path)), data, str(path))
             wire = len(msg.to_json_bytes())
-            typer.echo(f"{path}: valid {cls.__name__} ({wire:,} bytes on the wire)")
+            typer.echo(f"{path}: valid {type(msg).__name__} ({wire:,} bytes on the wire)")
             continue
-        n = 0
+        counts: dict[str, int] = {}
         for lineno, line in enumerate(data.splitlines(), start=1):
             if line.strip():
-                _parse_one(cls, line, f"{path}:{lineno}")
-                n += 1
-        if n == 0:
+                where = f"{path}:{lineno}"
+                msg = _parse_one(cls or _type_from_keys(line, where), line, where)
+                counts[type(msg).__name__] = counts.get(type(msg).__name__, 0) + 1
+        if not counts:
             raise IcdError(f"{path}: no messages (empty .jsonl file)")
-        typer.echo(f"{path}: {n} valid {cls.__name__} message(s)")
+        if len(counts) == 1:
+            ((name, n),) = counts.items()
+            typer.echo(f"{path}: {n} valid {name} message(s)")
+        else:
+            each = ", ".join(f"{n} {name}" for name, n in counts.items())
+            typer.echo(f"{path}: {sum(counts.values())} valid messages ({each})")
+
+
+_TYPE_HINT = "use --type manifest|telemetry|command|event"
+
+
+def _type_from_name(stem: str) -> type[Message] | None:
+    """The message class a file-name prefix names, or None."""
+    try:
+        return message_type_of(stem)
+    except IcdError:
+        return None
+
+
+def _type_from_keys(data: bytes, where: str) -> type[Message]:
+    """The message class whose own (non-header) fields the JSON object's keys name."""
+    try:
+        obj = json.loads(data)
+    except (ValueError, UnicodeDecodeError):
+        raise IcdError(
+            f"{where}: the file name names no message type and the content is not JSON; "
+            f"{_TYPE_HINT}"
+        ) from None
+    if isinstance(obj, dict):
+        header = set(Message.model_fields)
+        scores = {
+            cls: len((set(cls.model_fields) - header) & obj.keys())
+            for cls in (ScenarioManifest, TelemetryPacket, SutCommand, Event)
+        }
+        best = max(scores.values())
+        winners = [cls for cls, score in scores.items() if score == best]
+        if best > 0 and len(winners) == 1:
+            return winners[0]
+    raise IcdError(
+        f"{where}: cannot tell the message type from the file name or the keys; {_TYPE_HINT}"
+    )
 
 
 def _parse_one(cls: type[Message], data: bytes, where: str) -> Message:
