@@ -26,10 +26,12 @@ def export(
     size: int | None = typer.Option(None, "--size", min=2, help="Preset grid size (posts a side)."),
     z_range: str | None = typer.Option(None, "--z-range", help="PNG range ZMIN,ZMAX in metres."),
     cell_size: float | None = typer.Option(
-        None, "--cell-size", min=0.0, help="Cell size (m) of a PNG/npy without a sidecar."
+        None, "--cell-size", help="Cell size (m, > 0) of a PNG/npy without a sidecar."
     ),
     physics_cell: float | None = typer.Option(
-        None, "--physics-cell", min=0.0, help="Resample to this cell size (m) for the physics."
+        None,
+        "--physics-cell",
+        help="Resample to about this cell size (m, > 0; adjusted to tile the extent) for physics.",
     ),
     slope_max_deg: float = typer.Option(
         30.0, "--slope-max-deg", help="θ_max (°): friction μ = tan θ_max on terrain and wheels."
@@ -40,11 +42,22 @@ def export(
     as_json: bool = typer.Option(False, "--json", help="Print heightmap.json to stdout."),
 ) -> None:
     """Write DIR/scene.xml (+ terrain.bin), DIR/heightmap.npy and DIR/heightmap.json."""
+    from mjtestbed.cli.vehicle import model_from_flags, positive_flag
     from mjtestbed.physics import PhysicsConfig, VehicleConfig
     from mjtestbed.physics.export import export_scene
 
     if (source is None) == (preset is None):
         raise ConfigError("give exactly one of SOURCE (a heightmap file) or --preset NAME")
+    positive_flag(cell_size, "--cell-size")
+    positive_flag(physics_cell, "--physics-cell")
+    vehicle_cfg = model_from_flags(
+        VehicleConfig, {"slope_max_deg": slope_max_deg}, {"slope_max_deg": "--slope-max-deg"}
+    )
+    physics_cfg = model_from_flags(
+        PhysicsConfig,
+        {"physics_cell_size_m": physics_cell},
+        {"physics_cell_size_m": "--physics-cell"},
+    )
     if source is not None:
         from mjtestbed.terrain.io import read_heightmap
 
@@ -67,8 +80,8 @@ def export(
         hm,
         out,
         spawns=None if vehicle else [],
-        vehicle=VehicleConfig(slope_max_deg=slope_max_deg),
-        config=PhysicsConfig(physics_cell_size_m=physics_cell),
+        vehicle=vehicle_cfg,
+        config=physics_cfg,
         source=note,
     )
     if as_json:

@@ -29,10 +29,12 @@ _SIZE = typer.Option(None, "--size", min=2, help="Preset grid size (posts per si
 _BBOX = typer.Option(None, "--bbox", help="Crop W,S,E,N in the source CRS (metres or degrees).")
 _WINDOW = typer.Option(None, "--window", help="Pixel crop ROW0,COL0,ROWS,COLS.")
 _ZRANGE = typer.Option(None, "--z-range", help="PNG elevation range ZMIN,ZMAX in metres.")
-_CELL = typer.Option(
-    None, "--cell-size", min=0.0, help="Cell size (m) of a PNG/npy without sidecar."
+_CELL = typer.Option(None, "--cell-size", help="Cell size (m, > 0) of a PNG/npy without sidecar.")
+_RESAMPLE = typer.Option(
+    None,
+    "--resample",
+    help="Resample to about this cell size (m, > 0), adjusted so whole cells tile the extent.",
 )
-_RESAMPLE = typer.Option(None, "--resample", min=0.0, help="Resample to this cell size (m).")
 _METHOD = typer.Option("central", "--method", help="Slope method: central or horn.")
 _SLOPE_MAX = typer.Option(30.0, "--slope-max", help="θ_max in degrees: steeper is NO_GO.")
 _KEY_P = typer.Option(80.0, "--key-percentile", help="Key terrain: traversable and E ≥ P_k.")
@@ -72,11 +74,14 @@ def _load(
     resample: float | None,
 ):
     """The heightmap named by SOURCE or --preset, cropped and resampled as asked."""
+    from mjtestbed.cli.vehicle import positive_flag
     from mjtestbed.terrain.io import parse_bbox, read_heightmap
     from mjtestbed.terrain.presets import generate_preset
 
     if (source is None) == (preset is None):
         raise ConfigError("give exactly one of SOURCE (a heightmap file) or --preset NAME")
+    positive_flag(cell_size, "--cell-size")
+    positive_flag(resample, "--resample")
     win = _floats(window, 4, "--window")
     win_i = tuple(int(v) for v in win) if win else None
     box = parse_bbox(bbox) if bbox else None

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
+from typing import Any, TypeVar
 
 import typer
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 from mjtestbed.errors import ConfigError
+
+_M = TypeVar("_M", bound=BaseModel)
 
 app = typer.Typer(
     help="Self-checks of the tracked vehicle: ramp climbs and gradeability.", no_args_is_help=True
@@ -33,6 +37,37 @@ _CONFIG = typer.Option(
 )
 
 
+def model_from_flags(cls: type[_M], data: dict[str, Any], flags: dict[str, str]) -> _M:
+    """Validate ``data`` as ``cls``; a rule broken by a user's value is a one-line ConfigError.
+
+    Args:
+        cls: the pydantic config model.
+        data: field values (from flags, or a loaded config plus flag overrides).
+        flags: field name -> CLI flag, so the message names the flag the user typed
+            (``--physics-cell=0.0: Input should be greater than 0``).
+
+    Raises:
+        ConfigError: naming the flag (or field), the offending value and the rule.
+    """
+    from mjtestbed.icd import format_validation_error
+
+    try:
+        return cls.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error(exc, names=flags)) from None
+
+
+def positive_flag(value: float | None, flag: str) -> float | None:
+    """Check an optional length flag is finite and > 0 (metres).
+
+    Raises:
+        ConfigError: ``--flag=value must be > 0 m``.
+    """
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise ConfigError(f"{flag}={value:g} must be a finite length > 0 m")
+    return value
+
+
 def _vehicle(config: Path | None, slope_max_deg: float | None):
     """The VehicleConfig from --config and --slope-max-deg (the flag wins)."""
     from mjtestbed.physics import VehicleConfig, load_config
@@ -40,10 +75,11 @@ def _vehicle(config: Path | None, slope_max_deg: float | None):
     base = load_config(VehicleConfig, config, table="vehicle") if config else VehicleConfig()
     if slope_max_deg is None:
         return base
-    try:
-        return VehicleConfig.model_validate({**base.model_dump(), "slope_max_deg": slope_max_deg})
-    except ValidationError as exc:
-        raise ConfigError(f"--slope-max-deg={slope_max_deg}: {exc.errors()[0]['msg']}") from exc
+    return model_from_flags(
+        VehicleConfig,
+        {**base.model_dump(), "slope_max_deg": slope_max_deg},
+        {"slope_max_deg": "--slope-max-deg"},
+    )
 
 
 _SPEED = typer.Option(2.0, "--speed", min=0.1, help="Commanded track speed in m/s.")

@@ -69,9 +69,9 @@ class Heightmap:
             raise TerrainError("every cell is nodata: the heightmap holds no valid elevation")
         dx = np.broadcast_to(np.asarray(self.dx_m, np.float64), (rows,)).copy()
         if not (np.isfinite(dx).all() and (dx > 0).all()):
-            raise TerrainError(f"dx_m must be finite and > 0 m, got min {dx.min()!r}")
+            raise TerrainError(f"dx_m (cell size) must be finite and > 0 m, got {_num(dx.min())}")
         if not (np.isfinite(self.dy_m) and self.dy_m > 0):
-            raise TerrainError(f"dy_m={self.dy_m!r} must be finite and > 0 m")
+            raise TerrainError(f"dy_m (cell size)={_num(self.dy_m)} must be finite and > 0 m")
         elev32 = _fill_nodata(elev.astype(np.float32, copy=True), nodata)
         if nodata is self.nodata:  # our own copy: never freeze (or share) the caller's mask
             nodata = nodata.copy()
@@ -222,13 +222,20 @@ class Heightmap:
         )
 
     def resample(self, cell_size_m: float) -> Heightmap:
-        """Resample bilinearly to a uniform metric cell size (for physics).
+        """Resample bilinearly to a uniform metric cell size near ``cell_size_m`` (for physics).
 
-        The new grid covers the same extent; a cell is nodata when its nearest source sample is.
+        The new grid covers exactly the same extent (so the physics map and the analysis map
+        agree to the edge): each axis gets the whole number of cells nearest to
+        ``width / cell_size_m`` and its cell is ``width / n``. The cell size is therefore the
+        request adjusted to tile the extent, e.g. 63 m at 2 m gives 32 cells of 1.96875 m;
+        read the result's ``cell_size_m``. A cell is nodata when its nearest source sample is.
         The result is a projected (uniform ``dx``) map: it keeps ``crs`` text but not ``transform``.
+
+        Raises:
+            TerrainError: ``cell_size_m`` is not finite and > 0.
         """
         if not (np.isfinite(cell_size_m) and cell_size_m > 0):
-            raise TerrainError(f"cell_size_m={cell_size_m!r} must be finite and > 0 m")
+            raise TerrainError(f"cell_size_m={_num(cell_size_m)} must be finite and > 0 m")
         width, height = self.size_m
         cols = max(2, round(width / cell_size_m) + 1)
         rows = max(2, round(height / cell_size_m) + 1)
@@ -247,6 +254,14 @@ class Heightmap:
             nod.astype(bool),
             self.crs,
         )
+
+
+def _num(value: object) -> object:
+    """A plain number for messages: ``0.0``, not ``np.float64(0.0)``."""
+    try:
+        return float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return repr(value)
 
 
 def _fill_nodata(elev: np.ndarray, nodata: np.ndarray) -> np.ndarray:

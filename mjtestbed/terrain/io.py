@@ -90,11 +90,18 @@ def read_heightmap(
         resample_m: resample to this uniform cell size after cropping (for physics).
 
     Raises:
-        TerrainError: missing file, unknown format, missing z range, empty crop.
+        TerrainError: missing file or a directory, unreadable or unknown format (the message
+            names the file and the format it was read as), missing z range, empty crop.
     """
     path = Path(path)
+    if path.is_dir():
+        raise TerrainError(f"heightmap file {str(path)!r} is a directory, not a file")
     if not path.is_file():
         raise TerrainError(f"heightmap file {str(path)!r} does not exist")
+    if cell_size_m is not None:
+        cells = (cell_size_m,) if np.isscalar(cell_size_m) else tuple(cell_size_m)
+        if not all(math.isfinite(float(v)) and float(v) > 0 for v in cells):
+            raise TerrainError(f"cell_size_m={cell_size_m!r} must be finite and > 0 m")
     if bbox is not None:
         bbox = _check_bbox(bbox)
     suffix = path.suffix.lower()
@@ -119,10 +126,16 @@ def _read_sidecar(path: Path) -> dict | None:
         meta = json.loads(side.read_text(encoding="utf-8"))
     except json.JSONDecodeError as exc:
         raise TerrainError(f"sidecar {side} is not valid JSON: {exc}") from exc
-    if meta.get("format") != SIDECAR_FORMAT:
-        raise TerrainError(
-            f"sidecar {side} has format={meta.get('format')!r}, not {SIDECAR_FORMAT}"
-        )
+    if not isinstance(meta, dict) or meta.get("format") != SIDECAR_FORMAT:
+        fmt = meta.get("format") if isinstance(meta, dict) else type(meta).__name__
+        raise TerrainError(f"sidecar {side} has format={fmt!r}, not {SIDECAR_FORMAT}")
+    cell = meta.get("cell_size_m")
+    if not (
+        isinstance(cell, list)
+        and len(cell) == 2
+        and all(isinstance(v, int | float) and not isinstance(v, bool) for v in cell)
+    ):
+        raise TerrainError(f"sidecar {side}: cell_size_m={cell!r} must be [dx, dy] in metres")
     return meta
 
 
@@ -147,11 +160,17 @@ def _from_meta(elev, nodata, meta, cell_size_m) -> Heightmap:
 def _read_png(path: Path, z_range, cell_size_m) -> Heightmap:
     from PIL import Image
 
-    with Image.open(path) as img:
-        mode = img.mode
-        if mode not in ("L", "I;16", "I;16B", "I", "LA"):
-            raise TerrainError(f"PNG {path.name} has mode {mode}; a grayscale image is required")
-        arr = np.asarray(img.getchannel(0) if mode == "LA" else img)
+    try:
+        with Image.open(path) as img:
+            mode = img.mode
+            if mode not in ("L", "I;16", "I;16B", "I", "LA"):
+                raise TerrainError(
+                    f"PNG {path.name} has mode {mode}; a grayscale image is required"
+                )
+            arr = np.asarray(img.getchannel(0) if mode == "LA" else img)
+    except (OSError, ValueError, SyntaxError, Image.DecompressionBombError) as exc:
+        # UnidentifiedImageError (not an image), truncated data, a corrupt chunk
+        raise TerrainError(f"{path.name} is not a readable PNG image: {exc}") from exc
     meta = _read_sidecar(path)
     bits = 8 if arr.dtype == np.uint8 else 16
     full = float(2**bits - 1)
@@ -178,10 +197,20 @@ def _read_png(path: Path, z_range, cell_size_m) -> Heightmap:
 
 
 def _read_npy(path: Path, cell_size_m) -> Heightmap:
+    with path.open("rb") as f:
+        magic = f.read(6)
+    if magic != b"\x93NUMPY":
+        raise TerrainError(f"{path.name} is not a NumPy .npy file (no .npy header)")
     try:
         arr = np.load(path, allow_pickle=False)
     except ValueError as exc:
-        raise TerrainError(f"{path.name} is not a plain numpy array: {exc}") from exc
+        if "pickle" in str(exc).lower():
+            raise TerrainError(
+                f"{path.name} holds Python objects; a plain 2-D numeric array is required"
+            ) from exc
+        raise TerrainError(f"{path.name} is not a readable .npy array: {exc}") from exc
+    except (OSError, EOFError) as exc:
+        raise TerrainError(f"{path.name} is not a readable .npy array: {exc}") from exc
     if arr.ndim != 2 or not np.issubdtype(arr.dtype, np.number):
         raise TerrainError(
             f"{path.name} must hold a 2-D numeric array, got {arr.dtype} {arr.shape}"
@@ -217,14 +246,15 @@ def _window_or_error(hm: Heightmap, r0: int, c0: int, r1: int, c1: int, bbox: BB
 
 def _read_raster(path: Path, bbox: BBox | None) -> Heightmap:
     import rasterio
-    from rasterio.errors import RasterioIOError
+    from rasterio.errors import RasterioError
     from rasterio.transform import Affine
     from rasterio.windows import Window as RWindow
 
+    kind = "a GeoTIFF" if path.suffix.lower() in GEOTIFF_SUFFIXES else "a DEM raster"
     try:
         src = rasterio.open(path)
-    except RasterioIOError as exc:
-        raise TerrainError(f"cannot read {path.name} as a raster: {exc}") from exc
+    except RasterioError as exc:
+        raise TerrainError(f"cannot read {path.name} as {kind} (GDAL: {exc})") from exc
     with src:
         t = src.transform
         if t.b != 0.0 or t.d != 0.0:
@@ -247,7 +277,10 @@ def _read_raster(path: Path, bbox: BBox | None) -> Heightmap:
             rwin = RWindow(c0, r0, c1 - c0 + 1, r1 - r0 + 1)
             # (src.window_transform uses affine's deprecated `*`; shift the origin directly)
             t = Affine(t.a, 0.0, t.c + c0 * t.a, 0.0, t.e, t.f + r0 * t.e)
-        band = src.read(1, window=rwin, masked=True)
+        try:
+            band = src.read(1, window=rwin, masked=True)
+        except RasterioError as exc:  # a truncated or corrupt file opens but fails here
+            raise TerrainError(f"{path.name}: cannot read its pixels (GDAL: {exc})") from exc
         crs = src.crs
     data = np.ma.getdata(band).astype(np.float64)
     nodata = np.ma.getmaskarray(band) | ~np.isfinite(data)
