@@ -69,6 +69,10 @@ def to_entity_telemetry(entity_id: str, st: VehicleState) -> EntityTelemetry:
     )
 
 
+class FirstPacketCancelled(PhysicsError):
+    """The wait for the first telemetry packet ended because the session was told to stop."""
+
+
 @dataclass
 class RemoteStats:
     """What the kernel saw of the runner's telemetry."""
@@ -92,6 +96,9 @@ class RemoteBackend:
         scenario_id: header of the commands sent.
         command_target: the runner's command address ``(host, port)``, or None.
         first_packet_timeout_s: how long ``reset`` waits for the first packet.
+        should_stop: polled while ``reset`` waits for the first packet (at least every 0.2 s);
+            when it returns True, ``reset`` raises :class:`FirstPacketCancelled` (the session
+            was interrupted or its duration ran out before any telemetry arrived).
         while_waiting: called every ``dt_s`` while ``reset`` waits for the first packet (the
             session publishes the spawn manifest with it, so that an external physics client
             that places its vehicles from manifests can start), or None.
@@ -109,6 +116,7 @@ class RemoteBackend:
         command_target: tuple[str, int] | None = None,
         first_packet_timeout_s: float = 120.0,
         while_waiting: Callable[[], object] | None = None,
+        should_stop: Callable[[], bool] | None = None,
     ) -> None:
         from mjtestbed.transport.udp import SutCommandSender
 
@@ -119,6 +127,7 @@ class RemoteBackend:
         self.sender = SutCommandSender(command_target) if command_target else None
         self.timeout_s = float(first_packet_timeout_s)
         self.while_waiting = while_waiting
+        self.should_stop = should_stop
         self.stats = RemoteStats()
         self._states: list[VehicleState] = []
         self._k = 0
@@ -147,6 +156,11 @@ class RemoteBackend:
         deadline = now + self.timeout_s
         due = now  # next while_waiting call
         while not self._take():
+            if self.should_stop is not None and self.should_stop():
+                raise FirstPacketCancelled(
+                    "the session stopped before any telemetry arrived on UDP "
+                    f"{self.receiver.address[0]}:{self.receiver.address[1]}"
+                )
             now = time.monotonic()
             left = deadline - now
             if left <= 0:
@@ -319,7 +333,8 @@ class SilSession:
         config: the episode config (its control rate is replaced by ``rate_hz``).
         seed: scenario seed.
         rate_hz: tick rate (manifests per second), 1-1000 Hz.
-        duration_s: stop after this long (None: until SIGINT).
+        duration_s: stop after this long (None: until SIGINT); it also bounds the wait for the
+            first telemetry packet.
         entities: convoy size (the lead + followers on its trail).
         physical_followers: how many followers the runner simulates as vehicles (the rest are
             kinematic in the kernel).
@@ -454,6 +469,13 @@ class SilSession:
         backend = None
         kernel = None
         t_start = time.monotonic()
+
+        def should_stop() -> bool:
+            # while waiting for the first packet: a signal, or the whole duration spent waiting
+            return self._stop or (
+                self.duration_s is not None and time.monotonic() - t_start >= self.duration_s
+            )
+
         try:
             if self.physics == "external":
                 target = self.runner_command_to
@@ -470,6 +492,7 @@ class SilSession:
                 1.0 / self.rate_hz,
                 scenario_id=self.config.scenario_id,
                 command_target=cmd_target,
+                should_stop=should_stop,
             )
 
             def command_source(_tick: int) -> dict[str, SutCommand]:
@@ -504,7 +527,11 @@ class SilSession:
                     self.stats.spawn_manifests += 1
 
                 backend.while_waiting = publish_spawn
-            manifest = kernel.reset()
+            try:
+                manifest = kernel.reset()
+            except FirstPacketCancelled as exc:
+                log.warning("%s: no ticks were run", exc)
+                return self.stats
             self.stats.entities = len(manifest.entities)
             publisher.send(manifest)
             t_start = time.monotonic()
