@@ -5,12 +5,13 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 from rich.console import Console
 from rich.table import Table
 
+from mjtestbed.cli.options import SET_HELP, parse_set
 from mjtestbed.errors import ConfigError
 
 app = typer.Typer(help="Run supply-run episodes.", no_args_is_help=True)
@@ -27,19 +28,6 @@ SUMMARY_KEYS = (
     "config_hash",
 )
 """The keys the issue asks ``--json`` to print (it prints a few more after them)."""
-
-
-def _parse_set(items: list[str]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, raw = item.partition("=")
-        if not sep or not key:
-            raise ConfigError(f"--set {item!r} must look like dotted.key=value")
-        try:
-            out[key.strip()] = json.loads(raw)
-        except json.JSONDecodeError:
-            out[key.strip()] = raw
-    return out
 
 
 @app.command("run")
@@ -61,7 +49,7 @@ def run(
     ] = None,
     set_: Annotated[
         list[str] | None,
-        typer.Option("--set", help="Config override dotted.key=value (JSON value), repeatable."),
+        typer.Option("--set", help=SET_HELP),
     ] = None,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the summary as one JSON object.")
@@ -71,7 +59,7 @@ def run(
     from mjtestbed.kernel import load_config, run_episode
 
     cfg = load_config(config)
-    updates = _parse_set(set_ or [])
+    updates = parse_set(set_ or [])
     if preset is not None:
         updates.update({"terrain.preset": preset, "terrain.procedural": None, "terrain.file": None})
     if sut is not None:

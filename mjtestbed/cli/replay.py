@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import re
 import shutil
 import subprocess
 import sys
@@ -29,20 +31,48 @@ def rerun_binary() -> str:
     return found
 
 
+RRD_MAGIC = b"RRF"
+"""How every rerun ``.rrd`` file starts (``RRF2`` in rerun 0.41, earlier ``RRF0``/``RRF1``)."""
+
+_VERIFIED = re.compile(r"(\d+) files? verified")
+
+
 def verify(path: Path) -> None:
-    """Run ``rerun rrd verify`` on a file.
+    """Check that a file is a rerun recording and run ``rerun rrd verify`` on it.
+
+    ``rerun rrd verify`` exits 0 on some files that are not recordings ("0 files verified"),
+    so its exit code alone is not trusted: the file must start with the RRD header and rerun
+    must report at least one verified file.
 
     Raises:
-        ConfigError: missing file, or the file fails verification (the message quotes rerun).
+        ConfigError: missing file, not an RRD file, or the file fails verification (the
+            message quotes rerun).
     """
     if not path.is_file():
         raise ConfigError(f"recording {path} does not exist")
+    with path.open("rb") as f:
+        head = f.read(len(RRD_MAGIC) + 1)
+    if not head.startswith(RRD_MAGIC):
+        raise ConfigError(
+            f"recording {path} is not a rerun .rrd file (it does not start with the RRD header "
+            f"{RRD_MAGIC.decode()}…; got {head[:4]!r})"
+        )
     proc = subprocess.run(
         [rerun_binary(), "rrd", "verify", str(path)], capture_output=True, text=True, check=False
     )
-    if proc.returncode != 0:
-        why = (proc.stderr or proc.stdout).strip().splitlines()
-        raise ConfigError(f"recording {path} fails `rerun rrd verify`: {why[-1] if why else ''}")
+    out = f"{proc.stdout}\n{proc.stderr}"
+    counted = _VERIFIED.search(out)
+    if proc.returncode != 0 or (counted is not None and int(counted.group(1)) < 1):
+        lines = [ln for ln in out.strip().splitlines() if ln.strip()]
+        why = next((ln for ln in lines if ln.startswith("Error")), lines[-1] if lines else "")
+        raise ConfigError(f"recording {path} fails `rerun rrd verify`: {why.strip()}")
+
+
+def has_display() -> bool:
+    """Whether a viewer window can open here (X11 or Wayland on Linux; always elsewhere)."""
+    if not sys.platform.startswith("linux"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 def replay(
@@ -53,13 +83,26 @@ def replay(
         bool, typer.Option(help="Only verify the file and count its manifests; open no viewer.")
     ] = False,
 ) -> None:
-    """Verify a recording and open it in the rerun viewer (``rerun FILE``)."""
+    """Verify a recording and open it in the rerun viewer.
+
+    The same as running: rerun FILE. With --check, only verify it (headless machines, CI).
+    """
     from mjtestbed.recording import read_manifests
 
     verify(path)
-    n = len(read_manifests(path))
-    Console(stderr=True).print(f"{path}: verified, {n} manifests on timeline 'tick'")
+    try:
+        n = len(read_manifests(path))
+    except (RuntimeError, OSError, ValueError) as exc:
+        raise ConfigError(f"recording {path} cannot be read: {exc}") from exc
+    err = Console(stderr=True, soft_wrap=True)
+    err.print(f"{path}: verified, {n} manifests on timeline 'tick'", highlight=False)
     if check:
         return
+    if not has_display():
+        err.print(
+            f"no display (DISPLAY/WAYLAND_DISPLAY unset): the viewer cannot open a window here; "
+            f"use `rerun {path}` on a machine with a screen, or --check",
+            highlight=False,
+        )
     # The viewer is a separate process: start it and return, like `rerun FILE` would.
     subprocess.Popen([rerun_binary(), str(path)], start_new_session=True)

@@ -67,11 +67,20 @@ def sil(
     ] = False,
 ) -> None:
     """Run the kernel in real time: physics telemetry in on UDP, manifests out, events in."""
+    from mjtestbed.errors import ConfigError
     from mjtestbed.kernel import load_config
     from mjtestbed.kernel.sil import SilSession
 
+    cfg = load_config(config)
+    n = cfg.entities if entities is None else entities
+    n_phys = cfg.physical_followers if physical is None else physical
+    if n_phys > n - 1:
+        raise ConfigError(
+            f"--physical {n_phys} is more than the {n - 1} follower(s) of --entities {n} "
+            f"(the convoy is 1 lead + {n - 1} followers): raise --entities or lower --physical"
+        )
     session = SilSession(
-        load_config(config),
+        cfg,
         seed,
         rate_hz=rate,
         duration_s=duration,

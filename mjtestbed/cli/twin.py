@@ -12,20 +12,8 @@ from typing import Annotated, Any
 import typer
 from rich.console import Console
 
+from mjtestbed.cli.options import SET_HELP, parse_set
 from mjtestbed.errors import ConfigError
-
-
-def _parse_set(items: list[str]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, raw = item.partition("=")
-        if not sep or not key:
-            raise ConfigError(f"--set {item!r} must look like dotted.key=value")
-        try:
-            out[key.strip()] = json.loads(raw)
-        except json.JSONDecodeError:
-            out[key.strip()] = raw
-    return out
 
 
 def twin(
@@ -63,7 +51,7 @@ def twin(
     ] = None,
     set_: Annotated[
         list[str] | None,
-        typer.Option("--set", help="With --config: override dotted.key=value, repeatable."),
+        typer.Option("--set", help="With --config: " + SET_HELP),
     ] = None,
     preset: Annotated[
         str | None, typer.Option(help="Terrain preset for the background (streams, JSONL).")
@@ -88,9 +76,12 @@ def twin(
     strict: Annotated[bool, typer.Option(help="Exit 1 when any manifest was invalid.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the report as JSON.")] = False,
 ) -> None:
-    """Render PNG frames of an episode: terrain, entities, trajectories, fuel, status, threat,
-    and the SUT's viewshed with the entities it sees. Every manifest is validated against the
-    ICD; invalid ones are reported (count and reasons) and never drawn."""
+    """Render PNG frames of an episode: what the SUT sees, over the terrain.
+
+    Each frame shows the terrain, entities, trajectories, fuel, status, threat, and the SUT's
+    viewshed with the entities it sees. Every manifest is validated against the ICD; invalid
+    ones are reported (count and reasons) and never drawn.
+    """
     from mjtestbed import twin as tw
     from mjtestbed.sensing import SensorParams
 
@@ -123,7 +114,7 @@ def twin(
             seed=seed,
             backend=backend,
             max_ticks=max_ticks,
-            overrides=_parse_set(set_ or []),
+            overrides=parse_set(set_ or []),
             **common,
         )
     elif listen is not None:

@@ -17,7 +17,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from mjtestbed.enums import TerrainClass
-from mjtestbed.errors import PhysicsError
+from mjtestbed.errors import ConfigError, PhysicsError
 from mjtestbed.terrain.analysis import TerrainAnalysis
 
 
@@ -193,6 +193,20 @@ class KinematicBackend:
         immobilised_speed_mps: float = 0.1,
         substeps: int = 2,
     ) -> None:
+        limits = {
+            "dt_s": dt_s,
+            "max_speed_mps": max_speed_mps,
+            "max_yaw_rate_rps": max_yaw_rate_rps,
+            "immobilised_time_s": immobilised_time_s,
+            "immobilised_speed_mps": immobilised_speed_mps,
+        }
+        for name, value in limits.items():
+            if not (math.isfinite(value) and value > 0):
+                raise ConfigError(f"{name}={value!r} must be a finite number above 0")
+        if not (math.isfinite(slope_speed_factor) and 0.0 <= slope_speed_factor <= 1.0):
+            raise ConfigError(f"slope_speed_factor={slope_speed_factor!r} is outside [0, 1]")
+        if substeps < 1:
+            raise ConfigError(f"substeps={substeps} is below 1")
         self.analysis = analysis
         self.hm = analysis.heightmap
         self.dt_s = float(dt_s)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -21,7 +22,8 @@ from mjtestbed.terrain.presets import TerrainPreset
 DEFAULT_CONFIG_NAME = "supply_run.toml"
 """File name of the shipped default episode config in ``data_dir("experiments")``."""
 
-_FROZEN = ConfigDict(frozen=True, extra="forbid")
+# allow_inf_nan=False: "inf"/"nan" (TOML, JSON Infinity) fail as "Input should be a finite number"
+_FROZEN = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class TerrainConfig(BaseModel):
@@ -91,8 +93,12 @@ class VehicleConfig(BaseModel):
 
     model_config = _FROZEN
 
-    max_speed_mps: float = Field(5.0, gt=0, description="Top forward speed, m/s.")
-    max_yaw_rate_rps: float = Field(0.8, gt=0, description="Top yaw rate, rad/s.")
+    max_speed_mps: float = Field(
+        5.0, gt=0, le=30, description="Top forward speed, m/s (the ICD command limit, 30)."
+    )
+    max_yaw_rate_rps: float = Field(
+        0.8, gt=0, le=10, description="Top yaw rate, rad/s (the ICD command limit, 10)."
+    )
     immobilised_time_s: float = Field(
         3.0, gt=0, description="Commanded to move but not moving this long = immobilised, s."
     )
@@ -109,6 +115,8 @@ class VehicleConfig(BaseModel):
 
 class LogisticsConfig(_ManagerLogisticsConfig):
     """The LogisticsManager's parameters plus the episode's interdiction switch."""
+
+    model_config = ConfigDict(allow_inf_nan=False)  # merged with the manager config's
 
     interdiction_rate: float | None = Field(
         None,
@@ -230,6 +238,15 @@ class EpisodeConfig(BaseModel):
         (), description="Scripted event timeline, applied in (tick, order) order."
     )
 
+    @model_validator(mode="after")
+    def _followers_exist(self) -> EpisodeConfig:
+        if self.physical_followers > self.entities - 1:
+            raise ValueError(
+                f"physical_followers={self.physical_followers} exceeds entities - 1 = "
+                f"{self.entities - 1} (entities={self.entities} is the lead and its followers)"
+            )
+        return self
+
     @property
     def dt_s(self) -> float:
         """Control period (one tick), s."""
@@ -268,10 +285,28 @@ class EpisodeConfig(BaseModel):
 
 
 def _format_errors(exc: ValidationError) -> str:
-    return "; ".join(
-        f"{'.'.join(str(p) for p in e['loc']) or '<root>'}: {e['msg']} (got {e.get('input')!r})"
-        for e in exc.errors()
-    )
+    parts = []
+    for e in exc.errors():
+        loc = ".".join(str(p) for p in e["loc"])
+        msg = e["msg"].removeprefix("Value error, ")
+        got = e.get("input")
+        # a model-level rule names its fields itself; its input is the whole section
+        if isinstance(got, Mapping):
+            parts.append(f"{loc}: {msg}" if loc else msg)
+        else:
+            parts.append(f"{loc}: {msg} (got {got!r})")
+    return "; ".join(parts)
+
+
+def _non_finite(node: Any, path: str = "") -> list[tuple[str, float]]:
+    """Dotted paths of the inf/nan floats anywhere in parsed TOML/JSON (nested sections too)."""
+    if isinstance(node, float):
+        return [] if math.isfinite(node) else [(path or "<root>", node)]
+    if isinstance(node, Mapping):
+        return [b for k, v in node.items() for b in _non_finite(v, f"{path}.{k}" if path else k)]
+    if isinstance(node, (list, tuple)):
+        return [b for i, v in enumerate(node) for b in _non_finite(v, f"{path}[{i}]")]
+    return []
 
 
 def parse_config(data: Mapping[str, Any], *, source: str = "config") -> EpisodeConfig:
@@ -280,6 +315,14 @@ def parse_config(data: Mapping[str, Any], *, source: str = "config") -> EpisodeC
     Raises:
         ConfigError: naming each bad field and its rule.
     """
+    bad = _non_finite(data)
+    if bad:
+        raise ConfigError(
+            f"{source}: "
+            + "; ".join(
+                f"{k}={v!r} is not a finite number (inf and nan are refused)" for k, v in bad
+            )
+        )
     try:
         return EpisodeConfig.model_validate(dict(data))
     except ValidationError as exc:

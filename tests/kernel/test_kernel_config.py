@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import math
+import re
+
 import pytest
+from pydantic import ValidationError
 
 from mjtestbed.errors import ConfigError
 from mjtestbed.kernel.config import EpisodeConfig, default_config_path, load_config, parse_config
@@ -83,3 +87,75 @@ def test_terrain_from_a_heightmap_file_relative_to_the_toml(tmp_path):
     s = run_episode(cfg, 1)
     assert s.terrain_seed is None
     assert s.straight_distance_m >= 60.0
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [
+        ("vehicle.max_speed_mps", math.inf),
+        ("logistics.interdiction_rate", math.nan),
+        ("environment.visibility_m", -math.inf),
+        ("constraints.levels.HIGH.interdiction_p", math.nan),  # a section the kernel does not own
+        ("terrain.procedural.relief_m", math.inf),
+    ],
+)
+def test_non_finite_values_are_refused_naming_the_field(base_config, key, value):
+    with pytest.raises(ConfigError, match=rf"{re.escape(key)}=.*not a finite number"):
+        base_config.override({key: value})
+
+
+def test_kernel_models_refuse_non_finite_floats_themselves():
+    from mjtestbed.kernel.config import LogisticsConfig, MissionConfig, VehicleConfig
+
+    for make in (
+        lambda: VehicleConfig(max_speed_mps=math.inf),
+        lambda: MissionConfig(min_distance_m=math.inf),
+        lambda: LogisticsConfig(interdiction_rate=math.nan),
+    ):
+        with pytest.raises(ValidationError, match="finite number"):
+            make()
+
+
+def test_toml_inf_is_refused_and_vehicle_limits_are_bounded(tmp_path):
+    cfg = tmp_path / "inf.toml"
+    cfg.write_text(
+        'backend = "kinematic"\n[terrain]\npreset = "rolling"\n[vehicle]\nmax_speed_mps = inf\n'
+    )
+    with pytest.raises(ConfigError, match=r"vehicle\.max_speed_mps=inf is not a finite number"):
+        load_config(cfg)
+    with pytest.raises(ConfigError, match=r"vehicle\.max_speed_mps.*less than or equal to 30"):
+        parse_config({"vehicle": {"max_speed_mps": 1e300}})
+
+
+def test_physical_followers_cannot_exceed_the_followers(base_config):
+    with pytest.raises(ConfigError, match=r"physical_followers=5 exceeds entities - 1 = 1"):
+        base_config.override({"entities": 2, "physical_followers": 5})
+    assert base_config.override({"entities": 3, "physical_followers": 2}).physical_followers == 2
+
+
+def test_kinematic_backend_refuses_non_finite_limits(base_config):
+    from mjtestbed.kernel.backends import KinematicBackend
+    from mjtestbed.kernel.scenario import build_scenario as build
+
+    analysis = build(base_config, 0).analysis
+    with pytest.raises(ConfigError, match=r"max_speed_mps=inf must be a finite number above 0"):
+        KinematicBackend(analysis, 0.1, max_speed_mps=math.inf)
+    with pytest.raises(ConfigError, match="dt_s=nan"):
+        KinematicBackend(analysis, math.nan)
+
+
+def test_set_values_parse_as_toml_then_json_then_text():
+    from mjtestbed.cli.options import parse_set
+
+    got = parse_set(
+        ["a=inf", "b=nan", "c=Infinity", "d=null", "e=rolling", "f=0.4", "g=[1, 2]",
+         'h={"k": 1}', "i=true", "j=-inf", "k=5", 'l="quoted text"', "m.n = 3"]
+    )  # fmt: skip
+    assert got["a"] == math.inf and math.isnan(got["b"]) and got["c"] == math.inf
+    assert got["d"] is None and got["e"] == "rolling" and got["f"] == 0.4
+    assert got["g"] == [1, 2] and got["h"] == {"k": 1} and got["i"] is True
+    assert got["j"] == -math.inf and got["k"] == 5 and got["l"] == "quoted text"
+    assert got["m.n"] == 3
+    for bad in ("novalue", "=3"):
+        with pytest.raises(ConfigError, match=r"dotted\.key=value"):
+            parse_set([bad])

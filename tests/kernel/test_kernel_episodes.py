@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+from kernel_expected import EPISODE_SUMMARY_KEYS
 from kernel_scenarios import designed, flat, ridge
 
 from mjtestbed.enums import EpisodeOutcome
@@ -147,17 +148,7 @@ def test_summary_is_picklable_and_has_the_issue_keys(base_config):
 
     s = run_episode(base_config, 2)
     d = pickle.loads(pickle.dumps(s)).to_dict()
-    for key in (
-        "outcome",
-        "ticks",
-        "fuel_on_arrival_pct",
-        "distance_m",
-        "service",
-        "hull_collisions",
-        "mean_slip",
-        "seed",
-        "config_hash",
-    ):
+    for key in EPISODE_SUMMARY_KEYS:
         assert key in d
     assert d["config_hash"] == base_config.config_hash()
     assert set(d["service"]) == {"success", "denial", "latency"}

@@ -10,6 +10,7 @@ import sys
 import gymnasium as gym
 import numpy as np
 from gymnasium.utils.env_checker import check_env
+from kernel_expected import EPISODE_SUMMARY_KEYS
 
 import mjtestbed.envs  # noqa: F401 - registers the env
 
@@ -52,17 +53,7 @@ def test_episode_run_json_summary(tmp_path):
         timeout=120,
     ).stdout
     summary = json.loads(out)
-    assert list(summary)[:9] == [
-        "outcome",
-        "ticks",
-        "fuel_on_arrival_pct",
-        "distance_m",
-        "service",
-        "hull_collisions",
-        "mean_slip",
-        "seed",
-        "config_hash",
-    ]
+    assert tuple(summary)[: len(EPISODE_SUMMARY_KEYS)] == EPISODE_SUMMARY_KEYS
     assert summary["outcome"] in ("COMPLETED", "STARVED", "IMMOBILIZED", "TIMEOUT")
     assert summary["seed"] == 2 and summary["backend"] == "kinematic"
     check = subprocess.run(
