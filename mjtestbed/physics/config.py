@@ -192,6 +192,7 @@ def load_config(cls: type[_T], path: str | Path, table: str | None = None) -> _T
     try:
         return cls.model_validate(data)
     except ValidationError as exc:
-        err = exc.errors()[0]
-        field = ".".join(str(p) for p in err["loc"])
-        raise ConfigError(f"{path}: {field}={err.get('input')!r}: {err['msg']}") from exc
+        from mjtestbed.icd import format_validation_error
+
+        where = f"{path} [{table}]" if table is not None else str(path)
+        raise ConfigError(f"{where}: {format_validation_error(exc)}") from exc

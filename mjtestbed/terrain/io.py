@@ -59,9 +59,9 @@ def parse_bbox(text: str) -> BBox:
 def _check_bbox(bbox: BBox) -> BBox:
     w, s, e, n = (float(v) for v in bbox)
     if not all(math.isfinite(v) for v in (w, s, e, n)):
-        raise TerrainError(f"bbox={bbox!r} must be finite")
+        raise TerrainError(f"bbox={(w, s, e, n)} must be finite")
     if not (w < e and s < n):
-        raise TerrainError(f"bbox={bbox!r} needs W < E and S < N")
+        raise TerrainError(f"bbox={(w, s, e, n)} needs W < E and S < N")
     return w, s, e, n
 
 
@@ -183,7 +183,7 @@ def _read_png(path: Path, z_range, cell_size_m) -> Heightmap:
         z_range = tuple(meta["z_range_m"])
     z_min, z_max = (float(v) for v in z_range)
     if not (math.isfinite(z_min) and math.isfinite(z_max) and z_max > z_min):
-        raise TerrainError(f"z_range={z_range!r} must be finite with z_max > z_min")
+        raise TerrainError(f"z_range={(z_min, z_max)} must be finite with z_max > z_min")
     if meta is not None and meta.get("bit_depth", bits) != bits:
         raise TerrainError(
             f"PNG {path.name} is {bits}-bit but its sidecar says {meta['bit_depth']}"

@@ -111,11 +111,9 @@ def load_preset_config(name: str) -> TerrainPreset:
     try:
         return TerrainPreset.model_validate(data)
     except ValidationError as exc:
-        errs = "; ".join(
-            f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']} (got {e.get('input')!r})"
-            for e in exc.errors()
-        )
-        raise ConfigError(f"preset {path.name}: {errs}") from exc
+        from mjtestbed.icd import format_validation_error
+
+        raise ConfigError(f"preset {path.name}: {format_validation_error(exc)}") from exc
 
 
 def generate(

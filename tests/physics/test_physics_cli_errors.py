@@ -66,3 +66,11 @@ def test_model_from_flags_and_positive_flag():
     assert positive_flag(None, "--x") is None and positive_flag(0.25, "--x") == 0.25
     with pytest.raises(ConfigError, match=r"--x=inf must be a finite length > 0 m"):
         positive_flag(float("inf"), "--x")
+
+
+def test_vehicle_config_file_errors_name_each_field_and_value(tmp_path: Path):
+    path = tmp_path / "platform.toml"
+    path.write_text("[vehicle]\nwheels = 6\nslope_max_deg = -5.0\n")
+    line = _fails("vehicle", "climb", "--slope-deg", "5", "--config", str(path))
+    assert "platform.toml [vehicle]: slope_max_deg=-5.0: Input should be greater than 0" in line
+    assert "wheels=6: Extra inputs are not permitted" in line

@@ -121,3 +121,11 @@ def test_resample_keeps_the_extent_with_the_nearest_whole_number_of_cells(tmp_pa
     summary = json.loads(proc.stdout)
     assert summary["shape"] == [33, 33]
     assert summary["cell_size_m"] == pytest.approx([1.96875, 1.96875])
+
+
+def test_bad_preset_file_names_each_field_and_value(tmp_path: Path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("size = 100\ncell_size_m = -1.0\n[noise]\noctaves = 3\nwobble = 2\n")
+    line = _fails("analyze", "--preset", str(bad))
+    assert "preset bad.toml: cell_size_m=-1.0: Input should be greater than 0" in line
+    assert "noise.wobble=2: Extra inputs are not permitted" in line
