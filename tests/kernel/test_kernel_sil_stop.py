@@ -10,6 +10,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from mjtestbed.transport.udp import ManifestReceiver
 
 ENV = dict(os.environ, MUJOCO_GL="disable")
@@ -57,7 +59,8 @@ def test_external_physics_without_telemetry_honours_duration():
     assert "before any telemetry arrived" in r.stderr
 
 
-def test_external_physics_waiting_for_telemetry_ends_on_sigint():
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_external_physics_waiting_for_telemetry_ends_on_a_signal(sig):
     with ManifestReceiver("127.0.0.1", 0) as listener:
         proc = subprocess.Popen(
             _sil_cmd(
@@ -82,7 +85,7 @@ def test_external_physics_waiting_for_telemetry_ends_on_sigint():
                 listener.wait(0.2)
                 spawns += sum(1 for m in listener.poll() if m.tick == 0)
             assert spawns >= 3, "no spawn manifests arrived: the session is not waiting"
-            proc.send_signal(signal.SIGINT)
+            proc.send_signal(sig)
             out, err = proc.communicate(timeout=WAIT_LIMIT_S)
         finally:
             if proc.poll() is None:
