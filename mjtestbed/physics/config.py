@@ -81,6 +81,29 @@ class VehicleConfig(BaseModel):
         gt=0.0,
         description="Seconds commanded-but-barely-moving before `immobilised` is raised.",
     )
+    immobile_progress_m: float = Field(
+        2.0,
+        ge=0.0,
+        description=(
+            "Forward progress (m, hull displacement along its heading, signed by the command "
+            "direction) below which a vehicle commanded to move for the whole "
+            "`immobile_progress_window_s` is immobilised, even if it slides or slews; 0 disables."
+        ),
+    )
+    immobile_progress_window_s: float = Field(
+        10.0,
+        gt=0.0,
+        description="Window (s of sim time) over which forward progress is measured.",
+    )
+    immobile_progress_samples: int = Field(
+        20,
+        ge=2,
+        le=1000,
+        description=(
+            "Positions sampled over the window (a ring buffer); one every "
+            "window / samples seconds of sim time."
+        ),
+    )
     tip_over_deg: float = Field(
         60.0,
         gt=0.0,

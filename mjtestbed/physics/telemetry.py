@@ -40,7 +40,9 @@ class VehicleTelemetry:
         wheel_contacts: number of the vehicle's 10 road wheels in contact with anything
             (the raised sprockets and idlers are not counted).
         immobilised: commanded to move (a track command above ``immobile_command_mps``) yet
-            slower than ``immobile_speed_mps`` for ``immobile_time_s``, or tipped over.
+            slower than ``immobile_speed_mps`` for ``immobile_time_s``; or commanded to move
+            for ``immobile_progress_window_s`` with under ``immobile_progress_m`` of forward
+            progress (sliding or slewing with spinning tracks); or tipped over.
         tipped_over: hull tilt from vertical beyond ``tip_over_deg``.
         commanded_left_mps: left track speed command in m/s.
         commanded_right_mps: right track speed command in m/s.

@@ -152,7 +152,7 @@ class TrackedVehicle:
         self.road_wheel_pos_hull = np.array(
             [model.body_pos[b] for b in self.road_wheel_body_ids], dtype=np.float64
         )
-        self._immobile_s = 0.0
+        self._reset_immobile()
 
     # commands -----------------------------------------------------------------------------
     @property
@@ -250,8 +250,58 @@ class TrackedVehicle:
         """True when the hull tilt exceeds ``tip_over_deg``."""
         return self.tilt_deg() > self.config.tip_over_deg
 
+    def _reset_immobile(self) -> None:
+        """Clear the stall timer and the progress ring buffer (after a placement or settle)."""
+        self._immobile_s = 0.0
+        self._commanded_s = 0.0
+        self._sample_clock_s = 0.0
+        self._progress_inc = np.zeros(self.config.immobile_progress_samples, dtype=np.float64)
+        self._progress_k = 0
+        self._progress_filled = 0
+        self._last_xy: np.ndarray | None = None
+        self._last_fwd: np.ndarray | None = None
+        self._no_progress = False
+
+    def _hull_forward_xy(self) -> np.ndarray:
+        """Unit vector of the hull's forward axis projected on the ground plane, shape (2,)."""
+        m = self._data.xmat[self.hull_body_id]
+        fwd = np.array([m[0], m[3]], dtype=np.float64)
+        norm = float(np.hypot(fwd[0], fwd[1]))
+        if norm < 1e-6:  # nose straight up or down: keep the last heading
+            return self._last_fwd if self._last_fwd is not None else np.array([1.0, 0.0])
+        return fwd / norm
+
+    def _sample_progress(self, left: float, right: float) -> None:
+        """Push one forward-progress increment into the ring buffer and re-evaluate it."""
+        xy = self._data.xpos[self.hull_body_id][:2].astype(np.float64)
+        fwd = self._hull_forward_xy()
+        if self._last_xy is not None and self._last_fwd is not None:
+            u = fwd + self._last_fwd
+            norm = float(np.hypot(u[0], u[1]))
+            u = u / norm if norm > 1e-6 else fwd
+            sign = 1.0 if left + right >= 0.0 else -1.0
+            self._progress_inc[self._progress_k] = sign * float(np.dot(xy - self._last_xy, u))
+            self._progress_k = (self._progress_k + 1) % self._progress_inc.size
+            self._progress_filled = min(self._progress_filled + 1, self._progress_inc.size)
+        self._last_xy, self._last_fwd = xy, fwd
+        cfg = self.config
+        self._no_progress = (
+            cfg.immobile_progress_m > 0.0
+            and self._progress_filled == self._progress_inc.size
+            and self._commanded_s >= cfg.immobile_progress_window_s - 1e-9
+            and float(self._progress_inc.sum()) < cfg.immobile_progress_m
+        )
+
     def _update_immobile(self, dt_s: float) -> None:
-        """Advance the commanded-but-stalled timer by ``dt_s`` seconds."""
+        """Advance the stall timer and the progress sampler by ``dt_s`` seconds of sim time.
+
+        Two rules, either of which immobilises: commanded to move yet slower than
+        ``immobile_speed_mps`` for ``immobile_time_s``; or commanded to move for the whole
+        ``immobile_progress_window_s`` with less than ``immobile_progress_m`` of forward
+        progress (hull displacement along its heading, negative when sliding back). The
+        second catches a hull that slides and slews on a slope while its tracks spin.
+        Positions are sampled every window / ``immobile_progress_samples`` seconds.
+        """
         left, right = self.command_mps
         commanded = max(abs(left), abs(right)) > self.config.immobile_command_mps
         lin = self._data.qvel[self.dof_adr : self.dof_adr + 3]
@@ -260,11 +310,23 @@ class TrackedVehicle:
             self._immobile_s += dt_s
         else:
             self._immobile_s = 0.0
+        self._commanded_s = self._commanded_s + dt_s if commanded else 0.0
+        interval = self.config.immobile_progress_window_s / self.config.immobile_progress_samples
+        self._sample_clock_s += dt_s
+        if self._last_xy is None or self._sample_clock_s >= interval - 1e-9:
+            self._sample_clock_s = max(0.0, self._sample_clock_s - interval)
+            self._sample_progress(left, right)
+        if not commanded:
+            self._no_progress = False
 
     @property
     def immobilised(self) -> bool:
-        """Commanded to move yet barely moving for ``immobile_time_s``, or tipped over."""
-        return self._immobile_s >= self.config.immobile_time_s or self.tipped_over()
+        """Stalled (slow for ``immobile_time_s``), no progress over the window, or tipped over."""
+        return (
+            self._immobile_s >= self.config.immobile_time_s
+            or self._no_progress
+            or self.tipped_over()
+        )
 
 
 def slip_ratio(track_mps: float, ground_mps: float, eps_mps: float = 0.05) -> float:

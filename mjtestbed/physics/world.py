@@ -230,7 +230,7 @@ class PhysicsWorld:
                 qpos[qa] = self.model.qpos0[qa]
                 qvel[da] = 0.0
         v.stop()
-        v._immobile_s = 0.0
+        v._reset_immobile()
 
     def respawn(self, vehicle_id: int, spawn: SpawnLike, settle: bool = True) -> None:
         """Place a vehicle again and (by default) settle the world.
@@ -251,7 +251,7 @@ class PhysicsWorld:
         if n > 0:
             self.step(n)
         for v in self.vehicles:
-            v._immobile_s = 0.0
+            v._reset_immobile()
 
     # commands -----------------------------------------------------------------------------
     def set_tracks(self, vehicle_id: int, left_mps: float, right_mps: float) -> None:
