@@ -91,12 +91,15 @@ class VehicleConfig(BaseModel):
         ),
     )
     immobile_progress_window_s: float = Field(
-        10.0,
+        45.0,
         gt=0.0,
-        description="Window (s of sim time) over which forward progress is measured.",
+        description=(
+            "Window (s of sim time) over which forward progress is measured; long enough that "
+            "a stall the vehicle recovers from on its own (up to ~40 s in Experiment B) passes."
+        ),
     )
     immobile_progress_samples: int = Field(
-        20,
+        45,
         ge=2,
         le=1000,
         description=(

@@ -13,7 +13,7 @@ from mjtestbed.terrain.heightmap import Heightmap
 
 
 def test_spinning_tracks_on_35_degree_ramp_immobilised_within_the_window():
-    cfg = VehicleConfig()
+    cfg = VehicleConfig(immobile_progress_window_s=10.0, immobile_progress_samples=20)
     hm = ramp_heightmap(35.0, length_m=100.0)  # above the 29° gradeability: it slides back
     world = PhysicsWorld(hm, [(90.0, 8.0, 0.0)], vehicle=cfg)  # facing up-slope (east)
     world.set_tracks(0, 3.0, 3.0)
@@ -39,7 +39,8 @@ def test_spinning_tracks_on_35_degree_ramp_immobilised_within_the_window():
 
 def test_normal_driving_on_flat_ground_is_never_immobilised():
     hm = Heightmap.from_array(np.zeros((201, 201), np.float32), 1.0)  # 200 m square
-    world = PhysicsWorld(hm, [(100.0, 100.0, 0.0)])
+    short = VehicleConfig(immobile_progress_window_s=10.0, immobile_progress_samples=20)
+    world = PhysicsWorld(hm, [(100.0, 100.0, 0.0)], vehicle=short)  # 10 s window: strict
     schedule = [(2.0, 0.1, 15.0), (0.0, 0.0, 5.0), (1.0, -0.05, 10.0), (3.0, 0.15, 10.0)]
     for speed, yaw, duration in schedule:  # a 20 m circle, a halt, slow and brisk curves
         world.set_twist(0, speed, yaw)
@@ -51,7 +52,7 @@ def test_normal_driving_on_flat_ground_is_never_immobilised():
 
 def test_progress_rule_can_be_disabled_and_is_validated(tmp_path):
     hm = ramp_heightmap(35.0, length_m=100.0)
-    off = VehicleConfig(immobile_progress_m=0.0)
+    off = VehicleConfig(immobile_progress_m=0.0, immobile_progress_window_s=10.0)
     world = PhysicsWorld(hm, [(90.0, 8.0, 0.0)], vehicle=off)
     world.set_tracks(0, 3.0, 3.0)
     world.advance(11.0)
