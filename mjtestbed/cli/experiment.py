@@ -122,94 +122,36 @@ def _run(
         _err.print(f"[yellow]{len(failed)} shape check(s) failed[/]; see tables.md")
 
 
-@app.command("a")
-def experiment_a(
-    config: Path | None = _CONFIG,
-    seed: int | None = _SEED,
-    runs: int | None = _RUNS,
-    workers: int | None = _WORKERS,
-    backend: str = _BACKEND,
-    ray_address: str | None = _RAY,
-    physics: str | None = _PHYSICS,
-    out: Path | None = _OUT,
-    resume: bool = _RESUME,
-    as_json: bool = _JSON,
-    progress: bool = _PROGRESS,
-) -> None:
-    """Experiment A: uniform-random vs terrain-aware spawns on high_relief, plus MuJoCo probes."""
-    _run(
-        "a",
-        config,
-        seed,
-        runs,
-        workers,
-        backend,
-        ray_address,
-        physics,
-        out,
-        resume,
-        as_json,
-        progress,
-    )
+def _register_command(name: str, summary: str) -> None:
+    """Add ``mjtestbed experiment NAME``; the three experiments share one set of options."""
+
+    def command(
+        config: Path | None = _CONFIG,
+        seed: int | None = _SEED,
+        runs: int | None = _RUNS,
+        workers: int | None = _WORKERS,
+        backend: str = _BACKEND,
+        ray_address: str | None = _RAY,
+        physics: str | None = _PHYSICS,
+        out: Path | None = _OUT,
+        resume: bool = _RESUME,
+        as_json: bool = _JSON,
+        progress: bool = _PROGRESS,
+    ) -> None:
+        _run(
+            name, config, seed, runs, workers, backend, ray_address, physics, out, resume,
+            as_json, progress,
+        )  # fmt: skip
+
+    command.__doc__ = summary
+    app.command(name)(command)
 
 
-@app.command("b")
-def experiment_b(
-    config: Path | None = _CONFIG,
-    seed: int | None = _SEED,
-    runs: int | None = _RUNS,
-    workers: int | None = _WORKERS,
-    backend: str = _BACKEND,
-    ray_address: str | None = _RAY,
-    physics: str | None = _PHYSICS,
-    out: Path | None = _OUT,
-    resume: bool = _RESUME,
-    as_json: bool = _JSON,
-    progress: bool = _PROGRESS,
-) -> None:
-    """Experiment B: permissive (0%) vs contested (40% interdiction) supply runs."""
-    _run(
-        "b",
-        config,
-        seed,
-        runs,
-        workers,
-        backend,
-        ray_address,
-        physics,
-        out,
-        resume,
-        as_json,
-        progress,
-    )
-
-
-@app.command("sensitivity")
-def experiment_sensitivity(
-    config: Path | None = _CONFIG,
-    seed: int | None = _SEED,
-    runs: int | None = _RUNS,
-    workers: int | None = _WORKERS,
-    backend: str = _BACKEND,
-    ray_address: str | None = _RAY,
-    physics: str | None = _PHYSICS,
-    out: Path | None = _OUT,
-    resume: bool = _RESUME,
-    as_json: bool = _JSON,
-    progress: bool = _PROGRESS,
-) -> None:
-    """Sensitivity: θ_max 15-45°, key percentile 50-95, interdiction 0-60% for each planner."""
-    _run(
-        "sensitivity",
-        config,
-        seed,
-        runs,
-        workers,
-        backend,
-        ray_address,
-        physics,
-        out,
-        resume,
-        as_json,
-        progress,
-    )
+_register_command(
+    "a", "Experiment A: uniform-random vs terrain-aware spawns on high_relief, plus MuJoCo probes."
+)
+_register_command("b", "Experiment B: permissive (0%) vs contested (40% interdiction) supply runs.")
+_register_command(
+    "sensitivity",
+    "Sensitivity: θ_max 15-45°, key percentile 50-95, interdiction 0-60% for each planner.",
+)
