@@ -54,6 +54,7 @@ __all__ = [
     "EventPayload",
     "EventTopic",
     "EventType",
+    "GeoOrigin",
     "IcdError",
     "IcdParseError",
     "Message",
@@ -113,6 +114,8 @@ class EntityKind(StrEnum):
     OBSTACLE = "OBSTACLE"
     WAYPOINT = "WAYPOINT"
     GOAL = "GOAL"
+    FOREIGN_ENTITY = "FOREIGN_ENTITY"
+    """An entity of another simulation (DIS), read-only and dead-reckoned by the kernel."""
 
 
 class TelemetrySource(StrEnum):
@@ -529,6 +532,24 @@ class WorldBounds(_Part):
         return self  # pragma: no cover - unreachable
 
 
+class GeoOrigin(_Part):
+    """Where the world frame is on the Earth (WGS-84): read with ``mjtestbed.terrain.geo``."""
+
+    lat_deg: StrictFloat = Field(
+        ge=-90.0, le=90.0, description="Latitude of the world point (0, 0, 0), deg north."
+    )
+    lon_deg: StrictFloat = Field(
+        ge=-180.0, le=180.0, description="Longitude of the world point (0, 0, 0), deg east."
+    )
+    alt_m: StrictFloat = Field(description="Height above the WGS-84 ellipsoid of world z = 0, m.")
+    crs: str = Field(
+        min_length=1,
+        max_length=4096,
+        description="Map projection of world (x, y): a PROJ string, EPSG code or WKT; world z "
+        "is height above alt_m.",
+    )
+
+
 class EnvironmentState(_Part):
     """Environment of the operating area at this tick."""
 
@@ -613,6 +634,9 @@ class ScenarioManifest(Message):
     )
     constraints: ActiveConstraints = Field(
         default_factory=ActiveConstraints, description="Constraints in force."
+    )
+    geo_origin: GeoOrigin | None = Field(
+        None, description="Georeference of the world frame (optional; sessions with DIS send it)."
     )
 
     def _check(self) -> None:
