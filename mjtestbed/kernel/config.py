@@ -17,6 +17,7 @@ from mjtestbed.errors import ConfigError
 from mjtestbed.logistics.constraints import ConstraintConfig
 from mjtestbed.logistics.manager import LogisticsConfig as _ManagerLogisticsConfig
 from mjtestbed.paths import data_dir
+from mjtestbed.terrain.geo import GeoConfig
 from mjtestbed.terrain.presets import TerrainPreset
 
 DEFAULT_CONFIG_NAME = "supply_run.toml"
@@ -58,6 +59,10 @@ class TerrainConfig(BaseModel):
         0.4,
         gt=0,
         description="Cell size the MuJoCo heightfield is resampled to, m (None keeps the map's).",
+    )
+    geo: GeoConfig = Field(
+        default_factory=GeoConfig,
+        description="Geodetic origin of a map without a CRS, and the height datum (DIS).",
     )
 
     @model_validator(mode="after")
@@ -255,12 +260,14 @@ class EpisodeConfig(BaseModel):
     def config_hash(self) -> str:
         """First 16 hex digits of the SHA-256 of the canonical JSON of this config.
 
-        ``sensing`` is left out while it has its defaults, so configs written before the
-        section existed keep their hash.
+        ``sensing`` and ``terrain.geo`` are left out while they have their defaults, so
+        configs written before those sections existed keep their hash.
         """
         data = self.model_dump(mode="json")
         if self.sensing == SensingConfig():
             del data["sensing"]
+        if self.terrain.geo == GeoConfig():
+            del data["terrain"]["geo"]
         canon = json.dumps(data, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(canon.encode()).hexdigest()[:16]
 
