@@ -62,6 +62,20 @@ def sil(
     sut: Annotated[
         str | None, typer.Option(help="Built-in SUT for the lead (external commands override).")
     ] = None,
+    dis_to: Annotated[
+        list[str] | None,
+        typer.Option(help="DIS: send Entity State PDUs to HOST:PORT (repeatable; broadcast ok)."),
+    ] = None,
+    dis_listen: Annotated[
+        str | None, typer.Option(help="DIS: receive the exercise's PDUs on HOST:PORT.")
+    ] = None,
+    dis_exercise: Annotated[int | None, typer.Option(help="DIS exercise id (default 1).")] = None,
+    dis_site: Annotated[int | None, typer.Option(help="DIS site id (default 1).")] = None,
+    dis_app: Annotated[int | None, typer.Option(help="DIS application id (default 1).")] = None,
+    dis_config: Annotated[
+        Path | None,
+        typer.Option(help="DIS settings TOML (thresholds, entity types; see docs/dis.md)."),
+    ] = None,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the statistics as one JSON object.")
     ] = False,
@@ -79,6 +93,22 @@ def sil(
             f"--physical {n_phys} is more than the {n - 1} follower(s) of --entities {n} "
             f"(the convoy is 1 lead + {n - 1} followers): raise --entities or lower --physical"
         )
+    dis = None
+    dis_options = {
+        "--dis-exercise": dis_exercise,
+        "--dis-site": dis_site,
+        "--dis-app": dis_app,
+        "--dis-config": dis_config,
+    }
+    if not (dis_to or dis_listen) and any(v is not None for v in dis_options.values()):
+        given = ", ".join(k for k, v in dis_options.items() if v is not None)
+        raise ConfigError(f"{given} need --dis-to or --dis-listen (the DIS bridge is off)")
+    if dis_to or dis_listen:
+        from mjtestbed.transport.dis import load_dis_settings
+
+        dis = load_dis_settings(
+            dis_config, exercise=dis_exercise, site=dis_site, application=dis_app
+        )
     session = SilSession(
         cfg,
         seed,
@@ -93,6 +123,9 @@ def sil(
         physics=physics,
         runner_command_to=runner_command_to,
         sut=sut,
+        dis=dis,
+        dis_to=dis_to or (),
+        dis_listen=dis_listen,
     )
     signal.signal(signal.SIGINT, session.stop)
     signal.signal(signal.SIGTERM, session.stop)

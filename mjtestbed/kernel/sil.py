@@ -320,6 +320,7 @@ class SilStats:
     outcome: str | None = None
     threat_level: str = "LOW"
     wall_s: float = 0.0
+    dis: dict[str, Any] | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready dict."""
@@ -347,6 +348,10 @@ class SilSession:
         runner_command_to: with ``physics="external"``, where to send drive commands.
         sut: the built-in SUT driving the lead unless external commands arrive.
         host: bind address of the kernel's sockets.
+        dis: DIS identity and rules (:class:`~mjtestbed.transport.dis.DisSettings`); the
+            bridge runs when ``dis_to`` or ``dis_listen`` is given.
+        dis_to: ``host:port`` targets of our Entity State PDUs.
+        dis_listen: ``host:port`` to receive the exercise's PDUs on.
     """
 
     def __init__(
@@ -366,6 +371,9 @@ class SilSession:
         runner_command_to: str | None = None,
         sut: str | None = None,
         host: str = "127.0.0.1",
+        dis: Any | None = None,
+        dis_to: Sequence[str] = (),
+        dis_listen: str | None = None,
     ) -> None:
         if not 1.0 <= rate_hz <= 1000.0:
             raise ConfigError(f"rate={rate_hz} Hz is outside [1, 1000]")
@@ -392,6 +400,9 @@ class SilSession:
         self.physics = physics
         self.runner_command_to = runner_command_to
         self.host = host
+        self.dis_settings = dis
+        self.dis_to = list(dis_to)
+        self.dis_listen = dis_listen
         self.stats = SilStats()
         self._stop = False
         self._runner: subprocess.Popen | None = None
@@ -448,6 +459,25 @@ class SilSession:
         if path:
             Path(path).unlink(missing_ok=True)
 
+    def _dis_bridge(self, kernel: Any) -> Any:
+        """The DIS bridge of this session (georeferenced on the kernel's map), or None."""
+        if not self.dis_to and self.dis_listen is None:
+            return None
+        from mjtestbed.terrain.geo import georeference_for
+        from mjtestbed.transport.dis import DisBridge, DisSettings
+
+        geo = georeference_for(kernel.scenario.heightmap, self.config.terrain.geo)
+        settings = self.dis_settings if self.dis_settings is not None else DisSettings()
+        return DisBridge(settings, geo, send_to=self.dis_to, listen=self.dis_listen)
+
+    @staticmethod
+    def _with_dis(dis: Any, manifest: Any) -> Any:
+        """Send our PDUs due for ``manifest``; the manifest with georeference and foreign ones."""
+        if dis is None:
+            return manifest
+        dis.publish(manifest)
+        return dis.augment(manifest)
+
     def run(self) -> SilStats:
         """Run the session; returns its statistics. Never leaves the runner behind."""
         from mjtestbed.kernel.kernel import EnvironmentLogicKernel
@@ -468,6 +498,7 @@ class SilSession:
         latest_cmd: dict[str, SutCommand] = {}
         backend = None
         kernel = None
+        dis = None  # the DisBridge, once the kernel (and so the map) exists
         t_start = time.monotonic()
 
         def should_stop() -> bool:
@@ -503,9 +534,9 @@ class SilSession:
                 return latest_cmd
 
             def event_source(_tick: int):
-                if subscriber is None:
-                    return []
-                evs = subscriber.poll()
+                evs = subscriber.poll() if subscriber is not None else []
+                if dis is not None:
+                    evs.extend(dis.events(_tick, self.config.scenario_id, _tick / self.rate_hz))
                 self.stats.events_received += len(evs)
                 return evs
 
@@ -517,6 +548,7 @@ class SilSession:
                 command_source=command_source,
                 stop_at_outcome=False,
             )
+            dis = self._dis_bridge(kernel)
             if self.physics == "external":
                 # An external engine learns the spawn poses only from a manifest: publish tick 0
                 # (the spawn state) at the session rate until its first telemetry arrives.
@@ -533,13 +565,13 @@ class SilSession:
                 log.warning("%s: no ticks were run", exc)
                 return self.stats
             self.stats.entities = len(manifest.entities)
-            publisher.send(manifest)
+            publisher.send(self._with_dis(dis, manifest))
             t_start = time.monotonic()
             n_ticks = None if self.duration_s is None else round(self.duration_s * self.rate_hz)
             while not self._stop and (n_ticks is None or kernel.tick < n_ticks):
                 rec = kernel.step()
                 self.stats.events_applied += sum(1 for e in rec.events if e.result == "APPLIED")
-                publisher.publish(rec.manifest)
+                publisher.publish(self._with_dis(dis, rec.manifest))
                 if self._runner is not None and self._runner.poll() is not None:
                     log.warning("the physics runner exited (code %s)", self._runner.returncode)
                     break
@@ -561,6 +593,9 @@ class SilSession:
                 "events": dict(subscriber.malformed) if subscriber is not None else {},
             }
             self._stop_runner()
+            if dis is not None:
+                dis.close()  # tells the exercise our entities left
+                self.stats.dis = dis.stats()
             for closable in (backend, telemetry, commands, publisher, subscriber):
                 if closable is not None:
                     closable.close()
