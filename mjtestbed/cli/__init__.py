@@ -33,6 +33,7 @@ def _root(
 
 def _register() -> None:
     """Attach each area's commands; every area module owns its own commands."""
+    from mjtestbed.cli import dis as dis_cli
     from mjtestbed.cli import episode as episode_cli
     from mjtestbed.cli import experiment as experiment_cli
     from mjtestbed.cli import icd as icd_cli
@@ -48,6 +49,7 @@ def _register() -> None:
     episode_cli.register(app)  # `episode run`, `replay`, `sil`
     app.command(name="twin")(twin_cli.twin)
     app.add_typer(experiment_cli.app, name="experiment")
+    app.add_typer(dis_cli.app, name="dis")  # `dis listen`
 
 
 _register()
