@@ -135,6 +135,12 @@ class TerrainAnalysis:
         key_threshold_m: P_k, the k-th percentile of all valid elevations (metres).
         method: ``"central"`` or ``"horn"``.
         heightmap: the analysed map.
+        classifier: ``"point"`` (the paper's per-cell classes) or ``"footprint"`` (see
+            :mod:`mjtestbed.terrain.mobility`).
+        footprint_radius_m: radius of the footprint disk, metres (0 for ``point``).
+        footprint_method: ``"plane"`` or ``"max"`` (None for ``point``).
+        footprint_slope_deg: ``(rows, cols)`` float32 footprint slope in degrees (None for
+            ``point``).
     """
 
     slope_deg: np.ndarray
@@ -144,6 +150,15 @@ class TerrainAnalysis:
     key_threshold_m: float
     method: str
     heightmap: Heightmap
+    classifier: str = "point"
+    footprint_radius_m: float = 0.0
+    footprint_method: str | None = None
+    footprint_slope_deg: np.ndarray | None = None
+
+    @property
+    def mobility_slope_deg(self) -> np.ndarray:
+        """The slope the classes compare with θ_max: footprint slope, or the point slope."""
+        return self.slope_deg if self.footprint_slope_deg is None else self.footprint_slope_deg
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -202,7 +217,8 @@ class TerrainAnalysis:
         (``NO_GO``, ``KEY_TERRAIN``, ``MOBILITY_CORRIDOR``, shares of all cells), ``slope_deg``
         (``mean``, ``p50``, ``p95``, ``max`` over valid cells), ``elevation_m`` (``min``,
         ``max`` over valid cells), ``c_free``, ``slope_max_deg``, ``key_percentile``,
-        ``key_threshold_m``, ``method``.
+        ``key_threshold_m``, ``method``, ``classifier``, ``footprint_radius_m``,
+        ``footprint_method``.
         """
         hm = self.heightmap
         counts = np.bincount(self.classes.ravel(), minlength=3)
@@ -228,6 +244,9 @@ class TerrainAnalysis:
             "key_percentile": float(self.key_percentile),
             "key_threshold_m": float(self.key_threshold_m),
             "method": self.method,
+            "classifier": self.classifier,
+            "footprint_radius_m": float(self.footprint_radius_m),
+            "footprint_method": self.footprint_method,
         }
 
 
