@@ -4,8 +4,9 @@ Every message carries the header ``schema_version``, ``scenario_id``, ``tick`` a
 ``sim_time_s``. Models are frozen and strict: unknown fields are rejected, floats must be finite,
 integers and booleans are not coerced from other types, enums accept only their listed values.
 Construction from Python raises :class:`pydantic.ValidationError` (it names the field location
-and the rule); a UDP message too large for one datagram raises :class:`IcdError` naming the
-entity count; the ``parse_*`` helpers raise :class:`IcdParseError` (an ``IcdError``) whose
+and the rule); a telemetry packet or command too large for one datagram, or a manifest over
+:data:`MAX_MANIFEST_BYTES`, raises :class:`IcdError` naming the entity count; the ``parse_*``
+helpers raise :class:`IcdParseError` (an ``IcdError``) whose
 ``reason`` tells why bytes from the wire were refused. ``bridge/README.md`` is the prose ICD.
 """
 
@@ -41,7 +42,9 @@ from mjtestbed.enums import EventTopic, EventType, OperationalStatus, ThreatLeve
 from mjtestbed.errors import IcdError
 
 __all__ = [
+    "ACCEPTED_SCHEMA_VERSIONS",
     "MAX_DATAGRAM_BYTES",
+    "MAX_MANIFEST_BYTES",
     "SCHEMA_VERSION",
     "WIRE_MESSAGES",
     "ActiveConstraints",
@@ -79,11 +82,22 @@ __all__ = [
     "schema_text",
 ]
 
-SCHEMA_VERSION = "1.0"
-"""Wire schema version (``MAJOR.MINOR``); receivers accept exactly this string."""
+SCHEMA_VERSION = "1.1"
+"""Wire schema version (``MAJOR.MINOR``) this code writes.
+
+1.1 added fragmented manifests (numbered parts, :mod:`mjtestbed.transport.fragment`); a 1.0
+message is a valid 1.1 message, so receivers accept every version in
+:data:`ACCEPTED_SCHEMA_VERSIONS` (see the compatibility policy in ``bridge/README.md``).
+"""
+
+ACCEPTED_SCHEMA_VERSIONS = ("1.0", "1.1")
+"""Versions a receiver accepts: its own MAJOR, every MINOR up to its own."""
 
 MAX_DATAGRAM_BYTES = 65_507
 """Largest UDP payload over IPv4 (65,535 − 8 UDP header − 20 IP header)."""
+
+MAX_MANIFEST_BYTES = 8 * 1024 * 1024
+"""Largest ScenarioManifest (JSON bytes); over one datagram it is sent as numbered parts."""
 
 QUAT_NORM_TOLERANCE = 1e-3
 """A quaternion is accepted when ``|‖q‖ − 1| <= QUAT_NORM_TOLERANCE``."""
@@ -91,7 +105,7 @@ QUAT_NORM_TOLERANCE = 1e-3
 _ID_PATTERN = r"^[!-~]+$"  # printable ASCII, no whitespace: trivially safe in C++ and file names
 _EVENT_TYPE_PATTERN = r"^[A-Z][A-Z0-9]*(_[A-Z0-9]+)*$"
 _MAX_ID_LEN = 64
-_MAX_ENTITIES = 4096  # per message (a datagram holds far fewer; files may hold more)
+_MAX_ENTITIES = 10_000  # per message (~160 fit a datagram; larger manifests go in parts)
 
 _CONFIG = ConfigDict(
     extra="forbid",
@@ -126,7 +140,13 @@ class TelemetrySource(StrEnum):
 
 
 class DropReason(StrEnum):
-    """Why a received datagram was refused (receivers count drops under these names)."""
+    """Why a received datagram (or a reassembled manifest) was refused.
+
+    Receivers count drops under these names. The first seven refuse a datagram or a manifest's
+    bytes; the last five belong to fragmented manifests (``bridge/README.md``): ``stale``,
+    ``duplicate`` and ``bad_part`` refuse one part, ``incomplete`` and ``digest`` one manifest
+    whose parts were discarded.
+    """
 
     OVERSIZED = "oversized"
     NON_UTF8 = "non_utf8"
@@ -135,6 +155,16 @@ class DropReason(StrEnum):
     NAN = "nan"
     VERSION = "version"
     SCHEMA_INVALID = "schema_invalid"
+    STALE = "stale"
+    """A part of a manifest older than one already delivered or abandoned."""
+    DUPLICATE = "duplicate"
+    """A part already held (or of a manifest just delivered)."""
+    BAD_PART = "bad_part"
+    """A part whose header is malformed or contradicts the other parts of its manifest."""
+    INCOMPLETE = "incomplete"
+    """A manifest with a part missing one period after its first part (or overtaken)."""
+    DIGEST = "digest"
+    """A manifest whose reassembled bytes do not match the CRC-32 of its parts' header."""
 
 
 class IcdParseError(IcdError):
@@ -244,9 +274,13 @@ class Message(BaseModel):
     DATAGRAM: ClassVar[bool] = False
     """True for messages sent as one UDP datagram (size-checked at construction)."""
 
-    schema_version: Literal["1.0"] = Field(
+    MAX_WIRE_BYTES: ClassVar[int | None] = None
+    """Size limit at construction for messages that are not one datagram (None: no limit)."""
+
+    schema_version: Literal["1.0", "1.1"] = Field(
         SCHEMA_VERSION,
-        description="Wire schema version, MAJOR.MINOR; receivers accept exactly this value.",
+        description="Wire schema version, MAJOR.MINOR: senders write 1.1; receivers accept "
+        "1.0 and 1.1 (same MAJOR, MINOR up to their own).",
     )
     scenario_id: Identifier = Field(
         description="Scenario (episode) identifier: 1-64 printable ASCII characters, no spaces."
@@ -270,7 +304,8 @@ class Message(BaseModel):
             return self
         data = self.__pydantic_serializer__.to_json(self, exclude_none=True)
         unbounded = bool(ctx is not None and ctx.get("unbounded"))
-        if self.DATAGRAM and len(data) > MAX_DATAGRAM_BYTES and not unbounded:
+        limit = MAX_DATAGRAM_BYTES if self.DATAGRAM else self.MAX_WIRE_BYTES
+        if limit is not None and len(data) > limit and not unbounded:
             raise IcdError(self._oversize_message(len(data)))
         object.__setattr__(
             self,
@@ -621,16 +656,22 @@ class EntityState(_Part):
 
 
 class ScenarioManifest(Message):
-    """One tick of the scenario, broadcast on UDP 3000: environment, entities, constraints."""
+    """One tick of the scenario, broadcast on UDP 3000: environment, entities, constraints.
 
-    DATAGRAM: ClassVar[bool] = True
+    A manifest that fits one datagram is sent as one; a larger one (about 160 entities and up)
+    as numbered parts that receivers reassemble (:mod:`mjtestbed.transport.fragment`).
+    """
+
+    DATAGRAM: ClassVar[bool] = False
+    MAX_WIRE_BYTES: ClassVar[int | None] = MAX_MANIFEST_BYTES
 
     world_bounds: WorldBounds = Field(description="World box; all entities lie inside it.")
     environment: EnvironmentState = Field(description="Environment at this tick.")
     entities: Annotated[
         tuple[EntityState, ...], _entity_list(EntityState, "quat_wxyz", "id", _MAX_ENTITIES)
     ] = Field(
-        description="Entities, unique ids (about 160 fit one datagram; see bridge/README.md).",
+        description="Entities, unique ids, at most 10,000 (about 160 fit one datagram; a larger "
+        "manifest is sent as numbered parts, see bridge/README.md).",
     )
     constraints: ActiveConstraints = Field(
         default_factory=ActiveConstraints, description="Constraints in force."
@@ -671,8 +712,8 @@ class ScenarioManifest(Message):
     def _oversize_message(self, n_bytes: int) -> str:
         return (
             f"ScenarioManifest with {len(self.entities)} entities serialises to {n_bytes:,} bytes, "
-            f"over the UDP datagram limit of {MAX_DATAGRAM_BYTES:,} bytes; send fewer entities "
-            "per manifest (see bridge/README.md for the measured maximum)"
+            f"over the manifest limit of {MAX_MANIFEST_BYTES:,} bytes; send fewer entities "
+            "per manifest"
         )
 
 

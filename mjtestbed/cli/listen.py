@@ -1,4 +1,8 @@
-"""``mjtestbed listen``: validate a ScenarioManifest stream on UDP and print a verdict."""
+"""``mjtestbed listen``: validate a ScenarioManifest stream on UDP and print a verdict.
+
+Fragmented manifests (ICD 1.1) are reassembled; by default the fast codec
+(:mod:`mjtestbed.icd_fast`) validates them, ``--codec pydantic`` uses the reference models.
+"""
 
 from __future__ import annotations
 
@@ -7,11 +11,14 @@ import signal
 import sys
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from types import FrameType
 from typing import Annotated, Any
 
 import typer
 
+from mjtestbed import icd_fast
+from mjtestbed.errors import ConfigError
 from mjtestbed.icd import DropReason, ScenarioManifest
 from mjtestbed.transport.udp import DEFAULT_HOST, MANIFEST_PORT, ManifestReceiver
 
@@ -32,7 +39,7 @@ class StreamSummary:
     ticks_missing: int = 0
     ticks_out_of_order: int = 0
 
-    def add(self, msg: ScenarioManifest, t: float) -> None:
+    def add(self, msg: Any, t: float) -> None:
         """Account for one valid manifest that arrived at monotonic time ``t``."""
         self.manifests += 1
         self.first_s = t if self.first_s is None else self.first_s
@@ -90,14 +97,34 @@ def listen(
         bool,
         typer.Option("--json", help="Print each valid manifest as one JSON line on stdout."),
     ] = False,
+    summary_json: Annotated[
+        bool,
+        typer.Option("--summary-json", help="Print only the summary, as one JSON line on stdout."),
+    ] = False,
+    codec: Annotated[
+        str,
+        typer.Option(help="Validator: fast (msgspec structs, same verdicts) or pydantic."),
+    ] = "fast",
+    log_arrivals: Annotated[
+        Path | None,
+        typer.Option(
+            help="Write 'tick scenario_id t_monotonic_s' per valid manifest (latency studies)."
+        ),
+    ] = None,
 ) -> None:
     """Validate the ScenarioManifest stream on UDP and print a summary and a verdict.
 
-    Stops after --count valid manifests, after --duration seconds, or on Ctrl-C (SIGINT) or
-    SIGTERM. Exit status: 0 when every datagram was a valid manifest, 1 when any was refused
-    or nothing arrived. With --json, the summary goes to stderr as one JSON line.
+    Manifests sent in numbered parts are reassembled first. Stops after --count valid
+    manifests, after --duration seconds, or on Ctrl-C (SIGINT) or SIGTERM. Exit status: 0 when
+    every datagram was a valid manifest or part of one, 1 when any was refused (or a manifest
+    stayed incomplete) or nothing arrived. With --json, the summary goes to stderr as one JSON
+    line. --log-arrivals stamps each manifest once it is reassembled and validated, on the
+    system's monotonic clock (the one ``time.monotonic()`` reads in every process).
     """
-    rx = ManifestReceiver(host, port)
+    if codec not in ("fast", "pydantic"):
+        raise ConfigError(f"--codec {codec!r} must be fast or pydantic")
+    rx = ManifestReceiver(host, port, fast=codec == "fast")
+    arrivals = None if log_arrivals is None else open(log_arrivals, "w")
     bound_host, bound_port = rx.address
     print(f"listening on {bound_host}:{bound_port} (UDP)", file=sys.stderr, flush=True)
 
@@ -118,18 +145,21 @@ def listen(
             if remaining is not None and remaining <= 0:
                 break
             rx.wait(0.1 if remaining is None else min(0.1, remaining))
+            got = rx.poll()
             arrived = time.monotonic()
-            for msg in rx.poll():
+            for msg in got:
                 summary.add(msg, arrived)
+                if arrivals is not None:
+                    arrivals.write(f"{msg.tick} {msg.scenario_id} {arrived:.6f}\n")
                 if json_lines:
-                    out.write(msg.to_json())
+                    out.write(_wire_text(msg))
                     out.write("\n")
                 if count is not None and summary.manifests >= count:
                     stop["flag"] = True
                     break
             if json_lines:
                 out.flush()
-            elif arrived >= next_status:
+            elif arrived >= next_status and not summary_json:
                 next_status = arrived + 1.0
                 rate = summary.rate_hz
                 ents = "-" if summary.entities_last is None else summary.entities_last
@@ -146,6 +176,8 @@ def listen(
         elapsed = time.monotonic() - start
         stats = rx.stats.as_dict()
         rx.close()
+        if arrivals is not None:
+            arrivals.close()
 
     dropped: dict[str, int] = stats["dropped"]  # type: ignore[assignment]
     verdict, code = _verdict(summary, dropped)
@@ -153,6 +185,10 @@ def listen(
         "listened_s": round(elapsed, 3),
         "address": f"{bound_host}:{bound_port}",
         "datagrams": stats["datagrams"],
+        "parts": stats["parts"],
+        "pending_manifests": stats["pending"],
+        "joined_mid_manifest": stats["joined_mid_manifest"],
+        "codec": codec,
         "valid_manifests": summary.manifests,
         "rate_hz": None if summary.rate_hz is None else round(summary.rate_hz, 3),
         "entities": {
@@ -168,11 +204,19 @@ def listen(
         "invalid_total": sum(dropped.values()),
         "verdict": verdict,
     }
-    if json_lines:
+    if summary_json:
+        print(json.dumps({"summary": report}), flush=True)
+    elif json_lines:
         print(json.dumps({"summary": report}), file=sys.stderr, flush=True)
     else:
         _print_summary(report, rx.stats.last_error)
     raise typer.Exit(code)
+
+
+def _wire_text(msg: Any) -> str:
+    if isinstance(msg, ScenarioManifest):
+        return msg.to_json()
+    return icd_fast.encode(msg).decode("utf-8")
 
 
 def _print_summary(report: dict[str, Any], last_error: dict[str, str]) -> None:
@@ -181,7 +225,8 @@ def _print_summary(report: dict[str, Any], last_error: dict[str, str]) -> None:
     lines = [
         f"address:          {report['address']}",
         f"listened:         {report['listened_s']:.2f} s",
-        f"datagrams:        {report['datagrams']}",
+        f"datagrams:        {report['datagrams']} ({report['parts']} parts of fragmented "
+        f"manifests, {report['pending_manifests']} manifests still pending)",
         f"valid manifests:  {report['valid_manifests']}",
         f"rate:             {'-' if rate is None else f'{rate:.2f} Hz'}",
         f"entities:         last {ents['last']}, min {ents['min']}, max {ents['max']}",

@@ -1,10 +1,13 @@
 """UDP bridges of the ICD: manifests out on 3000, telemetry in on 3001, SUT commands in on 3002.
 
 Senders accept only validated :class:`~mjtestbed.icd.Message` instances (the bytes were produced
-and size-checked during validation), so an invalid message can never leave the process.
-Receivers are non-blocking: :meth:`DatagramReceiver.poll` drains the socket and returns the valid
-messages; every refused datagram is counted under its :class:`~mjtestbed.icd.DropReason`, logged
-once per reason, and never raised into the caller's loop.
+and size-checked during validation), so an invalid message can never leave the process. A
+manifest larger than one datagram is sent as numbered parts (:mod:`mjtestbed.transport.fragment`)
+and :class:`ManifestReceiver` reassembles them. Receivers are non-blocking:
+:meth:`DatagramReceiver.poll` drains the socket and returns the valid messages; every refused
+datagram (or manifest) is counted under its :class:`~mjtestbed.icd.DropReason`, logged once per
+reason, and never raised into the caller's loop. Senders never block either: a listener that
+reads too slowly loses datagrams in its own socket buffer, never the sender's pace.
 """
 
 from __future__ import annotations
@@ -14,13 +17,14 @@ import select
 import socket
 import time
 from collections import Counter
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Generic, TypeVar
+from typing import Any, Generic, TypeVar
 
 from mjtestbed.errors import IcdError
 from mjtestbed.icd import (
     MAX_DATAGRAM_BYTES,
+    MAX_MANIFEST_BYTES,
     DropReason,
     IcdParseError,
     Message,
@@ -29,6 +33,7 @@ from mjtestbed.icd import (
     TelemetryPacket,
     parse_message,
 )
+from mjtestbed.transport.fragment import PART_MAGIC, Reassembler, split_manifest
 
 __all__ = [
     "COMMAND_PORT",
@@ -97,9 +102,16 @@ def _family(host: str) -> socket.AddressFamily:
 
 @dataclass
 class PublisherStats:
-    """Counters of a sender: datagrams sent (per target), bytes, late ticks, send errors."""
+    """Counters of a sender, per target: datagrams and messages sent, parts, bytes, late ticks,
+    send errors.
+
+    ``sent`` counts datagrams (a fragmented manifest is several); ``messages`` counts messages
+    whose every datagram was handed to the socket.
+    """
 
     sent: int = 0
+    messages: int = 0
+    parts: int = 0
     bytes_sent: int = 0
     late_ticks: int = 0
     send_errors: int = 0
@@ -112,6 +124,11 @@ class DatagramSender:
     Args:
         targets: ``"host:port"`` strings, ``(host, port)`` tuples or port numbers (on loopback).
         message_type: if given, only instances of this class are accepted.
+        max_datagram_bytes: a :class:`ScenarioManifest` larger than this goes out as numbered
+            parts of at most this size (1472 keeps each inside an Ethernet frame); other
+            messages over it are refused.
+        period_s: the tick period announced in part headers (receivers wait this long for a
+            missing part); 0 lets them use their default.
 
     Network errors (no route, buffer full) are counted in ``stats.send_errors`` and logged once;
     they are not raised, so a missing listener never stops the kernel.
@@ -121,6 +138,9 @@ class DatagramSender:
         self,
         targets: Iterable[str | Target | int] | str | Target | int,
         message_type: type[Message] | None = None,
+        *,
+        max_datagram_bytes: int = MAX_DATAGRAM_BYTES,
+        period_s: float = 0.0,
     ) -> None:
         if isinstance(targets, str | int) or (
             isinstance(targets, tuple) and len(targets) == 2 and isinstance(targets[1], int)
@@ -130,6 +150,13 @@ class DatagramSender:
         if not self.targets:
             raise IcdError("targets is empty; give at least one host:port")
         self.message_type = message_type
+        if not 64 <= max_datagram_bytes <= MAX_DATAGRAM_BYTES:
+            raise IcdError(
+                f"max_datagram_bytes={max_datagram_bytes} is outside [64, {MAX_DATAGRAM_BYTES}]"
+            )
+        self.max_datagram_bytes = int(max_datagram_bytes)
+        self.period_s = float(period_s)
+        self._sequence = 0
         self.stats = PublisherStats()
         self._sockets: dict[socket.AddressFamily, socket.socket] = {}
         for host, _ in self.targets:
@@ -140,7 +167,8 @@ class DatagramSender:
                 self._sockets[fam] = sock
         self._logged_error = False
 
-    def _payload(self, message: Message) -> bytes:
+    def _payload(self, message: Message) -> list[bytes]:
+        """The datagrams of ``message``: one, or the numbered parts of a large manifest."""
         if self.message_type is not None and not isinstance(message, self.message_type):
             raise IcdError(
                 f"message is a {type(message).__name__}; this sender sends "
@@ -149,40 +177,84 @@ class DatagramSender:
         if not isinstance(message, Message):
             raise IcdError(f"message is a {type(message).__name__}, not an ICD message")
         data = message.to_json_bytes()  # raises IcdError when not validated
-        if len(data) > MAX_DATAGRAM_BYTES:
+        return self._datagrams(data, message)
+
+    def _datagrams(self, data: bytes, message: Any) -> list[bytes]:
+        if len(data) <= self.max_datagram_bytes:
+            return [data]
+        # A fast-codec struct names its pydantic model in MODEL.
+        model = getattr(type(message), "MODEL", type(message))
+        if not issubclass(model, ScenarioManifest):
             raise IcdError(
-                f"{type(message).__name__} is {len(data):,} bytes, over the UDP datagram limit "
-                f"of {MAX_DATAGRAM_BYTES:,} bytes; it cannot be sent"
+                f"{type(message).__name__} is {len(data):,} bytes, over the datagram limit "
+                f"of {self.max_datagram_bytes:,} bytes; only manifests are sent in parts"
             )
-        return data
+        if len(data) > MAX_MANIFEST_BYTES:
+            raise IcdError(
+                f"ScenarioManifest is {len(data):,} bytes, over the manifest limit of "
+                f"{MAX_MANIFEST_BYTES:,} bytes; it cannot be sent"
+            )
+        self._sequence += 1
+        return split_manifest(
+            data,
+            sequence=self._sequence,
+            tick=message.tick,
+            period_s=self.period_s,
+            max_datagram_bytes=self.max_datagram_bytes,
+        )
 
     def send(self, message: Message) -> int:
-        """Send one message to every target.
+        """Send one message to every target (a large manifest as its numbered parts).
 
         Returns:
-            The number of targets it was handed to.
+            The number of targets it was handed to completely.
 
         Raises:
             IcdError: the message is of the wrong type, not validated, or too large. Nothing is
                 sent in that case.
         """
-        data = self._payload(message)
-        return self._send_bytes(data)
+        return self._send_datagrams(self._payload(message))
 
-    def _send_bytes(self, data: bytes) -> int:
+    def send_bytes(self, data: bytes, message: Any) -> int:
+        """Send wire bytes already validated by the fast codec (:mod:`mjtestbed.icd_fast`).
+
+        Args:
+            data: the message's wire JSON, from :func:`mjtestbed.icd_fast.encode`.
+            message: the validated struct it was encoded from (its ``tick`` numbers the parts).
+        """
+        self._check_type(message)
+        return self._send_datagrams(self._datagrams(data, message))
+
+    def _check_type(self, message: Any) -> None:
+        model = getattr(type(message), "MODEL", None)
+        if model is None or (self.message_type is not None and model is not self.message_type):
+            raise IcdError(
+                f"message is a {type(message).__name__}; send_bytes takes a struct of "
+                f"mjtestbed.icd_fast for {getattr(self.message_type, '__name__', 'any message')}"
+            )
+
+    def _send_datagrams(self, datagrams: list[bytes]) -> int:
         delivered = 0
         for host, port in self.targets:
-            try:
-                self._sockets[_family(host)].sendto(data, (host, port))
-            except OSError as exc:
-                self.stats.send_errors += 1
-                if not self._logged_error:
-                    log.warning("UDP send to %s:%s failed: %s (logged once)", host, port, exc)
-                    self._logged_error = True
-                continue
-            delivered += 1
-            self.stats.sent += 1
-            self.stats.bytes_sent += len(data)
+            sock = self._sockets[_family(host)]
+            ok = True
+            for data in datagrams:
+                try:
+                    sock.sendto(data, (host, port))
+                except OSError as exc:
+                    self.stats.send_errors += 1
+                    if not self._logged_error:
+                        log.warning("UDP send to %s:%s failed: %s (logged once)", host, port, exc)
+                        self._logged_error = True
+                    ok = False
+                    continue
+                self.stats.sent += 1
+                self.stats.bytes_sent += len(data)
+            if len(datagrams) > 1:
+                self.stats.parts += len(datagrams)
+            if ok:
+                delivered += 1
+                self.stats.messages += 1
         return delivered
 
     def close(self) -> None:
@@ -208,19 +280,26 @@ class ManifestPublisher(DatagramSender):
 
     Args:
         targets: destinations (default ``127.0.0.1:3000``).
-        rate_hz: publishing rate, 1 to 1000 Hz.
+        rate_hz: publishing rate, 1 to 1000 Hz (its period is announced in part headers).
+        max_datagram_bytes: largest datagram; larger manifests go out as numbered parts.
     """
 
     def __init__(
         self,
         targets: Iterable[str | Target | int] | str | Target | int = (DEFAULT_HOST, MANIFEST_PORT),
         rate_hz: float = 10.0,
+        *,
+        max_datagram_bytes: int = MAX_DATAGRAM_BYTES,
     ) -> None:
         if not isinstance(rate_hz, int | float) or not MIN_RATE_HZ <= rate_hz <= MAX_RATE_HZ:
             raise IcdError(f"rate_hz={rate_hz!r} is outside [{MIN_RATE_HZ:g}, {MAX_RATE_HZ:g}]")
-        super().__init__(targets, message_type=ScenarioManifest)
+        super().__init__(
+            targets,
+            message_type=ScenarioManifest,
+            max_datagram_bytes=max_datagram_bytes,
+            period_s=1.0 / float(rate_hz),
+        )
         self.rate_hz = float(rate_hz)
-        self.period_s = 1.0 / self.rate_hz
         self._t0: float | None = None
         self._k = 0
 
@@ -247,7 +326,14 @@ class ManifestPublisher(DatagramSender):
             IcdError: the manifest is not a validated ``ScenarioManifest`` or is too large; the
                 tick is not consumed and nothing is sent.
         """
-        data = self._payload(manifest)  # refuse before waiting or sending
+        return self._publish(self._payload(manifest))  # refuse before waiting or sending
+
+    def publish_bytes(self, data: bytes, manifest: Any) -> int:
+        """:meth:`publish` for wire bytes of :func:`mjtestbed.icd_fast.build_bytes`."""
+        self._check_type(manifest)
+        return self._publish(self._datagrams(data, manifest))
+
+    def _publish(self, datagrams: list[bytes]) -> int:
         now = time.monotonic()
         if self._t0 is None:
             self._t0 = now
@@ -259,7 +345,7 @@ class ManifestPublisher(DatagramSender):
             self.stats.late_ticks += 1
             self.stats.max_lateness_s = max(self.stats.max_lateness_s, lateness)
         self._k += 1
-        return self._send_bytes(data)
+        return self._send_datagrams(datagrams)
 
 
 class TelemetrySender(DatagramSender):
@@ -289,12 +375,20 @@ class SutCommandSender(DatagramSender):
 class ReceiverStats:
     """Counters of a receiver.
 
-    ``datagrams`` = ``accepted`` + the sum of ``dropped``; ``dropped`` maps a
-    :class:`DropReason` value to its count; ``last_error`` keeps the latest message per reason.
+    ``datagrams`` counts every datagram read, ``parts`` those that were parts of a fragmented
+    manifest, ``accepted`` the valid messages delivered. ``dropped`` maps a :class:`DropReason`
+    value to its count: refused datagrams and parts, and reassembled manifests refused or
+    dropped as ``incomplete``; without parts, ``datagrams`` = ``accepted`` + the sum of
+    ``dropped``. ``last_error`` keeps the latest message per reason. ``pending`` is the number
+    of manifests still waiting for parts; ``joined_mid_manifest`` the first manifests of a
+    sender that had begun before this receiver started (not a loss).
     """
 
     datagrams: int = 0
+    parts: int = 0
     accepted: int = 0
+    pending: int = 0
+    joined_mid_manifest: int = 0
     bytes_received: int = 0
     dropped: Counter[str] = field(default_factory=Counter)
     last_error: dict[str, str] = field(default_factory=dict)
@@ -309,7 +403,10 @@ class ReceiverStats:
         """JSON-friendly summary (every reason present, zero when none)."""
         return {
             "datagrams": self.datagrams,
+            "parts": self.parts,
             "accepted": self.accepted,
+            "pending": self.pending,
+            "joined_mid_manifest": self.joined_mid_manifest,
             "bytes_received": self.bytes_received,
             "dropped": {r.value: self.dropped.get(r.value, 0) for r in DropReason},
             "socket_errors": self.socket_errors,
@@ -325,6 +422,11 @@ class DatagramReceiver(Generic[_M]):
         port: port to bind; 0 picks a free one (see :attr:`address`).
         max_bytes: datagrams longer than this are dropped as ``oversized``.
         max_per_poll: at most this many datagrams are read by one :meth:`poll`.
+        reassemble: collect the numbered parts of fragmented manifests
+            (:class:`~mjtestbed.transport.fragment.Reassembler`) and deliver whole ones.
+        max_manifest_bytes: with ``reassemble``, larger fragmented manifests are ``oversized``.
+        decode: bytes -> message, raising :class:`IcdParseError` (default: the pydantic
+            :func:`~mjtestbed.icd.parse_message` of ``message_type``).
     """
 
     def __init__(
@@ -335,6 +437,9 @@ class DatagramReceiver(Generic[_M]):
         *,
         max_bytes: int = MAX_DATAGRAM_BYTES,
         max_per_poll: int = 4096,
+        reassemble: bool = False,
+        max_manifest_bytes: int = MAX_MANIFEST_BYTES,
+        decode: Callable[[bytes | memoryview], Any] | None = None,
     ) -> None:
         host, port = parse_target((host, port))
         if not 1 <= max_bytes <= MAX_DATAGRAM_BYTES:
@@ -343,6 +448,10 @@ class DatagramReceiver(Generic[_M]):
         self.max_bytes = max_bytes
         self.max_per_poll = max_per_poll
         self.stats = ReceiverStats()
+        self._decode = decode or (lambda data: parse_message(message_type, data))
+        self.reassembler = (
+            Reassembler(self._drop, max_manifest_bytes=max_manifest_bytes) if reassemble else None
+        )
         self._sock = socket.socket(_family(host), socket.SOCK_DGRAM)
         try:
             self._sock.bind((host, port))
@@ -378,7 +487,10 @@ class DatagramReceiver(Generic[_M]):
     def _drop(self, reason: DropReason, message: str) -> None:
         key = reason.value
         if key not in self.stats.dropped:
-            log.warning("dropped %s datagram: %s (logged once per reason)", key, message)
+            what = (
+                "manifest" if reason in (DropReason.INCOMPLETE, DropReason.DIGEST) else "datagram"
+            )
+            log.warning("dropped %s %s: %s (logged once per reason)", key, what, message)
         self.stats.dropped[key] += 1
         self.stats.last_error[key] = message
 
@@ -388,9 +500,10 @@ class DatagramReceiver(Generic[_M]):
         Never raises: refused datagrams and socket errors are only counted.
         """
         out: list[_M] = []
+        reassembler = self.reassembler
         for _ in range(self.max_per_poll):
             try:
-                n = self._sock.recv_into(self._buf)
+                n, sender = self._sock.recvfrom_into(self._buf)
             except (BlockingIOError, InterruptedError):
                 break
             except OSError as exc:  # e.g. ICMP errors reported on the socket
@@ -399,11 +512,18 @@ class DatagramReceiver(Generic[_M]):
                 break
             self.stats.datagrams += 1
             self.stats.bytes_received += n
-            if n > self.max_bytes:
+            data: bytes | memoryview = self._view[:n]
+            if reassembler is not None and self._buf[0] == 0x89 and data[:4] == PART_MAGIC:
+                self.stats.parts += 1
+                whole = reassembler.feed(data, sender)
+                if whole is None:
+                    continue
+                data = whole
+            elif n > self.max_bytes:
                 self._drop(DropReason.OVERSIZED, f"{n:,} bytes > max_bytes {self.max_bytes:,}")
                 continue
             try:
-                msg = parse_message(self.message_type, self._view[:n])
+                msg = self._decode(data)
             except IcdParseError as exc:
                 self._drop(exc.reason, str(exc))
                 continue
@@ -412,6 +532,10 @@ class DatagramReceiver(Generic[_M]):
                 continue
             self.stats.accepted += 1
             out.append(msg)
+        if reassembler is not None:
+            reassembler.expire()  # after draining: parts already queued get their chance first
+            self.stats.pending = reassembler.pending
+            self.stats.joined_mid_manifest = reassembler.joined_mid_manifest
         return out
 
     def latest(self) -> _M | None:
@@ -431,9 +555,22 @@ class DatagramReceiver(Generic[_M]):
 
 
 class ManifestReceiver(DatagramReceiver[ScenarioManifest]):
-    """Receive :class:`ScenarioManifest` datagrams (listeners; default bind 127.0.0.1:3000)."""
+    """Receive :class:`ScenarioManifest` datagrams and reassemble fragmented ones.
 
-    def __init__(self, host: str = DEFAULT_HOST, port: int = MANIFEST_PORT, **kw: int) -> None:
+    Listeners bind 127.0.0.1:3000 by default. With ``fast=True`` :meth:`poll` returns the
+    validated msgspec structs of :mod:`mjtestbed.icd_fast` (same field names, verdicts and drop
+    reasons as the pydantic models, several times faster; ``.to_model()`` gives the
+    :class:`ScenarioManifest`); by default it returns :class:`ScenarioManifest` instances.
+    """
+
+    def __init__(
+        self, host: str = DEFAULT_HOST, port: int = MANIFEST_PORT, *, fast: bool = False, **kw: Any
+    ) -> None:
+        if fast:
+            from mjtestbed import icd_fast
+
+            kw.setdefault("decode", icd_fast.decoder(ScenarioManifest))
+        kw.setdefault("reassemble", True)
         super().__init__(ScenarioManifest, host, port, **kw)
 
 

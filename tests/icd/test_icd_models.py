@@ -20,6 +20,7 @@ from mjtestbed.icd import (
     IcdParseError,
     ScenarioManifest,
     SutCommand,
+    TelemetryPacket,
     example_manifest,
     example_messages,
     parse_command,
@@ -187,13 +188,24 @@ def test_unvalidated_instances_cannot_be_serialised_for_the_wire():
         fake.to_json_bytes()
 
 
-def test_oversized_manifest_is_an_error_at_construction_naming_the_entity_count():
-    with pytest.raises(
-        IcdError, match=r"ScenarioManifest with 400 entities serialises to .* bytes"
-    ):
-        example_manifest(400)
-    big = example_manifest(400, unbounded=True)  # files and benchmarks may exceed a datagram
+def test_a_manifest_may_exceed_a_datagram_but_not_the_entity_limit():
+    big = example_manifest(400)  # sent as numbered parts (ICD 1.1)
     assert len(big.to_json_bytes()) > MAX_DATAGRAM_BYTES
+    row = big.entities[0].model_dump()
+    rows = [dict(row, id=f"e-{i}") for i in range(10_001)]
+    with pytest.raises(ValidationError, match="entities"):
+        ScenarioManifest(**{**big.model_dump(exclude={"entities"}), "entities": rows})
+
+
+def test_oversized_telemetry_is_an_error_at_construction_naming_the_entity_count():
+    item = example_messages()["telemetry_packet"].entities[0].model_dump()
+    items = [dict(item, entity_id=f"v-{i}") for i in range(400)]
+    header = dict(scenario_id="s", tick=1, sim_time_s=0.1, source="MUJOCO")
+    with pytest.raises(IcdError, match=r"TelemetryPacket with 400 entities serialises to"):
+        TelemetryPacket(**header, entities=items)
+    assert len(TelemetryPacket.unbounded(**header, entities=items).to_json_bytes()) > (
+        MAX_DATAGRAM_BYTES
+    )
 
 
 def test_hundred_full_precision_entities_fit_one_datagram_comfortably():
@@ -302,9 +314,13 @@ def test_schema_version_is_required_on_the_wire():
     assert exc.value.reason is DropReason.VERSION
 
 
-def test_copy_of_an_unbounded_manifest_stays_unbounded():
-    big = example_manifest(300, unbounded=True)
+def test_copy_of_an_unbounded_packet_stays_unbounded():
+    item = example_messages()["telemetry_packet"].entities[0].model_dump()
+    items = [dict(item, entity_id=f"v-{i}") for i in range(300)]
+    big = TelemetryPacket.unbounded(
+        scenario_id="s", tick=1, sim_time_s=0.1, source="MUJOCO", entities=items
+    )
     later = big.model_copy(update={"tick": 43})
     assert later.tick == 43 and len(later.entities) == 300
     with pytest.raises(IcdError, match="300 entities"):
-        ScenarioManifest(**{name: getattr(big, name) for name in ScenarioManifest.model_fields})
+        TelemetryPacket(**{name: getattr(big, name) for name in TelemetryPacket.model_fields})

@@ -18,6 +18,7 @@ from mjtestbed.icd import (
 )
 from mjtestbed.transport import (
     DatagramReceiver,
+    DatagramSender,
     ManifestPublisher,
     ManifestReceiver,
     SutCommandReceiver,
@@ -128,8 +129,11 @@ def test_invalid_model_is_rejected_before_anything_is_sent(manifest_rx):
             pub.publish(fake)
         with pytest.raises(IcdError, match="sends ScenarioManifest only"):
             pub.publish(example_messages()["telemetry_packet"])  # type: ignore[arg-type]
-        with pytest.raises(IcdError, match="over the UDP datagram limit"):
-            pub.publish(example_manifest(400, unbounded=True))
+        with (
+            pytest.raises(IcdError, match="only manifests are sent in parts"),
+            DatagramSender(manifest_rx.address, max_datagram_bytes=500) as small,
+        ):
+            small.send(example_messages()["telemetry_packet"])
         with pytest.raises(IcdError, match="message is a dict"):
             pub.send({"tick": 1})  # type: ignore[arg-type]
         assert pub.stats.sent == 0 and pub.ticks == 0
@@ -152,7 +156,7 @@ def test_bad_datagrams_are_counted_and_dropped_while_valid_ones_keep_arriving():
         DropReason.NAN: nan,
         DropReason.NON_UTF8: b'{"scenario_id": "\xff\xfe"}',
         DropReason.SCHEMA_INVALID: json.dumps(bad_fuel).encode(),
-        DropReason.VERSION: text.replace(b'"schema_version":"1.0"', b'"schema_version":"0.9"'),
+        DropReason.VERSION: text.replace(b'"schema_version":"1.1"', b'"schema_version":"0.9"'),
     }
     with (
         ManifestReceiver(port=0, max_bytes=4096) as rx,
