@@ -14,7 +14,7 @@ the vehicle takes when its centre stands there, at any heading:
 A cell is NO_GO under the footprint classifier when its point class is NO_GO, when its footprint
 slope exceeds θ_max, when the ground inside the footprint departs from its plane by more than the
 hull's ground clearance (``max_relief_m``: a crest or a ditch that would high-centre it), or when
-the footprint reaches nodata. Key terrain is the
+the footprint reaches nodata or leaves the map. Key terrain is the
 same elevation rule as the paper's. ``classifier = "point"`` reproduces the paper exactly.
 """
 
@@ -214,7 +214,7 @@ def mobility_analysis(
     With ``mobility.classifier == "point"`` this is exactly
     :func:`~mjtestbed.terrain.analysis.analyze`. With ``"footprint"`` (the default), cells
     whose footprint slope exceeds θ_max, whose footprint relief exceeds ``max_relief_m``, or
-    whose footprint reaches nodata, become NO_GO too;
+    whose footprint reaches nodata or leaves the map, become NO_GO too;
     ``slope_deg`` stays the paper's point slope (fuel, telemetry), and
     :attr:`TerrainAnalysis.mobility_slope_deg` holds the footprint slope the classes judged.
 
@@ -232,10 +232,16 @@ def mobility_analysis(
     no_go = fp > np.float32(slope_max_deg)
     if mobility.max_relief_m is not None:
         no_go |= footprint_relief_m(hm, mobility.footprint_radius_m) > mobility.max_relief_m
+    disk = _disk(mobility.footprint_radius_m, float(np.mean(hm.dx_m)), float(hm.dy_m))
     if hm.nodata.any():
-        dx_mean = float(np.mean(hm.dx_m))
-        disk = _disk(mobility.footprint_radius_m, dx_mean, float(hm.dy_m))
         no_go |= ndimage.binary_dilation(hm.nodata, structure=disk)
+    # A footprint that leaves the map stands on unknown ground (and the physics refuses a hull
+    # that overhangs the map edge): the border band of the disk's half-width is NO_GO.
+    hr, hc = disk.shape[0] // 2, disk.shape[1] // 2
+    if hr:
+        no_go[:hr] = no_go[-hr:] = True
+    if hc:
+        no_go[:, :hc] = no_go[:, -hc:] = True
     classes[no_go] = _NO_GO
     return replace(
         base,

@@ -99,7 +99,7 @@ def test_point_classifier_reproduces_the_paper_analysis_exactly():
     assert mobility_analysis(hm, 30.0, 80.0).summary()["classifier"] == "footprint"
 
 
-def test_nodata_poisons_the_whole_footprint():
+def test_nodata_and_the_map_edge_poison_the_whole_footprint():
     elev = np.zeros((30, 30), np.float32)
     hole = np.zeros((30, 30), bool)
     hole[15, 15] = True
@@ -107,6 +107,10 @@ def test_nodata_poisons_the_whole_footprint():
     fp = mobility_analysis(hm, 30.0)
     assert np.all(fp.classes[15, 13:18] == NO_GO)
     assert fp.classes[15, 10] != NO_GO
+    # Footprints that leave the map (posts within 2 cells of the edge at 2.45 m) are NO_GO.
+    go = fp.classes != NO_GO
+    assert not go[:2].any() and not go[-2:].any() and not go[:, :2].any() and not go[:, -2:].any()
+    assert go[2, 2:12].all() and analyze(hm, 30.0).classes[0, 0] != NO_GO
 
 
 def test_bad_footprint_settings_name_the_field():
