@@ -30,7 +30,8 @@ def register(root: typer.Typer) -> None:
 _SLOPE_MAX = typer.Option(
     None,
     "--slope-max-deg",
-    help="θ_max in degrees (default 30, or the config's): μ = tan θ_max on wheels and terrain.",
+    help="θ_max in degrees (default 30, or the config's): μ = tan(θ_max + traction margin) on "
+    "wheels and terrain.",
 )
 _CONFIG = typer.Option(
     None, "--config", help="TOML file whose [vehicle] table is a VehicleConfig (a platform)."
@@ -85,6 +86,7 @@ def _vehicle(config: Path | None, slope_max_deg: float | None):
 _SPEED = typer.Option(2.0, "--speed", min=0.1, help="Commanded track speed in m/s.")
 _DURATION = typer.Option(8.0, "--duration", min=1.0, help="Drive time on the ramp in seconds.")
 _JSON = typer.Option(False, "--json", help="Print one JSON object instead of text.")
+_OUT_JSON = typer.Option(None, "--out", help="Also write the JSON object to this file.")
 
 
 @app.command()
@@ -130,7 +132,7 @@ def gradeability(
     tol_deg: float = typer.Option(0.25, "--tol-deg", min=0.01, help="Bisection tolerance (°)."),
     as_json: bool = _JSON,
 ) -> None:
-    """Bisect the steepest ramp the vehicle climbs (target: θ_max within ±2°)."""
+    """Bisect the steepest ramp the vehicle climbs (target: θ_max to θ_max + 2°)."""
     from mjtestbed.physics.climb import gradeability as run_gradeability
 
     vehicle = _vehicle(config, slope_max_deg)
@@ -145,4 +147,56 @@ def gradeability(
     typer.echo(
         f"max climbable slope {out['max_climbable_deg']:.2f}° (θ_max {slope_max_deg:g}°, "
         f"error {out['error_deg']:+.2f}°, {out['trials']} ramp runs)"
+    )
+
+
+@app.command()
+def characterize(
+    slope_max_deg: float | None = _SLOPE_MAX,
+    config: Path | None = _CONFIG,
+    traction_margin_deg: float | None = typer.Option(
+        None,
+        "--traction-margin-deg",
+        help="Friction angle above θ_max in degrees (default 2, or the config's).",
+    ),
+    speed: float = typer.Option(3.0, "--speed", min=0.1, help="Commanded speed in m/s."),
+    tol_deg: float = typer.Option(0.25, "--tol-deg", min=0.01, help="Bisection tolerance (°)."),
+    out: Path | None = _OUT_JSON,
+    as_json: bool = _JSON,
+) -> None:
+    """Limits by heading from the fall line on tilted planes: drive, hold, rollover (~2 min)."""
+    from mjtestbed.physics import VehicleConfig
+    from mjtestbed.physics.characterize import characterize as run_characterize
+
+    vehicle = _vehicle(config, slope_max_deg)
+    if traction_margin_deg is not None:
+        vehicle = model_from_flags(
+            VehicleConfig,
+            {**vehicle.model_dump(), "traction_margin_deg": traction_margin_deg},
+            {"traction_margin_deg": "--traction-margin-deg"},
+        )
+    res = run_characterize(vehicle=vehicle, tol_deg=tol_deg, speed_mps=speed)
+    text = json.dumps(res, indent=2)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text + "\n")
+    if as_json:
+        typer.echo(text)
+        return
+
+    def deg(v: float | None) -> str:
+        return "none" if v is None else f"{v:.2f}°"
+
+    typer.echo(
+        f"θ_max {res['slope_max_deg']:g}°, friction angle {res['friction_angle_deg']:g}° "
+        f"(μ {res['friction']:.4f}), {speed:g} m/s"
+    )
+    typer.echo("heading from fall line | steepest plane driven without a stop")
+    for h, v in res["drive_limit_deg"].items():
+        typer.echo(f"{h:>6}° | {deg(v)}")
+    holds = ", ".join(f"{h}°: {deg(v)}" for h, v in res["hold_limit_deg"].items())
+    typer.echo(f"braked hold (no slide): {holds}")
+    typer.echo(
+        f"every heading: {deg(res['all_headings_limit_deg'])}; rollover on a side slope: "
+        f"{deg(res['rollover_deg'])}"
     )

@@ -25,8 +25,13 @@ _T = TypeVar("_T", bound=BaseModel)
 class VehicleConfig(BaseModel):
     """The tracked vehicle's tunable parameters (defaults: M113-class carrier, θ_max = 30°).
 
-    The traction limit is the NO_GO slope: wheels and terrain both get the friction
-    coefficient ``μ = tan(slope_max_deg)``, so a platform with another limit is one value.
+    The traction limit follows the NO_GO slope: wheels and terrain both get the friction
+    coefficient ``μ = tan(slope_max_deg + traction_margin_deg)``, so a platform with another
+    limit is one value. The margin is measured (``models/tracked_vehicle/README.md``): a
+    tracked vehicle climbs about 1° less than its friction angle, and on a side or diagonal
+    slope it loses the line about 2° below it, so a friction angle 2° above θ_max is what
+    makes every slope the classes call traversable drivable at every heading, while a slope
+    2° above θ_max still cannot be climbed.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -35,7 +40,20 @@ class VehicleConfig(BaseModel):
         30.0,
         gt=0.0,
         lt=75.0,
-        description="Steepest slope the vehicle can climb, degrees; sets μ = tan(θ_max).",
+        description=(
+            "NO_GO slope θ_max the vehicle must traverse at every heading, degrees; sets "
+            "μ = tan(θ_max + traction_margin_deg)."
+        ),
+    )
+    traction_margin_deg: float = Field(
+        2.0,
+        ge=0.0,
+        le=15.0,
+        description=(
+            "Friction angle above θ_max, degrees: 2° makes θ_max - 1° drivable at every heading "
+            "and keeps θ_max + 2° unclimbable (measured); 0 is the old μ = tan θ_max, whose "
+            "gradeability is 29.1° for θ_max = 30°."
+        ),
     )
     mass_kg: float = Field(
         11000.0,
@@ -115,9 +133,14 @@ class VehicleConfig(BaseModel):
     )
 
     @property
+    def friction_angle_deg(self) -> float:
+        """Friction angle atan(μ) in degrees: θ_max plus the traction margin."""
+        return self.slope_max_deg + self.traction_margin_deg
+
+    @property
     def friction(self) -> float:
-        """Sliding friction coefficient μ = tan(θ_max) of wheels, hull and terrain."""
-        return math.tan(math.radians(self.slope_max_deg))
+        """Sliding friction coefficient μ = tan(θ_max + margin) of wheels, hull and terrain."""
+        return math.tan(math.radians(self.friction_angle_deg))
 
     @property
     def hull_mass_kg(self) -> float:

@@ -30,9 +30,11 @@ def test_vehicle_climb_json():
     assert 20.0 < out["max_pitch_deg"] < 30.0
 
 
-def test_gradeability_within_2_degrees_of_slope_max():
+def test_gradeability_is_at_least_slope_max_and_below_slope_max_plus_2():
+    # The 2° traction margin (issue 20): what the classes call traversable can be climbed,
+    # θ_max + 2° cannot.
     res = gradeability(tol_deg=0.5)
-    assert abs(res["max_climbable_deg"] - 30.0) <= 2.0
+    assert 30.0 <= res["max_climbable_deg"] < 32.0
     assert res["error_deg"] == pytest.approx(res["max_climbable_deg"] - 30.0)
 
 

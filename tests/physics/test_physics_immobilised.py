@@ -14,7 +14,7 @@ from mjtestbed.terrain.heightmap import Heightmap
 
 def test_spinning_tracks_on_35_degree_ramp_immobilised_within_the_window():
     cfg = VehicleConfig(immobile_progress_window_s=10.0, immobile_progress_samples=20)
-    hm = ramp_heightmap(35.0, length_m=100.0)  # above the 29° gradeability: it slides back
+    hm = ramp_heightmap(35.0, length_m=100.0)  # above the 31° gradeability: it slides back
     world = PhysicsWorld(hm, [(90.0, 8.0, 0.0)], vehicle=cfg)  # facing up-slope (east)
     world.set_tracks(0, 3.0, 3.0)
     flagged_at, min_speed, slips = None, math.inf, []

@@ -126,7 +126,7 @@ def test_configs_load_from_toml_and_name_bad_fields(tmp_path):
     path = tmp_path / "platform.toml"
     path.write_text("[vehicle]\nslope_max_deg = 20.0\nmass_kg = 12000.0\n")
     cfg = load_config(VehicleConfig, path, table="vehicle")
-    assert cfg.friction == pytest.approx(np.tan(np.radians(20.0)))
+    assert cfg.friction == pytest.approx(np.tan(np.radians(20.0 + cfg.traction_margin_deg)))
     assert cfg.track_force_limit_n == pytest.approx(1.5 * cfg.friction * 12000.0 * 9.81 / 2)
     path.write_text("[vehicle]\nslope_max_deg = -5.0\n")
     with pytest.raises(ConfigError, match=r"slope_max_deg=-5\.0"):

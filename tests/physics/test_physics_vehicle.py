@@ -35,13 +35,13 @@ def test_climbs_20_degrees_and_fails_35():
     assert ok.mean_slip < 0.2
     fail = climb(35.0)
     assert not fail.climbed
-    assert fail.distance_m < 0.0  # beyond μ = tan 30° it slides back down
+    assert fail.distance_m < 0.0  # beyond μ = tan 32° it slides back down
     assert fail.mean_slip > 0.6
 
 
 def test_traction_limit_follows_slope_max_config():
     steep = VehicleConfig(slope_max_deg=20.0)
-    assert steep.friction == pytest.approx(math.tan(math.radians(20.0)))
+    assert steep.friction == pytest.approx(math.tan(math.radians(22.0)))  # 2° traction margin
     assert climb(15.0, vehicle=steep).climbed
     assert not climb(23.0, vehicle=steep).climbed
 

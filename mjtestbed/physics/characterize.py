@@ -1,0 +1,461 @@
+"""Characterise the tracked vehicle on tilted planes: its mobility limits by heading.
+
+A *characterisation plane* is a flat heightmap tilted at ``slope_deg`` that rises to the east
+(+x). A *heading relative to the fall line* is ``0°`` straight up the slope, ``90°`` across it
+(the slope rising on the vehicle's right), ``180°`` straight down. On a plane the terrain
+analysis' slope is exact, so what the vehicle does there is the physics' answer to "can it
+drive on a θ° cell at this heading?", free of discretisation.
+
+The same planes feed the twin calibration (the kinematic model's mobility table): call
+:func:`drive_on_plane` over a grid of slopes and headings, or :func:`mobility_table`.
+
+Measured quantities:
+
+* **drive** (:func:`drive_on_plane`): spawn at rest, settle braked, then follow a straight line
+  at the heading with a heading-holding yaw controller (what a route follower does) at a
+  commanded speed. Progress along the line, down-slope drift off it, speed, slip, pitch and
+  roll; a *stop* is too little progress, classified by cause.
+* **hold** (:func:`hold_on_plane`): settle and hold a zero command; the skid (ground motion the
+  tracks do not explain) says whether the vehicle stands or slides.
+* **limits** (:func:`gradeability_at`, :func:`side_slope_limit`, :func:`rollover_angle`):
+  bisections of the steepest plane on which a drive (or a hold) succeeds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from mjtestbed.errors import PhysicsError
+from mjtestbed.physics.climb import ramp_heightmap
+from mjtestbed.physics.config import PhysicsConfig, VehicleConfig
+from mjtestbed.terrain.heightmap import Heightmap
+
+PLANE_SIZE_M = 72.0
+"""Side of the square characterisation plane, metres: room for a 10 s drive at 3 m/s at any
+heading from the centre, with the hull's half-diagonal to spare."""
+PLANE_CELL_M = 1.0
+"""A plane is exact at any cell size; coarse cells keep the coplanar contacts few (fast)."""
+TICK_S = 0.1
+"""Control period of the characterisation drives (the kernel's default 10 Hz)."""
+
+CAUSES = ("traction", "side_slip", "hull_contact", "rollover")
+"""Why a vehicle stops, in the order they are tested: rollover beats hull contact beats side
+slip beats traction."""
+
+
+def plane_heightmap(
+    slope_deg: float, size_m: float = PLANE_SIZE_M, cell_size_m: float = PLANE_CELL_M
+) -> Heightmap:
+    """A square plane rising to the east at ``slope_deg`` degrees (row 0 north, origin (0, 0)).
+
+    Raises:
+        PhysicsError: for a slope outside [0, 80) degrees.
+    """
+    return ramp_heightmap(slope_deg, length_m=size_m, width_m=size_m, cell_size_m=cell_size_m)
+
+
+def _wrap(a: float) -> float:
+    """Angle wrapped to (-π, π]."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@dataclass(frozen=True)
+class PlaneRun:
+    """One drive (or hold) on a characterisation plane.
+
+    Attributes:
+        slope_deg: plane slope, degrees.
+        heading_deg: commanded heading relative to the fall line (0 up, 90 across, 180 down).
+        command_mps: commanded forward speed, m/s (0 for a hold).
+        duration_s: simulated drive time, s.
+        progress_m: hull displacement along the commanded line, metres (positive forward).
+        drift_m: displacement across the line, positive down-slope, metres.
+        mean_speed_mps: progress over the last half of the run divided by its duration, m/s.
+        max_speed_mps: largest hull ground speed seen, m/s.
+        mean_slip: mean of both tracks' slip magnitudes.
+        max_heading_error_deg: largest deviation of the hull heading from the commanded one.
+        max_pitch_deg: largest absolute hull pitch, degrees.
+        max_roll_deg: largest absolute hull roll, degrees.
+        hull_contacts: ticks with the hull touching the ground.
+        tipped: the hull tilted past the vehicle's ``tip_over_deg``.
+        immobilised: the vehicle's own immobilisation flag was raised.
+        skid_m: for a hold, ground motion the tracks do not explain, metres.
+        stopped: the run failed (see :func:`drive_on_plane` / :func:`hold_on_plane`).
+        cause: one of :data:`CAUSES` when stopped, else None.
+    """
+
+    slope_deg: float
+    heading_deg: float
+    command_mps: float
+    duration_s: float
+    progress_m: float
+    drift_m: float
+    mean_speed_mps: float
+    max_speed_mps: float
+    mean_slip: float
+    max_heading_error_deg: float
+    max_pitch_deg: float
+    max_roll_deg: float
+    hull_contacts: int
+    tipped: bool
+    immobilised: bool
+    skid_m: float
+    stopped: bool
+    cause: str | None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict."""
+        return asdict(self)
+
+
+def _world(slope_deg: float, heading_deg: float, travel_m: float, vehicle, config):
+    from mjtestbed.physics.world import PhysicsWorld, Spawn
+
+    hm = plane_heightmap(slope_deg)
+    x0, y0, x1, y1 = hm.extent_m
+    half = PLANE_SIZE_M / 2.0
+    centre = np.array([0.5 * (x0 + x1), 0.5 * (y0 + y1)])
+    # World heading of the line: the fall line points up-slope along +x; heading_deg turns
+    # clockwise (towards -y), so 90° has the slope rising on the vehicle's right.
+    psi = -math.radians(heading_deg)
+    u = np.array([math.cos(psi), math.sin(psi)])
+    reach = half - 4.0
+    if travel_m > 2.0 * reach:
+        raise PhysicsError(
+            f"a {travel_m:.1f} m drive does not fit the {PLANE_SIZE_M:.0f} m characterisation "
+            f"plane; shorten duration_s or speed_mps"
+        )
+    start = centre - u * min(travel_m / 2.0, reach)
+    world = PhysicsWorld(
+        hm, [Spawn(float(start[0]), float(start[1]), psi)], vehicle=vehicle, config=config
+    )
+    return world, psi, u
+
+
+def _classify(
+    stopped: bool, tipped: bool, hull_ticks: int, drift_m: float, side_slip_m: float
+) -> str | None:
+    if not stopped:
+        return None
+    if tipped:
+        return "rollover"
+    if hull_ticks:
+        return "hull_contact"
+    if drift_m > side_slip_m:
+        return "side_slip"
+    return "traction"
+
+
+def drive_on_plane(
+    slope_deg: float,
+    heading_deg: float,
+    *,
+    vehicle: VehicleConfig | None = None,
+    config: PhysicsConfig | None = None,
+    speed_mps: float = 3.0,
+    duration_s: float = 10.0,
+    min_progress: float = 0.25,
+    side_slip_m: float = 2.0,
+    heading_gain: float = 2.0,
+    max_yaw_rate_rps: float = 0.8,
+    lookahead_m: float = 6.0,
+) -> PlaneRun:
+    """Drive a straight line at ``heading_deg`` from the fall line on a ``slope_deg`` plane.
+
+    A line follower keeps the hull on the line, as a route follower does: it aims at the point
+    ``lookahead_m`` ahead on the line (pure pursuit) with yaw rate ``heading_gain`` x heading
+    error, clipped to ``max_yaw_rate_rps``; on a side slope it crabs up-slope to hold the line.
+    The run *stops* when the vehicle tips over, is immobilised, advances less than
+    ``min_progress`` x ``speed_mps`` x ``duration_s`` along the line, or drifts more than
+    ``side_slip_m`` down-slope off it (it cannot hold the line).
+
+    Raises:
+        PhysicsError: for a bad slope, or a drive longer than the plane.
+    """
+    vehicle = vehicle or VehicleConfig()
+    config = config or PhysicsConfig()
+    travel = abs(speed_mps) * duration_s
+    world, psi, u = _world(slope_deg, heading_deg, travel, vehicle, config)
+    down = np.array([-1.0, 0.0])  # the plane falls towards -x
+    n = np.array([-u[1], u[0]])
+    if float(n @ down) < 0.0:
+        n = -n  # the across-line unit vector that points down-slope (any for the fall line)
+    p0 = np.asarray(world.telemetry()[0].position_m[:2], np.float64)
+    n_ticks = round(duration_s / TICK_S)
+    slips, speeds, herr, pitch, roll = [], [], [], [], []
+    hull_ticks, tipped, immob = 0, False, False
+    half_progress = None
+    for k in range(n_ticks):
+        t = world.telemetry()[0]
+        # Pure pursuit on the line: aim at the point lookahead_m ahead of the hull's projection.
+        rel = np.asarray(t.position_m[:2], np.float64) - p0
+        aim = p0 + u * (float(rel @ u) + lookahead_m) - np.asarray(t.position_m[:2])
+        err = _wrap(math.atan2(aim[1], aim[0]) - t.heading_rad)
+        w = max(-max_yaw_rate_rps, min(max_yaw_rate_rps, heading_gain * err))
+        world.set_twist(0, speed_mps, w)
+        world.advance(TICK_S)
+        t = world.telemetry()[0]
+        xy = np.asarray(t.position_m[:2], np.float64)
+        slips.append(0.5 * (abs(t.slip_left) + abs(t.slip_right)))
+        speeds.append(math.hypot(t.velocity_mps[0], t.velocity_mps[1]))
+        herr.append(abs(math.degrees(_wrap(psi - t.heading_rad))))
+        pitch.append(abs(t.pitch_deg))
+        roll.append(abs(t.roll_deg))
+        hull_ticks += int(t.hull_collision_count > 0)
+        tipped |= bool(t.tipped_over)
+        immob |= bool(t.immobilised)
+        if k + 1 == n_ticks // 2:
+            half_progress = float((xy - p0) @ u)
+        if tipped:
+            break
+    xy = np.asarray(world.telemetry()[0].position_m[:2], np.float64)
+    progress = float((xy - p0) @ u)
+    drift = float((xy - p0) @ n) if heading_deg % 180.0 else 0.0
+    elapsed = world.time_s
+    second_half = progress - (half_progress if half_progress is not None else 0.0)
+    mean_speed = second_half / max(elapsed - 0.5 * duration_s, TICK_S)
+    stopped = bool(
+        tipped
+        or immob
+        or progress < min_progress * abs(speed_mps) * duration_s
+        or drift > side_slip_m
+    )
+    return PlaneRun(
+        slope_deg=float(slope_deg),
+        heading_deg=float(heading_deg),
+        command_mps=float(speed_mps),
+        duration_s=round(elapsed, 6),
+        progress_m=round(progress, 4),
+        drift_m=round(drift, 4),
+        mean_speed_mps=round(mean_speed, 4),
+        max_speed_mps=round(max(speeds), 4),
+        mean_slip=round(float(np.mean(slips)), 4),
+        max_heading_error_deg=round(max(herr), 3),
+        max_pitch_deg=round(max(pitch), 3),
+        max_roll_deg=round(max(roll), 3),
+        hull_contacts=hull_ticks,
+        tipped=tipped,
+        immobilised=immob,
+        skid_m=0.0,
+        stopped=stopped,
+        cause=_classify(stopped, tipped, hull_ticks, drift, side_slip_m),
+    )
+
+
+def hold_on_plane(
+    slope_deg: float,
+    heading_deg: float,
+    *,
+    vehicle: VehicleConfig | None = None,
+    config: PhysicsConfig | None = None,
+    hold_s: float = 3.0,
+    slide_m: float = 0.5,
+) -> PlaneRun:
+    """Settle on a ``slope_deg`` plane at ``heading_deg`` and hold a zero track command.
+
+    The tracks are velocity servos, not brakes, so a vehicle creeps with its tracks turning;
+    a *slide* is ground motion the tracks do not explain, integrated as
+    ``skid = ∫ |v_ground − v_track| dt``. The hold stops (fails) when the skid exceeds
+    ``slide_m`` or the vehicle rolls over.
+    """
+    vehicle = vehicle or VehicleConfig()
+    config = config or PhysicsConfig()
+    world, _, u = _world(slope_deg, heading_deg, 0.0, vehicle, config)
+    p0 = np.asarray(world.telemetry()[0].position_m[:2], np.float64)
+    skid, roll, pitch, tipped, hull = 0.0, [], [], False, 0
+    for _ in range(round(hold_s / TICK_S)):
+        world.set_tracks(0, 0.0, 0.0)
+        world.advance(TICK_S)
+        t = world.telemetry()[0]
+        h = t.heading_rad
+        fwd = np.array([math.cos(h), math.sin(h)])
+        vel = np.asarray(t.velocity_mps[:2], np.float64)
+        v_track = 0.5 * (t.track_speed_left_mps + t.track_speed_right_mps)
+        skid += float(np.linalg.norm(vel - v_track * fwd)) * TICK_S
+        roll.append(abs(t.roll_deg))
+        pitch.append(abs(t.pitch_deg))
+        tipped |= bool(t.tipped_over)
+        hull += int(t.hull_collision_count > 0)
+    xy = np.asarray(world.telemetry()[0].position_m[:2], np.float64)
+    stopped = bool(tipped or skid > slide_m)
+    d = xy - p0
+    return PlaneRun(
+        slope_deg=float(slope_deg),
+        heading_deg=float(heading_deg),
+        command_mps=0.0,
+        duration_s=round(world.time_s, 6),
+        progress_m=round(float(d @ u), 4),
+        drift_m=round(float(-d[0]), 4),
+        mean_speed_mps=0.0,
+        max_speed_mps=0.0,
+        mean_slip=0.0,
+        max_heading_error_deg=0.0,
+        max_pitch_deg=round(max(pitch), 3),
+        max_roll_deg=round(max(roll), 3),
+        hull_contacts=hull,
+        tipped=tipped,
+        immobilised=False,
+        skid_m=round(skid, 4),
+        stopped=stopped,
+        cause=("rollover" if tipped else "side_slip") if stopped else None,
+    )
+
+
+def _bisect(ok, lo: float, hi: float, tol: float) -> float | None:
+    """Largest slope in [lo, hi] where ``ok`` holds (within ``tol``); None if ``lo`` fails."""
+    if not ok(lo):
+        return None
+    if ok(hi):
+        return hi
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        if ok(mid):
+            lo = mid
+        else:
+            hi = mid
+    return round(lo, 3)
+
+
+def drive_limit(
+    heading_deg: float,
+    *,
+    vehicle: VehicleConfig | None = None,
+    config: PhysicsConfig | None = None,
+    lo_deg: float = 5.0,
+    hi_deg: float = 45.0,
+    tol_deg: float = 0.25,
+    **drive_kwargs: Any,
+) -> float | None:
+    """Steepest plane driven at ``heading_deg`` from the fall line without a stop, degrees.
+
+    Returns ``hi_deg`` when even that is driven (downhill, for instance), None when ``lo_deg``
+    already stops.
+    """
+
+    def ok(s: float) -> bool:
+        return not drive_on_plane(
+            s, heading_deg, vehicle=vehicle, config=config, **drive_kwargs
+        ).stopped
+
+    return _bisect(ok, lo_deg, hi_deg, tol_deg)
+
+
+def hold_limit(
+    heading_deg: float,
+    *,
+    vehicle: VehicleConfig | None = None,
+    config: PhysicsConfig | None = None,
+    lo_deg: float = 5.0,
+    hi_deg: float = 70.0,
+    tol_deg: float = 0.25,
+) -> float | None:
+    """Steepest plane the braked vehicle holds at ``heading_deg`` without sliding or rolling."""
+
+    def ok(s: float) -> bool:
+        return not hold_on_plane(s, heading_deg, vehicle=vehicle, config=config).stopped
+
+    return _bisect(ok, lo_deg, hi_deg, tol_deg)
+
+
+def rollover_angle(
+    *,
+    vehicle: VehicleConfig | None = None,
+    config: PhysicsConfig | None = None,
+    tol_deg: float = 0.5,
+) -> float | None:
+    """Side slope (heading 90°) at which the braked vehicle rolls over, on ground with enough
+    friction that it cannot slide first (μ = tan 80°); the vehicle's mass and geometry as
+    ``vehicle``. None when it does not roll below 75°."""
+    vehicle = vehicle or VehicleConfig()
+    sticky = vehicle.model_copy(
+        update={"traction_margin_deg": min(15.0, 80.0 - vehicle.slope_max_deg)}
+    )
+    sticky = sticky.model_copy(update={"slope_max_deg": 80.0 - sticky.traction_margin_deg})
+
+    def rolls(s: float) -> bool:
+        return hold_on_plane(s, 90.0, vehicle=sticky, config=config).tipped
+
+    lo, hi = 30.0, 75.0
+    if not rolls(hi):
+        return None
+    while hi - lo > tol_deg:
+        mid = 0.5 * (lo + hi)
+        if rolls(mid):
+            hi = mid
+        else:
+            lo = mid
+    return round(hi, 3)
+
+
+HEADINGS_DEG = (0.0, 30.0, 45.0, 60.0, 90.0, 120.0, 135.0, 150.0, 180.0)
+"""Headings from the fall line of the characterisation table, degrees."""
+
+
+def mobility_table(
+    slopes_deg: tuple[float, ...],
+    headings_deg: tuple[float, ...] = HEADINGS_DEG,
+    *,
+    vehicle: VehicleConfig | None = None,
+    config: PhysicsConfig | None = None,
+    **drive_kwargs: Any,
+) -> list[dict[str, Any]]:
+    """:func:`drive_on_plane` on every (slope, heading): the grid the twin calibration reads."""
+    return [
+        drive_on_plane(s, h, vehicle=vehicle, config=config, **drive_kwargs).to_dict()
+        for s in slopes_deg
+        for h in headings_deg
+    ]
+
+
+def characterize(
+    *,
+    vehicle: VehicleConfig | None = None,
+    config: PhysicsConfig | None = None,
+    headings_deg: tuple[float, ...] = HEADINGS_DEG,
+    tol_deg: float = 0.25,
+    speed_mps: float = 3.0,
+) -> dict[str, Any]:
+    """The vehicle's limits by heading from the fall line (the README's table).
+
+    Returns:
+        ``{"slope_max_deg", "friction", "friction_angle_deg", "speed_mps", "drive_limit_deg":
+        {heading: deg}, "hold_limit_deg": {heading: deg}, "all_headings_limit_deg",
+        "rollover_deg", "downhill": {...}}`` where ``all_headings_limit_deg`` is the
+        smallest drive limit over the headings (the steepest slope a route may take at any
+        heading) and ``downhill`` is the drive at θ_max straight down (speed held?).
+    """
+    vehicle = vehicle or VehicleConfig()
+    drive = {
+        f"{h:g}": drive_limit(
+            h, vehicle=vehicle, config=config, tol_deg=tol_deg, speed_mps=speed_mps
+        )
+        for h in headings_deg
+    }
+    hold = {
+        f"{h:g}": hold_limit(h, vehicle=vehicle, config=config, tol_deg=tol_deg)
+        for h in (0.0, 45.0, 90.0, 180.0)
+    }
+    known = [v for v in drive.values() if v is not None]
+    down = drive_on_plane(
+        vehicle.slope_max_deg, 180.0, vehicle=vehicle, config=config, speed_mps=speed_mps
+    )
+    return {
+        "slope_max_deg": vehicle.slope_max_deg,
+        "friction": round(vehicle.friction, 6),
+        "friction_angle_deg": vehicle.friction_angle_deg,
+        "speed_mps": speed_mps,
+        "drive_limit_deg": drive,
+        "hold_limit_deg": hold,
+        "all_headings_limit_deg": min(known) if len(known) == len(drive) else None,
+        "rollover_deg": rollover_angle(vehicle=vehicle, config=config),
+        "downhill_at_slope_max": {
+            "command_mps": speed_mps,
+            "max_speed_mps": down.max_speed_mps,
+            "mean_speed_mps": down.mean_speed_mps,
+            "stopped": down.stopped,
+        },
+    }
