@@ -18,6 +18,7 @@ from mjtestbed.logistics.constraints import ConstraintConfig
 from mjtestbed.logistics.manager import LogisticsConfig as _ManagerLogisticsConfig
 from mjtestbed.paths import data_dir
 from mjtestbed.terrain.geo import GeoConfig
+from mjtestbed.terrain.mobility import MobilityConfig
 from mjtestbed.terrain.presets import TerrainPreset
 
 DEFAULT_CONFIG_NAME = "supply_run.toml"
@@ -63,6 +64,11 @@ class TerrainConfig(BaseModel):
     geo: GeoConfig = Field(
         default_factory=GeoConfig,
         description="Geodetic origin of a map without a CRS, and the height datum (DIS).",
+    )
+    mobility: MobilityConfig = Field(
+        default_factory=MobilityConfig,
+        description="Mobility classifier: footprint-aware (default, consistent with the "
+        "physics) or the paper's point classifier.",
     )
 
     @model_validator(mode="after")
@@ -115,6 +121,13 @@ class VehicleConfig(BaseModel):
         ge=0,
         le=1,
         description="Kinematic backend: top speed falls linearly by this share at θ_max (0-1).",
+    )
+    traction_margin_deg: float = Field(
+        2.0,
+        ge=0,
+        le=15,
+        description="MuJoCo backend: friction angle above θ_max, ° (μ = tan(θ_max + margin); "
+        "2° is measured to make every traversable slope drivable; 0 is the pre-issue-20 μ).",
     )
 
 

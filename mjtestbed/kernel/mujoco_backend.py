@@ -22,7 +22,7 @@ class MujocoBackend:
     Args:
         heightmap: the terrain.
         dt_s: control tick, s (a multiple of the physics timestep).
-        vehicle: physics vehicle config (θ_max sets μ).
+        vehicle: physics vehicle config (θ_max and the traction margin set μ).
         physics: solver and resampling settings.
         max_speed_mps: forward speed limit of the commands, m/s.
         max_yaw_rate_rps: yaw-rate limit of the commands, rad/s.
@@ -58,6 +58,7 @@ class MujocoBackend:
             config.dt_s,
             vehicle=VehicleConfig(
                 slope_max_deg=config.terrain.slope_max_deg,
+                traction_margin_deg=v.traction_margin_deg,
                 immobile_time_s=v.immobilised_time_s,
                 immobile_speed_mps=v.immobilised_speed_mps,
             ),

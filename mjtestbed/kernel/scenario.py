@@ -11,8 +11,9 @@ import numpy as np
 from mjtestbed.enums import TerrainClass
 from mjtestbed.errors import ConfigError
 from mjtestbed.kernel.config import EpisodeConfig
-from mjtestbed.terrain.analysis import TerrainAnalysis, analyze
+from mjtestbed.terrain.analysis import TerrainAnalysis
 from mjtestbed.terrain.heightmap import Heightmap
+from mjtestbed.terrain.mobility import mobility_analysis
 
 STREAMS = ("terrain", "sampling", "service", "events")
 """Purposes that get their own child of the episode's ``SeedSequence``, in spawn order."""
@@ -102,7 +103,9 @@ def build_scenario(config: EpisodeConfig, seed: int) -> Scenario:
 
     streams = SeedStreams.from_seed(seed)
     hm, terrain_seed = load_terrain(config, streams)
-    analysis = analyze(hm, config.terrain.slope_max_deg, config.terrain.key_percentile)
+    analysis = mobility_analysis(
+        hm, config.terrain.slope_max_deg, config.terrain.key_percentile, config.terrain.mobility
+    )
     sampler = TerrainSampler(hm, analysis, clearance_m=config.mission.clearance_m)
     start, goal = sampler.start_goal(
         np.random.default_rng(streams.sampling),
