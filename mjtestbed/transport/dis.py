@@ -63,7 +63,9 @@ from mjtestbed.transport.dis_pdu import (
     dis_euler_from_matrix,
     dis_timestamp,
     encode_entity_state,
-    matrix_from_dis_euler,
+    matrices_from_dis_euler,
+    matrix_to_quat,
+    quat_to_matrix,
     split_datagram,
 )
 from mjtestbed.transport.udp import parse_target
@@ -190,8 +192,7 @@ def _appearance(status: OperationalStatus) -> int:
 
 
 def _body_to_world(quat_wxyz: Sequence[float]) -> np.ndarray:
-    w, x, y, z = quat_wxyz
-    return Rotation.from_quat([x, y, z, w]).as_matrix()
+    return quat_to_matrix(np.asarray(quat_wxyz, dtype=np.float64))
 
 
 def _open_socket(target: tuple[str, int] | None = None) -> socket.socket:
@@ -334,10 +335,11 @@ class EntityStateSender:
         u, _, vt = np.linalg.svd(jac)
         rot = u @ vt  # world -> ECEF rotation at each entity
         v_ecef = np.einsum("nij,nj->ni", jac, vel)
+        body_to_ecef = rot @ quat_to_matrix(np.array([e.quat_wxyz for e, _ in states]))
         stamp = dis_timestamp(sim_time_s)
         out = []
         for i, (e, appearance) in enumerate(states):
-            euler = dis_euler_from_matrix(rot[i] @ _body_to_world(e.quat_wxyz))
+            euler = dis_euler_from_matrix(body_to_ecef[i])
             out.append(
                 encode_entity_state(
                     exercise=s.exercise,
@@ -562,44 +564,62 @@ class ForeignEntities:
         self.counts: Counter[str] = Counter()
 
     def apply(self, rec: EntityStateRecord, now_s: float) -> str:
-        """Take one Entity State PDU; returns ``new``, ``update`` or ``removed``."""
-        key = (rec.site, rec.application, rec.entity)
-        if rec.appearance & APPEARANCE_DEACTIVATED:
-            self.counts["deactivated"] += 1
-            return "removed" if self.entities.pop(key, None) is not None else "ignored"
-        geo = self.geo
-        p = geo.ecef_to_world(np.array(rec.location_ecef_m))
-        jac = geo.jacobian(p)
-        u, _, vt = np.linalg.svd(jac)
-        world_to_ecef = u @ vt
-        body_to_ecef = matrix_from_dis_euler(*rec.euler_rad)
-        body_to_world = world_to_ecef.T @ body_to_ecef
-        v_ecef = np.array(rec.velocity_ecef_mps, dtype=np.float64)
-        a_ecef = np.array(rec.acceleration_mps2, dtype=np.float64)
-        if rec.dr_algorithm in _DRM_BODY:  # velocity and acceleration in DIS body axes
-            v_ecef = body_to_ecef @ (_DIS_TO_BODY * v_ecef)
-            a_ecef = body_to_ecef @ (_DIS_TO_BODY * a_ecef)
-        v = np.linalg.solve(jac, v_ecef)
-        a = np.linalg.solve(jac, a_ecef)
-        qx, qy, qz, qw = Rotation.from_matrix(body_to_world).as_quat()
-        old = self.entities.get(key)
-        self.entities[key] = ForeignEntity(
-            key=key,
-            marking=rec.marking,
-            entity_type=rec.entity_type,
-            force_id=rec.force_id,
-            appearance=rec.appearance,
-            dr_algorithm=rec.dr_algorithm,
-            position_m=p,
-            velocity_mps=v,
-            acceleration_mps2=a,
-            quat_wxyz=np.array([qw, qx, qy, qz]),
-            angular_velocity_rps=_DIS_TO_BODY * np.array(rec.angular_velocity_rps),
-            heard_s=float(now_s),
-            updates=1 if old is None else old.updates + 1,
-        )
-        self.counts["new" if old is None else "updates"] += 1
-        return "new" if old is None else "update"
+        """Take one Entity State PDU; returns ``new``, ``update``, ``removed`` or ``ignored``."""
+        return self.apply_many([rec], now_s)[0]
+
+    def apply_many(self, records: Sequence[EntityStateRecord], now_s: float) -> list[str]:
+        """Take Entity State PDUs in arrival order (converted in one vectorised pass)."""
+        results = ["ignored"] * len(records)
+        live = [i for i, r in enumerate(records) if not r.appearance & APPEARANCE_DEACTIVATED]
+        if live:
+            geo = self.geo
+            recs = [records[i] for i in live]
+            p = geo.ecef_to_world(np.array([r.location_ecef_m for r in recs]))
+            jac = geo.jacobian(p)
+            u, _, vt = np.linalg.svd(jac)
+            world_to_ecef = u @ vt
+            body_to_ecef = matrices_from_dis_euler(np.array([r.euler_rad for r in recs]))
+            quats = matrix_to_quat(np.swapaxes(world_to_ecef, -1, -2) @ body_to_ecef)
+            v_ecef = np.array([r.velocity_ecef_mps for r in recs], dtype=np.float64)
+            a_ecef = np.array([r.acceleration_mps2 for r in recs], dtype=np.float64)
+            body = np.array([r.dr_algorithm in _DRM_BODY for r in recs])
+            if body.any():  # velocity and acceleration in DIS body axes
+                v_ecef[body] = np.einsum(
+                    "nij,nj->ni", body_to_ecef[body], _DIS_TO_BODY * v_ecef[body]
+                )
+                a_ecef[body] = np.einsum(
+                    "nij,nj->ni", body_to_ecef[body], _DIS_TO_BODY * a_ecef[body]
+                )
+            v = np.linalg.solve(jac, v_ecef[..., None])[..., 0]
+            a = np.linalg.solve(jac, a_ecef[..., None])[..., 0]
+        by_index = {i: j for j, i in enumerate(live)}
+        for i, rec in enumerate(records):
+            key = (rec.site, rec.application, rec.entity)
+            old = self.entities.get(key)
+            j = by_index.get(i)
+            if j is None:
+                self.counts["deactivated"] += 1
+                if self.entities.pop(key, None) is not None:
+                    results[i] = "removed"
+                continue
+            self.entities[key] = ForeignEntity(
+                key=key,
+                marking=rec.marking,
+                entity_type=rec.entity_type,
+                force_id=rec.force_id,
+                appearance=rec.appearance,
+                dr_algorithm=rec.dr_algorithm,
+                position_m=p[j],
+                velocity_mps=v[j],
+                acceleration_mps2=a[j],
+                quat_wxyz=quats[j],
+                angular_velocity_rps=_DIS_TO_BODY * np.array(rec.angular_velocity_rps),
+                heard_s=float(now_s),
+                updates=1 if old is None else old.updates + 1,
+            )
+            self.counts["new" if old is None else "updates"] += 1
+            results[i] = "new" if old is None else "update"
+        return results
 
     def expire(self, now_s: float) -> list[str]:
         """Drop the entities not heard from within the timeout; their ids."""
@@ -618,6 +638,8 @@ class ForeignEntities:
         for key in sorted(self.entities):
             fe = self.entities[key]
             p, v, q = fe.at(now_s)
+            if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
+                continue
             if bounds is not None and not (
                 bounds.x_min_m <= p[0] <= bounds.x_max_m
                 and bounds.y_min_m <= p[1] <= bounds.y_max_m
@@ -692,13 +714,16 @@ class DisBridge:
             return []
         now = self.clock()
         out = []
+        states: list[EntityStateRecord] = []
         for rec in self.receiver.poll():
             if isinstance(rec, EntityStateRecord):
-                self.foreign.apply(rec, now)
+                states.append(rec)
                 continue
             ev = self.detonation_event(rec, tick, scenario_id, sim_time_s)
             if ev is not None:
                 out.append(ev)
+        if states:
+            self.foreign.apply_many(states, now)
         self.foreign.expire(now)
         return out
 

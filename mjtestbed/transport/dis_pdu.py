@@ -67,7 +67,10 @@ __all__ = [
     "dis_timestamp",
     "encode_detonation",
     "encode_entity_state",
+    "matrices_from_dis_euler",
     "matrix_from_dis_euler",
+    "matrix_to_quat",
+    "quat_to_matrix",
     "split_datagram",
 ]
 
@@ -115,6 +118,8 @@ PDU_TYPE_NAMES = {
 
 _MIN_BYTES = {PDU_ENTITY_STATE: ENTITY_STATE_BYTES, PDU_DETONATION: DETONATION_BYTES}
 _ECEF_NORM_RANGE_M = (6.0e6, 4.3e7)  # below the deepest ocean floor .. above geostationary
+_MOTION_LIMITS = {"velocity": 1.0e5, "acceleration": 1.0e5, "angular velocity": 1.0e3}
+"""Largest accepted magnitudes (m/s, m/s², rad/s): beyond them dead reckoning is meaningless."""
 
 
 class DisDropReason(StrEnum):
@@ -127,6 +132,7 @@ class DisDropReason(StrEnum):
     MALFORMED = "malformed"
     NON_FINITE = "non_finite"
     IMPLAUSIBLE_LOCATION = "implausible_location"
+    IMPLAUSIBLE_MOTION = "implausible_motion"
 
 
 class DisParseError(ValueError):
@@ -235,6 +241,68 @@ def matrix_from_dis_euler(psi: float, theta: float, phi: float) -> np.ndarray:
     return ecef_to_dis_body.T @ _BODY_TO_DIS
 
 
+def matrices_from_dis_euler(euler_rad: np.ndarray) -> np.ndarray:
+    """:func:`matrix_from_dis_euler` of ``[..., (ψ, θ, φ)]``: ``[..., 3, 3]``."""
+    e = np.asarray(euler_rad, dtype=np.float64)
+    cps, sps = np.cos(e[..., 0]), np.sin(e[..., 0])
+    cth, sth = np.cos(e[..., 1]), np.sin(e[..., 1])
+    cph, sph = np.cos(e[..., 2]), np.sin(e[..., 2])
+    # rows of ECEF -> DIS body (Rx Ry Rz); its transpose has the DIS body axes as columns
+    m = np.empty((*e.shape[:-1], 3, 3))
+    m[..., 0, 0] = cth * cps
+    m[..., 1, 0] = cth * sps
+    m[..., 2, 0] = -sth
+    m[..., 0, 1] = sph * sth * cps - cph * sps
+    m[..., 1, 1] = sph * sth * sps + cph * cps
+    m[..., 2, 1] = sph * cth
+    m[..., 0, 2] = cph * sth * cps + sph * sps
+    m[..., 1, 2] = cph * sth * sps - sph * cps
+    m[..., 2, 2] = cph * cth
+    return m * np.array([1.0, -1.0, -1.0])  # DIS body -> our body columns
+
+
+def quat_to_matrix(quat_wxyz: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``[..., 3, 3]`` of unit quaternions ``[..., (w, x, y, z)]``."""
+    q = np.asarray(quat_wxyz, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    m = np.empty((*q.shape[:-1], 3, 3))
+    m[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    m[..., 0, 1] = 2 * (x * y - w * z)
+    m[..., 0, 2] = 2 * (x * z + w * y)
+    m[..., 1, 0] = 2 * (x * y + w * z)
+    m[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    m[..., 1, 2] = 2 * (y * z - w * x)
+    m[..., 2, 0] = 2 * (x * z - w * y)
+    m[..., 2, 1] = 2 * (y * z + w * x)
+    m[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return m
+
+
+def matrix_to_quat(m: np.ndarray) -> np.ndarray:
+    """Unit quaternions ``[..., (w, x, y, z)]`` (w >= 0) of rotation matrices ``[..., 3, 3]``."""
+    m = np.asarray(m, dtype=np.float64)
+    d0, d1, d2 = m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]
+    # Shepperd: start from the largest of 4w², 4x², 4y², 4z² (no cancellation)
+    sq = np.stack([1 + d0 + d1 + d2, 1 + d0 - d1 - d2, 1 - d0 + d1 - d2, 1 - d0 - d1 + d2], -1)
+    k = np.argmax(sq, axis=-1)
+    r = 0.5 * np.sqrt(np.maximum(np.take_along_axis(sq, k[..., None], -1)[..., 0], 1e-300))
+    f = 0.25 / r
+    a, b, c = m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]
+    p, s_, t = m[..., 0, 1] + m[..., 1, 0], m[..., 0, 2] + m[..., 2, 0], m[..., 1, 2] + m[..., 2, 1]
+    q = np.choose(
+        k[..., None],
+        [
+            np.stack([r, a * f, b * f, c * f], -1),
+            np.stack([a * f, r, p * f, s_ * f], -1),
+            np.stack([b * f, p * f, r, t * f], -1),
+            np.stack([c * f, s_ * f, t * f, r], -1),
+        ],
+    )
+    q = np.where(q[..., :1] < 0, -q, q)
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
 def dis_timestamp(sim_time_s: float) -> int:
     """A relative DIS timestamp: time past the hour in units of 3600 s / 2^31, low bit 0."""
     past_hour = float(sim_time_s) % 3600.0
@@ -276,8 +344,11 @@ def encode_entity_state(
     appearance: int,
     marking: str,
     timestamp: int,
+    dr_algorithm: int = DRM_FPW,
+    acceleration_mps2: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    angular_velocity_rps: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> bytes:
-    """One Entity State PDU (DIS 7, 144 bytes) with DRM(F, P, W) dead reckoning."""
+    """One Entity State PDU (DIS 7, 144 bytes); we send DRM(F, P, W) dead reckoning."""
     pdu = EntityStatePdu()
     _header(pdu, exercise, timestamp)
     pdu.entityID = EntityID(int(site), int(application), int(entity))
@@ -288,7 +359,11 @@ def encode_entity_state(
     pdu.entityLocation = Vector3Double(*(float(v) for v in location_ecef_m))
     pdu.entityOrientation = EulerAngles(*(float(a) for a in euler_rad))
     pdu.entityAppearance = int(appearance)
-    pdu.deadReckoningParameters = DeadReckoningParameters(deadReckoningAlgorithm=DRM_FPW)
+    pdu.deadReckoningParameters = DeadReckoningParameters(
+        deadReckoningAlgorithm=int(dr_algorithm),
+        entityLinearAcceleration=Vector3Float(*(float(v) for v in acceleration_mps2)),
+        entityAngularVelocity=Vector3Float(*(float(v) for v in angular_velocity_rps)),
+    )
     text = marking.encode("ascii", "replace")[:MARKING_CHARS]
     pdu.marking = EntityMarking(MARKING_ASCII, list(text) + [0] * (MARKING_CHARS - len(text)))
     pdu.capabilities = 0
@@ -348,6 +423,17 @@ def _finite(values: tuple[float, ...], what: str, pdu_type: int) -> tuple[float,
     if not all(math.isfinite(v) for v in values):
         raise DisParseError(DisDropReason.NON_FINITE, f"{what} is not finite: {values}", pdu_type)
     return values
+
+
+def _motion(v: Vector3Float, what: str, pdu_type: int) -> tuple[float, float, float]:
+    vec = _finite((v.x, v.y, v.z), what, pdu_type)
+    if math.sqrt(sum(c * c for c in vec)) > _MOTION_LIMITS[what]:
+        raise DisParseError(
+            DisDropReason.IMPLAUSIBLE_MOTION,
+            f"{what} {vec} is over {_MOTION_LIMITS[what]:g} (SI units)",
+            pdu_type,
+        )
+    return vec  # type: ignore[return-value]
 
 
 def _location(v: Vector3Double, pdu_type: int) -> tuple[float, float, float]:
@@ -422,12 +508,12 @@ def decode_pdu(pdu_bytes: bytes) -> EntityStateRecord | DetonationRecord:
             force_id=pdu.forceId,
             entity_type=_etype(pdu.entityType),
             location_ecef_m=_location(pdu.entityLocation, pdu_type),
-            velocity_ecef_mps=_finite((v.x, v.y, v.z), "velocity", pdu_type),  # type: ignore[arg-type]
+            velocity_ecef_mps=_motion(v, "velocity", pdu_type),
             euler_rad=_finite((o.psi, o.theta, o.phi), "orientation", pdu_type),  # type: ignore[arg-type]
             appearance=pdu.entityAppearance,
             dr_algorithm=dr.deadReckoningAlgorithm,
-            acceleration_mps2=_finite((a.x, a.y, a.z), "acceleration", pdu_type),  # type: ignore[arg-type]
-            angular_velocity_rps=_finite((w.x, w.y, w.z), "angular velocity", pdu_type),  # type: ignore[arg-type]
+            acceleration_mps2=_motion(a, "acceleration", pdu_type),
+            angular_velocity_rps=_motion(w, "angular velocity", pdu_type),
             marking=_marking(pdu.marking),
             timestamp=pdu.timestamp,
             version=version,
