@@ -40,6 +40,7 @@ def _register() -> None:
     from mjtestbed.cli import inject as inject_cli
     from mjtestbed.cli import terrain as terrain_cli
     from mjtestbed.cli import twin as twin_cli
+    from mjtestbed.cli import validate as validate_cli
     from mjtestbed.cli import vehicle as vehicle_cli
 
     app.add_typer(terrain_cli.app, name="terrain")
@@ -49,7 +50,9 @@ def _register() -> None:
     episode_cli.register(app)  # `episode run`, `replay`, `sil`
     app.command(name="twin")(twin_cli.twin)
     app.add_typer(experiment_cli.app, name="experiment")
+    __import__("mjtestbed.cli.campaign", fromlist=["register"]).register(app)  # `campaign run`
     app.add_typer(dis_cli.app, name="dis")  # `dis listen`
+    validate_cli.register(app)  # `validate consistency`
 
 
 _register()

@@ -19,8 +19,9 @@ from mjtestbed.enums import TerrainClass
 from mjtestbed.experiments.config import ExperimentAConfig, TerrainSpec
 from mjtestbed.experiments.runner import Task, run_tasks, task_seed
 from mjtestbed.experiments.stats import binomial_check, share
-from mjtestbed.terrain.analysis import TerrainAnalysis, analyze
+from mjtestbed.terrain.analysis import TerrainAnalysis
 from mjtestbed.terrain.heightmap import Heightmap
+from mjtestbed.terrain.mobility import MobilityConfig, mobility_analysis
 
 PAPER_A = {
     "random_failure_rate": 0.718,
@@ -51,17 +52,41 @@ def heightmap_of(spec: TerrainSpec) -> Heightmap:
 
 @functools.lru_cache(maxsize=8)
 def _analysis(
-    preset: str, seed: int, size: int | None, method: str, slope_max: float, key_pct: float
+    preset: str,
+    seed: int,
+    size: int | None,
+    method: str,
+    slope_max: float,
+    key_pct: float,
+    mobility: MobilityConfig,
 ) -> TerrainAnalysis:
-    return analyze(
-        terrain(preset, seed, size), slope_max_deg=slope_max, key_percentile=key_pct, method=method
+    return mobility_analysis(
+        terrain(preset, seed, size),
+        slope_max_deg=slope_max,
+        key_percentile=key_pct,
+        mobility=mobility,
+        method=method,
     )
 
 
-def analysis_of(spec: TerrainSpec, slope_max_deg: float, key_percentile: float) -> TerrainAnalysis:
-    """The analysis of a spec's map at the given thresholds (cached per process)."""
+def analysis_of(
+    spec: TerrainSpec,
+    slope_max_deg: float,
+    key_percentile: float,
+    mobility: MobilityConfig | None = None,
+) -> TerrainAnalysis:
+    """The analysis of a spec's map at the given thresholds (cached per process).
+
+    ``mobility`` picks the classifier (default: footprint-aware; ``point`` is the paper's).
+    """
     return _analysis(
-        spec.preset, spec.seed, spec.size, spec.method, float(slope_max_deg), float(key_percentile)
+        spec.preset,
+        spec.seed,
+        spec.size,
+        spec.method,
+        float(slope_max_deg),
+        float(key_percentile),
+        mobility or MobilityConfig(),
     )
 
 
@@ -95,7 +120,7 @@ def sample_spawns(cfg: ExperimentAConfig) -> dict[str, Any]:
 
     hm = heightmap_of(cfg.terrain)
     classes = tuple(TerrainClass[c] for c in cfg.classes)
-    an0 = analysis_of(cfg.terrain, cfg.slope_max_deg, cfg.key_percentile)
+    an0 = analysis_of(cfg.terrain, cfg.slope_max_deg, cfg.key_percentile, cfg.mobility)
     rnd = uniform_random(
         hm, cfg.runs, np.random.default_rng(task_seed(cfg.seed, _RANDOM)), analysis=an0
     )
@@ -103,7 +128,7 @@ def sample_spawns(cfg: ExperimentAConfig) -> dict[str, Any]:
     levels = []
     points: dict[str, Any] = {}
     for j, theta in enumerate((cfg.slope_max_deg, *cfg.extra_slope_max_deg)):
-        an = analysis_of(cfg.terrain, theta, cfg.key_percentile)
+        an = analysis_of(cfg.terrain, theta, cfg.key_percentile, cfg.mobility)
         sampler = TerrainSampler(hm, an, clearance_m=cfg.clearance_m)
         aware = sampler.sample(
             cfg.runs, classes=classes, rng=np.random.default_rng(task_seed(cfg.seed, _AWARE, j))
@@ -258,6 +283,7 @@ def run_a(
         "seed": cfg.seed,
         "terrain": cfg.terrain.model_dump(mode="json"),
         "slope_max_deg": cfg.slope_max_deg,
+        "mobility": cfg.mobility.model_dump(mode="json"),
         "random": main["random"],
         "terrain_aware": main["terrain_aware"],
         "traversable_fraction": main["traversable_fraction"],

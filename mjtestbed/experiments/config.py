@@ -10,6 +10,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from mjtestbed.errors import ConfigError
 from mjtestbed.paths import data_dir
+from mjtestbed.terrain.mobility import MobilityConfig
 
 _FROZEN = ConfigDict(frozen=True, extra="forbid")
 
@@ -85,6 +86,11 @@ class ExperimentAConfig(BaseModel):
     )
     clearance_m: float = Field(
         0.0, ge=0, description="Terrain-aware spawns keep this distance from NO_GO, m."
+    )
+    mobility: MobilityConfig = Field(
+        default_factory=MobilityConfig,
+        description="Mobility classifier the spawns are judged and drawn with: footprint-aware "
+        "(default, consistent with the physics) or 'point' (the paper's Table 1 exactly).",
     )
     physics: PhysicsCheckConfig = Field(default_factory=PhysicsCheckConfig)
 

@@ -64,13 +64,14 @@ def probe_spawn(
        ascent. Less than ``check.climb_m`` of uphill progress is immobilised (the physics'
        own ``immobilised`` flag also counts).
 
-    The vehicle's friction is μ = tan(slope_max_deg) (the physics derives it from the NO_GO
-    threshold), so a spawn steeper than θ_max should fail both ways.
+    The vehicle's friction is μ = tan(slope_max_deg + traction margin) (the physics derives it
+    from the NO_GO threshold, with the measured 2° margin that makes θ_max drivable), so a spawn
+    well above θ_max fails and one the classes call traversable should not.
 
     Args:
         hm: the experiment map (world metres, row 0 north).
         x, y: spawn point, world metres.
-        slope_max_deg: θ_max, the vehicle's traction limit.
+        slope_max_deg: θ_max, the NO_GO slope the vehicle must traverse.
         check: probe settings.
 
     Returns:

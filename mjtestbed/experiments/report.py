@@ -250,6 +250,7 @@ def figures_a(res: dict[str, Any], out_dir: Path) -> list[str]:
     """Figure 1 (validity bars) and Figure 2 (spawn maps over the class map); physics bars."""
     from mjtestbed.experiments.a import analysis_of
     from mjtestbed.experiments.config import TerrainSpec
+    from mjtestbed.terrain.mobility import MobilityConfig
 
     files = []
     p = res["paper"]
@@ -280,7 +281,7 @@ def figures_a(res: dict[str, Any], out_dir: Path) -> list[str]:
     files.append("fig1_validity.png")
 
     spec = TerrainSpec(**res["terrain"])
-    an = analysis_of(spec, res["slope_max_deg"], 80.0)
+    an = analysis_of(spec, res["slope_max_deg"], 80.0, MobilityConfig(**res.get("mobility", {})))
     hm = an.heightmap
     x0, y0, x1, y1 = hm.extent_m
     rgb = class_rgb(an.classes)

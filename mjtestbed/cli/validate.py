@@ -1,0 +1,145 @@
+"""``mjtestbed validate``: audits of the testbed itself (is it ever the cause of a failure?)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+from mjtestbed.cli.options import SET_HELP, parse_set
+from mjtestbed.errors import ConfigError
+
+app = typer.Typer(help="Audit the testbed against its own physics.", no_args_is_help=True)
+_err = Console(stderr=True, soft_wrap=True)
+
+_FAILURE_FIELDS = (
+    "seed",
+    "tick",
+    "cause",
+    "x_m",
+    "y_m",
+    "cls",
+    "slope_deg",
+    "footprint_slope_deg",
+    "heading_from_fall_line_deg",
+    "roll_deg",
+    "pitch_deg",
+    "slip",
+    "route_progress",
+)
+
+
+def register(root: typer.Typer) -> None:
+    """Attach ``mjtestbed validate ...`` to the root app."""
+    root.add_typer(app, name="validate")
+
+
+def _report(res: dict, cfg_path: str, workers: int | None) -> str:
+    by_cause = ", ".join(f"{k} {v}" for k, v in res["by_cause"].items())
+    outcomes = ", ".join(f"{k} {v}" for k, v in res["by_outcome"].items())
+    lines = [
+        "# Consistency audit: does the physics traverse what the classes call traversable?\n",
+        f"- episode config: `{cfg_path}`; planner `{res['sut']}`; root seed {res['seed']} "
+        f"(episode seeds task_seed(seed, 20, i)); workers {workers or 'default'}",
+        f"- mobility classifier: {res['mobility']}",
+        f"- runs: {res['runs']} ({outcomes})",
+        f"- **testbed failures: {res['testbed_failures']}** ({by_cause})\n",
+    ]
+    if res["failures"]:
+        lines.append("| " + " | ".join(_FAILURE_FIELDS) + " |")
+        lines.append("|" + "---|" * len(_FAILURE_FIELDS))
+        for f in res["failures"]:
+            lines.append("| " + " | ".join(str(f[k]) for k in _FAILURE_FIELDS) + " |")
+    return "\n".join(lines) + "\n"
+
+
+@app.command()
+def consistency(
+    runs: Annotated[int, typer.Option("--runs", help="Supply-run routes to drive.")] = 200,
+    seed: Annotated[
+        int, typer.Option("--seed", help="Root seed (default 2027: held back from experiments).")
+    ] = 2027,
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Output folder (default out/validate).")
+    ] = None,
+    as_json: Annotated[
+        bool, typer.Option("--json", help='Print {"runs", "testbed_failures", "by_cause"}.')
+    ] = False,
+    config: Annotated[
+        Path | None,
+        typer.Option("--config", help="Episode TOML (default: experiments/supply_run.toml)."),
+    ] = None,
+    set_: Annotated[list[str] | None, typer.Option("--set", help=SET_HELP)] = None,
+    sut: Annotated[
+        str, typer.Option("--sut", help="Planner whose routes are driven: greedy or risk_aware.")
+    ] = "greedy",
+    workers: Annotated[
+        int | None, typer.Option("--workers", help="Worker processes (default: CPUs).")
+    ] = None,
+    resume: Annotated[
+        bool, typer.Option("--resume", help="Skip the runs already finished in --out.")
+    ] = False,
+    progress: Annotated[
+        bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")
+    ] = True,
+) -> None:
+    """Drive the MuJoCo vehicle along routes planned on the classes; count the stops.
+
+    Every stop before the goal, on a route planned over cells the classes call traversable,
+    is a testbed failure: written with its location, slope, heading from the fall line and
+    cause (traction, side_slip, hull_contact, rollover) to failures.csv and report.md.
+    Exit status 1 when any testbed failure was found.
+    """
+    from mjtestbed.experiments.consistency import run_consistency
+    from mjtestbed.kernel.config import default_config_path, load_config
+
+    if runs < 1:
+        raise ConfigError(f"--runs={runs} must be >= 1")
+    if seed < 0:
+        raise ConfigError(f"--seed={seed} is below 0")
+    if workers is not None and workers < 1:
+        raise ConfigError(f"--workers={workers} must be >= 1")
+    cfg = load_config(config)
+    updates = parse_set(set_ or [])
+    if updates:
+        cfg = cfg.override(updates)
+    out_dir = Path(out) if out is not None else Path("out") / "validate"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        res = run_consistency(
+            cfg.model_dump(mode="json"),
+            runs=runs,
+            seed=seed,
+            sut=sut,
+            out_dir=out_dir,
+            resume=resume,
+            workers=workers,
+            progress=progress and not as_json,
+        )
+    except KeyboardInterrupt:
+        _err.print(
+            f"[yellow]interrupted:[/] finished runs are saved in {out_dir}; "
+            "run the same command with --resume to finish"
+        )
+        raise typer.Exit(130) from None
+    res["mobility"] = cfg.terrain.mobility.model_dump(mode="json")
+    res.pop("episodes")
+    with (out_dir / "failures.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=_FAILURE_FIELDS, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(res["failures"])
+    (out_dir / "results.json").write_text(json.dumps(res, indent=2) + "\n")
+    (out_dir / "report.md").write_text(_report(res, str(config or default_config_path()), workers))
+    if as_json:
+        keys = ("runs", "testbed_failures", "by_cause", "by_outcome", "failures")
+        sys.stdout.write(json.dumps({k: res[k] for k in keys}, indent=2) + "\n")
+    else:
+        _err.print(f"wrote failures.csv, results.json, report.md to {out_dir}")
+        sys.stdout.write((out_dir / "report.md").read_text())
+    if res["testbed_failures"]:
+        raise typer.Exit(1)

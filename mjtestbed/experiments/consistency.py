@@ -1,0 +1,338 @@
+"""The consistency audit: does the physics traverse what the classifier calls traversable?
+
+A SUT that plans on the terrain classes and is then stopped by the physics on ground those
+classes call traversable has met a defect of the testbed, not a planning error. The audit
+measures how often that happens: for each seed it builds the supply-run scenario (terrain,
+classes, start, goal), lets a built-in planner plan its route on the classes, and drives the
+MuJoCo vehicle along it with the planners' pure-pursuit follower, logistics left out (no fuel,
+no resupply, no events: mobility only). Every stop before the goal is a *testbed failure*,
+recorded with its location, the class, point slope and footprint slope there, the heading
+relative to the fall line, and its cause:
+
+* ``rollover``: the hull tilted past the vehicle's tip-over angle;
+* ``hull_contact``: the hull touched the ground in the stop window (high-centred, nosed in);
+* ``side_slip``: over the stop window the hull moved more sideways than forward;
+* ``traction``: the tracks spun without progress (the rest).
+
+A stop is the vehicle's own immobilisation rule (the one that ends an episode IMMOBILIZED).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mjtestbed.enums import TerrainClass
+from mjtestbed.errors import ConfigError
+from mjtestbed.experiments.runner import Task, run_tasks, task_seed
+from mjtestbed.terrain.analysis import TerrainAnalysis
+from mjtestbed.terrain.heightmap import Heightmap
+
+CAUSES = ("traction", "side_slip", "hull_contact", "rollover")
+"""Causes of a testbed failure, in the order :func:`stop_cause` tests them (last wins first)."""
+
+PLANNERS = ("greedy", "risk_aware")
+"""Built-in SUTs whose routes are planned on the classes (``direct`` ignores them)."""
+
+DEFAULT_SEED = 2027
+"""Root seed of the audit: held back from the experiments' 2026, never used to tune."""
+
+_SEED_BRANCH = 20
+"""Seed-tree branch of the audit's episode seeds (task_seed(seed, 20, i))."""
+
+_WINDOW_S = 5.0
+"""Seconds of history before a stop that its cause is read from."""
+
+
+def heading_from_fall_line_deg(hm: Heightmap, x: float, y: float, heading_rad: float) -> float:
+    """Hull heading relative to the local fall line, degrees in [0, 180]: 0 up, 90 across, 180
+    down (0 on flat ground)."""
+    from mjtestbed.experiments.probe import uphill_heading_rad
+
+    up = uphill_heading_rad(hm, x, y)
+    d = (heading_rad - up + math.pi) % (2.0 * math.pi) - math.pi
+    return abs(math.degrees(d))
+
+
+def stop_cause(history: list[Any]) -> str:
+    """The cause of a stop from the telemetry of the window before it (oldest first)."""
+    last = history[-1]
+    if last.tipped_over:
+        return "rollover"
+    if any(t.hull_collision_count > 0 for t in history):
+        return "hull_contact"
+    first = history[0]
+    d = np.subtract(last.position_m[:2], first.position_m[:2])
+    h = 0.5 * (first.heading_rad + last.heading_rad)
+    fwd = abs(float(d @ (math.cos(h), math.sin(h))))
+    side = abs(float(d @ (-math.sin(h), math.cos(h))))
+    if side > 1.0 and side > fwd:
+        return "side_slip"
+    return "traction"
+
+
+def _point_info(analysis: TerrainAnalysis, x: float, y: float) -> dict[str, Any]:
+    r, c = analysis._nearest_rc(x, y)
+    fp = analysis.mobility_slope_deg[r, c]
+    return {
+        "cls": TerrainClass(int(analysis.classes[r, c])).name,
+        "slope_deg": round(float(analysis.slope_deg[r, c]), 3),
+        "footprint_slope_deg": round(float(fp), 3),
+    }
+
+
+def drive_route(
+    analysis: TerrainAnalysis,
+    route: np.ndarray,
+    *,
+    vehicle=None,
+    physics=None,
+    max_speed_mps: float = 5.0,
+    max_yaw_rate_rps: float = 0.8,
+    goal_radius_m: float = 4.0,
+    dt_s: float = 0.1,
+    max_ticks: int = 1500,
+) -> dict[str, Any]:
+    """Drive the MuJoCo vehicle along ``route`` with pure pursuit and report how it ended.
+
+    Args:
+        analysis: the classes the route was planned on (and its heightmap, the terrain).
+        route: ``(n, 2)`` world (x, y) waypoints, start first.
+        vehicle: :class:`mjtestbed.physics.VehicleConfig` (default: θ_max of ``analysis``).
+        physics: :class:`mjtestbed.physics.PhysicsConfig`.
+        max_speed_mps, max_yaw_rate_rps, goal_radius_m: the follower's limits.
+        dt_s: control period, s (a multiple of the physics timestep).
+        max_ticks: time limit in ticks.
+
+    Returns:
+        ``{"outcome": "completed" | "stopped" | "timeout", "ticks", "distance_m",
+        "failure": None | {...}}``; a failure holds ``x_m``, ``y_m``, ``tick``, ``cause``,
+        ``cls``, ``slope_deg``, ``footprint_slope_deg``, ``heading_from_fall_line_deg``,
+        ``roll_deg``, ``pitch_deg``, ``slip``, ``route_progress``.
+    """
+    from mjtestbed.physics import PhysicsConfig, PhysicsWorld, Spawn, VehicleConfig
+    from mjtestbed.sut.planning import PurePursuit
+
+    hm = analysis.heightmap
+    vehicle = vehicle or VehicleConfig(slope_max_deg=analysis.slope_max_deg)
+    physics = physics or PhysicsConfig()
+    route = np.asarray(route, np.float64)
+    sx, sy = route[0]
+    nxt = route[min(len(route) - 1, 3)]
+    yaw = math.atan2(nxt[1] - sy, nxt[0] - sx) if len(route) > 1 else 0.0
+    world = PhysicsWorld(hm, [Spawn(float(sx), float(sy), yaw)], vehicle=vehicle, config=physics)
+    follower = PurePursuit(route, max_speed_mps, max_yaw_rate_rps, goal_radius_m=goal_radius_m)
+    goal = route[-1]
+    window: deque = deque(maxlen=max(2, round(_WINDOW_S / dt_s)))
+    t = world.telemetry()[0]
+    prev = np.asarray(t.position_m[:2], np.float64)
+    distance = 0.0
+    seg = np.linalg.norm(np.diff(route, axis=0), axis=1)
+    route_len = float(seg.sum())
+    for tick in range(1, max_ticks + 1):
+        x, y = float(t.position_m[0]), float(t.position_m[1])
+        v, w = follower.command(x, y, t.heading_rad)
+        v = max(-max_speed_mps, min(max_speed_mps, v))
+        w = max(-max_yaw_rate_rps, min(max_yaw_rate_rps, w))
+        world.set_twist(0, v, w)
+        world.advance(dt_s)
+        t = world.telemetry()[0]
+        xy = np.asarray(t.position_m[:2], np.float64)
+        distance += float(np.linalg.norm(xy - prev))
+        prev = xy
+        window.append(t)
+        if math.dist(xy, goal) <= goal_radius_m:
+            return {
+                "outcome": "completed",
+                "ticks": tick,
+                "distance_m": round(distance, 3),
+                "failure": None,
+            }
+        if t.immobilised:
+            x, y = float(xy[0]), float(xy[1])
+            near = int(np.argmin(np.linalg.norm(route - xy, axis=1)))
+            done = float(seg[:near].sum()) / route_len if route_len > 0 else 0.0
+            failure = {
+                "x_m": round(x, 3),
+                "y_m": round(y, 3),
+                "tick": tick,
+                "cause": stop_cause(list(window)),
+                **_point_info(analysis, x, y),
+                "heading_from_fall_line_deg": round(
+                    heading_from_fall_line_deg(hm, x, y, t.heading_rad), 2
+                ),
+                "roll_deg": round(float(t.roll_deg), 2),
+                "pitch_deg": round(float(t.pitch_deg), 2),
+                "slip": round(0.5 * (abs(t.slip_left) + abs(t.slip_right)), 3),
+                "route_progress": round(done, 3),
+            }
+            return {
+                "outcome": "stopped",
+                "ticks": tick,
+                "distance_m": round(distance, 3),
+                "failure": failure,
+            }
+    return {
+        "outcome": "timeout",
+        "ticks": max_ticks,
+        "distance_m": round(distance, 3),
+        "failure": None,
+    }
+
+
+def audit_episode(params: dict[str, Any], seed: int) -> dict[str, Any]:
+    """Task: plan one supply-run route on the classes and drive it in MuJoCo.
+
+    Args:
+        params: ``config`` (an episode config dict) and ``sut`` (a planner of :data:`PLANNERS`).
+        seed: the episode seed (terrain, start and goal).
+
+    Returns:
+        :func:`drive_route`'s dict plus ``seed``, ``sut``, ``start``, ``goal``,
+        ``route_points`` and ``route_max_slope_deg`` / ``route_max_footprint_slope_deg``
+        (the steepest cells the route crosses); ``outcome`` is ``"no_route"`` when the
+        planner finds none.
+    """
+    from mjtestbed.kernel.config import as_config
+    from mjtestbed.kernel.mujoco_backend import MujocoBackend
+    from mjtestbed.kernel.scenario import build_scenario
+    from mjtestbed.sut.planners import make_sut
+    from mjtestbed.sut.planning import PlanningError
+    from mjtestbed.sut.protocol import MissionContext
+
+    cfg = as_config(params["config"])
+    sc = build_scenario(cfg, seed)
+    an = sc.analysis
+    ctx = MissionContext(
+        heightmap=sc.heightmap,
+        slope_deg=an.slope_deg,
+        classes=an.classes,
+        start_xy=sc.start_xy,
+        goal_xy=sc.goal_xy,
+        goal_radius_m=cfg.mission.goal_radius_m,
+        slope_max_deg=cfg.terrain.slope_max_deg,
+        max_speed_mps=cfg.vehicle.max_speed_mps,
+        max_yaw_rate_rps=cfg.vehicle.max_yaw_rate_rps,
+        seed=seed,
+        dt_s=cfg.dt_s,
+        max_ticks=cfg.mission.max_ticks,
+    )
+    base = {
+        "seed": int(seed),
+        "sut": params["sut"],
+        "start": [round(v, 3) for v in sc.start_xy],
+        "goal": [round(v, 3) for v in sc.goal_xy],
+    }
+    sut = make_sut(params["sut"])
+    try:
+        sut.reset(ctx)
+    except PlanningError as exc:
+        return {
+            **base,
+            "outcome": "no_route",
+            "ticks": 0,
+            "distance_m": 0.0,
+            "failure": None,
+            "route_points": 0,
+            "error": str(exc),
+        }
+    route = np.asarray(sut.route, np.float64)
+    r, c = an._nearest_rc(route[:, 0], route[:, 1])
+    backend = MujocoBackend.from_config(cfg, sc)
+    res = drive_route(
+        an,
+        route,
+        vehicle=backend.vehicle,
+        physics=backend.physics,
+        max_speed_mps=cfg.vehicle.max_speed_mps,
+        max_yaw_rate_rps=cfg.vehicle.max_yaw_rate_rps,
+        goal_radius_m=cfg.mission.goal_radius_m,
+        dt_s=cfg.dt_s,
+        max_ticks=cfg.mission.max_ticks,
+    )
+    return {
+        **base,
+        **res,
+        "route_points": len(route),
+        "route_no_go_points": int(np.count_nonzero(an.classes[r, c] == TerrainClass.NO_GO)),
+        "route_max_slope_deg": round(float(an.slope_deg[r, c].max()), 3),
+        "route_max_footprint_slope_deg": round(float(an.mobility_slope_deg[r, c].max()), 3),
+    }
+
+
+def audit_tasks(
+    config: dict[str, Any], runs: int, seed: int = DEFAULT_SEED, sut: str = "greedy"
+) -> list[Task]:
+    """One task a run; run ``i`` has episode seed ``task_seed(seed, 20, i)``.
+
+    Raises:
+        ConfigError: for a bad run count or planner.
+    """
+    if runs < 1:
+        raise ConfigError(f"runs={runs} must be >= 1")
+    if sut not in PLANNERS:
+        raise ConfigError(f"sut={sut!r} is not one of {', '.join(PLANNERS)} (planned on classes)")
+    return [
+        Task(
+            key=f"consistency/{sut}/{i:05d}",
+            params={"config": config, "sut": sut},
+            seed=task_seed(seed, _SEED_BRANCH, i),
+        )
+        for i in range(runs)
+    ]
+
+
+def summarise(results: list[dict[str, Any] | None]) -> dict[str, Any]:
+    """``{"runs", "testbed_failures", "by_cause", "by_outcome", "failures"}`` of the runs."""
+    done = [r for r in results if r is not None]
+    by_outcome: dict[str, int] = {}
+    for r in done:
+        by_outcome[r["outcome"]] = by_outcome.get(r["outcome"], 0) + 1
+    failures = [{"seed": r["seed"], **r["failure"]} for r in done if r["failure"] is not None]
+    by_cause = {c: sum(1 for f in failures if f["cause"] == c) for c in CAUSES}
+    return {
+        "runs": len(done),
+        "testbed_failures": len(failures),
+        "by_cause": by_cause,
+        "by_outcome": dict(sorted(by_outcome.items())),
+        "failures": failures,
+    }
+
+
+def run_consistency(
+    config: dict[str, Any],
+    *,
+    runs: int,
+    seed: int = DEFAULT_SEED,
+    sut: str = "greedy",
+    out_dir: Path | None = None,
+    resume: bool = False,
+    workers: int | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run the audit over ``runs`` seeds and return :func:`summarise`'s dict (plus settings).
+
+    ``out_dir`` receives ``episodes.jsonl`` (one record a run; ``resume`` skips the finished
+    ones), as :func:`mjtestbed.experiments.runner.run_tasks` writes it.
+    """
+    tasks = audit_tasks(config, runs, seed, sut)
+    results = run_tasks(
+        audit_episode,
+        tasks,
+        out_dir=out_dir,
+        resume=resume,
+        workers=workers,
+        backend=backend,
+        ray_address=ray_address,
+        progress=progress,
+        description="consistency audit",
+    )
+    out = summarise(results)
+    out.update({"seed": seed, "sut": sut, "episodes": [r for r in results if r is not None]})
+    return out
