@@ -82,3 +82,5 @@ class EpisodeOutcome(StrEnum):
     STARVED = "STARVED"
     IMMOBILIZED = "IMMOBILIZED"
     TIMEOUT = "TIMEOUT"
+    SUT_FAULT = "SUT_FAULT"
+    """The SUT failed as a participant (late, disconnected, malformed); not a planning result."""

@@ -11,7 +11,15 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from mjtestbed.cli.options import SET_HELP, parse_set
+from mjtestbed.cli.options import (
+    SET_HELP,
+    SUT_CMD_HELP,
+    SUT_CONNECT_HELP,
+    SUT_DEADLINE_HELP,
+    SUT_ENDPOINT_HELP,
+    parse_set,
+    sut_link_of,
+)
 from mjtestbed.errors import ConfigError
 
 app = typer.Typer(help="Run supply-run episodes.", no_args_is_help=True)
@@ -32,6 +40,10 @@ SUMMARY_KEYS = (
 
 @app.command("run")
 def run(
+    case: Annotated[
+        Path | None,
+        typer.Option(help="Replay a campaign case file (DIR/cases/NNNN.toml) and compare."),
+    ] = None,
     config: Annotated[
         Path | None,
         typer.Option(help="Episode TOML (default: the shipped experiments/supply_run.toml)."),
@@ -54,10 +66,25 @@ def run(
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the summary as one JSON object.")
     ] = False,
+    sut_cmd: Annotated[str | None, typer.Option("--sut-cmd", help=SUT_CMD_HELP)] = None,
+    sut_endpoint: Annotated[
+        str | None, typer.Option("--sut-endpoint", help=SUT_ENDPOINT_HELP)
+    ] = None,
+    sut_deadline: Annotated[float, typer.Option("--sut-deadline", help=SUT_DEADLINE_HELP)] = 1.0,
+    sut_connect_timeout: Annotated[
+        float, typer.Option("--sut-connect-timeout", help=SUT_CONNECT_HELP)
+    ] = 10.0,
 ) -> None:
     """Run one supply run: start on a corridor, reach key terrain, resupply on request."""
-    from mjtestbed.kernel import load_config, run_episode
+    if case is not None:  # the case file fixes config, seed, SUT and backend
+        from mjtestbed.campaigns.cases import replay_command
 
+        given = {"config": config, "preset": preset, "seed": seed, "sut": sut, "backend": backend}
+        return replay_command(case, record=record, as_json=as_json, others={**given, "set": set_})
+    from mjtestbed.kernel import load_config, run_episode
+    from mjtestbed.sut.remote import close_worker_suts
+
+    link = sut_link_of(sut_cmd, sut_endpoint, sut_deadline, sut_connect_timeout, sut=sut)
     cfg = load_config(config)
     updates = parse_set(set_ or [])
     if preset is not None:
@@ -70,7 +97,10 @@ def run(
         updates["backend"] = backend
     if updates:
         cfg = cfg.override(updates)
-    summary = run_episode(cfg, seed, record=record).to_dict()
+    try:
+        summary = run_episode(cfg, seed, record=record, sut_link=link).to_dict()
+    finally:
+        close_worker_suts()
     ordered = {k: summary[k] for k in SUMMARY_KEYS}
     ordered.update({k: v for k, v in summary.items() if k not in ordered})
     if as_json:

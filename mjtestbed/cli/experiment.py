@@ -11,6 +11,13 @@ from typing import Any
 import typer
 from rich.console import Console
 
+from mjtestbed.cli.options import (
+    SUT_CMD_HELP,
+    SUT_CONNECT_HELP,
+    SUT_DEADLINE_HELP,
+    SUT_ENDPOINT_HELP,
+    sut_link_of,
+)
 from mjtestbed.errors import ConfigError
 
 app = typer.Typer(
@@ -30,6 +37,10 @@ _OUT = typer.Option(None, "--out", help="Output folder (default out/experiments/
 _RESUME = typer.Option(False, "--resume", help="Skip the episodes already finished in --out.")
 _JSON = typer.Option(False, "--json", help="Print the results as one JSON object on stdout.")
 _PROGRESS = typer.Option(True, "--progress/--no-progress", help="Show a progress bar.")
+_SUT_CMD = typer.Option(None, "--sut-cmd", help=SUT_CMD_HELP)
+_SUT_ENDPOINT = typer.Option(None, "--sut-endpoint", help=SUT_ENDPOINT_HELP)
+_SUT_DEADLINE = typer.Option(1.0, "--sut-deadline", help=SUT_DEADLINE_HELP)
+_SUT_CONNECT = typer.Option(10.0, "--sut-connect-timeout", help=SUT_CONNECT_HELP)
 
 
 def _load(name: str, config: Path | None, seed: int | None, runs: int | None) -> Any:
@@ -72,10 +83,26 @@ def _run(
     resume: bool,
     as_json: bool,
     progress: bool,
+    link: Any = None,
 ) -> None:
     from mjtestbed.experiments import a, b, report, sensitivity
+    from mjtestbed.sut.remote import close_worker_suts
 
     _check(backend, physics)
+    if link is not None:
+        if name == "a":
+            raise ConfigError(
+                "experiment a drives no SUT (it judges spawn points, then probes them with a "
+                "fixed uphill drive); --sut-cmd/--sut-endpoint apply to experiment b and "
+                "sensitivity"
+            )
+        if link.cmd is None:  # one endpoint, one waiting SUT: one worker, in this process
+            if backend != "local" or (workers is not None and workers != 1):
+                raise ConfigError(
+                    "--sut-endpoint serves one SUT: run with --workers 1 and --backend local, "
+                    "or let the testbed launch one SUT per worker with --sut-cmd"
+                )
+            workers = 1
     cfg = _load(name, config, seed, runs)
     out_dir = Path(out) if out is not None else Path("out") / "experiments" / name
     kwargs: dict[str, Any] = {
@@ -87,25 +114,29 @@ def _run(
         "progress": progress,
     }
     t0 = time.perf_counter()
+    sut_link = link.to_dict() if link is not None else None
     try:
         if name == "a":
             res = a.run_a(cfg, physics=physics or "mujoco", **kwargs)
         elif name == "b":
-            res = b.run_b(cfg, physics=physics, **kwargs)
+            res = b.run_b(cfg, physics=physics, sut_link=sut_link, **kwargs)
         else:
-            res = sensitivity.run_sensitivity(cfg, physics=physics, **kwargs)
+            res = sensitivity.run_sensitivity(cfg, physics=physics, sut_link=sut_link, **kwargs)
     except KeyboardInterrupt:
         _err.print(
             f"[yellow]interrupted:[/] finished episodes are saved in {out_dir}; "
             "run the same command with --resume to finish"
         )
         raise typer.Exit(130) from None
+    finally:
+        close_worker_suts()
     wall = time.perf_counter() - t0
     run = {
         "workers": workers,
         "backend": backend,
         "physics": physics or ("mujoco" if name == "a" else cfg.physics),
         "resume": resume,
+        "sut_link": sut_link,
         "wall_s": round(wall, 2),
         "out": str(out_dir),
     }
@@ -137,10 +168,15 @@ def _register_command(name: str, summary: str) -> None:
         resume: bool = _RESUME,
         as_json: bool = _JSON,
         progress: bool = _PROGRESS,
+        sut_cmd: str | None = _SUT_CMD,
+        sut_endpoint: str | None = _SUT_ENDPOINT,
+        sut_deadline: float = _SUT_DEADLINE,
+        sut_connect_timeout: float = _SUT_CONNECT,
     ) -> None:
+        link = sut_link_of(sut_cmd, sut_endpoint, sut_deadline, sut_connect_timeout)
         _run(
             name, config, seed, runs, workers, backend, ray_address, physics, out, resume,
-            as_json, progress,
+            as_json, progress, link,
         )  # fmt: skip
 
     command.__doc__ = summary

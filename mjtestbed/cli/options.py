@@ -47,3 +47,45 @@ def parse_set(items: Iterable[str]) -> dict[str, Any]:
             raise ConfigError(f"--set {item!r} must look like dotted.key=value")
         out[key.strip()] = parse_set_value(raw)
     return out
+
+
+SUT_CMD_HELP = (
+    'Launch an external SUT per worker: "COMMAND {endpoint}" (no shell; {endpoint} is replaced '
+    "by the ZeroMQ endpoint it must connect to). It drives every episode in lockstep."
+)
+SUT_ENDPOINT_HELP = (
+    "Bind this ZeroMQ endpoint (e.g. tcp://127.0.0.1:5600) and wait for an already-running "
+    "external SUT to connect (one worker)."
+)
+SUT_DEADLINE_HELP = "Wall-clock seconds an external SUT may take per command."
+SUT_CONNECT_HELP = "Seconds to wait for an external SUT to connect."
+
+
+def sut_link_of(
+    sut_cmd: str | None,
+    sut_endpoint: str | None,
+    deadline_s: float,
+    connect_timeout_s: float,
+    *,
+    sut: str | None = None,
+) -> Any:
+    """The :class:`~mjtestbed.sut.remote.SutLink` of the external-SUT flags (None without them).
+
+    Raises:
+        ConfigError: ``--sut`` with an external SUT, or a bad flag value (named).
+    """
+    if sut_cmd is None and sut_endpoint is None:
+        return None
+    if sut is not None:
+        raise ConfigError(
+            "--sut names a built-in planner; with --sut-cmd/--sut-endpoint the external SUT "
+            "drives the vehicle instead, so give one or the other"
+        )
+    from mjtestbed.sut.remote import SutLink
+
+    return SutLink(
+        cmd=sut_cmd,
+        endpoint=sut_endpoint,
+        deadline_s=deadline_s,
+        connect_timeout_s=connect_timeout_s,
+    )

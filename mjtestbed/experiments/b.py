@@ -8,6 +8,7 @@ from typing import Any
 
 from mjtestbed.experiments.config import ExperimentBConfig
 from mjtestbed.experiments.episodes import (
+    EXTERNAL_SUT,
     base_episode_dict,
     condition_tasks,
     episode_dict,
@@ -38,8 +39,11 @@ PAPER_B = {
 """The paper's Table 2, section 7.2 and Figure 4 (service shares are read off Figure 4)."""
 
 
-def b_tasks(cfg: ExperimentBConfig, physics: str | None = None) -> list[Task]:
-    """Every episode task of Experiment B, condition by condition."""
+def b_tasks(
+    cfg: ExperimentBConfig, physics: str | None = None, sut_link: dict[str, Any] | None = None
+) -> list[Task]:
+    """Every episode task of Experiment B, condition by condition (``sut_link``: an external
+    SUT drives every run)."""
     base = base_episode_dict(cfg.episode)
     tasks: list[Task] = []
     for j, cond in enumerate(cfg.conditions):
@@ -49,7 +53,9 @@ def b_tasks(cfg: ExperimentBConfig, physics: str | None = None) -> list[Task]:
             sut=cfg.sut,
             physics=physics or cfg.physics,
         )
-        tasks += condition_tasks(cond.name, ep, cfg.runs, cfg.seed, paired=cfg.paired, branch=j)
+        tasks += condition_tasks(
+            cond.name, ep, cfg.runs, cfg.seed, paired=cfg.paired, branch=j, sut_link=sut_link
+        )
     return tasks
 
 
@@ -64,6 +70,7 @@ def run_b(
     ray_address: str | None = None,
     progress: bool = True,
     limit: int | None = None,
+    sut_link: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Run Experiment B and return its results (the ``--json`` object).
 
@@ -72,8 +79,10 @@ def run_b(
         physics: override of ``cfg.physics`` (``mujoco`` or ``kinematic``).
         out_dir, resume, workers, backend, ray_address, progress, limit: see
             :func:`mjtestbed.experiments.runner.run_tasks`.
+        sut_link: an external SUT (a :class:`~mjtestbed.sut.remote.SutLink` dict) instead of
+            ``cfg.sut``.
     """
-    tasks = b_tasks(cfg, physics)
+    tasks = b_tasks(cfg, physics, sut_link)
     results = run_tasks(
         supply_run,
         tasks,
@@ -89,7 +98,7 @@ def run_b(
     out: dict[str, Any] = {
         "experiment": "b",
         "seed": cfg.seed,
-        "sut": cfg.sut,
+        "sut": cfg.sut if sut_link is None else EXTERNAL_SUT,
         "physics": physics or cfg.physics,
         "runs": cfg.runs,
         "paired": cfg.paired,

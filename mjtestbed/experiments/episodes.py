@@ -8,6 +8,7 @@ parameters (common random numbers: differences between conditions are not sampli
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Sequence
 from typing import Any
 
@@ -17,8 +18,10 @@ from mjtestbed.experiments.config import deep_merge
 from mjtestbed.experiments.runner import Task, task_seed
 from mjtestbed.experiments.stats import service_share_checks, share
 
-OUTCOMES = ("COMPLETED", "STARVED", "IMMOBILIZED", "TIMEOUT")
+OUTCOMES = ("COMPLETED", "STARVED", "IMMOBILIZED", "TIMEOUT", "SUT_FAULT")
 SERVICE = ("success", "denial", "latency")
+EXTERNAL_SUT = "external"
+"""The planner label of conditions an external (lockstep) SUT drives."""
 
 
 def base_episode_dict(overrides: dict[str, Any]) -> dict[str, Any]:
@@ -48,7 +51,14 @@ def episode_dict(
 
 
 def condition_tasks(
-    prefix: str, episode: dict[str, Any], runs: int, root_seed: int, *, paired: bool, branch: int
+    prefix: str,
+    episode: dict[str, Any],
+    runs: int,
+    root_seed: int,
+    *,
+    paired: bool,
+    branch: int,
+    sut_link: dict[str, Any] | None = None,
 ) -> list[Task]:
     """``runs`` episode tasks of one condition, keys ``<prefix>/<run:04d>``.
 
@@ -60,11 +70,14 @@ def condition_tasks(
         paired: share run seeds across conditions (``task_seed(root, i)``); otherwise each
             condition has its own branch (``task_seed(root, branch, i)``).
         branch: the condition's index (used when not paired).
+        sut_link: an external SUT (:meth:`~mjtestbed.sut.remote.SutLink.to_dict`) that drives
+            every run instead of the config's ``sut``.
     """
+    extra = {"sut_link": sut_link} if sut_link is not None else {}
     return [
         Task(
             key=f"{prefix}/{i:04d}",
-            params={"condition": prefix, "run": i, "episode": episode},
+            params={"condition": prefix, "run": i, "episode": episode, **extra},
             seed=task_seed(root_seed, i) if paired else task_seed(root_seed, 1000 + branch, i),
         )
         for i in range(runs)
@@ -75,7 +88,8 @@ def supply_run(params: dict[str, Any], seed: int) -> dict[str, Any]:
     """Task: run one supply-run episode and return its JSON summary.
 
     Args:
-        params: ``{"condition", "run", "episode": EpisodeConfig dict}``.
+        params: ``{"condition", "run", "episode": EpisodeConfig dict}`` and optionally
+            ``"sut_link"`` (an external SUT, see :func:`~mjtestbed.kernel.run_episode`).
         seed: the episode seed.
     """
     from mjtestbed.kernel import run_episode
@@ -90,7 +104,12 @@ def supply_run(params: dict[str, Any], seed: int) -> dict[str, Any]:
             if e.kind == "SERVICE" and e.entity_id == LEAD_ID and e.outcome is not None:
                 sequence.append(str(getattr(e.outcome, "value", e.outcome)).lower())
 
-    summary = run_episode(parse_config(params["episode"], source="task"), seed, on_tick=on_tick)
+    summary = run_episode(
+        parse_config(params["episode"], source="task"),
+        seed,
+        on_tick=on_tick,
+        sut_link=params.get("sut_link"),
+    )
     out = summary.to_dict()
     out["service_sequence"] = sequence
     return out
@@ -103,8 +122,9 @@ def summarise_condition(
 
     Returns:
         ``{"runs", "completion_rate", "completed", "starvations", "immobilized", "timeouts",
-        "failures", "mttf_ticks", "mean_fuel_on_arrival", "service": {success, denial,
-        latency}, "service_check", "first_service", "first_service_check",
+        "sut_faults", "sut_faults_by_kind", "failures", "mttf_ticks", "mean_fuel_on_arrival",
+        "service": {success, denial, latency}, "service_check", "first_service",
+        "first_service_check",
         "interdiction_rate"}``. ``mttf_ticks`` is the mean episode length of the runs that
         failed (STARVED or IMMOBILIZED), None when none failed; ``mean_fuel_on_arrival`` is over
         completed runs, in % of the tank.
@@ -135,6 +155,10 @@ def summarise_condition(
         "starvations": counts["STARVED"],
         "immobilized": counts["IMMOBILIZED"],
         "timeouts": counts["TIMEOUT"],
+        "sut_faults": counts["SUT_FAULT"],
+        "sut_faults_by_kind": dict(
+            sorted(Counter(r.get("sut_fault") for r in results if r.get("sut_fault")).items())
+        ),
         "failures": n - counts["COMPLETED"],
         "mttf_ticks": float(np.mean([r["ticks"] for r in failed])) if failed else None,
         "mean_fuel_on_arrival": float(np.mean(arrived)) if arrived else None,

@@ -17,6 +17,7 @@ from mjtestbed.enums import TerrainClass
 from mjtestbed.experiments.a import analysis_of, heightmap_of
 from mjtestbed.experiments.config import SensitivityConfig
 from mjtestbed.experiments.episodes import (
+    EXTERNAL_SUT,
     base_episode_dict,
     condition_tasks,
     episode_dict,
@@ -77,14 +78,30 @@ def terrain_sweeps(cfg: SensitivityConfig) -> dict[str, Any]:
     return {"slope_sweep": slope_rows, "key_sweep": key_rows}
 
 
-def sweep_tasks(cfg: SensitivityConfig, physics: str | None = None) -> list[Task]:
-    """Episode tasks of the interdiction sweep, planner by planner, rate by rate."""
+def sweep_suts(cfg: SensitivityConfig, sut_link: dict[str, Any] | None = None) -> tuple[str, ...]:
+    """The planners of the interdiction sweep: the config's, or the one external SUT."""
+    return cfg.suts if sut_link is None else (EXTERNAL_SUT,)
+
+
+def sweep_tasks(
+    cfg: SensitivityConfig, physics: str | None = None, sut_link: dict[str, Any] | None = None
+) -> list[Task]:
+    """Episode tasks of the interdiction sweep, planner by planner, rate by rate.
+
+    With ``sut_link`` the external SUT replaces the config's planners (conditions
+    ``external/pNN``).
+    """
     base = base_episode_dict(cfg.episode)
     tasks: list[Task] = []
     branch = 0
-    for sut in cfg.suts:
+    for sut in sweep_suts(cfg, sut_link):
         for p in cfg.interdiction_rate:
-            ep = episode_dict(base, interdiction_rate=p, sut=sut, physics=physics or cfg.physics)
+            ep = episode_dict(
+                base,
+                interdiction_rate=p,
+                sut=base["sut"] if sut == EXTERNAL_SUT else sut,
+                physics=physics or cfg.physics,
+            )
             tasks += condition_tasks(
                 f"{sut}/p{round(p * 100):02d}",
                 ep,
@@ -92,6 +109,7 @@ def sweep_tasks(cfg: SensitivityConfig, physics: str | None = None) -> list[Task
                 cfg.seed,
                 paired=cfg.paired,
                 branch=branch,
+                sut_link=sut_link,
             )
             branch += 1
     return tasks
@@ -108,8 +126,13 @@ def run_sensitivity(
     ray_address: str | None = None,
     progress: bool = True,
     limit: int | None = None,
+    sut_link: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Run the sensitivity sweeps and return their results (the ``--json`` object)."""
+    """Run the sensitivity sweeps and return their results (the ``--json`` object).
+
+    ``sut_link`` (a :class:`~mjtestbed.sut.remote.SutLink` dict) drives the interdiction sweep
+    with an external SUT instead of the config's planners.
+    """
     out: dict[str, Any] = {
         "experiment": "sensitivity",
         "seed": cfg.seed,
@@ -119,7 +142,7 @@ def run_sensitivity(
         "paired": cfg.paired,
     }
     out.update(terrain_sweeps(cfg))
-    tasks = sweep_tasks(cfg, physics)
+    tasks = sweep_tasks(cfg, physics, sut_link)
     results = run_tasks(
         supply_run,
         tasks,
@@ -133,7 +156,7 @@ def run_sensitivity(
         limit=limit,
     )
     sweep: dict[str, list[dict[str, Any]]] = {}
-    for sut in cfg.suts:
+    for sut in sweep_suts(cfg, sut_link):
         rows = []
         for p in sorted(cfg.interdiction_rate):
             name = f"{sut}/p{round(p * 100):02d}"

@@ -14,9 +14,11 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field
 
 from mjtestbed.enums import EpisodeOutcome
+from mjtestbed.errors import ConfigError
 from mjtestbed.kernel.config import EpisodeConfig, as_config
 from mjtestbed.kernel.kernel import EnvironmentLogicKernel, TickRecord
 from mjtestbed.sut.protocol import Sut
+from mjtestbed.sut.remote import SutLink, worker_sut
 
 
 class ServiceCounts(BaseModel):
@@ -37,7 +39,9 @@ class EpisodeSummary(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    outcome: EpisodeOutcome = Field(description="COMPLETED, STARVED, IMMOBILIZED or TIMEOUT.")
+    outcome: EpisodeOutcome = Field(
+        description="COMPLETED, STARVED, IMMOBILIZED, TIMEOUT or SUT_FAULT."
+    )
     reason: str = Field(description="Why the episode ended, in words.")
     ticks: int = Field(ge=0, description="Ticks run (time to outcome), ticks.")
     sim_time_s: float = Field(ge=0, description="Simulated time, s.")
@@ -48,6 +52,11 @@ class EpisodeSummary(BaseModel):
     distance_m: float = Field(ge=0, description="Distance driven by the SUT's vehicle, m.")
     straight_distance_m: float = Field(ge=0, description="Straight start-goal distance, m.")
     service: ServiceCounts = Field(description="Resupply outcome counts.")
+    sut_fault: str | None = Field(
+        None,
+        description="Kind of SUT fault (deadline, disconnected, exited, connect_timeout, "
+        "start_timeout, wrong_tick, malformed, invalid, protocol); None unless SUT_FAULT.",
+    )
     hull_collisions: int = Field(ge=0, description="Hull collision onsets (contact starts).")
     mean_slip: float = Field(ge=0, description="Mean track slip ratio over the episode (0..1).")
     burn_total_pct: float = Field(ge=0, description="Sum of per-tick fuel burns, %.")
@@ -80,6 +89,7 @@ def summarise(kernel: EnvironmentLogicKernel) -> EpisodeSummary:
         distance_m=f["distance_m"],
         straight_distance_m=sc.straight_distance_m,
         service=ServiceCounts(**f["service"]),
+        sut_fault=f["sut_fault"],
         hull_collisions=f["hull_collisions"],
         mean_slip=f["mean_slip"],
         burn_total_pct=kernel.burn_total_pct,
@@ -100,6 +110,7 @@ def run_episode(
     seed: int,
     *,
     sut: Sut | str | None = None,
+    sut_link: SutLink | Mapping[str, Any] | None = None,
     backend: str | None = None,
     record: str | Path | None = None,
     overrides: Mapping[str, Any] | None = None,
@@ -111,6 +122,10 @@ def run_episode(
         config: an :class:`EpisodeConfig`, a mapping, a TOML path, or None (shipped default).
         seed: episode seed (>= 0); terrain, start/goal, service trials and events derive from it.
         sut: SUT instance or built-in name (overrides ``config.sut``).
+        sut_link: drive an external SUT process over the lockstep protocol instead (a
+            :class:`~mjtestbed.sut.remote.SutLink` or its dict); this process keeps one link
+            (and one launched SUT) per distinct link for all its episodes. Its faults end the
+            episode with ``SUT_FAULT``.
         backend: ``"mujoco"`` or ``"kinematic"`` (overrides ``config.backend``).
         record: write a rerun ``.rrd`` recording here.
         overrides: dotted-key config updates, e.g. ``{"logistics.interdiction_rate": 0.4}``.
@@ -120,6 +135,10 @@ def run_episode(
         The :class:`EpisodeSummary` (picklable; ``.to_dict()`` for JSON).
     """
     cfg = as_config(config)
+    if sut_link is not None:
+        if sut is not None:
+            raise ConfigError("give either sut or sut_link, not both")
+        sut = worker_sut(sut_link if isinstance(sut_link, SutLink) else SutLink(**sut_link))
     updates = dict(overrides or {})
     if isinstance(sut, str):
         updates["sut"] = sut
@@ -142,6 +161,9 @@ def run_episode(
             if on_tick is not None:
                 on_tick(rec)
         summary = summarise(kernel)
+        finish = getattr(kernel.sut, "finish", None)
+        if finish is not None:
+            finish(summary.to_dict())
         if recorder is not None:
             recorder.log_summary(summary.to_dict())
         return summary
@@ -154,7 +176,14 @@ def run_episode(
 def episode_task(params: Mapping[str, Any], seed: int) -> dict[str, Any]:
     """Runner task form: ``params = {"episode": config dict | path | None, "overrides": {...}}``.
 
+    An optional ``params["sut_link"]`` (a :class:`SutLink` dict) drives an external SUT.
+
     Returns:
         ``run_episode(...).to_dict()``.
     """
-    return run_episode(params.get("episode"), seed, overrides=params.get("overrides")).to_dict()
+    return run_episode(
+        params.get("episode"),
+        seed,
+        overrides=params.get("overrides"),
+        sut_link=params.get("sut_link"),
+    ).to_dict()

@@ -49,7 +49,7 @@ from mjtestbed.logistics.constraints import ConstraintConfig
 from mjtestbed.logistics.triggers import EnvironmentConditions, TriggerManager
 from mjtestbed.sensing import SensorParams, observed_manifest
 from mjtestbed.sut.planners import default_request_pct, make_sut
-from mjtestbed.sut.protocol import Command, MissionContext, Sut
+from mjtestbed.sut.protocol import Command, MissionContext, Sut, SutFault, command_from_wire
 
 log = logging.getLogger(__name__)
 
@@ -135,11 +135,7 @@ class EnvironmentLogicKernel:
         self.dt_s = config.dt_s
         sut_name = sut if isinstance(sut, str) else (None if sut is not None else config.sut)
         self.sut: Sut = make_sut(sut_name) if sut_name is not None else sut  # type: ignore[assignment]
-        self.sut_name = getattr(self.sut, "name", type(self.sut).__name__)
-        # Fuel share below which the lead's SUT asks for resupply, % (the followers use it too).
-        self.request_pct = default_request_pct(
-            self.sut_name, config.greedy_request_pct, config.risk_aware_request_pct
-        )
+        self._bind_sut_name()
         self.backend = self._make_backend(backend)
         sensing = config.sensing
         self.sensor: SensorParams | None = (
@@ -200,6 +196,7 @@ class EnvironmentLogicKernel:
         self.states: dict[str, VehicleState] = {}
         self.outcome: EpisodeOutcome | None = None
         self.outcome_reason = ""
+        self.sut_fault: str | None = None
         self.distance_m = 0.0
         self.hull_collisions = 0
         self._slip_sum = 0.0
@@ -210,6 +207,14 @@ class EnvironmentLogicKernel:
         self.arrival_fuel_pct: float | None = None
 
     # ------------------------------------------------------------------------------ set-up
+    def _bind_sut_name(self) -> None:
+        """Take the SUT's name, and the resupply threshold that goes with it."""
+        self.sut_name = getattr(self.sut, "name", type(self.sut).__name__)
+        # Fuel share below which the lead's SUT asks for resupply, % (the followers use it too).
+        self.request_pct = default_request_pct(
+            self.sut_name, self.config.greedy_request_pct, self.config.risk_aware_request_pct
+        )
+
     def _make_backend(self, backend: PhysicsBackend | str | None) -> PhysicsBackend:
         if backend is not None and not isinstance(backend, str):
             return backend
@@ -246,6 +251,11 @@ class EnvironmentLogicKernel:
             max_yaw_rate_rps=cfg.vehicle.max_yaw_rate_rps,
             entity_id=LEAD_ID,
             request_pct=self.request_pct,
+            critical_fuel_pct=self.logistics.config.critical_fuel_pct,
+            scenario_id=cfg.scenario_id,
+            seed=self.seed,
+            dt_s=self.dt_s,
+            max_ticks=cfg.mission.max_ticks,
         )
 
     def spawn_poses(self) -> list[tuple[float, float, float]]:
@@ -309,9 +319,20 @@ class EnvironmentLogicKernel:
         return (fwd, max(-v.max_yaw_rate_rps, min(v.max_yaw_rate_rps, 2.0 * err)))
 
     def reset(self) -> ScenarioManifest:
-        """Place the vehicles, plan the SUT's route and emit the manifest of tick 0."""
+        """Place the vehicles, plan the SUT's route and emit the manifest of tick 0.
+
+        A :class:`SutFault` while the SUT connects or plans ends the episode at tick 0 with
+        ``SUT_FAULT``.
+        """
         physical = self.backend.reset(self.spawn_poses())
-        self.sut.reset(self.mission_context())
+        try:
+            prepare = getattr(self.sut, "prepare", None)
+            if prepare is not None:
+                prepare()  # a remote SUT connects here and announces its name
+                self._bind_sut_name()
+            self.sut.reset(self.mission_context())
+        except SutFault as fault:
+            self._sut_fault(fault, "before tick 1")
         self.tick = 0
         self.states = dict(zip(self.physical_ids, physical, strict=True))
         if self._convoy is not None:
@@ -357,7 +378,11 @@ class EnvironmentLogicKernel:
             self.triggers.submit(events)
         trig = self.triggers.step(k)
         # 2. commands
-        cmd = self._steer_to(self._lead_command(k))
+        try:
+            cmd = self._steer_to(self._lead_command(k))
+        except SutFault as fault:
+            self._sut_fault(fault, f"at tick {k}")  # the vehicle stops; the tick runs, then ends
+            cmd = Command()
         limit = self.constraints.table.speed_limit_factor * self.config.vehicle.max_speed_mps
         fwd = max(-limit, min(limit, cmd.forward_mps))
         # 3-4. physics and telemetry
@@ -456,7 +481,7 @@ class EnvironmentLogicKernel:
         if self.command_source is not None:
             ext = self.command_source(k).get(LEAD_ID)
             if ext is not None:
-                return self._from_sut_command(ext)
+                return command_from_wire(ext)
         if self.outcome is not None or (
             self.logistics.state(LEAD_ID).status is OperationalStatus.DISABLED
         ):
@@ -476,18 +501,6 @@ class EnvironmentLogicKernel:
             return m  # type: ignore[return-value]
         return observed_manifest(m, self.scenario.heightmap, LEAD_ID, self.sensor)
 
-    def _from_sut_command(self, c: SutCommand) -> Command:
-        mode = c.mode
-        if mode == "speed_yaw":
-            return Command(float(c.speed_mps), float(c.yaw_rate_rps), c.request_resupply)
-        if mode == "tracks":
-            # Skid steer: forward = mean track speed, yaw = difference over the track gauge.
-            gauge = 2.2
-            fwd = 0.5 * (c.left_track_mps + c.right_track_mps)
-            return Command(fwd, (c.right_track_mps - c.left_track_mps) / gauge, c.request_resupply)
-        tx, ty = c.waypoint_m
-        return Command(request_resupply=c.request_resupply, waypoint_xy=(float(tx), float(ty)))
-
     def _steer_to(self, cmd: Command) -> Command:
         """Turn a waypoint command into forward speed and yaw rate for the lead."""
         if cmd.waypoint_xy is None:
@@ -501,6 +514,12 @@ class EnvironmentLogicKernel:
         fwd = 0.0 if abs(err) > 1.0 or dist < 1.0 else min(v.max_speed_mps, dist) * math.cos(err)
         yaw = max(-v.max_yaw_rate_rps, min(v.max_yaw_rate_rps, 2 * err)) if dist >= 1.0 else 0.0
         return Command(fwd, yaw, cmd.request_resupply)
+
+    def _sut_fault(self, fault: SutFault, when: str) -> None:
+        self.outcome = EpisodeOutcome.SUT_FAULT
+        self.sut_fault = fault.kind
+        self.outcome_reason = f"SUT fault {when}: {fault}"
+        log.info("episode %s seed %d: %s", self.config.scenario_id, self.seed, self.outcome_reason)
 
     def _check_end(self, lead: VehicleState) -> None:
         if self.outcome is not None:
@@ -629,6 +648,7 @@ class EnvironmentLogicKernel:
             "final_fuel_pct": self.logistics.state(LEAD_ID).fuel_pct,
             "distance_m": self.distance_m,
             "service": self.service_counts(),
+            "sut_fault": self.sut_fault,
             "hull_collisions": self.hull_collisions,
             "mean_slip": self.mean_slip,
         }

@@ -190,7 +190,9 @@ class PurePursuit:
         gx, gy = pts[-1]
         err = _wrap(math.atan2(ty - y, tx - x) - yaw)
         yaw_rate = max(-self.max_yaw, min(self.max_yaw, self.yaw_gain * err))
-        dist_goal = math.hypot(gx - x, gy - y)
+        # sqrt of the sum of squares, not hypot: IEEE-exact in every language, so an external
+        # client re-implementing this follower reproduces it bit for bit.
+        dist_goal = math.sqrt((gx - x) * (gx - x) + (gy - y) * (gy - y))
         speed = self.max_speed * max(0.0, math.cos(err)) ** 2
         if abs(err) > math.radians(35):
             speed = 0.0  # turn on the spot rather than drive wide

@@ -8,7 +8,11 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from mjtestbed.errors import TestbedError
 from mjtestbed.terrain.heightmap import Heightmap
+
+TRACK_GAUGE_M = 2.2
+"""Track gauge used to turn ``tracks`` commands into speed and yaw rate, m."""
 
 
 @dataclass(frozen=True)
@@ -60,6 +64,11 @@ class MissionContext:
         max_yaw_rate_rps: the platform's top yaw rate, rad/s.
         entity_id: the manifest id of the SUT's own vehicle.
         request_pct: fuel share below which the SUT asks for resupply, %.
+        critical_fuel_pct: fuel share below which the vehicle's status is CRITICAL, %.
+        scenario_id: the scenario id (an external SUT echoes it in its commands).
+        seed: the episode seed.
+        dt_s: the control period (one tick), s.
+        max_ticks: the episode ends in TIMEOUT at this tick.
     """
 
     heightmap: Heightmap
@@ -73,11 +82,35 @@ class MissionContext:
     max_yaw_rate_rps: float
     entity_id: str = "vehicle-0"
     request_pct: float = 10.0
+    critical_fuel_pct: float = 20.0
+    scenario_id: str = "scenario"
+    seed: int = 0
+    dt_s: float = 0.1
+    max_ticks: int = 1500
+
+
+class SutFault(TestbedError):
+    """The SUT failed as a participant (late, gone, malformed): its episode ends ``SUT_FAULT``.
+
+    Attributes:
+        kind: a short name for the fault (``deadline``, ``disconnected``, ``exited``,
+            ``connect_timeout``, ``start_timeout``, ``wrong_tick``, ``malformed``, ``invalid``,
+            ``protocol``), used to count faults by reason.
+    """
+
+    def __init__(self, kind: str, detail: str) -> None:
+        super().__init__(f"{kind}: {detail}")
+        self.kind = kind
 
 
 @runtime_checkable
 class Sut(Protocol):
-    """A planner under test. The kernel calls ``reset`` once, then ``observe`` every tick."""
+    """A planner under test. The kernel calls ``reset`` once, then ``observe`` every tick.
+
+    Either may raise :class:`SutFault`; the kernel then ends the episode with ``SUT_FAULT``.
+    Two optional methods: ``prepare()``, called before ``reset`` (a remote SUT connects there
+    and learns its ``name``), and ``finish(summary: dict)``, called with the episode summary.
+    """
 
     name: str
 
@@ -91,6 +124,21 @@ class Sut(Protocol):
             manifest: the latest :class:`~mjtestbed.icd.ScenarioManifest` (None before tick 0).
             telemetry: this SUT's own vehicle telemetry from the last physics step.
         """
+
+
+def command_from_wire(c: Any) -> Command:
+    """The :class:`Command` of a validated ICD ``SutCommand`` (any of its control modes)."""
+    mode = c.mode
+    if mode == "speed_yaw":
+        return Command(float(c.speed_mps), float(c.yaw_rate_rps), c.request_resupply)
+    if mode == "tracks":
+        # Skid steer: forward = mean track speed, yaw = difference over the track gauge.
+        fwd = 0.5 * (c.left_track_mps + c.right_track_mps)
+        return Command(
+            fwd, (c.right_track_mps - c.left_track_mps) / TRACK_GAUGE_M, c.request_resupply
+        )
+    tx, ty = c.waypoint_m
+    return Command(request_resupply=c.request_resupply, waypoint_xy=(float(tx), float(ty)))
 
 
 def yaw_from_quat_wxyz(q: Any) -> float:

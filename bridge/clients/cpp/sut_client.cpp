@@ -1,0 +1,186 @@
+// Reference lockstep SUT client in C++17: the testbed's built-in `direct` SUT, written from
+// bridge/README.md alone (ZeroMQ DEALER + JSON frames). Episodes it drives give the same
+// summaries as `--sut direct`, byte for byte.
+//
+//   sut_client tcp://127.0.0.1:5600
+#include <zmq.h>
+
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+using nlohmann::json;
+
+namespace {
+
+constexpr const char* kProtocol = "mjtestbed-lockstep/1";
+constexpr double kPi = 3.141592653589793;
+constexpr double kLookaheadM = 4.0;
+constexpr double kYawGain = 2.0;
+const double kTurnInPlaceRad = 35.0 * (kPi / 180.0);  // as Python's math.radians(35)
+
+// Python's float modulo: the result takes the divisor's sign (std::fmod keeps the dividend's).
+double py_mod(double a, double b) {
+  double m = std::fmod(a, b);
+  if (m != 0.0 && ((b < 0.0) != (m < 0.0))) m += b;
+  return m;
+}
+
+double wrap(double a) { return py_mod(a + kPi, 2.0 * kPi) - kPi; }
+
+// Python's max(a, b) / min(a, b): the first argument unless the second is strictly beyond it.
+double py_max(double a, double b) { return b > a ? b : a; }
+double py_min(double a, double b) { return b < a ? b : a; }
+
+// A double as JSON that reads back to the same bits (always with a '.' or an exponent).
+std::string num(double v) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.17g", v);
+  std::string s(buf);
+  if (s.find_first_of(".eEn") == std::string::npos) s += ".0";
+  return s;
+}
+
+struct Direct {
+  json start;
+  double route[2][2];
+  double s[2];
+  size_t idx = 0;
+
+  explicit Direct(const json& st) : start(st) {
+    route[0][0] = st["start_xy"][0];
+    route[0][1] = st["start_xy"][1];
+    route[1][0] = st["goal_xy"][0];
+    route[1][1] = st["goal_xy"][1];
+    s[0] = 0.0;
+    s[1] = std::hypot(route[1][0] - route[0][0], route[1][1] - route[0][1]);
+  }
+
+  void steer(double x, double y, double yaw, double* speed, double* yaw_rate) {
+    // The closest route point from the last one on (numpy's argmin: the first minimum).
+    size_t best = idx;
+    double best_d2 = 0.0;
+    for (size_t i = idx; i < 2; ++i) {
+      double dx = route[i][0] - x, dy = route[i][1] - y;
+      double d2 = dx * dx + dy * dy;
+      if (i == idx || d2 < best_d2) {
+        best = i;
+        best_d2 = d2;
+      }
+    }
+    idx = best;
+    double target = s[idx] + kLookaheadM;
+    size_t j = 0;
+    while (j < 2 && s[j] < target) ++j;  // numpy searchsorted, side='left'
+    if (j > 1) j = 1;
+    double tx = route[j][0], ty = route[j][1];
+    double gx = route[1][0], gy = route[1][1];
+    double err = wrap(std::atan2(ty - y, tx - x) - yaw);
+    double max_yaw = start["max_yaw_rate_rps"];
+    double max_speed = start["max_speed_mps"];
+    double goal_radius = start["goal_radius_m"];
+    *yaw_rate = py_max(-max_yaw, py_min(max_yaw, kYawGain * err));
+    double dist_goal = std::sqrt((gx - x) * (gx - x) + (gy - y) * (gy - y));
+    double c = py_max(0.0, std::cos(err));
+    double v = max_speed * std::pow(c, 2.0);
+    if (std::fabs(err) > kTurnInPlaceRad) v = 0.0;  // turn on the spot rather than drive wide
+    *speed = py_min(v, max_speed * py_max(0.25, dist_goal / (3.0 * goal_radius)));
+  }
+
+  std::string command(const json& obs) {
+    double fuel = 100.0;
+    std::string status = "NOMINAL";
+    for (const auto& ent : obs["manifest"]["entities"]) {
+      if (ent["id"] == start["entity_id"]) {
+        fuel = ent.value("fuel_pct", 100.0);
+        status = ent.value("status", std::string("NOMINAL"));
+      }
+    }
+    double speed = 0.0, yaw_rate = 0.0;
+    bool request = false;
+    if (status != "DISABLED") {
+      const json& tel = obs["telemetry"];
+      const json& q = tel["quat_wxyz"];
+      double w = q[0], qx = q[1], qy = q[2], qz = q[3];
+      double yaw = std::atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz));
+      steer(tel["position_m"][0], tel["position_m"][1], yaw, &speed, &yaw_rate);
+      request = fuel < start["request_pct"].get<double>() && status != "RESUPPLYING";
+    }
+    return std::string("{\"type\":\"command\",\"episode\":") + obs["episode"].dump() +
+           ",\"command\":{\"schema_version\":" + obs["manifest"]["schema_version"].dump() +
+           ",\"scenario_id\":" + start["scenario_id"].dump() + ",\"tick\":" + obs["tick"].dump() +
+           ",\"sim_time_s\":" + num(obs["sim_time_s"].get<double>()) +
+           ",\"entity_id\":" + start["entity_id"].dump() + ",\"speed_mps\":" + num(speed) +
+           ",\"yaw_rate_rps\":" + num(yaw_rate) +
+           ",\"request_resupply\":" + (request ? "true" : "false") + "}}";
+  }
+};
+
+bool send(void* sock, const std::string& text) {
+  return zmq_send(sock, text.data(), text.size(), 0) == static_cast<int>(text.size());
+}
+
+// The first frame of a message (terrain frames after an episode_start are read and skipped).
+bool recv_head(void* sock, std::string* head) {
+  zmq_msg_t part;
+  bool first = true;
+  int more = 1;
+  while (more) {
+    zmq_msg_init(&part);
+    if (zmq_msg_recv(&part, sock, 0) < 0) {
+      zmq_msg_close(&part);
+      return false;
+    }
+    if (first) head->assign(static_cast<const char*>(zmq_msg_data(&part)), zmq_msg_size(&part));
+    first = false;
+    more = zmq_msg_more(&part);
+    zmq_msg_close(&part);
+  }
+  return true;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc != 2) {
+    std::cerr << "usage: sut_client ENDPOINT\n";
+    return 64;
+  }
+  void* ctx = zmq_ctx_new();
+  void* sock = zmq_socket(ctx, ZMQ_DEALER);
+  int linger = 1000;
+  zmq_setsockopt(sock, ZMQ_LINGER, &linger, sizeof linger);
+  if (zmq_connect(sock, argv[1]) != 0) {
+    std::cerr << "cannot connect to " << argv[1] << ": " << zmq_strerror(zmq_errno()) << "\n";
+    return 1;
+  }
+  send(sock, std::string("{\"type\":\"hello\",\"protocol\":\"") + kProtocol +
+                 "\",\"sut_name\":\"direct\"}");
+  std::vector<Direct> driver;
+  int code = 1;
+  std::string head;
+  while (recv_head(sock, &head)) {
+    json msg = json::parse(head, nullptr, false);
+    if (msg.is_discarded() || !msg.contains("type")) continue;
+    const std::string kind = msg["type"];
+    if (kind == "episode_start") {
+      driver.assign(1, Direct(msg));
+      send(sock, "{\"type\":\"ready\",\"episode\":" + msg["episode"].dump() + "}");
+    } else if (kind == "observation" && !driver.empty()) {
+      send(sock, driver[0].command(msg));
+    } else if (kind == "shutdown") {
+      code = 0;
+      break;
+    } else if (kind == "reject") {
+      std::cerr << "rejected: " << msg["reason"] << "\n";
+      code = 2;
+      break;
+    }
+  }
+  zmq_close(sock);
+  zmq_ctx_term(ctx);
+  return code;
+}

@@ -1,0 +1,114 @@
+#!/usr/bin/env python3
+"""Reference lockstep SUT client in plain Python: pyzmq and the standard library only.
+
+It implements the testbed's built-in ``direct`` SUT (drive a straight line to the goal with
+pure pursuit, ask for resupply below the testbed's threshold) from ``bridge/README.md`` alone,
+so the episodes it drives give the same summaries as ``--sut direct``, byte for byte.
+
+    python sut_client.py tcp://127.0.0.1:5600
+"""
+
+import json
+import math
+import sys
+
+import zmq
+
+PROTOCOL = "mjtestbed-lockstep/1"
+LOOKAHEAD_M = 4.0
+YAW_GAIN = 2.0
+TURN_IN_PLACE_RAD = math.radians(35)
+
+
+def wrap(a):
+    """Angle to [-pi, pi) (Python's float modulo: the result has the divisor's sign)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def yaw_of(q):
+    """Heading about +z of a (w, x, y, z) quaternion, rad."""
+    w, x, y, z = q
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+class Direct:
+    """Pure pursuit along the straight segment start -> goal."""
+
+    def __init__(self, start):
+        self.start = start
+        self.route = [tuple(start["start_xy"]), tuple(start["goal_xy"])]
+        (x0, y0), (x1, y1) = self.route
+        self.s = [0.0, math.hypot(x1 - x0, y1 - y0)]
+        self.idx = 0
+
+    def steer(self, x, y, yaw):
+        st, pts = self.start, self.route
+        window = pts[self.idx : min(len(pts), self.idx + 60)]
+        d2 = [(px - x) * (px - x) + (py - y) * (py - y) for px, py in window]
+        self.idx += d2.index(min(d2))  # the first closest point, as numpy's argmin
+        target = self.s[self.idx] + LOOKAHEAD_M
+        j = next((i for i, s in enumerate(self.s) if s >= target), len(self.s))
+        tx, ty = pts[min(j, len(pts) - 1)]
+        gx, gy = pts[-1]
+        err = wrap(math.atan2(ty - y, tx - x) - yaw)
+        max_yaw = st["max_yaw_rate_rps"]
+        yaw_rate = max(-max_yaw, min(max_yaw, YAW_GAIN * err))
+        dist_goal = math.sqrt((gx - x) * (gx - x) + (gy - y) * (gy - y))
+        speed = st["max_speed_mps"] * max(0.0, math.cos(err)) ** 2
+        if abs(err) > TURN_IN_PLACE_RAD:
+            speed = 0.0  # turn on the spot rather than drive wide
+        speed = min(speed, st["max_speed_mps"] * max(0.25, dist_goal / (3.0 * st["goal_radius_m"])))
+        return speed, yaw_rate
+
+    def command(self, obs):
+        st = self.start
+        fuel, status = 100.0, "NOMINAL"
+        for ent in obs["manifest"]["entities"]:
+            if ent["id"] == st["entity_id"]:
+                fuel, status = ent.get("fuel_pct", 100.0), ent.get("status", "NOMINAL")
+        speed, yaw_rate, request = 0.0, 0.0, False
+        if status != "DISABLED":
+            tel = obs["telemetry"]
+            x, y = tel["position_m"][0], tel["position_m"][1]
+            speed, yaw_rate = self.steer(x, y, yaw_of(tel["quat_wxyz"]))
+            request = fuel < st["request_pct"] and status != "RESUPPLYING"
+        return {
+            "schema_version": obs["manifest"]["schema_version"],
+            "scenario_id": st["scenario_id"],
+            "tick": obs["tick"],
+            "sim_time_s": obs["sim_time_s"],
+            "entity_id": st["entity_id"],
+            "speed_mps": speed,
+            "yaw_rate_rps": yaw_rate,
+            "request_resupply": request,
+        }
+
+
+def main(endpoint):
+    ctx = zmq.Context()
+    sock = ctx.socket(zmq.DEALER)
+    sock.setsockopt(zmq.LINGER, 1000)
+    sock.connect(endpoint)
+    send = lambda msg: sock.send(json.dumps(msg, separators=(",", ":")).encode())  # noqa: E731
+    send({"type": "hello", "protocol": PROTOCOL, "sut_name": "direct"})
+    driver = None
+    while True:
+        frames = sock.recv_multipart()
+        msg = json.loads(frames[0])
+        kind = msg["type"]
+        if kind == "episode_start":  # frames[1:] hold the terrain; a straight line needs none
+            driver = Direct(msg)
+            send({"type": "ready", "episode": msg["episode"]})
+        elif kind == "observation":
+            send({"type": "command", "episode": msg["episode"], "command": driver.command(msg)})
+        elif kind == "shutdown":
+            return 0
+        elif kind == "reject":
+            print(f"rejected: {msg['reason']}", file=sys.stderr)
+            return 2
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 2:
+        sys.exit("usage: sut_client.py ENDPOINT")
+    sys.exit(main(sys.argv[1]))

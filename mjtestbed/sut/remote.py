@@ -1,0 +1,464 @@
+"""A SUT in another process, driven in lockstep over ZeroMQ (the testbed binds, the SUT connects).
+
+:class:`RemoteSut` is one more implementation of the :class:`~mjtestbed.sut.protocol.Sut`
+protocol, so every caller of the kernel gets external SUTs: each ``observe`` sends the tick's
+observation and waits for the SUT's command. The testbed's socket is a ROUTER and the SUT's a
+DEALER: unlike REQ/REP, neither side has a send/receive state machine that a lost or late reply
+can wedge, a late reply is simply read and dropped by its episode and tick, and the ROUTER
+learns the SUT's identity from its ``hello`` (so a second SUT on the same link is refused).
+
+Whatever the SUT does wrong ends the episode with a :class:`~mjtestbed.sut.protocol.SutFault`,
+never a crash: it misses the per-tick deadline, never connects, disconnects or exits, answers
+for the wrong tick, or sends something malformed. Every frame it sends is counted in
+:attr:`RemoteSut.stats`.
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import ctypes
+import logging
+import multiprocessing.util
+import os
+import shlex
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import zmq
+
+from mjtestbed.errors import ConfigError
+from mjtestbed.sut.protocol import STOP, Command, MissionContext, SutFault, command_from_wire
+from mjtestbed.sut.wire import (
+    PROTOCOL,
+    TERRAIN_FRAMES,
+    CommandReply,
+    EpisodeEnd,
+    EpisodeStart,
+    Hello,
+    LockstepError,
+    Ready,
+    Reject,
+    Shutdown,
+    TerrainHeader,
+    encode,
+    encode_observation,
+    parse_sut_frame,
+    terrain_frames,
+)
+
+log = logging.getLogger(__name__)
+
+ENDPOINT_PLACEHOLDER = "{endpoint}"
+_POLL_CAP_S = 0.05  # how often a wait also checks that a launched SUT process is still alive
+_KILL_GRACE_S = 2.0
+
+
+@dataclass(frozen=True)
+class SutLink:
+    """How to reach an external SUT (picklable and JSON-ready, so it travels in task params).
+
+    Attributes:
+        cmd: launch the SUT with this command line; ``{endpoint}`` is replaced by the endpoint
+            the testbed bound (run without a shell; one process per worker).
+        endpoint: bind here and wait for an already-running SUT to connect (e.g.
+            ``tcp://127.0.0.1:5600``); with ``cmd``, the endpoint to bind (default: an
+            ephemeral loopback TCP port).
+        deadline_s: wall-clock time a SUT may take to answer one observation, s.
+        connect_timeout_s: time to wait for the SUT's ``hello``, s.
+        start_timeout_s: time a SUT may take to plan after an ``episode_start``, s.
+    """
+
+    cmd: str | None = None
+    endpoint: str | None = None
+    deadline_s: float = 1.0
+    connect_timeout_s: float = 10.0
+    start_timeout_s: float = 30.0
+
+    def __post_init__(self) -> None:
+        if self.cmd is None and self.endpoint is None:
+            raise ConfigError("an external SUT needs --sut-cmd or --sut-endpoint")
+        if self.cmd is not None:
+            if ENDPOINT_PLACEHOLDER not in self.cmd:
+                raise ConfigError(
+                    f"--sut-cmd {self.cmd!r} must contain {ENDPOINT_PLACEHOLDER}, where the "
+                    "testbed puts the endpoint the SUT connects to"
+                )
+            try:
+                argv = shlex.split(self.cmd)
+            except ValueError as exc:
+                raise ConfigError(f"--sut-cmd {self.cmd!r} does not parse: {exc}") from None
+            if not argv or argv[0] == ENDPOINT_PLACEHOLDER:
+                raise ConfigError(f"--sut-cmd {self.cmd!r} names no program")
+        if self.endpoint is not None and "://" not in self.endpoint:
+            raise ConfigError(
+                f"--sut-endpoint {self.endpoint!r} must be a ZeroMQ endpoint such as "
+                "tcp://127.0.0.1:5600 or ipc:///tmp/sut.sock"
+            )
+        for name in ("deadline_s", "connect_timeout_s", "start_timeout_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and 0 < value < float("inf")):
+                raise ConfigError(f"{name}={value!r} must be a finite number > 0 s")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (``SutLink(**d)`` rebuilds it)."""
+        return asdict(self)
+
+
+def _die_with_parent() -> None:  # pragma: no cover - runs in the child between fork and exec
+    # Linux: the kernel sends SIGKILL to the SUT when the process that launched it dies, however
+    # it dies (kill -9 included), so a launched SUT is never orphaned.
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    os.setpgrp()  # its own process group: a Ctrl-C at the terminal goes to the testbed only
+
+
+class RemoteSut:
+    """The SUT protocol served by an external process over the lockstep wire.
+
+    Args:
+        link: how to reach the SUT.
+
+    Attributes:
+        name: the SUT's name from its ``hello`` (``"remote"`` until it connects).
+        endpoint: the endpoint the testbed bound (give it to the SUT).
+        stats: counts of frames received (``received``, ``malformed``, ``invalid``, ``stale``,
+            ``foreign``) and of faults by kind (``fault:<kind>``).
+    """
+
+    def __init__(self, link: SutLink) -> None:
+        self.link = link
+        self.name = "remote"
+        self.stats: Counter[str] = Counter()
+        self._ctx = zmq.Context()
+        self._sock = self._ctx.socket(zmq.ROUTER)
+        self._sock.setsockopt(zmq.LINGER, 0)
+        self._sock.setsockopt(zmq.ROUTER_MANDATORY, 1)
+        self._monitor = self._sock.get_monitor_socket(zmq.EVENT_DISCONNECTED)
+        try:
+            if link.endpoint is not None:
+                self._sock.bind(link.endpoint)
+            else:
+                self._sock.bind("tcp://127.0.0.1:*")
+        except zmq.ZMQError as exc:
+            self.close()
+            raise ConfigError(f"cannot bind the SUT endpoint {link.endpoint!r}: {exc}") from None
+        self.endpoint: str = self._sock.getsockopt_string(zmq.LAST_ENDPOINT)
+        self._poller = zmq.Poller()
+        self._poller.register(self._sock, zmq.POLLIN)
+        self._poller.register(self._monitor, zmq.POLLIN)
+        self._peer: bytes | None = None
+        self._peer_gone = False
+        self._proc: subprocess.Popen | None = None
+        self._episode = -1
+        self._in_episode = False
+        self._context: MissionContext | None = None
+        self._closed = False
+
+    # ------------------------------------------------------------------ connection
+    @property
+    def pid(self) -> int | None:
+        """Process id of the launched SUT (None when it was not launched or has exited)."""
+        return self._proc.pid if self._proc is not None and self._proc.poll() is None else None
+
+    def prepare(self) -> None:
+        """Make sure a SUT is connected (launch it with ``cmd``); called before each episode.
+
+        Raises:
+            SutFault: ``connect_timeout`` (no ``hello`` in time), ``exited`` (the launched SUT
+                died before it said hello) or ``protocol`` (a wrong protocol version).
+        """
+        if self._peer is not None:
+            return
+        if self.link.cmd is not None and (self._proc is None or self._proc.poll() is not None):
+            self._launch()
+        deadline = time.monotonic() + self.link.connect_timeout_s
+        what = f"no SUT said hello on {self.endpoint} within {self.link.connect_timeout_s:g} s"
+        while self._peer is None:
+            frame = self._receive(deadline, "connect_timeout", what)
+            if frame is None:
+                continue
+            ident, msg = frame
+            if isinstance(msg, Hello):
+                self._accept(ident, msg)
+            else:
+                self.stats["stale"] += 1  # a frame of an earlier connection
+
+    def _launch(self) -> None:
+        argv = [a.replace(ENDPOINT_PLACEHOLDER, self.endpoint) for a in shlex.split(self.link.cmd)]
+        try:
+            self._proc = subprocess.Popen(
+                argv,
+                stdin=subprocess.DEVNULL,
+                stdout=sys.stderr.fileno(),  # keep the testbed's stdout (--json) clean
+                preexec_fn=_die_with_parent,
+            )
+        except OSError as exc:
+            raise ConfigError(f"--sut-cmd could not start {argv[0]!r}: {exc}") from None
+        self.stats["launches"] += 1
+        log.info("launched SUT pid %d: %s", self._proc.pid, " ".join(argv))
+
+    def _accept(self, ident: bytes, hello: Hello) -> None:
+        if hello.protocol != PROTOCOL:
+            self._send(ident, Reject(reason=f"protocol {hello.protocol!r} is not {PROTOCOL!r}"))
+            raise SutFault("protocol", f"the SUT speaks {hello.protocol!r}, not {PROTOCOL!r}")
+        self._peer = ident
+        self._peer_gone = False
+        self.name = hello.sut_name
+
+    def _drop_peer(self) -> None:
+        self._peer = None
+        if self._proc is not None and self._proc.poll() is None:
+            self._stop_process()
+
+    # ------------------------------------------------------------------ Sut protocol
+    def reset(self, context: MissionContext) -> None:
+        """Send the ``episode_start`` (with the terrain) and wait for ``ready``.
+
+        Raises:
+            SutFault: the SUT did not answer in ``start_timeout_s``, or answered wrongly.
+        """
+        self.prepare()
+        self._episode += 1
+        self._context = context
+        hm = context.heightmap
+        start = EpisodeStart(
+            episode=self._episode,
+            scenario_id=context.scenario_id,
+            seed=context.seed,
+            entity_id=context.entity_id,
+            start_xy=tuple(float(v) for v in context.start_xy),
+            goal_xy=tuple(float(v) for v in context.goal_xy),
+            goal_radius_m=float(context.goal_radius_m),
+            slope_max_deg=float(context.slope_max_deg),
+            request_pct=float(context.request_pct),
+            critical_fuel_pct=float(context.critical_fuel_pct),
+            max_speed_mps=float(context.max_speed_mps),
+            max_yaw_rate_rps=float(context.max_yaw_rate_rps),
+            control_rate_hz=float(1.0 / context.dt_s),
+            max_ticks=int(context.max_ticks),
+            deadline_s=float(self.link.deadline_s),
+            terrain=TerrainHeader(
+                rows=hm.shape[0],
+                cols=hm.shape[1],
+                cell_size_m=tuple(float(v) for v in hm.cell_size_m),
+                dy_m=float(hm.dy_m),
+                origin_m=tuple(float(v) for v in hm.origin_m),
+                frames=TERRAIN_FRAMES,
+            ),
+        )
+        frames = [encode(start), *terrain_frames(hm, context.slope_deg, context.classes)]
+        self._in_episode = True
+        self._send_parts(frames)
+        reply = self._await(
+            self.link.start_timeout_s,
+            "start_timeout",
+            f"no ready for episode {self._episode} within {self.link.start_timeout_s:g} s",
+        )
+        if not isinstance(reply, Ready) or reply.episode != self._episode:
+            raise self._fault("protocol", f"expected ready for episode {self._episode}, got "
+                              f"{type(reply).__name__}")  # fmt: skip
+
+    def observe(self, manifest: Any, telemetry: Any) -> Command:
+        """Send the observation of the next tick and return the SUT's command for it.
+
+        Raises:
+            SutFault: ``deadline``, ``disconnected``, ``exited``, ``wrong_tick``, ``malformed``,
+                ``invalid`` or ``protocol``.
+        """
+        ctx = self._context
+        if ctx is None:
+            return STOP
+        tick = int(manifest.tick) + 1
+        self._send_parts(
+            [encode_observation(self._episode, tick, tick * ctx.dt_s, manifest, telemetry)]
+        )
+        reply = self._await(
+            self.link.deadline_s,
+            "deadline",
+            f"no command for tick {tick} within {self.link.deadline_s:g} s",
+        )
+        if not isinstance(reply, CommandReply):
+            raise self._fault("protocol", f"expected a command for tick {tick}, got "
+                              f"{type(reply).__name__}")  # fmt: skip
+        cmd = reply.command
+        if cmd.tick != tick:
+            raise self._fault("wrong_tick", f"the command is for tick {cmd.tick}, not {tick}")
+        if cmd.entity_id != ctx.entity_id:
+            raise self._fault(
+                "invalid", f"the command is for entity {cmd.entity_id!r}, not {ctx.entity_id!r}"
+            )
+        return command_from_wire(cmd)
+
+    def finish(self, summary: dict[str, Any]) -> None:
+        """Tell the SUT the episode is over (``episode_end`` with the summary)."""
+        if self._in_episode and self._peer is not None:
+            self._send_parts([encode(EpisodeEnd(episode=self._episode, summary=summary))])
+        self._in_episode = False
+        self._context = None
+
+    # ------------------------------------------------------------------ frames
+    def _fault(self, kind: str, detail: str) -> SutFault:
+        self.stats[f"fault:{kind}"] += 1
+        self._in_episode = False
+        if kind in ("disconnected", "exited", "protocol") or self.link.cmd is not None:
+            # A launched SUT restarts clean for the next episode; a vanished one is forgotten.
+            self._drop_peer()
+        return SutFault(kind, detail)
+
+    def _send(self, ident: bytes, frame: Any) -> None:
+        with contextlib.suppress(zmq.ZMQError):
+            self._sock.send_multipart([ident, encode(frame)])
+
+    def _send_parts(self, parts: list[bytes]) -> None:
+        if self._peer is None:
+            raise self._fault("disconnected", "the SUT is not connected")
+        try:
+            self._sock.send_multipart([self._peer, *parts], copy=len(parts) == 1)
+        except zmq.ZMQError as exc:  # EHOSTUNREACH: the peer's connection is gone
+            raise self._fault("disconnected", f"cannot reach the SUT ({exc})") from None
+
+    def _await(self, timeout_s: float, kind: str, what: str) -> Any:
+        """The next frame of the current peer for the current episode (drops the rest)."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            frame = self._receive(deadline, kind, what)
+            if frame is None:
+                continue
+            ident, msg = frame
+            if ident != self._peer:
+                self.stats["foreign"] += 1
+                if isinstance(msg, Hello):
+                    self._send(ident, Reject(reason="this testbed link already has a SUT"))
+                continue
+            if isinstance(msg, Hello):
+                raise self._fault("protocol", "the SUT said hello again in mid-episode")
+            if msg.episode != self._episode:
+                self.stats["stale"] += 1  # a late answer to an episode that already ended
+                continue
+            return msg
+
+    def _receive(self, deadline: float, kind: str, what: str) -> tuple[bytes, Any] | None:
+        """One parsed frame, or None after a poll slice with nothing to read.
+
+        Raises:
+            SutFault: the deadline passed (``kind``), the SUT disconnected or its process
+                exited, or a frame from the current peer is malformed.
+        """
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise self._fault(kind, what)
+        events = dict(self._poller.poll(1000.0 * min(left, _POLL_CAP_S)))
+        if self._monitor in events:
+            self._monitor.recv_multipart()
+            self._peer_gone = self._peer is not None
+        if not self._sock.poll(0):
+            # Only once every frame it sent before it went away has been read.
+            if self._proc is not None and self._proc.poll() is not None:
+                code = self._proc.returncode
+                raise self._fault("exited", f"the SUT process exited with code {code}")
+            if self._peer_gone:
+                raise self._fault("disconnected", "the SUT closed its connection")
+            return None
+        parts = self._sock.recv_multipart()
+        self.stats["received"] += 1
+        ident = parts[0]
+        if len(parts) != 2:
+            return self._reject_frame(ident, "malformed", f"{len(parts) - 1} frames, expected 1")
+        try:
+            return ident, parse_sut_frame(parts[1])
+        except LockstepError as exc:
+            return self._reject_frame(ident, exc.kind, str(exc))
+
+    def _reject_frame(self, ident: bytes, kind: str, detail: str) -> None:
+        self.stats[kind] += 1
+        if ident == self._peer and self._in_episode:
+            raise self._fault(kind, f"{kind} frame: {detail}")
+        return None
+
+    # ------------------------------------------------------------------ lifetime
+    def _stop_process(self) -> None:
+        proc = self._proc
+        if proc is None:
+            return
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(_KILL_GRACE_S)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        self._proc = None
+
+    def drain(self) -> None:
+        """Read and count the frames already waiting (for exact counts at the end of a run)."""
+        while self._sock.poll(0):
+            parts = self._sock.recv_multipart()
+            self.stats["received"] += 1
+            try:
+                msg = parse_sut_frame(parts[-1]) if len(parts) == 2 else None
+            except LockstepError as exc:
+                self.stats[exc.kind] += 1
+                continue
+            self.stats["malformed" if msg is None else "stale"] += 1
+
+    def close(self) -> None:
+        """Send ``shutdown``, stop a launched SUT (SIGTERM, then SIGKILL) and free the sockets."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._peer is not None:
+            self._send(self._peer, Shutdown(reason="the run is over"))
+        if self._proc is not None and self._proc.poll() is None:
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                self._proc.wait(_KILL_GRACE_S)  # a well-behaved SUT exits on shutdown
+        self._stop_process()
+        with contextlib.suppress(zmq.ZMQError):
+            self._sock.disable_monitor()
+        self._monitor.close(0)
+        self._sock.close(0)
+        self._ctx.term()
+
+    def __enter__(self) -> RemoteSut:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# ---------------------------------------------------------------------- one SUT per worker
+
+_WORKER_SUTS: dict[SutLink, RemoteSut] = {}
+
+
+def worker_sut(link: SutLink) -> RemoteSut:
+    """This process's :class:`RemoteSut` for ``link``, created (and its SUT launched) once.
+
+    A sweep's tasks call this in every worker (process pool or Ray), so each worker keeps one
+    SUT process for all its episodes; :func:`close_worker_suts` (run at process exit) ends them.
+    """
+    sut = _WORKER_SUTS.get(link)
+    if sut is None:
+        sut = _WORKER_SUTS[link] = RemoteSut(link)
+    return sut
+
+
+def close_worker_suts() -> None:
+    """Close every :func:`worker_sut` of this process (idempotent)."""
+    while _WORKER_SUTS:
+        _, sut = _WORKER_SUTS.popitem()
+        try:
+            sut.close()
+        except Exception:
+            log.exception("closing the SUT link failed")
+
+
+atexit.register(close_worker_suts)
+# Pool workers leave through multiprocessing's exit path, which skips atexit but runs these.
+multiprocessing.util.Finalize(None, close_worker_suts, exitpriority=0)

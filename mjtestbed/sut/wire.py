@@ -1,0 +1,320 @@
+"""The lockstep SUT protocol: pydantic models of its messages and their frame encoding.
+
+An external SUT process connects a ZeroMQ DEALER to the testbed's ROUTER and drives the episodes
+the testbed runs, one tick at a time (``bridge/README.md``, "Lockstep SUT protocol"). Every
+frame is one UTF-8 JSON object with a ``type``; the episode start carries the terrain as raw
+little-endian binary frames after its JSON header.
+
+SUT → testbed: ``hello``, ``ready``, ``command``. Testbed → SUT: ``episode_start``,
+``observation``, ``episode_end``, ``shutdown``, ``reject``.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    StrictBool,
+    StrictFloat,
+    StrictInt,
+    StrictStr,
+    TypeAdapter,
+    ValidationError,
+)
+
+from mjtestbed.icd import ScenarioManifest, SutCommand, format_validation_error
+
+PROTOCOL = "mjtestbed-lockstep/1"
+"""Protocol name and major version; a SUT's ``hello`` must name exactly this."""
+
+TERRAIN_FRAMES: tuple[tuple[str, str], ...] = (
+    ("elevation_m", "<f4"),
+    ("slope_deg", "<f4"),
+    ("classes", "|u1"),
+    ("nodata", "|u1"),
+    ("dx_m", "<f8"),
+)
+"""The binary frames after the ``episode_start`` header, in order, with their numpy dtypes.
+
+The first four are ``(rows, cols)`` row-major, row 0 at the north edge; ``dx_m`` is ``(rows,)``
+(one east-west spacing per row: constant on projected grids, ``Δλ·R·cos φ`` on geographic ones).
+"""
+
+_CONFIG = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
+
+Vec2 = tuple[StrictFloat, StrictFloat]
+Vec3 = tuple[StrictFloat, StrictFloat, StrictFloat]
+
+
+class _Frame(BaseModel):
+    model_config = _CONFIG
+
+
+class LockstepError(ValueError):
+    """A lockstep frame breaks the protocol (``kind`` names the rule, for fault counts)."""
+
+    def __init__(self, kind: str, message: str) -> None:
+        super().__init__(message)
+        self.kind = kind
+
+
+# --------------------------------------------------------------------------- SUT -> testbed
+
+
+class Hello(_Frame):
+    """First frame of a SUT after it connects: who it is and which protocol it speaks."""
+
+    type: Literal["hello"] = "hello"
+    protocol: StrictStr = Field(description=f"Protocol name and version; must be {PROTOCOL!r}.")
+    sut_name: Annotated[StrictStr, Field(min_length=1, max_length=64, pattern=r"^[!-~]+$")] = Field(
+        description="SUT name as it appears in episode summaries (printable ASCII)."
+    )
+
+
+class Ready(_Frame):
+    """The SUT has read an ``episode_start`` and planned: the first observation may follow."""
+
+    type: Literal["ready"] = "ready"
+    episode: StrictInt = Field(ge=0, description="The episode number of the episode_start.")
+
+
+class CommandReply(_Frame):
+    """The SUT's answer to one observation: the ICD ``SutCommand`` for that tick."""
+
+    type: Literal["command"] = "command"
+    episode: StrictInt = Field(ge=0, description="Episode number of the observation answered.")
+    command: SutCommand = Field(
+        description="The command; its tick must equal the observation's tick."
+    )
+
+
+SutFrame = Annotated[Hello | Ready | CommandReply, Field(discriminator="type")]
+_SUT_FRAME = TypeAdapter(SutFrame)
+
+
+# --------------------------------------------------------------------------- testbed -> SUT
+
+
+class TerrainHeader(_Frame):
+    """Geometry of the binary terrain frames that follow an ``episode_start``."""
+
+    rows: StrictInt = Field(ge=2, description="Grid rows (north to south).")
+    cols: StrictInt = Field(ge=2, description="Grid columns (west to east).")
+    cell_size_m: Vec2 = Field(description="(mean dx, dy) post spacing, m.")
+    dy_m: StrictFloat = Field(gt=0, description="North-south post spacing, m.")
+    origin_m: Vec2 = Field(description="World (x, y) of the south-west post, m (ENU).")
+    frames: tuple[tuple[StrictStr, StrictStr], ...] = Field(
+        description="(name, numpy dtype) of each binary frame, in order."
+    )
+
+
+class EpisodeStart(_Frame):
+    """Everything a planner needs before tick 1 (the terrain follows as binary frames)."""
+
+    type: Literal["episode_start"] = "episode_start"
+    episode: StrictInt = Field(ge=0, description="Episode number on this connection (0, 1, ...).")
+    scenario_id: StrictStr = Field(description="Scenario id (echoed in every SutCommand).")
+    seed: StrictInt = Field(ge=0, description="Episode seed.")
+    entity_id: StrictStr = Field(description="Manifest id of the SUT's vehicle.")
+    start_xy: Vec2 = Field(description="Start (x, y), m (ENU).")
+    goal_xy: Vec2 = Field(description="Goal (x, y), m (ENU).")
+    goal_radius_m: StrictFloat = Field(gt=0, description="Arrival radius, m.")
+    slope_max_deg: StrictFloat = Field(description="θ_max: cells steeper than this are NO_GO, °.")
+    request_pct: StrictFloat = Field(description="Fuel below which to ask for resupply, %.")
+    critical_fuel_pct: StrictFloat = Field(description="Fuel below which status is CRITICAL, %.")
+    max_speed_mps: StrictFloat = Field(gt=0, description="Platform top speed, m/s.")
+    max_yaw_rate_rps: StrictFloat = Field(gt=0, description="Platform top yaw rate, rad/s.")
+    control_rate_hz: StrictFloat = Field(gt=0, description="Ticks per simulated second, Hz.")
+    max_ticks: StrictInt = Field(ge=1, description="The episode ends in TIMEOUT at this tick.")
+    deadline_s: StrictFloat = Field(gt=0, description="Wall-clock time allowed per command, s.")
+    terrain: TerrainHeader = Field(description="Geometry of the binary terrain frames.")
+
+
+class SutTelemetry(_Frame):
+    """The SUT's own vehicle after the last physics step (ENU, SI units)."""
+
+    position_m: Vec3 = Field(description="Hull position (x, y, z), m.")
+    quat_wxyz: tuple[StrictFloat, StrictFloat, StrictFloat, StrictFloat] = Field(
+        description="Hull orientation quaternion (w, x, y, z)."
+    )
+    velocity_mps: Vec3 = Field(description="Hull velocity (x, y, z), m/s.")
+    speed_mps: StrictFloat = Field(description="Signed forward speed, m/s.")
+    slope_deg: StrictFloat = Field(description="Terrain slope under the vehicle, °.")
+    pitch_deg: StrictFloat = Field(description="Pitch, nose up positive, °.")
+    roll_deg: StrictFloat = Field(description="Roll, °.")
+    slip_left: StrictFloat = Field(description="Left track slip ratio (0 rolling, 1 spinning).")
+    slip_right: StrictFloat = Field(description="Right track slip ratio.")
+    hull_collision_count: StrictInt = Field(ge=0, description="Hull contacts this step.")
+    immobilised: StrictBool = Field(description="The physics judges the vehicle immobilised.")
+
+
+class Observation(_Frame):
+    """One tick's question to the SUT: answer with a ``command`` for ``tick``."""
+
+    type: Literal["observation"] = "observation"
+    episode: StrictInt = Field(ge=0, description="Episode number.")
+    tick: StrictInt = Field(ge=1, description="The tick the command is for.")
+    sim_time_s: StrictFloat = Field(ge=0, description="Simulated time of that tick, s.")
+    manifest: ScenarioManifest = Field(description="The manifest of the previous tick.")
+    telemetry: SutTelemetry = Field(description="The SUT's own vehicle telemetry.")
+
+
+class EpisodeEnd(_Frame):
+    """The episode is over; no reply is expected."""
+
+    type: Literal["episode_end"] = "episode_end"
+    episode: StrictInt = Field(ge=0, description="Episode number.")
+    summary: dict[str, Any] = Field(description="The EpisodeSummary (as `episode run --json`).")
+
+
+class Shutdown(_Frame):
+    """The run is over: the SUT should exit (a launched SUT is killed after a grace period)."""
+
+    type: Literal["shutdown"] = "shutdown"
+    reason: StrictStr = Field(description="Why, in words.")
+
+
+class Reject(_Frame):
+    """The testbed refuses this SUT (wrong protocol, or the link already has a SUT)."""
+
+    type: Literal["reject"] = "reject"
+    reason: StrictStr = Field(description="Why, in words.")
+
+
+LOCKSTEP_MESSAGES: tuple[type[BaseModel], ...] = (
+    Hello,
+    Ready,
+    CommandReply,
+    EpisodeStart,
+    Observation,
+    EpisodeEnd,
+    Shutdown,
+    Reject,
+)
+"""Every lockstep frame type (one ``Lockstep<Name>.schema.json`` each in ``bridge/schemas``)."""
+
+
+def lockstep_schemas() -> dict[str, dict[str, Any]]:
+    """File name (``Lockstep<Name>.schema.json``) to JSON Schema of every lockstep frame."""
+    out = {}
+    for cls in LOCKSTEP_MESSAGES:
+        name = f"Lockstep{cls.__name__}"
+        out[f"{name}.schema.json"] = {
+            "$schema": "https://json-schema.org/draft/2020-12/schema",
+            "$id": f"https://mjtestbed.invalid/bridge/schemas/{name}.schema.json",
+            "x-protocol": PROTOCOL,
+            **cls.model_json_schema(mode="validation"),
+        }
+    return out
+
+
+# --------------------------------------------------------------------------- encoding
+
+
+def parse_sut_frame(data: bytes) -> Hello | Ready | CommandReply:
+    """Validate one frame from a SUT.
+
+    Raises:
+        LockstepError: ``kind`` is ``malformed`` (not JSON, or an unknown ``type``) or
+            ``invalid`` (a field breaks its rule); the message names the field.
+    """
+    try:
+        return _SUT_FRAME.validate_json(data)
+    except ValidationError as exc:
+        kinds = {e["type"] for e in exc.errors(include_url=False)}
+        kind = "malformed" if kinds & {"json_invalid", "union_tag_not_found"} else "invalid"
+        if kinds & {"union_tag_invalid"}:
+            kind = "malformed"
+        raise LockstepError(kind, format_validation_error(exc)) from None
+
+
+def encode(frame: BaseModel) -> bytes:
+    """Compact JSON of one frame."""
+    return frame.__pydantic_serializer__.to_json(frame)
+
+
+def encode_observation(
+    episode: int, tick: int, sim_time_s: float, manifest: ScenarioManifest, telemetry: Any
+) -> bytes:
+    """The ``observation`` frame, reusing the manifest's cached wire JSON (the hot path).
+
+    Equal to ``encode(Observation(...))`` (a test proves it) without re-serialising the manifest.
+    """
+    return b"".join(
+        (
+            b'{"type":"observation","episode":',
+            str(int(episode)).encode(),
+            b',"tick":',
+            str(int(tick)).encode(),
+            b',"sim_time_s":',
+            json.dumps(float(sim_time_s)).encode(),
+            b',"manifest":',
+            manifest.to_json_bytes(),
+            b',"telemetry":',
+            telemetry_json(telemetry),
+            b"}",
+        )
+    )
+
+
+def telemetry_json(state: Any) -> bytes:
+    """JSON of a :class:`SutTelemetry` from a kernel ``VehicleState`` (exact float round trip)."""
+    f = float
+    return json.dumps(
+        {
+            "position_m": [f(v) for v in state.position_m],
+            "quat_wxyz": [f(v) for v in state.quat_wxyz],
+            "velocity_mps": [f(v) for v in state.velocity_mps],
+            "speed_mps": f(state.speed_mps),
+            "slope_deg": f(state.slope_deg),
+            "pitch_deg": f(state.pitch_deg),
+            "roll_deg": f(state.roll_deg),
+            "slip_left": f(state.slip_left),
+            "slip_right": f(state.slip_right),
+            "hull_collision_count": int(state.hull_collision_count),
+            "immobilised": bool(state.immobilised),
+        },
+        separators=(",", ":"),
+        allow_nan=False,
+    ).encode()
+
+
+def terrain_frames(heightmap: Any, slope_deg: np.ndarray, classes: np.ndarray) -> list[bytes]:
+    """The binary frames of :data:`TERRAIN_FRAMES` for one map."""
+    arrays = {
+        "elevation_m": heightmap.elevation_m,
+        "slope_deg": slope_deg,
+        "classes": classes,
+        "nodata": heightmap.nodata,
+        "dx_m": heightmap.dx_m,
+    }
+    return [np.ascontiguousarray(arrays[name], dtype).tobytes() for name, dtype in TERRAIN_FRAMES]
+
+
+def terrain_arrays(header: TerrainHeader, frames: list[bytes]) -> dict[str, np.ndarray]:
+    """Decode the binary terrain frames of an ``episode_start`` (the inverse of terrain_frames).
+
+    Raises:
+        LockstepError: a frame is missing or has the wrong size.
+    """
+    if len(frames) != len(header.frames):
+        raise LockstepError(
+            "malformed", f"episode_start has {len(frames)} terrain frames, expected "
+            f"{len(header.frames)}"
+        )  # fmt: skip
+    out = {}
+    for (name, dtype), data in zip(header.frames, frames, strict=True):
+        shape = (header.rows,) if name == "dx_m" else (header.rows, header.cols)
+        dt = np.dtype(dtype)
+        if len(data) != dt.itemsize * int(np.prod(shape)):
+            raise LockstepError(
+                "malformed", f"terrain frame {name!r} has {len(data)} bytes, expected "
+                f"{dt.itemsize * int(np.prod(shape))}"
+            )  # fmt: skip
+        out[name] = np.frombuffer(data, dt).reshape(shape)
+    return out
