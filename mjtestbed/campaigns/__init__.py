@@ -1,0 +1,1 @@
+"""Validation campaigns: search a scenario space for SUT failures and estimate their probability."""

@@ -1,0 +1,224 @@
+"""Case files (``DIR/cases/NNNN.toml``): one evaluated sample, self-contained and replayable.
+
+A case holds the resolved episode config, the seed, the requirements and what the campaign
+measured (robustness, outcome, signal digest). :func:`replay_case` runs it again through the
+campaign's task function and compares: the same (config, seed) gives byte-identical signals,
+so the robustness must match to the last bit.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from mjtestbed.campaigns.space import Requirement
+from mjtestbed.errors import ConfigError
+
+_BARE = re.compile(r"^[A-Za-z0-9_-]+$")
+HEADER = "# mjtestbed campaign case; replay: mjtestbed episode run --case {path} --record OUT.rrd\n"
+
+
+def _key(k: str) -> str:
+    return k if _BARE.match(k) else json.dumps(k)
+
+
+def toml_value(v: Any) -> str:
+    """A TOML literal for a JSON-like value (floats round-trip exactly via ``repr``)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)  # JSON string escapes are valid TOML basic-string escapes
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, Mapping):
+        return "{" + ", ".join(f"{_key(k)} = {toml_value(x)}" for k, x in v.items()) + "}"
+    raise ConfigError(f"cannot write {type(v).__name__} value {v!r} to TOML")
+
+
+def _table(name: str, data: Mapping[str, Any]) -> str:
+    lines = [f"[{name}]"]
+    lines += [f"{_key(k)} = {toml_value(v)}" for k, v in data.items() if v is not None]
+    return "\n".join(lines) + "\n"
+
+
+class CaseInfo(BaseModel):
+    """What the campaign measured for the case."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    index: int = Field(ge=0, description="Evaluation index in the campaign (0-based).")
+    seed: int = Field(ge=0, description="Episode seed.")
+    space: str = Field(description="Scenario space name.")
+    method: str = Field(description="Search method that proposed the case.")
+    robustness: float = Field(description="Minimum robustness over the requirements.")
+    outcome: str = Field(description="Episode outcome.")
+    mode: str = Field(description="Failure mode (pass when no requirement is violated).")
+    violated: str | None = Field(None, description="Violated requirement, if any.")
+    clause: str | None = Field(None, description="Its violated top-level clause, if any.")
+    signals_digest: str = Field(description="SHA-256 prefix of the per-tick signals.")
+    engine: str = Field("auto", description="STL engine.")
+
+
+class CaseFile(BaseModel):
+    """A parsed case file."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    case: CaseInfo
+    params: dict[str, Any] = Field(description="Named parameter values.")
+    overrides: dict[str, Any] = Field(description="Dotted-key overrides of the sample.")
+    requirements: tuple[Requirement, ...] = Field(min_length=1)
+    episode: dict[str, Any] = Field(description="Resolved episode config.")
+    sut_link: dict[str, Any] | None = Field(None, description="External SUT link, if any.")
+
+    def task_params(self) -> dict[str, Any]:
+        """The params of the campaign's task function for this case."""
+        out: dict[str, Any] = {
+            "episode": self.episode,
+            "params": self.params,
+            "requirements": [r.model_dump() for r in self.requirements],
+            "engine": self.case.engine,
+        }
+        if self.sut_link is not None:
+            out["sut_link"] = self.sut_link
+        return out
+
+
+def write_case(
+    path: Path,
+    info: Mapping[str, Any],
+    params: Mapping[str, Any],
+    overrides: Mapping[str, Any],
+    task_params: Mapping[str, Any],
+) -> None:
+    """Write one case file (``info``: the :class:`CaseInfo` fields)."""
+    CaseInfo.model_validate(dict(info))
+    text = HEADER.format(path=path.as_posix())
+    text += _table("case", info) + "\n" + _table("params", params) + "\n"
+    text += _table("overrides", overrides) + "\n"
+    for r in task_params["requirements"]:
+        text += (
+            "[[requirements]]\n"
+            + "\n".join(f"{k} = {toml_value(r[k])}" for k in ("name", "formula"))
+            + "\n\n"
+        )
+    if task_params.get("sut_link") is not None:
+        text += _table("sut_link", task_params["sut_link"]) + "\n"
+    episode = json.dumps(task_params["episode"], indent=2, sort_keys=True)
+    quoted = f"'''\n{episode}\n'''" if "'''" not in episode else json.dumps(episode)
+    text += "[episode_json]\n# the resolved episode config (JSON: TOML has no null)\n"
+    text += f"config = {quoted}\n"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text, encoding="utf-8")
+
+
+def load_case(path: str | Path) -> CaseFile:
+    """Read and validate a case file.
+
+    Raises:
+        ConfigError: a missing file, bad TOML or a bad field, naming it.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"case file {str(p)!r} does not exist")
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+        raw = data.pop("episode_json", {}).get("config")
+        data["episode"] = json.loads(raw) if isinstance(raw, str) else raw
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"case file {p} is not valid TOML: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"case file {p}: episode_json.config is not valid JSON: {exc}") from None
+    try:
+        return CaseFile.model_validate(data)
+    except ValidationError as exc:
+        from mjtestbed.icd import format_validation_error
+
+        raise ConfigError(f"case file {p}: {format_validation_error(exc)}") from None
+
+
+def replay_case(path: str | Path, *, record: str | Path | None = None) -> dict[str, Any]:
+    """Run a case file again and compare with what the campaign measured.
+
+    Returns:
+        The task result plus ``"replay": {"identical", "differences", "expected"}``.
+    """
+    from mjtestbed.campaigns.evaluate import run_case
+
+    case = load_case(path)
+    result = run_case(case.task_params(), case.case.seed, record=record)
+    expected = case.case
+    diffs = []
+    for name in ("robustness", "outcome", "signals_digest"):
+        want, got = getattr(expected, name), result[name]
+        same = want == got or (
+            isinstance(want, float)
+            and math.isnan(want)
+            and isinstance(got, float)
+            and math.isnan(got)
+        )
+        if not same:
+            diffs.append(f"{name}: campaign {want!r}, replay {got!r}")
+    result["replay"] = {
+        "identical": not diffs,
+        "differences": diffs,
+        "expected": expected.model_dump(mode="json"),
+    }
+    return result
+
+
+def replay_command(
+    path: Path, *, record: Path | None, as_json: bool, others: Mapping[str, Any]
+) -> None:
+    """``mjtestbed episode run --case FILE``: replay, print, exit 1 when the replay differs.
+
+    Args:
+        path: the case file.
+        record: rerun recording path, or None.
+        as_json: print one JSON object.
+        others: the command's other episode options; any that is set is refused, since the
+            case fixes the episode.
+    """
+    import sys
+
+    import typer
+    from rich.console import Console
+
+    given = [k for k, v in others.items() if v]
+    if given:
+        raise ConfigError(f"--case fixes the whole episode; drop --{given[0].replace('_', '-')}")
+    res = replay_case(path, record=record)
+    rep = res["replay"]
+    if as_json:
+        out = {k: v for k, v in res.items() if k != "summary"}
+        out["summary"] = res["summary"]
+        sys.stdout.write(json.dumps(out) + "\n")
+    else:
+        con = Console()
+        con.print(
+            f"case {path}: outcome {res['outcome']}, robustness {res['robustness']!r}"
+            + (f", violated {res['violated']}" if res["violated"] else "")
+            + f", mode: {res['mode']}"
+        )
+        if rep["identical"]:
+            con.print("replay identical to the campaign (outcome, robustness, signals)")
+        if record is not None:
+            con.print(f"recording: {record}  (replay: mjtestbed replay {record})")
+    if not rep["identical"]:
+        Console(stderr=True).print("[red]replay differs:[/] " + "; ".join(rep["differences"]))
+        raise typer.Exit(1)

@@ -1,0 +1,439 @@
+"""Search methods: they propose points of the unit cube; the caller evaluates them.
+
+A method never runs an episode: :func:`search` asks it for a batch of cube points, hands the
+batch to an ``evaluate(u) -> robustness`` callable (the campaign runner, or a synthetic function
+in the benchmark) and tells it the robustness. A point of the cube is mapped to parameter
+values by the space's inverse CDFs, so the cube's uniform measure is the space's nominal
+distribution and ``P(violation) = P_uniform(robustness(u) < 0)``.
+
+* ``random``: plain Monte Carlo; the estimate is the violation share with a Wilson 95 % CI.
+* ``sobol``, ``lhs``: scrambled Sobol' and Latin hypercube designs (``scipy.stats.qmc``); same
+  estimate (the binomial CI is conservative for these stratified designs).
+* ``optuna-tpe``, ``optuna-cmaes``: falsifiers that minimise robustness; no estimate (their
+  samples do not follow the nominal distribution).
+* ``cross-entropy``: adaptive importance sampling in standard-normal space
+  ``z = Φ⁻¹(u)`` with a diagonal Gaussian proposal raised level by level toward the violations
+  (Rubinstein's multilevel CE); the estimate is the likelihood-ratio mean of a final sample
+  drawn from the frozen proposal, unbiased, with a normal 95 % CI.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy import stats
+from scipy.stats import qmc
+
+from mjtestbed.errors import ConfigError
+
+METHODS = ("random", "sobol", "lhs", "optuna-tpe", "optuna-cmaes", "cross-entropy")
+ALIASES = {
+    "optuna": "optuna-tpe",
+    "tpe": "optuna-tpe",
+    "cmaes": "optuna-cmaes",
+    "cma-es": "optuna-cmaes",
+    "ce": "cross-entropy",
+    "mc": "random",
+}
+ROBUSTNESS_CLIP = 1e6
+"""Robustness passed to adaptive methods is clipped to ±this (an STL value can be ±inf)."""
+_Z = stats.norm.ppf(0.975)
+
+
+def wilson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a binomial share ``k / n``."""
+    if n == 0:
+        return 0.0, 1.0
+    z = stats.norm.ppf(0.5 + confidence / 2)
+    p = k / n
+    den = 1 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return float(max(0.0, mid - half)), float(min(1.0, mid + half))
+
+
+@dataclass
+class Estimate:
+    """A failure probability estimate (``estimate`` None when the method gives none)."""
+
+    estimate: float | None
+    ci_low: float | None
+    ci_high: float | None
+    method: str
+    samples: int = 0
+    relative_error: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict."""
+        return {
+            "estimate": self.estimate,
+            "ci_low": self.ci_low,
+            "ci_high": self.ci_high,
+            "method": self.method,
+            "samples": self.samples,
+            "relative_error": self.relative_error,
+        }
+
+
+@dataclass
+class History:
+    """Everything a method evaluated, in evaluation order."""
+
+    u: list[np.ndarray] = field(default_factory=list)
+    robustness: list[float] = field(default_factory=list)
+    stage: list[int] = field(default_factory=list)
+    log_weight: list[float] = field(default_factory=list)
+
+
+class Method:
+    """Base class: ``ask`` a batch of cube points, ``tell`` their robustness, ``estimate``."""
+
+    name = "base"
+
+    def __init__(self, dims: int, budget: int, seed: int, **options: Any) -> None:
+        if dims < 1:
+            raise ConfigError(f"dims={dims} is below 1")
+        if budget < 1:
+            raise ConfigError(f"budget={budget} is below 1")
+        self.dims, self.budget, self.seed = dims, budget, seed
+        self.rng = np.random.default_rng(seed)
+        self.history = History()
+        unknown = set(options) - set(self.option_names)
+        if unknown:
+            raise ConfigError(
+                f"method {self.name!r} has no option {sorted(unknown)[0]!r}; "
+                f"options: {', '.join(self.option_names) or 'none'}"
+            )
+        self.options = options
+
+    option_names: tuple[str, ...] = ()
+
+    @property
+    def evaluated(self) -> int:
+        """Points told so far."""
+        return len(self.history.robustness)
+
+    def ask(self, n_left: int) -> np.ndarray:
+        """The next batch, ``(k, dims)`` with ``1 <= k <= n_left``."""
+        raise NotImplementedError
+
+    def tell(self, u: np.ndarray, robustness: np.ndarray) -> None:
+        """Record the robustness of the batch last asked."""
+        self._record(u, robustness, stage=0, log_weight=np.zeros(len(u)))
+
+    def _record(self, u: np.ndarray, r: np.ndarray, *, stage: int, log_weight: np.ndarray) -> None:
+        h = self.history
+        h.u.extend(np.asarray(u, dtype=float))
+        h.robustness.extend(float(x) for x in r)
+        h.stage.extend([stage] * len(u))
+        h.log_weight.extend(float(x) for x in log_weight)
+
+    def estimate(self) -> Estimate:
+        """The failure probability estimate after the evaluations so far."""
+        return Estimate(
+            None, None, None, f"none ({self.name} is a falsifier, not an estimator)", self.evaluated
+        )
+
+
+class _Design(Method):
+    """Non-adaptive designs: the whole budget in one batch; binomial estimate."""
+
+    def ask(self, n_left: int) -> np.ndarray:
+        return self._points(n_left)
+
+    def _points(self, n: int) -> np.ndarray:
+        raise NotImplementedError
+
+    def estimate(self) -> Estimate:
+        r = np.array(self.history.robustness)
+        n, k = r.size, int(np.sum(r < 0))
+        lo, hi = wilson(k, n)
+        p = k / n if n else None
+        rel = math.sqrt((1 - p) / (p * n)) if p else None
+        return Estimate(p, lo, hi, f"{self.name}: violation share, Wilson 95 % CI", n, rel)
+
+
+class RandomSearch(_Design):
+    """Plain Monte Carlo over the nominal distribution."""
+
+    name = "random"
+
+    def _points(self, n: int) -> np.ndarray:
+        return self.rng.random((n, self.dims))
+
+
+class SobolDesign(_Design):
+    """Scrambled Sobol' sequence (scipy.stats.qmc.Sobol)."""
+
+    name = "sobol"
+
+    def _points(self, n: int) -> np.ndarray:
+        engine = qmc.Sobol(self.dims, scramble=True, rng=self.rng)
+        with warnings.catch_warnings():  # n need not be a power of 2 for a search
+            warnings.simplefilter("ignore", UserWarning)
+            return engine.random(n)
+
+
+class LatinHypercube(_Design):
+    """Latin hypercube design (scipy.stats.qmc.LatinHypercube)."""
+
+    name = "lhs"
+
+    def _points(self, n: int) -> np.ndarray:
+        return qmc.LatinHypercube(self.dims, rng=self.rng).random(n)
+
+
+class OptunaSearch(Method):
+    """Optuna TPE or CMA-ES minimising robustness, ``batch`` trials asked at a time.
+
+    Options:
+        batch: trials per batch (default 8); fixed, so results do not depend on the workers.
+        startup: random trials before the model (default 10 for TPE, 1 for CMA-ES).
+    """
+
+    option_names = ("batch", "startup")
+
+    def __init__(self, dims: int, budget: int, seed: int, *, sampler: str, **options: Any):
+        self.name = f"optuna-{sampler}"
+        super().__init__(dims, budget, seed, **options)
+        import optuna
+
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        self.batch = int(options.get("batch", 8))
+        if self.batch < 1:
+            raise ConfigError(f"batch={self.batch} is below 1")
+        s = int(seed) % (2**32)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            if sampler == "tpe":
+                smp = optuna.samplers.TPESampler(
+                    seed=s, n_startup_trials=int(options.get("startup", 10))
+                )
+            else:
+                smp = optuna.samplers.CmaEsSampler(
+                    seed=s,
+                    n_startup_trials=int(options.get("startup", 1)),
+                    warn_independent_sampling=False,
+                )
+        self.study = optuna.create_study(direction="minimize", sampler=smp)
+        self._trials: list[Any] = []
+
+    def ask(self, n_left: int) -> np.ndarray:
+        k = min(self.batch, n_left)
+        self._trials = [self.study.ask() for _ in range(k)]
+        return np.array(
+            [[t.suggest_float(f"u{i}", 0.0, 1.0) for i in range(self.dims)] for t in self._trials]
+        )
+
+    def tell(self, u: np.ndarray, robustness: np.ndarray) -> None:
+        for t, r in zip(self._trials, robustness, strict=True):
+            self.study.tell(t, float(np.clip(r, -ROBUSTNESS_CLIP, ROBUSTNESS_CLIP)))
+        super().tell(u, robustness)
+
+
+class CrossEntropy(Method):
+    """Multilevel cross-entropy importance sampling for ``P(robustness < 0)``.
+
+    Options:
+        level_size: samples per adaptation level (default ``budget // 10`` within 50-500).
+        quantile: elite share ρ of each level (default 0.1).
+        adapt_share: at most this share of the budget goes to adaptation (default 0.5); the
+            rest is the final sample the estimate uses.
+        smoothing: weight α of a level's new parameters against the old ones (default 0.8).
+        min_std: floor of the proposal's standard deviations in z-space (default 0.05).
+        widen: factor on the final proposal's standard deviations (default 1.2).
+        final_min_std: floor of the final proposal's standard deviations (default 0.8; above
+            1/sqrt(2) the likelihood-ratio weights have a finite variance).
+    """
+
+    name = "cross-entropy"
+    option_names = (
+        "level_size",
+        "quantile",
+        "adapt_share",
+        "smoothing",
+        "min_std",
+        "widen",
+        "final_min_std",
+    )
+
+    def __init__(self, dims: int, budget: int, seed: int, **options: Any) -> None:
+        super().__init__(dims, budget, seed, **options)
+        self.level_size = int(options.get("level_size", max(50, min(500, budget // 10))))
+        self.rho = float(options.get("quantile", 0.1))
+        self.adapt_share = float(options.get("adapt_share", 0.5))
+        self.alpha = float(options.get("smoothing", 0.8))
+        self.min_std = float(options.get("min_std", 0.05))
+        self.widen = float(options.get("widen", 1.2))
+        self.final_min_std = float(options.get("final_min_std", 0.8))
+        if self.level_size < 2:
+            raise ConfigError(f"level_size={self.level_size} is below 2")
+        for name, v in (
+            ("quantile", self.rho),
+            ("adapt_share", self.adapt_share),
+            ("smoothing", self.alpha),
+        ):
+            if not 0 < v <= 1:
+                raise ConfigError(f"{name}={v} is outside (0, 1]")
+        self.mu = np.zeros(dims)
+        self.sigma = np.ones(dims)
+        self.level = 0
+        self.final = False
+        self.levels: list[dict[str, Any]] = []
+        self._z = np.empty((0, dims))
+
+    def _log_weight(self, z: np.ndarray) -> np.ndarray:
+        # log φ(z) - log q(z), both diagonal Gaussians (the 2π terms cancel)
+        nominal = -0.5 * np.sum(z * z, axis=1)
+        q = -0.5 * np.sum(((z - self.mu) / self.sigma) ** 2, axis=1) - np.sum(np.log(self.sigma))
+        return nominal - q
+
+    def ask(self, n_left: int) -> np.ndarray:
+        adapt_left = int(self.adapt_share * self.budget) - self.evaluated
+        if not self.final and adapt_left < min(self.level_size, n_left):
+            self.final = True
+            self._freeze()
+        k = n_left if self.final else min(self.level_size, n_left)
+        self._z = self.mu + self.sigma * self.rng.standard_normal((k, self.dims))
+        return np.clip(stats.norm.cdf(self._z), 0.0, np.nextafter(1.0, 0.0))
+
+    def tell(self, u: np.ndarray, robustness: np.ndarray) -> None:
+        z, r = (
+            self._z,
+            np.clip(np.asarray(robustness, dtype=float), -ROBUSTNESS_CLIP, ROBUSTNESS_CLIP),
+        )
+        lw = self._log_weight(z)
+        stage = -1 if self.final else self.level
+        self._record(u, robustness, stage=stage, log_weight=lw)
+        if self.final:
+            return
+        gamma = max(float(np.quantile(r, self.rho)), 0.0)
+        elite = r <= gamma if gamma > 0 else r < 0
+        w = np.exp(lw - lw.max()) * elite
+        self.levels.append(
+            {
+                "level": self.level,
+                "gamma": gamma,
+                "elites": int(elite.sum()),
+                "mu": self.mu.tolist(),
+                "sigma": self.sigma.tolist(),
+            }
+        )
+        if w.sum() > 0:
+            mu = np.sum(w[:, None] * z, axis=0) / w.sum()
+            var = np.sum(w[:, None] * (z - mu) ** 2, axis=0) / w.sum()
+            self.mu = self.alpha * mu + (1 - self.alpha) * self.mu
+            self.sigma = np.maximum(
+                self.alpha * np.sqrt(var) + (1 - self.alpha) * self.sigma, self.min_std
+            )
+        self.level += 1
+        if gamma == 0.0:
+            self.final = True  # the proposal reaches the violations: freeze it
+        if self.final:
+            self._freeze()
+
+    def _freeze(self) -> None:
+        # The final proposal: refit to every violation seen so far (each weighted by its
+        # likelihood ratio, so together they sample the nominal restricted to the failures), then
+        # widen it: a proposal lighter-tailed than that density gives rare huge weights, and the
+        # estimate is then low in most runs and its CI too narrow.
+        h = self.history
+        r = np.array(h.robustness)
+        fail = r < 0
+        if fail.sum() >= 2:
+            z = stats.norm.ppf(np.clip(np.array(h.u)[fail], 1e-300, 1 - 1e-16))
+            lw = np.array(h.log_weight)[fail]
+            w = np.exp(lw - lw.max())
+            mu = np.sum(w[:, None] * z, axis=0) / w.sum()
+            sd = np.sqrt(np.sum(w[:, None] * (z - mu) ** 2, axis=0) / w.sum())
+            self.mu, self.sigma = mu, np.maximum(sd, self.min_std)
+        # Against the standard-normal nominal, a Gaussian proposal's weights have a finite
+        # variance only where its standard deviation exceeds 1/sqrt(2) (the failure region may
+        # be unbounded): keep every final standard deviation at least final_min_std.
+        self.sigma = np.maximum(self.sigma * self.widen, self.final_min_std)
+
+    def estimate(self) -> Estimate:
+        h = self.history
+        st = np.array(h.stage)
+        final = st == -1
+        if not final.any():
+            return Estimate(None, None, None, "cross-entropy: no final stage yet", self.evaluated)
+        r = np.array(h.robustness)[final]
+        w = np.exp(np.array(h.log_weight)[final]) * (r < 0)
+        n = w.size
+        p = float(w.mean())
+        se = float(w.std(ddof=1) / math.sqrt(n)) if n > 1 else math.inf
+        rel = se / p if p > 0 else None
+        return Estimate(
+            p,
+            max(0.0, p - _Z * se),
+            p + _Z * se,
+            f"cross-entropy importance sampling, {len(self.levels)} level(s) + a final sample "
+            f"of {n}; likelihood-ratio mean, normal 95 % CI",
+            self.evaluated,
+            rel,
+        )
+
+
+def make_method(name: str, dims: int, budget: int, seed: int, **options: Any) -> Method:
+    """A method by name (:data:`METHODS`, or an alias such as ``optuna``, ``ce``).
+
+    Raises:
+        ConfigError: an unknown method or option.
+    """
+    key = ALIASES.get(name, name)
+    if key == "random":
+        return RandomSearch(dims, budget, seed, **options)
+    if key == "sobol":
+        return SobolDesign(dims, budget, seed, **options)
+    if key == "lhs":
+        return LatinHypercube(dims, budget, seed, **options)
+    if key in ("optuna-tpe", "optuna-cmaes"):
+        return OptunaSearch(dims, budget, seed, sampler=key.split("-")[1], **options)
+    if key == "cross-entropy":
+        return CrossEntropy(dims, budget, seed, **options)
+    raise ConfigError(
+        f"method={name!r} is unknown; methods: {', '.join(METHODS)} (aliases: "
+        f"{', '.join(sorted(ALIASES))})"
+    )
+
+
+def search(
+    method: Method,
+    evaluate: Callable[[np.ndarray, int], np.ndarray],
+    *,
+    stop_at_first_violation: bool = False,
+    on_batch: Callable[[Method], None] | None = None,
+) -> Method:
+    """Ask, evaluate and tell until the method's budget is spent.
+
+    Args:
+        method: the method.
+        evaluate: ``evaluate(u, start_index) -> robustness``; ``u`` is ``(k, dims)`` and
+            ``start_index`` the evaluation index of its first row.
+        stop_at_first_violation: stop after the batch holding the first robustness below 0.
+        on_batch: called after each batch (progress).
+
+    Returns:
+        The method, with its history.
+    """
+    while method.evaluated < method.budget:
+        u = method.ask(method.budget - method.evaluated)
+        r = np.asarray(evaluate(u, method.evaluated), dtype=float)
+        method.tell(u, r)
+        if on_batch is not None:
+            on_batch(method)
+        if stop_at_first_violation and np.any(r < 0):
+            break
+    return method
+
+
+def first_violation(robustness: list[float] | np.ndarray) -> int | None:
+    """1-based number of evaluations up to the first violation, None when there is none."""
+    idx = np.flatnonzero(np.asarray(robustness) < 0)
+    return int(idx[0]) + 1 if idx.size else None
