@@ -84,9 +84,8 @@ def listen(
     from mjtestbed.transport.dis_pdu import EntityStateRecord
 
     receiver = DisReceiver(host, port, exercise=exercise)
-    if not as_json:
-        host_port = f"{receiver.address[0]}:{receiver.address[1]}"
-        typer.echo(f"listening for DIS on UDP {host_port}", err=True)
+    host_port = f"{receiver.address[0]}:{receiver.address[1]}"
+    typer.echo(f"listening for DIS on UDP {host_port}", err=True)  # stderr: --json stays clean
     stop = {"flag": False}
 
     def _stop(*_: object) -> None:
