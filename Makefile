@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= disable
 
-.PHONY: install lint format test pytest cpp demo clean
+.PHONY: install deps-debian lint format test pytest cpp demo clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -18,6 +18,27 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 install: $(STAMP)
+
+# Debian packages the tests use: tshark (Wireshark's DIS dissector judges our PDUs), libzmq3-dev
+# and cppzmq-dev (the lockstep SUT's C++ client). Each is installed only when missing (no command
+# and no dpkg entry) and apt-get exists; without them the tests that need them skip. Add more
+# packages to DEBIAN_PACKAGES.
+DEBIAN_PACKAGES := tshark libzmq3-dev cppzmq-dev
+deps-debian:
+	@missing=""; \
+	for p in $(DEBIAN_PACKAGES); do \
+	  command -v $$p >/dev/null 2>&1 && continue; \
+	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "install ok installed" && continue; \
+	  missing="$$missing $$p"; \
+	done; \
+	if [ -z "$$missing" ]; then echo "deps-debian: $(DEBIAN_PACKAGES) present"; exit 0; fi; \
+	if ! command -v apt-get >/dev/null 2>&1; then \
+	  echo "deps-debian: no apt-get here; install$$missing yourself (their tests skip)"; exit 0; fi; \
+	sudo=""; [ "$$(id -u)" = 0 ] || sudo="sudo -n"; \
+	echo "deps-debian: installing$$missing"; \
+	{ $$sudo apt-get update -q && DEBIAN_FRONTEND=noninteractive $$sudo apt-get install -y -q \
+	  --no-install-recommends $$missing; } \
+	  || echo "deps-debian: could not install$$missing (not root?); their tests skip"
 
 lint: install
 	$(BIN)/ruff check .
@@ -37,7 +58,7 @@ cpp:
 	cmake --build $(CORE_BUILD) -j2
 	ctest --test-dir $(CORE_BUILD) --output-on-failure
 
-test: lint cpp pytest
+test: deps-debian lint cpp pytest
 
 demo: install
 	mkdir -p out
