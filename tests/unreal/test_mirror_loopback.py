@@ -12,7 +12,6 @@ import json
 import math
 import os
 import selectors
-import shutil
 import socket
 import subprocess
 import sys
@@ -40,26 +39,6 @@ CORE = REPO / "unreal_plugin" / "core"
 BUILD = CORE / "build"
 MIRROR = BUILD / "mjtestbed_mirror"
 EXAMPLES = REPO / "bridge" / "examples"
-
-
-@pytest.fixture(scope="module")
-def mirror_bin() -> Path:
-    """The mjtestbed_mirror executable, built with CMake if it is missing or stale."""
-    missing = [tool for tool in ("cmake", "g++") if shutil.which(tool) is None]
-    if missing:
-        pytest.skip(f"cannot build the C++ core: {', '.join(missing)} not on PATH")
-    if not (BUILD / "CMakeCache.txt").exists():
-        subprocess.run(
-            ["cmake", "-S", str(CORE), "-B", str(BUILD)], check=True, capture_output=True
-        )
-    build = subprocess.run(
-        ["cmake", "--build", str(BUILD), "--target", "mjtestbed_mirror", "-j2"],
-        capture_output=True,
-        text=True,
-    )
-    assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
-    assert MIRROR.exists()
-    return MIRROR
 
 
 # ------------------------------------------------------------------------------ live loopback
@@ -148,7 +127,7 @@ def _bad_datagrams(good: bytes) -> list[bytes]:
         b"not json at all",
         good[: len(good) // 2],  # truncated
         text.replace('"fuel_pct":100.0', '"fuel_pct":NaN', 1).encode(),
-        text.replace('"schema_version":"1.0"', '"schema_version":"0.9"', 1).encode(),
+        text.replace('"schema_version":"1.1"', '"schema_version":"0.9"', 1).encode(),
         text.replace('"fuel_pct":100.0', '"fuel_pct":-3.0', 1).encode(),
         b"\xff\xfe" + good[2:],
     ]
@@ -434,7 +413,8 @@ def _mutations(doc: dict) -> list[bytes]:
                 )
     good = json.dumps(doc, separators=(",", ":")).encode()
     out += [good, good[:-1], good[: len(good) // 3], b"", b"[]", b"null", b'"str"', b"{}"]
-    out += [good.replace(b'"1.0"', b'"1.1"', 1), b"\xc3" + good, good + b" x"]
+    out += [good.replace(b'"1.1"', b'"1.2"', 1), good.replace(b'"1.1"', b'"1.0"', 1)]
+    out += [b"\xc3" + good, good + b" x"]
     out += [good.replace(b"{", b'{"tick":1,', 1)]  # repeated key
     return [m for m in out if b"\n" not in m]
 

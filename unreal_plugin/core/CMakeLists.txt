@@ -29,13 +29,15 @@ add_library(mjt_core STATIC
   src/icd.cpp
   src/telemetry.cpp
   src/entity_mirror.cpp
+  src/fragment.cpp
 )
 target_include_directories(mjt_core PUBLIC include)
 target_compile_options(mjt_core PRIVATE ${MJT_UE_LIKE_FLAGS})
 
 # Unreal 5.3+ compiles modules as C++20: build the same sources that way too (objects only, -O0).
 add_library(mjt_core_cxx20_check OBJECT
-  src/json.cpp src/interpolation.cpp src/coords.cpp src/icd.cpp src/telemetry.cpp src/entity_mirror.cpp)
+  src/json.cpp src/interpolation.cpp src/coords.cpp src/icd.cpp src/telemetry.cpp src/entity_mirror.cpp
+  src/fragment.cpp)
 target_include_directories(mjt_core_cxx20_check PRIVATE include)
 set_target_properties(mjt_core_cxx20_check PROPERTIES CXX_STANDARD 20)
 target_compile_options(mjt_core_cxx20_check PRIVATE ${MJT_UE_LIKE_FLAGS} -O0)
@@ -45,7 +47,7 @@ target_link_libraries(mjtestbed_mirror PRIVATE mjt_core)
 target_compile_options(mjtestbed_mirror PRIVATE -Wall -Wextra -Wshadow -Werror)
 
 enable_testing()
-foreach(suite json interpolation coords icd examples telemetry entity_mirror)
+foreach(suite json interpolation coords icd examples telemetry entity_mirror fragment)
   add_executable(test_${suite} tests/test_${suite}.cpp)
   target_link_libraries(test_${suite} PRIVATE mjt_core)
   target_compile_options(test_${suite} PRIVATE -Wall -Wextra -Werror)

@@ -18,6 +18,11 @@ const char* to_string(DropReason r) {
         case DropReason::Nan: return "nan";
         case DropReason::Version: return "version";
         case DropReason::SchemaInvalid: return "schema_invalid";
+        case DropReason::Stale: return "stale";
+        case DropReason::Duplicate: return "duplicate";
+        case DropReason::BadPart: return "bad_part";
+        case DropReason::Incomplete: return "incomplete";
+        case DropReason::Digest: return "digest";
     }
     return "unknown";
 }
@@ -34,7 +39,7 @@ const EnumName<EntityKind> kEntityKinds[] = {
     {EntityKind::TrackedVehicle, "TRACKED_VEHICLE"}, {EntityKind::WheeledVehicle, "WHEELED_VEHICLE"},
     {EntityKind::SupplyDepot, "SUPPLY_DEPOT"},       {EntityKind::Threat, "THREAT"},
     {EntityKind::Obstacle, "OBSTACLE"},              {EntityKind::Waypoint, "WAYPOINT"},
-    {EntityKind::Goal, "GOAL"},
+    {EntityKind::Goal, "GOAL"},                      {EntityKind::ForeignEntity, "FOREIGN_ENTITY"},
 };
 const EnumName<OperationalStatus> kStatuses[] = {
     {OperationalStatus::Nominal, "NOMINAL"},
@@ -494,8 +499,10 @@ bool icd_is_object(const Value& v, const std::string& loc, Errors& errs) {
 void icd_read_header(ObjectReader& r, Header* h) {
     const Value* v = r.get("schema_version", false);
     if (v) {
-        if (!v->is_string() || v->as_string() != kSchemaVersion) {
-            r.errors().add("schema_version", v, std::string("Input should be '") + kSchemaVersion + "'", ErrorKind::Version);
+        bool accepted = false;
+        for (const char* version : kAcceptedSchemaVersions) accepted = accepted || (v->is_string() && v->as_string() == version);
+        if (!accepted) {
+            r.errors().add("schema_version", v, "Input should be '1.0' or '1.1'", ErrorKind::Version);
         } else {
             h->schema_version = v->as_string();
         }
@@ -558,6 +565,16 @@ void icd_read_environment(const Value& v, Errors& errs, EnvironmentState* e) {
     r.float_field("sun_azimuth_deg", &e->sun_azimuth_deg, icd_ge_lt(0.0, 360.0));
     r.float_field("sun_elevation_deg", &e->sun_elevation_deg, icd_between(-90.0, 90.0));
     r.enum_field("threat_level", kThreatLevels, &e->threat_level);
+    r.forbid_extra();
+}
+
+void icd_read_geo_origin(const Value& v, Errors& errs, GeoOrigin* g) {
+    if (!icd_is_object(v, "geo_origin", errs)) return;
+    ObjectReader r(v, "geo_origin", errs);
+    r.float_field("lat_deg", &g->lat_deg, icd_between(-90.0, 90.0));
+    r.float_field("lon_deg", &g->lon_deg, icd_between(-180.0, 180.0));
+    r.float_field("alt_m", &g->alt_m, icd_any());
+    if (const Value* crs = r.get("crs", true)) r.string_value(r.loc("crs"), *crs, 1, 4096, &g->crs);
     r.forbid_extra();
 }
 
@@ -630,12 +647,12 @@ Verdict icd_finish(const Errors& errs, const char* model, bool version_present) 
 }
 
 // Size, UTF-8 and JSON checks shared by every parse_*; fills `root` when they pass.
-Verdict icd_decode(std::string_view bytes, const char* model, json::Value* root) {
+Verdict icd_decode(std::string_view bytes, const char* model, json::Value* root, std::size_t max_bytes = kMaxDatagramBytes) {
     Verdict v;
-    if (bytes.size() > kMaxDatagramBytes) {
+    if (bytes.size() > max_bytes) {
         v.reason = DropReason::Oversized;
-        v.error = std::string(model) + ": " + std::to_string(bytes.size()) + " bytes is over the datagram limit of " +
-                  std::to_string(kMaxDatagramBytes);
+        v.error = std::string(model) + ": " + std::to_string(bytes.size()) + " bytes is over the " +
+                  (max_bytes == kMaxDatagramBytes ? "datagram" : "manifest") + " limit of " + std::to_string(max_bytes);
         return v;
     }
     if (!json::is_valid_utf8(bytes)) {
@@ -677,6 +694,11 @@ Verdict validate_manifest(const json::Value& root, ScenarioManifest* out) {
         }
     }
     if (const Value* c = r.get("constraints", false)) icd_read_constraints(*c, errs, &m.constraints);
+    if (const Value* g = r.get("geo_origin", false); g && !g->is_null()) {
+        GeoOrigin geo;
+        icd_read_geo_origin(*g, errs, &geo);
+        m.geo_origin = std::move(geo);
+    }
     r.forbid_extra();
     if (errs.empty()) {
         // Cross-field rules, in the order ScenarioManifest._check applies them.
@@ -820,9 +842,11 @@ Verdict validate_event(const json::Value& root, Event* out) {
     return v;
 }
 
-Verdict parse_manifest(std::string_view bytes, ScenarioManifest* out) {
+Verdict parse_manifest(std::string_view bytes, ScenarioManifest* out) { return parse_manifest(bytes, out, kMaxDatagramBytes); }
+
+Verdict parse_manifest(std::string_view bytes, ScenarioManifest* out, std::size_t max_bytes) {
     json::Value root;
-    Verdict v = icd_decode(bytes, "ScenarioManifest", &root);
+    Verdict v = icd_decode(bytes, "ScenarioManifest", &root, max_bytes);
     return v.ok() ? validate_manifest(root, out) : v;
 }
 
@@ -912,6 +936,13 @@ json::Value to_json(const ScenarioManifest& m) {
     c.set("latency_ticks", Value::integer(m.constraints.latency_ticks));
     c.set("fuel_leak_pct_per_tick", Value::number(m.constraints.fuel_leak_pct_per_tick));
     c.set("speed_limit_factor", Value::number(m.constraints.speed_limit_factor));
+    if (m.geo_origin) {
+        Value& g = o.set("geo_origin", Value::object());
+        g.set("lat_deg", Value::number(m.geo_origin->lat_deg));
+        g.set("lon_deg", Value::number(m.geo_origin->lon_deg));
+        g.set("alt_m", Value::number(m.geo_origin->alt_m));
+        g.set("crs", Value::string(m.geo_origin->crs));
+    }
     return o;
 }
 

@@ -95,7 +95,8 @@ MJT_TEST(manifest_examples_parse_into_matching_structs) {
 MJT_TEST(core_knows_exactly_the_schema_fields) {
     // Field names the C++ validator reads, per model (keep in step with src/icd.cpp).
     const std::map<std::string, std::set<std::string>> known = {
-        {"ScenarioManifest", {"schema_version", "scenario_id", "tick", "sim_time_s", "world_bounds", "environment", "entities", "constraints"}},
+        {"ScenarioManifest", {"schema_version", "scenario_id", "tick", "sim_time_s", "world_bounds", "environment", "entities", "constraints", "geo_origin"}},
+        {"GeoOrigin", {"lat_deg", "lon_deg", "alt_m", "crs"}},
         {"WorldBounds", {"x_min_m", "y_min_m", "x_max_m", "y_max_m", "z_min_m", "z_max_m"}},
         {"EnvironmentState", {"time_of_day_h", "visibility_m", "fog_density", "sun_azimuth_deg", "sun_elevation_deg", "threat_level"}},
         {"ActiveConstraints", {"interdiction_rate", "latency_ticks", "fuel_leak_pct_per_tick", "speed_limit_factor"}},
@@ -108,7 +109,7 @@ MJT_TEST(core_knows_exactly_the_schema_fields) {
     };
     // Enum values the C++ validator accepts.
     const std::map<std::string, std::set<std::string>> enums = {
-        {"EntityKind", {"TRACKED_VEHICLE", "WHEELED_VEHICLE", "SUPPLY_DEPOT", "THREAT", "OBSTACLE", "WAYPOINT", "GOAL"}},
+        {"EntityKind", {"TRACKED_VEHICLE", "WHEELED_VEHICLE", "SUPPLY_DEPOT", "THREAT", "OBSTACLE", "WAYPOINT", "GOAL", "FOREIGN_ENTITY"}},
         {"OperationalStatus", {"NOMINAL", "CRITICAL", "RESUPPLYING", "DISABLED"}},
         {"ThreatLevel", {"LOW", "ELEVATED", "HIGH"}},
         {"TelemetrySource", {"MUJOCO", "CHAOS"}},
@@ -116,8 +117,12 @@ MJT_TEST(core_knows_exactly_the_schema_fields) {
     };
     std::set<std::string> checked;
     int schemas = 0;
+    // The core validates the four ICD messages; other schemas in bridge/schemas (the lockstep SUT
+    // protocol's Lockstep*.schema.json) are for other clients.
+    const std::set<std::string> core_files = {"ScenarioManifest.schema.json", "TelemetryPacket.schema.json",
+                                              "SutCommand.schema.json", "Event.schema.json"};
     for (const auto& entry : fs::directory_iterator(kBridge / "schemas")) {
-        if (entry.path().extension() != ".json") continue;
+        if (entry.path().extension() != ".json" || !core_files.count(entry.path().filename().string())) continue;
         ++schemas;
         const json::ParseResult r = json::parse(read_file(entry.path()));
         MJT_CHECK(r.ok);

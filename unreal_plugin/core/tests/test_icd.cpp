@@ -155,7 +155,11 @@ MJT_TEST(rejects_duplicates_and_bad_quaternions) {
 }
 
 MJT_TEST(schema_version_is_required_and_exact) {
-    EXPECT_REJECT([](Value& v) { at(v, "schema_version") = Value::string("1.1"); }, Version, "schema_version='1.1'");
+    EXPECT_REJECT([](Value& v) { at(v, "schema_version") = Value::string("1.2"); }, Version, "schema_version='1.2'");
+    EXPECT_REJECT([](Value& v) { at(v, "schema_version") = Value::string("2.0"); }, Version, "'1.0' or '1.1'");
+    Value older = fixture::manifest_value();  // a 1.0 message is a valid 1.1 message
+    at(older, "schema_version") = Value::string("1.0");
+    MJT_CHECK(icd::parse_manifest(json::dump(older), nullptr).ok());
     EXPECT_REJECT([](Value& v) { fixture::erase(v, "schema_version"); }, Version, "missing");
     // A non-finite float outranks a version error, as in Python's classification.
     std::string text = fixture::kManifest;

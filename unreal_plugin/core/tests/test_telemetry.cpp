@@ -46,7 +46,7 @@ MJT_TEST(packet_from_poses_validates_and_round_trips) {
     std::string wire;
     const icd::Verdict v = encode_telemetry_checked(p, &wire);
     MJT_CHECK(v.ok());
-    MJT_CHECK(wire.rfind("{\"schema_version\":\"1.0\",\"scenario_id\":\"sil-1\",\"tick\":12,\"sim_time_s\":1.2,\"source\":\"CHAOS\"", 0) == 0);
+    MJT_CHECK(wire.rfind("{\"schema_version\":\"1.1\",\"scenario_id\":\"sil-1\",\"tick\":12,\"sim_time_s\":1.2,\"source\":\"CHAOS\"", 0) == 0);
     icd::TelemetryPacket back;
     MJT_CHECK(icd::parse_telemetry(wire, &back).ok());
     MJT_CHECK(back.entities.size() == 2 && back.entities[1].immobilised && back.entities[1].hull_collision_geoms.size() == 2);

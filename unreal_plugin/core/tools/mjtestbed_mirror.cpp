@@ -1,7 +1,7 @@
 // mjtestbed_mirror: an Unreal-free stand-in for the plugin in a SIL session.
 //
-// Receives the ScenarioManifest stream (UDP, default 127.0.0.1:3000), validates each datagram
-// with the ICD rules, feeds the same EntityMirror / InterpolationBuffer code the Unreal actor
+// Receives the ScenarioManifest stream (UDP, default 127.0.0.1:3000), reassembles manifests sent
+// as numbered parts (ICD 1.1, mjt/fragment.hpp), validates each manifest with the ICD rules, feeds the same EntityMirror / InterpolationBuffer code the Unreal actor
 // subsystem uses, renders interpolated poses at a fixed frame rate a delay behind the stream,
 // and can answer each manifest with a TelemetryPacket (source CHAOS) so that the kernel's
 // telemetry return channel (UDP 3001) is exercised without Unreal.
@@ -36,6 +36,7 @@
 
 #include "mjt/coords.hpp"
 #include "mjt/entity_mirror.hpp"
+#include "mjt/fragment.hpp"
 #include "mjt/icd.hpp"
 #include "mjt/json.hpp"
 #include "mjt/telemetry.hpp"
@@ -292,7 +293,16 @@ int run_mirror(const Options& opt) {
 
     std::map<std::string, std::size_t> invalid_by_reason;
     std::string first_invalid_error;
-    std::size_t datagrams = 0, valid = 0, invalid = 0;
+    std::size_t datagrams = 0, valid = 0, invalid = 0, parts = 0;
+    auto count_drop = [&](mjt::icd::DropReason reason, const std::string& error) {
+        ++invalid;
+        if (invalid_by_reason[mjt::icd::to_string(reason)]++ == 0) {
+            std::fprintf(stderr, "mjtestbed_mirror: dropped (%s): %.300s\n", mjt::icd::to_string(reason), error.c_str());
+            if (first_invalid_error.empty()) first_invalid_error = error;
+        }
+    };
+    mjt::fragment::Reassembler reassembler(count_drop);
+    std::string whole;
     std::size_t telemetry_sent = 0, telemetry_errors = 0;
     std::int64_t first_tick = -1, last_tick = -1;
     std::set<std::int64_t> ticks;
@@ -323,20 +333,26 @@ int run_mirror(const Options& opt) {
         }
         // Drain everything queued (non-blocking).
         while (true) {
-            const ssize_t n = ::recv(sock, buf.data(), buf.size(), MSG_DONTWAIT);
+            sockaddr_in from{};
+            socklen_t from_len = sizeof(from);
+            const ssize_t n =
+                ::recvfrom(sock, buf.data(), buf.size(), MSG_DONTWAIT, reinterpret_cast<sockaddr*>(&from), &from_len);
             if (n < 0) break;
             ++datagrams;
             const double arrival = now_s();
             mjt::icd::ScenarioManifest m;
-            const std::string_view bytes(buf.data(), static_cast<std::size_t>(n));
-            const mjt::icd::Verdict v = mjt::icd::parse_manifest(bytes, &m);
+            std::string_view bytes(buf.data(), static_cast<std::size_t>(n));
+            mjt::icd::Verdict v;
+            if (mjt::fragment::is_part(bytes)) {
+                ++parts;
+                const std::string source = std::to_string(from.sin_addr.s_addr) + ":" + std::to_string(from.sin_port);
+                if (!reassembler.feed(bytes, source, arrival, &whole)) continue;
+                v = mjt::icd::parse_manifest(whole, &m, mjt::icd::kMaxManifestBytes);
+            } else {
+                v = mjt::icd::parse_manifest(bytes, &m);
+            }
             if (!v.ok()) {
-                ++invalid;
-                if (invalid_by_reason[mjt::icd::to_string(v.reason)]++ == 0) {
-                    std::fprintf(stderr, "mjtestbed_mirror: dropped (%s): %.300s\n", mjt::icd::to_string(v.reason),
-                                 v.error.c_str());
-                    if (first_invalid_error.empty()) first_invalid_error = v.error;
-                }
+                count_drop(v.reason, v.error);
                 continue;
             }
             ++valid;
@@ -383,6 +399,7 @@ int run_mirror(const Options& opt) {
                 }
             }
         }
+        reassembler.expire(now_s());  // after draining: parts already queued get their chance first
         // Render frames a delay behind the stream, as the actor subsystem does each tick.
         const double tf = now_s();
         if (frame_dt > 0 && tf >= next_frame) {
@@ -414,6 +431,9 @@ int run_mirror(const Options& opt) {
     out.set("port", Value::integer(bound_port));
     out.set("elapsed_s", Value::number(elapsed));
     out.set("datagrams", Value::integer(static_cast<std::int64_t>(datagrams)));
+    out.set("parts", Value::integer(static_cast<std::int64_t>(parts)));
+    out.set("pending_manifests", Value::integer(static_cast<std::int64_t>(reassembler.pending())));
+    out.set("joined_mid_manifest", Value::integer(static_cast<std::int64_t>(reassembler.joined_mid_manifest())));
     out.set("manifests_received", Value::integer(static_cast<std::int64_t>(valid)));
     out.set("invalid_packets", Value::integer(static_cast<std::int64_t>(invalid)));
     Value& reasons = out.set("invalid_by_reason", Value::object());

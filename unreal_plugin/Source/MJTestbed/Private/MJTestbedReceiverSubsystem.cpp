@@ -20,8 +20,10 @@ const TCHAR* ReasonName(int32 Index)
 	{
 		return TEXT("queue_full");
 	}
-	static const TCHAR* Names[] = {TEXT("ok"), TEXT("oversized"), TEXT("non_utf8"), TEXT("truncated"),
-								   TEXT("malformed_json"), TEXT("nan"), TEXT("version"), TEXT("schema_invalid")};
+	static const TCHAR* Names[] = {TEXT("ok"),		   TEXT("oversized"), TEXT("non_utf8"),	  TEXT("truncated"), TEXT("malformed_json"),
+								   TEXT("nan"),		   TEXT("version"),	  TEXT("schema_invalid"), TEXT("stale"),	 TEXT("duplicate"),
+								   TEXT("bad_part"), TEXT("incomplete"), TEXT("digest")};
+	static_assert(UE_ARRAY_COUNT(Names) == mjt::icd::kDropReasonCount, "one name per core DropReason");
 	return (Index >= 0 && Index < static_cast<int32>(UE_ARRAY_COUNT(Names))) ? Names[Index] : TEXT("unknown");
 }
 }  // namespace
@@ -29,7 +31,10 @@ const TCHAR* ReasonName(int32 Index)
 // ------------------------------------------------------------------------------------ worker
 
 FMJTestbedReceiverWorker::FMJTestbedReceiverWorker(FSocket* InSocket, EMJTestbedJsonParser InParser, int32 InMaxQueued)
-	: Socket(InSocket), Parser(InParser), MaxQueued(FMath::Max(1, InMaxQueued))
+	: Socket(InSocket)
+	, Parser(InParser)
+	, MaxQueued(FMath::Max(1, InMaxQueued))
+	, Reassembler([this](mjt::icd::DropReason Reason, const std::string& Error) { Drop(static_cast<int32>(Reason), Error); })
 {
 	for (int32 i = 0; i <= QueueFullIndex; ++i)
 	{
@@ -57,20 +62,36 @@ uint32 FMJTestbedReceiverWorker::Run()
 		// Non-blocking socket: RecvFrom returns with BytesRead == 0 once the queue is drained.
 		while (!bStopping.load() && Socket->RecvFrom(Buffer.GetData(), Buffer.Num(), BytesRead, *Sender) && BytesRead > 0)
 		{
-			HandleDatagram(Buffer.GetData(), BytesRead);
+			HandleDatagram(Buffer.GetData(), BytesRead, *Sender);
 		}
+		// After draining: parts already queued get their chance before a manifest is overdue.
+		Reassembler.expire(FPlatformTime::Seconds());
 	}
 	return 0;
 }
 
-void FMJTestbedReceiverWorker::HandleDatagram(const uint8* Data, int32 Size)
+void FMJTestbedReceiverWorker::HandleDatagram(const uint8* Data, int32 Size, const FInternetAddr& From)
 {
 	Datagrams.fetch_add(1);
 	const std::string_view Bytes(reinterpret_cast<const char*>(Data), static_cast<size_t>(Size));
+	if (mjt::fragment::is_part(Bytes))
+	{
+		Parts.fetch_add(1);
+		if (Reassembler.feed(Bytes, MJTestbed::ToUtf8(From.ToString(true)), FPlatformTime::Seconds(), &Whole))
+		{
+			HandleManifest(Whole, mjt::icd::kMaxManifestBytes);
+		}
+		return;
+	}
+	HandleManifest(Bytes, mjt::icd::kMaxDatagramBytes);
+}
+
+void FMJTestbedReceiverWorker::HandleManifest(std::string_view Bytes, std::size_t MaxBytes)
+{
 	TSharedPtr<mjt::icd::ScenarioManifest, ESPMode::ThreadSafe> Manifest = MakeShared<mjt::icd::ScenarioManifest, ESPMode::ThreadSafe>();
 	const mjt::icd::Verdict Verdict = Parser == EMJTestbedJsonParser::CoreStrict
-										  ? mjt::icd::parse_manifest(Bytes, Manifest.Get())
-										  : ParseWithUnrealJson(Bytes, Manifest.Get());
+										  ? mjt::icd::parse_manifest(Bytes, Manifest.Get(), MaxBytes)
+										  : ParseWithUnrealJson(Bytes, Manifest.Get(), MaxBytes);
 	if (!Verdict.ok())
 	{
 		Drop(static_cast<int32>(Verdict.reason), Verdict.error);
@@ -89,10 +110,11 @@ void FMJTestbedReceiverWorker::HandleDatagram(const uint8* Data, int32 Size)
 	Accepted.fetch_add(1);
 }
 
-mjt::icd::Verdict FMJTestbedReceiverWorker::ParseWithUnrealJson(std::string_view Bytes, mjt::icd::ScenarioManifest* Out) const
+mjt::icd::Verdict FMJTestbedReceiverWorker::ParseWithUnrealJson(std::string_view Bytes, mjt::icd::ScenarioManifest* Out,
+																 std::size_t MaxBytes) const
 {
 	mjt::icd::Verdict V;
-	if (Bytes.size() > mjt::icd::kMaxDatagramBytes)
+	if (Bytes.size() > MaxBytes)
 	{
 		V.reason = mjt::icd::DropReason::Oversized;
 		V.error = "ScenarioManifest: " + std::to_string(Bytes.size()) + " bytes is over the datagram limit";
@@ -112,7 +134,7 @@ mjt::icd::Verdict FMJTestbedReceiverWorker::ParseWithUnrealJson(std::string_view
 	{
 		// Let the core tell why (truncated, malformed_json, or a NaN/Infinity token: nan), so the
 		// counters use the ICD's reasons; it refuses whatever FJsonSerializer refused for cause.
-		V = mjt::icd::parse_manifest(Bytes, Out);
+		V = mjt::icd::parse_manifest(Bytes, Out, MaxBytes);
 		if (V.ok())
 		{
 			V.reason = mjt::icd::DropReason::MalformedJson;
@@ -217,6 +239,7 @@ FMJTestbedReceiverStats UMJTestbedReceiverSubsystem::GetStats() const
 		return Stats;
 	}
 	Stats.Datagrams = Worker->Datagrams.load();
+	Stats.Parts = Worker->Parts.load();
 	Stats.Accepted = Worker->Accepted.load();
 	for (int32 i = 1; i <= FMJTestbedReceiverWorker::QueueFullIndex; ++i)
 	{

@@ -1,5 +1,6 @@
 // Receiver subsystem: listens for ScenarioManifest datagrams (UDP 3000) on a background thread,
-// validates them with the ICD rules of the core, and queues them for the game thread.
+// reassembles manifests sent as numbered parts (ICD 1.1), validates them with the ICD rules of the
+// core, and queues them for the game thread.
 #pragma once
 
 #include "CoreMinimal.h"
@@ -7,6 +8,7 @@
 #include "HAL/Runnable.h"
 #include "MJTestbedTypes.h"
 #include "Subsystems/GameInstanceSubsystem.h"
+#include "mjt/fragment.hpp"
 #include "mjt/icd.hpp"
 
 #include <atomic>
@@ -23,7 +25,8 @@ struct FMJTestbedQueuedManifest
 	double ArrivalSeconds = 0.0;
 };
 
-/** The receive loop: non-blocking socket, Wait() with a 50 ms timeout, drain, validate, enqueue. */
+/** The receive loop: non-blocking socket, Wait() with a 50 ms timeout, drain, reassemble parts,
+ *  validate, enqueue; after each drain, manifests missing a part for one period are dropped. */
 class FMJTestbedReceiverWorker final : public FRunnable
 {
 public:
@@ -39,12 +42,14 @@ public:
 	TQueue<FMJTestbedQueuedManifest, EQueueMode::Spsc> Queue;
 	std::atomic<int32> Queued{0};
 	std::atomic<int64> Datagrams{0};
+	std::atomic<int64> Parts{0};
 	std::atomic<int64> Accepted{0};
 	std::atomic<int64> Dropped[QueueFullIndex + 1];
 
 private:
-	void HandleDatagram(const uint8* Data, int32 Size);
-	mjt::icd::Verdict ParseWithUnrealJson(std::string_view Bytes, mjt::icd::ScenarioManifest* Out) const;
+	void HandleDatagram(const uint8* Data, int32 Size, const FInternetAddr& From);
+	void HandleManifest(std::string_view Bytes, std::size_t MaxBytes);
+	mjt::icd::Verdict ParseWithUnrealJson(std::string_view Bytes, mjt::icd::ScenarioManifest* Out, std::size_t MaxBytes) const;
 	void Drop(int32 ReasonIndex, const std::string& Error);
 
 	FSocket* Socket = nullptr;
@@ -52,6 +57,9 @@ private:
 	int32 MaxQueued = 1024;
 	std::atomic<bool> bStopping{false};
 	std::atomic<bool> bLogged[QueueFullIndex + 1];
+	/** Owned by the receive thread only. */
+	mjt::fragment::Reassembler Reassembler;
+	std::string Whole;
 };
 
 UCLASS()

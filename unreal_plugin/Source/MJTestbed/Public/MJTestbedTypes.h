@@ -15,6 +15,7 @@ enum class EMJTestbedEntityKind : uint8
 	Obstacle,
 	Waypoint,
 	Goal,
+	ForeignEntity,  // another simulation's entity (DIS); same order as mjt::icd::EntityKind
 };
 
 /** EntityState.status (OperationalStatus). */
@@ -113,14 +114,19 @@ struct MJTESTBED_API FMJTestbedReceiverStats
 	UPROPERTY(BlueprintReadOnly, Category = "MJTestbed")
 	int64 Datagrams = 0;
 
+	/** Datagrams that were parts of fragmented manifests (ICD 1.1). */
+	UPROPERTY(BlueprintReadOnly, Category = "MJTestbed")
+	int64 Parts = 0;
+
 	UPROPERTY(BlueprintReadOnly, Category = "MJTestbed")
 	int64 Accepted = 0;
 
-	/** All refused datagrams (malformed, invalid, oversized, queue overflow). */
+	/** All refused datagrams, parts and incomplete manifests (malformed, invalid, oversized, queue overflow). */
 	UPROPERTY(BlueprintReadOnly, Category = "MJTestbed")
 	int64 Malformed = 0;
 
-	/** reason -> count: oversized, non_utf8, truncated, malformed_json, nan, version, schema_invalid, queue_full. */
+	/** reason -> count: oversized, non_utf8, truncated, malformed_json, nan, version, schema_invalid, stale, duplicate,
+	 *  bad_part, incomplete, digest, queue_full. */
 	UPROPERTY(BlueprintReadOnly, Category = "MJTestbed")
 	TMap<FString, int64> DroppedByReason;
 

@@ -3,7 +3,7 @@
 //
 // Rules mirrored: extra fields forbidden; floats finite (integers accepted for floats, never
 // booleans); integers must be integer literals; enums take only their listed strings;
-// schema_version must be exactly "1.0" and present; ids are 1-64 printable ASCII characters;
+// schema_version must be present and "1.0" or "1.1" (senders write "1.1"); ids are 1-64 printable ASCII characters;
 // fuel in [0, 100], ammo >= 0; unit quaternions (|norm - 1| <= 1e-3); world bounds ordered;
 // every entity position inside the world bounds; unique entity ids; SutCommand has exactly one
 // complete control mode. A drop is classified as Python's `_classify` does: any non-finite
@@ -23,19 +23,28 @@
 namespace mjt {
 namespace icd {
 
-constexpr const char* kSchemaVersion = "1.0";
+constexpr const char* kSchemaVersion = "1.1";  ///< what this code writes
+/// What receivers accept: the same MAJOR, every MINOR up to kSchemaVersion.
+constexpr const char* kAcceptedSchemaVersions[] = {"1.0", "1.1"};
 constexpr std::size_t kMaxDatagramBytes = 65507;
+/// Largest manifest JSON; over one datagram it travels as numbered parts (mjt/fragment.hpp).
+constexpr std::size_t kMaxManifestBytes = 8u * 1024u * 1024u;
 constexpr double kQuatNormTolerance = 1e-3;
 constexpr std::size_t kMaxIdLength = 64;
-constexpr std::size_t kMaxEntities = 4096;
+constexpr std::size_t kMaxEntities = 10000;
 constexpr std::int64_t kMaxTick = 9007199254740992LL;  // 2**53
 
-/// Why a datagram was refused; the strings are Python's `DropReason` values.
-enum class DropReason { None, Oversized, NonUtf8, Truncated, MalformedJson, Nan, Version, SchemaInvalid };
-constexpr int kDropReasonCount = 8;
+/// Why a datagram was refused; the strings are Python's `DropReason` values. The last five are
+/// those of fragmented manifests: stale, duplicate and bad_part refuse a part; incomplete and
+/// digest a manifest whose parts were discarded (mjt/fragment.hpp).
+enum class DropReason {
+    None, Oversized, NonUtf8, Truncated, MalformedJson, Nan, Version, SchemaInvalid,
+    Stale, Duplicate, BadPart, Incomplete, Digest
+};
+constexpr int kDropReasonCount = 13;
 const char* to_string(DropReason r);
 
-enum class EntityKind { TrackedVehicle, WheeledVehicle, SupplyDepot, Threat, Obstacle, Waypoint, Goal };
+enum class EntityKind { TrackedVehicle, WheeledVehicle, SupplyDepot, Threat, Obstacle, Waypoint, Goal, ForeignEntity };
 enum class OperationalStatus { Nominal, Critical, Resupplying, Disabled };
 enum class ThreatLevel { Low, Elevated, High };
 enum class TelemetrySource { Mujoco, Chaos };
@@ -93,12 +102,21 @@ struct EntityState {
     std::optional<double> heading_deg;
 };
 
+/// Where the world frame is on the Earth (WGS-84), optional in a manifest.
+struct GeoOrigin {
+    double lat_deg = 0.0;  ///< [-90, 90]
+    double lon_deg = 0.0;  ///< [-180, 180]
+    double alt_m = 0.0;
+    std::string crs;  ///< PROJ string, EPSG code or WKT, 1-4096 characters
+};
+
 struct ScenarioManifest {
     Header header;
     WorldBounds world_bounds;
     EnvironmentState environment;
     std::vector<EntityState> entities;
     ActiveConstraints constraints;
+    std::optional<GeoOrigin> geo_origin;
 };
 
 struct EntityTelemetry {
@@ -158,6 +176,8 @@ struct Verdict {
 
 /// Bytes of one datagram -> message. Checks size, UTF-8, JSON, then the schema.
 Verdict parse_manifest(std::string_view bytes, ScenarioManifest* out);
+/// The same for a manifest reassembled from parts (up to `max_bytes`, e.g. kMaxManifestBytes).
+Verdict parse_manifest(std::string_view bytes, ScenarioManifest* out, std::size_t max_bytes);
 Verdict parse_telemetry(std::string_view bytes, TelemetryPacket* out);
 Verdict parse_command(std::string_view bytes, SutCommand* out);
 Verdict parse_event(std::string_view bytes, Event* out);
