@@ -191,10 +191,6 @@ def _appearance(status: OperationalStatus) -> int:
     return 0
 
 
-def _body_to_world(quat_wxyz: Sequence[float]) -> np.ndarray:
-    return quat_to_matrix(np.asarray(quat_wxyz, dtype=np.float64))
-
-
 def _open_socket(target: tuple[str, int] | None = None) -> socket.socket:
     fam = socket.AF_INET6 if target is not None and ":" in target[0] else socket.AF_INET
     sock = socket.socket(fam, socket.SOCK_DGRAM)
@@ -633,36 +629,47 @@ class ForeignEntities:
         self, now_s: float, bounds: Any | None = None, limit: int | None = None
     ) -> list[EntityState]:
         """Manifest entities at ``now_s`` (dead-reckoned), inside ``bounds``, in id order."""
-        out = []
         self.counts["outside_map_now"] = 0
-        for key in sorted(self.entities):
-            fe = self.entities[key]
-            p, v, q = fe.at(now_s)
-            if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
-                continue
-            if bounds is not None and not (
-                bounds.x_min_m <= p[0] <= bounds.x_max_m
-                and bounds.y_min_m <= p[1] <= bounds.y_max_m
-                and bounds.z_min_m <= p[2] <= bounds.z_max_m
-            ):
-                self.counts["outside_map_now"] += 1
-                continue
-            if limit is not None and len(out) >= limit:
-                break
-            qn = q / np.linalg.norm(q)
-            fwd = _body_to_world(qn)[:, 0]
+        if not self.entities:
+            return []
+        keys = sorted(self.entities)
+        moved = [self.entities[k].at(now_s) for k in keys]
+        p = np.array([m[0] for m in moved])
+        v = np.array([m[1] for m in moved])
+        q = np.array([m[2] for m in moved])
+        q /= np.linalg.norm(q, axis=1, keepdims=True)
+        ok = np.isfinite(p).all(axis=1) & np.isfinite(v).all(axis=1) & np.isfinite(q).all(axis=1)
+        if bounds is not None:
+            inside = (
+                (bounds.x_min_m <= p[:, 0])
+                & (p[:, 0] <= bounds.x_max_m)
+                & (bounds.y_min_m <= p[:, 1])
+                & (p[:, 1] <= bounds.y_max_m)
+                & (bounds.z_min_m <= p[:, 2])
+                & (p[:, 2] <= bounds.z_max_m)
+            )
+            self.counts["outside_map_now"] = int(np.count_nonzero(ok & ~inside))
+            ok &= inside
+        # heading: the body x axis, clockwise from north (y)
+        w, x, y, z = q.T
+        heading = np.degrees(np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z)))
+        heading = (90.0 - heading) % 360.0 % 360.0
+        speed = np.linalg.norm(v, axis=1)
+        out = []
+        for i in np.flatnonzero(ok)[:limit]:
+            fe = self.entities[keys[i]]
             damaged = (fe.appearance >> APPEARANCE_DAMAGE_SHIFT) & 3 == 3
             killed = bool(fe.appearance & APPEARANCE_MOBILITY_KILL) or damaged
             out.append(
                 EntityState(
                     id=fe.id,
                     kind=EntityKind.FOREIGN_ENTITY,
-                    position_m=tuple(float(c) for c in p),
-                    quat_wxyz=tuple(float(c) for c in qn),
-                    velocity_mps=tuple(float(c) for c in v),
+                    position_m=tuple(p[i].tolist()),
+                    quat_wxyz=tuple(q[i].tolist()),
+                    velocity_mps=tuple(v[i].tolist()),
                     status=OperationalStatus.DISABLED if killed else OperationalStatus.NOMINAL,
-                    speed_mps=float(np.linalg.norm(v)),
-                    heading_deg=float(math.degrees(math.atan2(fwd[0], fwd[1])) % 360.0) % 360.0,
+                    speed_mps=float(speed[i]),
+                    heading_deg=float(heading[i]) if heading[i] < 360.0 else 0.0,
                 )
             )
         return out

@@ -27,23 +27,32 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 import numpy as np
-from opendis.DataInputStream import DataInputStream
-from opendis.DataOutputStream import DataOutputStream
-from opendis.dis7 import (
-    DeadReckoningParameters,
-    DetonationPdu,
-    EntityID,
-    EntityMarking,
-    EntityStatePdu,
-    EntityType,
-    EulerAngles,
-    EventIdentifier,
-    MunitionDescriptor,
-    SimulationAddress,
-    Vector3Double,
-    Vector3Float,
-)
 from pydantic import BaseModel, ConfigDict, Field
+
+from mjtestbed.errors import ConfigError
+
+try:
+    from opendis.DataInputStream import DataInputStream
+    from opendis.DataOutputStream import DataOutputStream
+    from opendis.dis7 import (
+        DeadReckoningParameters,
+        DetonationPdu,
+        EntityID,
+        EntityMarking,
+        EntityStatePdu,
+        EntityType,
+        EulerAngles,
+        EventIdentifier,
+        MunitionDescriptor,
+        SimulationAddress,
+        Vector3Double,
+        Vector3Float,
+    )
+except ImportError:  # pragma: no cover - the Makefile installs it
+    raise ConfigError(
+        "the DIS bridge needs opendis: pip install --no-deps 'opendis==1.0' (its metadata pins "
+        "numpy<2; `make install` does this)"
+    ) from None
 
 __all__ = [
     "APPEARANCE_DAMAGE_SHIFT",
@@ -420,14 +429,14 @@ def split_datagram(data: bytes) -> list[bytes]:
 
 
 def _finite(values: tuple[float, ...], what: str, pdu_type: int) -> tuple[float, ...]:
-    if not all(math.isfinite(v) for v in values):
+    if not math.isfinite(sum(values)) and not all(map(math.isfinite, values)):
         raise DisParseError(DisDropReason.NON_FINITE, f"{what} is not finite: {values}", pdu_type)
     return values
 
 
 def _motion(v: Vector3Float, what: str, pdu_type: int) -> tuple[float, float, float]:
     vec = _finite((v.x, v.y, v.z), what, pdu_type)
-    if math.sqrt(sum(c * c for c in vec)) > _MOTION_LIMITS[what]:
+    if math.hypot(*vec) > _MOTION_LIMITS[what]:
         raise DisParseError(
             DisDropReason.IMPLAUSIBLE_MOTION,
             f"{what} {vec} is over {_MOTION_LIMITS[what]:g} (SI units)",
