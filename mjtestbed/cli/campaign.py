@@ -1,0 +1,137 @@
+"""``mjtestbed campaign run SPACE.toml``: search a scenario space for STL violations."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+from mjtestbed.cli.options import parse_set
+from mjtestbed.errors import ConfigError
+
+app = typer.Typer(
+    help="Validation campaigns: search a scenario space for the SUT's failures.",
+    no_args_is_help=True,
+)
+_err = Console(stderr=True)
+
+
+@app.command("run")
+def run(
+    space: Annotated[
+        str, typer.Argument(help="Scenario space TOML, or a shipped space name (supply_run).")
+    ],
+    method: Annotated[
+        str,
+        typer.Option(
+            help="random, sobol, lhs, optuna-tpe (optuna), optuna-cmaes, cross-entropy (ce)."
+        ),
+    ] = "random",
+    budget: Annotated[int, typer.Option(min=1, help="Episodes to evaluate.")] = 100,
+    out: Annotated[
+        Path | None, typer.Option(help="Output folder (default out/campaigns/<space>).")
+    ] = None,
+    sut: Annotated[
+        str | None, typer.Option(help="SUT: greedy, risk_aware or direct (default: space's).")
+    ] = None,
+    physics: Annotated[
+        str | None, typer.Option(help="mujoco or kinematic (default: the space's).")
+    ] = None,
+    seed: Annotated[int, typer.Option(min=0, help="Root seed (method and episode seeds).")] = 0,
+    require: Annotated[
+        list[str] | None,
+        typer.Option("--require", help="Extra STL requirement (ticks as time unit), repeatable."),
+    ] = None,
+    option: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--option",
+            help="Method option key=value, repeatable (batch=8, level_size=200, quantile=0.1).",
+        ),
+    ] = None,
+    engine: Annotated[str, typer.Option(help="STL engine: auto, numpy or rtamt.")] = "auto",
+    workers: Annotated[
+        int | None, typer.Option(help="Worker processes (default: CPUs available).")
+    ] = None,
+    backend: Annotated[str, typer.Option(help="local (process pool) or ray.")] = "local",
+    ray_address: Annotated[
+        str | None, typer.Option(help="Ray address (default $RAY_ADDRESS, else local).")
+    ] = None,
+    resume: Annotated[bool, typer.Option(help="Finish an interrupted campaign in --out.")] = False,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the summary as one JSON object.")
+    ] = False,
+    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+) -> None:
+    """Run a campaign: sample the space, run the episodes, score the STL requirements."""
+    from pydantic import ValidationError
+
+    from mjtestbed.campaigns.campaign import CampaignSettings, run_campaign
+    from mjtestbed.campaigns.space import resolve_space_path
+    from mjtestbed.icd import format_validation_error
+
+    if backend not in ("local", "ray"):
+        raise ConfigError(f"--backend={backend!r} is not one of local, ray")
+    if physics is not None and physics not in ("mujoco", "kinematic"):
+        raise ConfigError(f"--physics={physics!r} is not one of mujoco, kinematic")
+    if workers is not None and workers < 1:
+        raise ConfigError(f"--workers={workers} is below 1")
+    try:
+        settings = CampaignSettings(
+            method=method,
+            budget=budget,
+            seed=seed,
+            sut=sut,
+            physics=physics,
+            require=tuple(require or ()),
+            engine=engine,
+            method_options=parse_set(option or []),
+        )
+    except ValidationError as exc:
+        raise ConfigError(f"campaign options: {format_validation_error(exc)}") from None
+    out_dir = out if out is not None else Path("out") / "campaigns" / resolve_space_path(space).stem
+    try:
+        summary = run_campaign(
+            space,
+            settings,
+            out_dir,
+            resume=resume,
+            workers=workers,
+            backend=backend,
+            ray_address=ray_address,
+            progress=progress and not as_json,
+        )
+    except KeyboardInterrupt:
+        _err.print(
+            f"[yellow]interrupted:[/] finished episodes are saved in {out_dir}; run the same "
+            "command with --resume to finish"
+        )
+        raise typer.Exit(130) from None
+    if as_json:
+        keys = ("evaluations", "violations", "min_robustness", "p_violation")
+        ordered = {k: summary[k] for k in keys}
+        ordered.update({k: v for k, v in summary.items() if k not in ordered})
+        sys.stdout.write(json.dumps(ordered) + "\n")
+        return
+    p = summary["p_violation"]
+    con = Console()
+    con.print(
+        f"{summary['evaluations']} evaluations, {summary['violations']} violation(s), lowest "
+        f"robustness {summary['min_robustness']}"
+    )
+    if p["estimate"] is not None:
+        con.print(
+            f"P(violation) = {p['estimate']:.4g}  95% CI [{p['ci_low']:.4g}, {p['ci_high']:.4g}]"
+        )
+    for mode, n in summary["modes"].items():
+        con.print(f"  {n:5d}  {mode}")
+    con.print(f"report: {out_dir / 'report.md'}")
+
+
+def register(root: typer.Typer) -> None:
+    """Attach ``campaign`` to the root app."""
+    root.add_typer(app, name="campaign")
