@@ -6,10 +6,13 @@ carrier's tracks span 4.25 m x 2.31 m), and on rough ground the ground under its
 steeper than the cell under its centre. The *footprint classifier* judges a cell by the slope
 the vehicle takes when its centre stands there, at any heading:
 
+* ``max`` (the default): the steepest point slope within ``footprint_radius_m``, so no part of
+  the vehicle stands on ground the point classifier calls NO_GO (it equals a clearance of the
+  footprint radius from every point NO_GO cell). Measured: a route planned on the plane-fit
+  classes ran along a 2 m wide band of 29.7° cells beside NO_GO, and the vehicle, turning hard
+  there, lost traction and slid onto the steeper ground;
 * ``plane``: the slope of the least-squares plane through the elevations within
-  ``footprint_radius_m`` of the cell (the attitude a rigid vehicle settles to);
-* ``max``: the steepest point slope within ``footprint_radius_m`` (conservative: it equals a
-  clearance of the footprint radius from every point NO_GO cell).
+  ``footprint_radius_m`` of the cell (the attitude a rigid vehicle settles to).
 
 A cell is NO_GO under the footprint classifier when its point class is NO_GO, when its footprint
 slope exceeds θ_max, when the ground inside the footprint departs from its plane by more than the
@@ -61,10 +64,11 @@ class MobilityConfig(BaseModel):
         description="Radius of the disk the footprint slope is taken over, metres.",
     )
     footprint_method: FootprintMethod = Field(
-        "plane",
+        "max",
         description=(
-            "'plane': slope of the least-squares plane over the footprint disk; 'max': the "
-            "steepest point slope inside it."
+            "'max' (default): the steepest point slope inside the footprint disk, so no part "
+            "of the vehicle stands on NO_GO ground and a route keeps its width from it; "
+            "'plane': the slope of the least-squares plane over the disk (the static tilt)."
         ),
     )
     max_relief_m: float | None = Field(
@@ -98,7 +102,7 @@ def _disk(radius_m: float, dx: float, dy: float) -> np.ndarray:
 def footprint_slope_deg(
     hm: Heightmap,
     radius_m: float = FOOTPRINT_RADIUS_M,
-    method: FootprintMethod = "plane",
+    method: FootprintMethod = "max",
     slope_method: str = "central",
 ) -> np.ndarray:
     """Slope over a disk of ``radius_m`` around every post, degrees, ``(rows, cols)`` float32.

@@ -68,8 +68,8 @@ def test_steep_knife_edge_ridge_is_traversable_by_points_but_no_go_by_footprint(
     # The relief under the footprint at the crest: the crest stands 0.42·s·R above the plane.
     assert footprint_relief_m(hm)[20, 40] > 0.45
     # Without the relief rule, the crest's plane fit (0°) would pass: relief is what catches it.
-    no_relief = mobility_analysis(hm, 30.0, mobility=MobilityConfig(max_relief_m=None))
-    assert no_relief.classes[20, 40] != NO_GO
+    plane = MobilityConfig(footprint_method="plane", max_relief_m=None)
+    assert mobility_analysis(hm, 30.0, mobility=plane).classes[20, 40] != NO_GO
 
 
 def test_footprint_classes_close_the_corridor_cells_next_to_a_steep_face():
@@ -79,7 +79,8 @@ def test_footprint_classes_close_the_corridor_cells_next_to_a_steep_face():
     t1, t2 = math.tan(math.radians(22.0)), math.tan(math.radians(55.0))
     hm = _profile(lambda x: np.where(x < 40, t1 * x, t1 * 40 + t2 * (x - 40)))
     point = analyze(hm, 30.0)
-    fp = mobility_analysis(hm, 30.0)
+    plane = MobilityConfig(footprint_method="plane")
+    fp = mobility_analysis(hm, 30.0, mobility=plane)
     p_go = np.flatnonzero(point.classes[20] != NO_GO)
     f_go = np.flatnonzero(fp.classes[20] != NO_GO)
     assert set(f_go) < set(p_go)  # a strict subset
@@ -87,6 +88,10 @@ def test_footprint_classes_close_the_corridor_cells_next_to_a_steep_face():
     assert fp.footprint_slope_deg[20, 30] == pytest.approx(22.0, abs=1e-3)
     assert fp.mobility_slope_deg is fp.footprint_slope_deg
     assert fp.slope_deg is not None and point.mobility_slope_deg is point.slope_deg
+    # The default max rule keeps the whole footprint (2.45 m: 2 cells) off the face's NO_GO.
+    mx = mobility_analysis(hm, 30.0)
+    assert mx.footprint_method == "max"
+    assert np.flatnonzero(mx.classes[20] != NO_GO).max() == p_go.max() - 2
 
 
 def test_point_classifier_reproduces_the_paper_analysis_exactly():
