@@ -96,6 +96,7 @@ def drive_route(
     goal_radius_m: float = 4.0,
     dt_s: float = 0.1,
     max_ticks: int = 1500,
+    start_yaw_rad: float | None = None,
 ) -> dict[str, Any]:
     """Drive the MuJoCo vehicle along ``route`` with pure pursuit and report how it ended.
 
@@ -107,6 +108,7 @@ def drive_route(
         max_speed_mps, max_yaw_rate_rps, goal_radius_m: the follower's limits.
         dt_s: control period, s (a multiple of the physics timestep).
         max_ticks: time limit in ticks.
+        start_yaw_rad: initial heading (ENU, rad); None faces along the route's first metres.
 
     Returns:
         ``{"outcome": "completed" | "stopped" | "timeout", "ticks", "distance_m",
@@ -124,6 +126,8 @@ def drive_route(
     sx, sy = route[0]
     nxt = route[min(len(route) - 1, 3)]
     yaw = math.atan2(nxt[1] - sy, nxt[0] - sx) if len(route) > 1 else 0.0
+    if start_yaw_rad is not None:
+        yaw = float(start_yaw_rad)
     world = PhysicsWorld(hm, [Spawn(float(sx), float(sy), yaw)], vehicle=vehicle, config=physics)
     follower = PurePursuit(route, max_speed_mps, max_yaw_rate_rps, goal_radius_m=goal_radius_m)
     goal = route[-1]
@@ -253,6 +257,7 @@ def audit_episode(params: dict[str, Any], seed: int) -> dict[str, Any]:
         goal_radius_m=cfg.mission.goal_radius_m,
         dt_s=cfg.dt_s,
         max_ticks=cfg.mission.max_ticks,
+        start_yaw_rad=sc.start_yaw_rad,  # as the kernel places it: facing the goal
     )
     return {
         **base,
