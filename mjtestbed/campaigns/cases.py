@@ -202,7 +202,12 @@ def replay_command(
     given = [k for k, v in others.items() if v]
     if given:
         raise ConfigError(f"--case fixes the whole episode; drop --{given[0].replace('_', '-')}")
-    res = replay_case(path, record=record)
+    from mjtestbed.sut.remote import close_worker_suts
+
+    try:
+        res = replay_case(path, record=record)
+    finally:
+        close_worker_suts()  # an external SUT the case's sut_link launched
     rep = res["replay"]
     if as_json:
         out = {k: v for k, v in res.items() if k != "summary"}

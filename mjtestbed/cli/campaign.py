@@ -10,7 +10,14 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from mjtestbed.cli.options import parse_set
+from mjtestbed.cli.options import (
+    SUT_CMD_HELP,
+    SUT_CONNECT_HELP,
+    SUT_DEADLINE_HELP,
+    SUT_ENDPOINT_HELP,
+    parse_set,
+    sut_link_of,
+)
 from mjtestbed.errors import ConfigError
 
 app = typer.Typer(
@@ -66,6 +73,14 @@ def run(
         bool, typer.Option("--json", help="Print the summary as one JSON object.")
     ] = False,
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+    sut_cmd: Annotated[str | None, typer.Option("--sut-cmd", help=SUT_CMD_HELP)] = None,
+    sut_endpoint: Annotated[
+        str | None, typer.Option("--sut-endpoint", help=SUT_ENDPOINT_HELP)
+    ] = None,
+    sut_deadline: Annotated[float, typer.Option("--sut-deadline", help=SUT_DEADLINE_HELP)] = 1.0,
+    sut_connect_timeout: Annotated[
+        float, typer.Option("--sut-connect-timeout", help=SUT_CONNECT_HELP)
+    ] = 10.0,
 ) -> None:
     """Run a campaign: sample the space, run the episodes, score the STL requirements."""
     from pydantic import ValidationError
@@ -73,6 +88,7 @@ def run(
     from mjtestbed.campaigns.campaign import CampaignSettings, run_campaign
     from mjtestbed.campaigns.space import resolve_space_path
     from mjtestbed.icd import format_validation_error
+    from mjtestbed.sut.remote import close_worker_suts
 
     if backend not in ("local", "ray"):
         raise ConfigError(f"--backend={backend!r} is not one of local, ray")
@@ -80,6 +96,7 @@ def run(
         raise ConfigError(f"--physics={physics!r} is not one of mujoco, kinematic")
     if workers is not None and workers < 1:
         raise ConfigError(f"--workers={workers} is below 1")
+    link = sut_link_of(sut_cmd, sut_endpoint, sut_deadline, sut_connect_timeout, sut=sut)
     try:
         settings = CampaignSettings(
             method=method,
@@ -90,6 +107,7 @@ def run(
             require=tuple(require or ()),
             engine=engine,
             method_options=parse_set(option or []),
+            sut_link=link.to_dict() if link is not None else None,
         )
     except ValidationError as exc:
         raise ConfigError(f"campaign options: {format_validation_error(exc)}") from None
@@ -111,6 +129,8 @@ def run(
             "command with --resume to finish"
         )
         raise typer.Exit(130) from None
+    finally:
+        close_worker_suts()  # the external SUT this process launched for --workers 1
     if as_json:
         keys = ("evaluations", "violations", "min_robustness", "p_violation")
         ordered = {k: summary[k] for k in keys}

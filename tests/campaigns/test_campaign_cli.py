@@ -252,3 +252,32 @@ def test_errors_print_one_line_without_traceback(space_file, tmp_path):
     assert "requirement 'require-1'" in bad.stderr and "at column 11" in bad.stderr
     res = _invoke(*_campaign_args(space_file, tmp_path / "o", "--method", "anneal"))
     assert "method='anneal' is unknown" in str(res.exception)
+
+
+@pytest.mark.slow
+def test_external_sut_gives_the_same_cases(campaign, space_file, tmp_path):
+    """The greedy SUT served over the lockstep protocol scores exactly as the built-in one."""
+    ref_out, _ = campaign
+    out = tmp_path / "ext"
+    serve = f"{sys.executable} -m mjtestbed.sut.serve greedy {{endpoint}}"
+    args = _campaign_args(
+        space_file,
+        out,
+        "--method",
+        "optuna",
+        "--option",
+        "batch=2",
+        "--require",
+        "eventually (dist_to_goal_m <= 4)",
+        "--sut-cmd",
+        serve,
+    )
+    args[args.index("8")] = "2"  # the first optuna batch of the reference campaign
+    proc = _run(*args)
+    assert proc.returncode == 0, proc.stderr
+    ours = [json.loads(x) for x in (out / "cases.jsonl").read_text().splitlines()]
+    ref = [json.loads(x) for x in (ref_out / "cases.jsonl").read_text().splitlines()][:2]
+    keys = ("seed", "params", "robustness", "outcome", "signals_digest")
+    assert [{k: r[k] for k in keys} for r in ours] == [{k: r[k] for k in keys} for r in ref]
+    case = (out / "cases" / "0000.toml").read_text()
+    assert "[sut_link]" in case and "mjtestbed.sut.serve" in case
