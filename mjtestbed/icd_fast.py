@@ -22,6 +22,7 @@ models' JSON and parses to the same message.
 from __future__ import annotations
 
 import logging
+import sys
 import types
 import typing
 from collections.abc import Callable, Mapping
@@ -128,7 +129,16 @@ def _convert(tp: Any, meta: dict[str, Any], where: str, batch: bool) -> Any:
             base: Any = tuple[_convert(args[0], {}, where, batch), ...]
         else:
             base = tuple[tuple(_convert(a, {}, where, batch) for a in args)]
-    elif origin is Literal or tp in (float, int, bool, str):
+    elif tp is float:
+        # allow_inf_nan=False: bounds at the largest finite double refuse inf and NaN (from
+        # Python; msgspec's JSON decoder never yields them).
+        base = tp
+        meta = dict(meta)
+        if "ge" not in meta and "gt" not in meta:
+            meta["ge"] = -sys.float_info.max
+        if "le" not in meta and "lt" not in meta:
+            meta["le"] = sys.float_info.max
+    elif origin is Literal or tp in (int, bool, str):
         base = tp
     elif isinstance(tp, type) and issubclass(tp, Enum):
         base = tp

@@ -392,3 +392,72 @@ def test_fast_decoder_refuses_a_reassembled_invalid_manifest_with_the_models_rea
         icd_fast.decode(ScenarioManifest, bad)
     assert fast.value.reason is ref.value.reason is DropReason.SCHEMA_INVALID
     assert str(fast.value) == str(ref.value)
+
+
+# --------------------------------------------------------------------------- the listeners
+
+
+def test_twin_listen_renders_reassembled_manifests(tmp_path):
+    from mjtestbed.twin import TwinRenderer, TwinSession, run_udp
+
+    session = TwinSession(TwinRenderer(None, max_px=120), tmp_path)
+    ready = threading.Event()
+    addr: list = []
+    result: dict = {}
+
+    def run() -> None:
+        result["report"] = run_udp(
+            session,
+            port=0,
+            idle_timeout_s=0.5,
+            duration_s=20.0,
+            on_ready=lambda a: (addr.append(a), ready.set()),
+        )
+
+    th = threading.Thread(target=run)
+    th.start()
+    assert ready.wait(10.0)
+    with ManifestPublisher(addr[0], rate_hz=20) as pub:
+        for k in range(3):
+            pub.publish(example_manifest(300, tick=k, seed=k))
+        assert pub.stats.parts > 3
+    th.join(30.0)
+    report = result["report"]
+    assert report.valid == 3 and report.invalid_total == 0
+    assert report.frame_ticks == [0, 1, 2]
+
+
+def test_listen_cli_reassembles_and_fails_on_an_incomplete_manifest(tmp_path):
+    import json
+    import re
+    import subprocess
+    import sys
+
+    arrivals = tmp_path / "arrivals.txt"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mjtestbed", "listen", "--port", "0", "--duration", "4",
+         "--summary-json", "--log-arrivals", str(arrivals)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )  # fmt: skip
+    try:
+        port = int(re.search(r":(\d+) \(UDP\)", proc.stderr.readline()).group(1))
+        with ManifestPublisher(("127.0.0.1", port), rate_hz=30) as pub:
+            for k in range(5):
+                pub.publish(example_manifest(400, tick=k, seed=k))
+        lost = parts_of(example_manifest(400, tick=9).to_json_bytes(), seq=77, tick=9)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as raw:
+            for p in lost[:-1]:
+                raw.sendto(p, ("127.0.0.1", port))
+        out, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert "Traceback" not in err
+    summary = json.loads(out.strip().splitlines()[-1])["summary"]
+    assert summary["valid_manifests"] == 5 and summary["codec"] == "fast"
+    assert summary["invalid"]["incomplete"] == 1 and summary["invalid_total"] == 1
+    assert summary["parts"] == pub.stats.parts + len(lost) - 1
+    assert summary["verdict"].startswith("FAIL") and proc.returncode == 1
+    ticks = [int(line.split()[0]) for line in arrivals.read_text().splitlines()]
+    assert ticks == [0, 1, 2, 3, 4]

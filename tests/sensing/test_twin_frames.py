@@ -81,7 +81,7 @@ def test_invalid_manifest_is_reported_not_drawn(walled, tmp_path):
     good = [m.to_json() for m in episode(4)]
     bad_fuel = good[1].replace('"fuel_pct":83.0', '"fuel_pct":-3.0')
     assert bad_fuel != good[1]
-    lines = [good[0], bad_fuel, "{not json", good[2], good[3].replace('"1.0"', '"9.9"', 1)]
+    lines = [good[0], bad_fuel, "{not json", good[2], good[3].replace('"1.1"', '"9.9"', 1)]
     path = tmp_path / "episode.jsonl"
     path.write_text("\n".join(lines) + "\n")
     report = render_texts(manifests_from_jsonl(path), tmp_path / "frames", walled)

@@ -16,6 +16,7 @@
 #include "MJTestbedReceiverSubsystem.generated.h"
 
 class FSocket;
+class FInternetAddr;
 class FRunnableThread;
 
 /** One validated manifest and the FPlatformTime::Seconds() at which it arrived. */
