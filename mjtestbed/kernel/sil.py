@@ -583,7 +583,7 @@ class SilSession:
                 self.stats.threat_level = kernel.constraints.threat_level.value
             self.stats.late_ticks = publisher.stats.late_ticks
             self.stats.max_lateness_ms = publisher.stats.max_lateness_s * 1000.0
-            self.stats.manifests_sent = publisher.stats.sent
+            self.stats.manifests_sent = publisher.stats.messages  # per target; parts not counted
             if backend is not None:
                 self.stats.telemetry_packets = backend.stats.packets
                 self.stats.stale_telemetry_ticks = backend.stats.stale_ticks

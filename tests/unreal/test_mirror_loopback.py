@@ -309,7 +309,7 @@ def test_mirror_follows_a_live_sil_session(mirror_bin: Path, tmp_path: Path) -> 
     assert proc.returncode == 0, err
     stats = json.loads(sil.stdout.strip().splitlines()[-1])
     summary = json.loads(out)
-    # manifests_sent counts datagrams: one per tick to each of the two targets.
+    # manifests_sent counts manifests: one per tick to each of the two targets.
     assert stats["manifests_sent"] == 2 * len(received)
     assert summary["manifests_received"] == len(received) > 0
     assert summary["invalid_packets"] == 0, summary["first_invalid_error"]
