@@ -8,6 +8,7 @@ from typing import Annotated
 
 import typer
 
+from mjtestbed.bridge import bridge_schemas
 from mjtestbed.errors import IcdError
 from mjtestbed.icd import (
     Event,
@@ -16,7 +17,6 @@ from mjtestbed.icd import (
     SutCommand,
     TelemetryPacket,
     example_messages,
-    json_schemas,
     message_type_of,
     parse_message,
     schema_text,
@@ -71,7 +71,7 @@ def export(
 ) -> None:
     """Write one JSON Schema (draft 2020-12) per message type, generated from the models."""
     out_dir = _bridge("schemas") if out_dir is None else out_dir
-    files = {name: schema_text(schema) for name, schema in json_schemas().items()}
+    files = {name: schema_text(schema) for name, schema in bridge_schemas().items()}
     _write_or_check(files, out_dir, check, "export")
 
 

@@ -31,6 +31,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import zmq
+from zmq.utils.monitor import recv_monitor_message
 
 from mjtestbed.errors import ConfigError
 from mjtestbed.sut.protocol import STOP, Command, MissionContext, SutFault, command_from_wire
@@ -55,8 +56,11 @@ from mjtestbed.sut.wire import (
 log = logging.getLogger(__name__)
 
 ENDPOINT_PLACEHOLDER = "{endpoint}"
+_GONE = frozenset({"disconnected", "exited", "protocol"})
+_WEDGED = frozenset({"deadline", "start_timeout", "connect_timeout"})
 _POLL_CAP_S = 0.05  # how often a wait also checks that a launched SUT process is still alive
 _KILL_GRACE_S = 2.0
+_EXIT_GRACE_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -140,7 +144,7 @@ class RemoteSut:
         self._sock = self._ctx.socket(zmq.ROUTER)
         self._sock.setsockopt(zmq.LINGER, 0)
         self._sock.setsockopt(zmq.ROUTER_MANDATORY, 1)
-        self._monitor = self._sock.get_monitor_socket(zmq.EVENT_DISCONNECTED)
+        self._monitor = self._sock.get_monitor_socket(zmq.EVENT_ACCEPTED | zmq.EVENT_DISCONNECTED)
         try:
             if link.endpoint is not None:
                 self._sock.bind(link.endpoint)
@@ -154,12 +158,16 @@ class RemoteSut:
         self._poller.register(self._sock, zmq.POLLIN)
         self._poller.register(self._monitor, zmq.POLLIN)
         self._peer: bytes | None = None
-        self._peer_gone = False
+        self._peer_fd: int | None = None  # the connection the SUT's hello came on
+        self._live_fds: set[int] = set()  # connections the monitor saw accepted and not closed
         self._proc: subprocess.Popen | None = None
         self._episode = -1
         self._in_episode = False
+        self._awaiting_command = False
+        self._dropped_detail = ""
         self._context: MissionContext | None = None
         self._closed = False
+        self._last_fd: int | None = None
 
     # ------------------------------------------------------------------ connection
     @property
@@ -186,7 +194,7 @@ class RemoteSut:
                 continue
             ident, msg = frame
             if isinstance(msg, Hello):
-                self._accept(ident, msg)
+                self._accept(ident, msg, self._last_fd)
             else:
                 self.stats["stale"] += 1  # a frame of an earlier connection
 
@@ -204,12 +212,12 @@ class RemoteSut:
         self.stats["launches"] += 1
         log.info("launched SUT pid %d: %s", self._proc.pid, " ".join(argv))
 
-    def _accept(self, ident: bytes, hello: Hello) -> None:
+    def _accept(self, ident: bytes, hello: Hello, fd: int | None) -> None:
         if hello.protocol != PROTOCOL:
             self._send(ident, Reject(reason=f"protocol {hello.protocol!r} is not {PROTOCOL!r}"))
             raise SutFault("protocol", f"the SUT speaks {hello.protocol!r}, not {PROTOCOL!r}")
         self._peer = ident
-        self._peer_gone = False
+        self._peer_fd = fd if fd is not None and fd >= 0 else None
         self.name = hello.sut_name
 
     def _drop_peer(self) -> None:
@@ -254,7 +262,9 @@ class RemoteSut:
             ),
         )
         frames = [encode(start), *terrain_frames(hm, context.slope_deg, context.classes)]
+        self.drain()  # what an earlier episode left queued is not this episode's answer
         self._in_episode = True
+        self._dropped_detail = ""
         self._send_parts(frames)
         reply = self._await(
             self.link.start_timeout_s,
@@ -279,11 +289,15 @@ class RemoteSut:
         self._send_parts(
             [encode_observation(self._episode, tick, tick * ctx.dt_s, manifest, telemetry)]
         )
-        reply = self._await(
-            self.link.deadline_s,
-            "deadline",
-            f"no command for tick {tick} within {self.link.deadline_s:g} s",
-        )
+        self._awaiting_command = True
+        try:
+            reply = self._await(
+                self.link.deadline_s,
+                "deadline",
+                f"no command for tick {tick} within {self.link.deadline_s:g} s",
+            )
+        finally:
+            self._awaiting_command = False
         if not isinstance(reply, CommandReply):
             raise self._fault("protocol", f"expected a command for tick {tick}, got "
                               f"{type(reply).__name__}")  # fmt: skip
@@ -299,16 +313,18 @@ class RemoteSut:
     def finish(self, summary: dict[str, Any]) -> None:
         """Tell the SUT the episode is over (``episode_end`` with the summary)."""
         if self._in_episode and self._peer is not None:
-            self._send_parts([encode(EpisodeEnd(episode=self._episode, summary=summary))])
+            self._send(self._peer, EpisodeEnd(episode=self._episode, summary=summary))
         self._in_episode = False
         self._context = None
 
     # ------------------------------------------------------------------ frames
     def _fault(self, kind: str, detail: str) -> SutFault:
         self.stats[f"fault:{kind}"] += 1
-        self._in_episode = False
-        if kind in ("disconnected", "exited", "protocol") or self.link.cmd is not None:
-            # A launched SUT restarts clean for the next episode; a vanished one is forgotten.
+        if self._dropped_detail:
+            detail = f"{detail} (dropped meanwhile: {self._dropped_detail})"
+        if kind in _GONE or (kind in _WEDGED and self.link.cmd is not None):
+            # A vanished SUT is forgotten; a launched one that hangs restarts for the next episode.
+            self._in_episode = False
             self._drop_peer()
         return SutFault(kind, detail)
 
@@ -356,30 +372,55 @@ class RemoteSut:
             raise self._fault(kind, what)
         events = dict(self._poller.poll(1000.0 * min(left, _POLL_CAP_S)))
         if self._monitor in events:
-            self._monitor.recv_multipart()
-            self._peer_gone = self._peer is not None
+            self._read_monitor()
         if not self._sock.poll(0):
             # Only once every frame it sent before it went away has been read.
+            gone = self._peer_gone()
+            if gone and self._proc is not None:
+                # A launched SUT that hung up is usually exiting: say so, with its exit code.
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    self._proc.wait(_EXIT_GRACE_S)
             if self._proc is not None and self._proc.poll() is not None:
                 code = self._proc.returncode
                 raise self._fault("exited", f"the SUT process exited with code {code}")
-            if self._peer_gone:
+            if gone:
                 raise self._fault("disconnected", "the SUT closed its connection")
             return None
-        parts = self._sock.recv_multipart()
+        parts = self._sock.recv_multipart(copy=False)
         self.stats["received"] += 1
-        ident = parts[0]
+        ident = parts[0].bytes
+        self._last_fd = parts[-1].get(zmq.SRCFD)
         if len(parts) != 2:
             return self._reject_frame(ident, "malformed", f"{len(parts) - 1} frames, expected 1")
         try:
-            return ident, parse_sut_frame(parts[1])
+            return ident, parse_sut_frame(parts[1].bytes)
         except LockstepError as exc:
             return self._reject_frame(ident, exc.kind, str(exc))
 
+    def _read_monitor(self) -> None:
+        """Apply the socket's connection events, in order, to the set of live connections."""
+        while self._monitor.poll(0):
+            event = recv_monitor_message(self._monitor)
+            if event["event"] == zmq.EVENT_ACCEPTED:
+                self._live_fds.add(int(event["value"]))
+            else:
+                self._live_fds.discard(int(event["value"]))
+
+    def _peer_gone(self) -> bool:
+        self._read_monitor()
+        return (
+            self._peer is not None
+            and self._peer_fd is not None
+            and self._peer_fd not in self._live_fds
+        )
+
     def _reject_frame(self, ident: bytes, kind: str, detail: str) -> None:
         self.stats[kind] += 1
-        if ident == self._peer and self._in_episode:
+        if ident == self._peer and self._awaiting_command:
             raise self._fault(kind, f"{kind} frame: {detail}")
+        # Outside a command wait a bad frame cannot be told from the tail of an earlier burst:
+        # count it, drop it, and name it if the wait then times out.
+        self._dropped_detail = f"{self.stats[kind]} {kind} frame(s), last: {detail}"
         return None
 
     # ------------------------------------------------------------------ lifetime
@@ -397,22 +438,34 @@ class RemoteSut:
         self._proc = None
 
     def drain(self) -> None:
-        """Read and count the frames already waiting (for exact counts at the end of a run)."""
+        """Read and count the frames already waiting (for exact counts at the end of a run).
+
+        A ``hello`` from another SUT is answered with ``reject``; anything else is dropped.
+        """
         while self._sock.poll(0):
             parts = self._sock.recv_multipart()
             self.stats["received"] += 1
+            if len(parts) != 2:
+                self.stats["malformed"] += 1
+                continue
             try:
-                msg = parse_sut_frame(parts[-1]) if len(parts) == 2 else None
+                msg = parse_sut_frame(parts[1])
             except LockstepError as exc:
                 self.stats[exc.kind] += 1
                 continue
-            self.stats["malformed" if msg is None else "stale"] += 1
+            if parts[0] != self._peer:
+                self.stats["foreign"] += 1
+                if isinstance(msg, Hello):
+                    self._send(parts[0], Reject(reason="this testbed link already has a SUT"))
+            else:
+                self.stats["stale"] += 1
 
     def close(self) -> None:
         """Send ``shutdown``, stop a launched SUT (SIGTERM, then SIGKILL) and free the sockets."""
         if self._closed:
             return
         self._closed = True
+        self.drain()
         if self._peer is not None:
             self._send(self._peer, Shutdown(reason="the run is over"))
         if self._proc is not None and self._proc.poll() is None:

@@ -11,11 +11,11 @@ from pathlib import Path
 import jsonschema
 import pytest
 
+from mjtestbed.bridge import bridge_schemas
 from mjtestbed.icd import (
     SCHEMA_VERSION,
     WIRE_MESSAGES,
     ScenarioManifest,
-    json_schemas,
     message_type_of,
     parse_message,
     schema_text,
@@ -33,7 +33,7 @@ def _validator(cls) -> jsonschema.Draft202012Validator:
 
 
 def test_committed_schemas_match_the_models():
-    expected = {name: schema_text(s) for name, s in json_schemas().items()}
+    expected = {name: schema_text(s) for name, s in bridge_schemas().items()}
     committed = {p.name: p.read_text(encoding="utf-8") for p in (BRIDGE / "schemas").glob("*.json")}
     assert sorted(committed) == sorted(expected), "run: mjtestbed icd export bridge/schemas"
     for name, text in expected.items():
