@@ -51,12 +51,30 @@ format: install
 pytest: install
 	$(BIN)/pytest
 
-# Engine-free C++ core of the Unreal plugin: CMake build (no third-party packages) and ctest.
+# Debian packages the tests need, installed when missing (as root, with apt-get): ZeroMQ and
+# nlohmann/json for the C++ lockstep SUT client, tshark (Wireshark's DIS dissector).
+DEBIAN_PACKAGES := libzmq3-dev nlohmann-json3-dev pkg-config tshark
+deps:
+	@missing=""; for p in $(DEBIAN_PACKAGES); do \
+	  dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  if command -v apt-get >/dev/null && [ "$$(id -u)" = 0 ]; then \
+	    echo "installing Debian packages:$$missing"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive \
+	      apt-get install -y -qq --no-install-recommends $$missing >/dev/null; \
+	  else echo "missing Debian packages:$$missing (apt-get install them as root)"; exit 1; fi; \
+	fi
+
+# Engine-free C++ core of the Unreal plugin: CMake build (no third-party packages) and ctest;
+# then the C++ reference lockstep SUT client (leaves bridge/clients/cpp/build/sut_client).
 CORE_BUILD := unreal_plugin/core/build
-cpp:
+SUT_CLIENT_BUILD := bridge/clients/cpp/build
+cpp: deps
 	cmake -S unreal_plugin/core -B $(CORE_BUILD)
 	cmake --build $(CORE_BUILD) -j2
 	ctest --test-dir $(CORE_BUILD) --output-on-failure
+	cmake -S bridge/clients/cpp -B $(SUT_CLIENT_BUILD)
+	cmake --build $(SUT_CLIENT_BUILD) -j2
 
 test: deps-debian lint cpp pytest
 
@@ -67,4 +85,4 @@ demo: install
 	@echo "replay the episode: $(BIN)/mjtestbed replay out/episode.rrd"
 
 clean:
-	rm -rf $(VENV) out build *.egg-info
+	rm -rf $(VENV) out build *.egg-info $(CORE_BUILD) $(SUT_CLIENT_BUILD)
