@@ -1,4 +1,4 @@
-"""Georeference: known ECEF points, millimetre round trips, DEM CRSs and the [terrain.geo] config."""
+"""Georeference: known ECEF points, millimetre round trips, DEM CRSs, the [terrain.geo] config."""
 
 from __future__ import annotations
 
@@ -64,16 +64,14 @@ def test_origin_on_the_equator_is_on_the_x_axis_and_axes_point_east_north_up():
 
 def test_origin_at_45_north_matches_the_textbook_formula():
     geo = GeoReference.at(45.0, 10.0, 250.0)
-    np.testing.assert_allclose(geo.world_to_ecef(np.zeros(3)), ecef_of(45.0, 10.0, 250.0), atol=1e-6)
+    origin = geo.world_to_ecef(np.zeros(3))
+    np.testing.assert_allclose(origin, ecef_of(45.0, 10.0, 250.0), atol=1e-6)
     lat, lon, h = geo.world_to_geodetic(np.array([0.0, 0.0, 30.0]))
     assert (float(lat), float(lon), float(h)) == pytest.approx((45.0, 10.0, 280.0), abs=1e-12)
     up = geo.world_to_ecef(np.array([0.0, 0.0, 100.0])) - geo.world_to_ecef(np.zeros(3))
     phi, lam = math.radians(45.0), math.radians(10.0)
-    np.testing.assert_allclose(
-        up,
-        100.0 * np.array([math.cos(phi) * math.cos(lam), math.cos(phi) * math.sin(lam), math.sin(phi)]),
-        atol=1e-6,
-    )
+    normal = [math.cos(phi) * math.cos(lam), math.cos(phi) * math.sin(lam), math.sin(phi)]
+    np.testing.assert_allclose(up, 100.0 * np.array(normal), atol=1e-6)
     east = geo.rotation_to_ecef(np.zeros(3))[:, 0]
     np.testing.assert_allclose(east, [-math.sin(lam), math.cos(lam), 0.0], atol=1e-9)
 
