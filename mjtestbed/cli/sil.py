@@ -81,7 +81,7 @@ def sil(
     ] = False,
 ) -> None:
     """Run the kernel in real time: physics telemetry in on UDP, manifests out, events in."""
-    from mjtestbed.errors import ConfigError
+    from mjtestbed.errors import ConfigError, TestbedError
     from mjtestbed.kernel import load_config
     from mjtestbed.kernel.sil import SilSession
 
@@ -105,6 +105,23 @@ def sil(
         raise ConfigError(f"{given} need --dis-to or --dis-listen (the DIS bridge is off)")
     if dis_to or dis_listen:
         from mjtestbed.transport.dis import load_dis_settings
+        from mjtestbed.transport.udp import parse_target
+
+        def target(flag: str, text: str) -> tuple[str, int]:
+            try:
+                return parse_target(text)
+            except TestbedError as exc:
+                raise ConfigError(f"{flag} {text}: {exc}") from None
+
+        if dis_listen is not None:
+            target("--dis-listen", dis_listen)
+        manifest_targets = {target("--manifest-to", t) for t in manifest_to or ["127.0.0.1:3000"]}
+        for t in dis_to or ():
+            if target("--dis-to", t) in manifest_targets:
+                raise ConfigError(
+                    f"--dis-to {t} is also a --manifest-to target: binary DIS PDUs would reach "
+                    "the manifest listener; give DIS another port"
+                )
 
         dis = load_dis_settings(
             dis_config, exercise=dis_exercise, site=dis_site, application=dis_app

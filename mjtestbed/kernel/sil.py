@@ -34,12 +34,15 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mjtestbed.errors import ConfigError, PhysicsError
 from mjtestbed.icd import EntityTelemetry, SutCommand, TelemetryPacket, TelemetrySource
 from mjtestbed.kernel.backends import DriveCommand, Pose2D, VehicleState
 from mjtestbed.kernel.config import EpisodeConfig, parse_config
+
+if TYPE_CHECKING:
+    from mjtestbed.transport.dis import DisBridge, DisSettings
 
 log = logging.getLogger(__name__)
 
@@ -371,7 +374,7 @@ class SilSession:
         runner_command_to: str | None = None,
         sut: str | None = None,
         host: str = "127.0.0.1",
-        dis: Any | None = None,
+        dis: DisSettings | None = None,
         dis_to: Sequence[str] = (),
         dis_listen: str | None = None,
     ) -> None:
@@ -459,7 +462,7 @@ class SilSession:
         if path:
             Path(path).unlink(missing_ok=True)
 
-    def _dis_bridge(self, kernel: Any) -> Any:
+    def _dis_bridge(self, kernel: Any) -> DisBridge | None:
         """The DIS bridge of this session (georeferenced on the kernel's map), or None."""
         if not self.dis_to and self.dis_listen is None:
             return None
@@ -471,7 +474,7 @@ class SilSession:
         return DisBridge(settings, geo, send_to=self.dis_to, listen=self.dis_listen)
 
     @staticmethod
-    def _with_dis(dis: Any, manifest: Any) -> Any:
+    def _with_dis(dis: DisBridge | None, manifest: Any) -> Any:
         """Send our PDUs due for ``manifest``; the manifest with georeference and foreign ones."""
         if dis is None:
             return manifest

@@ -164,3 +164,5 @@ def test_sil_dis_flags_are_checked_before_the_session_starts():
     assert r.returncode == 2
     assert "--dis-site=0" in r.stderr and "greater than or equal to 1" in r.stderr
     assert "Traceback" not in r.stderr
+    r = run_cli("sil", "--dis-to", "127.0.0.1:3000")  # the default manifest target
+    assert r.returncode == 2 and "is also a --manifest-to target" in r.stderr
