@@ -1,9 +1,11 @@
 """ICD benchmark: build + validate + serialise manifests, parse them back, and UDP at 60 Hz.
 
-Run: ``.venv/bin/python benchmarks/icd.py [--quick] [--json]``. Prints medians (µs) of our paths
-beside a plain pydantic reference in the same process (vanilla models with the same fields and
-rules, ``model_validate`` from a dict + ``model_dump_json``), the largest entity count that fits a
-datagram, and loss / one-way latency of a 60 Hz manifest stream on loopback.
+Run: ``.venv/bin/python benchmarks/icd.py [--quick] [--json]``. Prints medians (µs) of the fast
+codec (``mjtestbed.icd_fast``: msgspec structs generated from the models) and of our pydantic
+models beside a plain pydantic reference in the same process (vanilla models with the same fields
+and rules, ``model_validate`` from a dict + ``model_dump_json``), the largest entity count that
+fits a datagram, and loss / one-way latency of 60 Hz manifest streams on loopback: 100 entities
+(one datagram) and 1000 entities (numbered parts), received by the fast codec and by the models.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, Field, model_validator
 
+from mjtestbed import icd_fast
 from mjtestbed.icd import (
     MAX_DATAGRAM_BYTES,
     EntityKind,
@@ -224,10 +227,23 @@ def bench_build(n: int, repeat: int) -> dict[str, float]:
     def ref_parse() -> RefManifest:
         return RefManifest.model_validate_json(ref_wire)
 
-    (ours_wall, ours_cpu), (ref_wall, ref_cpu) = _interleaved([ours_one_call, reference], repeat)
+    def fast_build() -> bytes:
+        return icd_fast.build_bytes(ScenarioManifest, data)[1]
+
+    def fast_parse() -> object:
+        return icd_fast.decode(ScenarioManifest, wire)
+
+    (ours_wall, ours_cpu), (ref_wall, ref_cpu), (fast_wall, fast_cpu) = _interleaved(
+        [ours_one_call, reference, fast_build], repeat
+    )
+    (fast_parse_wall, _), (ref_parse_wall, _) = _interleaved([fast_parse, ref_parse], repeat)
     return {
         "entities": n,
         "bytes": len(wire),
+        "fast_build_us": fast_wall,
+        "fast_build_cpu_us": fast_cpu,
+        "fast_parse_us": fast_parse_wall,
+        "fast_bytes": len(fast_build()),
         "ours_dict_us": ours_wall,
         "ours_dict_cpu_us": ours_cpu,
         "reference_cpu_us": ref_cpu,
@@ -235,7 +251,7 @@ def bench_build(n: int, repeat: int) -> dict[str, float]:
         "ours_reused_entities_us": median_us(ours_reused_entities, repeat),
         "reference_us": ref_wall,
         "ours_parse_us": median_us(ours_parse, repeat),
-        "reference_parse_us": median_us(ref_parse, repeat),
+        "reference_parse_us": ref_parse_wall,
     }
 
 
@@ -253,15 +269,18 @@ def max_entities(optional: bool) -> int:
     return lo
 
 
-def bench_udp(rate_hz: float, duration_s: float, n_entities: int) -> dict[str, float]:
-    """Loss and one-way latency (send → validated message in the receiver) on loopback."""
+def bench_udp(
+    rate_hz: float, duration_s: float, n_entities: int, fast: bool = True
+) -> dict[str, float]:
+    """Loss and one-way latency (send → reassembled, validated message in the receiver thread)
+    on loopback; ``fast`` picks the receiver's codec (msgspec structs or the pydantic models)."""
     n = int(rate_hz * duration_s)
     base = ScenarioManifest(**manifest_dict(entity_rows(n_entities)))
     msgs = [base.model_copy(update={"tick": k}) for k in range(n)]
     sent_at: dict[int, float] = {}
     recv_at: dict[int, float] = {}
     done = threading.Event()
-    with ManifestReceiver(port=0) as rx:
+    with ManifestReceiver(port=0, fast=fast) as rx:
 
         def receive() -> None:
             while not done.is_set():
@@ -274,10 +293,12 @@ def bench_udp(rate_hz: float, duration_s: float, n_entities: int) -> dict[str, f
         with ManifestPublisher(rx.address, rate_hz=rate_hz) as pub:
             t0 = time.monotonic()
             for m in msgs:
+                due = max(pub.next_deadline(), time.monotonic())  # when publish() sends
                 pub.publish(m)
-                sent_at[m.tick] = time.monotonic()
+                sent_at[m.tick] = due
             elapsed = time.monotonic() - t0
             late = pub.stats.late_ticks
+            parts = pub.stats.parts
         time.sleep(0.2)
         done.set()
         thread.join(2.0)
@@ -286,6 +307,8 @@ def bench_udp(rate_hz: float, duration_s: float, n_entities: int) -> dict[str, f
     return {
         "rate_hz": rate_hz,
         "entities": n_entities,
+        "codec": "fast" if fast else "pydantic",
+        "parts_per_manifest": parts / n,
         "sent": n,
         "received": len(recv_at),
         "loss_pct": 100.0 * (n - len(recv_at)) / n,
@@ -312,7 +335,11 @@ def main() -> None:
             "with_optional_fields": max_entities(True),
             "without_optional_fields": max_entities(False),
         },
-        "udp_60hz": bench_udp(60.0, 2.0 if args.quick else 5.0, 100),
+        "udp_60hz": [
+            bench_udp(60.0, 2.0 if args.quick else 5.0, n, fast)
+            for n in (100, 1000)
+            for fast in (True, False)
+        ],
     }
     if args.json:
         print(json.dumps(results, indent=2))
@@ -321,30 +348,32 @@ def main() -> None:
     print(f"machine: {os.cpu_count()} CPUs, load average {load:.2f} (timings are noisy when busy)")
     targets = {100: 300.0, 1000: 3000.0}
     print("build + validate + serialise one manifest (median, µs):")
-    hdr = f"  {'entities':>8} {'bytes':>8} {'ours(dict)':>11} {'ours(typed)':>12}"
-    print(hdr + f" {'ours(reused)':>13} {'reference':>10} {'ref/ours':>9} {'target':>7}")
+    hdr = f"  {'entities':>8} {'bytes':>8} {'fast':>7} {'ref/fast':>9} {'models(dict)':>13}"
+    print(hdr + f" {'models(typed)':>14} {'reference':>10} {'ref/models':>11} {'target':>7}")
     for key in ("build_100", "build_1000"):
         r = results[key]
         print(
-            f"  {r['entities']:>8} {r['bytes']:>8} {r['ours_dict_us']:>11.0f} "
-            f"{r['ours_typed_us']:>12.0f} {r['ours_reused_entities_us']:>13.0f} "
-            f"{r['reference_us']:>10.0f} {r['reference_us'] / r['ours_dict_us']:>8.2f}x "
-            f"{targets[r['entities']]:>7.0f}"
+            f"  {r['entities']:>8} {r['bytes']:>8} {r['fast_build_us']:>7.0f} "
+            f"{r['reference_us'] / r['fast_build_us']:>8.2f}x {r['ours_dict_us']:>13.0f} "
+            f"{r['ours_typed_us']:>14.0f} {r['reference_us']:>10.0f} "
+            f"{r['reference_us'] / r['ours_dict_us']:>10.2f}x {targets[r['entities']]:>7.0f}"
         )
     print("same, thread CPU time (median, µs): ", end="")
     print(
         ", ".join(
-            f"{results[k]['entities']} entities ours {results[k]['ours_dict_cpu_us']:.0f} / "
+            f"{results[k]['entities']} entities fast {results[k]['fast_build_cpu_us']:.0f} / "
+            f"models {results[k]['ours_dict_cpu_us']:.0f} / "
             f"reference {results[k]['reference_cpu_us']:.0f}"
             for k in ("build_100", "build_1000")
         )
     )
-    print("parse + validate one manifest from wire bytes (median, µs):")
+    print("parse + validate one manifest from wire bytes (median, µs; target 250 for 100):")
     for key in ("build_100", "build_1000"):
         r = results[key]
         print(
-            f"  {r['entities']:>8} entities: ours {r['ours_parse_us']:.0f}, reference "
-            f"{r['reference_parse_us']:.0f} ({r['reference_parse_us'] / r['ours_parse_us']:.2f}x)"
+            f"  {r['entities']:>8} entities: fast {r['fast_parse_us']:.0f} "
+            f"({r['reference_parse_us'] / r['fast_parse_us']:.2f}x), models "
+            f"{r['ours_parse_us']:.0f}, reference {r['reference_parse_us']:.0f}"
         )
     mx = results["max_entities_per_datagram"]
     print(
@@ -352,13 +381,14 @@ def main() -> None:
         f"{mx['with_optional_fields']} entities with speed/slope/heading, "
         f"{mx['without_optional_fields']} without"
     )
-    u = results["udp_60hz"]
-    print(
-        f"UDP loopback at {u['rate_hz']:.0f} Hz, {u['entities']} entities: sent {u['sent']}, "
-        f"received {u['received']} (loss {u['loss_pct']:.2f}%), rate {u['achieved_rate_hz']:.2f} "
-        f"Hz, late ticks {u['late_ticks']}, one-way latency p50 {u['latency_p50_ms']:.3f} ms, "
-        f"p99 {u['latency_p99_ms']:.3f} ms, max {u['latency_max_ms']:.3f} ms"
-    )
+    for u in results["udp_60hz"]:
+        print(
+            f"UDP loopback at {u['rate_hz']:.0f} Hz, {u['entities']} entities "
+            f"({u['parts_per_manifest']:.0f} parts), {u['codec']} receiver: sent {u['sent']}, "
+            f"received {u['received']} (loss {u['loss_pct']:.2f}%), invalid {u['invalid']}, "
+            f"late ticks {u['late_ticks']}, one-way p50 {u['latency_p50_ms']:.3f} ms, "
+            f"p99 {u['latency_p99_ms']:.3f} ms, max {u['latency_max_ms']:.3f} ms"
+        )
 
 
 if __name__ == "__main__":

@@ -1,0 +1,301 @@
+"""SIL at scale: lost manifests, one-way latency and backpressure of the manifest stream.
+
+Run: ``.venv/bin/python benchmarks/sil.py [--quick] [--entities 100 1000] [--json]``.
+
+Three measurements, every process separate and on loopback:
+
+* **session**: ``mjtestbed sil --rate 60 --entities N`` publishing to a separate
+  ``mjtestbed listen`` and to ``mjtestbed_mirror`` (build it with ``make cpp``): manifests sent
+  per listener, received, lost, invalid, and the kernel's late ticks and achieved rate.
+* **latency**: this process publishes the kernel's N-entity manifest at 60 Hz with the ICD's
+  ``ManifestPublisher`` (the kernel's own publisher) to a separate ``mjtestbed listen
+  --log-arrivals``; one-way latency = the listener's monotonic time once the manifest is
+  reassembled and validated, minus the moment ``publish`` sends (both processes read the same
+  ``CLOCK_MONOTONIC``). The fast codec beside the plain pydantic reference (``--codec pydantic``).
+* **backpressure**: the same ``mjtestbed sil`` run with and without an extra listener that reads
+  one datagram every 50 ms from a small socket buffer; the kernel's late-tick count is the figure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import msgspec
+import numpy as np
+
+from mjtestbed import icd_fast
+from mjtestbed.icd import ScenarioManifest
+from mjtestbed.transport import ManifestPublisher
+
+REPO = Path(__file__).resolve().parents[1]
+MIRROR = REPO / "unreal_plugin" / "core" / "build" / "mjtestbed_mirror"
+ENV = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "disable"))
+
+
+def start_listen(*args: str) -> tuple[subprocess.Popen[str], int]:
+    """A separate ``mjtestbed listen --port 0 --summary-json ARGS``; returns it and its port."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mjtestbed", "listen", "--port", "0", "--summary-json", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ENV,
+    )
+    line = proc.stderr.readline()  # type: ignore[union-attr]
+    match = re.search(r":(\d+) \(UDP\)", line)
+    if not match:
+        proc.kill()
+        raise RuntimeError(f"mjtestbed listen did not start: {line!r}")
+    return proc, int(match.group(1))
+
+
+def start_mirror() -> tuple[subprocess.Popen[str], int] | None:
+    """``mjtestbed_mirror --port 0 --json`` when it is built, else None."""
+    if not MIRROR.exists():
+        print(f"({MIRROR} not built: run `make cpp`; the mirror is left out)", file=sys.stderr)
+        return None
+    proc = subprocess.Popen(
+        [str(MIRROR), "--port", "0", "--json"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    line = proc.stderr.readline()  # type: ignore[union-attr]
+    return proc, int(json.loads(line)["listening"]["port"])
+
+
+def stop(proc: subprocess.Popen[str]) -> str:
+    """SIGINT (the listeners print their summary), then the process's stdout."""
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=60)
+    return out
+
+
+def run_sil(n: int, rate: float, duration: float, physics: str, targets: list[int]) -> dict:
+    cmd = [sys.executable, "-m", "mjtestbed", "sil", "--rate", str(rate), "--entities", str(n)]
+    cmd += ["--duration", str(duration), "--physics", physics, "--json"]
+    cmd += ["--telemetry-port", "0", "--command-port", "0"]
+    for port in targets:
+        cmd += ["--manifest-to", f"127.0.0.1:{port}"]
+    done = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=duration + 300)
+    if done.returncode != 0:
+        raise RuntimeError(f"mjtestbed sil failed: {done.stderr[-2000:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def session(n: int, rate: float, duration: float, physics: str) -> dict[str, Any]:
+    """``mjtestbed sil`` watched by ``mjtestbed listen`` and ``mjtestbed_mirror``."""
+    listen, lport = start_listen()
+    mirror = start_mirror()
+    ports = [lport] + ([mirror[1]] if mirror else [])
+    try:
+        stats = run_sil(n, rate, duration, physics, ports)
+        time.sleep(1.0)
+    finally:
+        summary = json.loads(stop(listen).strip().splitlines()[-1])["summary"]
+        mirrored = json.loads(stop(mirror[0])) if mirror else None
+    per_target = stats["manifests_sent"] // len(ports)
+    out: dict[str, Any] = {
+        "entities": stats["entities"],
+        "rate_hz": rate,
+        "duration_s": duration,
+        "ticks": stats["ticks"],
+        "achieved_rate_hz": stats["ticks"] / stats["wall_s"] if stats["wall_s"] else 0.0,
+        "late_ticks": stats["late_ticks"],
+        "max_lateness_ms": stats["max_lateness_ms"],
+        "sent_per_listener": per_target,
+        "listen": {
+            "received": summary["valid_manifests"],
+            "lost": per_target - summary["valid_manifests"],
+            "invalid": summary["invalid_total"],
+            "parts": summary["parts"],
+        },
+    }
+    if mirrored is not None:
+        out["mirror"] = {
+            "received": mirrored["manifests_received"],
+            "lost": per_target - mirrored["manifests_received"],
+            "invalid": mirrored["invalid_packets"],
+            "parts": mirrored["parts"],
+        }
+    return out
+
+
+def kernel_manifest(n: int) -> ScenarioManifest:
+    """The spawn manifest of the default episode with a convoy of ``n`` (plus its goal)."""
+    from mjtestbed.kernel import load_config
+    from mjtestbed.kernel.kernel import EnvironmentLogicKernel
+
+    cfg = load_config(None).override({"entities": n})
+    kernel = EnvironmentLogicKernel(cfg, 0, backend="kinematic")
+    try:
+        return kernel.reset()
+    finally:
+        kernel.close()
+
+
+def latency(n: int, rate: float, duration: float, codec: str) -> dict[str, Any]:
+    """Publish here, reassemble and validate in a separate ``mjtestbed listen``."""
+    base = icd_fast.decode(ScenarioManifest, kernel_manifest(n).to_json_bytes())
+    with tempfile.TemporaryDirectory() as tmp:
+        log = Path(tmp) / "arrivals.txt"
+        listen, port = start_listen("--codec", codec, "--log-arrivals", str(log))
+        sent: dict[int, float] = {}
+        try:
+            with ManifestPublisher(("127.0.0.1", port), rate_hz=rate) as pub:
+                for k in range(int(duration * rate)):
+                    msg = msgspec.structs.replace(base, tick=k, sim_time_s=k / rate)
+                    data = icd_fast.encode(msg)
+                    due = max(pub.next_deadline(), time.monotonic())  # when publish() sends
+                    pub.publish_bytes(data, msg)
+                    sent[k] = due
+                late, parts = pub.stats.late_ticks, pub.stats.parts
+            time.sleep(0.5)
+        finally:
+            summary = json.loads(stop(listen).strip().splitlines()[-1])["summary"]
+        arrived = {
+            int(t): float(s) for t, _, s in (ln.split() for ln in log.read_text().split("\n") if ln)
+        }
+    lat = np.array([(arrived[k] - sent[k]) * 1e3 for k in sent if k in arrived])
+    return {
+        "entities": len(base.entities),
+        "codec": codec,
+        "sent": len(sent),
+        "received": len(arrived),
+        "lost": len(sent) - len(arrived),
+        "invalid": summary["invalid_total"],
+        "parts_per_manifest": parts / max(len(sent), 1),
+        "publisher_late_ticks": late,
+        "p50_ms": float(np.percentile(lat, 50)) if lat.size else float("nan"),
+        "p99_ms": float(np.percentile(lat, 99)) if lat.size else float("nan"),
+        "max_ms": float(lat.max()) if lat.size else float("nan"),
+    }
+
+
+def _slow_reader(port_out: Any, count: Any, stop_flag: Any) -> None:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 65536)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(0.2)
+    port_out.value = sock.getsockname()[1]
+    while not stop_flag.value:
+        try:
+            sock.recv(65536)
+            count.value += 1
+        except TimeoutError:
+            continue
+        time.sleep(0.05)  # a listener that reads 20 datagrams a second
+    sock.close()
+
+
+def backpressure(n: int, rate: float, duration: float, physics: str) -> dict[str, Any]:
+    """The kernel's late ticks with and without a listener that reads too slowly."""
+    listen, lport = start_listen()
+    try:
+        alone = run_sil(n, rate, duration, physics, [lport])
+    finally:
+        stop(listen)
+    ctx = mp.get_context("spawn")
+    port, count, flag = ctx.Value("i", 0), ctx.Value("i", 0), ctx.Value("b", 0)
+    slow = ctx.Process(target=_slow_reader, args=(port, count, flag), daemon=True)
+    slow.start()
+    while port.value == 0:
+        time.sleep(0.01)
+    listen, lport = start_listen()
+    try:
+        with_slow = run_sil(n, rate, duration, physics, [lport, port.value])
+    finally:
+        summary = json.loads(stop(listen).strip().splitlines()[-1])["summary"]
+        flag.value = 1
+        slow.join(5)
+    return {
+        "entities": alone["entities"],
+        "late_ticks_alone": alone["late_ticks"],
+        "late_ticks_with_slow_listener": with_slow["late_ticks"],
+        "ticks": with_slow["ticks"],
+        "slow_listener_read": count.value,
+        "slow_listener_sent": with_slow["manifests_sent"] // 2,
+        "normal_listener_lost": with_slow["manifests_sent"] // 2 - summary["valid_manifests"],
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="10 s runs instead of 60 s")
+    parser.add_argument("--entities", type=int, nargs="+", default=[100, 1000])
+    parser.add_argument("--rate", type=float, default=60.0)
+    parser.add_argument("--physics", default="mujoco", choices=("mujoco", "kinematic"))
+    parser.add_argument(
+        "--skip", nargs="*", default=[], choices=("session", "latency", "backpressure")
+    )
+    parser.add_argument("--json", action="store_true", help="print the figures as JSON")
+    args = parser.parse_args()
+    duration = 10.0 if args.quick else 60.0
+    results: dict[str, Any] = {"load_average_1min": os.getloadavg()[0], "cpus": os.cpu_count()}
+    if "session" not in args.skip:
+        results["session"] = [session(n, args.rate, duration, args.physics) for n in args.entities]
+    if "latency" not in args.skip:
+        results["latency"] = [
+            latency(n, args.rate, duration, codec)
+            for n in args.entities
+            for codec in ("fast", "pydantic")
+        ]
+    if "backpressure" not in args.skip:
+        results["backpressure"] = backpressure(
+            min(args.entities), args.rate, duration / 2, args.physics
+        )
+    results["load_average_1min_after"] = os.getloadavg()[0]
+    if args.json:
+        print(json.dumps(results, indent=2))
+        return
+    print(
+        f"machine: {results['cpus']} CPUs, load average {results['load_average_1min']:.2f} "
+        f"before, {results['load_average_1min_after']:.2f} after (timings are noisy when busy)"
+    )
+    for s in results.get("session", []):
+        line = (
+            f"sil {s['entities']} entities at {s['rate_hz']:.0f} Hz for {s['duration_s']:.0f} s: "
+            f"{s['ticks']} ticks ({s['achieved_rate_hz']:.1f} Hz), late ticks {s['late_ticks']} "
+            f"(max {s['max_lateness_ms']:.1f} ms), {s['sent_per_listener']} manifests per listener"
+        )
+        print(line)
+        for who in ("listen", "mirror"):
+            if who in s:
+                r = s[who]
+                print(
+                    f"    {who:<7} received {r['received']}, lost {r['lost']}, invalid "
+                    f"{r['invalid']}, parts {r['parts']}"
+                )
+    if "latency" in results:
+        print("one-way latency, publish -> reassembled and validated in mjtestbed listen (ms):")
+        print(f"  {'entities':>8} {'codec':>9} {'parts':>5} {'lost':>5} {'p50':>8} {'p99':>8}")
+        for r in results["latency"]:
+            print(
+                f"  {r['entities']:>8} {r['codec']:>9} {r['parts_per_manifest']:>5.0f} "
+                f"{r['lost']:>5} {r['p50_ms']:>8.3f} {r['p99_ms']:>8.3f}  (max {r['max_ms']:.3f})"
+            )
+    if "backpressure" in results:
+        b = results["backpressure"]
+        print(
+            f"backpressure ({b['entities']} entities): kernel late ticks {b['late_ticks_alone']} "
+            f"alone, {b['late_ticks_with_slow_listener']} with a slow listener that read "
+            f"{b['slow_listener_read']} of {b['slow_listener_sent']} manifests (the rest were "
+            f"lost in its own socket buffer); the normal listener lost "
+            f"{b['normal_listener_lost']}"
+        )
+
+
+if __name__ == "__main__":
+    main()
