@@ -181,7 +181,9 @@ def load_dis_settings(path: str | Path | None = None, **overrides: Any) -> DisSe
 
 
 def _quat_angle_deg(q1: Sequence[float], q2: Sequence[float]) -> float:
+    """Rotation angle between two attitudes (the ICD allows |q| within 1e-3 of 1: normalised)."""
     dot = abs(sum(a * b for a, b in zip(q1, q2, strict=True)))
+    dot /= math.hypot(*q1) * math.hypot(*q2)
     return math.degrees(2.0 * math.acos(min(1.0, dot)))
 
 

@@ -158,6 +158,16 @@ def test_orientation_threshold_3_deg():
                     (16, "orientation"), (20, "orientation")]  # fmt: skip
 
 
+def test_a_quaternion_just_off_unit_norm_is_the_same_attitude():
+    sender = EntityStateSender(DisSettings(), GeoReference.at(45.0, 7.0))
+    base = vehicle(yaw_deg=20.0)
+    for k in range(5):
+        scale = 1.0 + (0.0009 if k % 2 else -0.0009)  # inside the ICD's 1e-3 tolerance
+        e = base.model_copy(update={"quat_wxyz": tuple(c * scale for c in base.quat_wxyz)})
+        sender.update(manifest(k, [e]))
+    assert sender.stats.by_reason == {"first": 1}
+
+
 def test_disabled_sets_the_mobility_kill_and_damage_bits_at_once():
     sender = EntityStateSender(DisSettings(), GeoReference.at(45.0, 7.0))
     sender.update(manifest(0, [vehicle()]))
