@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from dis_helpers import manifest, vehicle
 from opendis.PduFactory import createPdu
+from opendis.RangeCoordinates import GPS
 
 from mjtestbed.terrain.geo import GeoReference
 from mjtestbed.transport.dis import DisSettings, EntityStateSender
@@ -75,6 +76,26 @@ def test_euler_angles_give_back_the_body_axes_in_ecef():
         # the attitude is the nearest rotation, a few 1e-5 rad from the pitched chord
         np.testing.assert_allclose(got, fwd_ecef / np.linalg.norm(fwd_ecef), atol=1e-4)
         np.testing.assert_allclose(rec.location_ecef_m, geo.world_to_ecef(p), atol=1e-6)
+
+
+def test_orientation_and_location_agree_with_opendis_range_coordinates():
+    """opendis's own llarpy2ecef (local NED heading, pitch, roll -> DIS ECEF Euler angles) is an
+    independent implementation: ours agrees with it over random places and attitudes."""
+    gps = GPS()
+    rng = np.random.default_rng(3)
+    for _ in range(100):
+        lat, lon = rng.uniform(-80, 80), rng.uniform(-180, 180)
+        yaw, pitch = rng.uniform(-180, 180), rng.uniform(-60, 60)
+        sender = EntityStateSender(DisSettings(), GeoReference.at(lat, lon, 0.0))
+        e = vehicle(yaw_deg=yaw, pitch_up_deg=pitch)
+        rec = decode_pdu(sender.encode([(e, 0)], 0.0)[0])
+        heading = math.radians(90.0 - yaw)  # clockwise from north
+        *xyz, psi, theta, phi = gps.llarpy2ecef(
+            math.radians(lat), math.radians(lon), 0.0, 0.0, math.radians(pitch), heading
+        )
+        theirs = matrix_from_dis_euler(psi, theta, phi)
+        assert np.abs(matrix_from_dis_euler(*rec.euler_rad) - theirs).max() < 1e-6
+        np.testing.assert_allclose(rec.location_ecef_m, xyz, atol=1e-3)
 
 
 def test_pdu_fields_parse_back_with_opendis():
