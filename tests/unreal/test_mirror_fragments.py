@@ -68,3 +68,23 @@ def test_mirror_counts_shuffled_duplicated_missing_truncated_and_interleaved_par
     assert (s["first_tick"], s["last_tick"]) == (0, 2)
     assert s["invalid_by_reason"] == {"duplicate": 1, "incomplete": 2, "stale": 1, "truncated": 1}
     assert s["parts"] == len(stream) + 1
+
+
+def test_mirror_round_trips_1_159_160_1000_and_5000_entities(start_mirror) -> None:
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "icd"))
+    from test_icd_fragments import full_precision_manifest  # the same full-precision entities
+
+    sizes = [1, 159, 160, 1000, 5000]
+    manifests = [full_precision_manifest(n, tick=k) for k, n in enumerate(sizes)]  # built first
+    proc, port = start_mirror("--json", "--idle-timeout", "3.0", "--render-hz", "0")
+    with ManifestPublisher(("127.0.0.1", port), rate_hz=5) as pub:
+        for m in manifests:
+            pub.publish(m)
+    s = _summary(proc)
+    assert s["manifests_received"] == len(sizes) and s["invalid_packets"] == 0
+    assert s["parts"] == pub.stats.parts > 0
+    assert s["entities_seen"] == 5000
+    assert s["poses"]["vehicle-4999"]["tick"] == 4
