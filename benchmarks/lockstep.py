@@ -142,6 +142,47 @@ def _encoding() -> dict[str, float]:
     }
 
 
+_ECHO = """
+import sys, zmq
+s = zmq.Context().socket(zmq.DEALER)
+s.connect(sys.argv[1])
+s.send(b"hello")
+while True:
+    m = s.recv()
+    if m == b"bye":
+        break
+    s.send(m)
+"""
+
+
+def _zmq_floor(n: int = 3000, size: int = 1700) -> dict[str, float]:
+    """Round trip of a ``size``-byte frame to a plain pyzmq echo process: the transport floor."""
+    import subprocess
+
+    import zmq
+
+    ctx = zmq.Context()
+    sock = ctx.socket(zmq.ROUTER)
+    sock.bind("tcp://127.0.0.1:*")
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _ECHO, sock.getsockopt_string(zmq.LAST_ENDPOINT)]
+    )
+    ident, _ = sock.recv_multipart()
+    payload = b"x" * size
+    rtts = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        sock.send_multipart([ident, payload])
+        sock.recv_multipart()
+        rtts.append(time.perf_counter() - t0)
+    sock.send_multipart([ident, b"bye"])
+    proc.wait(10)
+    sock.close(0)
+    ctx.term()
+    arr = np.array(rtts) * 1e6
+    return {"rtt_median_us": float(np.median(arr)), "rtt_p99_us": float(np.percentile(arr, 99))}
+
+
 def main() -> None:
     """Run the cases and print a table (or JSON)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -162,7 +203,12 @@ def main() -> None:
     for name, res in results.items():
         if res.pop("summaries") != expected:
             raise SystemExit(f"{name}: the remote summaries differ from the in-process ones")
-    out: dict[str, Any] = {"episodes": len(seeds), "cases": {}, "encoding": _encoding()}
+    out: dict[str, Any] = {
+        "episodes": len(seeds),
+        "cases": {},
+        "encoding": _encoding(),
+        "zmq_echo_floor": _zmq_floor(),
+    }
     for name, res in results.items():
         res["overhead_us"] = res["tick_median_us"] - ref["tick_median_us"]
         res["speed_vs_in_process"] = ref["episode_wall_s"] / res["episode_wall_s"]
@@ -180,6 +226,11 @@ def main() -> None:
             f"{r['overhead_us']:>9.1f} µs{r['episode_wall_s']:>9.3f} s"
             f"{100 * r['speed_vs_in_process']:>8.0f}%"
         )
+    floor = out["zmq_echo_floor"]
+    print(
+        f"transport floor (plain pyzmq echo of 1.7 kB, same machine now): median "
+        f"{floor['rtt_median_us']:.1f} µs, p99 {floor['rtt_p99_us']:.1f} µs"
+    )
     print("frame encoding (µs, lower is better):")
     for key, value in out["encoding"].items():
         print(f"  {key:<42}{value:>10.1f}")

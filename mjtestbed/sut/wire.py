@@ -11,7 +11,7 @@ SUT → testbed: ``hello``, ``ready``, ``command``. Testbed → SUT: ``episode_s
 
 from __future__ import annotations
 
-import json
+import math
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -243,17 +243,13 @@ def encode_observation(
 ) -> bytes:
     """The ``observation`` frame, reusing the manifest's cached wire JSON (the hot path).
 
-    Equal to ``encode(Observation(...))`` (a test proves it) without re-serialising the manifest.
+    Parses to the same :class:`Observation` as ``encode(Observation(...))`` (a test proves it)
+    without re-serialising the manifest.
     """
     return b"".join(
         (
-            b'{"type":"observation","episode":',
-            str(int(episode)).encode(),
-            b',"tick":',
-            str(int(tick)).encode(),
-            b',"sim_time_s":',
-            json.dumps(float(sim_time_s)).encode(),
-            b',"manifest":',
+            b'{"type":"observation","episode":%d,"tick":%d,"sim_time_s":%s,"manifest":'
+            % (episode, tick, _num(sim_time_s)),
             manifest.to_json_bytes(),
             b',"telemetry":',
             telemetry_json(telemetry),
@@ -262,26 +258,42 @@ def encode_observation(
     )
 
 
+def _num(value: float) -> bytes:
+    # repr is the shortest text that reads back to the same double (what json.dumps writes).
+    v = float(value)
+    if not math.isfinite(v):
+        raise LockstepError("invalid", f"telemetry value {v!r} is not finite")
+    return repr(v).encode()
+
+
+def _vec(values: Any) -> bytes:
+    return b"[" + b",".join(_num(v) for v in values) + b"]"
+
+
 def telemetry_json(state: Any) -> bytes:
     """JSON of a :class:`SutTelemetry` from a kernel ``VehicleState`` (exact float round trip)."""
-    f = float
-    return json.dumps(
-        {
-            "position_m": [f(v) for v in state.position_m],
-            "quat_wxyz": [f(v) for v in state.quat_wxyz],
-            "velocity_mps": [f(v) for v in state.velocity_mps],
-            "speed_mps": f(state.speed_mps),
-            "slope_deg": f(state.slope_deg),
-            "pitch_deg": f(state.pitch_deg),
-            "roll_deg": f(state.roll_deg),
-            "slip_left": f(state.slip_left),
-            "slip_right": f(state.slip_right),
-            "hull_collision_count": int(state.hull_collision_count),
-            "immobilised": bool(state.immobilised),
-        },
-        separators=(",", ":"),
-        allow_nan=False,
-    ).encode()
+    return b"".join(
+        (
+            b'{"position_m":',
+            _vec(state.position_m),
+            b',"quat_wxyz":',
+            _vec(state.quat_wxyz),
+            b',"velocity_mps":',
+            _vec(state.velocity_mps),
+            b',"speed_mps":%s,"slope_deg":%s,"pitch_deg":%s,"roll_deg":%s,"slip_left":%s,'
+            b'"slip_right":%s,"hull_collision_count":%d,"immobilised":%s}'
+            % (
+                _num(state.speed_mps),
+                _num(state.slope_deg),
+                _num(state.pitch_deg),
+                _num(state.roll_deg),
+                _num(state.slip_left),
+                _num(state.slip_right),
+                int(state.hull_collision_count),
+                b"true" if state.immobilised else b"false",
+            ),
+        )
+    )
 
 
 def terrain_frames(heightmap: Any, slope_deg: np.ndarray, classes: np.ndarray) -> list[bytes]:
