@@ -61,6 +61,36 @@ class TerrainConfig(BaseModel):
         gt=0,
         description="Cell size the MuJoCo heightfield is resampled to, m (None keeps the map's).",
     )
+    bbox: tuple[float, float, float, float] | None = Field(
+        None,
+        description="Area of operations cut from terrain.file: (W, S, E, N) in bbox_crs units "
+        "(deg for lonlat); the file is read windowed, only these pixels.",
+    )
+    bbox_crs: Literal["lonlat", "file"] = Field(
+        "lonlat",
+        description="CRS of bbox: 'lonlat' = WGS-84 lon/lat degrees, 'file' = the file's own "
+        "CRS (metres for UTM, world metres for PNG/.npy).",
+    )
+    window: tuple[int, int, int, int] | None = Field(
+        None,
+        description="Pixel window (row0, col0, rows, cols) of terrain.file, inside the bbox crop "
+        "when a bbox is given.",
+    )
+    resample_m: float | None = Field(
+        None, gt=0, description="Resample the AO to this uniform analysis cell size, m."
+    )
+    max_memory_mb: float = Field(
+        4096.0,
+        gt=0,
+        description="Refuse an AO whose estimated grid and analysis memory exceeds this, MB.",
+    )
+    physics_window_posts: int | None = Field(
+        None,
+        ge=64,
+        le=2048,
+        description="MuJoCo: posts per side of a paged hfield window that follows the vehicles; "
+        "None pages only when the AO at physics_cell_size_m exceeds 1024 posts a side.",
+    )
     geo: GeoConfig = Field(
         default_factory=GeoConfig,
         description="Geodetic origin of a map without a CRS, and the height datum (DIS).",
@@ -79,6 +109,27 @@ class TerrainConfig(BaseModel):
                 f"terrain needs exactly one of preset, procedural, file; got {given or 'none'}"
             )
         return self
+
+    @model_validator(mode="after")
+    def _ao_from_a_file(self) -> TerrainConfig:
+        ao = [k for k in ("bbox", "window", "resample_m") if getattr(self, k) is not None]
+        if ao and self.file is None:
+            raise ValueError(f"terrain.{', terrain.'.join(ao)} cut an AO from terrain.file: set it")
+        if self.bbox is not None:
+            w, s, e, n = self.bbox
+            if not (w < e and s < n):
+                raise ValueError(f"terrain.bbox={self.bbox} must be (W, S, E, N) with W < E, S < N")
+        return self
+
+
+_AO_DEFAULTS = {
+    "bbox": None,
+    "bbox_crs": "lonlat",
+    "window": None,
+    "resample_m": None,
+    "max_memory_mb": 4096.0,
+    "physics_window_posts": None,
+}
 
 
 class MissionConfig(BaseModel):
@@ -281,6 +332,9 @@ class EpisodeConfig(BaseModel):
             del data["sensing"]
         if self.terrain.geo == GeoConfig():
             del data["terrain"]["geo"]
+        for key, default in _AO_DEFAULTS.items():  # AO fields (issue 19), hashed when set
+            if data["terrain"].get(key) == default:
+                del data["terrain"][key]
         canon = json.dumps(data, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(canon.encode()).hexdigest()[:16]
 

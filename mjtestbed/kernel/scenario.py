@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from mjtestbed.enums import TerrainClass
-from mjtestbed.errors import ConfigError
+from mjtestbed.errors import ConfigError, SamplingError
 from mjtestbed.kernel.config import EpisodeConfig
 from mjtestbed.terrain.analysis import TerrainAnalysis
 from mjtestbed.terrain.heightmap import Heightmap
@@ -75,10 +75,16 @@ def load_terrain(config: EpisodeConfig, streams: SeedStreams) -> tuple[Heightmap
     t = config.terrain
     seed = t.seed if t.seed is not None else streams.terrain_seed()
     if t.file is not None:
-        from mjtestbed.terrain.io import read_heightmap
+        from mjtestbed.terrain.ao import read_area
 
-        path = Path(t.file)
-        hm = read_heightmap(path)
+        hm = read_area(
+            Path(t.file),
+            bbox=t.bbox,
+            bbox_crs=t.bbox_crs,
+            window=t.window,
+            resample_m=t.resample_m,
+            max_memory_mb=t.max_memory_mb,
+        )
         seed = None
     else:
         from mjtestbed.terrain.presets import generate, load_preset_config
@@ -107,11 +113,24 @@ def build_scenario(config: EpisodeConfig, seed: int) -> Scenario:
         hm, config.terrain.slope_max_deg, config.terrain.key_percentile, config.terrain.mobility
     )
     sampler = TerrainSampler(hm, analysis, clearance_m=config.mission.clearance_m)
-    start, goal = sampler.start_goal(
-        np.random.default_rng(streams.sampling),
-        start_classes=(TerrainClass.MOBILITY_CORRIDOR,),
-        goal_classes=(TerrainClass.KEY_TERRAIN,),
-        min_distance_m=config.mission.min_distance_m,
-    )
+    try:
+        start, goal = sampler.start_goal(
+            np.random.default_rng(streams.sampling),
+            start_classes=(TerrainClass.MOBILITY_CORRIDOR,),
+            goal_classes=(TerrainClass.KEY_TERRAIN,),
+            min_distance_m=config.mission.min_distance_m,
+        )
+    except SamplingError as exc:
+        if config.terrain.file is None:
+            raise
+        from mjtestbed.terrain.ao import largest_component_span_m
+
+        span = largest_component_span_m(sampler.component_labels, hm.cell_size_m)
+        raise SamplingError(
+            f"the AO of terrain.file has no traversable component large enough for the mission: "
+            f"its largest spans {span:.0f} m across (clearance_m={config.mission.clearance_m:g}),"
+            f" mission.min_distance_m={config.mission.min_distance_m:g}; choose another "
+            f"terrain.bbox or a shorter mission ({exc})"
+        ) from exc
     yaw = math.atan2(goal[1] - start[1], goal[0] - start[0])
     return Scenario(hm, analysis, start, yaw, goal, streams, terrain_seed)
