@@ -381,9 +381,13 @@ def main() -> None:
         f"{mx['with_optional_fields']} entities with speed/slope/heading, "
         f"{mx['without_optional_fields']} without"
     )
+    print(
+        "UDP loopback, receiver thread in this process (it shares the GIL with the publisher; "
+        "benchmarks/sil.py measures separate processes):"
+    )
     for u in results["udp_60hz"]:
         print(
-            f"UDP loopback at {u['rate_hz']:.0f} Hz, {u['entities']} entities "
+            f"  {u['rate_hz']:.0f} Hz, {u['entities']} entities "
             f"({u['parts_per_manifest']:.0f} parts), {u['codec']} receiver: sent {u['sent']}, "
             f"received {u['received']} (loss {u['loss_pct']:.2f}%), invalid {u['invalid']}, "
             f"late ticks {u['late_ticks']}, one-way p50 {u['latency_p50_ms']:.3f} ms, "

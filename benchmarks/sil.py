@@ -84,15 +84,24 @@ def stop(proc: subprocess.Popen[str]) -> str:
 
 
 def run_sil(n: int, rate: float, duration: float, physics: str, targets: list[int]) -> dict:
+    """``mjtestbed sil`` for ``duration`` s of simulated time; a kernel that cannot keep the
+    rate is stopped with SIGINT (as a user would) after 1.5x that in wall time plus start-up."""
     cmd = [sys.executable, "-m", "mjtestbed", "sil", "--rate", str(rate), "--entities", str(n)]
     cmd += ["--duration", str(duration), "--physics", physics, "--json"]
     cmd += ["--telemetry-port", "0", "--command-port", "0"]
     for port in targets:
         cmd += ["--manifest-to", f"127.0.0.1:{port}"]
-    done = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=duration + 300)
-    if done.returncode != 0:
-        raise RuntimeError(f"mjtestbed sil failed: {done.stderr[-2000:]}")
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    try:
+        out, err = proc.communicate(timeout=1.5 * duration + 45.0)
+        stopped = False
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+        stopped = True
+    if proc.returncode != 0:
+        raise RuntimeError(f"mjtestbed sil failed: {err[-2000:]}")
+    return {**json.loads(out.strip().splitlines()[-1]), "stopped_early": stopped}
 
 
 def session(n: int, rate: float, duration: float, physics: str) -> dict[str, Any]:
@@ -112,6 +121,7 @@ def session(n: int, rate: float, duration: float, physics: str) -> dict[str, Any
         "rate_hz": rate,
         "duration_s": duration,
         "ticks": stats["ticks"],
+        "stopped_early": stats["stopped_early"],
         "achieved_rate_hz": stats["ticks"] / stats["wall_s"] if stats["wall_s"] else 0.0,
         "late_ticks": stats["late_ticks"],
         "max_lateness_ms": stats["max_lateness_ms"],
@@ -267,7 +277,9 @@ def main() -> None:
     for s in results.get("session", []):
         line = (
             f"sil {s['entities']} entities at {s['rate_hz']:.0f} Hz for {s['duration_s']:.0f} s: "
-            f"{s['ticks']} ticks ({s['achieved_rate_hz']:.1f} Hz), late ticks {s['late_ticks']} "
+            f"{s['ticks']} ticks ({s['achieved_rate_hz']:.1f} Hz"
+            f"{', stopped after 1.5x the wall time' if s['stopped_early'] else ''}), "
+            f"late ticks {s['late_ticks']} "
             f"(max {s['max_lateness_ms']:.1f} ms), {s['sent_per_listener']} manifests per listener"
         )
         print(line)
