@@ -30,7 +30,11 @@ def _numeric(space: ScenarioSpace, rows: Sequence[dict[str, Any]]) -> dict[str, 
 
 
 def importance(
-    space: ScenarioSpace, rows: Sequence[dict[str, Any]], bins: int = 10
+    space: ScenarioSpace,
+    rows: Sequence[dict[str, Any]],
+    bins: int = 10,
+    *,
+    target: str = "robustness",
 ) -> dict[str, float]:
     """First-order importance of each parameter: the correlation ratio η² of the robustness ranks.
 
@@ -38,12 +42,18 @@ def importance(
     at least :data:`MIN_PER_BIN` cases each (or one bin per choice); about 0 when x tells
     nothing about the robustness, 1 when it fixes it (small samples bias it up by roughly
     bins / cases). Ranks keep infinite robustness values usable. NaN below two bins.
+
+    ``target="violation"`` explains the violation indicator ``robustness < 0`` instead: which
+    parameters decide *whether* a case fails rather than by how much it passes.
     """
     bins = min(bins, len(rows) // MIN_PER_BIN)
     if bins < 2:
         return {p.name: math.nan for p in space.parameters}
     rob = np.array([r["robustness"] for r in rows], dtype=float)
-    ranks = np.argsort(np.argsort(rob, kind="stable"), kind="stable").astype(float)
+    if target == "violation":
+        ranks = (rob < 0).astype(float)
+    else:
+        ranks = np.argsort(np.argsort(rob, kind="stable"), kind="stable").astype(float)
     total = ranks.var()
     out = {}
     for name, x in _numeric(space, rows).items():
@@ -71,7 +81,11 @@ def _fmt(v: Any) -> str:
 
 
 def _figures(
-    out_dir: Path, space: ScenarioSpace, rows: Sequence[dict[str, Any]], imp: dict[str, float]
+    out_dir: Path,
+    space: ScenarioSpace,
+    rows: Sequence[dict[str, Any]],
+    imp: dict[str, float],
+    imp_fail: dict[str, float],
 ) -> list[str]:
     from matplotlib.figure import Figure
 
@@ -96,7 +110,9 @@ def _figures(
     fig.savefig(out_dir / "robustness.png")
     files.append("robustness.png")
 
-    order = sorted(imp, key=lambda k: (-(imp[k] if math.isfinite(imp[k]) else -1), k))
+    # the failure map shows the parameters that decide failing, when there are failures
+    key = imp_fail if np.any(rob < 0) and any(math.isfinite(v) for v in imp_fail.values()) else imp
+    order = sorted(key, key=lambda k: (-(key[k] if math.isfinite(key[k]) else -1), k))
     num = _numeric(space, rows)
     fig = Figure(figsize=(5.5, 4.4), dpi=110, layout="constrained")
     ax = fig.subplots()
@@ -129,12 +145,19 @@ def _figures(
     fig.savefig(out_dir / "failure_map.png")
     files.append("failure_map.png")
 
-    fig = Figure(figsize=(5.5, 0.5 + 0.4 * len(order)), dpi=110, layout="constrained")
+    fig = Figure(figsize=(5.5, 0.7 + 0.45 * len(order)), dpi=110, layout="constrained")
     ax = fig.subplots()
-    vals = [imp[k] if math.isfinite(imp[k]) else 0.0 for k in order]
-    ax.barh(order[::-1], vals[::-1], color="tab:purple")
+    pos = np.arange(len(order))[::-1]
+    for shift, d, colour, what in (
+        (0.2, imp, "tab:purple", "robustness ranks"),
+        (-0.2, imp_fail, "tab:red", "violation (yes/no)"),
+    ):
+        vals = [d[k] if math.isfinite(d[k]) else 0.0 for k in order]
+        ax.barh(pos + shift, vals, height=0.38, color=colour, label=what)
+    ax.set_yticks(pos, order)
     ax.set_xlim(0, 1)
-    ax.set_xlabel("importance η² (robustness ranks)")
+    ax.set_xlabel("importance η²")
+    ax.legend(fontsize=8, loc="lower right")
     fig.savefig(out_dir / "importance.png")
     files.append("importance.png")
 
@@ -158,7 +181,8 @@ def write_report(
 ) -> list[str]:
     """Write ``report.md`` and its figures into ``out_dir``; returns the file names."""
     imp = importance(space, rows)
-    files = _figures(out_dir, space, rows, imp) if rows else []
+    imp_fail = importance(space, rows, target="violation")
+    files = _figures(out_dir, space, rows, imp, imp_fail) if rows else []
     p = summary["p_violation"]
     lines = [
         f"# Campaign: {space.name} ({summary['method']})",
@@ -189,7 +213,7 @@ def write_report(
     lines += ["", "## Parameters", ""]
     lines.append(
         md_table(
-            ["name", "key", "distribution", "range", "unit", "importance η²"],
+            ["name", "key", "distribution", "range", "unit", "η² robustness", "η² violation"],
             [
                 [
                     q.name,
@@ -204,6 +228,7 @@ def write_report(
                     ),
                     q.unit,
                     _fmt(imp[q.name]),
+                    _fmt(imp_fail[q.name]),
                 ]
                 for q in space.parameters
             ],
@@ -213,8 +238,10 @@ def write_report(
     captions = {
         "robustness.png": "Robustness of each evaluation and the lowest so far (below 0: "
         "violation).",
-        "failure_map.png": "Failure map over the two most influential parameters.",
-        "importance.png": "Parameter importance (η² of the robustness ranks).",
+        "failure_map.png": "Failure map over the two most influential parameters (for the "
+        "violations, when there are any).",
+        "importance.png": "Parameter importance: η² of the robustness ranks and of the "
+        "violation indicator.",
         "modes.png": "Failure modes of the violating cases.",
     }
     for f in files:
