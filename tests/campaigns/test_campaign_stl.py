@@ -124,3 +124,26 @@ def test_top_level_clauses():
     f = Formula("always (x >= 1) and eventually[0:5] (y <= 2) and x < 3", SIG)
     assert f.conjuncts == ["always (x >= 1)", "eventually[0:5] (y <= 2)", "x < 3"]
     assert Formula("x >= 1 and y >= 1 or x < 0", SIG).conjuncts == ["x >= 1 and y >= 1 or x < 0"]
+
+
+def test_engines_agree_on_real_episode_signals():
+    """Signals recorded from a real (kinematic) episode; every shipped requirement, both engines."""
+    from mjtestbed.campaigns.signals import SIGNALS, SignalRecorder
+    from mjtestbed.campaigns.space import load_space
+    from mjtestbed.kernel import run_episode
+
+    rec = SignalRecorder()
+    overrides = {"mission.max_ticks": 200, "logistics.interdiction_rate": 0.4}
+    summary = run_episode(None, 4, backend="kinematic", overrides=overrides, on_tick=rec)
+    sig = rec.arrays()
+    assert all(v.shape == (summary.ticks,) for v in sig.values())
+    assert sig["fuel_pct"][-1] == pytest.approx(summary.final_fuel_pct)
+    texts = [
+        r.formula
+        for name in ("supply_run", "terrain_stress")
+        for r in load_space(name)[0].requirements
+    ]
+    texts += ["eventually[0:150] (dist_to_goal_m <= 4) and always (slip <= 0.9 or speed_mps < 1)"]
+    for text in texts:
+        f = Formula(text, SIGNALS)
+        np.testing.assert_array_equal(f.trace(sig), f.rtamt_trace(sig), err_msg=text)
