@@ -459,3 +459,80 @@ def characterize(
             "stopped": down.stopped,
         },
     }
+
+
+def ground_under_tracks(
+    hm: Heightmap,
+    points_xy: np.ndarray,
+    headings_rad: np.ndarray,
+    *,
+    vehicle: VehicleConfig | None = None,
+    cell_size_m: float | None = 0.4,
+    patch_m: float = 24.0,
+    footprint_radius_m: float = 2.45,
+    footprint_method: str = "plane",
+) -> list[dict[str, Any]]:
+    """Settle the vehicle at each point of a rough map and compare what it stands on.
+
+    For each point: the slope of the plane through the ten settled road-wheel centres (the
+    slope the tracks actually stand on), the hull's tilt (larger on a slope: the downhill
+    springs compress), the paper's point slope of the centre cell, and the footprint slope of
+    :func:`mjtestbed.terrain.mobility.footprint_slope_deg` (``footprint_method``) there.
+
+    Args:
+        hm: the map (world metres).
+        points_xy: ``(n, 2)`` world points at least ``patch_m / 2`` inside the map.
+        headings_rad: ``(n,)`` hull headings (ENU, counter-clockwise from east).
+        vehicle: the vehicle config.
+        cell_size_m: physics heightfield cell size, metres (None: the map's).
+        patch_m: side of the square patch of map simulated around each point, metres.
+        footprint_radius_m: disk radius of the footprint slope, metres.
+        footprint_method: ``"plane"`` or ``"max"``.
+
+    Returns:
+        One ``{"x_m", "y_m", "heading_rad", "point_slope_deg", "footprint_slope_deg",
+        "track_slope_deg", "tilt_deg"}`` per point (the last two None where the spawn was
+        refused).
+    """
+    from mjtestbed.experiments.probe import _patch
+    from mjtestbed.physics.world import PhysicsWorld, Spawn
+    from mjtestbed.terrain.analysis import slope_deg
+    from mjtestbed.terrain.mobility import footprint_slope_deg
+
+    vehicle = vehicle or VehicleConfig()
+    config = PhysicsConfig(physics_cell_size_m=cell_size_m)
+    point = slope_deg(hm)
+    fp = footprint_slope_deg(hm, footprint_radius_m, footprint_method)  # type: ignore[arg-type]
+    rows, cols = hm.shape
+    out = []
+    for (x, y), h in zip(np.asarray(points_xy, np.float64), headings_rad, strict=True):
+        r, c = hm.xy_to_rc(x, y)
+        r = int(np.clip(np.rint(r), 0, rows - 1))
+        c = int(np.clip(np.rint(c), 0, cols - 1))
+        rec = {
+            "x_m": round(float(x), 3),
+            "y_m": round(float(y), 3),
+            "heading_rad": round(float(h), 5),
+            "point_slope_deg": round(float(point[r, c]), 3),
+            "footprint_slope_deg": round(float(fp[r, c]), 3),
+            "track_slope_deg": None,
+            "tilt_deg": None,
+        }
+        try:
+            world = PhysicsWorld(
+                _patch(hm, float(x), float(y), patch_m),
+                [Spawn(float(x), float(y), float(h))],
+                vehicle=vehicle,
+                config=config,
+            )
+        except PhysicsError:
+            out.append(rec)
+            continue
+        v = world.vehicle(0)
+        wheels = world.data.xpos[v.road_wheel_body_ids]
+        a = np.column_stack([np.ones(len(wheels)), wheels[:, 0], wheels[:, 1]])
+        _, bx, by = np.linalg.lstsq(a, wheels[:, 2], rcond=None)[0]
+        rec["track_slope_deg"] = round(math.degrees(math.atan(math.hypot(bx, by))), 3)
+        rec["tilt_deg"] = round(v.tilt_deg(), 3)
+        out.append(rec)
+    return out

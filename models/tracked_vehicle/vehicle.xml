@@ -2,8 +2,9 @@
   M113-class tracked armoured carrier (about 11 t, 4.86 x 2.69 m) for mjtestbed.
 
   Every parameter, its unit, the reason for its value and its provenance is in README.md.
-  The values below are the defaults of mjtestbed.physics.VehicleConfig (slope_max_deg = 30):
-  mjtestbed.physics rewrites the friction (mu = tan(slope_max_deg)), the hull mass and the
+  The values below are the defaults of mjtestbed.physics.VehicleConfig (slope_max_deg = 30,
+  traction_margin_deg = 2): mjtestbed.physics rewrites the friction
+  (mu = tan(slope_max_deg + traction_margin_deg) = tan 32 deg), the hull mass and the
   actuator gains and limits from the config when it builds a scene, so one config value
   changes the platform. This file also loads alone through scene.xml.
 
@@ -16,7 +17,7 @@
   <default>
     <default class="track_wheel">
       <!-- Round wheels: friction, not prism side walls, sets the climb limit (FACTS.md). -->
-      <geom type="sphere" size="0.305" mass="80" friction="0.57735 0.005 0.0001" condim="3"
+      <geom type="sphere" size="0.305" mass="80" friction="0.624869 0.005 0.0001" condim="3"
             contype="2" conaffinity="1" priority="0" rgba="0.15 0.15 0.15 1"/>
       <joint type="hinge" axis="0 1 0" damping="5" armature="5"/>
     </default>
@@ -27,7 +28,7 @@
              range="-0.15 0.15" armature="10"/>
     </default>
     <default class="hull">
-      <geom type="box" contype="4" conaffinity="5" condim="3" friction="0.57735 0.005 0.0001"
+      <geom type="box" contype="4" conaffinity="5" condim="3" friction="0.624869 0.005 0.0001"
             rgba="0.33 0.38 0.26 1"/>
     </default>
   </default>
@@ -153,9 +154,9 @@
   <actuator>
     <!-- ctrl = commanded track surface speed (m/s); force = tractive effort of one track (N).
          forcerange = 1.5 x mu x m g / 2 so that traction, not the engine, limits a climb. -->
-    <velocity name="left_track" tendon="left_track" kv="93000" ctrlrange="-17.8 17.8"
-              forcerange="-46700 46700"/>
-    <velocity name="right_track" tendon="right_track" kv="93000" ctrlrange="-17.8 17.8"
-              forcerange="-46700 46700"/>
+    <velocity name="left_track" tendon="left_track" kv="101144" ctrlrange="-17.8 17.8"
+              forcerange="-50572 50572"/>
+    <velocity name="right_track" tendon="right_track" kv="101144" ctrlrange="-17.8 17.8"
+              forcerange="-50572 50572"/>
   </actuator>
 </mujoco>
