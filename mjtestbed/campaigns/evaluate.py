@@ -94,7 +94,15 @@ def run_case(
         **extra,
     ).to_dict()
     signals = recorder.arrays()
-    scored = score(signals, reqs)
+    if signals["time_s"].size:
+        scored = score(signals, reqs)
+    else:  # e.g. an external SUT that never connected: nothing satisfied any requirement
+        scored = {
+            "robustness": -math.inf,
+            "requirements": {name: -math.inf for name, _ in reqs},
+            "violated": reqs[0][0],
+            "clause": "the episode ended before its first tick",
+        }
     max_slope = float(signals["slope_deg"].max()) if signals["slope_deg"].size else 0.0
     return {
         **scored,
