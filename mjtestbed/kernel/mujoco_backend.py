@@ -5,10 +5,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numpy as np
+
 from mjtestbed.kernel.backends import DriveCommand, Pose2D, VehicleState
 from mjtestbed.kernel.config import EpisodeConfig
 from mjtestbed.kernel.scenario import Scenario
 from mjtestbed.physics import PhysicsConfig, PhysicsWorld, Spawn, VehicleConfig
+from mjtestbed.physics.paging import DEFAULT_WINDOW_POSTS, HeightfieldPager, needs_paging
 from mjtestbed.terrain.heightmap import Heightmap
 
 
@@ -26,6 +29,8 @@ class MujocoBackend:
         physics: solver and resampling settings.
         max_speed_mps: forward speed limit of the commands, m/s.
         max_yaw_rate_rps: yaw-rate limit of the commands, rad/s.
+        window_posts: page the hfield: a window of this many posts a side follows the
+            vehicles over the map (:mod:`mjtestbed.physics.paging`); None builds the whole map.
     """
 
     name = "mujoco"
@@ -39,8 +44,11 @@ class MujocoBackend:
         physics: PhysicsConfig | None = None,
         max_speed_mps: float = 5.0,
         max_yaw_rate_rps: float = 0.8,
+        window_posts: int | None = None,
     ) -> None:
         self.heightmap = heightmap
+        self.window_posts = window_posts
+        self.pager: HeightfieldPager | None = None
         self.dt_s = float(dt_s)
         self.vehicle = vehicle or VehicleConfig()
         self.physics = physics or PhysicsConfig()
@@ -53,6 +61,11 @@ class MujocoBackend:
     def from_config(cls, config: EpisodeConfig, scenario: Scenario) -> MujocoBackend:
         """The backend an episode config asks for."""
         v = config.vehicle
+        t = config.terrain
+        cell = t.physics_cell_size_m or scenario.heightmap.cell_size_m[0]
+        posts = t.physics_window_posts
+        if posts is None and needs_paging(scenario.heightmap, cell):
+            posts = DEFAULT_WINDOW_POSTS
         return cls(
             scenario.heightmap,
             config.dt_s,
@@ -65,14 +78,24 @@ class MujocoBackend:
             physics=PhysicsConfig(physics_cell_size_m=config.terrain.physics_cell_size_m),
             max_speed_mps=v.max_speed_mps,
             max_yaw_rate_rps=v.max_yaw_rate_rps,
+            window_posts=posts,
         )
 
     def reset(self, spawns: Sequence[Pose2D]) -> list[VehicleState]:
+        spawn_list = [Spawn(float(x), float(y), float(h)) for x, y, h in spawns]
+        terrain, physics, self.pager = self.heightmap, self.physics, None
+        if self.window_posts is not None:
+            physics = physics.model_copy(update={"boundary_walls": False})
+            self.pager = HeightfieldPager(
+                self.heightmap,
+                physics.physics_cell_size_m or self.heightmap.cell_size_m[0],
+                self.window_posts,
+                wall_height_m=physics.nodata_wall_height_m,
+                base_m=physics.hfield_base_m,
+            )
+            terrain = self.pager.initial_field(np.array([(s.x_m, s.y_m) for s in spawn_list]))
         self.world = PhysicsWorld(
-            self.heightmap,
-            [Spawn(float(x), float(y), float(h)) for x, y, h in spawns],
-            vehicle=self.vehicle,
-            config=self.physics,
+            terrain, spawn_list, vehicle=self.vehicle, config=physics, pager=self.pager
         )
         self._k = 0
         return self._states()

@@ -12,6 +12,7 @@ import numpy as np
 
 from mjtestbed.errors import PhysicsError
 from mjtestbed.physics.config import PhysicsConfig, VehicleConfig
+from mjtestbed.physics.paging import HeightfieldPager
 from mjtestbed.physics.scene import Scene, TerrainField, build_scene
 from mjtestbed.physics.telemetry import VehicleTelemetry
 from mjtestbed.physics.vehicle import TrackedVehicle, slip_ratio
@@ -66,6 +67,8 @@ class PhysicsWorld:
         config: physics settings (timestep, solver, resampling, settle time).
         settle: simulate ``config.settle_time_s`` with tracks braked after placing the vehicles,
             then reset the clock to 0.
+        pager: a paged hfield over an AO of any size (``heightmap`` is then its
+            ``initial_field``); the window follows the vehicles (:mod:`.paging`).
 
     Raises:
         PhysicsError: for a spawn outside the map or on nodata, or a bad scene.
@@ -79,8 +82,10 @@ class PhysicsWorld:
         vehicle: VehicleConfig | None = None,
         config: PhysicsConfig | None = None,
         settle: bool = True,
+        pager: HeightfieldPager | None = None,
     ) -> None:
         self.vehicle_config = vehicle or VehicleConfig()
+        self.pager = pager
         self.config = config or PhysicsConfig()
         spawn_list = [_as_spawn(s) for s in spawns]
         self.scene: Scene = build_scene(
@@ -93,6 +98,8 @@ class PhysicsWorld:
         self.model.hfield_data[hf : hf + self.terrain.hfield_data.size] = (
             self.terrain.hfield_data.ravel()
         )
+        if pager is not None:
+            pager.attach(self.model)
         self.data = mujoco.MjData(self.model)
         self.vehicles: list[TrackedVehicle] = [
             TrackedVehicle(self.model, self.data, i, name, self.vehicle_config)
@@ -276,7 +283,10 @@ class PhysicsWorld:
         """
         if n_substeps < 1:
             raise PhysicsError(f"n_substeps={n_substeps} is below 1")
-        mujoco.mj_step(self.model, self.data, nstep=int(n_substeps))
+        if self.pager is None:
+            mujoco.mj_step(self.model, self.data, nstep=int(n_substeps))
+        else:
+            self._step_paged(int(n_substeps))
         dt = n_substeps * self.timestep_s
         for v in self.vehicles:
             v._update_immobile(dt)
@@ -285,6 +295,19 @@ class PhysicsWorld:
             new = {k: n for k, n in counts.items() if n > self._warnings_seen.get(k, 0)}
             log.warning("MuJoCo warnings at t=%.3f s: %s", self.time_s, new)
             self._warnings_seen = counts
+
+    def _step_paged(self, n_substeps: int) -> None:
+        """Sub-steps in chunks of ``pager.check_every_s``, moving the hfield window between."""
+        pager = self.pager
+        assert pager is not None
+        chunk = max(1, round(pager.check_every_s / self.timestep_s))
+        hulls = [v.hull_body_id for v in self.vehicles]
+        while n_substeps > 0:
+            k = min(chunk, n_substeps)
+            mujoco.mj_step(self.model, self.data, nstep=k)
+            n_substeps -= k
+            if pager.update(self.model, self.data.xpos[hulls, :2], self.time_s):
+                self.terrain = self.scene.terrain = pager.field  # type: ignore[assignment]
 
     def advance(self, dt_s: float) -> int:
         """Advance ``dt_s`` seconds (a whole number of sub-steps) and return the sub-steps.
