@@ -162,7 +162,7 @@ class DropReason(StrEnum):
     BAD_PART = "bad_part"
     """A part whose header is malformed or contradicts the other parts of its manifest."""
     INCOMPLETE = "incomplete"
-    """A manifest with a part missing one period after its first part (or overtaken)."""
+    """A manifest with a part missing one period after its latest part (or overtaken)."""
     DIGEST = "digest"
     """A manifest whose reassembled bytes do not match the CRC-32 of its parts' header."""
 

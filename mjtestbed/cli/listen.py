@@ -145,18 +145,17 @@ def listen(
             if remaining is not None and remaining <= 0:
                 break
             rx.wait(0.1 if remaining is None else min(0.1, remaining))
-            got = rx.poll()
-            arrived = time.monotonic()
-            for msg in got:
-                summary.add(msg, arrived)
+            for msg, validated in rx.poll_timed():
+                summary.add(msg, validated)
                 if arrivals is not None:
-                    arrivals.write(f"{msg.tick} {msg.scenario_id} {arrived:.6f}\n")
+                    arrivals.write(f"{msg.tick} {msg.scenario_id} {validated:.6f}\n")
                 if json_lines:
                     out.write(_wire_text(msg))
                     out.write("\n")
                 if count is not None and summary.manifests >= count:
                     stop["flag"] = True
                     break
+            arrived = time.monotonic()
             if json_lines:
                 out.flush()
             elif arrived >= next_status and not summary_json:

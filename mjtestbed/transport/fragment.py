@@ -21,7 +21,7 @@ offset size field
 
 :class:`Reassembler` holds parts per sender address and hands back the whole JSON only once
 every part is in and the CRC matches: a half manifest is never delivered. A manifest still
-missing a part one period after its first part arrived (or when a newer manifest of the same
+missing a part one period after its latest part arrived (or when a newer manifest of the same
 sender completes first) is dropped as ``incomplete``; a part of a manifest older than one
 already delivered or dropped is ``stale``. ``bridge/README.md`` is the normative text.
 """
@@ -214,13 +214,14 @@ def _newer(a: int, b: int) -> bool:
 
 
 class _Pending:
-    __slots__ = ("chunks", "deadline", "first_of_source", "have", "header")
+    __slots__ = ("chunks", "deadline", "first_of_source", "have", "header", "period")
 
-    def __init__(self, header: PartHeader, deadline: float, first_of_source: bool) -> None:
+    def __init__(self, header: PartHeader, period: float, first_of_source: bool) -> None:
         self.header = header
         self.chunks: list[bytes | None] = [None] * header.count
         self.have = 0
-        self.deadline = deadline
+        self.period = period
+        self.deadline = 0.0
         self.first_of_source = first_of_source
 
     def describe(self) -> str:
@@ -242,8 +243,8 @@ class Reassembler:
 
     Args:
         drop: called with ``(reason, message)`` for every refused part or dropped manifest.
-        default_timeout_s: how long to wait for the missing parts of a manifest whose header
-            gives no period.
+        default_timeout_s: how long to wait after a manifest's latest part for the missing ones
+            when its header gives no period (otherwise one period).
         max_pending: manifests in progress per sender; more abandon the oldest (``incomplete``).
         max_sources: senders tracked; more forget the least recently heard one.
         max_manifest_bytes: parts announcing a larger manifest are refused (``oversized``).
@@ -330,7 +331,7 @@ class Reassembler:
         if pending is None:
             period = header.period_us / 1e6 if header.period_us else self.default_timeout_s
             first = src.last_done is None and not src.pending
-            pending = src.pending[seq] = _Pending(header, now + period, first)
+            pending = src.pending[seq] = _Pending(header, period, first)
             while len(src.pending) > self.max_pending:
                 _, oldest = src.pending.popitem(last=False)
                 self._retire(src, oldest, f"over max_pending={self.max_pending} in progress")
@@ -356,6 +357,8 @@ class Reassembler:
             return None
         pending.chunks[header.index] = bytes(chunk)
         pending.have += 1
+        # One period from the latest part: a sender preempted between two parts is not a loss.
+        pending.deadline = now + pending.period
         if pending.have < header.count:
             return None
         del src.pending[seq]

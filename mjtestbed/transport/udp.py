@@ -499,7 +499,12 @@ class DatagramReceiver(Generic[_M]):
 
         Never raises: refused datagrams and socket errors are only counted.
         """
-        out: list[_M] = []
+        return [msg for msg, _ in self.poll_timed()]
+
+    def poll_timed(self) -> list[tuple[_M, float]]:
+        """:meth:`poll`, each message with the ``time.monotonic()`` at which it was validated
+        (reassembled first when it came in parts): for latency measurements."""
+        out: list[tuple[_M, float]] = []
         reassembler = self.reassembler
         for _ in range(self.max_per_poll):
             try:
@@ -531,7 +536,7 @@ class DatagramReceiver(Generic[_M]):
                 self._drop(DropReason.SCHEMA_INVALID, f"{type(exc).__name__}: {exc}")
                 continue
             self.stats.accepted += 1
-            out.append(msg)
+            out.append((msg, time.monotonic()))
         if reassembler is not None:
             reassembler.expire()  # after draining: parts already queued get their chance first
             self.stats.pending = reassembler.pending

@@ -198,7 +198,7 @@ bool Reassembler::feed(std::string_view datagram, const std::string& source, dou
         p.header = h;
         p.chunks.resize(h.count);
         p.have.assign(h.count, false);
-        p.deadline_s = now_s + (h.period_us ? h.period_us / 1e6 : cfg_.default_timeout_s);
+        p.period_s = h.period_us ? h.period_us / 1e6 : cfg_.default_timeout_s;
         p.first_of_source = !src.any_done && src.pending.empty();
         p.order = ++clock_;
         it = src.pending.emplace(h.sequence, std::move(p)).first;
@@ -228,6 +228,7 @@ bool Reassembler::feed(std::string_view datagram, const std::string& source, dou
     }
     p.chunks[h.index] = std::string(chunk);
     p.have[h.index] = true;
+    p.deadline_s = now_s + p.period_s;  // one period from the latest part (a preempted sender is no loss)
     if (++p.received < h.count) return false;
     Pending done = std::move(p);
     src.pending.erase(it);

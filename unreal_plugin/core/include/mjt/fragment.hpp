@@ -8,7 +8,7 @@
 //   34 chunk i = bytes [i*S, min((i+1)*S, total)) of the JSON, S = ceil(total / count)
 //
 // The Reassembler returns the whole JSON only when every part is in and the CRC-32 matches: a
-// half manifest is never delivered. A manifest still missing a part one period after its first
+// half manifest is never delivered. A manifest still missing a part one period after its latest
 // part (or overtaken by a newer manifest of the same sender) is dropped as "incomplete"; a part
 // of a manifest older than one delivered or dropped is "stale".
 #pragma once
@@ -76,7 +76,7 @@ public:
     /// JSON is then in `*whole`.
     bool feed(std::string_view datagram, const std::string& source, double now_s, std::string* whole);
 
-    /// Drops every manifest whose missing parts are overdue at `now_s`; returns how many.
+    /// Drops every manifest still missing parts one period after its latest part; returns how many.
     std::size_t expire(double now_s);
 
     std::size_t pending() const;
@@ -91,6 +91,7 @@ private:
         std::vector<std::string> chunks;
         std::vector<bool> have;
         std::size_t received = 0;
+        double period_s = 0.1;
         double deadline_s = 0.0;
         bool first_of_source = false;
         std::uint64_t order = 0;
