@@ -17,7 +17,8 @@ the vehicle takes when its centre stands there, at any heading:
 A cell is NO_GO under the footprint classifier when its point class is NO_GO, when its footprint
 slope exceeds θ_max, when the ground inside the footprint departs from its plane by more than the
 hull's ground clearance (``max_relief_m``: a crest or a ditch that would high-centre it), or when
-the footprint reaches nodata or leaves the map. Key terrain is the
+the footprint reaches nodata or comes within ``edge_margin_m`` of the map edge (the physics
+rings the map with walls). Key terrain is the
 same elevation rule as the paper's. ``classifier = "point"`` reproduces the paper exactly.
 """
 
@@ -69,6 +70,16 @@ class MobilityConfig(BaseModel):
             "'max' (default): the steepest point slope inside the footprint disk, so no part "
             "of the vehicle stands on NO_GO ground and a route keeps its width from it; "
             "'plane': the slope of the least-squares plane over the disk (the static tilt)."
+        ),
+    )
+    edge_margin_m: float = Field(
+        5.0,
+        ge=0.0,
+        le=1000.0,
+        description=(
+            "Footprint classifier: cells closer than this to the map edge are NO_GO, metres: "
+            "the hull's half-diagonal (2.78 m, clear of the boundary walls at any heading) plus "
+            "the ~2 m a hard turn on a steep slope slides (measured)."
         ),
     )
     max_relief_m: float | None = Field(
@@ -239,9 +250,15 @@ def mobility_analysis(
     disk = _disk(mobility.footprint_radius_m, float(np.mean(hm.dx_m)), float(hm.dy_m))
     if hm.nodata.any():
         no_go |= ndimage.binary_dilation(hm.nodata, structure=disk)
-    # A footprint that leaves the map stands on unknown ground (and the physics refuses a hull
-    # that overhangs the map edge): the border band of the disk's half-width is NO_GO.
-    hr, hc = disk.shape[0] // 2, disk.shape[1] // 2
+    # A footprint that leaves the map stands on unknown ground, and the physics rings the map
+    # with walls: the border band (the disk's half-width, at least edge_margin_m) is NO_GO.
+    # Measured: a greedy route 4 m from the edge on a 28° slope slid 2.3 m in a hard turn and
+    # pinned the hull against the wall (Experiment B run 127 with a 2.45 m band).
+    rows, cols = hm.shape
+    dx_min = float(np.min(hm.dx_m))
+    hr = max(disk.shape[0] // 2, int(np.ceil(mobility.edge_margin_m / float(hm.dy_m) - 1e-9)))
+    hc = max(disk.shape[1] // 2, int(np.ceil(mobility.edge_margin_m / dx_min - 1e-9)))
+    hr, hc = min(hr, (rows + 1) // 2), min(hc, (cols + 1) // 2)
     if hr:
         no_go[:hr] = no_go[-hr:] = True
     if hc:

@@ -112,10 +112,13 @@ def test_nodata_and_the_map_edge_poison_the_whole_footprint():
     fp = mobility_analysis(hm, 30.0)
     assert np.all(fp.classes[15, 13:18] == NO_GO)
     assert fp.classes[15, 10] != NO_GO
-    # Footprints that leave the map (posts within 2 cells of the edge at 2.45 m) are NO_GO.
+    # Cells closer to the map edge than edge_margin_m (5 m: posts 0-4) are NO_GO.
     go = fp.classes != NO_GO
-    assert not go[:2].any() and not go[-2:].any() and not go[:, :2].any() and not go[:, -2:].any()
-    assert go[2, 2:12].all() and analyze(hm, 30.0).classes[0, 0] != NO_GO
+    assert not go[:5].any() and not go[-5:].any() and not go[:, :5].any() and not go[:, -5:].any()
+    assert go[5, 5:12].all() and analyze(hm, 30.0).classes[0, 0] != NO_GO
+    # Without the margin, the band is the footprint disk's half-width (2 posts at 2.45 m).
+    narrow = mobility_analysis(hm, 30.0, mobility=MobilityConfig(edge_margin_m=0.0))
+    assert not (narrow.classes[:2] != NO_GO).any() and (narrow.classes[2, 2:12] != NO_GO).all()
 
 
 def test_bad_footprint_settings_name_the_field():
