@@ -141,6 +141,15 @@ def tables_a(res: dict[str, Any]) -> str:
     p = res["paper"]
     main = res["levels"][0]
     out = [f"## Experiment A: initialization validity (θ_max = {res['slope_max_deg']:g}°)\n"]
+    mob = res.get("mobility")
+    if mob:
+        rule = (
+            "the paper's point classifier (eq. 1-4)"
+            if mob["classifier"] == "point"
+            else f"footprint classes ({mob['footprint_method']} slope within "
+            f"{mob['footprint_radius_m']:g} m, {mob.get('edge_margin_m', 0):g} m from the edge)"
+        )
+        out.append(f"Spawns are judged and drawn on {rule}.\n")
     rows = [
         [
             "Random uniform",
