@@ -195,10 +195,47 @@ class LogisticsConfig(_ManagerLogisticsConfig):
         "rate p (0.0 = permissive: every request succeeds); None leaves resupply to the threat "
         "level, the constraints table and events.",
     )
+    tank_l: float | None = Field(
+        None, gt=0, description="Fuel tank capacity, L (fuel-% in litres: pct * tank_l / 100)."
+    )
+    burn_l_per_km: float | None = Field(
+        None,
+        gt=0,
+        description="Flat-ground burn, L/km; when set, r_base is derived from it, tank_l and the "
+        "tick rate (r_base = burn / 1000 / tank_l * 100 / control_rate_hz), under eq. 5's "
+        "slope term.",
+    )
 
     def manager_config(self) -> _ManagerLogisticsConfig:
         """The part the LogisticsManager takes."""
-        return _ManagerLogisticsConfig(**self.model_dump(exclude={"interdiction_rate"}))
+        return _ManagerLogisticsConfig(**self.model_dump(exclude=_EPISODE_ONLY_LOGISTICS))
+
+    def litres(self, fuel_pct: float) -> float | None:
+        """A fuel share in litres of this tank (None without ``tank_l``)."""
+        return None if self.tank_l is None else fuel_pct * self.tank_l / 100.0
+
+
+_EPISODE_ONLY_LOGISTICS = {"interdiction_rate", "tank_l", "burn_l_per_km"}
+
+
+def _derive_r_base(data: Any) -> Any:
+    """Raw config data with ``logistics.r_base`` derived from ``burn_l_per_km`` when given."""
+    if not isinstance(data, Mapping) or not isinstance(data.get("logistics"), Mapping):
+        return data
+    logi = data["logistics"]
+    if logi.get("burn_l_per_km") is None:
+        return data
+    mission = data.get("mission") if isinstance(data.get("mission"), Mapping) else {}
+    rate = mission.get("control_rate_hz", MissionConfig.model_fields["control_rate_hz"].default)
+    try:
+        burn, tank, rate = float(logi["burn_l_per_km"]), float(logi["tank_l"]), float(rate)
+    except KeyError:
+        raise ValueError("logistics.burn_l_per_km needs logistics.tank_l (L)") from None
+    except (TypeError, ValueError):
+        return data  # the field validators name the bad value
+    if not (burn > 0 and tank > 0 and rate > 0):
+        return data
+    return {**data, "logistics": {**logi, "r_base": burn / 1000.0 / tank * 100.0 / rate}}
 
 
 class EnvironmentConfig(BaseModel):
@@ -307,6 +344,11 @@ class EpisodeConfig(BaseModel):
         (), description="Scripted event timeline, applied in (tick, order) order."
     )
 
+    @model_validator(mode="before")
+    @classmethod
+    def _fuel_in_litres(cls, data: Any) -> Any:
+        return _derive_r_base(data)
+
     @model_validator(mode="after")
     def _followers_exist(self) -> EpisodeConfig:
         if self.physical_followers > self.entities - 1:
@@ -335,6 +377,9 @@ class EpisodeConfig(BaseModel):
         for key, default in _AO_DEFAULTS.items():  # AO fields (issue 19), hashed when set
             if data["terrain"].get(key) == default:
                 del data["terrain"][key]
+        for key in ("tank_l", "burn_l_per_km"):
+            if data["logistics"].get(key) is None:
+                del data["logistics"][key]
         canon = json.dumps(data, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(canon.encode()).hexdigest()[:16]
 

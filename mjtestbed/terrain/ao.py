@@ -283,21 +283,31 @@ def _resampled_keeping_transform(hm: Heightmap, cell_m: float) -> Heightmap:
     return replace(out, transform=transform)
 
 
-def describe_area(hm: Heightmap) -> dict:
-    """The AO facts results carry: grid, cell, size in km, CRS and the source-CRS bounds."""
-    rows, cols = hm.shape
-    dx, dy = hm.cell_size_m
-    w, h = hm.size_m
-    out: dict = {
-        "grid": [rows, cols],
-        "cell_size_m": [round(dx, 6), round(dy, 6)],
-        "size_km": [round(w / 1000, 4), round(h / 1000, 4)],
-        "crs": hm.crs,
+def area_manifest(
+    path: str | Path,
+    *,
+    bbox: BBox | None = None,
+    bbox_crs: BBoxCrs = "lonlat",
+    window: Window | None = None,
+    resample_m: float | None = None,
+) -> dict:
+    """What results record of an AO: its name, file, bbox (as given and in the file's CRS), CRS,
+    pixel window, size and grid; from the file's metadata only (no pixels are read)."""
+    path = Path(path)
+    if path.suffix.lower() in PNG_SUFFIXES + NPY_SUFFIXES:
+        return {"name": path.stem, "file": str(path), "bbox": bbox, "bbox_crs": bbox_crs}
+    info = inspect_area(path, bbox=bbox, bbox_crs=bbox_crs, window=window, resample_m=resample_m)
+    return {
+        "name": path.stem,
+        "file": str(path),
+        "bbox": list(bbox) if bbox is not None else None,
+        "bbox_crs": bbox_crs,
+        "crs": info.crs,
+        "bbox_file_crs": list(info.bbox_file) if info.bbox_file is not None else None,
+        "pixel_window": list(info.pixel_window),
+        "size_km": [round(v / 1000.0, 4) for v in info.size_m],
+        "grid": list(info.grid_shape),
     }
-    if hm.transform is not None:
-        x0, px_w, _, y0, _, px_h = hm.transform
-        out["bounds_crs"] = [x0, y0 + rows * px_h, x0 + cols * px_w, y0]
-    return out
 
 
 def largest_component_span_m(labels: np.ndarray, cell_size_m: tuple[float, float]) -> float:
