@@ -12,11 +12,15 @@ from rich.console import Console
 from rich.table import Table
 
 from mjtestbed.cli.options import (
+    BBOX_CRS_HELP,
+    BBOX_HELP,
     SET_HELP,
     SUT_CMD_HELP,
     SUT_CONNECT_HELP,
     SUT_DEADLINE_HELP,
     SUT_ENDPOINT_HELP,
+    TERRAIN_FILE_HELP,
+    ao_terrain,
     parse_set,
     sut_link_of,
 )
@@ -51,6 +55,11 @@ def run(
     preset: Annotated[
         str | None, typer.Option(help="Terrain preset, replacing the config's terrain.")
     ] = None,
+    terrain_file: Annotated[
+        Path | None, typer.Option("--terrain-file", help=TERRAIN_FILE_HELP)
+    ] = None,
+    bbox: Annotated[str | None, typer.Option("--bbox", help=BBOX_HELP)] = None,
+    bbox_crs: Annotated[str, typer.Option("--bbox-crs", help=BBOX_CRS_HELP)] = "lonlat",
     seed: Annotated[int, typer.Option(min=0, help="Episode seed.")] = 0,
     sut: Annotated[str | None, typer.Option(help="SUT: greedy, risk_aware or direct.")] = None,
     backend: Annotated[
@@ -89,6 +98,12 @@ def run(
     updates = parse_set(set_ or [])
     if preset is not None:
         updates.update({"terrain.preset": preset, "terrain.procedural": None, "terrain.file": None})
+    ao = ao_terrain(terrain_file, bbox, bbox_crs)
+    if ao is not None:
+        if preset is not None:
+            raise ConfigError("--preset and --terrain-file both name the map: give one")
+        updates.update({"terrain.preset": None, "terrain.procedural": None, "terrain.size": None})
+        updates.update({f"terrain.{k}": v for k, v in ao.items()})
     if sut is not None:
         updates["sut"] = sut
     if backend is not None:

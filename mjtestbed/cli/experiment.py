@@ -12,10 +12,14 @@ import typer
 from rich.console import Console
 
 from mjtestbed.cli.options import (
+    BBOX_CRS_HELP,
+    BBOX_HELP,
     SUT_CMD_HELP,
     SUT_CONNECT_HELP,
     SUT_DEADLINE_HELP,
     SUT_ENDPOINT_HELP,
+    TERRAIN_FILE_HELP,
+    ao_terrain,
     sut_link_of,
 )
 from mjtestbed.errors import ConfigError
@@ -41,13 +45,25 @@ _SUT_CMD = typer.Option(None, "--sut-cmd", help=SUT_CMD_HELP)
 _SUT_ENDPOINT = typer.Option(None, "--sut-endpoint", help=SUT_ENDPOINT_HELP)
 _SUT_DEADLINE = typer.Option(1.0, "--sut-deadline", help=SUT_DEADLINE_HELP)
 _SUT_CONNECT = typer.Option(10.0, "--sut-connect-timeout", help=SUT_CONNECT_HELP)
+_TERRAIN_FILE = typer.Option(None, "--terrain-file", help=TERRAIN_FILE_HELP)
+_BBOX = typer.Option(None, "--bbox", help=BBOX_HELP)
+_BBOX_CRS = typer.Option("lonlat", "--bbox-crs", help=BBOX_CRS_HELP)
+_EPISODE_AO = {"preset": None, "procedural": None, "size": None}
+"""Cleared in the episode's terrain when an AO replaces it (B and sensitivity)."""
 
 
-def _load(name: str, config: Path | None, seed: int | None, runs: int | None) -> Any:
-    from mjtestbed.experiments.config import load_experiment_config
+def _load(
+    name: str, config: Path | None, seed: int | None, runs: int | None, ao: dict | None = None
+) -> Any:
+    from mjtestbed.experiments.config import deep_merge, load_experiment_config
 
     cfg = load_experiment_config(name, config)
     updates: dict[str, Any] = {}
+    if ao is not None:  # --terrain-file/--bbox: the AO replaces the map of every episode
+        if hasattr(cfg, "terrain"):
+            updates["terrain"] = {**cfg.terrain.model_dump(mode="json"), **ao}
+        if hasattr(cfg, "episode"):
+            updates["episode"] = deep_merge(cfg.episode, {"terrain": {**_EPISODE_AO, **ao}})
     if seed is not None:
         if seed < 0:
             raise ConfigError(f"--seed={seed} is below 0")
@@ -84,6 +100,7 @@ def _run(
     as_json: bool,
     progress: bool,
     link: Any = None,
+    ao: dict | None = None,
 ) -> None:
     from mjtestbed.experiments import a, b, report, sensitivity
     from mjtestbed.sut.remote import close_worker_suts
@@ -103,7 +120,7 @@ def _run(
                     "or let the testbed launch one SUT per worker with --sut-cmd"
                 )
             workers = 1
-    cfg = _load(name, config, seed, runs)
+    cfg = _load(name, config, seed, runs, ao)
     out_dir = Path(out) if out is not None else Path("out") / "experiments" / name
     kwargs: dict[str, Any] = {
         "out_dir": out_dir,
@@ -172,11 +189,15 @@ def _register_command(name: str, summary: str) -> None:
         sut_endpoint: str | None = _SUT_ENDPOINT,
         sut_deadline: float = _SUT_DEADLINE,
         sut_connect_timeout: float = _SUT_CONNECT,
+        terrain_file: Path | None = _TERRAIN_FILE,
+        bbox: str | None = _BBOX,
+        bbox_crs: str = _BBOX_CRS,
     ) -> None:
         link = sut_link_of(sut_cmd, sut_endpoint, sut_deadline, sut_connect_timeout)
+        ao = ao_terrain(terrain_file, bbox, bbox_crs)
         _run(
             name, config, seed, runs, workers, backend, ray_address, physics, out, resume,
-            as_json, progress, link,
+            as_json, progress, link, ao,
         )  # fmt: skip
 
     command.__doc__ = summary

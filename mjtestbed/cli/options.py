@@ -89,3 +89,45 @@ def sut_link_of(
         deadline_s=deadline_s,
         connect_timeout_s=connect_timeout_s,
     )
+
+
+TERRAIN_FILE_HELP = (
+    "A DEM (GeoTIFF, DTED, SRTM .hgt) or heightmap file whose AO replaces the config's terrain."
+)
+BBOX_HELP = (
+    "The AO cut from --terrain-file: W,S,E,N in WGS-84 lon/lat degrees (or in the file's CRS "
+    "with --bbox-crs file); read windowed, only these pixels."
+)
+BBOX_CRS_HELP = "CRS of --bbox: lonlat (WGS-84 degrees) or file (the file's own CRS units)."
+
+
+def ao_terrain(
+    terrain_file: Any, bbox: str | None, bbox_crs: str, resample_m: float | None = None
+) -> dict[str, Any] | None:
+    """The ``terrain`` fields of ``--terrain-file/--bbox/--bbox-crs`` (None without them).
+
+    Raises:
+        ConfigError: ``--bbox`` without ``--terrain-file``, a bad bbox or CRS name.
+    """
+    from pathlib import Path
+
+    from mjtestbed.errors import TerrainError
+    from mjtestbed.terrain.io import parse_bbox
+
+    if terrain_file is None:
+        if bbox is not None:
+            raise ConfigError("--bbox cuts an AO from --terrain-file: give the file too")
+        return None
+    if bbox_crs not in ("lonlat", "file"):
+        raise ConfigError(f"--bbox-crs={bbox_crs!r} is not one of lonlat, file")
+    try:
+        box = list(parse_bbox(bbox)) if bbox is not None else None
+    except TerrainError as exc:
+        raise ConfigError(f"--bbox: {exc}") from None
+    path = Path(terrain_file)
+    if not path.is_file():
+        raise ConfigError(f"--terrain-file {str(path)!r} does not exist")
+    out: dict[str, Any] = {"file": str(path.resolve()), "bbox": box, "bbox_crs": bbox_crs}
+    if resample_m is not None:
+        out["resample_m"] = resample_m
+    return out

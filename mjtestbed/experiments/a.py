@@ -20,6 +20,7 @@ from mjtestbed.experiments.config import ExperimentAConfig, TerrainSpec
 from mjtestbed.experiments.runner import Task, run_tasks, task_seed
 from mjtestbed.experiments.stats import binomial_check, share
 from mjtestbed.terrain.analysis import TerrainAnalysis
+from mjtestbed.terrain.ao import area_manifest
 from mjtestbed.terrain.heightmap import Heightmap
 from mjtestbed.terrain.mobility import MobilityConfig, mobility_analysis
 
@@ -45,23 +46,38 @@ def terrain(preset: str, seed: int, size: int | None) -> Heightmap:
     return generate_preset(preset, seed=seed, size=size)
 
 
+@functools.lru_cache(maxsize=4)
+def _area(file: str, bbox, bbox_crs: str, resample_m: float | None) -> Heightmap:
+    from mjtestbed.terrain.ao import read_area
+
+    return read_area(file, bbox=bbox, bbox_crs=bbox_crs, resample_m=resample_m)  # type: ignore[arg-type]
+
+
 def heightmap_of(spec: TerrainSpec) -> Heightmap:
-    """The heightmap a :class:`TerrainSpec` names (cached per process)."""
+    """The heightmap a :class:`TerrainSpec` names: its AO from a DEM, else its preset (cached)."""
+    if spec.file is not None:
+        return _area(spec.file, spec.bbox, spec.bbox_crs, spec.resample_m)
     return terrain(spec.preset, spec.seed, spec.size)
+
+
+def ao_of(spec: TerrainSpec) -> dict[str, Any]:
+    """The AO record of a spec with a DEM file: name, bbox, CRS (see ``area_manifest``)."""
+    assert spec.file is not None
+    return area_manifest(
+        spec.file, bbox=spec.bbox, bbox_crs=spec.bbox_crs, resample_m=spec.resample_m
+    )
 
 
 @functools.lru_cache(maxsize=8)
 def _analysis(
-    preset: str,
-    seed: int,
-    size: int | None,
+    spec: TerrainSpec,
     method: str,
     slope_max: float,
     key_pct: float,
     mobility: MobilityConfig,
 ) -> TerrainAnalysis:
     return mobility_analysis(
-        terrain(preset, seed, size),
+        heightmap_of(spec),
         slope_max_deg=slope_max,
         key_percentile=key_pct,
         mobility=mobility,
@@ -80,9 +96,7 @@ def analysis_of(
     ``mobility`` picks the classifier (default: footprint-aware; ``point`` is the paper's).
     """
     return _analysis(
-        spec.preset,
-        spec.seed,
-        spec.size,
+        spec,
         spec.method,
         float(slope_max_deg),
         float(key_percentile),
@@ -282,6 +296,7 @@ def run_a(
         "experiment": "a",
         "seed": cfg.seed,
         "terrain": cfg.terrain.model_dump(mode="json"),
+        **({"ao": ao_of(cfg.terrain)} if cfg.terrain.file else {}),
         "slope_max_deg": cfg.slope_max_deg,
         "mobility": cfg.mobility.model_dump(mode="json"),
         "random": main["random"],

@@ -107,6 +107,17 @@ def run_b(
         res = [r for t, r in zip(tasks, results, strict=True) if t.params["condition"] == cond.name]
         out[cond.name] = summarise_condition(res, cond.interdiction_rate)
     out["episode_base"] = base_episode_dict(cfg.episode)
+    t = out["episode_base"]["terrain"]
+    if t.get("file"):  # an AO from a DEM: its name, bbox and CRS go with the results
+        from mjtestbed.terrain.ao import area_manifest
+
+        out["ao"] = area_manifest(
+            t["file"],
+            bbox=t.get("bbox"),
+            bbox_crs=t.get("bbox_crs", "lonlat"),
+            window=t.get("window"),
+            resample_m=t.get("resample_m"),
+        )
     out["paper"] = PAPER_B
     out["checks"] = checks_b(cfg, out)
     if cfg.paired:

@@ -31,6 +31,18 @@ class TerrainSpec(BaseModel):
     method: Literal["central", "horn"] = Field(
         "central", description="Slope method: central differences (paper eq. 1-3) or Horn."
     )
+    file: str | None = Field(
+        None, description="An AO from a DEM instead of the preset (GeoTIFF, DTED, SRTM .hgt)."
+    )
+    bbox: tuple[float, float, float, float] | None = Field(
+        None, description="AO (W, S, E, N) of file, in bbox_crs units (deg for lonlat)."
+    )
+    bbox_crs: Literal["lonlat", "file"] = Field(
+        "lonlat", description="CRS of bbox: WGS-84 lon/lat degrees, or the file's own CRS."
+    )
+    resample_m: float | None = Field(
+        None, gt=0, description="Resample the AO to this analysis cell size, m."
+    )
 
 
 class PhysicsCheckConfig(BaseModel):
