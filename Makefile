@@ -19,11 +19,9 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-# Debian packages the tests use: tshark (Wireshark's DIS dissector judges our PDUs), libzmq3-dev
-# and cppzmq-dev (the lockstep SUT's C++ client). Each is installed only when missing (no command
-# and no dpkg entry) and apt-get exists; without them the tests that need them skip. Add more
-# packages to DEBIAN_PACKAGES.
-DEBIAN_PACKAGES := tshark libzmq3-dev cppzmq-dev
+# `make test` installs the Debian packages of DEBIAN_PACKAGES (one list, set with `deps` below)
+# that are missing (no command and no dpkg entry), where apt-get exists; never fatal: without
+# them the tests that need them skip (tshark: Wireshark's DIS dissector judges our PDUs).
 deps-debian:
 	@missing=""; \
 	for p in $(DEBIAN_PACKAGES); do \
