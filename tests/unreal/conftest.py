@@ -4,36 +4,20 @@ from __future__ import annotations
 
 import json
 import selectors
-import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[2]
-CORE = REPO / "unreal_plugin" / "core"
-BUILD = CORE / "build"
-MIRROR = BUILD / "mjtestbed_mirror"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from mirror_build import build_mirror
 
 
 @pytest.fixture(scope="session")
 def mirror_bin() -> Path:
     """The mjtestbed_mirror executable, built with CMake if it is missing or stale."""
-    missing = [tool for tool in ("cmake", "g++") if shutil.which(tool) is None]
-    if missing:
-        pytest.skip(f"cannot build the C++ core: {', '.join(missing)} not on PATH")
-    if not (BUILD / "CMakeCache.txt").exists():
-        subprocess.run(
-            ["cmake", "-S", str(CORE), "-B", str(BUILD)], check=True, capture_output=True
-        )
-    build = subprocess.run(
-        ["cmake", "--build", str(BUILD), "--target", "mjtestbed_mirror", "-j2"],
-        capture_output=True,
-        text=True,
-    )
-    assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
-    assert MIRROR.exists()
-    return MIRROR
+    return build_mirror()
 
 
 @pytest.fixture

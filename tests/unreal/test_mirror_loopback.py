@@ -34,11 +34,20 @@ from mjtestbed.icd import SutCommand as IcdSutCommand
 from mjtestbed.icd import TelemetryPacket as IcdTelemetryPacket
 from mjtestbed.transport.udp import ManifestPublisher, ManifestReceiver, TelemetryReceiver
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from mirror_build import build_mirror
+
 REPO = Path(__file__).resolve().parents[2]
 CORE = REPO / "unreal_plugin" / "core"
 BUILD = CORE / "build"
 MIRROR = BUILD / "mjtestbed_mirror"
 EXAMPLES = REPO / "bridge" / "examples"
+
+
+@pytest.fixture(scope="module")
+def mirror_bin() -> Path:
+    """The mjtestbed_mirror executable (importable: tests/kernel use it too)."""
+    return build_mirror()
 
 
 # ------------------------------------------------------------------------------ live loopback
