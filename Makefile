@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= disable
 
-.PHONY: install deps-debian lint format test pytest cpp demo clean
+.PHONY: install deps lint format test pytest cpp demo clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -18,25 +18,6 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 install: $(STAMP)
-
-# `make test` installs the Debian packages of DEBIAN_PACKAGES (one list, set with `deps` below)
-# that are missing (no command and no dpkg entry), where apt-get exists; never fatal: without
-# them the tests that need them skip (tshark: Wireshark's DIS dissector judges our PDUs).
-deps-debian:
-	@missing=""; \
-	for p in $(DEBIAN_PACKAGES); do \
-	  command -v $$p >/dev/null 2>&1 && continue; \
-	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "install ok installed" && continue; \
-	  missing="$$missing $$p"; \
-	done; \
-	if [ -z "$$missing" ]; then echo "deps-debian: $(DEBIAN_PACKAGES) present"; exit 0; fi; \
-	if ! command -v apt-get >/dev/null 2>&1; then \
-	  echo "deps-debian: no apt-get here; install$$missing yourself (their tests skip)"; exit 0; fi; \
-	sudo=""; [ "$$(id -u)" = 0 ] || sudo="sudo -n"; \
-	echo "deps-debian: installing$$missing"; \
-	{ $$sudo apt-get update -q && DEBIAN_FRONTEND=noninteractive $$sudo apt-get install -y -q \
-	  --no-install-recommends $$missing; } \
-	  || echo "deps-debian: could not install$$missing (not root?); their tests skip"
 
 lint: install
 	$(BIN)/ruff check .
@@ -50,7 +31,8 @@ pytest: install
 	$(BIN)/pytest
 
 # Debian packages the tests need, installed when missing (as root, with apt-get): ZeroMQ and
-# nlohmann/json for the C++ lockstep SUT client, tshark (Wireshark's DIS dissector).
+# nlohmann/json for the C++ lockstep SUT client, tshark (Wireshark's DIS dissector judges our
+# PDUs). Missing packages that cannot be installed stop the build with their names.
 DEBIAN_PACKAGES := libzmq3-dev nlohmann-json3-dev pkg-config tshark
 deps:
 	@missing=""; for p in $(DEBIAN_PACKAGES); do \
@@ -74,7 +56,7 @@ cpp: deps
 	cmake -S bridge/clients/cpp -B $(SUT_CLIENT_BUILD)
 	cmake --build $(SUT_CLIENT_BUILD) -j2
 
-test: deps-debian lint cpp pytest
+test: deps lint cpp pytest
 
 demo: install
 	mkdir -p out

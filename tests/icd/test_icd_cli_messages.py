@@ -100,7 +100,9 @@ def test_check_outside_the_repo_uses_the_shipped_folders_and_says_not_found(tmp_
         assert "match the models" in out
     (tmp_path / "empty").mkdir()
     rc, _, err = _icd("export", "--check", "empty", cwd=tmp_path)
-    assert rc == 2 and "Event.schema.json not found" in err and "differ" not in err
+    flat = " ".join(err.split())  # rich wraps long lines
+    assert rc == 2 and "Event.schema.json" in flat and "schema.json not found" in flat
+    assert "LockstepObservation.schema.json" in flat and "differ" not in flat
     rc, _, err = _icd("examples", "--check", "nowhere", cwd=tmp_path)
     assert rc == 2 and "nowhere: folder not found" in err
     assert not (tmp_path / "bridge").exists()
