@@ -17,12 +17,9 @@ from __future__ import annotations
 
 import atexit
 import contextlib
-import ctypes
 import logging
 import multiprocessing.util
-import os
 import shlex
-import signal
 import subprocess
 import sys
 import time
@@ -34,6 +31,7 @@ import zmq
 from zmq.utils.monitor import recv_monitor_message
 
 from mjtestbed.errors import ConfigError
+from mjtestbed.procs import die_with_parent
 from mjtestbed.sut.protocol import STOP, Command, MissionContext, SutFault, command_from_wire
 from mjtestbed.sut.wire import (
     PROTOCOL,
@@ -112,15 +110,6 @@ class SutLink:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form (``SutLink(**d)`` rebuilds it)."""
         return asdict(self)
-
-
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child between fork and exec
-    # Linux: the kernel sends SIGKILL to the SUT when the process that launched it dies, however
-    # it dies (kill -9 included), so a launched SUT is never orphaned.
-    if sys.platform.startswith("linux"):
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    os.setpgrp()  # its own process group: a Ctrl-C at the terminal goes to the testbed only
 
 
 class RemoteSut:
@@ -205,7 +194,7 @@ class RemoteSut:
                 argv,
                 stdin=subprocess.DEVNULL,
                 stdout=sys.stderr.fileno(),  # keep the testbed's stdout (--json) clean
-                preexec_fn=_die_with_parent,
+                preexec_fn=die_with_parent,  # SIGKILL when this worker dies; own group
             )
         except OSError as exc:
             raise ConfigError(f"--sut-cmd could not start {argv[0]!r}: {exc}") from None
