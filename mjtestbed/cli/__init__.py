@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import logging
+import signal
 import sys
 
 import typer
 from rich.console import Console
 from rich.markup import escape
 
-from mjtestbed.errors import TestbedError
+from mjtestbed.errors import ResourceError, TestbedError
 
 app = typer.Typer(
     name="mjtestbed",
@@ -58,11 +59,47 @@ def _register() -> None:
 _register()
 
 
+def _terminate(signum: int, frame: object) -> None:
+    # SIGTERM (a scheduler, `kill`) takes the same road as Ctrl-C: finished work is saved,
+    # children are stopped; main() then exits 143 instead of 130.
+    global _terminated
+    _terminated = True
+    raise KeyboardInterrupt
+
+
+_terminated = False
+
+
 def main() -> None:
-    """Console-script entry point: known errors print one clear line and exit 2."""
+    """Console-script entry point: known errors print one clear line and exit with their code.
+
+    Exit statuses are listed in :data:`mjtestbed.resources.EXIT_CODES` (2: invalid input; 69-74:
+    a resource fault; 130/143: interrupted by SIGINT/SIGTERM, finished episodes kept).
+    """
+    from mjtestbed.resources import EXIT_INTERRUPTED, EXIT_TERMINATED, resource_error
+
+    signal.signal(signal.SIGTERM, _terminate)
     try:
         app()
+    except SystemExit:
+        if _terminated:
+            sys.exit(EXIT_TERMINATED)
+        raise
+    except KeyboardInterrupt:
+        sys.exit(EXIT_TERMINATED if _terminated else EXIT_INTERRUPTED)
     except TestbedError as exc:
-        # escape: messages quote values like "[w, x, y, z]" that Rich would eat as markup tags
-        _stderr.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
-        sys.exit(2)
+        # A testbed error raised over a resource fault (a bind that found its port taken) takes
+        # the resource's exit status and advice.
+        err = None if isinstance(exc, ResourceError) else resource_error(exc)
+        _fail(err or exc, (err or exc).exit_code)
+    except OSError as exc:  # a resource fault nobody caught closer to its cause
+        err = resource_error(exc)
+        if err is None:
+            raise
+        _fail(err, err.exit_code)
+
+
+def _fail(exc: Exception, code: int) -> None:
+    # escape: messages quote values like "[w, x, y, z]" that Rich would eat as markup tags
+    _stderr.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
+    sys.exit(code)

@@ -1,0 +1,133 @@
+"""Resource faults (disk full, too many open files, port in use, read-only output) as one line.
+
+:func:`resource_error` turns the ``OSError`` (or ``zmq.ZMQError``) behind a failure into a
+:class:`~mjtestbed.errors.ResourceError` that names the resource and what to do, with an exit
+status of its own, so scripts and schedulers can tell a full disk from a bad config. The exit
+statuses follow BSD ``sysexits.h``; the README's CLI reference lists them.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import resource
+from pathlib import Path
+
+from mjtestbed.errors import ResourceError
+
+EXIT_OK = 0
+EXIT_INTERNAL = 1  # an unexpected error (a traceback): a bug to report
+EXIT_INVALID = 2  # bad input: config, flag, file (the message names the field and the rule)
+EXIT_PORT_IN_USE = 69  # EX_UNAVAILABLE
+EXIT_WORKER_DIED = 70  # EX_SOFTWARE
+EXIT_TOO_MANY_FILES = 71  # EX_OSERR
+EXIT_CANNOT_WRITE = 73  # EX_CANTCREAT
+EXIT_DISK_FULL = 74  # EX_IOERR
+EXIT_INTERRUPTED = 130  # SIGINT (Ctrl-C): 128 + 2
+EXIT_TERMINATED = 143  # SIGTERM: 128 + 15
+
+EXIT_CODES: dict[int, str] = {
+    EXIT_OK: "success",
+    EXIT_INTERNAL: "unexpected internal error (a traceback; please report it)",
+    EXIT_INVALID: "invalid input: a config value, flag or file breaks a rule (named)",
+    EXIT_PORT_IN_USE: "a port is already in use",
+    EXIT_WORKER_DIED: "a worker process died; finished episodes are kept (--resume)",
+    EXIT_TOO_MANY_FILES: "too many open files",
+    EXIT_CANNOT_WRITE: "the output folder cannot be written (read-only or no permission)",
+    EXIT_DISK_FULL: "the disk (or quota) is full; finished episodes are kept (--resume)",
+    EXIT_INTERRUPTED: "interrupted (SIGINT); finished episodes are kept (--resume)",
+    EXIT_TERMINATED: "terminated (SIGTERM); finished episodes are kept (--resume)",
+}
+"""Every exit status of the ``mjtestbed`` command and its meaning."""
+
+_DISK_FULL = {errno.ENOSPC, errno.EDQUOT}
+_TOO_MANY_FILES = {errno.EMFILE, errno.ENFILE}
+_CANNOT_WRITE = {errno.EROFS, errno.EACCES, errno.EPERM}
+
+
+def os_error_of(exc: BaseException) -> OSError | Exception | None:
+    """The OS-level error behind ``exc``: itself, its cause or its context (or None).
+
+    ``zmq.ZMQError`` counts too (it carries an ``errno`` but is not an ``OSError``).
+    """
+    seen: set[int] = set()
+    stack: list[BaseException | None] = [exc]
+    while stack:
+        e = stack.pop(0)
+        if e is None or id(e) in seen:
+            continue
+        seen.add(id(e))
+        if isinstance(e, OSError) or (
+            type(e).__name__ == "ZMQError" and isinstance(getattr(e, "errno", None), int)
+        ):
+            return e  # type: ignore[return-value]
+        stack += [e.__cause__, e.__context__]
+    return None
+
+
+def resource_error(
+    exc: BaseException, *, path: Path | str | None = None, what: str | None = None
+) -> ResourceError | None:
+    """The :class:`ResourceError` for a resource fault behind ``exc``, else None.
+
+    Args:
+        exc: the failure (an ``OSError``, or an error raised while handling one).
+        path: the file or folder being written, when known (named in the message; without it
+            a permission error is not taken for an unwritable output).
+        what: what was being done, for the message (``"writing the episode store"``).
+    """
+    os_exc = os_error_of(exc)
+    if os_exc is None:
+        return None
+    code = getattr(os_exc, "errno", None)
+    where = path if path is not None else getattr(os_exc, "filename", None)
+    doing = f" while {what}" if what else ""
+    if code in _DISK_FULL:
+        place = f" under {where}" if where else ""
+        return ResourceError(
+            f"disk full{place}{doing} ({errno.errorcode[code]}): free space there or choose "
+            "another --out, then rerun the same command with --resume (finished episodes are "
+            "kept)",
+            EXIT_DISK_FULL,
+        )
+    if code in _TOO_MANY_FILES:
+        soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+        if hard == resource.RLIM_INFINITY or hard > soft:
+            target = 4096 if hard == resource.RLIM_INFINITY else min(max(4096, soft * 2), hard)
+            fix = f"raise it with `ulimit -n {target}`"
+        else:
+            fix = f"ask for a hard limit above {hard} (`ulimit -Hn`)"
+        return ResourceError(
+            f"too many open files{doing} (limit {soft}): {fix}, or run with fewer --workers",
+            EXIT_TOO_MANY_FILES,
+        )
+    if code == errno.EADDRINUSE:
+        return ResourceError(
+            f"port already in use: {exc}; stop the program holding it or choose another port "
+            "(0 picks a free one)",
+            EXIT_PORT_IN_USE,
+        )
+    # EACCES/EPERM also come from reads: only a caller that was writing ``path`` says so.
+    if (code == errno.EROFS and where is not None) or (code in _CANNOT_WRITE and path is not None):
+        reason = "is on a read-only file system" if code == errno.EROFS else "is not writable"
+        return ResourceError(f"{where} {reason}{doing}: choose a writable --out", EXIT_CANNOT_WRITE)
+    return None
+
+
+def check_writable_dir(path: Path | str) -> None:
+    """Create ``path`` if needed and prove a file can be written in it.
+
+    Raises:
+        ResourceError: read-only file system, no permission, disk full, too many open files.
+    """
+    folder = Path(path)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / f".write-probe-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        err = resource_error(exc, path=folder, what="preparing the output folder")
+        if err is None:
+            raise
+        raise err from None
