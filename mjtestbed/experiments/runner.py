@@ -19,6 +19,7 @@ import os
 import signal
 import time
 from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,7 +35,9 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
-from mjtestbed.errors import ConfigError
+from mjtestbed.errors import ConfigError, WorkerError
+from mjtestbed.procs import Reaper, tie_to
+from mjtestbed.resources import check_writable_dir, resource_error
 
 log = logging.getLogger(__name__)
 
@@ -44,6 +47,9 @@ TaskFn = Callable[[dict[str, Any], int], dict[str, Any]]
 BACKENDS = ("local", "ray")
 EPISODES_FILE = "episodes.jsonl"
 _SEED_MASK = (1 << 53) - 1  # JSON-safe integers (IEEE doubles hold 53 bits exactly)
+INCOMPLETE = "incomplete last line: the run stopped while writing it"
+REPEATS = "repeats episode"
+_NOT_JSON = "not valid JSON"
 
 
 @dataclass(frozen=True)
@@ -93,63 +99,173 @@ def task_seed(root_seed: int, *path: int) -> int:
     return ((int(words[0]) << 32) | int(words[1])) & _SEED_MASK
 
 
+@dataclass(frozen=True)
+class CorruptLine:
+    """A line of ``episodes.jsonl`` that holds no usable record; its episode is rerun.
+
+    Attributes:
+        line: 1-based line number in the file.
+        reason: why it was refused (torn write, not JSON, not a record, checksum mismatch,
+            repeat of an earlier line).
+        text: the line's bytes (decoded leniently), kept in ``episodes.jsonl.corrupt``.
+    """
+
+    line: int
+    reason: str
+    text: str
+
+    @property
+    def repeat(self) -> bool:
+        """The line repeats an episode stored earlier in the file (which is kept)."""
+        return self.reason.startswith(REPEATS)
+
+
+def record_digest(record: dict[str, Any]) -> str:
+    """SHA-256 (first 16 hex digits) of a record's canonical JSON without its ``digest``."""
+    body = {k: v for k, v in record.items() if k != "digest"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()[:16]
+
+
 class EpisodeStore:
     """Append-only JSON-lines store of finished tasks (one record a line, fsync'd).
 
-    A record is ``{"key", "fingerprint", "seed", "params", "result", "wall_s"}``. A torn last
-    line (the process died mid-write) is ignored on load and overwritten by the next append.
+    A record is ``{"key", "fingerprint", "seed", "params", "result", "wall_s", "digest"}``;
+    ``digest`` (:func:`record_digest`) catches a line altered in place. :meth:`load` sets aside
+    every line that holds no usable record (a torn write from a killed run, bytes that are not
+    JSON, a checksum mismatch, a repeat of an episode already stored) in :attr:`corrupt`, by line
+    number, so its episode runs again; :meth:`open` then rewrites the file without them (moved to
+    ``episodes.jsonl.corrupt``), so each finished episode is stored exactly once.
     """
 
     def __init__(self, path: Path | str) -> None:
         self.path = Path(path)
+        self.corrupt: list[CorruptLine] = []
+        self._fh: Any = None
+
+    @property
+    def quarantine_path(self) -> Path:
+        """Where :meth:`open` moves the corrupt lines (``episodes.jsonl.corrupt``)."""
+        return self.path.with_name(self.path.name + ".corrupt")
 
     def load(self) -> dict[str, dict[str, Any]]:
-        """Records by key (the last record of a key wins); an absent file gives ``{}``."""
+        """Records by key (the first good record of a key); an absent file gives ``{}``.
+
+        Lines without a usable record are listed in :attr:`corrupt`, not raised.
+        """
         records: dict[str, dict[str, Any]] = {}
+        first_line: dict[str, int] = {}
+        self.corrupt = []
         if not self.path.is_file():
             return records
-        with self.path.open("rb") as fh:
-            data = fh.read()
+        data = self.path.read_bytes()
         lines = data.split(b"\n")
-        for i, line in enumerate(lines):
-            if not line.strip():
+        for i, raw in enumerate(lines):
+            if not raw.strip():
                 continue
-            try:
-                rec = json.loads(line)
-            except json.JSONDecodeError:
-                if i == len(lines) - 1:  # torn final line from an interrupted write
-                    log.warning("ignoring a torn last line in %s", self.path)
-                    continue
-                raise ConfigError(f"{self.path}: line {i + 1} is not valid JSON") from None
+            torn = i == len(lines) - 1  # no newline after it: the write never finished
+            rec, reason = _parse_record(raw)
+            if torn and (rec is not None or reason == _NOT_JSON):
+                rec, reason = None, INCOMPLETE
+            if rec is not None and rec["key"] in records:
+                key = rec["key"]
+                rec, reason = None, f"{REPEATS} {key!r} of line {first_line[key]}"
+            if rec is None:
+                text = raw.decode("utf-8", errors="replace")
+                self.corrupt.append(CorruptLine(i + 1, reason, text))
+                continue
             records[rec["key"]] = rec
+            first_line[rec["key"]] = i + 1
         return records
 
-    def _truncate_torn_tail(self) -> None:
-        if not self.path.is_file():
-            return
-        with self.path.open("rb+") as fh:
-            data = fh.read()
-            if data and not data.endswith(b"\n"):
-                fh.truncate(data.rfind(b"\n") + 1)
+    def report(self) -> None:
+        """Log one warning per corrupt line (file, line number, reason, consequence)."""
+        for c in self.corrupt:
+            then = "dropped, the episode stays stored once" if c.repeat else "its episode reruns"
+            log.warning("%s line %d: corrupt record (%s); %s", self.path, c.line, c.reason, then)
 
     def open(self) -> None:
-        """Prepare for appending (drops a torn last line)."""
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._truncate_torn_tail()
-        self._fh = self.path.open("ab")
+        """Prepare for appending: rewrite the file without its corrupt lines, if it has any.
+
+        Raises:
+            ResourceError: the folder cannot be written (read-only, no permission, disk full).
+        """
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            if self.path.is_file():
+                self.load()
+                if self.corrupt:
+                    self._rewrite_without_corrupt()
+            self._fh = self.path.open("ab")
+        except OSError as exc:
+            raise self._resource_error(exc, "opening") from None
+
+    def _rewrite_without_corrupt(self) -> None:
+        bad = {c.line for c in self.corrupt}
+        lines = self.path.read_bytes().split(b"\n")
+        kept = b"".join(ln + b"\n" for i, ln in enumerate(lines) if ln.strip() and i + 1 not in bad)
+        with self.quarantine_path.open("ab") as q:
+            for c in self.corrupt:
+                entry = {"file": self.path.name, "line": c.line, "reason": c.reason, "text": c.text}
+                q.write(json.dumps(entry, sort_keys=True).encode() + b"\n")
+            q.flush()
+            os.fsync(q.fileno())
+        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        with tmp.open("wb") as fh:
+            fh.write(kept)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, self.path)  # atomic: the file is the old one or the clean one
+        dir_fd = os.open(self.path.parent, os.O_RDONLY)
+        try:
+            os.fsync(dir_fd)
+        finally:
+            os.close(dir_fd)
 
     def append(self, record: dict[str, Any]) -> None:
-        """Write one record and flush it to disk before returning."""
-        self._fh.write(json.dumps(record, sort_keys=True).encode() + b"\n")
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
+        """Write one record (with its digest) and flush it to disk before returning.
+
+        Raises:
+            ResourceError: disk full, or the file cannot be written; what was written before
+                stays (a torn line is set aside on the next :meth:`open`).
+        """
+        line = json.dumps({**record, "digest": record_digest(record)}, sort_keys=True)
+        try:
+            self._fh.write(line.encode() + b"\n")
+            self._fh.flush()
+            os.fsync(self._fh.fileno())
+        except OSError as exc:
+            raise self._resource_error(exc, "writing") from None
+
+    def _resource_error(self, exc: OSError, doing: str) -> Exception:
+        err = resource_error(exc, path=self.path.parent, what=f"{doing} {self.path.name}")
+        return err if err is not None else exc
 
     def close(self) -> None:
-        """Close the file if it is open."""
-        fh = getattr(self, "_fh", None)
+        """Close the file if it is open (a close that fails on a full disk is not raised)."""
+        fh, self._fh = self._fh, None
         if fh is not None:
-            fh.close()
-            self._fh = None
+            try:
+                fh.close()
+            except OSError:
+                log.warning("closing %s failed", self.path, exc_info=True)
+
+
+def _parse_record(raw: bytes) -> tuple[dict[str, Any] | None, str]:
+    """One stored line as a record, or None and why it is not one."""
+    try:
+        rec = json.loads(raw)
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        return None, _NOT_JSON
+    if not isinstance(rec, dict):
+        return None, "not a JSON object"
+    if not isinstance(rec.get("key"), str):
+        return None, "field 'key' missing or not a string"
+    if "result" not in rec:
+        return None, "field 'result' missing"
+    digest = rec.get("digest")
+    if digest is not None and digest != record_digest(rec):
+        return None, "checksum mismatch (the line was altered after it was written)"
+    return rec, ""
 
 
 def default_workers() -> int:
@@ -160,9 +276,11 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
-def _ignore_sigint() -> None:
+def _init_worker(main_pid: int) -> None:
     # Workers leave Ctrl-C to the parent, which saves what finished and stops the pool.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # ...and die with the forkserver (their kernel parent) and with the run's main process.
+    tie_to(main_pid)
 
 
 def _call(fn: TaskFn, params: dict[str, Any], seed: int) -> tuple[dict[str, Any], float]:
@@ -229,10 +347,12 @@ def run_tasks(
     results: dict[str, dict[str, Any]] = {}
     store = EpisodeStore(Path(out_dir) / EPISODES_FILE) if out_dir is not None else None
     if store is not None:
+        check_writable_dir(store.path.parent)
         existing = store.load()
-        if existing and not resume:
+        if (existing or store.corrupt) and not resume:
             raise ConfigError(
-                f"{store.path} already holds {len(existing)} finished episode(s); pass --resume "
+                f"{store.path} already holds {len(existing)} finished episode(s) "
+                f"and {len(store.corrupt)} corrupt line(s); pass --resume "
                 "to finish that run, or choose another --out"
             )
         by_key = {t.key: t for t in tasks}
@@ -247,6 +367,7 @@ def run_tasks(
                     "changed, so use a fresh --out"
                 )
             results[key] = rec["result"]
+        store.report()
     pending = [t for t in tasks if t.key not in results]
     if limit is not None:
         pending = pending[: max(0, limit)]
@@ -304,26 +425,48 @@ def _run_pool(
     finish: Callable[[Task, dict[str, Any], float], None],
     tick: Callable[[], None],
 ) -> None:
-    # forkserver: MuJoCo, OpenMP and threads do not survive fork() reliably.
+    # forkserver: MuJoCo, OpenMP and threads do not survive fork() reliably. Its preload ties
+    # the forkserver to this process, and each worker to the forkserver and to this process, so
+    # nothing of the pool outlives the run however it ends (kill -9 included).
     ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["__main__", "mjtestbed.forkserver_guard"])
     pool = cf.ProcessPoolExecutor(
-        max_workers=min(workers, len(pending)), mp_context=ctx, initializer=_ignore_sigint
+        max_workers=min(workers, len(pending)),
+        mp_context=ctx,
+        initializer=_init_worker,
+        initargs=(os.getpid(),),
     )
     futures = {pool.submit(_call, fn, t.params, t.seed): t for t in pending}
+    done = 0
     try:
         for fut in cf.as_completed(futures):
             result, wall_s = fut.result()
             finish(futures[fut], result, wall_s)
+            done += 1
             tick()
-    except BaseException:
-        # Ctrl-C or a failing task: keep what finished (already on disk), stop the rest now.
+    except BaseException as exc:
+        # Ctrl-C, a failing task, a dead worker or a full disk: keep what finished (already on
+        # disk), stop the rest now.
+        codes = [p.exitcode for p in list(getattr(pool, "_processes", {}).values())]
         for fut in futures:
             fut.cancel()
         for proc in list(getattr(pool, "_processes", {}).values()):
             proc.terminate()
         pool.shutdown(wait=True, cancel_futures=True)
+        if isinstance(exc, BrokenProcessPool):
+            raise WorkerError(_worker_died(codes, done, len(pending))) from None
         raise
     pool.shutdown(wait=True)
+
+
+def _worker_died(exit_codes: list[int | None], done: int, pending: int) -> str:
+    signals = sorted({-c for c in exit_codes if c is not None and c < 0})
+    how = ", ".join(signal.Signals(n).name for n in signals if n in signal.valid_signals())
+    cause = f"killed by {how}" if how else "it crashed or was killed"
+    return (
+        f"a worker process died ({cause}) after {done} of {pending} episodes of this run; "
+        "the finished ones are saved: rerun the same command with --resume"
+    )
 
 
 def _run_ray(
@@ -340,11 +483,17 @@ def _run_ray(
         raise ConfigError("backend='ray' needs Ray: pip install 'mjtestbed[ray]'") from exc
     address = ray_address or os.environ.get("RAY_ADDRESS") or None
     started = False
+    reaper: Reaper | None = None
     if not ray.is_initialized():
-        if address:
+        if address:  # a cluster someone else runs: leave its processes alone
             ray.init(address=address, log_to_driver=False)
         else:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+            # The local instance's processes (GCS, raylet, agents) are children of this one;
+            # its agents would outlive a killed driver, so a guard kills them should it die.
+            import psutil
+
+            reaper = Reaper([p.pid for p in psutil.Process().children(recursive=True)])
         started = True
     remote = ray.remote(num_cpus=1, max_retries=0)(_call)
     refs = {remote.remote(fn, t.params, t.seed): t for t in pending}
@@ -363,6 +512,8 @@ def _run_ray(
     finally:
         if started:
             ray.shutdown()
+        if reaper is not None:
+            reaper.close()
 
 
 def ordered_records(out_dir: Path | str) -> list[dict[str, Any]]:

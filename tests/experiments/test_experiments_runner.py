@@ -99,9 +99,13 @@ def test_store_keeps_records_by_key(tmp_path):
     store.append({"key": "b", "result": {"v": 2}})
     store.close()
     assert {k: r["result"]["v"] for k, r in store.load().items()} == {"a": 1, "b": 2}
-    (tmp_path / "bad.jsonl").write_text('not json\n{"key": "a"}\n')
-    with pytest.raises(ConfigError, match="line 1 is not valid JSON"):
-        EpisodeStore(tmp_path / "bad.jsonl").load()
+    (tmp_path / "bad.jsonl").write_text('not json\n{"key": "a", "result": {}}\n{"key": "b"')
+    bad = EpisodeStore(tmp_path / "bad.jsonl")
+    assert list(bad.load()) == ["a"]  # corrupt lines are set aside by number, never raised
+    assert [(c.line, c.reason) for c in bad.corrupt] == [
+        (1, "not valid JSON"),
+        (3, "not valid JSON"),
+    ]
 
 
 def test_runner_rejects_bad_arguments(cfg_b):
