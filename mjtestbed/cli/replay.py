@@ -14,6 +14,7 @@ import typer
 from rich.console import Console
 
 from mjtestbed.errors import ConfigError
+from mjtestbed.procs import die_with_parent
 
 
 def rerun_binary() -> str:
@@ -85,7 +86,8 @@ def replay(
 ) -> None:
     """Verify a recording and open it in the rerun viewer.
 
-    The same as running: rerun FILE. With --check, only verify it (headless machines, CI).
+    The same as running: rerun FILE (the command returns when the viewer closes). With --check,
+    only verify it (headless machines, CI).
     """
     from mjtestbed.recording import read_manifests
 
@@ -104,5 +106,18 @@ def replay(
             f"use `rerun {path}` on a machine with a screen, or --check",
             highlight=False,
         )
-    # The viewer is a separate process: start it and return, like `rerun FILE` would.
-    subprocess.Popen([rerun_binary(), str(path)], start_new_session=True)
+        return
+    # The viewer is this command's child, like `rerun FILE`: it runs until its window is closed
+    # and dies with this command however the command ends (no viewer is ever left behind).
+    viewer = subprocess.Popen([rerun_binary(), str(path)], preexec_fn=die_with_parent)
+    try:
+        code = viewer.wait()
+    except KeyboardInterrupt:
+        viewer.terminate()
+        try:
+            viewer.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            viewer.kill()
+        raise typer.Exit(130) from None
+    if code != 0:
+        raise typer.Exit(code)

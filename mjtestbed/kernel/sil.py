@@ -40,6 +40,7 @@ from mjtestbed.errors import ConfigError, PhysicsError
 from mjtestbed.icd import EntityTelemetry, SutCommand, TelemetryPacket, TelemetrySource
 from mjtestbed.kernel.backends import DriveCommand, Pose2D, VehicleState
 from mjtestbed.kernel.config import EpisodeConfig, parse_config
+from mjtestbed.procs import die_with_parent
 
 if TYPE_CHECKING:
     from mjtestbed.transport.dis import DisBridge, DisSettings
@@ -435,7 +436,10 @@ class SilSession:
             self.physics,
         ]
         env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "disable"))
-        self._runner = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True, env=env)
+        # die_with_parent: the runner never outlives this session, however the session ends
+        self._runner = subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, text=True, env=env, preexec_fn=die_with_parent
+        )
         assert self._runner.stdout is not None
         while True:
             line = self._runner.stdout.readline()
