@@ -326,7 +326,7 @@ def decoder(cls: type[_M]) -> Callable[[bytes | bytearray | memoryview | str], A
 
 
 def build(cls: type[_M], fields: Mapping[str, Any]) -> Any:
-    """Validate Python values (dicts, tuples, enum members or their strings) into a struct.
+    """Validate Python values (dicts or the models' instances, tuples, enums or their strings).
 
     The values are checked by the same rules as ``cls(**fields)``, without the datagram size
     limit (a large manifest is sent in parts).
@@ -335,7 +335,7 @@ def build(cls: type[_M], fields: Mapping[str, Any]) -> Any:
         pydantic.ValidationError: the error the model raises for these values.
     """
     struct = struct_type(cls)
-    data = dict(fields)
+    data = {k: _plain(v) for k, v in fields.items()}
     if issubclass(cls, Message):
         data.setdefault("schema_version", icd.SCHEMA_VERSION)
     try:
@@ -345,6 +345,18 @@ def build(cls: type[_M], fields: Mapping[str, Any]) -> Any:
     except (msgspec.MsgspecError, ValidationError, ValueError, TypeError):
         pass
     return _disagree(cls, cls.model_validate(data, context={"unbounded": True}))
+
+
+def _plain(value: Any) -> Any:
+    """Model instances (a field's, or a list's items) as dicts; other values as they are.
+
+    Only the models' own instances: any other object is refused, as the strict models do.
+    """
+    if isinstance(value, BaseModel):
+        return value.model_dump()
+    if type(value) in (list, tuple) and value and isinstance(value[0], BaseModel):
+        return [v.model_dump() if isinstance(v, BaseModel) else v for v in value]
+    return value
 
 
 def encode(msg: Any) -> bytes:

@@ -240,3 +240,12 @@ def test_generated_structs_mirror_the_models_fields_and_defaults():
     m = icd_fast.build(ScenarioManifest, json.loads(example_manifest(2).to_json_bytes()))
     e = m.entities[0]
     assert type(e).__name__ == "EntityStateStruct" and e.kind.value == "TRACKED_VEHICLE"
+
+
+def test_build_takes_the_models_instances_as_the_models_do(caplog):
+    m = example_manifest(5)
+    fields = {name: getattr(m, name) for name in ScenarioManifest.model_fields}
+    assert icd_fast.build(ScenarioManifest, fields).to_model() == m
+    with pytest.raises(ValidationError, match="world_bounds"):
+        icd_fast.build(ScenarioManifest, {**fields, "world_bounds": m.environment})
+    assert "fast path refused" not in caplog.text
