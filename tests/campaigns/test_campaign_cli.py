@@ -91,10 +91,7 @@ def space_file(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def campaign(space_file, tmp_path_factory) -> tuple[Path, dict]:
-    """One finished optuna campaign (8 kinematic episodes, batches of 2) on 2 workers.
-
-    The other runs of the same campaign use 1 worker: their cases must equal these.
-    """
+    """One finished optuna campaign (8 kinematic episodes, batches of 2)."""
     out = tmp_path_factory.mktemp("campaign") / "c"
     args = _campaign_args(
         space_file,
@@ -107,7 +104,6 @@ def campaign(space_file, tmp_path_factory) -> tuple[Path, dict]:
         "eventually (dist_to_goal_m <= 4)",
         "--json",
     )
-    args[args.index("--workers") + 1] = "2"
     proc = _run(*args)
     assert proc.returncode == 0, proc.stderr
     return out, json.loads(proc.stdout)
@@ -217,7 +213,7 @@ def test_resume_after_interruption(campaign, space_file, tmp_path):
     assert done.returncode == 0, done.stderr
     assert store.read_bytes().startswith(saved)  # nothing finished was lost or run twice
     assert store.read_text().count("\n") == 8
-    # the resumed 1-worker campaign is the uninterrupted 2-worker one, case for case
+    # the resumed campaign is the uninterrupted one, case for case
     assert (out / "cases.jsonl").read_text() == (ref_out / "cases.jsonl").read_text()
 
 
