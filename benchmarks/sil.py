@@ -210,6 +210,38 @@ def _slow_reader(port_out: Any, count: Any, stop_flag: Any) -> None:
     sock.close()
 
 
+def send_cost(n: int, count: int = 300) -> dict[str, Any]:
+    """Time spent in ``send`` per manifest: to a listener that never reads (its buffer is full
+    after a few manifests) against one that nobody listens to. Equal costs mean the sender
+    never waits for a listener."""
+    base = icd_fast.decode(ScenarioManifest, kernel_manifest(n).to_json_bytes())
+    data = icd_fast.encode(base)
+    stuck = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    stuck.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 65536)
+    stuck.bind(("127.0.0.1", 0))
+    free = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    free.bind(("127.0.0.1", 0))
+    nobody = free.getsockname()[1]
+    free.close()
+    out: dict[str, Any] = {"entities": len(base.entities)}
+    try:
+        for name, port in (("never_reads", stuck.getsockname()[1]), ("nobody", nobody)):
+            with ManifestPublisher(("127.0.0.1", port), rate_hz=1000) as pub:
+                cost = []
+                for _ in range(count):
+                    t = time.perf_counter()
+                    pub.send_bytes(data, base)
+                    cost.append((time.perf_counter() - t) * 1e3)
+                out[name] = {
+                    "mean_ms": float(np.mean(cost)),
+                    "p99_ms": float(np.percentile(cost, 99)),
+                    "send_errors": pub.stats.send_errors,
+                }
+    finally:
+        stuck.close()
+    return out
+
+
 def backpressure(n: int, rate: float, duration: float, physics: str) -> dict[str, Any]:
     """The kernel's late ticks with and without a listener that reads too slowly."""
     listen, lport = start_listen()
@@ -263,6 +295,7 @@ def main() -> None:
             for codec in ("fast", "pydantic")
         ]
     if "backpressure" not in args.skip:
+        results["send_cost"] = [send_cost(n) for n in args.entities]
         results["backpressure"] = backpressure(
             min(args.entities), args.rate, duration / 2, args.physics
         )
@@ -298,6 +331,12 @@ def main() -> None:
                 f"  {r['entities']:>8} {r['codec']:>9} {r['parts_per_manifest']:>5.0f} "
                 f"{r['lost']:>5} {r['p50_ms']:>8.3f} {r['p99_ms']:>8.3f}  (max {r['max_ms']:.3f})"
             )
+    for c in results.get("send_cost", []):
+        print(
+            f"send cost per manifest, {c['entities']} entities: to a listener that never reads "
+            f"{c['never_reads']['mean_ms']:.3f} ms (p99 {c['never_reads']['p99_ms']:.3f}), to "
+            f"nobody {c['nobody']['mean_ms']:.3f} ms (p99 {c['nobody']['p99_ms']:.3f})"
+        )
     if "backpressure" in results:
         b = results["backpressure"]
         print(
