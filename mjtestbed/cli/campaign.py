@@ -11,10 +11,14 @@ import typer
 from rich.console import Console
 
 from mjtestbed.cli.options import (
+    BBOX_CRS_HELP,
+    BBOX_HELP,
     SUT_CMD_HELP,
     SUT_CONNECT_HELP,
     SUT_DEADLINE_HELP,
     SUT_ENDPOINT_HELP,
+    TERRAIN_FILE_HELP,
+    ao_terrain,
     parse_set,
     sut_link_of,
 )
@@ -81,11 +85,16 @@ def run(
     sut_connect_timeout: Annotated[
         float, typer.Option("--sut-connect-timeout", help=SUT_CONNECT_HELP)
     ] = 10.0,
+    terrain_file: Annotated[
+        Path | None, typer.Option("--terrain-file", help=TERRAIN_FILE_HELP)
+    ] = None,
+    bbox: Annotated[str | None, typer.Option("--bbox", help=BBOX_HELP)] = None,
+    bbox_crs: Annotated[str, typer.Option("--bbox-crs", help=BBOX_CRS_HELP)] = "lonlat",
 ) -> None:
     """Run a campaign: sample the space, run the episodes, score the STL requirements."""
     from pydantic import ValidationError
 
-    from mjtestbed.campaigns.campaign import CampaignSettings, run_campaign
+    from mjtestbed.campaigns.campaign import CampaignSettings
     from mjtestbed.campaigns.space import resolve_space_path
     from mjtestbed.icd import format_validation_error
     from mjtestbed.sut.remote import close_worker_suts
@@ -97,6 +106,7 @@ def run(
     if workers is not None and workers < 1:
         raise ConfigError(f"--workers={workers} is below 1")
     link = sut_link_of(sut_cmd, sut_endpoint, sut_deadline, sut_connect_timeout, sut=sut)
+    ao = ao_terrain(terrain_file, bbox, bbox_crs)
     try:
         settings = CampaignSettings(
             method=method,
@@ -113,8 +123,9 @@ def run(
         raise ConfigError(f"campaign options: {format_validation_error(exc)}") from None
     out_dir = out if out is not None else Path("out") / "campaigns" / resolve_space_path(space).stem
     try:
-        summary = run_campaign(
+        summary = _run_campaign(
             space,
+            ao,
             settings,
             out_dir,
             resume=resume,
@@ -150,6 +161,27 @@ def run(
     for mode, n in summary["modes"].items():
         con.print(f"  {n:5d}  {mode}")
     con.print(f"report: {out_dir / 'report.md'}")
+
+
+def _run_campaign(space: str, ao: dict | None, settings, out_dir: Path, **run_options):
+    """``run_campaign``, with ``--terrain-file/--bbox`` as fixed overrides of every case."""
+    from mjtestbed.campaigns.campaign import run_campaign
+
+    if ao is None:
+        return run_campaign(space, settings, out_dir, **run_options)
+    return campaign_on_ao(space, ao, settings, out_dir).run(**run_options)
+
+
+def campaign_on_ao(space: str, ao: dict, settings, out_dir: Path):
+    """The :class:`Campaign` of a space whose every case runs on the AO of ``ao_terrain``."""
+    from mjtestbed.campaigns.campaign import Campaign
+    from mjtestbed.campaigns.space import load_space
+
+    loaded, path = load_space(space)
+    extra = {"terrain.preset": None, "terrain.procedural": None, "terrain.size": None}
+    extra.update({f"terrain.{k}": v for k, v in ao.items()})
+    loaded = loaded.model_copy(update={"overrides": {**loaded.overrides, **extra}})
+    return Campaign(loaded, path, settings, out_dir)
 
 
 def register(root: typer.Typer) -> None:

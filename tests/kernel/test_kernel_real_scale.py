@@ -70,7 +70,7 @@ def test_the_5_km_ao_runs_in_mujoco_on_a_paged_heightfield():
     assert summary.outcome is EpisodeOutcome.TIMEOUT
 
 
-def test_experiments_a_and_b_take_an_ao_from_the_cli(tmp_path):
+def test_experiments_a_and_b_take_an_ao(tmp_path):
     b = _cli("experiment", "b", "--runs", "1", "--physics", "kinematic", "--workers", "1",
              "--terrain-file", str(DEM), "--bbox", BBOX, "--no-progress", "--json",
              "--out", str(tmp_path / "b"), tmp_path=tmp_path)  # fmt: skip
@@ -79,13 +79,29 @@ def test_experiments_a_and_b_take_an_ao_from_the_cli(tmp_path):
     assert ao["name"] == "jacksboro_fault_dem" and ao["crs"] == "EPSG:4326"
     assert ao["bbox"] == [float(v) for v in BBOX.split(",")] and ao["bbox_crs"] == "lonlat"
     assert 4.8 < ao["size_km"][0] < 5.1 and 4.8 < ao["size_km"][1] < 5.1
-    a = _cli("experiment", "a", "--runs", "50", "--physics", "kinematic", "--workers", "1",
-             "--terrain-file", str(DEM), "--bbox", BBOX, "--no-progress", "--json",
-             "--out", str(tmp_path / "a"), tmp_path=tmp_path)  # fmt: skip
-    assert a.returncode == 0, a.stderr
-    res = json.loads(a.stdout)
+    from mjtestbed.experiments.a import run_a
+    from mjtestbed.experiments.config import load_experiment_config, parse_experiment_config
+
+    a_cfg = load_experiment_config("a", None)
+    ao_t = ao_terrain(DEM, BBOX, "lonlat")
+    terrain = {**a_cfg.terrain.model_dump(), **ao_t}
+    a_cfg = parse_experiment_config("a", {**a_cfg.model_dump(mode="json"), "runs": 50,
+                                          "terrain": terrain})  # fmt: skip
+    res = run_a(a_cfg, physics="kinematic", progress=False)
     assert res["ao"]["name"] == "jacksboro_fault_dem" and res["terrain"]["file"] == str(DEM)
     assert res["terrain_aware"]["invalid"] == 0 and res["terrain_aware"]["n"] == 50
+
+
+def test_campaign_cases_run_on_the_ao(tmp_path):
+    from mjtestbed.campaigns.campaign import CampaignSettings
+    from mjtestbed.cli.campaign import campaign_on_ao
+
+    camp = campaign_on_ao("supply_run", ao_terrain(DEM, BBOX, "lonlat"),
+                          CampaignSettings(budget=1), tmp_path)  # fmt: skip
+    task, _ = camp.task(0, np.full(camp.space.dims, 0.5))
+    terrain = task.params["episode"]["terrain"]
+    assert terrain["file"] == str(DEM) and terrain["bbox"] == [float(v) for v in BBOX.split(",")]
+    assert terrain["procedural"] is None and terrain["preset"] is None
 
 
 @pytest.mark.parametrize(
