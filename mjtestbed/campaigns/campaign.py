@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import math
 from pathlib import Path
 from typing import Any, Literal
@@ -20,7 +21,17 @@ from mjtestbed.campaigns.evaluate import campaign_task, compile_requirements
 from mjtestbed.campaigns.methods import Method, _Design, first_violation, make_method, search
 from mjtestbed.campaigns.space import ScenarioSpace, base_episode, check_space, episode_dict
 from mjtestbed.errors import ConfigError
-from mjtestbed.experiments.runner import EPISODES_FILE, EpisodeStore, Task, run_tasks, task_seed
+from mjtestbed.experiments.runner import (
+    EPISODES_FILE,
+    EpisodeStore,
+    Task,
+    corrupt_lines,
+    run_tasks,
+    task_seed,
+    write_jsonl_atomic,
+)
+
+log = logging.getLogger(__name__)
 
 CASES_FILE = "cases.jsonl"
 SUMMARY_FILE = "summary.json"
@@ -240,9 +251,13 @@ class Campaign:
         from mjtestbed.campaigns.report import write_report
 
         rows = self.rows()
-        with (self.out_dir / CASES_FILE).open("w", encoding="utf-8") as fh:
-            for row in rows:
-                fh.write(json.dumps(row, sort_keys=True) + "\n")
+        cases = self.out_dir / CASES_FILE
+        for bad in corrupt_lines(cases):  # left by a killed or corrupted run: rebuilt below
+            log.warning(
+                "%s line %d: corrupt record (%s); rewritten from %s", cases, bad.line, bad.reason,
+                EPISODES_FILE,
+            )  # fmt: skip
+        write_jsonl_atomic(cases, rows)
         for row, c in zip(rows, self.cases, strict=True):
             info = {
                 "index": row["index"],

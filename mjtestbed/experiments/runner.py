@@ -520,3 +520,50 @@ def ordered_records(out_dir: Path | str) -> list[dict[str, Any]]:
     """The records of ``out_dir/episodes.jsonl`` sorted by key (for inspection and reports)."""
     recs = EpisodeStore(Path(out_dir) / EPISODES_FILE).load()
     return [recs[k] for k in sorted(recs)]
+
+
+def corrupt_lines(path: Path | str) -> list[CorruptLine]:
+    """The lines of a JSON-lines file that are not a JSON object (torn, garbled); [] if absent.
+
+    For derived files such as a campaign's ``cases.jsonl``, which are rewritten whole from the
+    episode store: the caller reports these lines, then rewrites the file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        return []
+    lines = path.read_bytes().split(b"\n")
+    bad = []
+    for i, raw in enumerate(lines):
+        if not raw.strip():
+            continue
+        try:
+            ok = isinstance(json.loads(raw), dict)
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            ok = False
+        if not ok or i == len(lines) - 1:
+            why = INCOMPLETE if i == len(lines) - 1 else "not a JSON object"
+            bad.append(CorruptLine(i + 1, why, raw.decode("utf-8", errors="replace")))
+    return bad
+
+
+def write_jsonl_atomic(path: Path | str, rows: Iterable[dict[str, Any]]) -> None:
+    """Write one JSON object a line to ``path`` atomically: the old file or the whole new one.
+
+    Raises:
+        ResourceError: disk full or the folder cannot be written.
+    """
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with tmp.open("wb") as fh:
+            for row in rows:
+                fh.write(json.dumps(row, sort_keys=True).encode() + b"\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        err = resource_error(exc, path=path.parent, what=f"writing {path.name}")
+        if err is None:
+            raise
+        raise err from None

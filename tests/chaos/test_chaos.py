@@ -227,3 +227,28 @@ def test_sil_runner_dies_with_a_killed_session_and_a_killed_runner_ends_it():
         os.kill(session.processes("mjtestbed.kernel.sil")[0].pid, signal.SIGKILL)
         code, err = _finish(session, timeout=60)  # ends at once, not after --duration
         assert code == 0 and "the physics runner exited" in err, err
+
+
+def test_campaign_cases_and_episodes_corrupted_are_reported_and_rebuilt(tmp_path):
+    def campaign(out: Path, *extra: str) -> str:
+        args = ["campaign", "run", "supply_run", "--budget", "4", "--physics", "kinematic"]
+        code, err = _finish(_run([*args, "--out", str(out), "--no-progress", *extra]))
+        assert code == 0, err
+        return " ".join(err.split())
+
+    ref = tmp_path / "ref"
+    campaign(ref, "--workers", "2")
+    out = tmp_path / "run"
+    shutil.copytree(ref, out)
+    cases = (out / "cases.jsonl").read_bytes().split(b"\n")[:-1]
+    cases[1] = b"\x00garbage" + cases[1][8:]  # line 2: not JSON
+    (out / "cases.jsonl").write_bytes(b"\n".join(cases)[:-20])  # line 4: torn
+    store = out / "episodes.jsonl"
+    store.write_bytes(store.read_bytes()[:-30])  # line 4: torn
+    err = campaign(out, "--workers", "1", "--resume")
+    assert "episodes.jsonl line 4: corrupt record (incomplete last line" in err, err
+    assert "cases.jsonl line 2: corrupt record (not a JSON object)" in err, err
+    assert "cases.jsonl line 4: corrupt record (incomplete last line" in err, err
+    assert (out / "cases.jsonl").read_bytes() == (ref / "cases.jsonl").read_bytes()
+    keys = stored_keys(out)
+    assert sorted(keys) == sorted(set(keys)) == sorted(stored_keys(ref))
