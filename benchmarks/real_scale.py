@@ -11,8 +11,9 @@ Stages (all by default; pick with ``--stage``):
   steps/s, pages, the MuJoCo model + data bytes and the AO's own bytes.
 * ``episode``: ticks/s of the shipped real-scale supply run (5 km AO, kinematic) against the
   shipped 160 m supply run, in the same process.
+* ``mujoco``: the same real-scale run to its end in MuJoCo on the paged heightfield (minutes).
 
-Usage: ``MUJOCO_GL=disable python benchmarks/real_scale.py [--stage read|paging|episode]``.
+Usage: ``MUJOCO_GL=disable python benchmarks/real_scale.py [--stage read|paging|episode|mujoco]``.
 """
 
 from __future__ import annotations
@@ -156,9 +157,25 @@ def stage_episode() -> None:
           f"{burnt:.2f} L burnt ({burnt / real.distance_m * 1000:.2f} L/km)")  # fmt: skip
 
 
+def stage_mujoco() -> None:
+    from mjtestbed.kernel import load_config, run_episode
+
+    cfg = load_config(ROOT / "experiments" / "supply_run_real_scale.toml")
+    cfg = cfg.override({"backend": "mujoco"})
+    t0 = time.perf_counter()
+    s = run_episode(cfg, 2)
+    wall = time.perf_counter() - t0
+    burnt = cfg.logistics.litres(s.burn_total_pct)
+    print("[mujoco] the 5 km real-scale AO, seed 2, paged 256² window")
+    print(f"  {s.outcome.value}: {s.ticks} ticks ({s.sim_time_s:.0f} s simulated), "
+          f"{s.distance_m:.0f} m, {burnt:.2f} L burnt, {s.hull_collisions} hull collisions; "
+          f"{wall:.0f} s wall = {s.ticks / wall:.0f} ticks/s "
+          f"({s.sim_time_s / wall:.1f}x real time)")  # fmt: skip
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--stage", choices=("read", "paging", "episode"), default=None)
+    p.add_argument("--stage", choices=("read", "paging", "episode", "mujoco"), default=None)
     p.add_argument("--drive-s", type=float, default=20.0, help="simulated seconds per AO")
     args = p.parse_args()
     if args.stage in (None, "read"):
@@ -167,6 +184,8 @@ def main() -> None:
         stage_paging(args.drive_s)
     if args.stage in (None, "episode"):
         stage_episode()
+    if args.stage in (None, "mujoco"):
+        stage_mujoco()
 
 
 if __name__ == "__main__":
