@@ -17,6 +17,7 @@ from mjtestbed.errors import ConfigError
 from mjtestbed.logistics.constraints import ConstraintConfig
 from mjtestbed.logistics.manager import LogisticsConfig as _ManagerLogisticsConfig
 from mjtestbed.paths import data_dir
+from mjtestbed.terrain.ao import DEFAULT_MAX_MEMORY_MB
 from mjtestbed.terrain.geo import GeoConfig
 from mjtestbed.terrain.mobility import MobilityConfig
 from mjtestbed.terrain.presets import TerrainPreset
@@ -80,7 +81,7 @@ class TerrainConfig(BaseModel):
         None, gt=0, description="Resample the AO to this uniform analysis cell size, m."
     )
     max_memory_mb: float = Field(
-        4096.0,
+        DEFAULT_MAX_MEMORY_MB,
         gt=0,
         description="Refuse an AO whose estimated grid and analysis memory exceeds this, MB.",
     )
@@ -127,7 +128,7 @@ _AO_DEFAULTS = {
     "bbox_crs": "lonlat",
     "window": None,
     "resample_m": None,
-    "max_memory_mb": 4096.0,
+    "max_memory_mb": DEFAULT_MAX_MEMORY_MB,
     "physics_window_posts": None,
 }
 

@@ -223,9 +223,3 @@ class HeightfieldPager:
         self.events.append(PageEvent(float(time_s), self.index, new))  # type: ignore[arg-type]
         self.index, self.field = new, field
         return True
-
-    @property
-    def window_bytes(self) -> int:
-        """Bytes of the window's arrays (hfield data, elevation, nodata); not the AO's."""
-        n = self.posts * self.posts
-        return n * (4 + 4 + 4 + 1)
