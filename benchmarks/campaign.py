@@ -38,7 +38,7 @@ HERE = Path(__file__).resolve().parent
 SPACE = HERE / "campaign_space.toml"
 OUT = HERE.parent / "experiments" / "results" / "campaigns" / "benchmark"
 CACHE = HERE.parent / "out" / "benchmarks" / "campaign"
-FINE_TOP_PCT, FINE_STEP, COARSE_STEP, BURN_CELLS = 3.0, 0.1, 1.0, 14
+FINE_TOP_PCT, FINE_STEP, COARSE_STEP, BURN_CELLS = 3.0, 0.1, 2.0, 10
 METHODS = (
     ("random", {}),
     ("optuna-tpe", {"batch": 1, "startup": 5}),
