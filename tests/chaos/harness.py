@@ -122,6 +122,14 @@ class Run:
         fs = {p.pid for p in self.processes("multiprocessing.forkserver") if p.ppid == self.pid}
         return [p for p in self.processes("multiprocessing.forkserver") if p.ppid in fs]
 
+    def sut_processes(self) -> list[Proc]:
+        """Live SUT processes (the reference Python client; the CLI's own command line names
+        it in ``--sut-cmd``, so the match is on the program run, not a substring)."""
+        return [
+            p for p in self.processes(SUT_CLIENT.name)
+            if p.pid != self.pid and p.cmd.split(" ")[1:2] == [str(SUT_CLIENT)]
+        ]  # fmt: skip
+
     @property
     def pid(self) -> int:
         """The CLI's pid."""
@@ -275,7 +283,7 @@ def hit(run: Run, fault: Fault, out: Path, timeout: float = 120) -> str | None:
             :1
         ]
     elif fault.target == "sut":
-        victims = [p.pid for p in run.processes(SUT_CLIENT.name)][:1]
+        victims = [p.pid for p in run.sut_processes()][:1]
     else:
         raise ValueError(fault.target)
     if not victims:
