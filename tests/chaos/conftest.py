@@ -26,6 +26,10 @@ def pytest_addoption(parser: pytest.Parser) -> None:
         "--chaos-faults", type=int, default=CHAOS_FAULTS,
         help=f"Process faults of the schedule (default {CHAOS_FAULTS}; each costs two runs).",
     )  # fmt: skip
+    group.addoption(
+        "--chaos-ray", action="store_true",
+        help="Also kill a sweep on a local Ray with SIGKILL (starting Ray costs ~30 s).",
+    )  # fmt: skip
 
 
 def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:

@@ -252,3 +252,17 @@ def test_campaign_cases_and_episodes_corrupted_are_reported_and_rebuilt(tmp_path
     assert (out / "cases.jsonl").read_bytes() == (ref / "cases.jsonl").read_bytes()
     keys = stored_keys(out)
     assert sorted(keys) == sorted(set(keys)) == sorted(stored_keys(ref))
+
+
+def test_local_ray_started_by_a_killed_run_is_reaped(request, reference, tmp_path):
+    if not request.config.getoption("--chaos-ray"):
+        pytest.skip("starting Ray costs ~30 s: pytest tests/chaos --chaos-ray")
+    pytest.importorskip("ray")
+    out = tmp_path / "run"
+    run = _run(b_args(out, "--backend", "ray"))
+    assert hit(run, Fault("parent", "SIGKILL", 1, 0.05), out, timeout=300) is not None
+    assert len(run.seen) > 3  # GCS, raylet, agents and workers were seen
+    code, _ = _finish(run)  # none of them is left
+    assert code == -9
+    _check_store(out, reference)
+    _resume_identical(out, reference)
