@@ -65,6 +65,7 @@ class TerrainField:
         config = config or PhysicsConfig()
         source = hm
         if config.physics_cell_size_m is not None:
+            _check_fixed_map_fits(hm, config.physics_cell_size_m)
             try:
                 hm = hm.resample(config.physics_cell_size_m)
             except TerrainError as exc:
@@ -141,6 +142,25 @@ class TerrainField:
         cx, cy = self.center_xy_m
         rx, ry = self.half_size_m
         return abs(x - cx) <= rx - margin_m and abs(y - cy) <= ry - margin_m
+
+
+FIXED_MAP_MAX_MB = 2048.0
+"""Largest estimated memory of a whole-map hfield (resample + data), MB; beyond it, page."""
+_FIXED_MAP_BYTES_PER_POST = 30  # resample coordinates (2 x 8 B), elevation, data, nodata
+
+
+def _check_fixed_map_fits(hm: Heightmap, cell_size_m: float) -> None:
+    """Refuse, before allocating, a whole-map hfield that would need over FIXED_MAP_MAX_MB."""
+    w, h = hm.size_m
+    posts = (round(w / cell_size_m) + 1) * (round(h / cell_size_m) + 1)
+    need_mb = posts * _FIXED_MAP_BYTES_PER_POST / 1e6
+    if need_mb > FIXED_MAP_MAX_MB:
+        raise PhysicsError(
+            f"physics_cell_size_m={cell_size_m:g}: the whole {w / 1000:.3g} x {h / 1000:.3g} km "
+            f"map in one hfield is {posts:,} posts, about {need_mb:,.0f} MB (over "
+            f"{FIXED_MAP_MAX_MB:g}); page it (terrain.physics_window_posts, "
+            "mjtestbed.physics.paging) or use a coarser cell"
+        )
 
 
 @dataclass(eq=False)

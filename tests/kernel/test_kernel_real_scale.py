@@ -128,3 +128,13 @@ def test_ao_flags_are_checked_before_anything_runs():
         ao_terrain(DEM, BBOX, "utm")
     with pytest.raises(ConfigError, match=r"--terrain-file 'nope.tif' does not exist"):
         ao_terrain("nope.tif", BBOX, "lonlat")
+
+
+def test_mujoco_pages_a_large_ao_by_itself():
+    from mjtestbed.kernel.mujoco_backend import MujocoBackend
+    from mjtestbed.kernel.scenario import build_scenario
+    from mjtestbed.physics.paging import DEFAULT_WINDOW_POSTS
+
+    cfg = load_config(REAL_SCALE).override({"terrain.physics_window_posts": None})
+    backend = MujocoBackend.from_config(cfg, build_scenario(cfg, 2))
+    assert backend.window_posts == DEFAULT_WINDOW_POSTS  # 5 km at 0.4 m > 1024 posts a side

@@ -96,3 +96,12 @@ def test_pager_refuses_what_it_cannot_follow(ao):
     raised = void.elevation_m - void.heightmap.elevation_m
     nod = void.heightmap.nodata
     assert nod.any() and (raised[nod] > 2.0).all() and (raised[~nod] == 0.0).all()
+
+
+def test_a_whole_map_too_large_for_one_hfield_is_refused_before_allocating():
+    big = Heightmap.from_array(np.zeros((201, 201), np.float32), 25.0)  # 5 km on 25 m posts
+    with pytest.raises(
+        PhysicsError,
+        match=r"whole 5 x 5 km map in one hfield is 156,275,001 posts, about 4,688 MB .* page it",
+    ):
+        PhysicsWorld(big, [], config=PhysicsConfig(physics_cell_size_m=0.4), settle=False)
