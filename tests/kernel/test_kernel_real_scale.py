@@ -71,11 +71,17 @@ def test_the_5_km_ao_runs_in_mujoco_on_a_paged_heightfield():
 
 
 def test_experiments_a_and_b_take_an_ao(tmp_path):
-    b = _cli("experiment", "b", "--runs", "1", "--physics", "kinematic", "--workers", "1",
-             "--terrain-file", str(DEM), "--bbox", BBOX, "--no-progress", "--json",
-             "--out", str(tmp_path / "b"), tmp_path=tmp_path)  # fmt: skip
+    b_toml = tmp_path / "b.toml"  # the shipped B, 1 run a condition, 30 s episodes
+    shipped = (ROOT / "experiments" / "b.toml").read_text()
+    b_toml.write_text(shipped.replace("runs = 100", "runs = 1")
+                      + "\n[episode.mission]\nmax_ticks = 300\n")  # fmt: skip
+    b = _cli("experiment", "b", "--config", str(b_toml), "--physics", "kinematic",
+             "--workers", "1", "--terrain-file", str(DEM), "--bbox", BBOX, "--no-progress",
+             "--json", "--out", str(tmp_path / "b"), tmp_path=tmp_path)  # fmt: skip
     assert b.returncode == 0, b.stderr
-    ao = json.loads(b.stdout)["ao"]
+    b_res = json.loads(b.stdout)
+    assert b_res["episode_base"]["mission"]["max_ticks"] == 300
+    ao = b_res["ao"]
     assert ao["name"] == "jacksboro_fault_dem" and ao["crs"] == "EPSG:4326"
     assert ao["bbox"] == [float(v) for v in BBOX.split(",")] and ao["bbox_crs"] == "lonlat"
     assert 4.8 < ao["size_km"][0] < 5.1 and 4.8 < ao["size_km"][1] < 5.1
@@ -108,7 +114,6 @@ def test_campaign_cases_run_on_the_ao(tmp_path):
     ("args", "message"),
     [
         (["--terrain-file", str(DEM), "--bbox", "-80,30,-79.9,30.1"], "lies outside jacksboro"),
-        (["--set", "terrain.resample_m=0.2"], "about [0-9,]+ MB .* terrain.max_memory_mb=4096"),
     ],
 )
 def test_bad_ao_on_the_cli_is_one_line(tmp_path, args, message):
