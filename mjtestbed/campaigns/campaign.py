@@ -21,6 +21,8 @@ from mjtestbed.campaigns.evaluate import campaign_task, compile_requirements
 from mjtestbed.campaigns.methods import Method, _Design, first_violation, make_method, search
 from mjtestbed.campaigns.space import ScenarioSpace, base_episode, check_space, episode_dict
 from mjtestbed.errors import ConfigError
+from mjtestbed.experiments.report import _git_commit as git_commit
+from mjtestbed.experiments.report import versions
 from mjtestbed.experiments.runner import (
     EPISODES_FILE,
     EpisodeStore,
@@ -153,18 +155,6 @@ class Campaign:
                 "choose another --out"
             )
         self.out_dir.mkdir(parents=True, exist_ok=True)
-        (self.out_dir / "campaign.json").write_text(
-            json.dumps(
-                {
-                    "space": self.space.model_dump(mode="json"),
-                    "space_hash": _space_hash(self.space),
-                    "settings": self.settings.model_dump(mode="json"),
-                    "requirements": self.requirements,
-                },
-                indent=2,
-            )
-            + "\n"
-        )
         design = isinstance(self.method, _Design)
         bar = _Bar(self.settings.budget, enabled=progress and not design)
 
@@ -251,6 +241,22 @@ class Campaign:
         from mjtestbed.campaigns.report import write_report
 
         rows = self.rows()
+        # written once the search is done, so a refused --resume leaves the old record intact
+        (self.out_dir / "campaign.json").write_text(
+            json.dumps(
+                {
+                    "space": self.space.model_dump(mode="json"),
+                    "space_hash": _space_hash(self.space),
+                    "settings": self.settings.model_dump(mode="json"),
+                    "requirements": self.requirements,
+                    # the code that ran the episodes: a replay after a kernel change may differ
+                    "versions": versions(),
+                    "git_commit": git_commit(),
+                },
+                indent=2,
+            )
+            + "\n"
+        )
         cases = self.out_dir / CASES_FILE
         for bad in corrupt_lines(cases):  # left by a killed or corrupted run: rebuilt below
             log.warning(

@@ -225,5 +225,8 @@ def replay_command(
         if record is not None:
             con.print(f"recording: {record}  (replay: mjtestbed replay {record})")
     if not rep["identical"]:
-        Console(stderr=True).print("[red]replay differs:[/] " + "; ".join(rep["differences"]))
+        Console(stderr=True).print(
+            "[red]replay differs:[/] " + "; ".join(rep["differences"]) + " (same case, other "
+            "code? the campaign's campaign.json names the git commit that ran it)"
+        )
         raise typer.Exit(1)

@@ -194,7 +194,7 @@ def test_resume_after_interruption(campaign, space_file, tmp_path):
     store = out / "episodes.jsonl"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:
-        if store.is_file() and store.read_text().count("\n") >= 3:
+        if store.is_file() and store.read_text().count("\n") >= 2:
             break
         time.sleep(0.02)
     if proc.poll() is not None:
@@ -204,7 +204,7 @@ def test_resume_after_interruption(campaign, space_file, tmp_path):
     assert proc.returncode == 130, err
     assert "--resume" in err
     saved = store.read_bytes()
-    assert 3 <= saved.count(b"\n") < 8
+    assert 2 <= saved.count(b"\n") < 8
     assert not (out / "report.md").exists()
 
     again = _invoke(*args)

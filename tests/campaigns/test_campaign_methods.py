@@ -56,7 +56,7 @@ def test_wilson_interval():
     assert (lo, hi) == pytest.approx((0.4038, 0.5962), abs=1e-4)
 
 
-@pytest.mark.parametrize("name", ["optuna-tpe", "optuna-cmaes"])
+@pytest.mark.parametrize("name", ["optuna-tpe"])  # CMA-ES: 2.7x in benchmarks/campaign.py
 def test_falsifiers_find_the_corner_faster_than_random(name):
     def hits(method: str) -> float:
         runs = [
