@@ -206,15 +206,17 @@ def footprint_relief_m(hm: Heightmap, radius_m: float = FOOTPRINT_RADIUS_M) -> n
     kr[r + hr, c + hc] = r / (float(np.sum(r * r)) or 1.0)
     crop = (slice(hr, hr + rows), slice(hc, hc + cols))
     mean, bc, br = (ndimage.correlate(elev, k, mode="nearest")[crop] for k in (k1, kc, kr))
-    out = np.zeros((rows, cols), np.float64)
+    # float32 from here (residuals of a few cm are what matters; half the memory traffic).
+    mean, bc, br = (np.asarray(v, np.float32) for v in (mean, bc, br))
+    out = np.zeros((rows, cols), np.float32)
     tmp = np.empty_like(out)
     for a, b in zip(r, c, strict=True):
-        np.subtract(shifted(a, b), mean, out=tmp)
-        tmp -= b * bc
-        tmp -= a * br
+        np.subtract(shifted(a, b), mean, out=tmp, casting="unsafe")
+        tmp -= np.float32(b) * bc
+        tmp -= np.float32(a) * br
         np.abs(tmp, out=tmp)
         np.maximum(out, tmp, out=out)
-    return out.astype(np.float32)
+    return out
 
 
 def mobility_analysis(
