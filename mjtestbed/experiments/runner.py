@@ -429,7 +429,8 @@ def _run_pool(
     # the forkserver to this process, and each worker to the forkserver and to this process, so
     # nothing of the pool outlives the run however it ends (kill -9 included).
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["__main__", "mjtestbed.forkserver_guard"])
+    # The task's module is imported once there too: workers fork with it loaded.
+    ctx.set_forkserver_preload(["__main__", "mjtestbed.forkserver_guard", fn.__module__])
     pool = cf.ProcessPoolExecutor(
         max_workers=min(workers, len(pending)),
         mp_context=ctx,

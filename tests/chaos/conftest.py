@@ -44,3 +44,13 @@ def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
 
 
 TARGETS = ("parent", "worker", "forkserver")
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:
+    from harness import CPU
+
+    if CPU["runs"]:
+        terminalreporter.write_line(
+            f"chaos: {CPU['runs']} CLI runs, {CPU['cpu_s']:.1f} CPU-s in their processes "
+            "(sampled every 20 ms)"
+        )

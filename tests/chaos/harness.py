@@ -29,6 +29,8 @@ MARKER = "MJTESTBED_CHAOS_RUN"
 SIGNALS = {"SIGKILL": signal.SIGKILL, "SIGTERM": signal.SIGTERM, "SIGINT": signal.SIGINT}
 # Files whose bytes must match an uninterrupted run (manifest.json holds wall times and flags).
 RESULT_FILES = ("results.json", "tables.md", "episodes.csv", "conditions.csv")
+CPU = {"runs": 0, "cpu_s": 0.0}
+"""CPU seconds used by the processes of every :class:`Run` of this interpreter (sampled)."""
 
 
 def cli_env(marker: str) -> dict[str, str]:
@@ -60,6 +62,7 @@ class Proc:
     created: float
     cmd: str
     ppid: int
+    cpu_s: float = 0.0
 
     def alive(self) -> bool:
         """Still running (not a zombie) and the same process (pid not reused)."""
@@ -99,14 +102,19 @@ class Run:
     def _record(self, p: psutil.Process) -> None:
         try:
             key = (p.pid, p.create_time())
+            cmd = " ".join(p.cmdline())  # read every time: a fork shows its parent's until exec
             if key not in self.seen:
-                self.seen[key] = Proc(p.pid, key[1], " ".join(p.cmdline()), p.ppid())
+                self.seen[key] = Proc(p.pid, key[1], cmd, p.ppid())
+            self.seen[key].cmd = cmd
+            t = p.cpu_times()
+            self.seen[key].cpu_s = max(self.seen[key].cpu_s, t.user + t.system)
         except psutil.Error:
             pass
 
     def _watch(self) -> None:
         while not self._stop.is_set():
             try:
+                self._record(self._root)
                 for child in self._root.children(recursive=True):
                     self._record(child)
             except psutil.Error:
@@ -142,6 +150,8 @@ class Run:
         finally:
             self._stop.set()
             self._watcher.join()
+            CPU["runs"] += 1
+            CPU["cpu_s"] += sum(p.cpu_s for p in self.seen.values())
         return self.proc.returncode, out, err
 
     def leftovers(self, grace_s: float = 10.0) -> list[Proc]:

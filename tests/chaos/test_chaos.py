@@ -33,6 +33,7 @@ from harness import (
     results_by_key,
     same_outputs,
     stored_keys,
+    wait_for,
 )
 
 EPISODES = 8  # chaos_b.toml: 4 runs x 2 conditions
@@ -79,7 +80,7 @@ def _resume_identical(out: Path, reference: Path) -> str:
 def reference(tmp_path_factory) -> Path:
     """The uninterrupted run every faulted one is compared with."""
     out = tmp_path_factory.mktemp("chaos") / "reference"
-    code, err = _finish(_run(b_args(out)))
+    code, err = _finish(_run(b_args(out, workers=1)))
     assert code == 0, err
     assert count_lines(out / "episodes.jsonl") == EPISODES
     return out
@@ -109,10 +110,10 @@ def test_process_fault_keeps_finished_episodes_leaves_nothing_and_resumes(
 def test_killed_sut_process_is_an_episode_fault_and_nothing_is_left(tmp_path):
     sut = f"--sut-cmd={sys.executable} {SUT_CLIENT} {{endpoint}}"
     ref = tmp_path / "ref"
-    code, err = _finish(_run(b_args(ref, sut)))
+    code, err = _finish(_run(b_args(ref, sut, workers=1)))
     assert code == 0, err
     out = tmp_path / "run"
-    run = _run(b_args(out, sut))
+    run = _run(b_args(out, sut, workers=1))
     assert hit(run, Fault("sut", "SIGKILL", 3, 0.02), out) is not None
     code, err = _finish(run)  # every SUT process gone with its worker
     assert code == 0, err  # the worker launches a new SUT and the sweep goes on
@@ -139,12 +140,13 @@ def test_corrupt_records_are_reported_by_line_and_rerun(reference, tmp_path):
     assert altered != lines[2]
     lines[2] = altered
     lines.insert(5, lines[4])  # a repeated record (line 6 repeats line 5)
+    repeated = json.loads(lines[4])["key"]
     lines[-1] = lines[-1][: len(lines[-1]) // 2]  # a torn last line (line 9)
     store.write_bytes(b"\n".join(lines))
     err = " ".join(_resume_identical(out, reference).split())
     for n, why, then in (
         (3, "checksum mismatch", "its episode reruns"),
-        (6, "repeats episode 'contested/0000' of line 5", "dropped, the episode stays stored once"),
+        (6, f"repeats episode {repeated!r} of line 5", "dropped, the episode stays stored once"),
         (9, "incomplete last line", "its episode reruns"),
     ):
         assert f"episodes.jsonl line {n}: corrupt record ({why}" in err, err
@@ -169,7 +171,7 @@ def test_disk_full_stops_cleanly_in_one_line_and_resumes(reference, tmp_path):
     if _mount_tmpfs(disk, "12k"):  # a real full file system: three pages
         try:
             out = disk / "run"
-            code, err = _finish(_run(b_args(out)))
+            code, err = _finish(_run(b_args(out, workers=1)))
             stored = _check_store(out, reference)
             subprocess.run(["mount", "-o", "remount,size=8m", str(disk)], check=True)
             assert 0 < len(stored) < EPISODES
@@ -212,7 +214,7 @@ def _sil(listener: socket.socket, *extra: str) -> Run:
     )  # fmt: skip
     listener.settimeout(120)
     listener.recv(65536)  # the first manifest: the runner is up and the kernel ticks
-    assert session.processes("mjtestbed.kernel.sil"), "no physics runner seen"
+    assert wait_for(lambda: session.processes("mjtestbed.kernel.sil"), 10), "no runner seen"
     return session
 
 
@@ -223,6 +225,8 @@ def test_sil_runner_dies_with_a_killed_session_and_a_killed_runner_ends_it():
         session.proc.send_signal(signal.SIGKILL)
         code, _ = _finish(session)  # the runner went with it
         assert code == -9
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as listener:  # no stale manifests
+        listener.bind(("127.0.0.1", 0))
         session = _sil(listener, "--json")
         os.kill(session.processes("mjtestbed.kernel.sil")[0].pid, signal.SIGKILL)
         code, err = _finish(session, timeout=60)  # ends at once, not after --duration
@@ -237,7 +241,7 @@ def test_campaign_cases_and_episodes_corrupted_are_reported_and_rebuilt(tmp_path
         return " ".join(err.split())
 
     ref = tmp_path / "ref"
-    campaign(ref, "--workers", "2")
+    campaign(ref, "--workers", "1")
     out = tmp_path / "run"
     shutil.copytree(ref, out)
     cases = (out / "cases.jsonl").read_bytes().split(b"\n")[:-1]
