@@ -151,7 +151,7 @@ def sut_run(i: int, ref: Path, work: Path, tally: Tally, rng: random.Random, run
     run = Run(mjt_argv(*b_args(out, sut, "--runs", str(runs))), cli_env(uuid.uuid4().hex)).start()
     kills = 0
     while run.proc.poll() is None:
-        time.sleep(rng.uniform(0.2, 0.6))
+        time.sleep(rng.uniform(0.05, 0.3))
         if count_lines(out / "episodes.jsonl") < 1:
             continue
         if hit(run, Fault("sut", "SIGKILL", 0, 0.0), out, timeout=1) is not None:
