@@ -189,7 +189,13 @@ def test_resume_after_interruption(campaign, space_file, tmp_path):
         "eventually (dist_to_goal_m <= 4)",
     )
     proc = subprocess.Popen(
-        [*EXE, *args], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        [*EXE, *args],
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        # a background shell starts jobs with SIGINT ignored, and children inherit that
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     store = out / "episodes.jsonl"
     deadline = time.monotonic() + 120
