@@ -134,7 +134,12 @@ def consistency(
         w.writeheader()
         w.writerows(res["failures"])
     (out_dir / "results.json").write_text(json.dumps(res, indent=2) + "\n")
-    (out_dir / "report.md").write_text(_report(res, str(config or default_config_path()), workers))
+    cfg_path = Path(config or default_config_path()).resolve()
+    try:
+        shown = str(cfg_path.relative_to(Path.cwd()))
+    except ValueError:
+        shown = str(cfg_path)
+    (out_dir / "report.md").write_text(_report(res, shown, workers))
     if as_json:
         keys = ("runs", "testbed_failures", "by_cause", "by_outcome", "failures")
         sys.stdout.write(json.dumps({k: res[k] for k in keys}, indent=2) + "\n")
