@@ -13,11 +13,11 @@ from rich.console import Console
 from mjtestbed.cli.options import (
     BBOX_CRS_HELP,
     BBOX_HELP,
-    SUT_CMD_HELP,
-    SUT_CONNECT_HELP,
-    SUT_DEADLINE_HELP,
-    SUT_ENDPOINT_HELP,
     TERRAIN_FILE_HELP,
+    SutCmdOption,
+    SutConnectOption,
+    SutDeadlineOption,
+    SutEndpointOption,
     ao_terrain,
     parse_set,
     sut_link_of,
@@ -77,14 +77,10 @@ def run(
         bool, typer.Option("--json", help="Print the summary as one JSON object.")
     ] = False,
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
-    sut_cmd: Annotated[str | None, typer.Option("--sut-cmd", help=SUT_CMD_HELP)] = None,
-    sut_endpoint: Annotated[
-        str | None, typer.Option("--sut-endpoint", help=SUT_ENDPOINT_HELP)
-    ] = None,
-    sut_deadline: Annotated[float, typer.Option("--sut-deadline", help=SUT_DEADLINE_HELP)] = 1.0,
-    sut_connect_timeout: Annotated[
-        float, typer.Option("--sut-connect-timeout", help=SUT_CONNECT_HELP)
-    ] = 10.0,
+    sut_cmd: SutCmdOption = None,
+    sut_endpoint: SutEndpointOption = None,
+    sut_deadline: SutDeadlineOption = 1.0,
+    sut_connect_timeout: SutConnectOption = 10.0,
     terrain_file: Annotated[
         Path | None, typer.Option("--terrain-file", help=TERRAIN_FILE_HELP)
     ] = None,

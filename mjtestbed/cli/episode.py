@@ -15,11 +15,11 @@ from mjtestbed.cli.options import (
     BBOX_CRS_HELP,
     BBOX_HELP,
     SET_HELP,
-    SUT_CMD_HELP,
-    SUT_CONNECT_HELP,
-    SUT_DEADLINE_HELP,
-    SUT_ENDPOINT_HELP,
     TERRAIN_FILE_HELP,
+    SutCmdOption,
+    SutConnectOption,
+    SutDeadlineOption,
+    SutEndpointOption,
     ao_terrain,
     parse_set,
     sut_link_of,
@@ -75,14 +75,10 @@ def run(
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the summary as one JSON object.")
     ] = False,
-    sut_cmd: Annotated[str | None, typer.Option("--sut-cmd", help=SUT_CMD_HELP)] = None,
-    sut_endpoint: Annotated[
-        str | None, typer.Option("--sut-endpoint", help=SUT_ENDPOINT_HELP)
-    ] = None,
-    sut_deadline: Annotated[float, typer.Option("--sut-deadline", help=SUT_DEADLINE_HELP)] = 1.0,
-    sut_connect_timeout: Annotated[
-        float, typer.Option("--sut-connect-timeout", help=SUT_CONNECT_HELP)
-    ] = 10.0,
+    sut_cmd: SutCmdOption = None,
+    sut_endpoint: SutEndpointOption = None,
+    sut_deadline: SutDeadlineOption = 1.0,
+    sut_connect_timeout: SutConnectOption = 10.0,
 ) -> None:
     """Run one supply run: start on a corridor, reach key terrain, resupply on request."""
     if case is not None:  # the case file fixes config, seed, SUT and backend

@@ -5,7 +5,9 @@ from __future__ import annotations
 import json
 import tomllib
 from collections.abc import Iterable
-from typing import Any
+from typing import Annotated, Any
+
+import typer
 
 from mjtestbed.errors import ConfigError
 
@@ -59,6 +61,15 @@ SUT_ENDPOINT_HELP = (
 )
 SUT_DEADLINE_HELP = "Wall-clock seconds an external SUT may take per command."
 SUT_CONNECT_HELP = "Seconds to wait for an external SUT to connect."
+
+SutCmdOption = Annotated[str | None, typer.Option("--sut-cmd", help=SUT_CMD_HELP)]
+"""``--sut-cmd`` as a Typer parameter type (default None)."""
+SutEndpointOption = Annotated[str | None, typer.Option("--sut-endpoint", help=SUT_ENDPOINT_HELP)]
+"""``--sut-endpoint`` as a Typer parameter type (default None)."""
+SutDeadlineOption = Annotated[float, typer.Option("--sut-deadline", help=SUT_DEADLINE_HELP)]
+"""``--sut-deadline`` as a Typer parameter type (default 1.0)."""
+SutConnectOption = Annotated[float, typer.Option("--sut-connect-timeout", help=SUT_CONNECT_HELP)]
+"""``--sut-connect-timeout`` as a Typer parameter type (default 10.0)."""
 
 
 def sut_link_of(
