@@ -58,3 +58,27 @@ def test_plane_heightmap_is_square_and_exact():
     assert float(hm.elevation_m[0, 10] - hm.elevation_m[0, 0]) == pytest.approx(
         10.0 * math.tan(math.radians(20.0)), rel=1e-6
     )
+
+
+def test_characterize_cli_names_a_bad_margin():
+    import os
+    import subprocess
+    import sys
+
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mjtestbed",
+            "vehicle",
+            "characterize",
+            "--traction-margin-deg",
+            "-1",
+        ],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "MUJOCO_GL": "disable"},
+        timeout=120,
+    )
+    assert p.returncode == 2 and "--traction-margin-deg=-1.0" in p.stderr
+    assert "Traceback" not in p.stderr
