@@ -80,7 +80,16 @@ def test_convoy_followers_trail_the_lead(base_config):
 
 
 def test_physical_followers_drive_to_their_trail_slots(base_config):
-    cfg = base_config.override({"backend": "mujoco", "entities": 4, "physical_followers": 2})
+    # The point classes keep seed 3's original route, on which the 5 m slot tolerance was set
+    # (the footprint classes move the start 39 m east, onto a route with a sharper turn).
+    cfg = base_config.override(
+        {
+            "backend": "mujoco",
+            "entities": 4,
+            "physical_followers": 2,
+            "terrain.mobility.classifier": "point",
+        }
+    )
     k = EnvironmentLogicKernel(cfg, 3)
     m0 = k.reset()
     assert k.physical_ids == ["vehicle-0", "vehicle-1", "vehicle-2"]
