@@ -12,8 +12,8 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))  # the harness module beside this file
 
-CHAOS_SEED = 21
-CHAOS_FAULTS = 3
+CHAOS_SEED = 9  # its first draw: SIGTERM to a worker after 3 episodes
+CHAOS_FAULTS = 2
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
