@@ -104,7 +104,7 @@ def test_store_keeps_records_by_key(tmp_path):
     assert list(bad.load()) == ["a"]  # corrupt lines are set aside by number, never raised
     assert [(c.line, c.reason) for c in bad.corrupt] == [
         (1, "not valid JSON"),
-        (3, "not valid JSON"),
+        (3, "incomplete last line: the run stopped while writing it"),
     ]
 
 
