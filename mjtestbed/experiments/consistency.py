@@ -27,13 +27,14 @@ from typing import Any
 import numpy as np
 
 from mjtestbed.enums import TerrainClass
-from mjtestbed.errors import ConfigError
+from mjtestbed.errors import ConfigError, PhysicsError
 from mjtestbed.experiments.runner import Task, run_tasks, task_seed
 from mjtestbed.terrain.analysis import TerrainAnalysis
 from mjtestbed.terrain.heightmap import Heightmap
 
-CAUSES = ("traction", "side_slip", "hull_contact", "rollover")
-"""Causes of a testbed failure, in the order :func:`stop_cause` tests them (last wins first)."""
+CAUSES = ("traction", "side_slip", "hull_contact", "rollover", "spawn")
+"""Causes of a testbed failure: the four of :func:`stop_cause`, and ``spawn`` when the physics
+refuses the start the sampler drew (the testbed cannot even place the vehicle)."""
 
 PLANNERS = ("greedy", "risk_aware")
 """Built-in SUTs whose routes are planned on the classes (``direct`` ignores them)."""
@@ -128,7 +129,25 @@ def drive_route(
     yaw = math.atan2(nxt[1] - sy, nxt[0] - sx) if len(route) > 1 else 0.0
     if start_yaw_rad is not None:
         yaw = float(start_yaw_rad)
-    world = PhysicsWorld(hm, [Spawn(float(sx), float(sy), yaw)], vehicle=vehicle, config=physics)
+    try:
+        world = PhysicsWorld(
+            hm, [Spawn(float(sx), float(sy), yaw)], vehicle=vehicle, config=physics
+        )
+    except PhysicsError as exc:
+        failure = {
+            "x_m": round(float(sx), 3),
+            "y_m": round(float(sy), 3),
+            "tick": 0,
+            "cause": "spawn",
+            **_point_info(analysis, float(sx), float(sy)),
+            "heading_from_fall_line_deg": None,
+            "roll_deg": None,
+            "pitch_deg": None,
+            "slip": None,
+            "route_progress": 0.0,
+            "error": str(exc),
+        }
+        return {"outcome": "stopped", "ticks": 0, "distance_m": 0.0, "failure": failure}
     follower = PurePursuit(route, max_speed_mps, max_yaw_rate_rps, goal_radius_m=goal_radius_m)
     goal = route[-1]
     window: deque = deque(maxlen=max(2, round(_WINDOW_S / dt_s)))

@@ -44,8 +44,23 @@ def test_audit_finds_a_corridor_face_planted_too_steep_for_the_physics():
     assert f["heading_from_fall_line_deg"] < 30.0  # it was facing up the face
     out = summarise([{"seed": 1, **res}, {"seed": 2, "outcome": "completed", "failure": None}])
     assert out["runs"] == 2 and out["testbed_failures"] == 1
-    assert out["by_cause"] == {"traction": 1, "side_slip": 0, "hull_contact": 0, "rollover": 0}
+    assert out["by_cause"] == {
+        "traction": 1,
+        "side_slip": 0,
+        "hull_contact": 0,
+        "rollover": 0,
+        "spawn": 0,
+    }
     assert out["failures"][0]["seed"] == 1
+
+
+def test_a_start_the_physics_refuses_is_a_spawn_failure():
+    hm = _face(10.0)
+    an = mobility_analysis(hm, 30.0)
+    route = np.array([[1.0, 15.0], [40.0, 15.0]])  # starts 1 m from the edge: no room for a hull
+    res = drive_route(an, route, max_ticks=10)
+    assert res["outcome"] == "stopped" and res["failure"]["cause"] == "spawn"
+    assert "outside the map extent" in res["failure"]["error"]
 
 
 def test_stop_cause_reads_the_window():
@@ -85,7 +100,7 @@ def test_validate_consistency_cli_drives_held_back_seeds(tmp_path):
     res = json.loads(p.stdout)
     assert {"runs", "testbed_failures", "by_cause"} <= set(res)
     assert res["runs"] == 1 and res["testbed_failures"] == 0
-    assert set(res["by_cause"]) == {"traction", "side_slip", "hull_contact", "rollover"}
+    assert set(res["by_cause"]) == {"traction", "side_slip", "hull_contact", "rollover", "spawn"}
     saved = json.loads((out / "results.json").read_text())
     assert saved["mobility"]["classifier"] == "footprint" and saved["seed"] == 2027
     assert (out / "failures.csv").read_text().startswith("seed,tick,cause,")
