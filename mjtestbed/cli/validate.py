@@ -92,7 +92,7 @@ def consistency(
 
     Every stop before the goal, on a route planned over cells the classes call traversable,
     is a testbed failure: written with its location, slope, heading from the fall line and
-    cause (traction, side_slip, hull_contact, rollover) to failures.csv and report.md.
+    cause (traction, side_slip, hull_contact, rollover, spawn) to failures.csv and report.md.
     Exit status 1 when any testbed failure was found.
     """
     from mjtestbed.experiments.consistency import run_consistency
