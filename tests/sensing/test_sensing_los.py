@@ -14,6 +14,8 @@ from mjtestbed.icd import EnvironmentState
 from mjtestbed.sensing import (
     SensorParams,
     effective_range_m,
+    grid,
+    los,
     los_reference,
     visibility_matrix,
     visible_entities,
@@ -164,18 +166,18 @@ def test_matrix_matches_plain_reference_on_random_terrain(seed):
 def test_staged_evaluation_equals_sampling_every_point():
     """The bound and coarse passes only skip work: the answer is the all-samples one."""
     hm = rough(200, 7, sigma=6.0, amp=25.0)
-    g = sensing._grid(hm)
+    g = grid.grid_for(hm)
     rng = np.random.default_rng(3)
     n = 3000
     ends = rng.uniform(0, 199, (4, n)).astype(np.float32)
     ra, ca, rb, cb = ends
-    ga = sensing._bilinear(g, ra, ca)
-    gb = sensing._bilinear(g, rb, cb)
+    ga = grid.bilinear(g, ra, ca)
+    gb = grid.bilinear(g, rb, cb)
     heights = [(2.0, 1.0), (1.0, 2.0)]
     k = 63
-    staged = sensing._segments_clear(g, ra, ca, rb, cb, ga, gb, k, heights)
+    staged = los._segments_clear(g, ra, ca, rb, cb, ga, gb, k, heights)
     t = np.arange(1, k + 1, dtype=np.float32) / np.float32(k + 1)
-    full = sensing._profile_clear(g, ra, ca, rb, cb, ga, gb, t, heights)
+    full = los._profile_clear(g, ra, ca, rb, cb, ga, gb, t, heights)
     for s, f in zip(staged, full, strict=True):
         np.testing.assert_array_equal(s, f)
         assert 0.05 < f.mean() < 0.95
@@ -183,7 +185,7 @@ def test_staged_evaluation_equals_sampling_every_point():
 
 def test_box_max_bounds_the_terrain():
     hm = rough(300, 4)
-    g = sensing._grid(hm)
+    g = grid.grid_for(hm)
     rng = np.random.default_rng(1)
     r = np.sort(rng.uniform(0, 299, (2, 500)), axis=0).astype(np.float32)
     c = np.sort(rng.uniform(0, 299, (2, 500)), axis=0).astype(np.float32)

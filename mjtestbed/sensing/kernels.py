@@ -1,4 +1,4 @@
-"""Fused numba kernels for entity-to-entity line of sight (the fast path of ``mjtestbed.sensing``).
+"""Fused numba kernels for entity-to-entity line of sight (the fast path of ``sensing.los``).
 
 The same model as the numpy path: a segment is sampled at ``t = k / (K + 1)``, ``k = 1..K``,
 with bilinear heights from the per-cell coefficient table ``z = a + fc b + fr (c + fc d)``, and
@@ -74,7 +74,7 @@ def _clear(coef, cols, ra, ca, dr, dc, a1, s1, a2, s2, t_all, order, q0, q1, ok1
 def prepare(flat, rows, cols, x0, y0, dx, dy, x, y, row, col, ground, inside):
     """Post coordinates (float32), bilinear ground (float32) and in-extent flags of points.
 
-    The same arithmetic as ``sensing._rc``, ``sensing._bilinear`` and ``Heightmap.contains``.
+    The same arithmetic as ``grid.to_rc``, ``grid.bilinear`` and ``Heightmap.contains``.
     """
     x_max = x0 + (cols - 1) * dx
     y_max = y0 + (rows - 1) * dy
