@@ -1,0 +1,152 @@
+"""The guides' code blocks run: every ```python and ```bash block of a docs page, in order.
+
+The convention (also in docs/contributing-docs.md):
+
+- ```python blocks run in one namespace per page; ```bash blocks run with ``bash -euo pipefail``;
+  both in one fresh working folder per page, with ``.venv/bin`` first on ``PATH``. The folder
+  holds links to the checkout's ``terrain/``, ``models/``, ``bridge/`` and ``experiments/``, so a
+  page can read them as a reader in a checkout would (write your outputs under ``out/``).
+- A fence whose info string holds ``norun`` (```` ```bash norun ````) is shown, not run: only for
+  what cannot run in CI (a GPU, Unreal, a live viewer, a long server).
+- A fence whose info string holds ``file=NAME`` (```` ```toml file=space.toml ````) is written
+  to ``NAME`` in the page's folder before the blocks after it run.
+- Output shown to the reader goes in ```text blocks; other languages are never run.
+
+Run one guide: ``.venv/bin/pytest tests/docs/test_docs_examples.py -k mobility``.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+DOCS = ROOT / "docs"
+LINKED = ("terrain", "models", "bridge", "experiments")
+PYTHON = {"python", "py", "python3"}
+BASH = {"bash", "sh", "shell"}
+OPEN = re.compile(r"^(?P<indent> *)(?P<fence>`{3,}|~{3,})\s*(?P<info>[^`]*)$")
+BLOCK_TIMEOUT_S = 120
+
+
+@dataclass(frozen=True)
+class Block:
+    """One fenced block of a page: its first code line (1-based), language, info words, code."""
+
+    line: int
+    lang: str
+    words: tuple[str, ...]
+    code: str
+
+    @property
+    def file(self) -> str | None:
+        """The ``file=NAME`` target, if the fence names one."""
+        return next((w[5:] for w in self.words if w.startswith("file=")), None)
+
+    @property
+    def runs(self) -> bool:
+        return "norun" not in self.words and self.file is None and self.lang in PYTHON | BASH
+
+
+def blocks(text: str) -> list[Block]:
+    """The fenced blocks of a Markdown text (CommonMark fences, indented ones in lists too)."""
+    out: list[Block] = []
+    lines = text.splitlines()
+    i = 0
+    while i < len(lines):
+        m = OPEN.match(lines[i])
+        if not m:
+            i += 1
+            continue
+        indent, fence = len(m["indent"]), m["fence"]
+        words = tuple(w.lstrip(".") for w in re.split(r"[\s{}]+", m["info"]) if w.strip(".{}"))
+        close = re.compile(rf"^ *{re.escape(fence[0])}{{{len(fence)},}}\s*$")
+        body: list[str] = []
+        j = i + 1
+        while j < len(lines) and not close.match(lines[j]):
+            body.append(lines[j][indent:] if lines[j][:indent].strip() == "" else lines[j])
+            j += 1
+        lang = words[0].lower() if words else ""
+        out.append(Block(i + 2, lang, words[1:], "\n".join(body) + "\n"))
+        i = j + 1
+    return out
+
+
+def pages() -> list[Path]:
+    """Docs pages with at least one block that runs or writes a file."""
+    return [
+        p
+        for p in sorted(DOCS.rglob("*.md"))
+        if any(b.runs or b.file for b in blocks(p.read_text(encoding="utf-8")))
+    ]
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
+    env.setdefault("MUJOCO_GL", "disable")
+    env["MPLBACKEND"] = "Agg"
+    return env
+
+
+def run_page(page: Path, workdir: Path) -> list[tuple[int, str, float]]:
+    """Run a page's blocks in ``workdir``; returns (line, language, seconds) per block run.
+
+    Raises:
+        AssertionError: a block failed, naming the page and line, with its error output.
+    """
+    for name in LINKED:
+        (workdir / name).symlink_to(ROOT / name, target_is_directory=True)
+    rel = page.relative_to(ROOT)
+    namespace: dict[str, object] = {"__name__": "__docs__"}
+    env = _env()
+    timings = []
+    old_cwd = Path.cwd()
+    os.chdir(workdir)
+    try:
+        for b in blocks(page.read_text(encoding="utf-8")):
+            if b.file:
+                (workdir / b.file).parent.mkdir(parents=True, exist_ok=True)
+                (workdir / b.file).write_text(b.code, encoding="utf-8")
+                continue
+            if not b.runs:
+                continue
+            t0 = time.perf_counter()
+            if b.lang in PYTHON:
+                # Padding puts the block's lines at their line numbers in the page's tracebacks.
+                code = compile("\n" * (b.line - 1) + b.code, str(rel), "exec")
+                exec(code, namespace)
+            else:
+                proc = subprocess.run(
+                    ["bash", "-euo", "pipefail", "-c", b.code],
+                    cwd=workdir,
+                    env=env,
+                    capture_output=True,
+                    text=True,
+                    timeout=BLOCK_TIMEOUT_S,
+                    check=False,
+                )
+                if proc.returncode != 0:
+                    raise AssertionError(
+                        f"{rel}:{b.line}: bash block exited {proc.returncode}\n{b.code}"
+                        f"--- stdout (tail) ---\n{proc.stdout[-3000:]}"
+                        f"--- stderr (tail) ---\n{proc.stderr[-3000:]}"
+                    )
+            timings.append((b.line, b.lang, time.perf_counter() - t0))
+    finally:
+        os.chdir(old_cwd)
+    return timings
+
+
+@pytest.mark.parametrize("page", pages(), ids=lambda p: str(p.relative_to(DOCS)))
+def test_docs_page_examples_run(page: Path, tmp_path: Path) -> None:
+    timings = run_page(page, tmp_path)
+    for line, lang, seconds in timings:
+        print(f"{page.relative_to(ROOT)}:{line} {lang} {seconds:.2f} s")
