@@ -205,7 +205,7 @@ def test_rrd_without_a_usable_config_falls_back_to_the_logged_elevation(tmp_path
 def test_background_resampling_keeps_the_post_to_pixel_mapping(cols, width):
     # more posts than pixels used to put PIL's source box at a negative offset (ValueError);
     # a linear ramp must land on to_px's mapping: post c at pixel c (width - 1) / (cols - 1)
-    from mjtestbed.twin import _resample_rgb
+    from mjtestbed.twin.rendering import _resample_rgb
 
     ramp = np.arange(cols) * 200.0 / (cols - 1)
     rgb = np.rint(np.broadcast_to(ramp[None, :, None], (7, cols, 3))).astype(np.uint8)
