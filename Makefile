@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= disable
 
-.PHONY: install deps lint format test pytest cpp demo clean
+.PHONY: install deps lint format test pytest cpp docs demo clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -56,13 +56,21 @@ cpp: deps
 	cmake -S bridge/clients/cpp -B $(SUT_CLIENT_BUILD)
 	cmake --build $(SUT_CLIENT_BUILD) -j2
 
+# The docs site (mkdocs.yml), strict: a broken link, a missing page or a bad docstring fails.
+# Its CLI reference, ICD and results pages are generated from the code at build time.
+docs: install
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
+	@echo "docs: site/index.html"
+
 test: deps lint cpp pytest
 
 demo: install
 	mkdir -p out
-	$(BIN)/mjtestbed terrain analyze --preset high_relief --seed 7 --json --out out/terrain
-	set -o pipefail; $(BIN)/mjtestbed episode run --seed 3 --record out/episode.rrd --json | tee out/episode.json
-	@echo "replay the episode: $(BIN)/mjtestbed replay out/episode.rrd"
+	$(BIN)/mjtestbed terrain analyze --preset high_relief --seed 7 --out out/terrain
+	$(BIN)/mjtestbed episode run --seed 3 --record out/episode.rrd --json-out out/episode.json
+	$(BIN)/mjtestbed twin out/episode.rrd --out out/twin --every 100
+	@echo "figures: out/terrain/classes.png (the terrain classes), out/twin/frame_*.png (the episode)"
+	@echo "machine-readable: out/terrain/summary.json, out/episode.json (mjtestbed ... --json)"
 
 clean:
-	rm -rf $(VENV) out build *.egg-info $(CORE_BUILD) $(SUT_CLIENT_BUILD)
+	rm -rf $(VENV) out site build *.egg-info $(CORE_BUILD) $(SUT_CLIENT_BUILD)

@@ -5,11 +5,10 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
-from rich.table import Table
 
 from mjtestbed.cli.options import (
     BBOX_CRS_HELP,
@@ -75,6 +74,10 @@ def run(
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the summary as one JSON object.")
     ] = False,
+    json_out: Annotated[
+        Path | None,
+        typer.Option("--json-out", help="Also write the --json object to this file."),
+    ] = None,
     sut_cmd: SutCmdOption = None,
     sut_endpoint: SutEndpointOption = None,
     sut_deadline: SutDeadlineOption = 1.0,
@@ -114,17 +117,58 @@ def run(
         close_worker_suts()
     ordered = {k: summary[k] for k in SUMMARY_KEYS}
     ordered.update({k: v for k, v in summary.items() if k not in ordered})
+    if json_out is not None:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps(ordered) + "\n", encoding="utf-8")
     if as_json:
         sys.stdout.write(json.dumps(ordered) + "\n")
         return
-    table = Table(title=f"supply run: {ordered['outcome']}", show_header=False)
-    for key, value in ordered.items():
-        if isinstance(value, float):
-            value = f"{value:.2f}"
-        table.add_row(key, str(value))
-    Console().print(table)
+    Console(highlight=False).print(human_summary(ordered, record=record, json_out=json_out))
+
+
+def human_summary(
+    s: dict[str, Any], *, record: Path | None = None, json_out: Path | None = None
+) -> str:
+    """A few lines a person reads: outcome, fuel, services, route, and where the files are.
+
+    Args:
+        s: the ``--json`` object (``EpisodeSummary.to_dict()``).
+        record: the ``.rrd`` recording written, if any.
+        json_out: the file the ``--json`` object was written to, if any.
+    """
+    outcome = s["outcome"]
+    how = "reached the goal" if outcome == "COMPLETED" else s["reason"]
+    lines = [
+        f"Supply run {outcome}: {how} after {s['ticks']} ticks ({s['sim_time_s']:.1f} s simulated)",
+        f"  {s['sut']} SUT on {s['backend']} physics, seed {s['seed']}, "
+        f"scenario {s['scenario_id']} (config {s['config_hash']})",
+    ]
+    if s["fuel_on_arrival_pct"] is not None:
+        fuel = f"arrived with {s['fuel_on_arrival_pct']:.1f} %"
+    else:
+        fuel = f"{s['final_fuel_pct']:.1f} % left at the end"
+    lines.append(
+        f"  fuel:     {fuel} (burnt {s['burn_total_pct']:.1f} %, "
+        f"refilled {s['refill_total_pct']:.1f} %)"
+    )
+    svc = s["service"]
+    trials = svc["success"] + svc["denial"] + svc["latency"]
+    lines.append(
+        f"  services: {trials} resupply request{'s' if trials != 1 else ''} served: "
+        f"{svc['success']} delivered, {svc['latency']} delayed, {svc['denial']} denied"
+    )
+    lines.append(
+        f"  route:    {s['distance_m']:.0f} m driven ({s['straight_distance_m']:.0f} m "
+        f"straight), {s['hull_collisions']} hull collisions, mean slip {s['mean_slip']:.2f}"
+    )
+    if s.get("sut_fault"):
+        lines.append(f"  SUT fault: {s['sut_fault']}")
     if record is not None:
-        Console().print(f"recording: {record}  (replay: mjtestbed replay {record})")
+        lines.append(f"  recording: {record}")
+        lines.append(f"  open it:   mjtestbed replay {record}")
+    if json_out is not None:
+        lines.append(f"  summary:   {json_out} (the --json object)")
+    return "\n".join(lines)
 
 
 def register(root: typer.Typer) -> None:
