@@ -127,11 +127,14 @@ class Sut(Protocol):
 
 
 def command_from_wire(c: Any) -> Command:
-    """The :class:`Command` of a validated ICD ``SutCommand`` (any of its control modes)."""
-    mode = c.mode
-    if mode == "speed_yaw":
+    """The :class:`Command` of a validated ICD ``SutCommand`` (any of its control modes).
+
+    ``c`` is the pydantic model or its :mod:`mjtestbed.icd_fast` struct; validation left exactly
+    one control mode complete.
+    """
+    if c.speed_mps is not None:
         return Command(float(c.speed_mps), float(c.yaw_rate_rps), c.request_resupply)
-    if mode == "tracks":
+    if c.left_track_mps is not None:
         # Skid steer: forward = mean track speed, yaw = difference over the track gauge.
         fwd = 0.5 * (c.left_track_mps + c.right_track_mps)
         return Command(

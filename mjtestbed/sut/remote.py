@@ -36,7 +36,6 @@ from mjtestbed.sut.protocol import STOP, Command, MissionContext, SutFault, comm
 from mjtestbed.sut.wire import (
     PROTOCOL,
     TERRAIN_FRAMES,
-    CommandReply,
     EpisodeEnd,
     EpisodeStart,
     Hello,
@@ -143,9 +142,6 @@ class RemoteSut:
             self.close()
             raise ConfigError(f"cannot bind the SUT endpoint {link.endpoint!r}: {exc}") from None
         self.endpoint: str = self._sock.getsockopt_string(zmq.LAST_ENDPOINT)
-        self._poller = zmq.Poller()
-        self._poller.register(self._sock, zmq.POLLIN)
-        self._poller.register(self._monitor, zmq.POLLIN)
         self._peer: bytes | None = None
         self._peer_fd: int | None = None  # the connection the SUT's hello came on
         self._live_fds: set[int] = set()  # connections the monitor saw accepted and not closed
@@ -204,7 +200,8 @@ class RemoteSut:
     def _accept(self, ident: bytes, hello: Hello, fd: int | None) -> None:
         if hello.protocol != PROTOCOL:
             self._send(ident, Reject(reason=f"protocol {hello.protocol!r} is not {PROTOCOL!r}"))
-            raise SutFault("protocol", f"the SUT speaks {hello.protocol!r}, not {PROTOCOL!r}")
+            # A launched SUT is stopped (it was told why), so the next episode relaunches it.
+            raise self._fault("protocol", f"the SUT speaks {hello.protocol!r}, not {PROTOCOL!r}")
         self._peer = ident
         self._peer_fd = fd if fd is not None and fd >= 0 else None
         self.name = hello.sut_name
@@ -287,7 +284,7 @@ class RemoteSut:
             )
         finally:
             self._awaiting_command = False
-        if not isinstance(reply, CommandReply):
+        if reply.type != "command":  # a CommandReply (or its fast-path FastCommandReply)
             raise self._fault("protocol", f"expected a command for tick {tick}, got "
                               f"{type(reply).__name__}")  # fmt: skip
         cmd = reply.command
@@ -356,26 +353,19 @@ class RemoteSut:
             SutFault: the deadline passed (``kind``), the SUT disconnected or its process
                 exited, or a frame from the current peer is malformed.
         """
-        left = deadline - time.monotonic()
-        if left <= 0:
-            raise self._fault(kind, what)
-        events = dict(self._poller.poll(1000.0 * min(left, _POLL_CAP_S)))
-        if self._monitor in events:
-            self._read_monitor()
-        if not self._sock.poll(0):
-            # Only once every frame it sent before it went away has been read.
-            gone = self._peer_gone()
-            if gone and self._proc is not None:
-                # A launched SUT that hung up is usually exiting: say so, with its exit code.
-                with contextlib.suppress(subprocess.TimeoutExpired):
-                    self._proc.wait(_EXIT_GRACE_S)
-            if self._proc is not None and self._proc.poll() is not None:
-                code = self._proc.returncode
-                raise self._fault("exited", f"the SUT process exited with code {code}")
-            if gone:
-                raise self._fault("disconnected", "the SUT closed its connection")
-            return None
-        parts = self._sock.recv_multipart(copy=False)
+        try:  # the common case: the answer is already here (no poll, one call)
+            parts = self._sock.recv_multipart(zmq.NOBLOCK, copy=False)
+        except zmq.Again:
+            parts = None
+        if parts is None:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise self._fault(kind, what)
+            # Wait on the socket alone; the connection events are read when a slice ends empty.
+            if not self._sock.poll(1000.0 * min(left, _POLL_CAP_S)):
+                self._check_alive()
+                return None
+            parts = self._sock.recv_multipart(copy=False)
         self.stats["received"] += 1
         ident = parts[0].bytes
         self._last_fd = parts[-1].get(zmq.SRCFD)
@@ -385,6 +375,21 @@ class RemoteSut:
             return ident, parse_sut_frame(parts[1].bytes)
         except LockstepError as exc:
             return self._reject_frame(ident, exc.kind, str(exc))
+
+    def _check_alive(self) -> None:
+        """After an empty wait: fault if the SUT's connection closed or its process exited.
+
+        Only called once every frame it sent before it went away has been read.
+        """
+        gone = self._peer_gone()
+        if gone and self._proc is not None:
+            # A launched SUT that hung up is usually exiting: say so, with its exit code.
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                self._proc.wait(_EXIT_GRACE_S)
+        if self._proc is not None and self._proc.poll() is not None:
+            raise self._fault("exited", f"the SUT process exited with code {self._proc.returncode}")
+        if gone:
+            raise self._fault("disconnected", "the SUT closed its connection")
 
     def _read_monitor(self) -> None:
         """Apply the socket's connection events, in order, to the set of live connections."""

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal
 
+import msgspec
 import numpy as np
 from pydantic import (
     BaseModel,
@@ -27,7 +28,8 @@ from pydantic import (
     ValidationError,
 )
 
-from mjtestbed.icd import ScenarioManifest, SutCommand, format_validation_error
+from mjtestbed import icd_fast
+from mjtestbed.icd import IcdParseError, ScenarioManifest, SutCommand, format_validation_error
 
 PROTOCOL = "mjtestbed-lockstep/1"
 """Protocol name and major version; a SUT's ``hello`` must name exactly this."""
@@ -216,13 +218,44 @@ def lockstep_schemas() -> dict[str, dict[str, Any]]:
 # --------------------------------------------------------------------------- encoding
 
 
-def parse_sut_frame(data: bytes) -> Hello | Ready | CommandReply:
+class FastCommandReply(msgspec.Struct, frozen=True):
+    """A ``command`` frame accepted by the fast path: same fields as :class:`CommandReply`.
+
+    ``command`` is the :mod:`mjtestbed.icd_fast` struct of the ICD ``SutCommand`` (the same
+    field names and values as the model).
+    """
+
+    episode: int
+    command: Any
+    type: str = "command"
+
+
+class _CommandHead(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    type: Literal["command"]
+    episode: Annotated[int, msgspec.Meta(ge=0)]
+    command: msgspec.Raw
+
+
+_COMMAND_HEAD = msgspec.json.Decoder(_CommandHead, strict=True)
+
+
+def parse_sut_frame(data: bytes) -> Hello | Ready | CommandReply | FastCommandReply:
     """Validate one frame from a SUT.
+
+    A valid ``command`` frame (the per-tick hot path) is accepted by msgspec structs generated
+    from the same models (:mod:`mjtestbed.icd_fast`) and comes back as a
+    :class:`FastCommandReply`; anything else, and everything the fast path refuses, is judged by
+    the pydantic models, so the verdict and the message are theirs.
 
     Raises:
         LockstepError: ``kind`` is ``malformed`` (not JSON, or an unknown ``type``) or
             ``invalid`` (a field breaks its rule); the message names the field.
     """
+    try:
+        head = _COMMAND_HEAD.decode(data)
+        return FastCommandReply(head.episode, icd_fast.decode(SutCommand, head.command))
+    except (msgspec.MsgspecError, IcdParseError):
+        pass
     try:
         return _SUT_FRAME.validate_json(data)
     except ValidationError as exc:
@@ -258,6 +291,13 @@ def encode_observation(
     )
 
 
+_TELEMETRY_JSON = (
+    b'{"position_m":[%r,%r,%r],"quat_wxyz":[%r,%r,%r,%r],"velocity_mps":[%r,%r,%r],'
+    b'"speed_mps":%r,"slope_deg":%r,"pitch_deg":%r,"roll_deg":%r,"slip_left":%r,'
+    b'"slip_right":%r,"hull_collision_count":%d,"immobilised":%s}'
+)
+
+
 def _num(value: float) -> bytes:
     # repr is the shortest text that reads back to the same double (what json.dumps writes).
     v = float(value)
@@ -266,33 +306,34 @@ def _num(value: float) -> bytes:
     return repr(v).encode()
 
 
-def _vec(values: Any) -> bytes:
-    return b"[" + b",".join(_num(v) for v in values) + b"]"
-
-
 def telemetry_json(state: Any) -> bytes:
-    """JSON of a :class:`SutTelemetry` from a kernel ``VehicleState`` (exact float round trip)."""
-    return b"".join(
-        (
-            b'{"position_m":',
-            _vec(state.position_m),
-            b',"quat_wxyz":',
-            _vec(state.quat_wxyz),
-            b',"velocity_mps":',
-            _vec(state.velocity_mps),
-            b',"speed_mps":%s,"slope_deg":%s,"pitch_deg":%s,"roll_deg":%s,"slip_left":%s,'
-            b'"slip_right":%s,"hull_collision_count":%d,"immobilised":%s}'
-            % (
-                _num(state.speed_mps),
-                _num(state.slope_deg),
-                _num(state.pitch_deg),
-                _num(state.roll_deg),
-                _num(state.slip_left),
-                _num(state.slip_right),
-                int(state.hull_collision_count),
-                b"true" if state.immobilised else b"false",
-            ),
-        )
+    """JSON of a :class:`SutTelemetry` from a kernel ``VehicleState`` (exact float round trip).
+
+    Floats are written with ``repr`` (the shortest text that reads back to the same double,
+    what ``json.dumps`` writes).
+
+    Raises:
+        LockstepError: ``invalid``, a value is not finite (JSON has no NaN or infinity).
+    """
+    values = (
+        *map(float, state.position_m),
+        *map(float, state.quat_wxyz),
+        *map(float, state.velocity_mps),
+        float(state.speed_mps),
+        float(state.slope_deg),
+        float(state.pitch_deg),
+        float(state.roll_deg),
+        float(state.slip_left),
+        float(state.slip_right),
+    )
+    if len(values) != 16 or not all(map(math.isfinite, values)):
+        for v in values:
+            _num(v)  # names the value that is not finite
+        raise LockstepError("invalid", f"telemetry has {len(values)} numbers, expected 16")
+    return _TELEMETRY_JSON % (
+        *values,
+        int(state.hull_collision_count),
+        b"true" if state.immobilised else b"false",
     )
 
 

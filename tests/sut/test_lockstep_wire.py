@@ -6,12 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mjtestbed import icd_fast
 from mjtestbed.kernel.kernel import EnvironmentLogicKernel
 from mjtestbed.sut.serve import mission_context
 from mjtestbed.sut.wire import (
     TERRAIN_FRAMES,
     CommandReply,
     EpisodeStart,
+    FastCommandReply,
     LockstepError,
     Observation,
     SutTelemetry,
@@ -111,5 +113,9 @@ def test_a_command_reply_parses(kernel):
         b'"yaw_rate_rps":-0.25}}' % kernel.manifest.schema_version.encode()
     )
     reply = parse_sut_frame(data)
-    assert isinstance(reply, CommandReply)
+    assert isinstance(reply, FastCommandReply)  # the hot path
     assert (reply.command.tick, reply.command.speed_mps) == (5, 1.5)
+    # The same values as the pydantic models' verdict.
+    slow = CommandReply.model_validate_json(data)
+    assert (reply.type, reply.episode) == (slow.type, slow.episode)
+    assert icd_fast.to_model(reply.command) == slow.command
