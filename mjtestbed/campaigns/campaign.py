@@ -21,8 +21,7 @@ from mjtestbed.campaigns.evaluate import campaign_task, compile_requirements
 from mjtestbed.campaigns.methods import Method, _Design, first_violation, make_method, search
 from mjtestbed.campaigns.space import ScenarioSpace, base_episode, check_space, episode_dict
 from mjtestbed.errors import ConfigError
-from mjtestbed.experiments.report import _git_commit as git_commit
-from mjtestbed.experiments.report import versions
+from mjtestbed.experiments.report.common import git_commit, versions
 from mjtestbed.experiments.runner import (
     EPISODES_FILE,
     EpisodeStore,

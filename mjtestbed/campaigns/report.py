@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from mjtestbed.campaigns.space import ScenarioSpace
-from mjtestbed.experiments.report import md_table
+from mjtestbed.experiments.report.common import md_table
 
 TOP_CASES = 10
 MIN_PER_BIN = 10
