@@ -3,13 +3,17 @@ round-trip, and a SUT's bad frames are classified with the field named."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
+from pydantic import ValidationError
 
 from mjtestbed import icd_fast
 from mjtestbed.kernel.kernel import EnvironmentLogicKernel
 from mjtestbed.sut.serve import mission_context
 from mjtestbed.sut.wire import (
+    _SUT_FRAME,
     TERRAIN_FRAMES,
     CommandReply,
     EpisodeStart,
@@ -119,3 +123,56 @@ def test_a_command_reply_parses(kernel):
     slow = CommandReply.model_validate_json(data)
     assert (reply.type, reply.episode) == (slow.type, slow.episode)
     assert icd_fast.to_model(reply.command) == slow.command
+
+
+def _slow_verdict(data: bytes):
+    """What the pydantic models alone say of a frame: (type, episode, command dict) or the kind."""
+    try:
+        frame = _SUT_FRAME.validate_json(data)
+    except ValidationError:
+        return "refused"
+    return frame.type, frame.episode, frame.command.model_dump()
+
+
+def test_fast_command_path_agrees_with_the_models_on_mutated_frames(kernel):
+    """3000 mutated command frames: the fast path accepts exactly what the models accept."""
+    rng = np.random.default_rng(11)
+    base = {
+        "type": "command",
+        "episode": 2,
+        "command": {
+            "schema_version": kernel.manifest.schema_version,
+            "scenario_id": "s",
+            "tick": 5,
+            "sim_time_s": 0.5,
+            "entity_id": "vehicle-0",
+            "speed_mps": 1.5,
+            "yaw_rate_rps": -0.25,
+        },
+    }
+    odd = [None, True, 0, -1, 1.0, 31.0, -10.5, 2**70, "x", "", [], {}, [1.0, 2.0], "vehicle 0"]
+    keys = ["left_track_mps", "right_track_mps", "waypoint_m", "request_resupply", "bogus"]
+    accepted = 0
+    for _ in range(3000):
+        frame = json.loads(json.dumps(base))
+        target = frame if rng.random() < 0.2 else frame["command"]
+        for _ in range(int(rng.integers(1, 3))):
+            key = str(rng.choice([*target, *keys]))
+            if rng.random() < 0.25:
+                target.pop(key, None)
+            else:
+                target[key] = odd[int(rng.integers(len(odd)))]
+        data = json.dumps(frame).encode()
+        want = _slow_verdict(data)
+        try:
+            got = parse_sut_frame(data)
+        except LockstepError:
+            assert want == "refused", data
+            continue
+        if isinstance(got, FastCommandReply):
+            got = (got.type, got.episode, icd_fast.to_model(got.command).model_dump())
+            accepted += 1
+        else:
+            got = _slow_verdict(data)
+        assert got == want, data
+    assert accepted > 100  # the mutations also reach the accepting side
