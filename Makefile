@@ -32,8 +32,9 @@ pytest: install
 
 # Debian packages the tests need, installed when missing (as root, with apt-get): ZeroMQ and
 # nlohmann/json for the C++ lockstep SUT client, tshark (Wireshark's DIS dissector judges our
-# PDUs). Missing packages that cannot be installed stop the build with their names.
-DEBIAN_PACKAGES := libzmq3-dev nlohmann-json3-dev pkg-config tshark
+# PDUs), chromium (the browser test of the rerun web viewer, tests/web, drives it with Playwright).
+# Missing packages that cannot be installed stop the build with their names.
+DEBIAN_PACKAGES := libzmq3-dev nlohmann-json3-dev pkg-config tshark chromium
 deps:
 	@missing=""; for p in $(DEBIAN_PACKAGES); do \
 	  dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
