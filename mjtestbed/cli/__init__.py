@@ -39,13 +39,15 @@ def _register() -> None:
     from mjtestbed.cli import experiment as experiment_cli
     from mjtestbed.cli import icd as icd_cli
     from mjtestbed.cli import inject as inject_cli
+    from mjtestbed.cli import scene as scene_cli
     from mjtestbed.cli import terrain as terrain_cli
     from mjtestbed.cli import twin as twin_cli
     from mjtestbed.cli import validate as validate_cli
     from mjtestbed.cli import vehicle as vehicle_cli
 
     app.add_typer(terrain_cli.app, name="terrain")
-    vehicle_cli.register(app)  # `vehicle climb|gradeability`, `scene export`
+    vehicle_cli.register(app)  # `vehicle climb|gradeability|characterize`
+    app.add_typer(scene_cli.app, name="scene")  # `scene export`
     icd_cli.register(app)  # `icd ...`, `listen`
     app.command(name="inject")(inject_cli.inject)
     episode_cli.register(app)  # `episode run`, `replay`, `sil`

@@ -1,13 +1,16 @@
-"""Options shared by several commands: ``--set dotted.key=value`` config overrides."""
+"""What several commands share: ``--set dotted.key=value`` overrides, the external-SUT and AO
+options, and the checks that turn a bad flag value into a one-line error naming the flag."""
 
 from __future__ import annotations
 
 import json
+import math
 import tomllib
 from collections.abc import Iterable
-from typing import Annotated, Any
+from typing import Annotated, Any, TypeVar
 
 import typer
+from pydantic import BaseModel, ValidationError
 
 from mjtestbed.errors import ConfigError
 
@@ -142,3 +145,37 @@ def ao_terrain(
     if resample_m is not None:
         out["resample_m"] = resample_m
     return out
+
+
+_M = TypeVar("_M", bound=BaseModel)
+
+
+def model_from_flags(cls: type[_M], data: dict[str, Any], flags: dict[str, str]) -> _M:
+    """Validate ``data`` as ``cls``; a rule broken by a user's value is a one-line ConfigError.
+
+    Args:
+        cls: the pydantic config model.
+        data: field values (from flags, or a loaded config plus flag overrides).
+        flags: field name -> CLI flag, so the message names the flag the user typed
+            (``--physics-cell=0.0: Input should be greater than 0``).
+
+    Raises:
+        ConfigError: naming the flag (or field), the offending value and the rule.
+    """
+    from mjtestbed.icd import format_validation_error
+
+    try:
+        return cls.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error(exc, names=flags)) from None
+
+
+def positive_flag(value: float | None, flag: str) -> float | None:
+    """Check an optional length flag is finite and > 0 (metres).
+
+    Raises:
+        ConfigError: ``--flag=value must be > 0 m``.
+    """
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise ConfigError(f"{flag}={value:g} must be a finite length > 0 m")
+    return value

@@ -42,7 +42,7 @@ def export(
     as_json: bool = typer.Option(False, "--json", help="Print heightmap.json to stdout."),
 ) -> None:
     """Write DIR/scene.xml (+ terrain.bin), DIR/heightmap.npy and DIR/heightmap.json."""
-    from mjtestbed.cli.vehicle import model_from_flags, positive_flag
+    from mjtestbed.cli.options import model_from_flags, positive_flag
     from mjtestbed.physics import PhysicsConfig, VehicleConfig
     from mjtestbed.physics.export import export_scene
 

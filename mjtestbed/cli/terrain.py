@@ -74,7 +74,7 @@ def _load(
     resample: float | None,
 ):
     """The heightmap named by SOURCE or --preset, cropped and resampled as asked."""
-    from mjtestbed.cli.vehicle import positive_flag
+    from mjtestbed.cli.options import positive_flag
     from mjtestbed.terrain.io import parse_bbox, read_heightmap
     from mjtestbed.terrain.presets import generate_preset
 

@@ -3,16 +3,11 @@
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
-from typing import Any, TypeVar
 
 import typer
-from pydantic import BaseModel, ValidationError
 
-from mjtestbed.errors import ConfigError
-
-_M = TypeVar("_M", bound=BaseModel)
+from mjtestbed.cli.options import model_from_flags
 
 app = typer.Typer(
     help="Self-checks of the tracked vehicle: ramp climbs and gradeability.", no_args_is_help=True
@@ -20,11 +15,8 @@ app = typer.Typer(
 
 
 def register(root: typer.Typer) -> None:
-    """Attach ``mjtestbed vehicle ...`` and ``mjtestbed scene ...`` to the root app."""
-    from mjtestbed.cli import scene as scene_cli
-
+    """Attach ``mjtestbed vehicle ...`` to the root app."""
     root.add_typer(app, name="vehicle")
-    root.add_typer(scene_cli.app, name="scene")
 
 
 _SLOPE_MAX = typer.Option(
@@ -36,37 +28,6 @@ _SLOPE_MAX = typer.Option(
 _CONFIG = typer.Option(
     None, "--config", help="TOML file whose [vehicle] table is a VehicleConfig (a platform)."
 )
-
-
-def model_from_flags(cls: type[_M], data: dict[str, Any], flags: dict[str, str]) -> _M:
-    """Validate ``data`` as ``cls``; a rule broken by a user's value is a one-line ConfigError.
-
-    Args:
-        cls: the pydantic config model.
-        data: field values (from flags, or a loaded config plus flag overrides).
-        flags: field name -> CLI flag, so the message names the flag the user typed
-            (``--physics-cell=0.0: Input should be greater than 0``).
-
-    Raises:
-        ConfigError: naming the flag (or field), the offending value and the rule.
-    """
-    from mjtestbed.icd import format_validation_error
-
-    try:
-        return cls.model_validate(data)
-    except ValidationError as exc:
-        raise ConfigError(format_validation_error(exc, names=flags)) from None
-
-
-def positive_flag(value: float | None, flag: str) -> float | None:
-    """Check an optional length flag is finite and > 0 (metres).
-
-    Raises:
-        ConfigError: ``--flag=value must be > 0 m``.
-    """
-    if value is not None and not (math.isfinite(value) and value > 0):
-        raise ConfigError(f"{flag}={value:g} must be a finite length > 0 m")
-    return value
 
 
 def _vehicle(config: Path | None, slope_max_deg: float | None):

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from mjtestbed.cli.vehicle import model_from_flags, positive_flag
+from mjtestbed.cli.options import model_from_flags, positive_flag
 from mjtestbed.errors import ConfigError
 from mjtestbed.physics import PhysicsConfig, VehicleConfig
 
