@@ -11,7 +11,7 @@ export MUJOCO_GL ?= disable
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev,ray,docs]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,ray,docs,gpu]'
 	# opendis 1.0 (the DIS codec) pins numpy<2 in its metadata, which would push numpy back to 1.x
 	# and break rerun-sdk's pyarrow; the code runs on numpy 2 (tests/transport prove it).
 	$(BIN)/python -m pip install --quiet --no-deps 'opendis==1.0'

@@ -1,0 +1,75 @@
+"""Warp devices for the batch backend: ``cpu`` or ``cuda``, chosen once, checked before use."""
+
+from __future__ import annotations
+
+import logging
+import os
+import sys
+
+from mjtestbed.errors import ConfigError
+
+log = logging.getLogger(__name__)
+
+DEVICES = ("cpu", "cuda")
+"""Device names the batch backend accepts (``cuda`` may carry an index: ``cuda:1``)."""
+
+
+def import_warp():
+    """``(warp, mujoco_warp)``, imported quietly.
+
+    Raises:
+        ConfigError: the ``gpu`` extra is not installed.
+    """
+    try:
+        import mujoco_warp as mjw
+        import warp as wp
+    except ImportError as exc:  # pragma: no cover - the gpu extra is part of make test
+        raise ConfigError(
+            f"backend='warp' needs the gpu extra (pip install '.[gpu]'): {exc}"
+        ) from None
+    wp.config.quiet = True
+    if os.environ.get("MJTESTBED_WARP_CACHE"):
+        # A kernel cache of its own (the cold-cache measurement of the tests sets it).
+        wp.config.kernel_cache_dir = os.environ["MJTESTBED_WARP_CACHE"]
+    wp.init()
+    return wp, mjw
+
+
+def resolve_device(name: str | None = None, *, note: bool = True) -> str:
+    """The Warp device to run on.
+
+    Args:
+        name: ``cpu``, ``cuda`` or ``cuda:N``; None picks ``cuda`` when a CUDA device is present,
+            else ``cpu`` (with a one-line note on stderr when ``note``).
+
+    Raises:
+        ConfigError: an unknown name, or ``cuda`` on a machine without a CUDA device.
+    """
+    wp, _ = import_warp()
+    if name is None:
+        if wp.is_cuda_available():
+            return "cuda"
+        if note:
+            print("note: no CUDA device found; MuJoCo Warp runs on the cpu device", file=sys.stderr)
+        return "cpu"
+    dev = str(name).strip().lower()
+    base, _, index = dev.partition(":")
+    if base not in DEVICES or (index and (base != "cuda" or not index.isdigit())):
+        raise ConfigError(f"device={name!r} is unknown; choose cpu or cuda (cuda:N for GPU N)")
+    if base == "cuda":
+        count = wp.get_cuda_device_count() if wp.is_cuda_available() else 0
+        if count == 0:
+            raise ConfigError(f"device={name!r} asks for CUDA but this machine has no CUDA device")
+        if index and int(index) >= count:
+            raise ConfigError(f"device={name!r}: this machine has {count} CUDA device(s)")
+    return dev
+
+
+def free_memory_bytes(device: str) -> int:
+    """Memory the device can still give, bytes (host RAM available for ``cpu``)."""
+    wp, _ = import_warp()
+    if device.startswith("cuda"):
+        return int(wp.get_device(device).free_memory)
+    import psutil
+
+    return int(psutil.virtual_memory().available)
