@@ -16,7 +16,6 @@ import copy
 import json
 import math
 import re
-import reprlib
 from collections.abc import Iterable, Mapping
 from enum import StrEnum
 from itertools import islice, starmap
@@ -39,7 +38,7 @@ from pydantic import (
 from pydantic_core import InitErrorDetails, core_schema
 
 from mjtestbed.enums import EventTopic, EventType, OperationalStatus, ThreatLevel
-from mjtestbed.errors import IcdError
+from mjtestbed.errors import IcdError, format_validation_error
 
 __all__ = [
     "ACCEPTED_SCHEMA_VERSIONS",
@@ -216,40 +215,6 @@ UnitQuat = Annotated[
     Field(strict=False),
     AfterValidator(_unit_quat),
 ]
-
-
-def format_validation_error(
-    exc: ValidationError, limit: int = 3, names: Mapping[str, str] | None = None
-) -> str:
-    """One line naming each failing field location and its rule (at most ``limit`` of them).
-
-    Each part reads ``loc=value: rule`` with the offending value as a short (bounded, truncated)
-    repr, or ``loc: rule`` for a missing field. ``names`` renames the first location element, so
-    a CLI can name its flag (``{"physics_cell_size_m": "--physics-cell"}``).
-    """
-    parts = []
-    for err in exc.errors(include_url=False)[:limit]:
-        loc = [str(p) for p in err["loc"]]
-        if loc and names and loc[0] in names:
-            loc[0] = names[loc[0]]
-        where = ".".join(loc) or "<message>"
-        if err["type"] == "missing" or "input" not in err:
-            parts.append(f"{where}: {err['msg']}")
-        else:
-            parts.append(f"{where}={_short_repr(err['input'])}: {err['msg']}")
-    more = exc.error_count() - limit
-    return "; ".join(parts) + (f"; and {more} more" if more > 0 else "")
-
-
-_REPR = reprlib.Repr()
-"""Bounded repr of offending values: a 100-entity message costs no more than a number."""
-_REPR.maxlevel, _REPR.maxdict, _REPR.maxlist, _REPR.maxtuple = 2, 3, 4, 4
-_REPR.maxstring = _REPR.maxother = 48
-
-
-def _short_repr(value: object, width: int = 60) -> str:
-    shown = _REPR.repr(value)
-    return shown if len(shown) <= width else shown[: width - 3] + "..."
 
 
 # --------------------------------------------------------------------------- base classes

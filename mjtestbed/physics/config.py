@@ -9,7 +9,7 @@ from typing import Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from mjtestbed.errors import ConfigError
+from mjtestbed.errors import ConfigError, format_validation_error
 
 GRAVITY_MPS2 = 9.81
 """Gravity used by the scene (MuJoCo's default magnitude)."""
@@ -241,7 +241,5 @@ def load_config(cls: type[_T], path: str | Path, table: str | None = None) -> _T
     try:
         return cls.model_validate(data)
     except ValidationError as exc:
-        from mjtestbed.icd import format_validation_error
-
         where = f"{path} [{table}]" if table is not None else str(path)
         raise ConfigError(f"{where}: {format_validation_error(exc)}") from exc

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from mjtestbed.errors import ConfigError
+from mjtestbed.errors import ConfigError, format_validation_error
 from mjtestbed.paths import data_dir
 from mjtestbed.terrain.heightmap import Heightmap
 from mjtestbed.terrain.noise import fractal_perlin
@@ -111,8 +111,6 @@ def load_preset_config(name: str) -> TerrainPreset:
     try:
         return TerrainPreset.model_validate(data)
     except ValidationError as exc:
-        from mjtestbed.icd import format_validation_error
-
         raise ConfigError(f"preset {path.name}: {format_validation_error(exc)}") from exc
 
 
