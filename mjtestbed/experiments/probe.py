@@ -14,20 +14,6 @@ from mjtestbed.terrain.heightmap import Heightmap
 _TICK_S = 0.1
 
 
-def _patch(hm: Heightmap, x: float, y: float, side_m: float) -> Heightmap:
-    """A square window of ``side_m`` around world ``(x, y)`` (clipped to the map)."""
-    rows, cols = hm.shape
-    dx, dy = hm.cell_size_m
-    r, c = hm.xy_to_rc(x, y)
-    half_c = math.ceil(side_m / 2.0 / dx)
-    half_r = math.ceil(side_m / 2.0 / dy)
-    c0 = max(0, round(float(c)) - half_c)
-    r0 = max(0, round(float(r)) - half_r)
-    c1 = min(cols, round(float(c)) + half_c + 1)
-    r1 = min(rows, round(float(r)) + half_r + 1)
-    return hm.window(r0, c0, r1 - r0, c1 - c0)
-
-
 def _rotation(quat_wxyz: tuple[float, float, float, float]) -> np.ndarray:
     """World-from-body rotation matrix ``(3, 3)`` of a unit quaternion (w, x, y, z)."""
     w, x, y, z = quat_wxyz
@@ -82,7 +68,7 @@ def probe_spawn(
     from mjtestbed.physics.world import PhysicsWorld, Spawn
 
     heading = uphill_heading_rad(hm, x, y)
-    patch = _patch(hm, x, y, check.patch_m)
+    patch = hm.window_around(x, y, check.patch_m)
     base = {
         "heading_rad": round(heading, 6),
         "hold_drift_m": None,

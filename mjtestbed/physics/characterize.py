@@ -494,7 +494,6 @@ def ground_under_tracks(
         "track_slope_deg", "tilt_deg"}`` per point (the last two None where the spawn was
         refused).
     """
-    from mjtestbed.experiments.probe import _patch
     from mjtestbed.physics.world import PhysicsWorld, Spawn
     from mjtestbed.terrain.analysis import slope_deg
     from mjtestbed.terrain.mobility import footprint_slope_deg
@@ -520,7 +519,7 @@ def ground_under_tracks(
         }
         try:
             world = PhysicsWorld(
-                _patch(hm, float(x), float(y), patch_m),
+                hm.window_around(float(x), float(y), patch_m),
                 [Spawn(float(x), float(y), float(h))],
                 vehicle=vehicle,
                 config=config,

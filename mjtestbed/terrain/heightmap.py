@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -220,6 +221,20 @@ class Heightmap:
             self.crs,
             transform,
         )
+
+    def window_around(self, x: float, y: float, side_m: float) -> Heightmap:
+        """A square window of about ``side_m`` metres centred on the post nearest world
+        ``(x, y)``, clipped to the map (see :meth:`window`)."""
+        rows, cols = self.shape
+        dx, dy = self.cell_size_m
+        r, c = self.xy_to_rc(x, y)
+        half_c = math.ceil(side_m / 2.0 / dx)
+        half_r = math.ceil(side_m / 2.0 / dy)
+        c0 = max(0, round(float(c)) - half_c)
+        r0 = max(0, round(float(r)) - half_r)
+        c1 = min(cols, round(float(c)) + half_c + 1)
+        r1 = min(rows, round(float(r)) + half_r + 1)
+        return self.window(r0, c0, r1 - r0, c1 - c0)
 
     def resample(self, cell_size_m: float) -> Heightmap:
         """Resample bilinearly to a uniform metric cell size near ``cell_size_m`` (for physics).
