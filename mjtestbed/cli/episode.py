@@ -8,7 +8,6 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.console import Console
 
 from mjtestbed.cli.options import (
     BBOX_CRS_HELP,
@@ -123,7 +122,8 @@ def run(
     if as_json:
         sys.stdout.write(json.dumps(ordered) + "\n")
         return
-    Console(highlight=False).print(human_summary(ordered, record=record, json_out=json_out))
+    # Plain text, not rich: paths stay whole on narrow terminals and in logs.
+    sys.stdout.write(human_summary(ordered, record=record, json_out=json_out) + "\n")
 
 
 def human_summary(

@@ -4,7 +4,8 @@ The convention (also in docs/contributing-docs.md):
 
 - ```python blocks run in one namespace per page; ```bash blocks run with ``bash -euo pipefail``;
   both in one fresh working folder per page, with ``.venv/bin`` first on ``PATH``. The folder
-  holds links to the checkout's ``terrain/``, ``models/``, ``bridge/`` and ``experiments/``, so a
+  holds links to the checkout's ``terrain/``, ``models/``, ``bridge/``, ``experiments/`` and
+  ``unreal_plugin/`` (its ``make cpp`` build), so a
   page can read them as a reader in a checkout would (write your outputs under ``out/``).
 - A fence whose info string holds ``norun`` (```` ```bash norun ````) is shown, not run: only for
   what cannot run in CI (a GPU, Unreal, a live viewer, a long server).
@@ -17,6 +18,7 @@ Run one guide: ``.venv/bin/pytest tests/docs/test_docs_examples.py -k mobility``
 
 from __future__ import annotations
 
+import gc
 import os
 import re
 import subprocess
@@ -29,7 +31,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs"
-LINKED = ("terrain", "models", "bridge", "experiments")
+LINKED = ("terrain", "models", "bridge", "experiments", "unreal_plugin")
 PYTHON = {"python", "py", "python3"}
 BASH = {"bash", "sh", "shell"}
 OPEN = re.compile(r"^(?P<indent> *)(?P<fence>`{3,}|~{3,})\s*(?P<info>[^`]*)$")
@@ -142,6 +144,9 @@ def run_page(page: Path, workdir: Path) -> list[tuple[int, str, float]]:
             timings.append((b.line, b.lang, time.perf_counter() - t0))
     finally:
         os.chdir(old_cwd)
+        # Collect the page's objects now, so an unclosed socket or file is this page's error.
+        namespace.clear()
+        gc.collect()
     return timings
 
 

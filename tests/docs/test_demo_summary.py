@@ -1,0 +1,46 @@
+"""``make demo`` speaks to a person: ``episode run`` prints a human summary; ``--json`` stays."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_episode_run_prints_a_human_summary_and_keeps_the_json(tmp_path: Path) -> None:
+    rrd, out_json = tmp_path / "ep.rrd", tmp_path / "ep.json"
+    cmd = [sys.executable, "-m", "mjtestbed", "episode", "run", "--seed", "3"]
+    cmd += ["--backend", "kinematic", "--record", str(rrd), "--json-out", str(out_json)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr
+    text = proc.stdout
+    summary = json.loads(out_json.read_text(encoding="utf-8"))
+    # The outcome in words, then fuel, services, the recording and the command that opens it.
+    assert text.startswith(f"Supply run {summary['outcome']}: "), text
+    assert f"after {summary['ticks']} ticks" in text
+    fuel = summary["fuel_on_arrival_pct"]
+    assert re.search(rf"fuel: +arrived with {fuel:.1f} %", text), text
+    svc = summary["service"]
+    assert f"{svc['success']} delivered, {svc['latency']} delayed, {svc['denial']} denied" in text
+    assert f"recording: {rrd}" in text
+    assert f"open it:   mjtestbed replay {rrd}" in text
+    assert rrd.stat().st_size > 0
+    assert "{" not in text, "the human summary is not JSON"
+    # The machine form beside it: --json-out holds the --json object.
+    assert {"outcome", "ticks", "service", "seed", "config_hash"} <= summary.keys()
+
+
+def test_make_demo_prints_the_human_summary() -> None:
+    # `make -n` lists the recipe without running it: the demo's episode is the human form.
+    proc = subprocess.run(
+        ["make", "-n", "demo"], cwd=ROOT, capture_output=True, text=True, timeout=60, check=False
+    )
+    assert proc.returncode == 0, proc.stderr
+    episode = [ln for ln in proc.stdout.splitlines() if "mjtestbed episode run" in ln]
+    assert len(episode) == 1 and "--record out/episode.rrd" in episode[0]
+    assert "--json " not in episode[0] + " " and "--json-out out/episode.json" in episode[0]
+    assert any("figures:" in ln for ln in proc.stdout.splitlines())
