@@ -1,4 +1,4 @@
-"""Supply-run episode wall time and real-time factor, kinematic and MuJoCo backends.
+"""Supply-run episode wall time and real-time factor, kinematic (linear, table) and MuJoCo.
 
 Run: ``.venv/bin/python benchmarks/episode.py [--episodes N] [--seed S]``
 
@@ -9,6 +9,10 @@ for MuJoCo, the scene compile and settle) is timed separately from the tick loop
 reference it also times the bare physics of the same ticks (the MuJoCo world stepped with a
 constant command, the kinematic backend alone), so the ratio shows the kernel's overhead:
 events, SUT, logistics and the validated manifest of every tick.
+
+The kinematic backend runs twice: the ``linear`` model (the pre-issue-14 twin) and the
+``table`` model (the calibrated twin, the default); the last line prints the table model's
+episode time over the linear one's (issue 14: within 1.5x), the same seeds in the same process.
 """
 
 from __future__ import annotations
@@ -57,6 +61,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-mujoco", action="store_true", help="Time the kinematic models only.")
     args = ap.parse_args()
     base = load_config(None)
     t = base.terrain
@@ -71,8 +76,16 @@ def main() -> None:
         f"{'RTF (loop)':>10} {'RTF (episode)':>13} {'bare physics RTF':>16} {'overhead':>8}"
     )
     print(header)
-    for backend in ("kinematic", "mujoco"):
-        cfg = base.override({"backend": backend})
+    walls = {}
+    for backend, updates in (
+        ("kin-linear", {"backend": "kinematic", "vehicle.kinematic_model": "linear"}),
+        ("kin-table", {"backend": "kinematic", "vehicle.kinematic_model": "table"}),
+        ("mujoco", {"backend": "mujoco"}),
+    ):
+        if backend == "mujoco" and args.no_mujoco:
+            continue
+        cfg = base.override(updates)
+        one_episode(cfg, args.seed)  # warm-up: imports, table load, numba caches
         runs = [one_episode(cfg, args.seed + i) for i in range(args.episodes)]
         wall = statistics.median(r["wall_s"] for r in runs)
         setup = statistics.median(r["setup_s"] for r in runs)
@@ -89,6 +102,12 @@ def main() -> None:
             f"{bare_rtf / loop_rtf:>7.2f}x"
         )
         print("           outcomes:", ", ".join(r["outcome"] for r in runs))
+        walls[backend] = total / len(runs)
+    ratio = walls["kin-table"] / walls["kin-linear"]
+    print(
+        f"kinematic table / linear mean episode wall time: {ratio:.2f}x "
+        f"({walls['kin-table']:.3f} s vs {walls['kin-linear']:.3f} s; goal <= 1.5x)"
+    )
 
 
 if __name__ == "__main__":

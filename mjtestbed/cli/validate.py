@@ -148,3 +148,121 @@ def consistency(
         sys.stdout.write((out_dir / "report.md").read_text())
     if res["testbed_failures"]:
         raise typer.Exit(1)
+
+
+_CALIBRATION_NOTE = (
+    "the mobility table (models/tracked_vehicle/mobility.toml) is measured on tilted planes, "
+    "not on episodes; the twin's structure was checked on episodes of root seed 2028 "
+    "(validate twin --seed 2028), never on the evaluation seeds"
+)
+
+
+@app.command()
+def twin(
+    runs: Annotated[
+        int, typer.Option("--runs", help="Runs per planner and condition (paired seeds).")
+    ] = 100,
+    seed: Annotated[
+        int, typer.Option("--seed", help="Root seed (default 2026: Experiment B's seeds).")
+    ] = 2026,
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Output folder (default out/validate_twin).")
+    ] = None,
+    as_json: Annotated[
+        bool,
+        typer.Option(
+            "--json",
+            help='Print {"runs", "outcome_agreement", "ticks_rel_err_median", '
+            '"ticks_rel_err_p90", "fuel_abs_err_pp", "confusion"}.',
+        ),
+    ] = False,
+    config: Annotated[
+        Path | None,
+        typer.Option("--config", help="Episode TOML (default: experiments/supply_run.toml)."),
+    ] = None,
+    set_: Annotated[list[str] | None, typer.Option("--set", help=SET_HELP)] = None,
+    planners: Annotated[
+        str, typer.Option("--planners", help="Comma-separated: greedy, risk_aware.")
+    ] = "greedy,risk_aware",
+    conditions: Annotated[
+        str, typer.Option("--conditions", help="Comma-separated: permissive, contested.")
+    ] = "permissive,contested",
+    workers: Annotated[
+        int | None, typer.Option("--workers", help="Worker processes (default: CPUs).")
+    ] = None,
+    resume: Annotated[
+        bool, typer.Option("--resume", help="Skip the runs already finished in --out.")
+    ] = False,
+    progress: Annotated[
+        bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")
+    ] = True,
+) -> None:
+    """Run paired seeds in MuJoCo and in the kinematic twin; compare outcomes, ticks, fuel, paths.
+
+    Every (planner, condition, run) is one episode in each backend with the same seed. Writes
+    results.json, pairs.csv, report.md and fig_twin.png to --out.
+    """
+    import shlex
+
+    from mjtestbed.experiments.twin_validation import (
+        PAIR_FIELDS,
+        figures,
+        json_summary,
+        report_md,
+        run_twin_validation,
+    )
+    from mjtestbed.kernel.config import load_config
+
+    if runs < 1:
+        raise ConfigError(f"--runs={runs} must be >= 1")
+    if seed < 0:
+        raise ConfigError(f"--seed={seed} is below 0")
+    if workers is not None and workers < 1:
+        raise ConfigError(f"--workers={workers} must be >= 1")
+    plist = [p.strip() for p in planners.split(",") if p.strip()]
+    clist = [c.strip() for c in conditions.split(",") if c.strip()]
+    if not plist:
+        raise ConfigError("--planners is empty; give greedy, risk_aware or both")
+    if not clist:
+        raise ConfigError("--conditions is empty; give permissive, contested or both")
+    cfg = load_config(config)
+    updates = parse_set(set_ or [])
+    if updates:
+        cfg = cfg.override(updates)
+    out_dir = Path(out) if out is not None else Path("out") / "validate_twin"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        res = run_twin_validation(
+            cfg.model_dump(mode="json"),
+            runs=runs,
+            seed=seed,
+            planners=plist,
+            conditions=clist,
+            out_dir=out_dir,
+            resume=resume,
+            workers=workers,
+            progress=progress and not as_json,
+        )
+    except KeyboardInterrupt:
+        _err.print(
+            f"[yellow]interrupted:[/] finished runs are saved in {out_dir}; "
+            "run the same command with --resume to finish"
+        )
+        raise typer.Exit(130) from None
+    res["kinematic_model"] = cfg.vehicle.kinematic_model
+    res["calibration"] = _CALIBRATION_NOTE
+    with (out_dir / "pairs.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=PAIR_FIELDS, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(res["pairs"])
+    (out_dir / "results.json").write_text(json.dumps(res, indent=2) + "\n")
+    command = "mjtestbed " + shlex.join(sys.argv[1:])
+    (out_dir / "report.md").write_text(
+        report_md(res, command=command, calibration=_CALIBRATION_NOTE)
+    )
+    figures(res, out_dir)
+    if as_json:
+        sys.stdout.write(json.dumps(json_summary(res)) + "\n")
+    else:
+        _err.print(f"wrote pairs.csv, results.json, report.md, fig_twin.png to {out_dir}")
+        sys.stdout.write((out_dir / "report.md").read_text())

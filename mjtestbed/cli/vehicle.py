@@ -8,6 +8,7 @@ from pathlib import Path
 import typer
 
 from mjtestbed.cli.options import model_from_flags
+from mjtestbed.errors import ConfigError
 
 app = typer.Typer(
     help="Self-checks of the tracked vehicle: ramp climbs and gradeability.", no_args_is_help=True
@@ -47,7 +48,12 @@ def _vehicle(config: Path | None, slope_max_deg: float | None):
 _SPEED = typer.Option(2.0, "--speed", min=0.1, help="Commanded track speed in m/s.")
 _DURATION = typer.Option(8.0, "--duration", min=1.0, help="Drive time on the ramp in seconds.")
 _JSON = typer.Option(False, "--json", help="Print one JSON object instead of text.")
-_OUT_JSON = typer.Option(None, "--out", help="Also write the JSON object to this file.")
+_OUT_DIR = typer.Option(
+    None,
+    "--out",
+    help="Output folder: limits.json and the mobility table mobility.toml (a path ending in "
+    ".json writes only the limits there, as before).",
+)
 
 
 @app.command()
@@ -122,10 +128,26 @@ def characterize(
     ),
     speed: float = typer.Option(3.0, "--speed", min=0.1, help="Commanded speed in m/s."),
     tol_deg: float = typer.Option(0.25, "--tol-deg", min=0.01, help="Bisection tolerance (°)."),
-    out: Path | None = _OUT_JSON,
+    out: Path | None = _OUT_DIR,
+    limits: bool = typer.Option(
+        True, "--limits/--no-limits", help="Bisect the limits by heading (~2 min)."
+    ),
+    grid: str = typer.Option(
+        "full",
+        "--grid",
+        help="Mobility table grid with --out DIR: full (the shipped table's 180 drives, "
+        "~10 min a worker) or quick (4 drives, a smoke check).",
+    ),
+    workers: int = typer.Option(1, "--workers", min=1, help="Processes for the table drives."),
     as_json: bool = _JSON,
 ) -> None:
-    """Limits by heading from the fall line on tilted planes: drive, hold, rollover (~2 min)."""
+    """Limits by heading on tilted planes (drive, hold, rollover) and the mobility table.
+
+    With ``--out DIR`` it also measures the mobility table (steady speed, stall and slide,
+    slip, fuel per metre by grade along the heading, side slope and command) that the
+    kinematic twin reads, and writes it to DIR/mobility.toml (models/tracked_vehicle/mobility.md
+    describes its fields).
+    """
     from mjtestbed.physics import VehicleConfig
     from mjtestbed.physics.characterize import characterize as run_characterize
 
@@ -136,11 +158,20 @@ def characterize(
             {**vehicle.model_dump(), "traction_margin_deg": traction_margin_deg},
             {"traction_margin_deg": "--traction-margin-deg"},
         )
-    res = run_characterize(vehicle=vehicle, tol_deg=tol_deg, speed_mps=speed)
+    if grid not in _GRIDS:
+        raise ConfigError(f"--grid={grid!r} is not one of {', '.join(_GRIDS)}")
+    as_dir = out is not None and out.suffix.lower() != ".json"
+    if not limits and not as_dir:
+        raise ConfigError("--no-limits needs --out DIR (the mobility table is all it writes)")
+    res = run_characterize(vehicle=vehicle, tol_deg=tol_deg, speed_mps=speed) if limits else {}
+    if as_dir:
+        _write_table(out, vehicle, grid, workers, res)  # type: ignore[arg-type]
     text = json.dumps(res, indent=2)
-    if out is not None:
+    if out is not None and not as_dir:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(text + "\n")
+    if not limits:
+        return
     if as_json:
         typer.echo(text)
         return
@@ -160,4 +191,51 @@ def characterize(
     typer.echo(
         f"every heading: {deg(res['all_headings_limit_deg'])}; rollover on a side slope: "
         f"{deg(res['rollover_deg'])}"
+    )
+
+
+_GRIDS = ("full", "quick")
+
+
+def _grid_axes(grid: str) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+    from mjtestbed.physics import characterize as ch
+
+    if grid == "quick":
+        return (-20.0, 0.0, 15.0, 33.0), (0.0,), (3.0,)
+    return ch.TABLE_GRADES_DEG, ch.TABLE_SIDES_DEG, ch.TABLE_COMMANDS_MPS
+
+
+def _write_table(out: Path, vehicle, grid: str, workers: int, limits: dict) -> None:
+    """Measure the mobility table on ``grid`` and write limits.json and mobility.toml."""
+    import shlex
+    import sys
+
+    from rich.progress import Progress
+
+    from mjtestbed.physics.characterize import measure_grid, table_from_cells
+
+    grades, sides, commands = _grid_axes(grid)
+    out.mkdir(parents=True, exist_ok=True)
+    cmd = "mjtestbed " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    n = len(grades) * len(sides) * len(commands)
+    with Progress(transient=True, disable=not sys.stderr.isatty()) as bar:
+        task = bar.add_task("mobility table", total=n)
+        cells = measure_grid(
+            grades,
+            sides,
+            commands,
+            vehicle=vehicle,
+            workers=workers,
+            progress=lambda: bar.advance(task),
+        )
+    # the raw drives first: a table that breaks a rule still leaves its measurements
+    (out / "cells.json").write_text(json.dumps(cells, indent=1) + "\n")
+    table = table_from_cells(cells, vehicle=vehicle, generated_by=cmd)
+    table.write(out / "mobility.toml")
+    if limits:
+        (out / "limits.json").write_text(json.dumps(limits, indent=2) + "\n")
+    typer.echo(
+        f"wrote {out / 'mobility.toml'} ({n} drives; gradeability on the table "
+        f"{table.gradeability_deg():g}°)",
+        err=True,
     )

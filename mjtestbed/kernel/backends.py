@@ -159,24 +159,127 @@ def quat_from_ypr(yaw: float, pitch: float, roll: float) -> tuple[float, float, 
     return (w, x, y, z)
 
 
-class KinematicBackend:
-    """2-D unicycle vehicles on the terrain: slope caps the speed, NO_GO cells stop them.
+TRACK_GAUGE_M = 2.31
+"""Distance between the track centre lines of the shipped vehicle, m (``vehicle.xml``): the
+kinematic backend derives the track commands of a twist from it, as the MuJoCo vehicle does,
+so both backends apply the same "commanded to move" rule."""
 
-    The top speed falls linearly with the slope under the vehicle, to
-    ``(1 - slope_speed_factor)`` of ``max_speed_mps`` at θ_max. A move whose end point is a
-    NO_GO cell (or off the map) is refused: the vehicle stays put with zero speed. A vehicle
-    commanded to move that moves slower than ``immobilised_speed_mps`` for
-    ``immobilised_time_s`` is flagged ``immobilised``. No slip, no collisions.
+KINEMATIC_MODELS = ("table", "linear")
+"""Speed rules of the kinematic backend: ``table`` (the MuJoCo vehicle's mobility table) and
+``linear`` (the speed falls linearly with the slope under the vehicle; the pre-issue-14 twin)."""
+
+FOOTPRINT_CELLS_M = 5.0
+"""Side of the square the table model averages the terrain gradient over, m: about the
+vehicle's 4.9 m track footprint (the tracks stand on the plane of the ground under them, not
+on the slope of one cell)."""
+
+
+@dataclass(frozen=True)
+class Immobilisation:
+    """The immobilisation rule shared by both backends (the kernel config's ``[vehicle]``).
+
+    A vehicle is *commanded to move* while a track command (``v ∓ ω·gauge/2``) exceeds
+    ``command_mps``. It is immobilised when commanded to move yet slower than ``speed_mps`` for
+    ``time_s``, or commanded to move for the whole ``progress_window_s`` with under
+    ``progress_m`` of forward progress (``progress_m = 0`` disables the second rule).
+    """
+
+    speed_mps: float = 0.1
+    time_s: float = 3.0
+    command_mps: float = 0.2
+    progress_m: float = 2.0
+    progress_window_s: float = 45.0
+    progress_samples: int = 45
+
+    def check(self) -> None:
+        """Raise ConfigError naming a bad value."""
+        for name in ("speed_mps", "time_s", "progress_window_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"immobilised_{name}={v!r} must be a finite number above 0")
+        for name in ("command_mps", "progress_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"immobilised_{name}={v!r} must be a finite number >= 0")
+        if self.progress_samples < 2:
+            raise ConfigError(f"immobilised_progress_samples={self.progress_samples} is below 2")
+
+
+class _Stuck:
+    """Per-vehicle state of the :class:`Immobilisation` rule (mirrors the MuJoCo vehicle's)."""
+
+    def __init__(self, rule: Immobilisation) -> None:
+        self.rule = rule
+        self.slow_s = 0.0
+        self.commanded_s = 0.0
+        self.clock_s = 0.0
+        self.inc = [0.0] * rule.progress_samples
+        self.k = 0
+        self.filled = 0
+        self.last: tuple[float, float, float] | None = None
+        self.no_progress = False
+
+    def update(self, dt: float, commanded: bool, speed: float, pose, sign: float) -> bool:
+        r = self.rule
+        self.slow_s = self.slow_s + dt if commanded and speed < r.speed_mps else 0.0
+        self.commanded_s = self.commanded_s + dt if commanded else 0.0
+        interval = r.progress_window_s / r.progress_samples
+        self.clock_s += dt
+        if self.last is None or self.clock_s >= interval - 1e-9:
+            self.clock_s = max(0.0, self.clock_s - interval)
+            x, y, yaw = pose
+            if self.last is not None:
+                lx, ly, lyaw = self.last
+                ux, uy = math.cos(yaw) + math.cos(lyaw), math.sin(yaw) + math.sin(lyaw)
+                n = math.hypot(ux, uy)
+                ux, uy = (ux / n, uy / n) if n > 1e-6 else (math.cos(yaw), math.sin(yaw))
+                self.inc[self.k] = sign * ((x - lx) * ux + (y - ly) * uy)
+                self.k = (self.k + 1) % len(self.inc)
+                self.filled = min(self.filled + 1, len(self.inc))
+            self.last = (x, y, yaw)
+            self.no_progress = (
+                r.progress_m > 0.0
+                and self.filled == len(self.inc)
+                and self.commanded_s >= r.progress_window_s - 1e-9
+                and sum(self.inc) < r.progress_m
+            )
+        if not commanded:
+            self.no_progress = False
+        return self.slow_s >= r.time_s - 1e-9 or self.no_progress
+
+
+class KinematicBackend:
+    """2-D unicycle vehicles on the terrain (the paper's "digital twin"), two speed models.
+
+    ``model="table"`` (the default) drives by the MuJoCo vehicle's mobility table
+    (:mod:`mjtestbed.physics.mobility`): each sub-step reads the grade along the direction of
+    travel and the side slope of the ground under the vehicle (the terrain gradient averaged
+    over its footprint), and sets the ground speed to ``command × speed_ratio``, approached
+    with the first-order lag of the table's rise time; where the table says the vehicle
+    stalls (above its gradeability) it stops or slides back, and on a side slope it drifts
+    down-slope at ``drift_mps``. The reported speed is the ground speed times the table's
+    ``speed_reading_ratio`` (the hull speed MuJoCo reports, which the fuel formula burns on).
+    Only nodata and the map edge are walls: as in MuJoCo, NO_GO is terrain, not a wall.
+
+    ``model="linear"`` is the pre-issue-14 twin: the top speed falls linearly with the slope
+    under the vehicle, to ``(1 - slope_speed_factor)`` of ``max_speed_mps`` at θ_max, and a move
+    into a NO_GO cell (or off the map) is refused (it slides along the wall).
+
+    Both models flag ``immobilised`` by the :class:`Immobilisation` rule the MuJoCo vehicle
+    uses. No randomness: the same commands give the same states.
 
     Args:
         analysis: the terrain analysis (its heightmap is the ground).
         dt_s: control tick, s.
         max_speed_mps: top forward speed, m/s.
         max_yaw_rate_rps: top yaw rate, rad/s.
-        slope_speed_factor: speed reduction share at θ_max (0..1).
+        slope_speed_factor: linear model: speed reduction share at θ_max (0..1).
         immobilised_time_s: stuck duration before ``immobilised``, s.
         immobilised_speed_mps: "not moving" threshold, m/s.
         substeps: integration steps per tick.
+        model: ``"table"`` or ``"linear"``.
+        table: the mobility table (default: the shipped vehicle's); table model only.
+        immobilisation: the full rule (overrides the two ``immobilised_*`` arguments).
     """
 
     name = "kinematic"
@@ -192,13 +295,14 @@ class KinematicBackend:
         immobilised_time_s: float = 3.0,
         immobilised_speed_mps: float = 0.1,
         substeps: int = 2,
+        model: str = "table",
+        table: Any = None,
+        immobilisation: Immobilisation | None = None,
     ) -> None:
         limits = {
             "dt_s": dt_s,
             "max_speed_mps": max_speed_mps,
             "max_yaw_rate_rps": max_yaw_rate_rps,
-            "immobilised_time_s": immobilised_time_s,
-            "immobilised_speed_mps": immobilised_speed_mps,
         }
         for name, value in limits.items():
             if not (math.isfinite(value) and value > 0):
@@ -207,23 +311,45 @@ class KinematicBackend:
             raise ConfigError(f"slope_speed_factor={slope_speed_factor!r} is outside [0, 1]")
         if substeps < 1:
             raise ConfigError(f"substeps={substeps} is below 1")
+        if model not in KINEMATIC_MODELS:
+            raise ConfigError(f"kinematic_model={model!r} is not one of table, linear")
+        if immobilisation is None:
+            immobilisation = Immobilisation(
+                speed_mps=immobilised_speed_mps, time_s=immobilised_time_s
+            )
+        immobilisation.check()
+        self.immobilisation = immobilisation
         self.analysis = analysis
         self.hm = analysis.heightmap
         self.dt_s = float(dt_s)
         self.max_speed = float(max_speed_mps)
         self.max_yaw = float(max_yaw_rate_rps)
         self.slope_factor = float(slope_speed_factor)
-        self.stuck_limit_s = float(immobilised_time_s)
-        self.stuck_speed = float(immobilised_speed_mps)
+        self.stuck_limit_s = immobilisation.time_s
+        self.stuck_speed = immobilisation.speed_mps
         self.substeps = int(substeps)
+        self.model = model
         elev = self.hm.elevation_m.astype(np.float64)
         # np.gradient along rows runs southward (row 0 north): negate for d/dy.
         self._dzdy = -np.gradient(elev, self.hm.dy_m, axis=0)
         self._dzdx = np.gradient(elev, axis=1) / self.hm.dx_m[:, None]
         self._blocked = analysis.classes == TerrainClass.NO_GO
         self.grid = SurfaceGrid(analysis)
+        self.lookup = None
+        if model == "table":
+            from scipy.ndimage import uniform_filter
+
+            from mjtestbed.physics.mobility import MobilityLookup, cached_table
+
+            self.lookup = MobilityLookup(cached_table() if table is None else table)
+            cell = float(np.mean(self.hm.cell_size_m))
+            size = max(1, round(FOOTPRINT_CELLS_M / cell))
+            self._gx = uniform_filter(self._dzdx, size=size, mode="nearest")
+            self._gy = uniform_filter(self._dzdy, size=size, mode="nearest")
+            self._blocked = ~np.isfinite(elev) | np.asarray(self.hm.nodata, bool)
         self._poses: list[list[float]] = []
-        self._stuck_s: list[float] = []
+        self._stuck: list[_Stuck] = []
+        self._v: list[float] = []
 
     # geometry ---------------------------------------------------------------------------
     def _rc(self, x: float, y: float) -> tuple[int, int] | None:
@@ -233,24 +359,33 @@ class KinematicBackend:
         rc = self._rc(x, y)
         return rc is not None and not self._blocked[rc]
 
-    def _state(self, pose: list[float], speed: float, immobilised: bool) -> VehicleState:
+    def _state(
+        self, pose: list[float], speed: float, immobilised: bool, reading: float = 1.0
+    ) -> VehicleState:
         x, y, yaw = pose
         rc = self._rc(x, y)
         if rc is None:
             raise PhysicsError(f"vehicle at ({x:.1f}, {y:.1f}) left the map {self.hm.extent_m}")
         r, c = rc
-        gx, gy = self._dzdx[r, c], self._dzdy[r, c]
+        if self.lookup is not None:
+            gx, gy = self._gx[r, c], self._gy[r, c]
+        else:
+            gx, gy = self._dzdx[r, c], self._dzdy[r, c]
         ch, sh = math.cos(yaw), math.sin(yaw)
         pitch = math.atan(gx * ch + gy * sh)
         roll = math.atan(-gx * sh + gy * ch)
         z = self.grid.elevation(x, y)
         cp = math.cos(pitch)
-        vel = (speed * cp * ch, speed * cp * sh, speed * math.sin(pitch))
+        # speed is the horizontal ground speed (signed by the direction of travel)
+        vel = (speed * ch, speed * sh, speed * math.tan(pitch))
+        shown = abs(speed) * reading if self.lookup is not None else abs(speed)
+        if self.lookup is None:
+            vel = (speed * cp * ch, speed * cp * sh, speed * math.sin(pitch))
         return VehicleState(
             position_m=(x, y, z),
             quat_wxyz=quat_from_ypr(yaw, pitch, roll),
             velocity_mps=vel,
-            speed_mps=abs(speed),
+            speed_mps=shown,
             slope_deg=float(self.analysis.slope_deg[r, c]),
             pitch_deg=math.degrees(pitch),
             roll_deg=math.degrees(roll),
@@ -266,44 +401,99 @@ class KinematicBackend:
                     f"spawn ({x:.1f}, {y:.1f}) is outside the map {self.hm.extent_m}"
                 )
             self._poses.append([float(x), float(y), float(yaw)])
-        self._stuck_s = [0.0] * len(self._poses)
+        self._stuck = [_Stuck(self.immobilisation) for _ in self._poses]
+        self._v = [0.0] * len(self._poses)
         return [self._state(p, 0.0, False) for p in self._poses]
 
     def step(self, commands: Sequence[DriveCommand]) -> list[VehicleState]:
         if len(commands) != len(self._poses):
             raise PhysicsError(f"got {len(commands)} commands for {len(self._poses)} vehicles")
         out = []
-        h = self.dt_s / self.substeps
-        theta_max = self.analysis.slope_max_deg
         for i, (fwd, yaw_rate) in enumerate(commands):
             pose = self._poses[i]
             fwd = max(-self.max_speed, min(self.max_speed, float(fwd)))
             yaw_rate = max(-self.max_yaw, min(self.max_yaw, float(yaw_rate)))
-            dist = 0.0
-            for _ in range(self.substeps):
-                x, y, yaw = pose
-                r, c = self._rc(x, y) or (0, 0)
-                theta = min(float(self.analysis.slope_deg[r, c]), theta_max)
-                v_lim = self.max_speed * (1.0 - self.slope_factor * theta / theta_max)
-                v = max(-v_lim, min(v_lim, fwd))
-                yaw = (yaw + yaw_rate * h + math.pi) % (2 * math.pi) - math.pi
-                nx, ny = x + v * h * math.cos(yaw), y + v * h * math.sin(yaw)
-                if not self._free(nx, ny):
-                    # NO_GO (or the map edge) is a wall: slide along it if one axis is free.
-                    if abs(nx - x) >= abs(ny - y):
-                        order = ((nx, y), (x, ny))
-                    else:
-                        order = ((x, ny), (nx, y))
-                    nx, ny = next((p for p in order if self._free(*p)), (x, y))
-                dist += math.hypot(nx - x, ny - y)
-                pose[:] = [nx, ny, yaw]
-            speed = math.copysign(dist / self.dt_s, fwd) if fwd else 0.0
-            if abs(fwd) > self.stuck_speed and abs(speed) < self.stuck_speed:
-                self._stuck_s[i] += self.dt_s
+            if self.lookup is not None:
+                dist, reading = self._step_table(i, pose, fwd, yaw_rate)
             else:
-                self._stuck_s[i] = 0.0
-            out.append(self._state(pose, speed, self._stuck_s[i] >= self.stuck_limit_s - 1e-9))
+                dist, reading = self._step_linear(pose, fwd, yaw_rate), 1.0
+            speed = math.copysign(dist / self.dt_s, fwd) if fwd else 0.0
+            half = 0.5 * yaw_rate * TRACK_GAUGE_M
+            commanded = max(abs(fwd - half), abs(fwd + half)) > self.immobilisation.command_mps
+            stuck = self._stuck[i].update(
+                self.dt_s, commanded, abs(speed), pose, 1.0 if fwd >= 0 else -1.0
+            )
+            out.append(self._state(pose, speed, stuck, reading))
         return out
+
+    def _step_linear(self, pose: list[float], fwd: float, yaw_rate: float) -> float:
+        h = self.dt_s / self.substeps
+        theta_max = self.analysis.slope_max_deg
+        dist = 0.0
+        for _ in range(self.substeps):
+            x, y, yaw = pose
+            r, c = self._rc(x, y) or (0, 0)
+            theta = min(float(self.analysis.slope_deg[r, c]), theta_max)
+            v_lim = self.max_speed * (1.0 - self.slope_factor * theta / theta_max)
+            v = max(-v_lim, min(v_lim, fwd))
+            yaw = (yaw + yaw_rate * h + math.pi) % (2 * math.pi) - math.pi
+            nx, ny = x + v * h * math.cos(yaw), y + v * h * math.sin(yaw)
+            nx, ny = self._wall(x, y, nx, ny)
+            dist += math.hypot(nx - x, ny - y)
+            pose[:] = [nx, ny, yaw]
+        return dist
+
+    def _wall(self, x: float, y: float, nx: float, ny: float) -> tuple[float, float]:
+        """The end of a move that meets a wall: slide along it if one axis is free."""
+        if self._free(nx, ny):
+            return nx, ny
+        if abs(nx - x) >= abs(ny - y):
+            order = ((nx, y), (x, ny))
+        else:
+            order = ((x, ny), (nx, y))
+        return next((p for p in order if self._free(*p)), (x, y))
+
+    def _step_table(
+        self, i: int, pose: list[float], fwd: float, yaw_rate: float
+    ) -> tuple[float, float]:
+        lk = self.lookup
+        assert lk is not None
+        h = self.dt_s / self.substeps
+        dist = 0.0
+        reading = 1.0
+        sign = 1.0 if fwd >= 0.0 else -1.0
+        for _ in range(self.substeps):
+            x, y, yaw = pose
+            r, c = self._rc(x, y) or (0, 0)
+            gx, gy = float(self._gx[r, c]), float(self._gy[r, c])
+            yaw = (yaw + yaw_rate * h + math.pi) % (2 * math.pi) - math.pi
+            ch, sh = math.cos(yaw), math.sin(yaw)
+            along = gx * ch + gy * sh  # rise per metre along the heading
+            across = -gx * sh + gy * ch  # rise per metre to the left
+            grade = math.degrees(math.atan(sign * along))
+            side = math.degrees(math.atan(abs(across)))
+            if fwd != 0.0:
+                w = lk.weights(grade, side, fwd)
+                target = abs(fwd) * lk.interp(lk._ratio, w)
+                rise = max(lk.interp(lk._rise, w), h)
+                drift = lk.interp(lk._drift, w)
+                reading = lk.interp(lk._reading, w)
+            else:
+                target, rise, drift = 0.0, lk.interp(lk._rise, lk.weights(0.0, 0.0, 1.0)), 0.0
+            # First-order lag toward the table's steady speed (90 % after the rise time).
+            v = self._v[i]
+            v += (target - v) * (1.0 - math.exp(-h * 2.302585 / rise))
+            self._v[i] = v
+            dx, dy = sign * v * h * ch, sign * v * h * sh
+            if drift > 0.0:
+                # down-slope, across the heading: against the side slope's rise to the left
+                s = -1.0 if across > 0.0 else 1.0
+                dx += s * drift * h * -sh
+                dy += s * drift * h * ch
+            nx, ny = self._wall(x, y, x + dx, y + dy)
+            dist += math.hypot(nx - x, ny - y)
+            pose[:] = [nx, ny, yaw]
+        return dist, reading
 
     def close(self) -> None:
         self._poses = []

@@ -168,11 +168,39 @@ class VehicleConfig(BaseModel):
     immobilised_speed_mps: float = Field(
         0.1, gt=0, description="Below this speed while commanded to move counts as stuck, m/s."
     )
+    immobilised_command_mps: float = Field(
+        0.2,
+        ge=0,
+        description="A track command (v ∓ ω·gauge/2) faster than this counts as 'commanded to "
+        "move', m/s (both backends).",
+    )
+    immobilised_progress_m: float = Field(
+        2.0,
+        ge=0,
+        description="Commanded to move for the whole progress window with less forward "
+        "progress than this = immobilised, m (both backends; 0 disables the rule).",
+    )
+    immobilised_progress_window_s: float = Field(
+        45.0,
+        gt=0,
+        description="Window over which forward progress is measured, s (both backends).",
+    )
+    kinematic_model: Literal["table", "linear"] = Field(
+        "table",
+        description="Kinematic backend speed rule: 'table' (the MuJoCo vehicle's mobility "
+        "table: grade along the heading, side slope, command; stalls above gradeability) or "
+        "'linear' (the pre-issue-14 twin: speed falls linearly with slope, NO_GO is a wall).",
+    )
+    mobility_table: str | None = Field(
+        None,
+        description="Kinematic 'table' model: a mobility table TOML (mjtestbed vehicle "
+        "characterize --out DIR); None uses models/tracked_vehicle/mobility.toml.",
+    )
     slope_speed_factor: float = Field(
         0.7,
         ge=0,
         le=1,
-        description="Kinematic backend: top speed falls linearly by this share at θ_max (0-1).",
+        description="Kinematic 'linear' model: top speed falls linearly by this share at θ_max.",
     )
     traction_margin_deg: float = Field(
         2.0,
@@ -298,7 +326,9 @@ class EpisodeConfig(BaseModel):
     sut: Literal["greedy", "risk_aware", "direct"] = Field(
         "greedy", description="Built-in SUT driving the lead vehicle."
     )
-    backend: Literal["mujoco", "kinematic"] = Field("mujoco", description="Physics backend.")
+    backend: Literal["mujoco", "kinematic", "warp"] = Field(
+        "mujoco", description="Physics backend (warp: MuJoCo Warp, the gpu extra)."
+    )
     entities: int = Field(
         1,
         ge=1,

@@ -40,7 +40,12 @@ from mjtestbed.icd import (
     SutCommand,
     WorldBounds,
 )
-from mjtestbed.kernel.backends import KinematicBackend, PhysicsBackend, VehicleState
+from mjtestbed.kernel.backends import (
+    Immobilisation,
+    KinematicBackend,
+    PhysicsBackend,
+    VehicleState,
+)
 from mjtestbed.kernel.config import EpisodeConfig
 from mjtestbed.kernel.convoy import ConvoyTrail
 from mjtestbed.kernel.scenario import Scenario, build_scenario
@@ -59,6 +64,17 @@ GOAL_ID = "goal"
 """Entity id of the goal marker in the manifest."""
 SCRIPTED_EVENT_ID_BASE = 1 << 40
 """Scripted events get ids from here, so they never collide with an injector's ids."""
+
+
+def immobilisation_of(v: Any) -> Immobilisation:
+    """The immobilisation rule of a kernel ``VehicleConfig`` (the same in both backends)."""
+    return Immobilisation(
+        speed_mps=v.immobilised_speed_mps,
+        time_s=v.immobilised_time_s,
+        command_mps=v.immobilised_command_mps,
+        progress_m=v.immobilised_progress_m,
+        progress_window_s=v.immobilised_progress_window_s,
+    )
 
 
 def follower_id(i: int) -> str:
@@ -221,20 +237,30 @@ class EnvironmentLogicKernel:
         name = backend or self.config.backend
         v = self.config.vehicle
         if name == "kinematic":
+            table = None
+            if v.kinematic_model == "table" and v.mobility_table is not None:
+                from mjtestbed.physics.mobility import cached_table
+
+                table = cached_table(v.mobility_table)
             return KinematicBackend(
                 self.scenario.analysis,
                 self.dt_s,
                 max_speed_mps=v.max_speed_mps,
                 max_yaw_rate_rps=v.max_yaw_rate_rps,
                 slope_speed_factor=v.slope_speed_factor,
-                immobilised_time_s=v.immobilised_time_s,
-                immobilised_speed_mps=v.immobilised_speed_mps,
+                model=v.kinematic_model,
+                table=table,
+                immobilisation=immobilisation_of(v),
             )
         if name == "mujoco":
             from mjtestbed.kernel.mujoco_backend import MujocoBackend
 
             return MujocoBackend.from_config(self.config, self.scenario)
-        raise ConfigError(f"backend={name!r} is unknown; choose mujoco or kinematic")
+        if name == "warp":
+            from mjtestbed.batch.backend import WarpBackend
+
+            return WarpBackend.from_config(self.config, self.scenario)
+        raise ConfigError(f"backend={name!r} is unknown; choose mujoco, kinematic or warp")
 
     def mission_context(self) -> MissionContext:
         """What the SUT is told before the run."""
@@ -290,7 +316,7 @@ class EnvironmentLogicKernel:
         telemetry arrives. Built on the first call and cached (call it before :meth:`step`).
         """
         if self._spawn_manifest is None:
-            placer = KinematicBackend(self.scenario.analysis, self.dt_s)
+            placer = KinematicBackend(self.scenario.analysis, self.dt_s, model="linear")
             states = dict(zip(self.physical_ids, placer.reset(self.spawn_poses()), strict=True))
             placer.close()
             convoy = self._new_convoy()

@@ -23,6 +23,7 @@ Measured quantities:
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -535,3 +536,254 @@ def ground_under_tracks(
         rec["tilt_deg"] = round(v.tilt_deg(), 3)
         out.append(rec)
     return out
+
+
+# ---------------------------------------------------------------------------------------------
+# The mobility table (issue 14): the kinematic twin's calibration grid
+# ---------------------------------------------------------------------------------------------
+
+TABLE_GRADES_DEG = (-32.0, -25.0, -20.0, -15.0, -10.0, -5.0, 0.0, 5.0, 10.0, 15.0, 20.0, 25.0)
+TABLE_GRADES_DEG += (29.0, 31.0, 33.0)
+"""Grades along the heading of the shipped table, degrees (up > 0): 0 to past gradeability."""
+TABLE_SIDES_DEG = (0.0, 10.0, 20.0, 30.0)
+"""Side slopes of the shipped table, degrees."""
+TABLE_COMMANDS_MPS = (1.5, 3.0, 5.0)
+"""Commanded speeds of the shipped table, m/s (the supply run cruises at 5)."""
+TABLE_DURATION_S = 8.0
+"""Drive time of one table cell, s (the steady figures are read from its second half)."""
+
+
+def plane_for(grade_deg: float, side_deg: float) -> tuple[float, float]:
+    """``(slope_deg, heading_deg)`` of the plane and heading from the fall line on which a
+    vehicle meets ``grade_deg`` along its heading and ``side_deg`` across it."""
+    tg, ts = math.tan(math.radians(grade_deg)), math.tan(math.radians(abs(side_deg)))
+    slope = math.degrees(math.atan(math.hypot(tg, ts)))
+    heading = math.degrees(math.atan2(ts, tg)) if slope > 0.0 else 0.0
+    return slope, heading
+
+
+def measure_cell(
+    grade_deg: float,
+    side_deg: float,
+    command_mps: float,
+    *,
+    vehicle: VehicleConfig | None = None,
+    config: PhysicsConfig | None = None,
+    duration_s: float = TABLE_DURATION_S,
+    r_base: float = 0.09,
+    profile: str = "tracked_diesel",
+    min_progress: float = 0.25,
+    side_slip_m: float = 2.0,
+    heading_gain: float = 2.0,
+    max_yaw_rate_rps: float = 0.8,
+    lookahead_m: float = 6.0,
+) -> dict[str, Any]:
+    """Drive one cell of the mobility table and measure its fields.
+
+    The drive is :func:`drive_on_plane`'s (same line follower, same stop rule) on the plane of
+    :func:`plane_for`; the steady figures come from the second half of the drive.
+
+    Returns:
+        ``{"grade_deg", "side_slope_deg", "command_mps", "slope_deg", "heading_deg"}`` and the
+        table fields of :mod:`mjtestbed.physics.mobility` (``speed_ratio``, ``stopped``,
+        ``drift_mps``, ``slip``, ``speed_reading_ratio``, ``fuel_per_m_pct``,
+        ``rise_time_s``), plus ``immobilised`` and ``cause``.
+    """
+    from mjtestbed.logistics.energy import consumption
+
+    vehicle = vehicle or VehicleConfig()
+    config = config or PhysicsConfig()
+    slope, heading = plane_for(grade_deg, side_deg)
+    travel = abs(command_mps) * duration_s
+    world, _, u = _world(slope, heading, travel, vehicle, config)
+    down = np.array([-1.0, 0.0])
+    n = np.array([-u[1], u[0]])
+    if float(n @ down) < 0.0:
+        n = -n
+    p0 = np.asarray(world.telemetry()[0].position_m[:2], np.float64)
+    n_ticks = round(duration_s / TICK_S)
+    half = n_ticks // 2
+    prev = p0.copy()
+    along, path, fuel, reading, slips = [], [], 0.0, [], []
+    tipped = immob = False
+    hull_ticks = 0
+    xy_half = p0
+    for k in range(n_ticks):
+        t = world.telemetry()[0]
+        rel = np.asarray(t.position_m[:2], np.float64) - p0
+        aim = p0 + u * (float(rel @ u) + lookahead_m) - np.asarray(t.position_m[:2])
+        err = _wrap(math.atan2(aim[1], aim[0]) - t.heading_rad)
+        w = max(-max_yaw_rate_rps, min(max_yaw_rate_rps, heading_gain * err))
+        world.set_twist(0, command_mps, w)
+        world.advance(TICK_S)
+        t = world.telemetry()[0]
+        xy = np.asarray(t.position_m[:2], np.float64)
+        step = xy - prev
+        prev = xy
+        along.append(float(step @ u) / TICK_S)
+        tipped |= bool(t.tipped_over)
+        immob |= bool(t.immobilised)
+        hull_ticks += int(t.hull_collision_count > 0)
+        if k + 1 == half:
+            xy_half = xy
+        if k + 1 > half:
+            path.append(float(np.hypot(*step)))
+            reading.append(float(t.speed_mps))
+            slips.append(0.5 * (abs(t.slip_left) + abs(t.slip_right)))
+            fuel += consumption(r_base, float(t.speed_mps), float(t.slope_deg), profile)
+        if tipped:
+            break
+    xy = prev
+    progress = float((xy - p0) @ u)
+    drift = float((xy - p0) @ n) if heading % 180.0 else 0.0
+    t_half = max((len(along) - half) * TICK_S, TICK_S)
+    steady = float((xy - xy_half) @ u) / t_half
+    drift_rate = max(0.0, float((xy - xy_half) @ n) / t_half) if heading % 180.0 else 0.0
+    stopped = bool(
+        tipped or immob or progress < min_progress * abs(command_mps) * duration_s or drift > 2.0
+    )
+    ground = sum(path) / t_half
+    moving = ground > 0.05 and not stopped
+    rise = duration_s
+    if steady > 0.05:
+        for k, v in enumerate(along):
+            if v >= 0.9 * steady:
+                rise = (k + 1) * TICK_S
+                break
+    return {
+        "grade_deg": float(grade_deg),
+        "side_slope_deg": float(side_deg),
+        "command_mps": float(command_mps),
+        "slope_deg": round(slope, 4),
+        "heading_deg": round(heading, 4),
+        "speed_ratio": round(steady / command_mps, 5),
+        "stopped": stopped,
+        "drift_mps": round(drift_rate, 5),
+        "slip": round(float(np.mean(slips)) if slips else 1.0, 5),
+        "speed_reading_ratio": round(float(np.mean(reading)) / ground, 5) if moving else 1.0,
+        "fuel_per_m_pct": round(fuel / sum(path), 6) if moving else math.nan,
+        "rise_time_s": round(rise, 3),
+        "immobilised": immob,
+        "cause": _classify(stopped, tipped, hull_ticks, drift, side_slip_m),
+    }
+
+
+def _cell_task(args: tuple) -> dict[str, Any]:
+    g, s, c, vehicle, config, kwargs = args
+    return measure_cell(g, s, c, vehicle=vehicle, config=config, **kwargs)
+
+
+def measure_grid(
+    grades_deg: tuple[float, ...] = TABLE_GRADES_DEG,
+    sides_deg: tuple[float, ...] = TABLE_SIDES_DEG,
+    commands_mps: tuple[float, ...] = TABLE_COMMANDS_MPS,
+    *,
+    vehicle: VehicleConfig | None = None,
+    config: PhysicsConfig | None = None,
+    workers: int = 1,
+    progress: Any = None,
+    **cell_kwargs: Any,
+) -> list[dict[str, Any]]:
+    """:func:`measure_cell` on every (grade, side slope, command), in that nesting order.
+
+    Args:
+        grades_deg, sides_deg, commands_mps: the axes.
+        vehicle, config: the vehicle and physics (default: the shipped ones).
+        workers: processes (each cell is one MuJoCo drive).
+        progress: called with no arguments after each cell (a progress bar's advance).
+        cell_kwargs: passed to :func:`measure_cell` (``duration_s``, ``r_base``, ...).
+    """
+    vehicle = vehicle or VehicleConfig()
+    config = config or PhysicsConfig()
+    jobs = [
+        (float(g), float(s), float(c), vehicle, config, cell_kwargs)
+        for g in grades_deg
+        for s in sides_deg
+        for c in commands_mps
+    ]
+    cells = []
+    if workers > 1:
+        import concurrent.futures as cf
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("spawn")
+        with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            for res in pool.map(_cell_task, jobs):
+                cells.append(res)
+                if progress is not None:
+                    progress()
+    else:
+        for job in jobs:
+            cells.append(_cell_task(job))
+            if progress is not None:
+                progress()
+    return cells
+
+
+def table_from_cells(
+    cells: list[dict[str, Any]],
+    *,
+    vehicle: VehicleConfig | None = None,
+    generated_by: str = "mjtestbed vehicle characterize",
+    duration_s: float = TABLE_DURATION_S,
+    r_base: float = 0.09,
+    profile: str = "tracked_diesel",
+):
+    """The validated mobility table of :func:`measure_grid`'s cells.
+
+    Physics puts two rules on the uphill rows that measurement noise (about ±0.02 of the
+    ratio) can break: the steady speed ratio never rises with the uphill grade, and a stall
+    persists uphill. The table enforces them (a running minimum and a running "or" over the
+    uphill grades at each side slope and command); the cells keep the raw values.
+
+    Raises:
+        ConfigError: if the table breaks a rule (its axes miss the gradeability, ...).
+    """
+    from mjtestbed.physics.mobility import FIELDS, UNITS, parse_table
+
+    vehicle = vehicle or VehicleConfig()
+    grades = sorted({c["grade_deg"] for c in cells})
+    sides = sorted({c["side_slope_deg"] for c in cells})
+    commands = sorted({c["command_mps"] for c in cells})
+    ng, ns, nc = len(grades), len(sides), len(commands)
+    index = {(c["grade_deg"], c["side_slope_deg"], c["command_mps"]): c for c in cells}
+    grids: dict[str, np.ndarray] = {}
+    for name in FIELDS:
+        a = np.full((ng, ns, nc), np.nan)
+        for i, g in enumerate(grades):
+            for j, s in enumerate(sides):
+                for m, c in enumerate(commands):
+                    cell = index.get((g, s, c))
+                    if cell is not None:
+                        a[i, j, m] = float(cell[name])
+        grids[name] = a
+    up = [i for i, g in enumerate(grades) if g >= 0.0]
+    ratio, stop = grids["speed_ratio"], grids["stopped"] == 1.0
+    for a, b in itertools.pairwise(up):
+        ratio[b] = np.minimum(ratio[b], ratio[a])
+        stop[b] |= stop[a]
+    grids["stopped"] = stop
+    data = {
+        "generated_by": generated_by,
+        "notes": "speed_ratio is a running minimum and stopped a running 'or' over uphill grades",
+        "conditions": {
+            "duration_s": float(duration_s),
+            "tick_s": TICK_S,
+            "plane_size_m": PLANE_SIZE_M,
+            "plane_cell_m": PLANE_CELL_M,
+            "r_base": float(r_base),
+            "profile": str(profile),
+            "controller": "pure pursuit on the line, 6 m lookahead, yaw gain 2, <= 0.8 rad/s",
+            "stop_rule": "progress < 25 % of command x duration, drift > 2 m, immobilised, "
+            "or rollover",
+            "vehicle_config": vehicle.model_dump(mode="json"),
+        },
+        "units": dict(UNITS),
+        "grade_deg": tuple(grades),
+        "side_slope_deg": tuple(sides),
+        "command_mps": tuple(commands),
+    }
+    for name in FIELDS:
+        a = grids[name]
+        data[name] = a.astype(bool).tolist() if name == "stopped" else a.tolist()
+    return parse_table(data, source="measured")
