@@ -11,6 +11,10 @@ distribution and ``P(violation) = P_uniform(robustness(u) < 0)``.
   estimate (the binomial CI is conservative for these stratified designs).
 * ``optuna-tpe``, ``optuna-cmaes``: falsifiers that minimise robustness; no estimate (their
   samples do not follow the nominal distribution).
+* ``local``: a robustness-guided local search (falsifier): a small Latin hypercube, then steps
+  from the best point along the gradient of a linear model fitted to its nearest neighbours, to
+  the model's predicted zero of robustness, in a trust region that grows on success, shrinks on
+  failure and restarts from fresh random points when it collapses.
 * ``cross-entropy``: adaptive importance sampling in standard-normal space
   ``z = Φ⁻¹(u)`` with a diagonal Gaussian proposal raised level by level toward the violations
   (Rubinstein's multilevel CE); the estimate is the likelihood-ratio mean of a final sample
@@ -31,7 +35,7 @@ from scipy.stats import qmc
 
 from mjtestbed.errors import ConfigError
 
-METHODS = ("random", "sobol", "lhs", "optuna-tpe", "optuna-cmaes", "cross-entropy")
+METHODS = ("random", "sobol", "lhs", "optuna-tpe", "optuna-cmaes", "local", "cross-entropy")
 ALIASES = {
     "optuna": "optuna-tpe",
     "tpe": "optuna-tpe",
@@ -39,6 +43,7 @@ ALIASES = {
     "cma-es": "optuna-cmaes",
     "ce": "cross-entropy",
     "mc": "random",
+    "local-search": "local",
 }
 ROBUSTNESS_CLIP = 1e6
 """Robustness passed to adaptive methods is clipped to ±this (an STL value can be ±inf)."""
@@ -194,9 +199,13 @@ class OptunaSearch(Method):
     Options:
         batch: trials per batch (default 8); fixed, so results do not depend on the workers.
         startup: random trials before the model (default 10 for TPE, 1 for CMA-ES).
+        multivariate: TPE only: false for one density per parameter (default optuna's: in
+            optuna 5 one joint density).
+        sigma0: CMA-ES only: initial step size in cube units (default optuna's, 1/6).
+        popsize: CMA-ES only: population size (default optuna's, 4 + 3 ln(dims)).
     """
 
-    option_names = ("batch", "startup")
+    option_names = ("batch", "startup", "multivariate", "sigma0", "popsize")
 
     def __init__(self, dims: int, budget: int, seed: int, *, sampler: str, **options: Any):
         self.name = f"optuna-{sampler}"
@@ -208,16 +217,35 @@ class OptunaSearch(Method):
         if self.batch < 1:
             raise ConfigError(f"batch={self.batch} is below 1")
         s = int(seed) % (2**32)
+        own = {"tpe": ("multivariate",), "cmaes": ("sigma0", "popsize")}[sampler]
+        foreign = sorted(
+            k for k in ("multivariate", "sigma0", "popsize") if k in options and k not in own
+        )
+        if foreign:
+            raise ConfigError(f"method {self.name!r} has no option {foreign[0]!r}")
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            warnings.simplefilter("ignore", FutureWarning)  # sigma0: deprecated, still works
             if sampler == "tpe":
                 smp = optuna.samplers.TPESampler(
-                    seed=s, n_startup_trials=int(options.get("startup", 10))
+                    seed=s,
+                    n_startup_trials=int(options.get("startup", 10)),
+                    multivariate=(
+                        None if "multivariate" not in options else bool(options["multivariate"])
+                    ),
                 )
             else:
+                sigma0 = options.get("sigma0")
+                if sigma0 is not None and not 0 < float(sigma0) <= 1:
+                    raise ConfigError(f"sigma0={sigma0} is outside (0, 1]")
+                popsize = options.get("popsize")
+                if popsize is not None and int(popsize) < 2:
+                    raise ConfigError(f"popsize={popsize} is below 2")
                 smp = optuna.samplers.CmaEsSampler(
                     seed=s,
                     n_startup_trials=int(options.get("startup", 1)),
+                    sigma0=None if sigma0 is None else float(sigma0),
+                    popsize=None if popsize is None else int(popsize),
                     warn_independent_sampling=False,
                 )
         self.study = optuna.create_study(direction="minimize", sampler=smp)
@@ -234,6 +262,106 @@ class OptunaSearch(Method):
         for t, r in zip(self._trials, robustness, strict=True):
             self.study.tell(t, float(np.clip(r, -ROBUSTNESS_CLIP, ROBUSTNESS_CLIP)))
         super().tell(u, robustness)
+
+
+class LocalSearch(Method):
+    """Robustness-guided local search: a falsifier that follows the robustness downhill.
+
+    After ``startup`` Latin-hypercube points, each step fits a linear model of robustness to the
+    ``2 dims + 1`` evaluated points nearest the best one and moves from the best point along the
+    model's gradient to where the model predicts robustness 0, overshooting by ``overshoot``
+    (past a violation: further down), within a trust radius. A step that lowers the best
+    robustness doubles the radius, one that does not halves it; a radius below ``min_radius``
+    restarts the search from ``startup`` fresh random points (the model then forgets the earlier
+    ones, which stay in the history). ``batch`` > 1 adds ``batch - 1`` Gaussian perturbations of the
+    best point (for parallel workers). It knows nothing about the space but the unit cube.
+
+    Options:
+        startup: random points before (and at each restart of) the model (default dims + 2).
+        batch: points per batch (default 1).
+        radius: initial trust radius in cube units (default 0.5).
+        overshoot: factor on the model's step to its zero (default 1.5).
+        min_radius: the trust radius that triggers a restart (default 0.01).
+    """
+
+    name = "local"
+    option_names = ("startup", "batch", "radius", "overshoot", "min_radius")
+
+    def __init__(self, dims: int, budget: int, seed: int, **options: Any) -> None:
+        super().__init__(dims, budget, seed, **options)
+        self.startup = int(options.get("startup", dims + 2))
+        self.batch = int(options.get("batch", 1))
+        self.radius = float(options.get("radius", 0.5))
+        self.overshoot = float(options.get("overshoot", 1.5))
+        self.min_radius = float(options.get("min_radius", 0.01))
+        for name, v, lo in (("startup", self.startup, 1), ("batch", self.batch, 1)):
+            if v < lo:
+                raise ConfigError(f"{name}={v} is below {lo}")
+        for name, v in (("radius", self.radius), ("min_radius", self.min_radius)):
+            if not 0 < v <= 2:
+                raise ConfigError(f"{name}={v} is outside (0, 2]")
+        if self.overshoot < 1:
+            raise ConfigError(f"overshoot={self.overshoot} is below 1")
+        self.delta = self.radius
+        self.origin = 0  # first evaluation of the current start
+        self.restarts = 0
+        self._pending_start = True
+
+    _TOP = np.nextafter(1.0, 0.0)
+
+    def _best(self) -> int:
+        r = np.array(self.history.robustness[self.origin :])
+        return self.origin + int(np.argmin(r))
+
+    def ask(self, n_left: int) -> np.ndarray:
+        if self._pending_start:
+            k = min(self.startup, n_left)
+            return np.clip(qmc.LatinHypercube(self.dims, rng=self.rng).random(k), 0.0, self._TOP)
+        h = self.history
+        u, r = np.array(h.u), np.clip(np.array(h.robustness), -ROBUSTNESS_CLIP, ROBUSTNESS_CLIP)
+        b = self._best()
+        ub, rb = u[b], r[b]
+        pool = np.arange(self.origin, len(r))
+        near = pool[np.argsort(np.linalg.norm(u[pool] - ub, axis=1))][: 2 * self.dims + 1]
+        x = np.column_stack([np.ones(near.size), u[near] - ub])
+        coef, *_ = np.linalg.lstsq(x, r[near], rcond=None)
+        g = coef[1:]
+        gn = float(np.linalg.norm(g))
+        if near.size < 2 or not np.isfinite(gn) or gn < 1e-12:
+            step = self._direction() * self.delta
+        elif rb > 0:
+            step = -g * (self.overshoot * rb / (gn * gn))  # to the model's zero, and past it
+        else:
+            step = -g / gn * self.delta  # already violated: keep going down
+        n = float(np.linalg.norm(step))
+        if n > self.delta:
+            step *= self.delta / n
+        first = np.clip(ub + step, 0.0, self._TOP)
+        if np.min(np.linalg.norm(u - first, axis=1)) < 1e-9:  # a point already evaluated
+            first = np.clip(ub + self._direction() * self.delta * 0.5, 0.0, self._TOP)
+        k = min(self.batch, n_left)
+        rest = ub + self.rng.normal(0.0, self.delta / 2, (k - 1, self.dims))
+        return np.vstack([first[None, :], np.clip(rest, 0.0, self._TOP)])
+
+    def _direction(self) -> np.ndarray:
+        d = self.rng.standard_normal(self.dims)
+        return d / np.linalg.norm(d)
+
+    def tell(self, u: np.ndarray, robustness: np.ndarray) -> None:
+        before = None if self._pending_start else float(self.history.robustness[self._best()])
+        super().tell(u, robustness)
+        if self._pending_start:
+            self._pending_start = False
+            return
+        if float(np.min(robustness)) < before:
+            self.delta = min(2 * self.delta, 2.0)
+        else:
+            self.delta /= 2
+            if self.delta < self.min_radius:  # collapsed on a local minimum: start afresh
+                self.origin = self.evaluated
+                self.delta = self.radius
+                self.restarts += 1
+                self._pending_start = True
 
 
 class CrossEntropy(Method):
@@ -395,6 +523,8 @@ def make_method(name: str, dims: int, budget: int, seed: int, **options: Any) ->
         return LatinHypercube(dims, budget, seed, **options)
     if key in ("optuna-tpe", "optuna-cmaes"):
         return OptunaSearch(dims, budget, seed, sampler=key.split("-")[1], **options)
+    if key == "local":
+        return LocalSearch(dims, budget, seed, **options)
     if key == "cross-entropy":
         return CrossEntropy(dims, budget, seed, **options)
     raise ConfigError(

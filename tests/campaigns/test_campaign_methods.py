@@ -56,7 +56,7 @@ def test_wilson_interval():
     assert (lo, hi) == pytest.approx((0.4038, 0.5962), abs=1e-4)
 
 
-@pytest.mark.parametrize("name", ["optuna-tpe"])  # CMA-ES: 2.7x in benchmarks/campaign.py
+@pytest.mark.parametrize("name", ["optuna-tpe", "local"])  # CMA-ES: benchmarks/campaign.py
 def test_falsifiers_find_the_corner_faster_than_random(name):
     def hits(method: str) -> float:
         runs = [
@@ -79,8 +79,33 @@ def test_same_seed_same_points_and_budget_respected(name):
     assert np.array_equal(np.array(a.history.u), np.array(b.history.u))
     assert a.evaluated == 40
     assert all(((0 <= u) & (u < 1)).all() for u in a.history.u)
-    if name.startswith("optuna"):
+    if name.startswith("optuna") or name == "local":
         assert a.estimate().estimate is None  # a falsifier gives no probability
+
+
+def test_local_search_restarts_from_a_passing_local_minimum():
+    """A bowl whose bottom passes (robustness 0.2 at a) beside a small failure disc at c."""
+    a, c = np.array([0.3, 0.3]), np.array([0.8, 0.75])
+
+    def decoy(u: np.ndarray, start: int) -> np.ndarray:
+        return np.minimum(
+            0.2 + np.linalg.norm(u - a, axis=1), 2 * (np.linalg.norm(u - c, axis=1) - 0.06)
+        )
+
+    m = search(make_method("local", 2, 2000, 4), decoy, stop_at_first_violation=True)
+    assert m.history.robustness[-1] < 0 and m.restarts >= 1
+    near_a = np.linalg.norm(np.array(m.history.u[: m.origin]) - a, axis=1).min()
+    assert near_a < 0.05  # it had descended into the decoy before restarting
+
+
+def test_local_search_batches_and_options():
+    m = search(make_method("local", 3, 30, 1, batch=4, startup=6), corner)
+    assert m.evaluated == 30
+    assert len(m.history.u) == 30
+    with pytest.raises(ConfigError, match=r"overshoot=0\.5 is below 1"):
+        make_method("local", 2, 10, 0, overshoot=0.5)
+    with pytest.raises(ConfigError, match=r"method 'optuna-tpe' has no option 'sigma0'"):
+        make_method("optuna-tpe", 2, 10, 0, sigma0=0.2)
 
 
 def test_bad_method_and_options():
