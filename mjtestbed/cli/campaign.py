@@ -39,7 +39,7 @@ def run(
     method: Annotated[
         str,
         typer.Option(
-            help="random, sobol, lhs, optuna-tpe (optuna), optuna-cmaes, cross-entropy (ce)."
+            help="random, sobol, lhs, optuna-tpe (optuna), optuna-cmaes, local, cross-entropy (ce)."
         ),
     ] = "random",
     budget: Annotated[int, typer.Option(min=1, help="Episodes to evaluate.")] = 100,
