@@ -10,6 +10,8 @@ from mjtestbed.errors import ConfigError
 
 log = logging.getLogger(__name__)
 
+DEVICE_ENV = "MJTESTBED_DEVICE"
+"""Environment variable holding the device ``--device`` chose (worker processes inherit it)."""
 DEVICES = ("cpu", "cuda")
 """Device names the batch backend accepts (``cuda`` may carry an index: ``cuda:1``)."""
 
@@ -21,16 +23,17 @@ def import_warp():
         ConfigError: the ``gpu`` extra is not installed.
     """
     try:
-        import mujoco_warp as mjw
         import warp as wp
+
+        wp.config.log_level = wp.LOG_ERROR  # before Warp initialises: no banner, no load lines
+        if os.environ.get("MJTESTBED_WARP_CACHE"):
+            # A kernel cache of its own (the cold-cache measurement of the tests sets it).
+            wp.config.kernel_cache_dir = os.environ["MJTESTBED_WARP_CACHE"]
+        import mujoco_warp as mjw
     except ImportError as exc:  # pragma: no cover - the gpu extra is part of make test
         raise ConfigError(
             f"backend='warp' needs the gpu extra (pip install '.[gpu]'): {exc}"
         ) from None
-    wp.config.quiet = True
-    if os.environ.get("MJTESTBED_WARP_CACHE"):
-        # A kernel cache of its own (the cold-cache measurement of the tests sets it).
-        wp.config.kernel_cache_dir = os.environ["MJTESTBED_WARP_CACHE"]
     wp.init()
     return wp, mjw
 
@@ -39,13 +42,15 @@ def resolve_device(name: str | None = None, *, note: bool = True) -> str:
     """The Warp device to run on.
 
     Args:
-        name: ``cpu``, ``cuda`` or ``cuda:N``; None picks ``cuda`` when a CUDA device is present,
-            else ``cpu`` (with a one-line note on stderr when ``note``).
+        name: ``cpu``, ``cuda`` or ``cuda:N``; None takes ``$MJTESTBED_DEVICE``, else ``cuda``
+            when a CUDA device is present, else ``cpu`` (with a one-line note on stderr when
+            ``note``).
 
     Raises:
         ConfigError: an unknown name, or ``cuda`` on a machine without a CUDA device.
     """
     wp, _ = import_warp()
+    name = name or os.environ.get(DEVICE_ENV) or None
     if name is None:
         if wp.is_cuda_available():
             return "cuda"
@@ -73,3 +78,11 @@ def free_memory_bytes(device: str) -> int:
     import psutil
 
     return int(psutil.virtual_memory().available)
+
+
+def select_device(name: str | None) -> None:
+    """Check ``--device`` now (a bad name fails before any work) and pass it on through
+    ``$MJTESTBED_DEVICE`` to every backend this process and its workers build."""
+    if name is None:
+        return
+    os.environ[DEVICE_ENV] = resolve_device(name)

@@ -61,7 +61,13 @@ def run(
     seed: Annotated[int, typer.Option(min=0, help="Episode seed.")] = 0,
     sut: Annotated[str | None, typer.Option(help="SUT: greedy, risk_aware or direct.")] = None,
     backend: Annotated[
-        str | None, typer.Option(help="Physics backend: mujoco or kinematic.")
+        str | None, typer.Option(help="Physics backend: mujoco, kinematic or warp (MuJoCo Warp).")
+    ] = None,
+    device: Annotated[
+        str | None,
+        typer.Option(
+            help="Warp device for --backend warp: cpu or cuda (default: cuda if present)."
+        ),
     ] = None,
     record: Annotated[
         Path | None, typer.Option(help="Write a rerun recording (.rrd) here.")
@@ -105,9 +111,13 @@ def run(
     if sut is not None:
         updates["sut"] = sut
     if backend is not None:
-        if backend not in ("mujoco", "kinematic"):
-            raise ConfigError(f"--backend {backend!r} must be mujoco or kinematic")
+        if backend not in ("mujoco", "kinematic", "warp"):
+            raise ConfigError(f"--backend {backend!r} must be mujoco, kinematic or warp")
         updates["backend"] = backend
+    if device is not None:
+        from mjtestbed.batch.device import select_device
+
+        select_device(device)
     if updates:
         cfg = cfg.override(updates)
     try:

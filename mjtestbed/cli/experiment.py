@@ -36,7 +36,12 @@ _RUNS = typer.Option(None, "--runs", help="Spawns per method (A) or runs per con
 _WORKERS = typer.Option(None, "--workers", help="Worker processes (default: CPUs available).")
 _BACKEND = typer.Option("local", "--backend", help="local (process pool) or ray.")
 _RAY = typer.Option(None, "--ray-address", help="Ray address (default $RAY_ADDRESS, else local).")
-_PHYSICS = typer.Option(None, "--physics", help="mujoco or kinematic (default: the config's).")
+_PHYSICS = typer.Option(
+    None, "--physics", help="mujoco, kinematic or warp (MuJoCo Warp batch; default: the config's)."
+)
+_DEVICE = typer.Option(
+    None, "--device", help="Warp device for --physics warp: cpu or cuda (default: cuda if present)."
+)
 _OUT = typer.Option(None, "--out", help="Output folder (default out/experiments/<name>).")
 _RESUME = typer.Option(False, "--resume", help="Skip the episodes already finished in --out.")
 _JSON = typer.Option(False, "--json", help="Print the results as one JSON object on stdout.")
@@ -82,8 +87,8 @@ def _load(
 def _check(backend: str, physics: str | None) -> None:
     if backend not in ("local", "ray"):
         raise ConfigError(f"--backend={backend!r} is not one of local, ray")
-    if physics is not None and physics not in ("mujoco", "kinematic"):
-        raise ConfigError(f"--physics={physics!r} is not one of mujoco, kinematic")
+    if physics is not None and physics not in ("mujoco", "kinematic", "warp"):
+        raise ConfigError(f"--physics={physics!r} is not one of mujoco, kinematic, warp")
 
 
 def _run(
@@ -192,7 +197,12 @@ def _register_command(name: str, summary: str) -> None:
         terrain_file: Path | None = _TERRAIN_FILE,
         bbox: str | None = _BBOX,
         bbox_crs: str = _BBOX_CRS,
+        device: str | None = _DEVICE,
     ) -> None:
+        if device is not None:
+            from mjtestbed.batch.device import select_device
+
+            select_device(device)
         link = sut_link_of(sut_cmd, sut_endpoint, sut_deadline, sut_connect_timeout)
         ao = ao_terrain(terrain_file, bbox, bbox_crs)
         _run(

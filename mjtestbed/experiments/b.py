@@ -76,25 +76,33 @@ def run_b(
 
     Args:
         cfg: the experiment config.
-        physics: override of ``cfg.physics`` (``mujoco`` or ``kinematic``).
+        physics: override of ``cfg.physics`` (``mujoco``, ``kinematic`` or ``warp``: one
+            MuJoCo Warp batch, :mod:`mjtestbed.batch.experiment`).
         out_dir, resume, workers, backend, ray_address, progress, limit: see
             :func:`mjtestbed.experiments.runner.run_tasks`.
         sut_link: an external SUT (a :class:`~mjtestbed.sut.remote.SutLink` dict) instead of
             ``cfg.sut``.
     """
     tasks = b_tasks(cfg, physics, sut_link)
-    results = run_tasks(
-        supply_run,
-        tasks,
-        out_dir=out_dir,
-        resume=resume,
-        workers=workers,
-        backend=backend,
-        ray_address=ray_address,
-        progress=progress,
-        description="B: supply runs",
-        limit=limit,
-    )
+    if (physics or cfg.physics) == "warp":  # all runs as one MuJoCo Warp batch
+        from mjtestbed.batch.experiment import run_tasks_warp
+
+        results = run_tasks_warp(
+            tasks, resume=resume, progress=progress, limit=limit, description="B: supply runs"
+        )
+    else:
+        results = run_tasks(
+            supply_run,
+            tasks,
+            out_dir=out_dir,
+            resume=resume,
+            workers=workers,
+            backend=backend,
+            ray_address=ray_address,
+            progress=progress,
+            description="B: supply runs",
+            limit=limit,
+        )
     out: dict[str, Any] = {
         "experiment": "b",
         "seed": cfg.seed,

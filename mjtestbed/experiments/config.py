@@ -14,7 +14,7 @@ from mjtestbed.terrain.mobility import MobilityConfig
 
 _FROZEN = ConfigDict(frozen=True, extra="forbid")
 
-Physics = Literal["mujoco", "kinematic"]
+Physics = Literal["mujoco", "kinematic", "warp"]
 """The physics backend of supply-run episodes."""
 
 

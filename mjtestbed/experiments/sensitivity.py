@@ -143,18 +143,25 @@ def run_sensitivity(
     }
     out.update(terrain_sweeps(cfg))
     tasks = sweep_tasks(cfg, physics, sut_link)
-    results = run_tasks(
-        supply_run,
-        tasks,
-        out_dir=out_dir,
-        resume=resume,
-        workers=workers,
-        backend=backend,
-        ray_address=ray_address,
-        progress=progress,
-        description="sensitivity: supply runs",
-        limit=limit,
-    )
+    if (physics or cfg.physics) == "warp":  # all runs as one MuJoCo Warp batch
+        from mjtestbed.batch.experiment import run_tasks_warp
+
+        results = run_tasks_warp(
+            tasks, resume=resume, progress=progress, limit=limit, description="sensitivity"
+        )
+    else:
+        results = run_tasks(
+            supply_run,
+            tasks,
+            out_dir=out_dir,
+            resume=resume,
+            workers=workers,
+            backend=backend,
+            ray_address=ray_address,
+            progress=progress,
+            description="sensitivity: supply runs",
+            limit=limit,
+        )
     sweep: dict[str, list[dict[str, Any]]] = {}
     for sut in sweep_suts(cfg, sut_link):
         rows = []
