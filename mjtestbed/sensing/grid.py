@@ -118,6 +118,7 @@ _CACHE: dict[int, tuple[Heightmap, Grid]] = {}
 
 
 def grid_for(hm: Heightmap) -> Grid:
+    """The :class:`Grid` of ``hm``, built once per Heightmap object (a few kept)."""
     hit = _CACHE.get(id(hm))
     if hit is not None and hit[0] is hm:
         return hit[1]
@@ -154,6 +155,11 @@ def bilinear(g: Grid, row: np.ndarray, col: np.ndarray) -> np.ndarray:
 
 
 def as_xy(points: np.ndarray | Any, name: str) -> np.ndarray:
+    """``points`` as ``(n, 2)`` float64 world ``(x, y)`` (a ``z`` column is dropped).
+
+    Raises:
+        ConfigError: not ``(n, 2)``/``(n, 3)`` (or one point), or a non-finite coordinate.
+    """
     arr = np.asarray(points, np.float64)
     if arr.ndim == 1:
         arr = arr[None, :]
