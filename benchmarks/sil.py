@@ -2,8 +2,12 @@
 
 Run: ``.venv/bin/python benchmarks/sil.py [--quick] [--entities 100 1000] [--json]``.
 
-Three measurements, every process separate and on loopback:
+Four measurements, every process separate and on loopback:
 
+* **tick**: the kernel's own tick at N entities in this process (kinematic physics, the
+  followers, logistics and the manifest), wall and thread CPU time per tick, with the manifest
+  built as the fast-codec struct and its validated bytes (what ``mjtestbed sil`` does) beside
+  the pydantic models (what a headless episode does);
 * **session**: ``mjtestbed sil --rate 60 --entities N`` publishing to a separate
   ``mjtestbed listen`` and to ``mjtestbed_mirror`` (build it with ``make cpp``): manifests sent
   per listener, received, lost, invalid, and the kernel's late ticks and achieved rate.
@@ -156,6 +160,43 @@ def kernel_manifest(n: int) -> ScenarioManifest:
         kernel.close()
 
 
+def tick_cost(n: int, ticks: int = 120) -> dict[str, Any]:
+    """Median wall and thread CPU time of ``kernel.step()`` at ``n`` entities, both manifests."""
+    import gc
+
+    from mjtestbed.kernel import load_config
+    from mjtestbed.kernel.kernel import EnvironmentLogicKernel
+
+    cfg = load_config(None).override(
+        {"entities": n, "mission.control_rate_hz": 60.0, "mission.max_ticks": 10**9}
+    )
+    out: dict[str, Any] = {"entities": n + 1}
+    for name, fast in (("fast", True), ("pydantic", False)):
+        kernel = EnvironmentLogicKernel(
+            cfg, 0, backend="kinematic", stop_at_outcome=False, fast_manifest=fast
+        )
+        kernel.reset()
+        for _ in range(5):
+            kernel.step()
+        gc.freeze()  # as mjtestbed sil does
+        wall, cpu = [], []
+        try:
+            for _ in range(ticks):
+                t, c = time.perf_counter(), time.thread_time()
+                kernel.step()
+                cpu.append((time.thread_time() - c) * 1e3)
+                wall.append((time.perf_counter() - t) * 1e3)
+        finally:
+            gc.unfreeze()
+            kernel.close()
+        out[name] = {
+            "wall_median_ms": float(np.median(wall)),
+            "wall_p99_ms": float(np.percentile(wall, 99)),
+            "cpu_median_ms": float(np.median(cpu)),
+        }
+    return out
+
+
 def latency(n: int, rate: float, duration: float, codec: str) -> dict[str, Any]:
     """Publish here, reassemble and validate in a separate ``mjtestbed listen``."""
     base = icd_fast.decode(ScenarioManifest, kernel_manifest(n).to_json_bytes())
@@ -280,12 +321,14 @@ def main() -> None:
     parser.add_argument("--rate", type=float, default=60.0)
     parser.add_argument("--physics", default="mujoco", choices=("mujoco", "kinematic"))
     parser.add_argument(
-        "--skip", nargs="*", default=[], choices=("session", "latency", "backpressure")
+        "--skip", nargs="*", default=[], choices=("tick", "session", "latency", "backpressure")
     )
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = parser.parse_args()
     duration = 10.0 if args.quick else 60.0
     results: dict[str, Any] = {"load_average_1min": os.getloadavg()[0], "cpus": os.cpu_count()}
+    if "tick" not in args.skip:
+        results["tick"] = [tick_cost(n) for n in args.entities]
     if "session" not in args.skip:
         results["session"] = [session(n, args.rate, duration, args.physics) for n in args.entities]
     if "latency" not in args.skip:
@@ -307,6 +350,15 @@ def main() -> None:
         f"machine: {results['cpus']} CPUs, load average {results['load_average_1min']:.2f} "
         f"before, {results['load_average_1min_after']:.2f} after (timings are noisy when busy)"
     )
+    for t in results.get("tick", []):
+        f, p = t["fast"], t["pydantic"]
+        print(
+            f"kernel tick, {t['entities']} entities (median ms, wall / thread CPU; p99 wall): "
+            f"fast manifest {f['wall_median_ms']:.2f} / {f['cpu_median_ms']:.2f} "
+            f"(p99 {f['wall_p99_ms']:.2f}), pydantic models {p['wall_median_ms']:.2f} / "
+            f"{p['cpu_median_ms']:.2f} (p99 {p['wall_p99_ms']:.2f}); "
+            f"models/fast {p['cpu_median_ms'] / f['cpu_median_ms']:.1f}x; 60 Hz period 16.67"
+        )
     for s in results.get("session", []):
         line = (
             f"sil {s['entities']} entities at {s['rate_hz']:.0f} Hz for {s['duration_s']:.0f} s: "

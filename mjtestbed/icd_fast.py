@@ -51,6 +51,7 @@ __all__ = [
     "decode",
     "decoder",
     "encode",
+    "seal",
     "struct_type",
     "to_model",
 ]
@@ -369,6 +370,23 @@ def build_bytes(cls: type[_M], fields: Mapping[str, Any]) -> tuple[Any, bytes]:
     """:func:`build` then :func:`encode`: the validated struct and its wire JSON."""
     msg = build(cls, fields)
     return msg, _ENCODER.encode(msg)
+
+
+def seal(msg: Any) -> tuple[Any, bytes]:
+    """Encode a struct made with its constructors, then validate those bytes as a receiver does.
+
+    The way to build a large message fast: constructors check nothing, so the wire bytes are
+    decoded with every rule of the models (:func:`decode`) before they may be sent.
+
+    Returns:
+        The validated struct (decoded from the bytes) and the bytes.
+
+    Raises:
+        IcdParseError: a value breaks a rule (the reason and the field named, as a receiver
+            would drop it).
+    """
+    data = _ENCODER.encode(msg)
+    return decode(type(msg).MODEL, data), data
 
 
 def to_model(msg: Any) -> Any:

@@ -4,16 +4,67 @@ A convoy of N entities is the SUT's lead vehicle (physical under the ``mujoco`` 
 N−1 followers. Follower ``i`` sits on the lead's breadcrumb trail ``i · spacing_m`` metres
 behind the lead (arc length), facing along the trail, on the terrain surface. Before the lead
 has driven that far, the trail is extended straight backwards from the start (clamped to the
-map). Followers are cheap (no physics), so a 100-entity SIL session runs at 60 Hz.
+map). Followers are cheap (no physics): :meth:`ConvoyTrail.follower_columns` places all of them
+at once with numpy (the same operations in the same order as the one-at-a-time
+:meth:`ConvoyTrail.followers`, so the same bits), and :class:`FleetStates` gives their
+:class:`VehicleState` only when one is asked for, so a 1000-entity SIL session keeps 60 Hz.
 """
 
 from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
 
 from mjtestbed.kernel.backends import SurfaceGrid, VehicleState, quat_from_ypr
 from mjtestbed.terrain.analysis import TerrainAnalysis
+
+
+@dataclass(frozen=True)
+class FollowerColumns:
+    """Kinematic followers of one tick as columns (follower ``first + k`` at index ``k``).
+
+    ``seg`` is each follower's trail segment: its quaternion, yaw and heading are the
+    segment's (:attr:`ConvoyTrail.segment_quat`, ...), computed once per segment.
+    """
+
+    first: int
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    speed: np.ndarray
+    vx: np.ndarray
+    vy: np.ndarray
+    slope: np.ndarray
+    seg: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.x.shape[0])
+
+    def stopped(self, mask: np.ndarray, previous: FollowerColumns) -> FollowerColumns:
+        """These columns with the followers in ``mask`` left where ``previous`` had them, at
+        rest (a follower out of fuel stays where it stopped; the trail moves on)."""
+        if not mask.any():
+            return self
+        keep = np.asarray(mask, dtype=bool)
+
+        def pick(new: np.ndarray, old: np.ndarray) -> np.ndarray:
+            return np.where(keep, old, new)
+
+        return FollowerColumns(
+            first=self.first,
+            x=pick(self.x, previous.x),
+            y=pick(self.y, previous.y),
+            z=pick(self.z, previous.z),
+            speed=np.where(keep, 0.0, self.speed),
+            vx=np.where(keep, 0.0, self.vx),
+            vy=np.where(keep, 0.0, self.vy),
+            slope=pick(self.slope, previous.slope),
+            seg=pick(self.seg, previous.seg),
+        )
 
 
 class ConvoyTrail:
@@ -61,6 +112,47 @@ class ConvoyTrail:
         self._s: list[float] = [0.0, seg]
         self._last_s = {i: max(0.0, seg - i * self.spacing) for i in range(1, self.n + 1)}
         self._yaw0 = float(start_yaw_rad)
+        # The trail as growing arrays (for follower_columns), and per segment j (points j-1 to
+        # j; j = 0 is unused): yaw, cos/sin of it, quaternion, and the quaternion's yaw.
+        self._cap = 0
+        self._n_pts = 0
+        self.segment_yaw: list[float] = [self._yaw0]
+        self.segment_quat: list[tuple[float, float, float, float]] = [(1.0, 0.0, 0.0, 0.0)]
+        self.segment_quat_yaw: list[float] = [0.0]
+        self._seg_cos: list[float] = [1.0]
+        self._seg_sin: list[float] = [0.0]
+        for _ in range(len(self._s)):
+            self._grow()
+        k = np.arange(self.first_kinematic, self.n + 1, dtype=np.int64)
+        self._col_index = k.astype(np.float64)
+        self._col_last_s = np.array([self._last_s[int(i)] for i in k], dtype=np.float64)
+
+    def _grow(self) -> None:
+        """Copy the newest trail point into the arrays and cache its segment's geometry."""
+        j = self._n_pts
+        if j >= self._cap:
+            cap = max(64, 2 * self._cap)
+            for name in ("_ax", "_ay", "_as"):
+                old = getattr(self, name, np.zeros(0))
+                new = np.zeros(cap)
+                new[: old.shape[0]] = old
+                setattr(self, name, new)
+            self._cap = cap
+        self._ax[j], self._ay[j] = self._pts[j]
+        self._as[j] = self._s[j]
+        self._n_pts = j + 1
+        if j == 0:
+            return
+        (ax, ay), (bx, by) = self._pts[j - 1], self._pts[j]
+        seg = self._s[j] - self._s[j - 1]
+        yaw = math.atan2(by - ay, bx - ax) if seg > 0 else self._yaw0
+        q = quat_from_ypr(yaw, 0.0, 0.0)
+        self.segment_yaw.append(yaw)
+        self.segment_quat.append(q)
+        at_rest = VehicleState((0.0, 0.0, 0.0), q, (0.0, 0.0, 0.0), 0.0, 0.0)
+        self.segment_quat_yaw.append(at_rest.yaw_rad)
+        self._seg_cos.append(math.cos(yaw))
+        self._seg_sin.append(math.sin(yaw))
 
     def update(self, lead_xy: tuple[float, float]) -> None:
         """Append the lead's new position when it moved more than 0.25 m."""
@@ -68,6 +160,7 @@ class ConvoyTrail:
         if d > 0.25:
             self._pts.append((float(lead_xy[0]), float(lead_xy[1])))
             self._s.append(self._s[-1] + d)
+            self._grow()
 
     def _at(self, s: float) -> tuple[float, float, float]:
         s_arr = self._s
@@ -83,8 +176,82 @@ class ConvoyTrail:
         """World ``(x, y, yaw)`` of follower ``i``'s place on the trail (i·spacing behind)."""
         return self._at(max(0.0, self._s[-1] - i * self.spacing))
 
+    def follower_columns(self) -> FollowerColumns:
+        """The kinematic followers (``first_kinematic`` .. n) placed at once, as columns.
+
+        The same numbers as :meth:`followers` (each step is the same IEEE operation on each
+        follower; the trigonometry is done once per trail segment with :mod:`math`). Use one of
+        the two per trail: each keeps its own record of where the followers were.
+        """
+        n = self._n_pts
+        s_arr = self._as[:n]
+        head = self._s[-1]
+        s = head - self._col_index * self.spacing
+        s = np.where(s > 0.0, s, 0.0)  # max(0.0, s)
+        moved = s - self._col_last_s
+        speed = np.where(moved > 0.0, moved, 0.0) / self.dt_s
+        self._col_last_s = s
+        # _at(s), vectorised: bisect_left, clamp, interpolate on the segment
+        j = np.searchsorted(s_arr, s, side="left")
+        j = np.minimum(np.maximum(j, 1), n - 1)
+        s0, s1 = s_arr[j - 1], s_arr[j]
+        seg = s1 - s0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            f = (s - s0) / seg
+        f = np.where(0.0 > f, 0.0, f)  # max(f, 0.0)
+        f = np.where(1.0 < f, 1.0, f)  # min(f, 1.0)
+        f = np.where(seg <= 0, 0.0, f)
+        ax, ay = self._ax[j - 1], self._ay[j - 1]
+        x = ax + f * (self._ax[j] - ax)
+        y = ay + f * (self._ay[j] - ay)
+        g = self.grid
+        # SurfaceGrid.rc_clamped and .elevation, vectorised
+        vr = (g.rows - 1) - (y - g.y0) / g.dy
+        vc = (x - g.x0) / g.dx
+        ri = np.minimum(np.maximum(np.rint(vr), 0), g.rows - 1).astype(np.int64)
+        ci = np.minimum(np.maximum(np.rint(vc), 0), g.cols - 1).astype(np.int64)
+        fr = np.where(0.0 > vr, 0.0, vr)
+        fr = np.where(g.rows - 1.0 < fr, g.rows - 1.0, fr)
+        fc = np.where(0.0 > vc, 0.0, vc)
+        fc = np.where(g.cols - 1.0 < fc, g.cols - 1.0, fc)
+        r0 = np.minimum(fr.astype(np.int64), g.rows - 2)
+        c0 = np.minimum(fc.astype(np.int64), g.cols - 2)
+        tr, tc = fr - r0, fc - c0
+        e = g.elev
+        top = e[r0, c0] * (1 - tc) + e[r0, c0 + 1] * tc
+        bot = e[r0 + 1, c0] * (1 - tc) + e[r0 + 1, c0 + 1] * tc
+        z = top * (1 - tr) + bot * tr
+        slope = np.asarray(self.analysis.slope_deg[ri, ci], dtype=np.float64)
+        cos = np.asarray(self._seg_cos)[j]
+        sin = np.asarray(self._seg_sin)[j]
+        return FollowerColumns(
+            first=self.first_kinematic,
+            x=x,
+            y=y,
+            z=z,
+            speed=speed,
+            vx=speed * cos,
+            vy=speed * sin,
+            slope=slope,
+            seg=j,
+        )
+
+    def follower_state(self, cols: FollowerColumns, k: int) -> VehicleState:
+        """The :class:`VehicleState` of the ``k``-th follower of ``cols``."""
+        j = int(cols.seg[k])
+        return VehicleState(
+            position_m=(float(cols.x[k]), float(cols.y[k]), float(cols.z[k])),
+            quat_wxyz=self.segment_quat[j],
+            velocity_mps=(float(cols.vx[k]), float(cols.vy[k]), 0.0),
+            speed_mps=float(cols.speed[k]),
+            slope_deg=float(cols.slope[k]),
+        )
+
     def followers(self) -> list[VehicleState]:
-        """States of the kinematic followers (``first_kinematic`` .. n), nearest the lead first."""
+        """States of the kinematic followers (``first_kinematic`` .. n), nearest the lead first.
+
+        The one-at-a-time reference of :meth:`follower_columns`.
+        """
         out = []
         head = self._s[-1]
         grid = self.grid
@@ -106,3 +273,50 @@ class ConvoyTrail:
                 )
             )
         return out
+
+
+class FleetStates(Mapping[str, VehicleState]):
+    """Every entity's :class:`VehicleState` of one tick: the physical ones as given, the
+    kinematic followers as columns, each follower's state made only when asked for.
+
+    Args:
+        physical: the backend's states, ids in order.
+        follower_ids: ids of the followers in ``columns``, in order.
+        columns: the followers' columns (or None without followers).
+        trail: the trail the columns came from (its per-segment quaternions).
+    """
+
+    def __init__(
+        self,
+        physical: Mapping[str, VehicleState],
+        follower_ids: Sequence[str] = (),
+        columns: FollowerColumns | None = None,
+        trail: ConvoyTrail | None = None,
+    ) -> None:
+        self.physical = dict(physical)
+        self.follower_ids = list(follower_ids)
+        self.columns = columns
+        self.trail = trail
+        self._pos = {eid: k for k, eid in enumerate(self.follower_ids)}
+        self._made: dict[str, VehicleState] = {}
+
+    def __getitem__(self, entity_id: str) -> VehicleState:
+        st = self.physical.get(entity_id)
+        if st is not None:
+            return st
+        st = self._made.get(entity_id)
+        if st is None:
+            k = self._pos[entity_id]  # KeyError for an unknown id, as a dict
+            assert self.trail is not None and self.columns is not None
+            st = self._made[entity_id] = self.trail.follower_state(self.columns, k)
+        return st
+
+    def __iter__(self) -> Iterator[str]:
+        yield from self.physical
+        yield from self.follower_ids
+
+    def __len__(self) -> int:
+        return len(self.physical) + len(self.follower_ids)
+
+    def __repr__(self) -> str:
+        return f"FleetStates({dict(self.items())!r})"

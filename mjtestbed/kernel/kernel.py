@@ -24,8 +24,10 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
+
+import numpy as np
 
 from mjtestbed.enums import EpisodeOutcome, OperationalStatus, ServiceOutcome
 from mjtestbed.errors import ConfigError
@@ -47,9 +49,10 @@ from mjtestbed.kernel.backends import (
     VehicleState,
 )
 from mjtestbed.kernel.config import EpisodeConfig
-from mjtestbed.kernel.convoy import ConvoyTrail
+from mjtestbed.kernel.convoy import ConvoyTrail, FleetStates
+from mjtestbed.kernel.manifest import entity_columns, fast_manifest, pydantic_manifest
 from mjtestbed.kernel.scenario import Scenario, build_scenario
-from mjtestbed.logistics import ConstraintManager, LogisticsManager, Motion, consumption
+from mjtestbed.logistics import ConstraintManager, LogisticsManager, consumption
 from mjtestbed.logistics.constraints import ConstraintConfig
 from mjtestbed.logistics.triggers import EnvironmentConditions, TriggerManager
 from mjtestbed.sensing import SensorParams, observed_manifest
@@ -129,6 +132,9 @@ class EnvironmentLogicKernel:
             the lead, that command replaces the built-in SUT's.
         stop_at_outcome: end the episode at its outcome (headless); False keeps ticking with
             the lead stopped (a live SIL session runs for its duration).
+        fast_manifest: build each tick's manifest as the :mod:`mjtestbed.icd_fast` struct
+            (validated from its wire bytes, kept in :attr:`manifest_bytes`) instead of the
+            pydantic model: the same message, several times cheaper (live SIL sessions).
     """
 
     def __init__(
@@ -142,8 +148,11 @@ class EnvironmentLogicKernel:
         event_source: EventSource | None = None,
         command_source: CommandSource | None = None,
         stop_at_outcome: bool = True,
+        fast_manifest: bool = False,
     ) -> None:
         self.config = config
+        self.fast_manifest = bool(fast_manifest)
+        self.manifest_bytes: bytes | None = None
         self.stop_at_outcome = bool(stop_at_outcome)
         self.seed = int(seed)
         self.scenario = scenario if scenario is not None else build_scenario(config, self.seed)
@@ -209,7 +218,7 @@ class EnvironmentLogicKernel:
         self._scripted_pos = 0
         self.tick = 0
         self.manifest: ScenarioManifest | None = None
-        self.states: dict[str, VehicleState] = {}
+        self.states: Mapping[str, VehicleState] = {}
         self.outcome: EpisodeOutcome | None = None
         self.outcome_reason = ""
         self.sut_fault: str | None = None
@@ -323,13 +332,13 @@ class EnvironmentLogicKernel:
             if convoy is not None:
                 for i, st in enumerate(convoy.followers(), start=self.n_physical):
                     states[follower_id(i)] = st
-            self._spawn_manifest = self._build_manifest(states, tick=0)
+            self._spawn_manifest = self._build_manifest(states, tick=0, fast=False)
         return self._spawn_manifest
 
     def _follow_command(self, i: int) -> tuple[float, float]:
         """Drive physical follower ``i`` toward its trail slot (lead speed + a pull ∝ distance)."""
         fid = follower_id(i)
-        if self.logistics.state(fid).status is OperationalStatus.DISABLED:
+        if self.logistics.status(fid) is OperationalStatus.DISABLED:
             return (0.0, 0.0)
         st = self.states[fid]
         tx, ty, _ = self._convoy.slot(i)  # type: ignore[union-attr]
@@ -360,10 +369,7 @@ class EnvironmentLogicKernel:
         except SutFault as fault:
             self._sut_fault(fault, "before tick 1")
         self.tick = 0
-        self.states = dict(zip(self.physical_ids, physical, strict=True))
-        if self._convoy is not None:
-            for i, st in enumerate(self._convoy.followers(), start=self.n_physical):
-                self.states[follower_id(i)] = st
+        self.states = self._fleet(physical)
         self.triggers.step(0)
         self.manifest = self._build_manifest()
         return self.manifest
@@ -417,16 +423,9 @@ class EnvironmentLogicKernel:
         drive.extend(self._follow_command(i) for i in range(1, self.n_physical))
         physical = self.backend.step(drive)
         lead = physical[0]
-        states = dict(zip(self.physical_ids, physical, strict=True))
         if self._convoy is not None:
             self._convoy.update((lead.position_m[0], lead.position_m[1]))
-            for i, st in enumerate(self._convoy.followers(), start=self.n_physical):
-                fid = follower_id(i)
-                if self.logistics.state(fid).status is OperationalStatus.DISABLED:
-                    # Out of fuel: it stays where it stopped (the trail moves on without it).
-                    old = self.states[fid]
-                    st = replace(old, velocity_mps=(0.0, 0.0, 0.0), speed_mps=0.0)
-                states[fid] = st
+        states = self._fleet(physical, self.states)
         self.states = states
         # 5. fuel
         fuel_before = self.logistics.state(LEAD_ID).fuel_pct
@@ -443,10 +442,7 @@ class EnvironmentLogicKernel:
                 idle_burn=lc.idle_burn_pct_per_tick,
             )
             expected_burn += self.constraints.table.fuel_leak_pct_per_tick
-        motion = {
-            eid: Motion(st.speed_mps, st.slope_deg, st.immobilised) for eid, st in states.items()
-        }
-        svc = list(self.logistics.tick(k, motion))
+        svc = list(self.logistics.tick_arrays(k, *self._motion(states)))
         # 6. services
         if cmd.request_resupply:
             svc.append(self.logistics.request_service(LEAD_ID, k))
@@ -493,12 +489,16 @@ class EnvironmentLogicKernel:
         """
         out = []
         threshold = self.request_pct
-        for eid in self.entity_ids[1:]:
-            st = self.logistics.state(eid)
+        cols = self.logistics.columns()
+        waiting = (OperationalStatus.DISABLED, OperationalStatus.RESUPPLYING)
+        for eid, fuel, status, cooldown in zip(
+            cols.entity_ids, cols.fuel_pct, cols.status, cols.cooldown_until_tick, strict=True
+        ):
             if (
-                st.fuel_pct < threshold
-                and st.status not in (OperationalStatus.DISABLED, OperationalStatus.RESUPPLYING)
-                and (st.cooldown_until_tick is None or k >= st.cooldown_until_tick)
+                eid != LEAD_ID
+                and fuel < threshold
+                and status not in waiting
+                and (cooldown is None or k >= cooldown)
             ):
                 out.append(self.logistics.request_service(eid, k))
         return out
@@ -525,6 +525,8 @@ class EnvironmentLogicKernel:
         m = self.manifest if manifest is None else manifest
         if self.sensor is None or m is None:
             return m  # type: ignore[return-value]
+        if not isinstance(m, ScenarioManifest):  # the fast-codec struct (``fast_manifest``)
+            m = m.to_model()
         return observed_manifest(m, self.scenario.heightmap, LEAD_ID, self.sensor)
 
     def _steer_to(self, cmd: Command) -> Command:
@@ -609,48 +611,68 @@ class EnvironmentLogicKernel:
             threat_level=self.constraints.threat_level,
         )
 
+    def _fleet(
+        self, physical: list[VehicleState], before: Mapping[str, VehicleState] | None = None
+    ) -> FleetStates:
+        """Every entity's state: the backend's vehicles, then the followers on the trail.
+
+        A follower out of fuel stays where it stopped, at rest (the trail moves on without it).
+        """
+        phys = dict(zip(self.physical_ids, physical, strict=True))
+        trail = self._convoy
+        if trail is None:
+            return FleetStates(phys)
+        cols = trail.follower_columns()
+        ids = self.entity_ids[self.n_physical :]
+        if isinstance(before, FleetStates) and before.columns is not None:
+            disabled = OperationalStatus.DISABLED
+            stopped = np.fromiter(
+                (self.logistics.status(fid) is disabled for fid in ids), bool, len(ids)
+            )
+            cols = cols.stopped(stopped, before.columns)
+        return FleetStates(phys, ids, cols, trail)
+
+    def _motion(self, states: Mapping[str, VehicleState]) -> tuple[np.ndarray, ...]:
+        """Speed, slope and the immobilised flag of every entity, in registration order."""
+        n = len(self.entity_ids)
+        speed, slope, immob = np.zeros(n), np.zeros(n), np.zeros(n, dtype=bool)
+        physical = states.physical if isinstance(states, FleetStates) else states
+        for i, eid in enumerate(self.entity_ids[: len(physical)]):
+            st = physical[eid]
+            speed[i], slope[i], immob[i] = st.speed_mps, st.slope_deg, st.immobilised
+        if isinstance(states, FleetStates) and states.columns is not None:
+            speed[len(physical) :] = states.columns.speed
+            slope[len(physical) :] = states.columns.slope
+        return speed, slope, immob
+
     def _build_manifest(
-        self, states: Mapping[str, VehicleState] | None = None, tick: int | None = None
+        self,
+        states: Mapping[str, VehicleState] | None = None,
+        tick: int | None = None,
+        *,
+        fast: bool | None = None,
     ) -> ScenarioManifest:
         states = self.states if states is None else states
         tick = self.tick if tick is None else tick
-        ents = []
-        for eid, st in states.items():
-            lg = self.logistics.state(eid)
-            yaw = st.yaw_rad
-            ents.append(
-                EntityState(
-                    id=eid,
-                    kind=EntityKind.TRACKED_VEHICLE,
-                    # Clamped so a vehicle that just drove off the map (an IMMOBILIZED end)
-                    # still gives a valid manifest; inside the map this is the identity.
-                    position_m=self._clamped(st.position_m),
-                    quat_wxyz=st.quat_wxyz,
-                    velocity_mps=st.velocity_mps,
-                    fuel_pct=float(lg.fuel_pct),
-                    ammo=int(lg.ammo),
-                    status=lg.status,
-                    speed_mps=float(abs(st.speed_mps)),
-                    slope_deg=float(min(max(st.slope_deg, 0.0), 90.0)),
-                    heading_deg=float((90.0 - math.degrees(yaw)) % 360.0) % 360.0,
-                )
-            )
-        ents.append(self._goal_entity)
+        cols = entity_columns(states, self.logistics, self.bounds)
         snap = self.constraints.snapshot()
-        return ScenarioManifest.unbounded(
-            scenario_id=self.config.scenario_id,
-            tick=tick,
-            sim_time_s=float(tick * self.dt_s),
-            world_bounds=self.bounds,
-            environment=self._environment(tick),
-            entities=tuple(ents),
-            constraints=ActiveConstraints(
+        fields = {
+            "scenario_id": self.config.scenario_id,
+            "tick": tick,
+            "sim_time_s": float(tick * self.dt_s),
+            "world_bounds": self.bounds,
+            "environment": self._environment(tick),
+            "constraints": ActiveConstraints(
                 interdiction_rate=float(snap.interdiction_p),
                 latency_ticks=int(snap.latency_ticks),
                 fuel_leak_pct_per_tick=float(snap.fuel_leak_pct_per_tick),
                 speed_limit_factor=float(snap.speed_limit_factor),
             ),
-        )
+        }
+        if self.fast_manifest if fast is None else fast:
+            manifest, self.manifest_bytes = fast_manifest(cols, (self._goal_entity,), **fields)
+            return manifest
+        return pydantic_manifest(cols, (self._goal_entity,), **fields)
 
     def close(self) -> None:
         """Release the backend."""

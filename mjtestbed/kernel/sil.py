@@ -22,6 +22,7 @@ its vehicles from manifests (and answers each with telemetry) can start. A convo
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import logging
 import math
@@ -547,6 +548,9 @@ class SilSession:
                 self.stats.events_received += len(evs)
                 return evs
 
+            # Without DIS (which edits each manifest), the kernel builds the fast-codec struct
+            # and its validated wire bytes: the same message at a fraction of the cost.
+            fast = not self.dis_to and self.dis_listen is None
             kernel = EnvironmentLogicKernel(
                 self.config,
                 self.seed,
@@ -554,6 +558,7 @@ class SilSession:
                 event_source=event_source,
                 command_source=command_source,
                 stop_at_outcome=False,
+                fast_manifest=fast,
             )
             dis = self._dis_bridge(kernel)
             if self.physics == "external":
@@ -572,17 +577,27 @@ class SilSession:
                 log.warning("%s: no ticks were run", exc)
                 return self.stats
             self.stats.entities = len(manifest.entities)
-            publisher.send(self._with_dis(dis, manifest))
+            if fast:
+                publisher.send_bytes(kernel.manifest_bytes, manifest)
+            else:
+                publisher.send(self._with_dis(dis, manifest))
+            # What is alive now lives for the session: keep the collector from walking it on
+            # every full collection (a 1000-entity tick would stall for milliseconds).
+            gc.freeze()
             t_start = time.monotonic()
             n_ticks = None if self.duration_s is None else round(self.duration_s * self.rate_hz)
             while not self._stop and (n_ticks is None or kernel.tick < n_ticks):
                 rec = kernel.step()
                 self.stats.events_applied += sum(1 for e in rec.events if e.result == "APPLIED")
-                publisher.publish(self._with_dis(dis, rec.manifest))
+                if fast:
+                    publisher.publish_bytes(kernel.manifest_bytes, rec.manifest)
+                else:
+                    publisher.publish(self._with_dis(dis, rec.manifest))
                 if self._runner is not None and self._runner.poll() is not None:
                     log.warning("the physics runner exited (code %s)", self._runner.returncode)
                     break
         finally:
+            gc.unfreeze()
             self.stats.wall_s = time.monotonic() - t_start
             if kernel is not None:
                 self.stats.ticks = kernel.tick

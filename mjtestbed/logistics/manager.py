@@ -19,7 +19,6 @@ engaged trial, so the outcome log is a function of the seed and the order of the
 from __future__ import annotations
 
 import logging
-import math
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -35,6 +34,7 @@ from mjtestbed.logistics._toml import read_toml, validate
 from mjtestbed.logistics.constraints import ConstraintManager
 from mjtestbed.logistics.energy import (
     DEFAULT_PROFILE,
+    MAX_SLOPE_DEG,
     PowertrainProfile,
     burn_unchecked,
     get_profile,
@@ -44,7 +44,6 @@ from mjtestbed.logistics.service import resupply_trial
 log = logging.getLogger(__name__)
 
 FUEL_MAX_PCT = 100.0
-_STILL = (0.0, 0.0)
 
 
 class LogisticsConfig(BaseModel):
@@ -130,6 +129,26 @@ class LogisticsEvent(BaseModel):
     status: OperationalStatus = Field(description="Status after the entry.")
 
 
+class LogisticsColumns(NamedTuple):
+    """Every entity's :class:`EntityLogistics` fields as lists in registration order."""
+
+    entity_ids: list[str]
+    fuel_pct: list[float]
+    ammo: list[int]
+    status: list[OperationalStatus]
+    pending_delivery_tick: list[int | None]
+    cooldown_until_tick: list[int | None]
+
+
+# Status as an integer for the vectorised tick (same order as the checks of `_status_of`).
+_STATUS_CODE = {
+    OperationalStatus.DISABLED: 0,
+    OperationalStatus.RESUPPLYING: 1,
+    OperationalStatus.CRITICAL: 2,
+    OperationalStatus.NOMINAL: 3,
+}
+
+
 @dataclass
 class _Entity:
     entity_id: str
@@ -163,6 +182,10 @@ class LogisticsManager:
         self.constraints = constraints if constraints is not None else ConstraintManager()
         self._rng = np.random.default_rng(rng)
         self._entities: dict[str, _Entity] = {}
+        self._list: list[_Entity] = []  # registration order
+        self._index: dict[str, int] = {}
+        self._rate_scale = np.zeros(0)  # per entity, from its profile
+        self._slope_ref = np.ones(0)
         self._log: list[LogisticsEvent] = []
 
     # -- entities -------------------------------------------------------------------------
@@ -193,6 +216,10 @@ class LogisticsManager:
         ent = _Entity(entity_id, prof, fuel, rounds)
         ent.status = self._status_of(ent)
         self._entities[entity_id] = ent
+        self._index[entity_id] = len(self._list)
+        self._list.append(ent)
+        self._rate_scale = np.append(self._rate_scale, prof.rate_scale)
+        self._slope_ref = np.append(self._slope_ref, prof.slope_ref_deg)
         return self.state(entity_id)
 
     @property
@@ -220,6 +247,34 @@ class LogisticsManager:
         """Snapshots of all entities, in registration order."""
         return {eid: self.state(eid) for eid in self._entities}
 
+    def fuel_pct(self, entity_id: str) -> float:
+        """Fuel of one entity, % (no snapshot is built: for the kernel's hot path).
+
+        Raises:
+            ConfigError: unknown entity.
+        """
+        return self._get(entity_id).fuel_pct
+
+    def status(self, entity_id: str) -> OperationalStatus:
+        """Status of one entity (no snapshot is built).
+
+        Raises:
+            ConfigError: unknown entity.
+        """
+        return self._get(entity_id).status
+
+    def columns(self) -> LogisticsColumns:
+        """Every entity's logistic state as columns in registration order (no snapshots)."""
+        ents = self._list
+        return LogisticsColumns(
+            entity_ids=[e.entity_id for e in ents],
+            fuel_pct=[e.fuel_pct for e in ents],
+            ammo=[e.ammo for e in ents],
+            status=[e.status for e in ents],
+            pending_delivery_tick=[e.pending_due for e in ents],
+            cooldown_until_tick=[e.cooldown_until for e in ents],
+        )
+
     # -- the tick -------------------------------------------------------------------------
 
     def tick(
@@ -243,27 +298,115 @@ class LogisticsManager:
         for eid in motion:
             if eid not in self._entities:
                 raise ConfigError(f"motion names entity_id={eid!r}, which is not registered")
+        n = len(self._entities)
+        speed = np.zeros(n)
+        slope = np.zeros(n)
+        immobilised = np.zeros(n, dtype=bool)
+        index = self._index
+        for eid, m in motion.items():
+            i = index[eid]
+            speed[i], slope[i] = float(m[0]), float(m[1])
+            immobilised[i] = len(m) > 2 and bool(m[2])
+        return self.tick_arrays(tick, speed, slope, immobilised)
+
+    def tick_arrays(
+        self,
+        tick: int,
+        speed_mps: np.ndarray,
+        slope_deg: np.ndarray,
+        immobilised: np.ndarray | None = None,
+    ) -> list[LogisticsEvent]:
+        """:meth:`tick` with the motion of every entity as arrays in registration order.
+
+        The burn of entities whose profile has no state-of-charge curve is computed for all of
+        them at once (the same operations in the same order as :func:`burn_unchecked`, so the
+        same bits); entities with a delivery due, a curve, or a status change go through the
+        per-entity path in registration order, so the log is the same as one entity at a time.
+
+        Raises:
+            ConfigError: the arrays are not one value per entity, or a value of an entity that
+                is not DISABLED is not finite.
+        """
+        ents = self._list
+        n = len(ents)
+        speed = np.asarray(speed_mps, dtype=np.float64)
+        slope = np.asarray(slope_deg, dtype=np.float64)
+        immob = np.zeros(n, dtype=bool) if immobilised is None else np.asarray(immobilised, bool)
+        if speed.shape != (n,) or slope.shape != (n,) or immob.shape != (n,):
+            raise ConfigError(
+                f"motion arrays have shapes {speed.shape}, {slope.shape}, {immob.shape}; "
+                f"each must be ({n},), one value per registered entity"
+            )
         start = len(self._log)
+        if n == 0:
+            return []
         leak = self.constraints.table.fuel_leak_pct_per_tick
         cfg = self.config
-        for e in self._entities.values():
-            if e.status is OperationalStatus.DISABLED:
-                continue
-            if e.pending_due is not None and tick >= e.pending_due:
-                self._deliver(e, tick)
-            m = motion.get(e.entity_id, _STILL)
-            speed, slope = float(m[0]), float(m[1])
-            if not (math.isfinite(speed) and math.isfinite(slope)):
-                raise ConfigError(
-                    f"motion[{e.entity_id!r}] speed_mps={speed}, slope_deg={slope}: "
-                    "both must be finite"
-                )
-            e.immobilised = len(m) > 2 and bool(m[2])
-            burn = burn_unchecked(
-                cfg.r_base, speed, slope, e.profile, e.fuel_pct, cfg.idle_burn_pct_per_tick
+        disabled = OperationalStatus.DISABLED
+        active = np.fromiter((e.status is not disabled for e in ents), bool, n)
+        bad = active & ~(np.isfinite(speed) & np.isfinite(slope))
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ConfigError(
+                f"motion[{ents[i].entity_id!r}] speed_mps={float(speed[i])}, "
+                f"slope_deg={float(slope[i])}: both must be finite"
             )
-            e.fuel_pct = max(0.0, e.fuel_pct - burn - leak)
-            self._update_status(e, tick)
+        # Entities that need the per-entity path: a delivery due now, or a SoC curve.
+        slow = np.fromiter(
+            (
+                (e.pending_due is not None and tick >= e.pending_due) or bool(e.profile.soc_curve)
+                for e in ents
+            ),
+            bool,
+            n,
+        )
+        slow &= active
+        fast = active & ~slow
+        fuel = np.fromiter((e.fuel_pct for e in ents), np.float64, n)
+        # burn_unchecked, vectorised: theta = min(|slope|, 90); moving = r·scale·|v|·(1+θ/ref)
+        theta = np.abs(slope)
+        theta = np.where(theta <= MAX_SLOPE_DEG, theta, MAX_SLOPE_DEG)
+        moving = cfg.r_base * self._rate_scale * np.abs(speed) * (1.0 + theta / self._slope_ref)
+        idle = cfg.idle_burn_pct_per_tick
+        burn = np.where(moving == 0.0, idle, idle + moving)
+        left = fuel - burn - leak
+        new_fuel = np.where(left > 0.0, left, 0.0)  # max(0.0, left)
+        # The status each fast entity would have after the burn; a change goes the slow way.
+        pending = np.fromiter((e.pending_due is not None for e in ents), bool, n)
+        code = np.where(
+            new_fuel <= 0.0,
+            0,
+            np.where(pending, 1, np.where((new_fuel < cfg.critical_fuel_pct) | immob, 2, 3)),
+        )
+        old_code = np.fromiter((_STATUS_CODE[e.status] for e in ents), np.int64, n)
+        changed = fast & (code != old_code)
+        fuel_list = new_fuel.tolist()
+        immob_list = immob.tolist()
+        for i in np.flatnonzero(fast & ~changed).tolist():
+            e = ents[i]
+            e.fuel_pct = fuel_list[i]
+            e.immobilised = immob_list[i]
+        if slow.any() or changed.any():
+            speed_list, slope_list = speed.tolist(), slope.tolist()
+            for i in np.flatnonzero(slow | changed).tolist():
+                e = ents[i]
+                if slow[i]:
+                    if e.pending_due is not None and tick >= e.pending_due:
+                        self._deliver(e, tick)
+                    e.immobilised = immob_list[i]
+                    b = burn_unchecked(
+                        cfg.r_base,
+                        speed_list[i],
+                        slope_list[i],
+                        e.profile,
+                        e.fuel_pct,
+                        cfg.idle_burn_pct_per_tick,
+                    )
+                    e.fuel_pct = max(0.0, e.fuel_pct - b - leak)
+                else:
+                    e.fuel_pct = fuel_list[i]
+                    e.immobilised = immob_list[i]
+                self._update_status(e, tick)
         return self._log[start:]
 
     # -- services -------------------------------------------------------------------------
