@@ -8,7 +8,6 @@ from typing import Annotated
 
 import typer
 
-from mjtestbed.bridge import bridge_schemas
 from mjtestbed.errors import IcdError
 from mjtestbed.icd import (
     Event,
@@ -70,6 +69,10 @@ def export(
     check: Annotated[bool, typer.Option("--check", help=_CHECK_HELP)] = False,
 ) -> None:
     """Write one JSON Schema (draft 2020-12) per message type, generated from the models."""
+    # Imported here: bridge pulls in the SUT wire and its planners (scipy, skimage), which every
+    # other command would otherwise pay for at start-up.
+    from mjtestbed.bridge import bridge_schemas
+
     out_dir = _bridge("schemas") if out_dir is None else out_dir
     files = {name: schema_text(schema) for name, schema in bridge_schemas().items()}
     _write_or_check(files, out_dir, check, "export")
