@@ -293,9 +293,8 @@ def bench_udp(
         with ManifestPublisher(rx.address, rate_hz=rate_hz) as pub:
             t0 = time.monotonic()
             for m in msgs:
-                due = max(pub.next_deadline(), time.monotonic())  # when publish() sends
                 pub.publish(m)
-                sent_at[m.tick] = due
+                sent_at[m.tick] = pub.sent_at  # type: ignore[assignment]  # its first sendto
             elapsed = time.monotonic() - t0
             late = pub.stats.late_ticks
             parts = pub.stats.parts
@@ -385,13 +384,15 @@ def main() -> None:
         "UDP loopback, receiver thread in this process (it shares the GIL with the publisher; "
         "benchmarks/sil.py measures separate processes):"
     )
+    goal = {100: 1.0, 1000: 5.0}
     for u in results["udp_60hz"]:
         print(
             f"  {u['rate_hz']:.0f} Hz, {u['entities']} entities "
             f"({u['parts_per_manifest']:.0f} parts), {u['codec']} receiver: sent {u['sent']}, "
             f"received {u['received']} (loss {u['loss_pct']:.2f}%), invalid {u['invalid']}, "
             f"late ticks {u['late_ticks']}, one-way p50 {u['latency_p50_ms']:.3f} ms, "
-            f"p99 {u['latency_p99_ms']:.3f} ms, max {u['latency_max_ms']:.3f} ms"
+            f"p99 {u['latency_p99_ms']:.3f} ms (goal < {goal[u['entities']]:g}), "
+            f"max {u['latency_max_ms']:.3f} ms"
         )
 
 

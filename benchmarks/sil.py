@@ -14,8 +14,10 @@ Four measurements, every process separate and on loopback:
 * **latency**: this process publishes the kernel's N-entity manifest at 60 Hz with the ICD's
   ``ManifestPublisher`` (the kernel's own publisher) to a separate ``mjtestbed listen
   --log-arrivals``; one-way latency = the listener's monotonic time once the manifest is
-  reassembled and validated, minus the moment ``publish`` sends (both processes read the same
-  ``CLOCK_MONOTONIC``). The fast codec beside the plain pydantic reference (``--codec pydantic``).
+  reassembled and validated, minus the moment ``publish`` began sending (``sent_at``, after
+  its wait for the deadline: a late wake-up of the sender is a late tick, not latency; both
+  processes read the same ``CLOCK_MONOTONIC``). The fast codec beside the plain pydantic
+  reference (``--codec pydantic``).
 * **backpressure**: the same ``mjtestbed sil`` run with and without an extra listener that reads
   one datagram every 50 ms from a small socket buffer; the kernel's late-tick count is the figure.
 """
@@ -209,9 +211,8 @@ def latency(n: int, rate: float, duration: float, codec: str) -> dict[str, Any]:
                 for k in range(int(duration * rate)):
                     msg = msgspec.structs.replace(base, tick=k, sim_time_s=k / rate)
                     data = icd_fast.encode(msg)
-                    due = max(pub.next_deadline(), time.monotonic())  # when publish() sends
                     pub.publish_bytes(data, msg)
-                    sent[k] = due
+                    sent[k] = pub.sent_at  # type: ignore[assignment]  # its first sendto
                 late, parts = pub.stats.late_ticks, pub.stats.parts
             time.sleep(0.5)
         finally:
@@ -376,7 +377,10 @@ def main() -> None:
                     f"{r['invalid']}, parts {r['parts']}"
                 )
     if "latency" in results:
-        print("one-way latency, publish -> reassembled and validated in mjtestbed listen (ms):")
+        print(
+            "one-way latency, publish -> reassembled and validated in mjtestbed listen (ms; "
+            "goal p99 < 1 for 100 entities, < 5 for 1000):"
+        )
         print(f"  {'entities':>8} {'codec':>9} {'parts':>5} {'lost':>5} {'p50':>8} {'p99':>8}")
         for r in results["latency"]:
             print(

@@ -302,6 +302,8 @@ class ManifestPublisher(DatagramSender):
         self.rate_hz = float(rate_hz)
         self._t0: float | None = None
         self._k = 0
+        self.sent_at: float | None = None
+        """``time.monotonic()`` when the last :meth:`publish` began sending (after its wait)."""
 
     @property
     def ticks(self) -> int:
@@ -345,6 +347,7 @@ class ManifestPublisher(DatagramSender):
             self.stats.late_ticks += 1
             self.stats.max_lateness_s = max(self.stats.max_lateness_s, lateness)
         self._k += 1
+        self.sent_at = time.monotonic()
         return self._send_datagrams(datagrams)
 
 
