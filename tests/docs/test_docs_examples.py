@@ -21,6 +21,7 @@ from __future__ import annotations
 import gc
 import os
 import re
+import resource
 import subprocess
 import sys
 import time
@@ -98,8 +99,17 @@ def _env() -> dict[str, str]:
     return env
 
 
-def run_page(page: Path, workdir: Path) -> list[tuple[int, str, float]]:
-    """Run a page's blocks in ``workdir``; returns (line, language, seconds) per block run.
+def _cpu_s() -> float:
+    """CPU seconds of this process and its finished children (the bash blocks' commands)."""
+    me, kids = (
+        resource.getrusage(resource.RUSAGE_SELF),
+        resource.getrusage(resource.RUSAGE_CHILDREN),
+    )
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def run_page(page: Path, workdir: Path) -> list[tuple[int, str, float, float]]:
+    """Run a page's blocks in ``workdir``; returns (line, language, wall s, CPU s) per block.
 
     Raises:
         AssertionError: a block failed, naming the page and line, with its error output.
@@ -120,7 +130,7 @@ def run_page(page: Path, workdir: Path) -> list[tuple[int, str, float]]:
                 continue
             if not b.runs:
                 continue
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), _cpu_s()
             if b.lang in PYTHON:
                 # Padding puts the block's lines at their line numbers in the page's tracebacks.
                 code = compile("\n" * (b.line - 1) + b.code, str(rel), "exec")
@@ -141,7 +151,7 @@ def run_page(page: Path, workdir: Path) -> list[tuple[int, str, float]]:
                         f"--- stdout (tail) ---\n{proc.stdout[-3000:]}"
                         f"--- stderr (tail) ---\n{proc.stderr[-3000:]}"
                     )
-            timings.append((b.line, b.lang, time.perf_counter() - t0))
+            timings.append((b.line, b.lang, time.perf_counter() - t0, _cpu_s() - c0))
     finally:
         os.chdir(old_cwd)
         # Collect the page's objects now, so an unclosed socket or file is this page's error.
@@ -153,5 +163,5 @@ def run_page(page: Path, workdir: Path) -> list[tuple[int, str, float]]:
 @pytest.mark.parametrize("page", pages(), ids=lambda p: str(p.relative_to(DOCS)))
 def test_docs_page_examples_run(page: Path, tmp_path: Path) -> None:
     timings = run_page(page, tmp_path)
-    for line, lang, seconds in timings:
-        print(f"{page.relative_to(ROOT)}:{line} {lang} {seconds:.2f} s")
+    for line, lang, wall_s, cpu_s in timings:
+        print(f"{page.relative_to(ROOT)}:{line} {lang} {wall_s:.2f} s wall, {cpu_s:.2f} s CPU")
