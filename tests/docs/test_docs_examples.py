@@ -6,7 +6,8 @@ The convention (also in docs/contributing-docs.md):
   both in one fresh working folder per page, with ``.venv/bin`` first on ``PATH``. The folder
   holds links to the checkout's ``terrain/``, ``models/``, ``bridge/``, ``experiments/`` and
   ``unreal_plugin/`` (its ``make cpp`` build), so a
-  page can read them as a reader in a checkout would (write your outputs under ``out/``).
+  page can read them as a reader in a checkout would (write your outputs under ``out/``), and
+  ``.venv`` links to the running venv (``.venv/bin/mjtestbed`` works as in a checkout).
 - A fence whose info string holds ``norun`` (```` ```bash norun ````) is shown, not run: only for
   what cannot run in CI (a GPU, Unreal, a live viewer, a long server).
 - A fence whose info string holds ``file=NAME`` (```` ```toml file=space.toml ````) is written
@@ -116,6 +117,8 @@ def run_page(page: Path, workdir: Path) -> list[tuple[int, str, float, float]]:
     """
     for name in LINKED:
         (workdir / name).symlink_to(ROOT / name, target_is_directory=True)
+    # Guides written for a checkout call `.venv/bin/mjtestbed`: the same venv as this test's.
+    (workdir / ".venv").symlink_to(Path(sys.prefix), target_is_directory=True)
     rel = page.relative_to(ROOT)
     namespace: dict[str, object] = {"__name__": "__docs__"}
     env = _env()
