@@ -83,6 +83,14 @@ def run_tasks_warp(
                     f"{time.monotonic() - t0:.0f} s",
                     file=sys.stderr,
                 )
+        world = getattr(kernel.physics, "world", None)
+        if world is not None and (world.overflow() != 0).any():
+            bad = int((world.overflow() != 0).sum())
+            print(
+                f"note: {bad} of {len(chunk)} worlds overflowed MuJoCo Warp's contact buffers "
+                "(a hull on the terrain meets more hfield prisms than a pair holds)",
+                file=sys.stderr,
+            )
         for j, i in enumerate(chunk):
             d = kernel.summary(j).to_dict()
             d["service_sequence"] = list(kernel.service_sequence[j])

@@ -314,6 +314,14 @@ class WarpWorld:
         self._qvel = d.qvel.numpy()[:, self.dof_adr : self.dof_adr + 6].astype(np.float64)
         self._act_vel = d.actuator_velocity.numpy().astype(np.float64)
 
+    def overflow(self) -> np.ndarray:
+        """(W,) MuJoCo Warp overflow bitmask since the batch was built (0: none).
+
+        Bit ``OverflowType.HFIELD`` means a geom met more heightfield prisms than one pair
+        holds (50): a hull lying on 0.4 m cells does, and MuJoCo Warp then drops contacts.
+        """
+        return self.d.overflow.numpy().astype(np.int64)
+
     def states(self) -> np.ndarray:
         """The qpos of every world, ``(nworld, nq)`` float64 (a reproducibility fingerprint)."""
         return self.d.qpos.numpy().astype(np.float64)
