@@ -130,32 +130,19 @@ def test_campaign_outputs(campaign):
     assert (out / "failure_map.png").stat().st_size > 1000
 
 
-@pytest.mark.slow
-def test_case_replay_is_identical(campaign, tmp_path):
+def test_case_replay_is_identical(campaign, tmp_path, monkeypatch):
+    """Replayed in this process, a case of the campaign's subprocess gives the same bits."""
     out, _ = campaign
     rows = [json.loads(x) for x in (out / "cases.jsonl").read_text().splitlines()]
     worst = min(rows, key=lambda r: r["robustness"])
     rrd = tmp_path / "case.rrd"
-    env = {**ENV, "XDG_CONFIG_HOME": str(tmp_path), "XDG_DATA_HOME": str(tmp_path)}
-    proc = subprocess.run(
-        [
-            *EXE,
-            "episode",
-            "run",
-            "--case",
-            str(out / worst["case_file"]),
-            "--record",
-            str(rrd),
-            "--json",
-        ],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=240,
-        check=False,
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path))
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path))
+    run = _invoke(
+        "episode", "run", "--case", str(out / worst["case_file"]), "--record", str(rrd), "--json"
     )
-    assert proc.returncode == 0, proc.stderr
-    res = json.loads(proc.stdout)
+    assert run.exit_code == 0, run.output
+    res = json.loads(run.stdout)
     assert res["replay"]["identical"] is True
     assert res["robustness"] == worst["robustness"]  # bit for bit (JSON floats round-trip)
     assert res["outcome"] == worst["outcome"]
@@ -176,6 +163,8 @@ def test_case_replay_is_identical(campaign, tmp_path):
 
 @pytest.mark.slow
 def test_resume_after_interruption(campaign, space_file, tmp_path):
+    """A campaign process stopped by SIGINT keeps its episodes; --resume ends it as the reference
+    campaign (another process) ended, case for case."""
     ref_out, _ = campaign
     out = tmp_path / "c"
     args = _campaign_args(
@@ -215,8 +204,8 @@ def test_resume_after_interruption(campaign, space_file, tmp_path):
 
     again = _invoke(*args)
     assert isinstance(again.exception, ConfigError) and "pass --resume" in str(again.exception)
-    done = _run(*args, "--resume")
-    assert done.returncode == 0, done.stderr
+    done = _invoke(*args, "--resume")
+    assert done.exit_code == 0, done.output
     assert store.read_bytes().startswith(saved)  # nothing finished was lost or run twice
     assert store.read_text().count("\n") == 8
     # the resumed campaign is the uninterrupted one, case for case
