@@ -1,4 +1,9 @@
-"""rerun recordings of supply-run episodes (``.rrd``); same-seed recordings compare equal.
+"""rerun recordings of supply-run episodes (``.rrd`` files or a live stream to a viewer).
+
+Same-seed recordings compare equal (``rerun rrd compare``). The recorder knows nothing of the
+kernel: it is handed a :class:`RecordingScene` (plain data: the terrain, the start and goal, the
+route, the config text) and, each tick, a :class:`TickLike` (the manifest and the telemetry);
+``mjtestbed.kernel.record`` builds both from a kernel.
 
 Entity paths (timeline ``tick``, sequence; and ``sim_time``, duration):
 
@@ -15,26 +20,37 @@ Entity paths (timeline ``tick``, sequence; and ``sim_time``, duration):
 
 No wall-clock time enters the data: the recording id derives from the config hash and seed,
 ``log_time``/``log_tick`` are off and recording properties (start time) are not sent.
+
+Every recording carries a default blueprint (:func:`default_blueprint`): a 3-D view whose camera
+frames the terrain and the start, the map, the vehicle's signals and the logs. (The blueprint is
+a separate store with its own random id; ``rerun rrd compare`` compares the recording.)
 """
 
 from __future__ import annotations
 
 import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from datetime import timedelta
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 import rerun as rr
+import rerun.blueprint as rrb
 
 from mjtestbed.enums import TerrainClass
-
-if TYPE_CHECKING:
-    from mjtestbed.kernel.kernel import EnvironmentLogicKernel, TickRecord
 
 APP_ID = "mjtestbed"
 TIMELINE = "tick"
 MANIFEST_PATH = "world/manifest"
+VIEW_3D = "3-D"
+"""Name of the default blueprint's 3-D view (the browser test finds it by this name)."""
+VIEW_MAP = "map"
+"""Name of the default blueprint's map view (elevation with the terrain classes over it)."""
+HULL_HALF_SIZES_M = (2.45, 1.35, 0.9)
+"""Half sizes of the box drawn for the hull (the tracked vehicle's hull, m)."""
 
 CLASS_COLORS: dict[TerrainClass, tuple[int, int, int]] = {
     TerrainClass.NO_GO: (200, 40, 40),
@@ -83,75 +99,217 @@ def terrain_mesh(
     )
 
 
-class EpisodeRecorder:
-    """Writes one episode to a ``.rrd`` file as it runs.
+class PoseLike(Protocol):
+    """The telemetry of one vehicle the recorder logs (a backend ``VehicleState`` has it)."""
 
-    Args:
-        path: output file.
-        kernel: the kernel after ``reset()`` (its scenario, config, seed and tick-0 manifest).
+    position_m: Sequence[float]
+    quat_wxyz: Sequence[float]
+    slope_deg: float
+    speed_mps: float
+    slip_left: float
+    slip_right: float
+
+
+class TickLike(Protocol):
+    """What the recorder logs of one tick (the kernel's ``TickRecord`` has it).
+
+    ``manifest`` needs ``entities`` (each with ``id`` and ``fuel_pct``), and ``to_json()``
+    unless its JSON text is passed beside it;
+    ``events`` are trigger records (``event_type``, ``event_id``, ``event_tick``, ``result``,
+    ``detail``) and ``services`` logistics log entries (``kind``, ``entity_id``, ``reason``,
+    ``outcome``).
     """
 
-    def __init__(self, path: str | Path, kernel: EnvironmentLogicKernel) -> None:
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        cfg = kernel.config
+    tick: int
+    manifest: Any
+    states: Mapping[str, PoseLike]
+    events: Sequence[Any]
+    services: Sequence[Any]
+
+
+@dataclass(frozen=True)
+class RecordingScene:
+    """Everything static a recording shows, as plain data.
+
+    Attributes:
+        scenario_id: scenario id (part of the recording id).
+        config_hash: SHA-256 prefix of the canonical config JSON.
+        seed: episode seed.
+        config_json: the episode config as JSON text (logged at ``episode/config``).
+        seed_json: seed, config hash, terrain seed, SUT and backend as JSON text.
+        dt_s: control tick, s (the ``sim_time`` timeline).
+        elevation_m: ``(rows, cols)`` float elevation in metres, row 0 north.
+        classes: ``(rows, cols)`` uint8 terrain classes (:class:`TerrainClass` codes).
+        origin_m: world ``(x, y)`` of the south-west sample, m.
+        cell_size_m: ``(dx, dy)`` sample spacing, m.
+        start_xyz: where the start marker is drawn (world, m).
+        goal_xyz: where the goal marker is drawn (world, m).
+        goal_radius_m: goal radius, m (the goal marker's radius).
+        route_xyz: ``(n, 3)`` the SUT's planned route (world, m), or None.
+    """
+
+    scenario_id: str
+    config_hash: str
+    seed: int
+    config_json: str
+    seed_json: str
+    dt_s: float
+    elevation_m: np.ndarray
+    classes: np.ndarray
+    origin_m: tuple[float, float]
+    cell_size_m: tuple[float, float]
+    start_xyz: tuple[float, float, float]
+    goal_xyz: tuple[float, float, float]
+    goal_radius_m: float
+    route_xyz: np.ndarray | None = None
+
+    @property
+    def recording_id(self) -> str:
+        """The deterministic recording id (scenario, config hash, seed)."""
+        return recording_id(self.scenario_id, self.config_hash, self.seed)
+
+    @property
+    def extent_m(self) -> tuple[float, float, float, float]:
+        """World bounds ``(x_min, y_min, x_max, y_max)`` of the terrain's sample posts, m."""
+        rows, cols = self.elevation_m.shape
+        x0, y0 = self.origin_m
+        dx, dy = self.cell_size_m
+        return x0, y0, x0 + (cols - 1) * dx, y0 + (rows - 1) * dy
+
+
+def default_camera(scene: RecordingScene) -> tuple[np.ndarray, np.ndarray]:
+    """Eye position and look target of the 3-D view: the whole terrain, the start in front.
+
+    The camera looks at the centre of the terrain from beyond the start (seen from the centre),
+    raised 35° above the horizon, twice the terrain's half-diagonal away (so the whole map fits
+    the viewer's field of view with a margin). So the start, and the vehicle at its first tick,
+    lie between the eye and the middle of the map, and nothing of the map is off to one side.
+
+    Returns:
+        ``(eye, target)``, each a float64 ``(3,)`` world position, m.
+    """
+    x0, y0, x1, y1 = scene.extent_m
+    z = np.asarray(scene.elevation_m, np.float64)
+    finite = z[np.isfinite(z)]
+    z_lo, z_hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 0.0)
+    target = np.array([(x0 + x1) / 2, (y0 + y1) / 2, (z_lo + z_hi) / 2])
+    half_diag = 0.5 * math.hypot(x1 - x0, y1 - y0, z_hi - z_lo)
+    away = np.asarray(scene.start_xyz[:2], np.float64) - target[:2]
+    norm = float(np.hypot(*away))
+    # A start at the very centre gives no direction: look from the south, as a map is read.
+    direction = away / norm if norm > 1e-6 * max(half_diag, 1.0) else np.array([0.0, -1.0])
+    distance = 2.0 * max(half_diag, 1.0)
+    elevation = math.radians(35.0)
+    eye = target + distance * np.array(
+        [
+            math.cos(elevation) * direction[0],
+            math.cos(elevation) * direction[1],
+            math.sin(elevation),
+        ]
+    )
+    return eye, target
+
+
+def default_blueprint(scene: RecordingScene) -> rrb.Blueprint:
+    """The layout a recording opens with.
+
+    Left: the 3-D world (terrain, route, vehicle, trajectory) with the camera of
+    :func:`default_camera`. Right: the map (elevation under the terrain classes), the fuel, the
+    vehicle's motion signals, and tabs with the event and service logs, the summary, the config
+    and the manifests.
+    """
+    eye, target = default_camera(scene)
+    world = rrb.Spatial3DView(
+        origin="/world",
+        name=VIEW_3D,
+        eye_controls=rrb.EyeControls3D(
+            position=eye.tolist(), look_target=target.tolist(), eye_up=[0.0, 0.0, 1.0]
+        ),
+    )
+    signals = [f"$origin/{n}" for n in ("speed_mps", "slope_deg", "slip_left", "slip_right")]
+    right = rrb.Vertical(
+        rrb.Spatial2DView(origin="/map", name=VIEW_MAP),
+        rrb.TimeSeriesView(origin="/vehicle/0/fuel_pct", name="fuel %"),
+        rrb.TimeSeriesView(origin="/vehicle/0", contents=signals, name="speed, slope, slip"),
+        rrb.Tabs(
+            rrb.TextLogView(origin="/log", name="events and service"),
+            rrb.TextDocumentView(origin="/episode/summary", name="summary"),
+            rrb.TextDocumentView(origin="/episode/config", name="config"),
+            rrb.TextDocumentView(origin=f"/{MANIFEST_PATH}", name="manifest"),
+        ),
+        row_shares=[3, 2, 2, 2],
+    )
+    return rrb.Blueprint(
+        rrb.Horizontal(world, right, column_shares=[3, 2]),
+        rrb.SelectionPanel(state="collapsed"),
+    )
+
+
+class EpisodeRecorder:
+    """Writes one episode to a ``.rrd`` file, or streams it to a viewer, as it runs.
+
+    Args:
+        scene: what the recording shows that does not change (logged static at once).
+        path: write the recording to this file.
+        grpc_url: stream it to the viewer or relay at this ``rerun+http://HOST:PORT/proxy``
+            URL instead (a live session); its chunks are flushed every few tens of ms.
+
+    Raises:
+        ValueError: neither or both of ``path`` and ``grpc_url``.
+    """
+
+    def __init__(
+        self,
+        scene: RecordingScene,
+        path: str | Path | None = None,
+        *,
+        grpc_url: str | None = None,
+    ) -> None:
+        if (path is None) == (grpc_url is None):
+            raise ValueError("give the recorder either a path or a grpc_url")
+        self.path = None if path is None else Path(path)
+        # A file is batched on row and byte counts only (deterministic chunks); a live stream
+        # with rerun's default, time-based batcher, so the viewer sees each tick promptly.
         self.rec = rr.RecordingStream(
             APP_ID,
-            recording_id=recording_id(cfg.scenario_id, cfg.config_hash(), kernel.seed),
+            recording_id=scene.recording_id,
             send_properties=False,
-            batcher_config=deterministic_batcher(),
+            batcher_config=deterministic_batcher() if grpc_url is None else None,
         )
         self.rec.set_log_time_enabled(False)
         self.rec.set_log_tick_enabled(False)
-        self.rec.save(str(self.path))
-        self.dt_s = kernel.dt_s
+        blueprint = default_blueprint(scene)
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.rec.save(str(self.path), default_blueprint=blueprint)
+        else:
+            self.rec.connect_grpc(grpc_url, default_blueprint=blueprint)
+        self.dt_s = scene.dt_s
         self._traj: list[tuple[float, float, float]] = []
-        self._log_static(kernel)
-        if kernel.manifest is not None:
-            self._set_time(0)
-            self._log_manifest(kernel.manifest)
-            st = kernel.states.get("vehicle-0")
-            if st is not None:
-                self._log_pose(st)
+        self._log_static(scene)
 
     # ------------------------------------------------------------------------------ static
-    def _log_static(self, kernel: EnvironmentLogicKernel) -> None:
-        rec, sc, cfg = self.rec, kernel.scenario, kernel.config
+    def _log_static(self, sc: RecordingScene) -> None:
+        rec = self.rec
         rec.log(
             "episode/config",
-            rr.TextDocument(
-                json.dumps(cfg.model_dump(mode="json"), indent=2, sort_keys=True),
-                media_type="application/json",
-            ),
+            rr.TextDocument(sc.config_json, media_type="application/json"),
             static=True,
         )
         rec.log(
             "episode/seed",
-            rr.TextDocument(
-                json.dumps(
-                    {
-                        "seed": kernel.seed,
-                        "config_hash": cfg.config_hash(),
-                        "terrain_seed": sc.terrain_seed,
-                        "sut": kernel.sut_name,
-                        "backend": kernel.backend.name,
-                    },
-                    sort_keys=True,
-                ),
-                media_type="application/json",
-            ),
+            rr.TextDocument(sc.seed_json, media_type="application/json"),
             static=True,
         )
-        hm, an = sc.heightmap, sc.analysis
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         rec.log(
             "world/terrain",
-            terrain_mesh(hm.elevation_m, an.classes, hm.origin_m, hm.cell_size_m),
+            terrain_mesh(sc.elevation_m, sc.classes, sc.origin_m, sc.cell_size_m),
             static=True,
         )
         rec.log(
             "map/elevation",
-            rr.DepthImage(hm.elevation_m.astype(np.float32), meter=1.0),
+            rr.DepthImage(np.asarray(sc.elevation_m).astype(np.float32), meter=1.0),
             static=True,
         )
         rec.log(
@@ -166,41 +324,33 @@ class EpisodeRecorder:
         )
         rec.log(
             "map/classes",
-            rr.SegmentationImage((an.classes + _CLASS_OFFSET).astype(np.uint8)),
+            rr.SegmentationImage((np.asarray(sc.classes) + _CLASS_OFFSET).astype(np.uint8)),
             static=True,
         )
-        z = sc.heightmap.elevation_at
-        sx, sy = sc.start_xy
-        gx, gy = sc.goal_xy
         rec.log(
             "world/start",
-            rr.Points3D([[sx, sy, float(z(sx, sy)) + 1.0]], radii=1.5, colors=[(40, 120, 255)]),
+            rr.Points3D([list(sc.start_xyz)], radii=1.5, colors=[(40, 120, 255)]),
             static=True,
         )
         rec.log(
             "world/goal",
             rr.Points3D(
-                [[gx, gy, float(z(gx, gy)) + 1.0]],
-                radii=kernel.config.mission.goal_radius_m,
+                [list(sc.goal_xyz)],
+                radii=sc.goal_radius_m,
                 colors=[(255, 255, 255)],
                 labels=["goal"],
             ),
             static=True,
         )
-        route = getattr(kernel.sut, "route", None)
-        if route is not None and len(route) > 1:
-            pts = np.asarray(route, np.float64)
-            zz = hm.elevation_at(
-                np.clip(pts[:, 0], *hm.extent_m[0::2]), np.clip(pts[:, 1], *hm.extent_m[1::2])
-            )
+        if sc.route_xyz is not None and len(sc.route_xyz) > 1:
             rec.log(
                 "world/vehicle/0/route",
-                rr.LineStrips3D([np.column_stack([pts, zz + 0.5])], colors=[(80, 200, 255)]),
+                rr.LineStrips3D([np.asarray(sc.route_xyz)], colors=[(80, 200, 255)]),
                 static=True,
             )
         rec.log(
             "world/vehicle/0/hull",
-            rr.Boxes3D(half_sizes=[[2.45, 1.35, 0.9]], centers=[[0.0, 0.0, 0.6]]),
+            rr.Boxes3D(half_sizes=[list(HULL_HALF_SIZES_M)], centers=[[0.0, 0.0, 0.6]]),
             static=True,
         )
 
@@ -209,12 +359,10 @@ class EpisodeRecorder:
         self.rec.set_time(TIMELINE, sequence=int(tick))
         self.rec.set_time("sim_time", duration=float(tick * self.dt_s))
 
-    def _log_manifest(self, manifest: Any) -> None:
-        self.rec.log(
-            MANIFEST_PATH, rr.TextDocument(manifest.to_json(), media_type="application/json")
-        )
+    def _log_manifest(self, text: str) -> None:
+        self.rec.log(MANIFEST_PATH, rr.TextDocument(text, media_type="application/json"))
 
-    def _log_pose(self, st: Any) -> None:
+    def _log_pose(self, st: PoseLike) -> None:
         w, x, y, z = st.quat_wxyz
         self.rec.log(
             "world/vehicle/0",
@@ -222,11 +370,23 @@ class EpisodeRecorder:
         )
         self._traj.append(tuple(float(v) for v in st.position_m))
 
-    def log_tick(self, record: TickRecord) -> None:
-        """Log one tick: manifest, lead pose, convoy, scalars, events and service outcomes."""
+    def log_start(self, manifest_json: str, lead: PoseLike | None) -> None:
+        """Log tick 0: the spawn manifest (JSON text) and the lead's pose (``lead`` may be None)."""
+        self._set_time(0)
+        self._log_manifest(manifest_json)
+        if lead is not None:
+            self._log_pose(lead)
+
+    def log_tick(self, record: TickLike, manifest_json: str | None = None) -> None:
+        """Log one tick: manifest, lead pose, convoy, scalars, events and service outcomes.
+
+        Args:
+            record: the tick.
+            manifest_json: the manifest's JSON text (default: ``record.manifest.to_json()``).
+        """
         rec = self.rec
         self._set_time(record.tick)
-        self._log_manifest(record.manifest)
+        self._log_manifest(record.manifest.to_json() if manifest_json is None else manifest_json)
         lead = record.states["vehicle-0"]
         self._log_pose(lead)
         others = [s.position_m for eid, s in record.states.items() if eid != "vehicle-0"]
@@ -274,7 +434,7 @@ class EpisodeRecorder:
         )
 
     def close(self) -> None:
-        """Flush and close the file."""
+        """Flush and close the file (or the stream)."""
         self.rec.flush()
         self.rec.disconnect()
 

@@ -151,9 +151,9 @@ def run_episode(
     try:
         kernel.reset()
         if record is not None:
-            from mjtestbed.recording import EpisodeRecorder
+            from mjtestbed.kernel.record import open_recorder
 
-            recorder = EpisodeRecorder(record, kernel)
+            recorder = open_recorder(kernel, record)
         while not kernel.done:
             rec = kernel.step()
             if recorder is not None:
