@@ -179,6 +179,7 @@ class WarpWorld:
             self.d.qvel.zero_()
             self.d.ctrl.zero_()
             self._wp.synchronize()
+        self._graphs: dict | None = {}
         self._ctrl = np.zeros((n, mjm.nu))
         self._reset_immobile(np.ones(n, bool))
         self.time_s = 0.0
@@ -283,14 +284,33 @@ class WarpWorld:
         """Advance every world ``n_substeps`` physics steps; updates the immobilisation state."""
         if n_substeps < 1:
             raise PhysicsError(f"n_substeps={n_substeps} is below 1")
-        wp, mjw = self._wp, self._mjw
+        wp = self._wp
         with wp.ScopedDevice(self.device):
-            for _ in range(int(n_substeps)):
-                mjw.step(self.m, self.d)
+            self._advance(int(n_substeps))
             wp.synchronize()
         self.time_s += n_substeps * self.timestep_s
         self._read()
         self._update_immobile(n_substeps * self.timestep_s)
+
+    def _advance(self, n: int) -> None:
+        """``n`` MuJoCo Warp steps; on CUDA one captured graph per ``n`` (launch overhead once)."""
+        wp, mjw = self._wp, self._mjw
+        if self.device.startswith("cuda") and self._graphs is not None:
+            graph = self._graphs.get(n)
+            if graph is None:
+                try:
+                    with wp.ScopedCapture() as capture:
+                        for _ in range(n):
+                            mjw.step(self.m, self.d)
+                    graph = self._graphs[n] = capture.graph
+                except Exception:  # pragma: no cover - GPU only: fall back to plain launches
+                    self._graphs = None
+                    return self._advance(n)
+            wp.capture_launch(graph)
+            return None
+        for _ in range(n):
+            mjw.step(self.m, self.d)
+        return None
 
     def settle(self) -> None:
         """Simulate ``settle_time_s`` with every track braked, then restart the clock at 0."""
