@@ -212,7 +212,9 @@ def _write_table(out: Path, vehicle, grid: str, workers: int, limits: dict) -> N
 
     from rich.progress import Progress
 
-    from mjtestbed.physics.characterize import measure_grid, table_from_cells
+    from mjtestbed.physics.characterize import TURN_SPEEDS_MPS as TURN_SPEEDS
+    from mjtestbed.physics.characterize import TURN_YAW_RPS as TURN_YAWS
+    from mjtestbed.physics.characterize import measure_grid, measure_turning, table_from_cells
 
     grades, sides, commands = _grid_axes(grid)
     out.mkdir(parents=True, exist_ok=True)
@@ -228,9 +230,15 @@ def _write_table(out: Path, vehicle, grid: str, workers: int, limits: dict) -> N
             workers=workers,
             progress=lambda: bar.advance(task),
         )
+    turns = measure_turning(
+        (0.0, 3.0) if grid == "quick" else TURN_SPEEDS,
+        (0.2, 0.8) if grid == "quick" else TURN_YAWS,
+        vehicle=vehicle,
+        workers=workers,
+    )
     # the raw drives first: a table that breaks a rule still leaves its measurements
-    (out / "cells.json").write_text(json.dumps(cells, indent=1) + "\n")
-    table = table_from_cells(cells, vehicle=vehicle, generated_by=cmd)
+    (out / "cells.json").write_text(json.dumps({"cells": cells, "turns": turns}, indent=1) + "\n")
+    table = table_from_cells(cells, turns, vehicle=vehicle, generated_by=cmd)
     table.write(out / "mobility.toml")
     if limits:
         (out / "limits.json").write_text(json.dumps(limits, indent=2) + "\n")

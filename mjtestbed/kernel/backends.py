@@ -257,9 +257,11 @@ class KinematicBackend:
     over its footprint), and sets the ground speed to ``command × speed_ratio``, approached
     with the first-order lag of the table's rise time; where the table says the vehicle
     stalls (above its gradeability) it stops or slides back, and on a side slope it drifts
-    down-slope at ``drift_mps``. The reported speed is the ground speed times the table's
-    ``speed_reading_ratio`` (the hull speed MuJoCo reports, which the fuel formula burns on).
-    Only nodata and the map edge are walls: as in MuJoCo, NO_GO is terrain, not a wall.
+    down-slope at ``drift_mps``. It turns at the table's achieved share of the commanded yaw
+    rate (skid steering: a dead band below about 0.2 rad/s), reached with its rise time. The
+    reported speed is the ground speed times the table's ``speed_reading_ratio`` (the hull
+    speed MuJoCo reports, which the fuel formula burns on). Only nodata and the map edge are
+    walls: as in MuJoCo, NO_GO is terrain, not a wall.
 
     ``model="linear"`` is the pre-issue-14 twin: the top speed falls linearly with the slope
     under the vehicle, to ``(1 - slope_speed_factor)`` of ``max_speed_mps`` at θ_max, and a move
@@ -342,6 +344,9 @@ class KinematicBackend:
             from mjtestbed.physics.mobility import MobilityLookup, cached_table
 
             self.lookup = MobilityLookup(cached_table() if table is None else table)
+            self._side_scale = self.lookup.table.scale("side_slope_scale")
+            self._yaw_scale = self.lookup.table.scale("yaw_rate_scale")
+            self._reading_scale = self.lookup.table.scale("speed_reading_scale")
             cell = float(np.mean(self.hm.cell_size_m))
             size = max(1, round(FOOTPRINT_CELLS_M / cell))
             self._gx = uniform_filter(self._dzdx, size=size, mode="nearest")
@@ -350,6 +355,7 @@ class KinematicBackend:
         self._poses: list[list[float]] = []
         self._stuck: list[_Stuck] = []
         self._v: list[float] = []
+        self._w: list[float] = []
 
     # geometry ---------------------------------------------------------------------------
     def _rc(self, x: float, y: float) -> tuple[int, int] | None:
@@ -403,6 +409,7 @@ class KinematicBackend:
             self._poses.append([float(x), float(y), float(yaw)])
         self._stuck = [_Stuck(self.immobilisation) for _ in self._poses]
         self._v = [0.0] * len(self._poses)
+        self._w = [0.0] * len(self._poses)
         return [self._state(p, 0.0, False) for p in self._poses]
 
     def step(self, commands: Sequence[DriveCommand]) -> list[VehicleState]:
@@ -466,18 +473,25 @@ class KinematicBackend:
             x, y, yaw = pose
             r, c = self._rc(x, y) or (0, 0)
             gx, gy = float(self._gx[r, c]), float(self._gy[r, c])
-            yaw = (yaw + yaw_rate * h + math.pi) % (2 * math.pi) - math.pi
+            # Skid steering: the hull turns at the table's share of the commanded yaw rate
+            # (a dead band below ~0.2 rad/s), reached with its rise time.
+            w_target, w_rise = lk.yaw(fwd, yaw_rate)
+            w_target *= self._yaw_scale
+            w = self._w[i]
+            w += (w_target - w) * (1.0 - math.exp(-h * 2.302585 / max(w_rise, h)))
+            self._w[i] = w
+            yaw = (yaw + w * h + math.pi) % (2 * math.pi) - math.pi
             ch, sh = math.cos(yaw), math.sin(yaw)
             along = gx * ch + gy * sh  # rise per metre along the heading
             across = -gx * sh + gy * ch  # rise per metre to the left
             grade = math.degrees(math.atan(sign * along))
-            side = math.degrees(math.atan(abs(across)))
+            side = math.degrees(math.atan(abs(across))) * self._side_scale
             if fwd != 0.0:
                 w = lk.weights(grade, side, fwd)
                 target = abs(fwd) * lk.interp(lk._ratio, w)
                 rise = max(lk.interp(lk._rise, w), h)
                 drift = lk.interp(lk._drift, w)
-                reading = lk.interp(lk._reading, w)
+                reading = lk.interp(lk._reading, w) * self._reading_scale
             else:
                 target, rise, drift = 0.0, lk.interp(lk._rise, lk.weights(0.0, 0.0, 1.0)), 0.0
             # First-order lag toward the table's steady speed (90 % after the rise time).

@@ -545,7 +545,7 @@ def ground_under_tracks(
 TABLE_GRADES_DEG = (-32.0, -25.0, -20.0, -15.0, -10.0, -5.0, 0.0, 5.0, 10.0, 15.0, 20.0, 25.0)
 TABLE_GRADES_DEG += (29.0, 31.0, 33.0)
 """Grades along the heading of the shipped table, degrees (up > 0): 0 to past gradeability."""
-TABLE_SIDES_DEG = (0.0, 10.0, 20.0, 30.0)
+TABLE_SIDES_DEG = (0.0, 10.0, 20.0, 25.0, 28.0, 30.0)
 """Side slopes of the shipped table, degrees."""
 TABLE_COMMANDS_MPS = (1.5, 3.0, 5.0)
 """Commanded speeds of the shipped table, m/s (the supply run cruises at 5)."""
@@ -668,6 +668,88 @@ def measure_cell(
     }
 
 
+TURN_SPEEDS_MPS = (0.0, 1.5, 3.0, 5.0)
+"""Forward speeds of the turning table, m/s (0: turning on the spot)."""
+TURN_YAW_RPS = (0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 0.6, 0.8)
+"""Commanded yaw rates of the turning table, rad/s (skid steering has a dead band: fine steps
+at the low end)."""
+TURN_DURATION_S = 4.0
+"""Drive time of one turning cell, s (steady yaw rate read from its second half)."""
+
+
+def measure_turn(
+    speed_mps: float,
+    yaw_rate_rps: float,
+    *,
+    vehicle: VehicleConfig | None = None,
+    config: PhysicsConfig | None = None,
+    duration_s: float = TURN_DURATION_S,
+) -> dict[str, Any]:
+    """Command a constant twist on flat ground; measure the yaw rate the hull achieves.
+
+    Skid steering turns by track-speed difference against the ground's lateral friction, so
+    the hull turns slower than commanded, and hardly at all below a dead band.
+
+    Returns:
+        ``{"speed_mps", "yaw_command_rps", "yaw_rate_ratio", "yaw_rise_time_s"}``: the steady
+        yaw rate (second half) over the command, and the time to 90 % of it.
+    """
+    from mjtestbed.physics.world import PhysicsWorld, Spawn
+
+    vehicle = vehicle or VehicleConfig()
+    config = config or PhysicsConfig()
+    hm = plane_heightmap(0.0)
+    world = PhysicsWorld(
+        hm, [Spawn(PLANE_SIZE_M / 2, PLANE_SIZE_M / 2, 0.0)], vehicle=vehicle, config=config
+    )
+    yaws = [world.telemetry()[0].heading_rad]
+    n = round(duration_s / TICK_S)
+    for _ in range(n):
+        world.set_twist(0, speed_mps, yaw_rate_rps)
+        world.advance(TICK_S)
+        yaws.append(world.telemetry()[0].heading_rad)
+    y = np.unwrap(np.asarray(yaws))
+    half = n // 2
+    steady = float(y[-1] - y[half]) / ((n - half) * TICK_S)
+    rates = np.diff(y) / TICK_S
+    rise = duration_s
+    if abs(steady) > 1e-3:
+        hit = np.nonzero(rates * np.sign(steady) >= 0.9 * abs(steady))[0]
+        if hit.size:
+            rise = float(hit[0] + 1) * TICK_S
+    return {
+        "speed_mps": float(speed_mps),
+        "yaw_command_rps": float(yaw_rate_rps),
+        "yaw_rate_ratio": round(max(0.0, steady / yaw_rate_rps), 5),
+        "yaw_rise_time_s": round(rise, 3),
+    }
+
+
+def _turn_task(args: tuple) -> dict[str, Any]:
+    v, w, vehicle, config = args
+    return measure_turn(v, w, vehicle=vehicle, config=config)
+
+
+def measure_turning(
+    speeds_mps: tuple[float, ...] = TURN_SPEEDS_MPS,
+    yaw_rates_rps: tuple[float, ...] = TURN_YAW_RPS,
+    *,
+    vehicle: VehicleConfig | None = None,
+    config: PhysicsConfig | None = None,
+    workers: int = 1,
+) -> list[dict[str, Any]]:
+    """:func:`measure_turn` on every (speed, yaw command)."""
+    jobs = [(float(v), float(w), vehicle, config) for v in speeds_mps for w in yaw_rates_rps]
+    if workers > 1:
+        import concurrent.futures as cf
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("spawn")
+        with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            return list(pool.map(_turn_task, jobs))
+    return [_turn_task(j) for j in jobs]
+
+
 def _cell_task(args: tuple) -> dict[str, Any]:
     g, s, c, vehicle, config, kwargs = args
     return measure_cell(g, s, c, vehicle=vehicle, config=config, **kwargs)
@@ -722,6 +804,7 @@ def measure_grid(
 
 def table_from_cells(
     cells: list[dict[str, Any]],
+    turns: list[dict[str, Any]],
     *,
     vehicle: VehicleConfig | None = None,
     generated_by: str = "mjtestbed vehicle characterize",
@@ -729,7 +812,8 @@ def table_from_cells(
     r_base: float = 0.09,
     profile: str = "tracked_diesel",
 ):
-    """The validated mobility table of :func:`measure_grid`'s cells.
+    """The validated mobility table of :func:`measure_grid`'s cells and :func:`measure_turning`'s
+    turns.
 
     Physics puts two rules on the uphill rows that measurement noise (about ±0.02 of the
     ratio) can break: the steady speed ratio never rises with the uphill grade, and a stall
@@ -739,7 +823,7 @@ def table_from_cells(
     Raises:
         ConfigError: if the table breaks a rule (its axes miss the gradeability, ...).
     """
-    from mjtestbed.physics.mobility import FIELDS, UNITS, parse_table
+    from mjtestbed.physics.mobility import FIELDS, TURN_FIELDS, UNITS, parse_table
 
     vehicle = vehicle or VehicleConfig()
     grades = sorted({c["grade_deg"] for c in cells})
@@ -786,4 +870,13 @@ def table_from_cells(
     for name in FIELDS:
         a = grids[name]
         data[name] = a.astype(bool).tolist() if name == "stopped" else a.tolist()
+    tv = sorted({t["speed_mps"] for t in turns})
+    tw = sorted({t["yaw_command_rps"] for t in turns})
+    ti = {(t["speed_mps"], t["yaw_command_rps"]): t for t in turns}
+    data["turn_speed_mps"] = tuple(tv)
+    data["yaw_command_rps"] = tuple(tw)
+    for name in TURN_FIELDS:
+        data[name] = [
+            [float(ti[(v, w)][name]) if (v, w) in ti else math.nan for w in tw] for v in tv
+        ]
     return parse_table(data, source="measured")

@@ -60,6 +60,10 @@ UNITS: dict[str, str] = {
     "speed_reading_ratio": "1",
     "fuel_per_m_pct": "%/m",
     "rise_time_s": "s",
+    "turn_speed_mps": "m/s",
+    "yaw_command_rps": "rad/s",
+    "yaw_rate_ratio": "1",
+    "yaw_rise_time_s": "s",
 }
 """Unit of every axis and field (the ``[units]`` table must say exactly these)."""
 
@@ -73,6 +77,15 @@ FIELDS = (
     "fuel_per_m_pct",
     "rise_time_s",
 )
+
+TURN_AXES = ("turn_speed_mps", "yaw_command_rps")
+TURN_FIELDS = ("yaw_rate_ratio", "yaw_rise_time_s")
+
+CALIBRATION_KEYS = ("side_slope_scale", "yaw_rate_scale", "speed_reading_scale")
+"""Corrections the twin applies on top of the plane measurements: the side slope it reads the
+table at (a transient side slope on hills drifts less than the steady one on a plane), its
+achieved yaw rate (skid steering on slopes turns less than on the flat turning table), and the
+speed MuJoCo reports (the hull bounces more on rolling ground than on a plane)."""
 
 MIN_DOWNHILL_DEG = 20.0
 """The grade axis must reach at least this far downhill, degrees."""
@@ -99,6 +112,11 @@ class MobilityTable(BaseModel):
         description="How it was measured: drive time, tick, plane, r_base and profile, the "
         "VehicleConfig (vehicle_config).",
     )
+    calibration: dict[str, Any] = Field(
+        default_factory=dict,
+        description="Twin corrections fitted on episodes (CALIBRATION_KEYS, each in (0, 2]; "
+        "default 1) and the seeds they were fitted on (seeds: text).",
+    )
     units: dict[str, str] = Field(description="Unit of every axis and field (UNITS).")
     grade_deg: tuple[float, ...] = Field(description="Grade along the heading, deg, up > 0.")
     side_slope_deg: tuple[float, ...] = Field(description="Slope across the heading, deg, ≥ 0.")
@@ -110,6 +128,16 @@ class MobilityTable(BaseModel):
     speed_reading_ratio: list[list[list[float]]]
     fuel_per_m_pct: list[list[list[float]]]
     rise_time_s: list[list[list[float]]]
+    turn_speed_mps: tuple[float, ...] = Field(
+        description="Forward speed of the turning table, m/s, ≥ 0 (flat ground)."
+    )
+    yaw_command_rps: tuple[float, ...] = Field(description="Commanded yaw rate, rad/s, > 0.")
+    yaw_rate_ratio: list[list[float]] = Field(
+        description="Steady yaw rate achieved / commanded, [turn_speed][yaw_command]."
+    )
+    yaw_rise_time_s: list[list[float]] = Field(
+        description="Time to 90 % of the steady yaw rate, s, [turn_speed][yaw_command]."
+    )
 
     @field_validator("format")
     @classmethod
@@ -135,7 +163,25 @@ class MobilityTable(BaseModel):
                 raise ValueError(f"{name}={v[name]!r} must be {unit!r}")
         return v
 
-    @field_validator(*AXES)
+    @field_validator("calibration")
+    @classmethod
+    def _calibration(cls, v: dict[str, Any]) -> dict[str, Any]:
+        for key, value in v.items():
+            if key == "seeds":
+                if not isinstance(value, str):
+                    raise ValueError(f"seeds={value!r} must be text")
+                continue
+            if key not in CALIBRATION_KEYS:
+                raise ValueError(f"{key} is unknown; known: seeds, {', '.join(CALIBRATION_KEYS)}")
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and 0 < value <= 2):
+                raise ValueError(f"{key}={value!r} must be a number in (0, 2]")
+        return v
+
+    def scale(self, key: str) -> float:
+        """A calibration factor (1.0 when the table has none)."""
+        return float(self.calibration.get(key, 1.0))
+
+    @field_validator(*AXES, *TURN_AXES)
     @classmethod
     def _axis(cls, v: tuple[float, ...]) -> tuple[float, ...]:
         if len(v) < 1:
@@ -215,6 +261,22 @@ class MobilityTable(BaseModel):
                 f"stopped: stalled at grade {g0[k]:g}° but not at the steeper {g0[k + 1]:g}° "
                 f"(side slope {s[j]:g}°, command {c[m]:g} m/s); a stall must persist uphill"
             )
+        tv, tw = self.turn_speed_mps, self.yaw_command_rps
+        if tv[0] < 0.0:
+            raise ValueError(f"turn_speed_mps: must be >= 0 m/s, got {list(tv)}")
+        if tw[0] <= 0.0:
+            raise ValueError(f"yaw_command_rps: must be > 0 rad/s, got {list(tw)}")
+        for name, (lo, hi) in (("yaw_rate_ratio", (0.0, 1.5)), ("yaw_rise_time_s", (0.0, 600.0))):
+            a = np.asarray(getattr(self, name), dtype=np.float64)
+            if a.shape != (len(tv), len(tw)):
+                raise ValueError(
+                    f"{name}: shape {a.shape} does not match the axes (turn_speed, "
+                    f"yaw_command) = {(len(tv), len(tw))}"
+                )
+            bad = ~np.isfinite(a) | (a < lo) | (a > hi)
+            if bad.any():
+                i = tuple(int(k) for k in np.argwhere(bad)[0])
+                raise ValueError(f"{name}{list(i)}={a[i]!r} is outside [{lo:g}, {hi:g}]")
         if not stopped[-1, 0, :].all():
             raise ValueError(
                 f"grade_deg: the steepest grade {g[-1]:g}° is driven on the fall line: the "
@@ -313,6 +375,18 @@ def _to_toml(t: MobilityTable) -> str:
             out.append("  " + _fmt(plane) + ",")
         out.append("]")
     out.append("")
+    out.append("# Turning on flat ground: [turn_speed][yaw_command]")
+    out.append(f"turn_speed_mps = {_fmt(list(t.turn_speed_mps))}")
+    out.append(f"yaw_command_rps = {_fmt(list(t.yaw_command_rps))}")
+    for name in TURN_FIELDS:
+        out.append(f"{name} = [")
+        for row in getattr(t, name):
+            out.append("  " + _fmt(row) + ",")
+        out.append("]")
+    out.append("")
+    if t.calibration:
+        out.extend(_table_lines("calibration", t.calibration))
+        out.append("")
     out.extend(_table_lines("units", t.units))
     out.append("")
     out.extend(_table_lines("conditions", t.conditions))
@@ -395,6 +469,23 @@ class MobilityLookup:
         self._reading = table.array("speed_reading_ratio")
         self._rise = table.array("rise_time_s")
         self._stopped = stopped.astype(np.float64)
+        self.tv = list(table.turn_speed_mps)
+        self.tw = list(table.yaw_command_rps)
+        self._yaw = np.asarray(table.yaw_rate_ratio, dtype=np.float64)
+        self._yaw_rise = np.asarray(table.yaw_rise_time_s, dtype=np.float64)
+
+    def yaw(self, speed_mps: float, yaw_command_rps: float) -> tuple[float, float]:
+        """``(achieved yaw rate, rise time)`` for a commanded twist (bilinear, clamped; below
+        the lowest yaw command the ratio of the lowest is used)."""
+        v0, v1, tv = self._w(self.tv, abs(speed_mps))
+        w0, w1, tw = self._w(self.tw, abs(yaw_command_rps))
+
+        def bil(a: np.ndarray) -> float:
+            lo = float(a[v0, w0]) * (1.0 - tw) + float(a[v0, w1]) * tw
+            hi = float(a[v1, w0]) * (1.0 - tw) + float(a[v1, w1]) * tw
+            return lo * (1.0 - tv) + hi * tv
+
+        return yaw_command_rps * bil(self._yaw), bil(self._yaw_rise)
 
     @staticmethod
     def _w(axis: list[float], x: float) -> tuple[int, int, float]:

@@ -41,6 +41,10 @@ def _small() -> dict:
         "speed_reading_ratio": ones,
         "fuel_per_m_pct": [[[0.9], [1.0]], [[0.9], [1.0]], [[1.4], [1.5]], [[math.nan]] * 2],
         "rise_time_s": ones,
+        "turn_speed_mps": [0.0, 3.0],
+        "yaw_command_rps": [0.2, 0.8],
+        "yaw_rate_ratio": [[0.1, 0.5], [0.1, 0.5]],
+        "yaw_rise_time_s": [[0.2, 0.4], [0.5, 0.9]],
     }
 
 
@@ -51,6 +55,8 @@ def test_a_hand_written_table_is_valid_and_interpolates():
     assert q["speed_ratio"] == pytest.approx(0.5 * (0.99 + 0.93))
     assert lk.query(40.0, 0.0, 3.0)["speed_ratio"] == pytest.approx(-0.5)  # clamped, stalled
     assert t.gradeability_deg() == 33.0
+    w, rise = lk.yaw(1.5, 0.5)  # halfway in speed and in yaw command
+    assert w == pytest.approx(0.5 * 0.3) and rise == pytest.approx(0.5)
 
 
 def _broken(path: tuple, value) -> dict:
@@ -76,6 +82,9 @@ def _broken(path: tuple, value) -> dict:
         (_broken(("slip", 1, 1, 0), 1.5), "slip[1, 1, 0]"),
         (_broken(("fuel_per_m_pct", 1, 0, 0), math.nan), "fuel_per_m_pct[1, 0, 0]"),
         (_broken(("drift_mps",), [[[0.0]]]), "drift_mps: shape"),
+        (_broken(("units", "yaw_command_rps"), "deg/s"), "yaw_command_rps='deg/s'"),
+        (_broken(("yaw_rate_ratio", 1, 0), -0.1), "yaw_rate_ratio[1, 0]"),
+        (_broken(("yaw_command_rps",), [0.8, 0.2]), "yaw_command_rps"),
     ],
 )
 def test_bad_tables_are_refused_naming_the_field(data, field):
@@ -143,3 +152,20 @@ def test_the_shipped_table_reproduces_on_a_quick_grid(shipped, grade, command):
     if not cell["stopped"]:
         assert cell["speed_ratio"] == pytest.approx(shipped.speed_ratio[i][0][m], abs=0.02)
         assert cell["fuel_per_m_pct"] == pytest.approx(shipped.fuel_per_m_pct[i][0][m], rel=0.02)
+
+
+def test_the_shipped_turning_table_reproduces(shipped):
+    from mjtestbed.physics.characterize import measure_turn
+
+    turn = measure_turn(3.0, 0.8)
+    i, j = list(shipped.turn_speed_mps).index(3.0), list(shipped.yaw_command_rps).index(0.8)
+    assert turn["yaw_rate_ratio"] == pytest.approx(shipped.yaw_rate_ratio[i][j], abs=0.01)
+    assert turn["yaw_rate_ratio"] < 0.6  # skid steering turns at about half the command
+
+
+def test_calibration_factors_are_checked_and_say_their_seeds(shipped):
+    assert "2028" in shipped.calibration["seeds"] and "2026" in shipped.calibration["seeds"]
+    with pytest.raises(ConfigError, match="calibration: side_slope_scale=3.0 must be"):
+        parse_table({**_small(), "calibration": {"side_slope_scale": 3.0}})
+    with pytest.raises(ConfigError, match="calibration: fudge is unknown"):
+        parse_table({**_small(), "calibration": {"fudge": 1.0}})

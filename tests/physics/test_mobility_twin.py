@@ -64,3 +64,14 @@ def test_the_twin_is_deterministic(table):
     a = _climb(table, 25.0, 30)
     b = _climb(table, 25.0, 30)
     assert a == b
+
+
+def test_the_twin_turns_by_the_turning_table(table):
+    an = analyze(plane_heightmap(0.0), slope_max_deg=30.0)
+    be = KinematicBackend(an, DT, table=table)
+    be.reset([(36.0, 36.0, 0.0)])
+    states = [be.step([(0.0, 0.8)])[0] for _ in range(40)]
+    rate = (states[-1].yaw_rad - states[-11].yaw_rad) / 1.0
+    w, _ = MobilityLookup(table).yaw(0.0, 0.8)
+    assert rate == pytest.approx(w * table.scale("yaw_rate_scale"), rel=1e-3)
+    assert rate < 0.5 * 0.8  # skid steering: well under the command
