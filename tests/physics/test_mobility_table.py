@@ -165,7 +165,7 @@ def test_the_shipped_turning_table_reproduces(shipped):
 
 def test_calibration_factors_are_checked_and_say_their_seeds(shipped):
     assert "2028" in shipped.calibration["seeds"] and "2026" in shipped.calibration["seeds"]
-    with pytest.raises(ConfigError, match="calibration: side_slope_scale=3.0 must be"):
+    with pytest.raises(ConfigError, match=r"calibration: side_slope_scale=3\.0 must be"):
         parse_table({**_small(), "calibration": {"side_slope_scale": 3.0}})
     with pytest.raises(ConfigError, match="calibration: fudge is unknown"):
         parse_table({**_small(), "calibration": {"fudge": 1.0}})
