@@ -88,8 +88,8 @@ def warp_figures(sc, template, nworld: int, device: str, seconds: float) -> dict
 
 def experiment_b(runs: int) -> dict:
     """Wall time of Experiment B (``runs`` per condition) as one MuJoCo Warp batch."""
-    from mjtestbed.batch.experiment import run_tasks_warp
     from mjtestbed.experiments.b import b_tasks
+    from mjtestbed.experiments.batch import run_tasks_warp
     from mjtestbed.experiments.config import load_experiment_config, parse_experiment_config
 
     cfg = load_experiment_config("b", None)

@@ -44,7 +44,7 @@ def run_part(part: str, runs: int, out: Path, device: str | None) -> None:
         results = run_tasks(supply_run, tasks, workers=1, progress=False)
     else:
         from mjtestbed.batch.device import select_device
-        from mjtestbed.batch.experiment import run_tasks_warp
+        from mjtestbed.experiments.batch import run_tasks_warp
 
         select_device(device)
         tasks = _tasks(runs, "warp")

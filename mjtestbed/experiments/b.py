@@ -77,7 +77,7 @@ def run_b(
     Args:
         cfg: the experiment config.
         physics: override of ``cfg.physics`` (``mujoco``, ``kinematic`` or ``warp``: one
-            MuJoCo Warp batch, :mod:`mjtestbed.batch.experiment`).
+            MuJoCo Warp batch, :mod:`mjtestbed.experiments.batch`).
         out_dir, resume, workers, backend, ray_address, progress, limit: see
             :func:`mjtestbed.experiments.runner.run_tasks`.
         sut_link: an external SUT (a :class:`~mjtestbed.sut.remote.SutLink` dict) instead of
@@ -85,7 +85,7 @@ def run_b(
     """
     tasks = b_tasks(cfg, physics, sut_link)
     if (physics or cfg.physics) == "warp":  # all runs as one MuJoCo Warp batch
-        from mjtestbed.batch.experiment import run_tasks_warp
+        from mjtestbed.experiments.batch import run_tasks_warp
 
         results = run_tasks_warp(
             tasks, resume=resume, progress=progress, limit=limit, description="B: supply runs"

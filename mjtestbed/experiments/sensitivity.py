@@ -144,7 +144,7 @@ def run_sensitivity(
     out.update(terrain_sweeps(cfg))
     tasks = sweep_tasks(cfg, physics, sut_link)
     if (physics or cfg.physics) == "warp":  # all runs as one MuJoCo Warp batch
-        from mjtestbed.batch.experiment import run_tasks_warp
+        from mjtestbed.experiments.batch import run_tasks_warp
 
         results = run_tasks_warp(
             tasks, resume=resume, progress=progress, limit=limit, description="sensitivity"

@@ -266,7 +266,7 @@ class EnvironmentLogicKernel:
 
             return MujocoBackend.from_config(self.config, self.scenario)
         if name == "warp":
-            from mjtestbed.batch.backend import WarpBackend
+            from mjtestbed.kernel.warp_backend import WarpBackend
 
             return WarpBackend.from_config(self.config, self.scenario)
         raise ConfigError(f"backend={name!r} is unknown; choose mujoco, kinematic or warp")

@@ -13,9 +13,9 @@ import math
 import numpy as np
 import pytest
 
-from mjtestbed.batch.kernel import BatchKernel, BatchPurePursuit, run_batch
 from mjtestbed.experiments.runner import task_seed
 from mjtestbed.kernel import run_episode
+from mjtestbed.kernel.batch import BatchKernel, BatchPurePursuit, run_batch
 from mjtestbed.kernel.config import load_config
 from mjtestbed.kernel.scenario import SeedStreams
 from mjtestbed.sut.planning import PurePursuit

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from mjtestbed.batch.device import import_warp, resolve_device
-from mjtestbed.batch.kernel import BatchKernel
 from mjtestbed.batch.physics import WarpWorld
 from mjtestbed.errors import ConfigError, PhysicsError
 from mjtestbed.kernel import run_episode
+from mjtestbed.kernel.batch import BatchKernel
 from mjtestbed.kernel.config import load_config
 
 SEED = 3
@@ -98,7 +98,7 @@ def test_a_batch_too_large_for_the_device_is_refused_before_allocating(cfg):
 
 
 def test_warp_experiments_refuse_resume_and_external_suts():
-    from mjtestbed.batch.experiment import batch_size_from_env, run_tasks_warp
+    from mjtestbed.experiments.batch import batch_size_from_env, run_tasks_warp
     from mjtestbed.experiments.runner import Task
 
     with pytest.raises(ConfigError, match="--resume is not supported with --physics warp"):

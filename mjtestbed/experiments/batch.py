@@ -1,7 +1,7 @@
 """Experiment tasks (B, sensitivity) run as batches on MuJoCo Warp instead of a process pool.
 
 Each supply-run task of :mod:`mjtestbed.experiments.episodes` becomes one world of a
-:class:`~mjtestbed.batch.kernel.BatchKernel`. Every episode keeps its own map: the batch model
+:class:`~mjtestbed.kernel.batch.BatchKernel`. Every episode keeps its own map: the batch model
 holds one hfield per distinct (terrain, seed), and paired conditions (run ``i`` of every
 condition shares its seed) share theirs. Worlds run until all have an outcome, so a batch lasts
 as long as its longest episode. ``MJTESTBED_BATCH_SIZE`` caps the worlds per batch (default:
@@ -55,7 +55,7 @@ def run_tasks_warp(
     Raises:
         ConfigError: ``resume`` (batches are not stored episode by episode) or an external SUT.
     """
-    from mjtestbed.batch.kernel import BatchKernel
+    from mjtestbed.kernel.batch import BatchKernel
     from mjtestbed.kernel.config import parse_config
 
     if resume:
