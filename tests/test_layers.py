@@ -42,7 +42,9 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("consumers", ("twin", "envs", "experiments")),
     # campaigns search over experiments' episodes
     ("campaigns", ("campaigns",)),
+    # the mjtestbed command line: one module per area, each registering its commands
     ("cli", ("cli",)),
+    # python -m mjtestbed
     ("entry point", ("__main__",)),
 ]
 
