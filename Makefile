@@ -63,7 +63,7 @@ docs: install
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 	@echo "docs: site/index.html"
 
-test: deps lint cpp pytest
+test: deps lint cpp docs pytest
 
 demo: install
 	mkdir -p out
