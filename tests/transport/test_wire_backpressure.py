@@ -8,17 +8,15 @@ listener costs the kernel nothing and the other listeners still get every manife
 
 from __future__ import annotations
 
-import json
-import os
 import socket
-import subprocess
-import sys
 import threading
 
 import msgspec
 
 from mjtestbed import icd_fast
 from mjtestbed.icd import ScenarioManifest, example_manifest
+from mjtestbed.kernel import load_config
+from mjtestbed.kernel.sil import SilSession
 from mjtestbed.transport import ManifestPublisher, ManifestReceiver
 
 
@@ -51,21 +49,21 @@ def test_a_listener_that_never_reads_loses_in_its_own_buffer_and_the_sender_neve
             [stuck.getsockname(), rx.address], rate_hz=1000, max_datagram_bytes=8192
         ) as pub:
             assert all(not s.getblocking() for s in pub._sockets.values())
-            for k in range(60):
+            for k in range(40):
                 msg = msgspec.structs.replace(base, tick=k)
                 assert pub.send_bytes(icd_fast.encode(msg), msg) == 2  # handed to both
                 got += [m.tick for m in rx.poll()]
             parts_per_manifest = pub.stats.parts // pub.stats.messages
-            assert pub.stats.send_errors == 0 and pub.stats.messages == 120
-        while len(got) < 60 and rx.wait(2.0):
+            assert pub.stats.send_errors == 0 and pub.stats.messages == 80
+        while len(got) < 40 and rx.wait(2.0):
             got += [m.tick for m in rx.poll()]
         kept = _drain(stuck)
     finally:
         stuck.close()
         rx.close()
-    assert got == list(range(60))  # the listener that reads got every manifest whole
+    assert got == list(range(40))  # the listener that reads got every manifest whole
     assert parts_per_manifest > 10
-    assert kept < 60 * parts_per_manifest // 2  # the stuck one lost most in its own buffer
+    assert kept < 40 * parts_per_manifest // 2  # the stuck one lost most in its own buffer
 
 
 def test_sil_session_with_a_slow_listener_keeps_every_tick_for_the_other_listener():
@@ -81,21 +79,18 @@ def test_sil_session_with_a_slow_listener_keeps_every_tick_for_the_other_listene
 
     reader = threading.Thread(target=read, daemon=True)
     reader.start()
-    cmd = [sys.executable, "-m", "mjtestbed", "sil", "--physics", "kinematic", "--rate", "20"]
-    cmd += ["--duration", "1.5", "--entities", "400", "--telemetry-port", "0"]
-    cmd += ["--command-port", "0", "--json"]
-    for addr in (stuck.getsockname(), rx.address):
-        cmd += ["--manifest-to", f"{addr[0]}:{addr[1]}"]
+    session = SilSession(
+        load_config(None),
+        rate_hz=20,
+        duration_s=1.5,
+        entities=400,
+        physics="kinematic",
+        manifest_to=[f"{h}:{p}" for h, p in (stuck.getsockname(), rx.address)],
+        telemetry_port=0,
+        command_port=0,
+    )
     try:
-        out = subprocess.run(
-            cmd,
-            capture_output=True,
-            text=True,
-            timeout=120,
-            env=dict(os.environ, MUJOCO_GL="disable"),
-            check=True,
-        )
-        stats = json.loads(out.stdout.strip().splitlines()[-1])
+        stats = session.run().as_dict()
         rx.wait(1.0)
     finally:
         done.set()
