@@ -1,10 +1,12 @@
-"""``mjtestbed replay FILE.rrd``: verify a recording, then open it in the rerun viewer."""
+"""``mjtestbed replay FILE.rrd``: verify a recording, then open it in the rerun viewer.
+
+``--web`` serves rerun's web viewer (from the rerun-sdk wheel) instead of opening a window and
+prints the URL to open, for a recording on a machine without a screen.
+"""
 
 from __future__ import annotations
 
-import os
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -13,23 +15,28 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from mjtestbed.errors import ConfigError
+from mjtestbed.errors import ConfigError, ResourceError
 from mjtestbed.procs import die_with_parent
+from mjtestbed.viewer import has_display, rerun_binary
 
+__all__ = ["GrpcPort", "ViewerBind", "WebPort", "has_display", "replay", "rerun_binary", "verify"]
 
-def rerun_binary() -> str:
-    """The ``rerun`` executable beside this Python (the venv's), else the one on PATH.
-
-    Raises:
-        ConfigError: none is found.
-    """
-    local = Path(sys.executable).with_name("rerun")
-    if local.is_file():
-        return str(local)
-    found = shutil.which("rerun")
-    if found is None:
-        raise ConfigError("the rerun viewer is not installed (pip install rerun-sdk)")
-    return found
+ViewerBind = Annotated[
+    str,
+    typer.Option(
+        help="Web viewer: the address its servers listen on (0.0.0.0: every interface; the "
+        "default, loopback, is reached from elsewhere through an SSH tunnel)."
+    ),
+]
+WebPort = Annotated[
+    int, typer.Option(min=0, max=65535, help="Web viewer: HTTP port of the page (0: a free one).")
+]
+GrpcPort = Annotated[
+    int,
+    typer.Option(
+        min=0, max=65535, help="Web viewer: port of the data relay the page reads (0: a free one)."
+    ),
+]
 
 
 RRD_MAGIC = b"RRF"
@@ -69,13 +76,6 @@ def verify(path: Path) -> None:
         raise ConfigError(f"recording {path} fails `rerun rrd verify`: {why.strip()}")
 
 
-def has_display() -> bool:
-    """Whether a viewer window can open here (X11 or Wayland on Linux; always elsewhere)."""
-    if not sys.platform.startswith("linux"):
-        return True
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
 def replay(
     path: Annotated[
         Path, typer.Argument(help="A .rrd recording (mjtestbed episode run --record).")
@@ -83,10 +83,20 @@ def replay(
     check: Annotated[
         bool, typer.Option(help="Only verify the file and count its manifests; open no viewer.")
     ] = False,
+    web: Annotated[
+        bool,
+        typer.Option(
+            "--web", help="Serve the web viewer and print the URL to open (until Ctrl-C)."
+        ),
+    ] = False,
+    viewer_bind: ViewerBind = "127.0.0.1",
+    web_port: WebPort = 0,
+    grpc_port: GrpcPort = 0,
 ) -> None:
     """Verify a recording and open it in the rerun viewer.
 
-    The same as running: rerun FILE (the command returns when the viewer closes). With --check,
+    The same as running: rerun FILE (the command returns when the viewer closes). With --web,
+    serve the web viewer instead and print its URL (it serves until Ctrl-C). With --check,
     only verify it (headless machines, CI).
     """
     from mjtestbed.recording import read_manifests
@@ -100,10 +110,13 @@ def replay(
     err.print(f"{path}: verified, {n} manifests on timeline 'tick'", highlight=False)
     if check:
         return
+    if web:
+        serve_web(path, bind=viewer_bind, web_port=web_port, grpc_port=grpc_port, err=err)
+        return
     if not has_display():
         err.print(
             f"no display (DISPLAY/WAYLAND_DISPLAY unset): the viewer cannot open a window here; "
-            f"use `rerun {path}` on a machine with a screen, or --check",
+            f"use `rerun {path}` on a machine with a screen, --web (a browser), or --check",
             highlight=False,
         )
         return
@@ -121,3 +134,24 @@ def replay(
         raise typer.Exit(130) from None
     if code != 0:
         raise typer.Exit(code)
+
+
+def serve_web(path: Path, *, bind: str, web_port: int, grpc_port: int, err: Console) -> None:
+    """Serve ``path`` in rerun's web viewer until Ctrl-C (or SIGTERM); print the URL on stdout.
+
+    The server is this command's child and dies with it, however the command ends.
+    """
+    from mjtestbed.viewer import start_web_viewer
+
+    viewer = start_web_viewer(path, bind=bind, web_port=web_port, grpc_port=grpc_port)
+    try:
+        sys.stdout.write(f"web viewer: {viewer.web_url}\n")
+        sys.stdout.flush()
+        err.print("serving until Ctrl-C", highlight=False)
+        code = viewer.wait()
+    finally:
+        viewer.close()  # Ctrl-C and SIGTERM arrive here as KeyboardInterrupt
+    raise ResourceError(
+        f"the web viewer stopped by itself (status {code}): {viewer.last_output() or 'no output'}",
+        70,
+    )

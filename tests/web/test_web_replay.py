@@ -1,0 +1,227 @@
+"""``mjtestbed replay FILE --web`` in a real browser (Debian's headless Chromium, Playwright).
+
+The viewer draws everything on a canvas, so the test reads what it shows the way a screen
+reader would: rerun's web viewer answers ``egui_inspection`` requests (``WebHandle.inspect``,
+MessagePack) with its AccessKit tree, which holds every widget's label and bounds. The views
+are found there by name, and a screenshot of the page is cut to their bounds.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import msgpack
+import numpy as np
+import psutil
+import pytest
+from PIL import Image
+
+from mjtestbed.recording import VIEW_3D, VIEW_MAP
+
+CHROMIUM = "/usr/bin/chromium"
+# WebGL on the CPU: headless Chromium has no GPU here (FACTS.md, "A real browser").
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--ignore-gpu-blocklist",
+]
+LOAD_TIMEOUT_S = 240.0  # the page needs ~30-40 s on 2 idle cores; far more under load
+STREAMS_PANE = "_streams_tree"
+TOP_LEVEL = ("episode", "map", "vehicle", "world")  # what the recorder writes at the root
+
+
+def _replay_web(rrd: Path, env: dict[str, str]) -> tuple[subprocess.Popen, str]:
+    """Start ``mjtestbed replay RRD --web`` (SIGINT at its default) and read the URL it prints."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mjtestbed", "replay", str(rrd), "--web"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        # a background shell hands its jobs SIGINT ignored; Ctrl-C must reach this one
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    line = proc.stdout.readline()
+    found = re.search(r"http://\S+", line)
+    if found is None:
+        proc.kill()
+        _, err = proc.communicate(timeout=30)
+        raise AssertionError(f"replay --web printed no URL: {line!r} {err}")
+    return proc, found.group(0)
+
+
+def _end(proc: subprocess.Popen, sig: int) -> tuple[int, str]:
+    """Send ``sig``, wait for the process and close its pipes; its status and stderr."""
+    if proc.poll() is None:
+        proc.send_signal(sig)
+    try:
+        _, err = proc.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        _, err = proc.communicate()
+    return proc.returncode, err
+
+
+def _port_open(url: str) -> bool:
+    host, port = re.match(r"http://([^:/]+):(\d+)", url).groups()
+    try:
+        with socket.create_connection((host, int(port)), timeout=1):
+            return True
+    except OSError:
+        return False
+
+
+def _nodes(obj):
+    """Every AccessKit node of an inspection reply, as ``(role, properties)``.
+
+    Nodes are serialised as arrays ``[role, ..., {label, value, bounds, ...}]``; walking the
+    whole reply keeps the test independent of the envelope around them.
+    """
+    if isinstance(obj, dict):
+        for v in obj.values():
+            yield from _nodes(v)
+    elif isinstance(obj, list):
+        if len(obj) >= 2 and isinstance(obj[0], str) and isinstance(obj[-1], dict):
+            yield obj[0], obj[-1]
+        for v in obj:
+            yield from _nodes(v)
+
+
+def _tree(page) -> list[tuple[str, dict]]:
+    raw = page.evaluate(
+        "async (b) => Array.from(await window._handle.inspect(new Uint8Array(b)))",
+        list(msgpack.packb("GetTree")),
+    )
+    return list(_nodes(msgpack.unpackb(bytes(raw), strict_map_key=False)))
+
+
+def _panes(tree) -> dict[str, tuple[float, float, float, float]]:
+    return {
+        p["label"]: tuple(p["bounds"])
+        for role, p in tree
+        if role == "pane" and p.get("label") and p.get("bounds")
+    }
+
+
+def _screenshot(cdp) -> np.ndarray:
+    png = base64.b64decode(cdp.send("Page.captureScreenshot", {"format": "png"})["data"])
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
+
+
+def _coloured_share(img: np.ndarray, bounds) -> float:
+    """Share of a view's pixels that are clearly coloured (the terrain classes' greens, yellows
+    and reds); the viewer's own chrome, an empty view and a loading one are grey."""
+    x0, y0, x1, y1 = (round(v) for v in bounds)
+    crop = img[y0:y1, x0:x1].astype(np.int16)
+    spread = crop.max(axis=2) - crop.min(axis=2)
+    return float((spread > 60).mean())
+
+
+@pytest.mark.slow
+def test_replay_web_shows_the_recording_in_a_real_browser(short_rrd, rerun_env):
+    from playwright.sync_api import sync_playwright
+
+    assert Path(CHROMIUM).is_file(), f"{CHROMIUM} is missing: `make deps` installs chromium"
+    proc, url = _replay_web(short_rrd, rerun_env)
+    try:
+        with sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+            page = browser.new_page(viewport={"width": 1024, "height": 760})
+            # nothing leaves the machine (the page links web fonts and analytics)
+            page.route(re.compile(r"^https?://(?!127\.0\.0\.1[:/]).*"), lambda r: r.abort())
+            page.goto(url + "&renderer=webgl")
+            page.wait_for_function("window._handle !== undefined", timeout=LOAD_TIMEOUT_S * 1000)
+            deadline = time.monotonic() + LOAD_TIMEOUT_S
+            panes = {}
+            while not {VIEW_3D, VIEW_MAP, STREAMS_PANE} <= panes.keys():
+                assert time.monotonic() < deadline, f"the views never appeared: {sorted(panes)}"
+                panes = _panes(_tree(page))
+            # the recording's default blueprint arrived: its views, by name
+            assert {"fuel %", "events and service"} <= panes.keys()
+
+            cdp = page.context.new_cdp_session(page)
+            shares = (0.0, 0.0)
+            while min(shares) < 0.10:
+                assert time.monotonic() < deadline, f"the views stayed blank: {shares}"
+                img = _screenshot(cdp)
+                shares = (
+                    _coloured_share(img, panes[VIEW_3D]),
+                    _coloured_share(img, panes[VIEW_MAP]),
+                )
+            # the 3-D view shows the terrain (its camera frames it), the map view the classes
+            assert shares[0] >= 0.10 and shares[1] >= 0.10
+
+            # the Streams panel lists the recording's entities (scrolled through, as a person
+            # would: it shows a few rows at a time)
+            listed: set[str] = set()
+            for _ in range(12):
+                tree = _tree(page)
+                x0, y0, x1, y1 = _panes(tree)[STREAMS_PANE]
+                for role, p in tree:
+                    b = p.get("bounds")
+                    if role == "button" and p.get("label") and b and y0 <= b[1] and b[3] <= y1:
+                        listed.add(p["label"].rstrip("/"))
+                if set(TOP_LEVEL) <= listed:
+                    break
+                page.mouse.move((x0 + x1) / 2, (y0 + y1) / 2)
+                page.mouse.wheel(0, 150)
+            assert set(TOP_LEVEL) <= listed, sorted(listed)
+            assert {"config", "seed"} <= listed  # episode/ opens expanded
+            browser.close()
+    finally:
+        code, err = _end(proc, signal.SIGINT)
+    assert code == 130, err  # Ctrl-C ends it
+    assert not _port_open(url)  # and the viewer server went with it
+
+
+def test_replay_web_dies_with_a_killed_parent(short_rrd, rerun_env):
+    proc, url = _replay_web(short_rrd, rerun_env)
+    try:
+        viewers = psutil.Process(proc.pid).children(recursive=True)
+        assert viewers and _port_open(url)
+    finally:
+        _end(proc, signal.SIGKILL)  # no handler runs: only the parent-death signal acts
+    _, alive = psutil.wait_procs(viewers, timeout=10)
+    assert not alive, alive
+    assert not _port_open(url)
+
+
+def test_replay_web_serves_the_viewer_page_until_sigterm(short_rrd, rerun_env):
+    proc, url = _replay_web(short_rrd, rerun_env)
+    try:
+        from urllib.request import urlopen
+
+        with urlopen(url, timeout=30) as r:  # the viewer bundled in the rerun-sdk wheel
+            page = r.read().decode()
+        assert "re_viewer" in page and "<canvas" in page
+    finally:
+        code, err = _end(proc, signal.SIGTERM)
+    assert code == 143, err
+    assert not _port_open(url)
+
+
+def test_replay_web_on_a_taken_port_is_one_line_with_the_port_status(short_rrd, rerun_env):
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        cmd = [sys.executable, "-m", "mjtestbed", "replay", str(short_rrd), "--web"]
+        r = subprocess.run(
+            [*cmd, "--web-port", str(port)],
+            capture_output=True,
+            text=True,
+            env=rerun_env,
+            timeout=120,
+        )
+    assert r.returncode == 69, r.stderr  # EX_UNAVAILABLE, like any port the testbed finds taken
+    assert "already in use" in r.stderr and "Traceback" not in r.stderr
+    assert r.stdout == ""  # no URL for a server that never ran
