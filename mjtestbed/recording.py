@@ -181,8 +181,8 @@ def default_camera(scene: RecordingScene) -> tuple[np.ndarray, np.ndarray]:
     """Eye position and look target of the 3-D view: the whole terrain, the start in front.
 
     The camera looks at the centre of the terrain from beyond the start (seen from the centre),
-    raised 35° above the horizon, twice the terrain's half-diagonal away (so the whole map fits
-    the viewer's field of view with a margin). So the start, and the vehicle at its first tick,
+    raised 35° above the horizon, 2.4 times the terrain's half-diagonal away (so the whole map
+    fits a 50° field of view). So the start, and the vehicle at its first tick,
     lie between the eye and the middle of the map, and nothing of the map is off to one side.
 
     Returns:
@@ -198,7 +198,9 @@ def default_camera(scene: RecordingScene) -> tuple[np.ndarray, np.ndarray]:
     norm = float(np.hypot(*away))
     # A start at the very centre gives no direction: look from the south, as a map is read.
     direction = away / norm if norm > 1e-6 * max(half_diag, 1.0) else np.array([0.0, -1.0])
-    distance = 2.0 * max(half_diag, 1.0)
+    # every point of the terrain's bounding sphere lies within asin(1 / 2.4) = 24.6° of the
+    # view axis: inside any field of view of 50° or more
+    distance = 2.4 * max(half_diag, 1.0)
     elevation = math.radians(35.0)
     eye = target + distance * np.array(
         [

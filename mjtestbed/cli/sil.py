@@ -6,11 +6,16 @@ import json
 import signal
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
 from rich.table import Table
+
+from mjtestbed.cli.replay import GrpcPort, ViewerBind, WebPort
+
+if TYPE_CHECKING:
+    from mjtestbed.viewer import ViewerProcess
 
 
 def sil(
@@ -79,11 +84,25 @@ def sil(
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the statistics as one JSON object.")
     ] = False,
+    rerun: Annotated[
+        str | None,
+        typer.Option(
+            metavar="native|web",
+            help="Stream the session to a rerun viewer: native (a window; the command ends when "
+            "it is closed) or web (serves the web viewer and prints the URL to open).",
+        ),
+    ] = None,
+    viewer_bind: ViewerBind = "127.0.0.1",
+    web_port: WebPort = 0,
+    grpc_port: GrpcPort = 0,
 ) -> None:
     """Run the kernel in real time: physics telemetry in on UDP, manifests out, events in."""
     from mjtestbed.errors import ConfigError, TestbedError
     from mjtestbed.kernel import load_config
     from mjtestbed.kernel.sil import SilSession
+
+    if rerun not in (None, "native", "web"):
+        raise ConfigError(f"--rerun {rerun}: must be native or web")
 
     cfg = load_config(config)
     n = cfg.entities if entities is None else entities
@@ -144,13 +163,47 @@ def sil(
         dis_to=dis_to or (),
         dis_listen=dis_listen,
     )
+    # The viewer starts once every option was checked (a refused option leaves nothing behind);
+    # it is this command's child and dies with it.
+    viewer = None
+    if rerun == "web":
+        from mjtestbed.viewer import start_web_viewer
+
+        viewer = start_web_viewer(bind=viewer_bind, web_port=web_port, grpc_port=grpc_port)
+        # on stderr: stdout carries the --json object alone
+        Console(stderr=True, soft_wrap=True).print(f"web viewer: {viewer.web_url}", highlight=False)
+    elif rerun == "native":
+        from mjtestbed.viewer import start_native_viewer
+
+        viewer = start_native_viewer(grpc_port=grpc_port)
+    if viewer is not None:
+        session.rerun_url = viewer.grpc_url
     signal.signal(signal.SIGINT, session.stop)
     signal.signal(signal.SIGTERM, session.stop)
-    stats = session.run().as_dict()
-    if as_json:
-        sys.stdout.write(json.dumps(stats) + "\n")
-        return
-    table = Table(title="SIL session", show_header=False)
-    for key, value in stats.items():
-        table.add_row(key, f"{value:.2f}" if isinstance(value, float) else str(value))
-    Console().print(table)
+    try:
+        stats = session.run().as_dict()
+        if as_json:
+            sys.stdout.write(json.dumps(stats) + "\n")
+            sys.stdout.flush()
+        else:
+            table = Table(title="SIL session", show_header=False)
+            for key, value in stats.items():
+                table.add_row(key, f"{value:.2f}" if isinstance(value, float) else str(value))
+            Console().print(table)
+        if rerun == "native":
+            _wait_for_window(viewer)
+    finally:
+        if viewer is not None:
+            viewer.close()  # the web viewer stops with the session: an open page keeps the data
+
+
+def _wait_for_window(viewer: ViewerProcess) -> None:
+    """Keep the native viewer open after the session until its window is closed (or Ctrl-C)."""
+    Console(stderr=True).print(
+        "the session is over; close the viewer window (or press Ctrl-C) to exit", highlight=False
+    )
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        viewer.wait()
+    except KeyboardInterrupt:
+        pass

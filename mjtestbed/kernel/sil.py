@@ -357,6 +357,8 @@ class SilSession:
             bridge runs when ``dis_to`` or ``dis_listen`` is given.
         dis_to: ``host:port`` targets of our Entity State PDUs.
         dis_listen: ``host:port`` to receive the exercise's PDUs on.
+        rerun_url: stream the session to the rerun viewer or relay at this
+            ``rerun+http://HOST:PORT/proxy`` URL (the recording of every tick), or None.
     """
 
     def __init__(
@@ -379,6 +381,7 @@ class SilSession:
         dis: DisSettings | None = None,
         dis_to: Sequence[str] = (),
         dis_listen: str | None = None,
+        rerun_url: str | None = None,
     ) -> None:
         if not 1.0 <= rate_hz <= 1000.0:
             raise ConfigError(f"rate={rate_hz} Hz is outside [1, 1000]")
@@ -408,6 +411,7 @@ class SilSession:
         self.dis_settings = dis
         self.dis_to = list(dis_to)
         self.dis_listen = dis_listen
+        self.rerun_url = rerun_url
         self.stats = SilStats()
         self._stop = False
         self._runner: subprocess.Popen | None = None
@@ -507,6 +511,7 @@ class SilSession:
         backend = None
         kernel = None
         dis = None  # the DisBridge, once the kernel (and so the map) exists
+        recorder = None  # the live rerun stream, with rerun_url
         t_start = time.monotonic()
 
         def should_stop() -> bool:
@@ -577,6 +582,10 @@ class SilSession:
                 log.warning("%s: no ticks were run", exc)
                 return self.stats
             self.stats.entities = len(manifest.entities)
+            if self.rerun_url is not None:
+                from mjtestbed.kernel.record import manifest_json, open_recorder
+
+                recorder = open_recorder(kernel, grpc_url=self.rerun_url)
             if fast:
                 publisher.send_bytes(kernel.manifest_bytes, manifest)
             else:
@@ -593,6 +602,8 @@ class SilSession:
                     publisher.publish_bytes(kernel.manifest_bytes, rec.manifest)
                 else:
                     publisher.publish(self._with_dis(dis, rec.manifest))
+                if recorder is not None:
+                    recorder.log_tick(rec, manifest_json(kernel, rec.manifest))
                 if self._runner is not None and self._runner.poll() is not None:
                     log.warning("the physics runner exited (code %s)", self._runner.returncode)
                     break
@@ -615,6 +626,9 @@ class SilSession:
                 "events": dict(subscriber.malformed) if subscriber is not None else {},
             }
             self._stop_runner()
+            if recorder is not None:
+                recorder.log_summary(self.stats.as_dict())
+                recorder.close()
             if dis is not None:
                 dis.close()  # tells the exercise our entities left
                 self.stats.dis = dis.stats()
