@@ -47,7 +47,7 @@ class CampaignSettings(BaseModel):
     budget: int = Field(100, ge=1, description="Episodes to evaluate.")
     seed: int = Field(0, ge=0, description="Root seed of the method and the episode seeds.")
     sut: str | None = Field(None, description="SUT name (default: the space's, else base's).")
-    physics: Literal["mujoco", "kinematic"] | None = Field(
+    physics: Literal["mujoco", "kinematic", "warp"] | None = Field(
         None, description="Physics backend (default: the space's, else the base config's)."
     )
     require: tuple[str, ...] = Field((), description="Extra STL requirements (formulas).")

@@ -153,7 +153,7 @@ class ScenarioSpace(BaseModel):
         None, description="Base episode TOML, relative to the space file (default: shipped)."
     )
     sut: str | None = Field(None, description="Default SUT (the CLI's --sut overrides it).")
-    physics: Literal["mujoco", "kinematic"] | None = Field(
+    physics: Literal["mujoco", "kinematic", "warp"] | None = Field(
         None, description="Default physics backend (the CLI's --physics overrides it)."
     )
     episode_seed: int | None = Field(

@@ -50,7 +50,11 @@ def run(
         str | None, typer.Option(help="SUT: greedy, risk_aware or direct (default: space's).")
     ] = None,
     physics: Annotated[
-        str | None, typer.Option(help="mujoco or kinematic (default: the space's).")
+        str | None,
+        typer.Option(help="mujoco, kinematic or warp (MuJoCo Warp; default: the space's)."),
+    ] = None,
+    device: Annotated[
+        str | None, typer.Option(help="Warp device for --physics warp: cpu or cuda.")
     ] = None,
     seed: Annotated[int, typer.Option(min=0, help="Root seed (method and episode seeds).")] = 0,
     require: Annotated[
@@ -97,8 +101,12 @@ def run(
 
     if backend not in ("local", "ray"):
         raise ConfigError(f"--backend={backend!r} is not one of local, ray")
-    if physics is not None and physics not in ("mujoco", "kinematic"):
-        raise ConfigError(f"--physics={physics!r} is not one of mujoco, kinematic")
+    if physics is not None and physics not in ("mujoco", "kinematic", "warp"):
+        raise ConfigError(f"--physics={physics!r} is not one of mujoco, kinematic, warp")
+    if device is not None:
+        from mjtestbed.batch.device import select_device
+
+        select_device(device)
     if workers is not None and workers < 1:
         raise ConfigError(f"--workers={workers} is below 1")
     link = sut_link_of(sut_cmd, sut_endpoint, sut_deadline, sut_connect_timeout, sut=sut)
