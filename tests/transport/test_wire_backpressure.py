@@ -14,10 +14,11 @@ import threading
 import msgspec
 
 from mjtestbed import icd_fast
-from mjtestbed.icd import ScenarioManifest, example_manifest
+from mjtestbed.icd import ScenarioManifest, TelemetryPacket, TelemetrySource, example_manifest
 from mjtestbed.kernel import load_config
-from mjtestbed.kernel.sil import SilSession
-from mjtestbed.transport import ManifestPublisher, ManifestReceiver
+from mjtestbed.kernel.backends import VehicleState
+from mjtestbed.kernel.sil import SilSession, to_entity_telemetry
+from mjtestbed.transport import ManifestPublisher, ManifestReceiver, TelemetrySender
 
 
 def _stuck_listener() -> socket.socket:
@@ -66,40 +67,72 @@ def test_a_listener_that_never_reads_loses_in_its_own_buffer_and_the_sender_neve
     assert kept < 40 * parts_per_manifest // 2  # the stuck one lost most in its own buffer
 
 
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
 def test_sil_session_with_a_slow_listener_keeps_every_tick_for_the_other_listener():
+    """A real session (physics external: this test answers the spawn manifest with the lead's
+    telemetry, as an Unreal client would) to a listener that never reads and one that does."""
     stuck = _stuck_listener()
     rx = ManifestReceiver("127.0.0.1", 0, fast=True)
+    telemetry_port = _free_udp_port()
     ticks: list[int] = []
     done = threading.Event()
 
-    def read() -> None:
-        while not done.is_set():
-            rx.wait(0.05)
-            ticks.extend(m.tick for m in rx.poll())
+    def read_and_answer() -> None:
+        with TelemetrySender(("127.0.0.1", telemetry_port)) as tx:
+            while not done.is_set():
+                rx.wait(0.05)
+                for m in rx.poll():
+                    ticks.append(m.tick)
+                    if m.tick >= 30:
+                        session.stop()  # ends after the current tick
+                    if m.tick == 0:  # the spawn manifest: place the lead where it says
+                        lead = next(e for e in m.entities if e.id == "vehicle-0")
+                        st = VehicleState(lead.position_m, lead.quat_wxyz, (0.0, 0.0, 0.0), 0, 0)
+                        tel = to_entity_telemetry("vehicle-0", st)
+                        tx.send(
+                            TelemetryPacket(
+                                scenario_id=m.scenario_id,
+                                tick=0,
+                                sim_time_s=0.0,
+                                source=TelemetrySource.CHAOS,
+                                entities=(tel,),
+                            )
+                        )
 
-    reader = threading.Thread(target=read, daemon=True)
-    reader.start()
     session = SilSession(
         load_config(None),
         rate_hz=20,
-        duration_s=1.5,
         entities=400,
-        physics="kinematic",
+        physics="external",
         manifest_to=[f"{h}:{p}" for h, p in (stuck.getsockname(), rx.address)],
-        telemetry_port=0,
+        telemetry_port=telemetry_port,
         command_port=0,
     )
+    reader = threading.Thread(target=read_and_answer, daemon=True)
+    reader.start()
+    watchdog = threading.Timer(90.0, session.stop)
+    watchdog.start()
     try:
         stats = session.run().as_dict()
         rx.wait(1.0)
     finally:
+        watchdog.cancel()
         done.set()
         reader.join(5)
         kept = _drain(stuck)
         stuck.close()
         rx.close()
-    assert stats["ticks"] == 30 and stats["entities"] == 401
-    assert stats["manifests_sent"] == 2 * 31  # tick 0 and 30 ticks to each listener
-    assert sorted(ticks) == list(range(31)), f"late ticks {stats['late_ticks']}"
+    n = stats["ticks"]
+    assert n >= 30 and stats["entities"] == 401
+    sent = stats["manifests_sent"] // 2  # per listener: spawn manifests, tick 0, the ticks
+    assert sent == stats["spawn_manifests"] + 1 + n
+    assert sorted(set(ticks)) == list(range(n + 1)) and len(ticks) == sent, (
+        f"late ticks {stats['late_ticks']}"
+    )
     assert rx.stats.dropped_total == 0
-    assert kept < 31  # most datagrams of the slow listener were lost in its own buffer
+    assert kept < sent  # most datagrams of the slow listener were lost in its own buffer
