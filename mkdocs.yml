@@ -68,6 +68,7 @@ nav:
       - Mobility consistency: mobility.md
       - Logistics and events: logistics.md
       - Episodes and recording: episodes.md
+      - Live and web viewing: viewing.md
       - Digital twin and line of sight: twin.md
       - Experiments: experiments.md
       - Campaigns: campaigns.md
