@@ -112,3 +112,27 @@ def test_warp_experiments_refuse_resume_and_external_suts():
             batch_size_from_env(4)
     finally:
         del os.environ["MJTESTBED_BATCH_SIZE"]
+
+
+def test_experiment_b_runs_on_warp_as_one_batch_of_paired_worlds():
+    from mjtestbed.experiments.b import run_b
+    from mjtestbed.experiments.config import load_experiment_config, parse_experiment_config
+
+    cfg = load_experiment_config("b", None)
+    cfg = parse_experiment_config(
+        "b",
+        {**cfg.model_dump(mode="json"), "runs": 1, "episode": {"mission": {"max_ticks": 5}}},
+    )
+    os.environ["MJTESTBED_DEVICE"] = "cpu"
+    try:
+        res = run_b(cfg, physics="warp", progress=False)
+    finally:
+        del os.environ["MJTESTBED_DEVICE"]
+    assert res["physics"] == "warp"
+    rows = res["_episodes"]
+    assert [r["condition"] for r in rows] == ["permissive", "contested"]
+    assert {r["physics"] for r in rows} == {"warp"}
+    assert [r["outcome"] for r in rows] == ["TIMEOUT", "TIMEOUT"]
+    # Paired: both conditions drive the same map from the same start for 5 ticks.
+    assert rows[0]["seed"] == rows[1]["seed"]
+    assert rows[0]["distance_m"] == pytest.approx(rows[1]["distance_m"])
