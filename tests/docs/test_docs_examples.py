@@ -123,8 +123,10 @@ def run_page(page: Path, workdir: Path) -> list[tuple[int, str, float, float]]:
     namespace: dict[str, object] = {"__name__": "__docs__"}
     env = _env()
     timings = []
-    old_cwd = Path.cwd()
+    old_cwd, old_environ = Path.cwd(), dict(os.environ)
     os.chdir(workdir)
+    # Python blocks start processes too (a SUT command, a CLI): the same PATH as bash blocks.
+    os.environ.update({k: env[k] for k in ("PATH", "MUJOCO_GL", "MPLBACKEND")})
     try:
         for b in blocks(page.read_text(encoding="utf-8")):
             if b.file:
@@ -157,6 +159,8 @@ def run_page(page: Path, workdir: Path) -> list[tuple[int, str, float, float]]:
             timings.append((b.line, b.lang, time.perf_counter() - t0, _cpu_s() - c0))
     finally:
         os.chdir(old_cwd)
+        os.environ.clear()
+        os.environ.update(old_environ)
         # Collect the page's objects now, so an unclosed socket or file is this page's error.
         namespace.clear()
         gc.collect()
