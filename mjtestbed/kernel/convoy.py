@@ -119,8 +119,6 @@ class ConvoyTrail:
         self.segment_yaw: list[float] = [self._yaw0]
         self.segment_quat: list[tuple[float, float, float, float]] = [(1.0, 0.0, 0.0, 0.0)]
         self.segment_quat_yaw: list[float] = [0.0]
-        self._seg_cos: list[float] = [1.0]
-        self._seg_sin: list[float] = [0.0]
         for _ in range(len(self._s)):
             self._grow()
         k = np.arange(self.first_kinematic, self.n + 1, dtype=np.int64)
@@ -132,7 +130,7 @@ class ConvoyTrail:
         j = self._n_pts
         if j >= self._cap:
             cap = max(64, 2 * self._cap)
-            for name in ("_ax", "_ay", "_as"):
+            for name in ("_ax", "_ay", "_as", "_cos", "_sin"):
                 old = getattr(self, name, np.zeros(0))
                 new = np.zeros(cap)
                 new[: old.shape[0]] = old
@@ -142,6 +140,7 @@ class ConvoyTrail:
         self._as[j] = self._s[j]
         self._n_pts = j + 1
         if j == 0:
+            self._cos[0], self._sin[0] = 1.0, 0.0  # no segment ends at point 0
             return
         (ax, ay), (bx, by) = self._pts[j - 1], self._pts[j]
         seg = self._s[j] - self._s[j - 1]
@@ -151,8 +150,7 @@ class ConvoyTrail:
         self.segment_quat.append(q)
         at_rest = VehicleState((0.0, 0.0, 0.0), q, (0.0, 0.0, 0.0), 0.0, 0.0)
         self.segment_quat_yaw.append(at_rest.yaw_rad)
-        self._seg_cos.append(math.cos(yaw))
-        self._seg_sin.append(math.sin(yaw))
+        self._cos[j], self._sin[j] = math.cos(yaw), math.sin(yaw)
 
     def update(self, lead_xy: tuple[float, float]) -> None:
         """Append the lead's new position when it moved more than 0.25 m."""
@@ -222,8 +220,7 @@ class ConvoyTrail:
         bot = e[r0 + 1, c0] * (1 - tc) + e[r0 + 1, c0 + 1] * tc
         z = top * (1 - tr) + bot * tr
         slope = np.asarray(self.analysis.slope_deg[ri, ci], dtype=np.float64)
-        cos = np.asarray(self._seg_cos)[j]
-        sin = np.asarray(self._seg_sin)[j]
+        cos, sin = self._cos[j], self._sin[j]
         return FollowerColumns(
             first=self.first_kinematic,
             x=x,
