@@ -151,9 +151,10 @@ def consistency(
 
 
 _CALIBRATION_NOTE = (
-    "the mobility table (models/tracked_vehicle/mobility.toml) is measured on tilted planes, "
-    "not on episodes; the twin's structure was checked on episodes of root seed 2028 "
-    "(validate twin --seed 2028), never on the evaluation seeds"
+    "the mobility table (models/tracked_vehicle/mobility.toml) is measured on tilted planes; "
+    "its three corrections (side slope x0.8, yaw rate x0.8, speed reading x1.01, its "
+    "[calibration] table) were fitted on validate twin --seed 2028 --runs 10 (40 pairs), "
+    "never on Experiment B's root seed 2026"
 )
 
 

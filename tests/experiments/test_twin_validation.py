@@ -58,8 +58,11 @@ def test_pairs_confuse_outcomes_and_measure_only_completed_ticks():
 @pytest.fixture(scope="module")
 def small_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("twin")
-    args = ["validate", "twin", "--runs", "2", "--planners", "greedy", "--conditions"]
-    args += ["permissive", "--workers", "1", "--no-progress", "--out", str(out), "--json"]
+    # calibration seeds (root 2028): a regression check; the evaluation seeds (2026) are the
+    # committed 200-pair result, never the fast suite
+    args = ["validate", "twin", "--runs", "2", "--seed", "2028", "--planners", "greedy"]
+    args += ["--conditions", "permissive", "--workers", "1", "--no-progress"]
+    args += ["--out", str(out), "--json"]
     res = CliRunner().invoke(app, args)
     assert res.exit_code == 0, res.output
     return json.loads(res.stdout.strip().splitlines()[-1]), out
