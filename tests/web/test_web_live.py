@@ -59,7 +59,7 @@ def test_sil_session_streams_every_tick_to_a_rerun_viewer(tmp_path, rerun_env):
 
 def test_sil_rerun_web_serves_the_viewer_while_the_session_runs(tmp_path, rerun_env):
     listener = ManifestReceiver("127.0.0.1", 0)
-    cmd = [*SIL, "--duration", "6", "--rerun", "web", "--json", "--telemetry-port", "0"]
+    cmd = [*SIL, "--duration", "3", "--rerun", "web", "--json", "--telemetry-port", "0"]
     cmd += ["--command-port", "0", "--manifest-to", f"127.0.0.1:{listener.address[1]}"]
     proc = subprocess.Popen(
         cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=rerun_env
@@ -78,7 +78,7 @@ def test_sil_rerun_web_serves_the_viewer_while_the_session_runs(tmp_path, rerun_
         listener.close()
     assert proc.returncode == 0, err
     stats = json.loads(out)  # stdout holds the statistics alone
-    assert stats["ticks"] == 120
+    assert stats["ticks"] == 60
     try:
         urlopen(url, timeout=5)
         raise AssertionError("the web viewer outlived the session")

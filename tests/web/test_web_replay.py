@@ -141,17 +141,21 @@ def test_replay_web_shows_the_recording_in_a_real_browser(short_rrd, rerun_env):
             page.goto(url + "&renderer=webgl")
             page.wait_for_function("window._handle !== undefined", timeout=LOAD_TIMEOUT_S * 1000)
             deadline = time.monotonic() + LOAD_TIMEOUT_S
-            panes = {}
-            while not {VIEW_3D, VIEW_MAP, STREAMS_PANE} <= panes.keys():
-                assert time.monotonic() < deadline, f"the views never appeared: {sorted(panes)}"
-                panes = _panes(_tree(page))
-            # the recording's default blueprint arrived: its views, by name
-            assert {"fuel %", "events and service"} <= panes.keys()
+            # the recording's default blueprint arrives: its views, by name (a frame's tree may
+            # lack a view that is still being laid out, so the names seen are gathered)
+            wanted = {VIEW_3D, VIEW_MAP, "fuel %", "events and service", STREAMS_PANE}
+            seen: set[str] = set()
+            while not wanted <= seen:
+                assert time.monotonic() < deadline, f"the views never appeared: {sorted(seen)}"
+                seen |= _panes(_tree(page)).keys()
 
             cdp = page.context.new_cdp_session(page)
             shares = (0.0, 0.0)
             while min(shares) < 0.10:
                 assert time.monotonic() < deadline, f"the views stayed blank: {shares}"
+                panes = _panes(_tree(page))
+                if not {VIEW_3D, VIEW_MAP} <= panes.keys():
+                    continue
                 img = _screenshot(cdp)
                 shares = (
                     _coloured_share(img, panes[VIEW_3D]),
@@ -165,7 +169,10 @@ def test_replay_web_shows_the_recording_in_a_real_browser(short_rrd, rerun_env):
             listed: set[str] = set()
             for _ in range(12):
                 tree = _tree(page)
-                x0, y0, x1, y1 = _panes(tree)[STREAMS_PANE]
+                streams = _panes(tree).get(STREAMS_PANE)
+                if streams is None:
+                    continue
+                x0, y0, x1, y1 = streams
                 for role, p in tree:
                     b = p.get("bounds")
                     if role == "button" and p.get("label") and b and y0 <= b[1] and b[3] <= y1:
