@@ -356,9 +356,10 @@ class WarpWorld:
         if nacon == 0:
             return count, fmax, wheels
         c = self.d.contact
-        geom = c.geom.numpy()[:nacon]
-        world = c.worldid.numpy()[:nacon]
-        adr = c.efc_address.numpy()[:nacon, 0]
+        # Copy only the live contacts off the device (naconmax rows would be MBs a tick).
+        geom = c.geom[:nacon].numpy()
+        world = c.worldid[:nacon].numpy()
+        adr = c.efc_address[:nacon].numpy()[:, 0]
         active = adr >= 0
         role = self._geom_role[np.clip(geom, 0, None)]
         hull = active & ((role == _ROLE_HULL).any(axis=1))
