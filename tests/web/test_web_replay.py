@@ -183,11 +183,17 @@ def test_replay_web_shows_the_recording_in_a_real_browser(short_rrd, rerun_env):
                 page.mouse.wheel(0, 150)
             assert set(TOP_LEVEL) <= listed, sorted(listed)
             assert {"config", "seed"} <= listed  # episode/ opens expanded
+
+            code, err = _end(proc, signal.SIGINT)
+            assert code == 130, err  # Ctrl-C ends it
+            assert not _port_open(url)  # and the viewer server went with it
+            # the open page keeps what it received (as after a live session's end)
+            time.sleep(2.0)
+            bounds = _panes(_tree(page)).get(VIEW_3D, panes[VIEW_3D])
+            assert _coloured_share(_screenshot(cdp), bounds) >= 0.10
             browser.close()
     finally:
-        code, err = _end(proc, signal.SIGINT)
-    assert code == 130, err  # Ctrl-C ends it
-    assert not _port_open(url)  # and the viewer server went with it
+        _end(proc, signal.SIGINT)
 
 
 def test_replay_web_dies_with_a_killed_parent(short_rrd, rerun_env):
