@@ -141,15 +141,21 @@ def run_page(page: Path, workdir: Path) -> list[tuple[int, str, float, float]]:
                 code = compile("\n" * (b.line - 1) + b.code, str(rel), "exec")
                 exec(code, namespace)
             else:
-                proc = subprocess.run(
-                    ["bash", "-euo", "pipefail", "-c", b.code],
-                    cwd=workdir,
-                    env=env,
-                    capture_output=True,
-                    text=True,
-                    timeout=BLOCK_TIMEOUT_S,
-                    check=False,
-                )
+                try:
+                    proc = subprocess.run(
+                        ["bash", "-euo", "pipefail", "-c", b.code],
+                        cwd=workdir,
+                        env=env,
+                        capture_output=True,
+                        text=True,
+                        timeout=BLOCK_TIMEOUT_S,
+                        check=False,
+                    )
+                except subprocess.TimeoutExpired:
+                    raise AssertionError(
+                        f"{rel}:{b.line}: bash block ran over {BLOCK_TIMEOUT_S} s (docs blocks"
+                        f" should take a few seconds: smaller runs, or `norun`)\n{b.code}"
+                    ) from None
                 if proc.returncode != 0:
                     raise AssertionError(
                         f"{rel}:{b.line}: bash block exited {proc.returncode}\n{b.code}"
