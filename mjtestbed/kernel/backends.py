@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -356,6 +356,7 @@ class KinematicBackend:
         self._stuck: list[_Stuck] = []
         self._v: list[float] = []
         self._w: list[float] = []
+        self._slip: list[float] = []
 
     # geometry ---------------------------------------------------------------------------
     def _rc(self, x: float, y: float) -> tuple[int, int] | None:
@@ -410,6 +411,7 @@ class KinematicBackend:
         self._stuck = [_Stuck(self.immobilisation) for _ in self._poses]
         self._v = [0.0] * len(self._poses)
         self._w = [0.0] * len(self._poses)
+        self._slip = [0.0] * len(self._poses)
         return [self._state(p, 0.0, False) for p in self._poses]
 
     def step(self, commands: Sequence[DriveCommand]) -> list[VehicleState]:
@@ -430,7 +432,10 @@ class KinematicBackend:
             stuck = self._stuck[i].update(
                 self.dt_s, commanded, abs(speed), pose, 1.0 if fwd >= 0 else -1.0
             )
-            out.append(self._state(pose, speed, stuck, reading))
+            st = self._state(pose, speed, stuck, reading)
+            if self.lookup is not None and self._slip[i]:
+                st = replace(st, slip_left=self._slip[i], slip_right=self._slip[i])
+            out.append(st)
         return out
 
     def _step_linear(self, pose: list[float], fwd: float, yaw_rate: float) -> float:
@@ -492,8 +497,10 @@ class KinematicBackend:
                 rise = max(lk.interp(lk._rise, w), h)
                 drift = lk.interp(lk._drift, w)
                 reading = lk.interp(lk._reading, w) * self._reading_scale
+                self._slip[i] = min(1.0, max(0.0, lk.interp(lk._slip, w)))
             else:
                 target, rise, drift = 0.0, lk.interp(lk._rise, lk.weights(0.0, 0.0, 1.0)), 0.0
+                self._slip[i] = 0.0
             # First-order lag toward the table's steady speed (90 % after the rise time).
             v = self._v[i]
             v += (target - v) * (1.0 - math.exp(-h * 2.302585 / rise))

@@ -244,23 +244,8 @@ class EnvironmentLogicKernel:
         if backend is not None and not isinstance(backend, str):
             return backend
         name = backend or self.config.backend
-        v = self.config.vehicle
         if name == "kinematic":
-            table = None
-            if v.kinematic_model == "table" and v.mobility_table is not None:
-                from mjtestbed.physics.mobility import cached_table
-
-                table = cached_table(v.mobility_table)
-            return KinematicBackend(
-                self.scenario.analysis,
-                self.dt_s,
-                max_speed_mps=v.max_speed_mps,
-                max_yaw_rate_rps=v.max_yaw_rate_rps,
-                slope_speed_factor=v.slope_speed_factor,
-                model=v.kinematic_model,
-                table=table,
-                immobilisation=immobilisation_of(v),
-            )
+            return self._kinematic_backend()
         if name == "mujoco":
             from mjtestbed.kernel.mujoco_backend import MujocoBackend
 
@@ -270,6 +255,25 @@ class EnvironmentLogicKernel:
 
             return WarpBackend.from_config(self.config, self.scenario)
         raise ConfigError(f"backend={name!r} is unknown; choose mujoco, kinematic or warp")
+
+    def _kinematic_backend(self) -> KinematicBackend:
+        """The kinematic backend of the config (its model, table and immobilisation rule)."""
+        v = self.config.vehicle
+        table = None
+        if v.kinematic_model == "table" and v.mobility_table is not None:
+            from mjtestbed.physics.mobility import cached_table
+
+            table = cached_table(v.mobility_table)
+        return KinematicBackend(
+            self.scenario.analysis,
+            self.dt_s,
+            max_speed_mps=v.max_speed_mps,
+            max_yaw_rate_rps=v.max_yaw_rate_rps,
+            slope_speed_factor=v.slope_speed_factor,
+            model=v.kinematic_model,
+            table=table,
+            immobilisation=immobilisation_of(v),
+        )
 
     def mission_context(self) -> MissionContext:
         """What the SUT is told before the run."""
@@ -325,7 +329,7 @@ class EnvironmentLogicKernel:
         telemetry arrives. Built on the first call and cached (call it before :meth:`step`).
         """
         if self._spawn_manifest is None:
-            placer = KinematicBackend(self.scenario.analysis, self.dt_s, model="linear")
+            placer = self._kinematic_backend()
             states = dict(zip(self.physical_ids, placer.reset(self.spawn_poses()), strict=True))
             placer.close()
             convoy = self._new_convoy()

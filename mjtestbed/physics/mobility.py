@@ -468,6 +468,7 @@ class MobilityLookup:
         self._drift = table.array("drift_mps")
         self._reading = table.array("speed_reading_ratio")
         self._rise = table.array("rise_time_s")
+        self._slip = table.array("slip")
         self._stopped = stopped.astype(np.float64)
         self.tv = list(table.turn_speed_mps)
         self.tw = list(table.yaw_command_rps)
@@ -521,12 +522,13 @@ class MobilityLookup:
 
     def query(self, grade_deg: float, side_deg: float, command_mps: float) -> dict[str, float]:
         """All look-ups at one point: ``speed_ratio``, ``drift_mps``, ``speed_reading_ratio``,
-        ``rise_time_s``, ``stopped`` (the interpolated stall share 0..1)."""
+        ``rise_time_s``, ``slip``, ``stopped`` (the interpolated stall share 0..1)."""
         w = self.weights(grade_deg, side_deg, command_mps)
         return {
             "speed_ratio": self.interp(self._ratio, w),
             "drift_mps": self.interp(self._drift, w),
             "speed_reading_ratio": self.interp(self._reading, w),
             "rise_time_s": self.interp(self._rise, w),
+            "slip": self.interp(self._slip, w),
             "stopped": self.interp(self._stopped, w),
         }
