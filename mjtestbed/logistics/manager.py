@@ -19,6 +19,7 @@ engaged trial, so the outcome log is a function of the seed and the order of the
 from __future__ import annotations
 
 import logging
+import math
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -160,6 +161,7 @@ class _Entity:
     pending_due: int | None = None
     pending_requested: int | None = None
     cooldown_until: int | None = None
+    index: int = -1  # registration order
 
 
 class LogisticsManager:
@@ -186,6 +188,11 @@ class LogisticsManager:
         self._index: dict[str, int] = {}
         self._rate_scale = np.zeros(0)  # per entity, from its profile
         self._slope_ref = np.ones(0)
+        self._curve = np.zeros(0, dtype=bool)  # the profile has a state-of-charge curve
+        # Kept in step with each entity by `_sync`: its status code and the tick its delivery
+        # is due (inf when none), so the tick reads them without a pass over the entities.
+        self._code = np.zeros(0, dtype=np.int64)
+        self._due = np.zeros(0)
         self._log: list[LogisticsEvent] = []
 
     # -- entities -------------------------------------------------------------------------
@@ -216,10 +223,15 @@ class LogisticsManager:
         ent = _Entity(entity_id, prof, fuel, rounds)
         ent.status = self._status_of(ent)
         self._entities[entity_id] = ent
-        self._index[entity_id] = len(self._list)
+        ent.index = len(self._list)
+        self._index[entity_id] = ent.index
         self._list.append(ent)
         self._rate_scale = np.append(self._rate_scale, prof.rate_scale)
         self._slope_ref = np.append(self._slope_ref, prof.slope_ref_deg)
+        self._curve = np.append(self._curve, bool(prof.soc_curve))
+        self._code = np.append(self._code, 0)
+        self._due = np.append(self._due, math.inf)
+        self._sync(ent)
         return self.state(entity_id)
 
     @property
@@ -342,8 +354,8 @@ class LogisticsManager:
             return []
         leak = self.constraints.table.fuel_leak_pct_per_tick
         cfg = self.config
-        disabled = OperationalStatus.DISABLED
-        active = np.fromiter((e.status is not disabled for e in ents), bool, n)
+        old_code = self._code.copy()
+        active = old_code != _STATUS_CODE[OperationalStatus.DISABLED]
         bad = active & ~(np.isfinite(speed) & np.isfinite(slope))
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
@@ -352,15 +364,7 @@ class LogisticsManager:
                 f"slope_deg={float(slope[i])}: both must be finite"
             )
         # Entities that need the per-entity path: a delivery due now, or a SoC curve.
-        slow = np.fromiter(
-            (
-                (e.pending_due is not None and tick >= e.pending_due) or bool(e.profile.soc_curve)
-                for e in ents
-            ),
-            bool,
-            n,
-        )
-        slow &= active
+        slow = active & ((self._due <= tick) | self._curve)
         fast = active & ~slow
         fuel = np.fromiter((e.fuel_pct for e in ents), np.float64, n)
         # burn_unchecked, vectorised: theta = min(|slope|, 90); moving = r·scale·|v|·(1+θ/ref)
@@ -372,13 +376,12 @@ class LogisticsManager:
         left = fuel - burn - leak
         new_fuel = np.where(left > 0.0, left, 0.0)  # max(0.0, left)
         # The status each fast entity would have after the burn; a change goes the slow way.
-        pending = np.fromiter((e.pending_due is not None for e in ents), bool, n)
+        pending = np.isfinite(self._due)
         code = np.where(
             new_fuel <= 0.0,
             0,
             np.where(pending, 1, np.where((new_fuel < cfg.critical_fuel_pct) | immob, 2, 3)),
         )
-        old_code = np.fromiter((_STATUS_CODE[e.status] for e in ents), np.int64, n)
         changed = fast & (code != old_code)
         fuel_list = new_fuel.tolist()
         immob_list = immob.tolist()
@@ -550,6 +553,12 @@ class LogisticsManager:
             }[new]
             self._record(e, tick, "STATUS", reason=f"{old.value} -> {new.value}: {why}")
         e.status = new
+        self._sync(e)
+
+    def _sync(self, e: _Entity) -> None:
+        """Copy the entity's status and due delivery into the tick's arrays."""
+        self._code[e.index] = _STATUS_CODE[e.status]
+        self._due[e.index] = math.inf if e.pending_due is None else float(e.pending_due)
 
     def _record(
         self, e: _Entity, tick: int, kind: EventKind, *, reason: str, **fields: Any
