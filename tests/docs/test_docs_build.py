@@ -73,3 +73,35 @@ def test_api_reference_renders_docstrings(site: Path) -> None:
     html = (site / "api/terrain/index.html").read_text(encoding="utf-8")
     assert 'id="mjtestbed.terrain.analysis.analyze"' in html
     assert "Slope field and mobility classes (paper section 4)." in html  # analyze's docstring
+
+
+def _hooks():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "docs_hooks", ROOT / "docs/_hooks/mjtestbed_docs.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_links_out_of_docs_are_rewritten_and_broken_ones_kept_for_strict_to_fail() -> None:
+    hooks = _hooks()
+    text = "\n".join(
+        [
+            "[ICD](../bridge/README.md#versioning-policy)",
+            "![fig](../experiments/results/b/fig3_endurance.png)",
+            "[gone](../experiments/no_such_file.md) [guide](terrain.md)",
+            "```text",
+            "[code](../bridge/README.md)",
+            "```",
+        ]
+    )
+    out = hooks.rewrite_links(text, "docs/physics.md", "physics.md")
+    assert "[ICD](icd.md#versioning-policy)" in out  # the page that shows bridge/README.md
+    assert "![fig](repo/experiments/results/b/fig3_endurance.png)" in out  # copied into the site
+    assert "[gone](../experiments/no_such_file.md)" in out  # left broken: --strict reports it
+    assert "[guide](terrain.md)" in out
+    assert "[code](../bridge/README.md)" in out  # code blocks are left alone
+    assert "experiments/results/b/fig3_endurance.png" in hooks._needed
