@@ -361,12 +361,13 @@ class BatchKernel:
             )
         for tm in self.triggers:
             tm.step(0)
+        self._next_event = self._next_event_ticks()
         lcs = [c.logistics.manager_config() for c in cfgs]
         profiles = [get_profile(lc.profile) for lc in lcs]
         self.r_base = np.array([lc.r_base for lc in lcs])
         self.rate_scale = np.array([p.rate_scale for p in profiles])
         self.slope_ref = np.array([p.slope_ref_deg for p in profiles])
-        self._soc = [p.soc_curve for p in profiles]
+        self._soc_rows = [i for i, p in enumerate(profiles) if p.soc_curve]
         self.idle = np.array([lc.idle_burn_pct_per_tick for lc in lcs])
         self.critical = np.array([lc.critical_fuel_pct for lc in lcs])
         self.refill_to = np.array([lc.refill_fuel_pct for lc in lcs])
@@ -445,9 +446,8 @@ class BatchKernel:
 
     def _soc_factor(self, fuel: np.ndarray) -> np.ndarray:
         out = np.ones(self.nworld)
-        for i, curve in enumerate(self._soc):
-            if curve:  # rare (hybrid profiles): the profile's own interpolation
-                out[i] = get_profile(self.configs[i].logistics.profile).soc_factor(float(fuel[i]))
+        for i in self._soc_rows:  # rare (hybrid profiles): the profile's own interpolation
+            out[i] = get_profile(self.configs[i].logistics.profile).soc_factor(float(fuel[i]))
         return out
 
     def reset(self) -> BatchTelemetry:
@@ -487,9 +487,19 @@ class BatchKernel:
         return tel
 
     # ----------------------------------------------------------------------- events
+    def _next_event_ticks(self) -> np.ndarray:
+        return np.array(
+            [
+                s.events[s.pos][1].tick if s.pos < len(s.events) else _NO_TICK
+                for s in self._scripted
+            ],
+            np.int64,
+        )
+
     def _apply_events(self, k: int) -> None:
         changed = []
-        for i, sch in enumerate(self._scripted):
+        for i in np.flatnonzero(self._next_event <= k).tolist():
+            sch = self._scripted[i]
             evs, due = sch.events, []
             while sch.pos < len(evs) and evs[sch.pos][1].tick <= k:
                 order, ev = evs[sch.pos]
@@ -511,6 +521,7 @@ class BatchKernel:
                 changed.append(i)
         if changed:
             self._refresh_constraints(np.asarray(changed))
+        self._next_event = self._next_event_ticks()
 
     # ----------------------------------------------------------------------- the tick
     @property
@@ -529,7 +540,7 @@ class BatchKernel:
             self.reset()
         k = self.tick + 1
         run = self.running
-        if any(s.pos < len(s.events) for s in self._scripted):
+        if (self._next_event <= k).any():  # only ticks with an event due touch Python per world
             self._apply_events(k)
         # 2. commands: the SUT observes the state of tick k-1
         tel = self.tel
@@ -559,7 +570,7 @@ class BatchKernel:
         delivered = live & (self.pending_due <= k)
         self.fuel = np.where(delivered, np.maximum(self.fuel, self.refill_to), self.fuel)
         self.pending_due = np.where(delivered, _NO_TICK, self.pending_due)
-        soc = self._soc_factor(self.fuel) if any(self._soc) else 1.0
+        soc = self._soc_factor(self.fuel) if self._soc_rows else 1.0
         burn = np.where(moving == 0.0, self.idle, self.idle + moving * soc)
         left = self.fuel - burn - self.leak
         self.fuel = np.where(live, np.where(left > 0.0, left, 0.0), self.fuel)
