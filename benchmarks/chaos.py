@@ -1,4 +1,4 @@
-"""Chaos benchmark: hundreds of faults against the real CLI, with the tally the README reports.
+"""Chaos benchmark: hundreds of faults against the real CLI, tallied as docs/reliability.md shows.
 
 Each *cycle* runs a small kinematic Experiment B (tests/chaos/chaos_b.toml) on 2 workers, hits
 it once at a seeded moment (SIGKILL, SIGTERM or SIGINT to the parent, a worker or the

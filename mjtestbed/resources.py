@@ -3,7 +3,7 @@
 :func:`resource_error` turns the ``OSError`` (or ``zmq.ZMQError``) behind a failure into a
 :class:`~mjtestbed.errors.ResourceError` that names the resource and what to do, with an exit
 status of its own, so scripts and schedulers can tell a full disk from a bad config. The exit
-statuses follow BSD ``sysexits.h``; the README's CLI reference lists them.
+statuses follow BSD ``sysexits.h``; docs/reliability.md lists them.
 """
 
 from __future__ import annotations
