@@ -6,6 +6,7 @@ Fragmented manifests (ICD 1.1) are reassembled; by default the fast codec
 
 from __future__ import annotations
 
+import gc
 import json
 import signal
 import sys
@@ -138,6 +139,9 @@ def listen(
     start = time.monotonic()
     next_status = start + 1.0
     out = sys.stdout
+    # What is alive now lives as long as the listener: a full collection walking it stalls a
+    # 1000-entity stream for tens of milliseconds (parts then go overdue), so freeze it.
+    gc.freeze()
     try:
         while not stop["flag"]:
             now = time.monotonic()
@@ -170,6 +174,7 @@ def listen(
                     flush=True,
                 )
     finally:
+        gc.unfreeze()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         elapsed = time.monotonic() - start

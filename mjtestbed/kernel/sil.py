@@ -248,6 +248,7 @@ def run_physics_runner(
         sys.stdout.flush()
     drive: dict[str, DriveCommand] = {}
     source = TelemetrySource.MUJOCO
+    gc.freeze()  # no full collection walks the scene in the middle of a step
     t0 = time.monotonic()
     k = 0
     try:
@@ -277,6 +278,7 @@ def run_physics_runner(
             if left > 0:
                 time.sleep(left)
     finally:
+        gc.unfreeze()
         commands.close()
         sender.close()
         backend.close()
