@@ -135,8 +135,8 @@ def characterize(
     grid: str = typer.Option(
         "full",
         "--grid",
-        help="Mobility table grid with --out DIR: full (the shipped table's 180 drives, "
-        "~10 min a worker) or quick (4 drives, a smoke check).",
+        help="Mobility table grid with --out DIR: full (the shipped table's 270 drives and "
+        "40 turns, ~10 min a worker) or quick (4 short drives and 2 turns, a smoke check).",
     ),
     workers: int = typer.Option(1, "--workers", min=1, help="Processes for the table drives."),
     as_json: bool = _JSON,
@@ -212,9 +212,14 @@ def _write_table(out: Path, vehicle, grid: str, workers: int, limits: dict) -> N
 
     from rich.progress import Progress
 
+    from mjtestbed.physics.characterize import (
+        TABLE_DURATION_S,
+        measure_grid,
+        measure_turning,
+        table_from_cells,
+    )
     from mjtestbed.physics.characterize import TURN_SPEEDS_MPS as TURN_SPEEDS
     from mjtestbed.physics.characterize import TURN_YAW_RPS as TURN_YAWS
-    from mjtestbed.physics.characterize import measure_grid, measure_turning, table_from_cells
 
     grades, sides, commands = _grid_axes(grid)
     out.mkdir(parents=True, exist_ok=True)
@@ -229,9 +234,10 @@ def _write_table(out: Path, vehicle, grid: str, workers: int, limits: dict) -> N
             vehicle=vehicle,
             workers=workers,
             progress=lambda: bar.advance(task),
+            duration_s=4.0 if grid == "quick" else TABLE_DURATION_S,
         )
     turns = measure_turning(
-        (0.0, 3.0) if grid == "quick" else TURN_SPEEDS,
+        (0.0,) if grid == "quick" else TURN_SPEEDS,
         (0.2, 0.8) if grid == "quick" else TURN_YAWS,
         vehicle=vehicle,
         workers=workers,
