@@ -65,9 +65,11 @@ def test_sil_rerun_web_serves_the_viewer_while_the_session_runs(tmp_path, rerun_
         cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=rerun_env
     )
     try:
-        line = proc.stderr.readline()
-        assert line.startswith("web viewer: http://"), line
-        url = line.split(": ", 1)[1].strip()
+        lines = [proc.stderr.readline()]
+        while not lines[-1].startswith("web viewer: ") and lines[-1] and len(lines) < 50:
+            lines.append(proc.stderr.readline())  # rerun's own warnings may come first
+        assert lines[-1].startswith("web viewer: http://"), lines
+        url = lines[-1].split(": ", 1)[1].strip()
         with urlopen(url, timeout=30) as r:  # served during the session
             assert "re_viewer" in r.read().decode()
         out, err = proc.communicate(timeout=120)
