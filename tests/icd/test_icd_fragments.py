@@ -356,9 +356,13 @@ def test_round_trip_over_udp(n, fast):
 
 
 def test_receiver_counts_part_faults_from_the_socket(big_wire):
-    a = parts_of(big_wire, seq=1, tick=7)
-    b = parts_of(full_precision_manifest(400, tick=8, seed=2).to_json_bytes(), seq=2, tick=8)
-    c = parts_of(full_precision_manifest(400, tick=9, seed=3).to_json_bytes(), seq=3, tick=9)
+    # a, b and c announce a 2 s period: on a loaded machine the sends between the parts of
+    # one of them may take longer than a 1/60 s tick, which would make it incomplete.
+    a = parts_of(big_wire, seq=1, tick=7, period_s=2.0)
+    b = parts_of(full_precision_manifest(400, tick=8, seed=2).to_json_bytes(), seq=2, tick=8,
+                 period_s=2.0)  # fmt: skip
+    c = parts_of(full_precision_manifest(400, tick=9, seed=3).to_json_bytes(), seq=3, tick=9,
+                 period_s=2.0)  # fmt: skip
     stream = [a[1], a[0], a[0], *a[2:]]  # shuffled and duplicated: delivered once
     stream += [b[0], c[0], b[1], c[1]]  # interleaved: delivered in order
     stream += [p for p in b[2:]] + [p for p in c[2:]]
