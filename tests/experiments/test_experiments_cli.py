@@ -66,15 +66,39 @@ def test_experiment_a_json(tmp_path):
     assert manifest["versions"]["mujoco"]
 
 
+# Experiment B on a 61 x 61 map with short routes: an episode costs ~40 ms of kinematic work
+# (the shipped map's cost ~220 ms), and 60 of them leave a window for Ctrl-C mid-run.
+SMALL_B = """seed = 2026
+runs = 30
+sut = "greedy"
+physics = "kinematic"
+paired = true
+[[conditions]]
+name = "permissive"
+interdiction_rate = 0.0
+[[conditions]]
+name = "contested"
+interdiction_rate = 0.4
+[episode.terrain]
+size = 61
+[episode.terrain.procedural]
+size = 61
+[episode.mission]
+min_distance_m = 30.0
+max_ticks = 300
+"""
+SMALL_B_EPISODES = 60
+
+
 def test_ctrl_c_keeps_finished_episodes_and_resume_finishes(tmp_path):
     out = tmp_path / "b"
+    cfg = tmp_path / "b.toml"
+    cfg.write_text(SMALL_B)
     args = [
         "experiment",
         "b",
-        "--physics",
-        "kinematic",
-        "--runs",
-        "15",
+        "--config",
+        str(cfg),
         "--workers",
         "2",
         "--out",
@@ -99,17 +123,17 @@ def test_ctrl_c_keeps_finished_episodes_and_resume_finishes(tmp_path):
     saved = store.read_bytes()
     assert saved.endswith(b"\n")
     kept = [json.loads(line) for line in saved.splitlines()]
-    assert 2 <= len(kept) < 30
+    assert 2 <= len(kept) < SMALL_B_EPISODES
 
     done = _run(*args, "--resume", "--json")
     assert done.returncode == 0, done.stderr
     assert store.read_bytes().startswith(saved)  # nothing finished was lost or re-run
     records = [json.loads(line) for line in store.read_text().splitlines()]
-    assert len({r["key"] for r in records}) == len(records) == 30
+    assert len({r["key"] for r in records}) == len(records) == SMALL_B_EPISODES
     res = json.loads(done.stdout)
     for cond in ("permissive", "contested"):
         c = res[cond]
-        assert c["runs"] == 15
+        assert c["runs"] == SMALL_B_EPISODES // 2
         for key in ("completion_rate", "starvations", "mttf_ticks", "mean_fuel_on_arrival"):
             assert key in c
         assert set(c["service"]) == {"success", "denial", "latency"}
