@@ -40,7 +40,7 @@ def test_external_physics_without_telemetry_honours_duration():
                 "--physics",
                 "external",
                 "--duration",
-                "2",
+                "4",  # counts from the start: the map and kernel are built inside it (~2 s loaded)
                 "--rate",
                 "20",
                 "--manifest-to",
