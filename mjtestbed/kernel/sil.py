@@ -578,6 +578,9 @@ class SilSession:
                     self.stats.spawn_manifests += 1
 
                 backend.while_waiting = publish_spawn
+            # The wait for the first telemetry starts now that the kernel is built (building the
+            # scenario takes seconds on a busy machine; a short --duration must not pass first).
+            t_start = time.monotonic()
             try:
                 manifest = kernel.reset()
             except FirstPacketCancelled as exc:
