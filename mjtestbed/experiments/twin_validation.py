@@ -18,7 +18,6 @@ they finish, ``resume``), so the result does not depend on the worker count.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -433,6 +432,3 @@ def json_summary(res: dict[str, Any]) -> dict[str, Any]:
     """Exactly the ``--json`` keys (:data:`JSON_KEYS`)."""
     return {k: res[k] for k in JSON_KEYS}
 
-
-def _finite(v: Any) -> Any:
-    return None if isinstance(v, float) and not math.isfinite(v) else v
