@@ -14,12 +14,20 @@ from mjtestbed.experiments.episodes import supply_run
 from mjtestbed.experiments.report import public
 from mjtestbed.experiments.runner import EPISODES_FILE, EpisodeStore, run_tasks, task_seed
 
-RUNS = 3  # per condition: 6 kinematic supply runs, about a second in all
+RUNS = 3  # per condition: 6 kinematic supply runs
+# A 61 x 61 map with short routes: ~40 ms an episode instead of ~220 ms on the shipped map; the
+# runner's seed tree, worker-count independence and resume do not depend on the map.
+SMALL_EPISODE = {
+    "terrain": {"size": 61, "procedural": {"size": 61}},
+    "mission": {"min_distance_m": 30.0, "max_ticks": 300},
+}
 
 
 @pytest.fixture(scope="module")
 def cfg_b():
-    return parse_experiment_config("b", {"runs": RUNS, "physics": "kinematic", "seed": 11})
+    return parse_experiment_config(
+        "b", {"runs": RUNS, "physics": "kinematic", "seed": 11, "episode": SMALL_EPISODE}
+    )
 
 
 @pytest.fixture(scope="module")
