@@ -46,10 +46,17 @@ def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
 TARGETS = ("parent", "worker", "forkserver")
 
 
+def pytest_sessionfinish(session: pytest.Session) -> None:
+    from harness import CPU
+
+    if hasattr(session.config, "workeroutput"):  # an xdist worker: tests/conftest.py prints it
+        session.config.workeroutput["chaos_cpu"] = dict(CPU)
+
+
 def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:
     from harness import CPU
 
-    if CPU["runs"]:
+    if CPU["runs"] and not hasattr(config, "workeroutput"):
         terminalreporter.write_line(
             f"chaos: {CPU['runs']} CLI runs, {CPU['cpu_s']:.1f} CPU-s in their processes "
             "(sampled every 20 ms)"

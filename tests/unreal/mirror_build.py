@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import fcntl
 import shutil
 import subprocess
 from pathlib import Path
@@ -19,15 +20,18 @@ def build_mirror() -> Path:
     missing = [tool for tool in ("cmake", "g++") if shutil.which(tool) is None]
     if missing:
         pytest.skip(f"cannot build the C++ core: {', '.join(missing)} not on PATH")
-    if not (BUILD / "CMakeCache.txt").exists():
-        subprocess.run(
-            ["cmake", "-S", str(CORE), "-B", str(BUILD)], check=True, capture_output=True
+    BUILD.mkdir(parents=True, exist_ok=True)
+    with open(BUILD / ".mirror_build.lock", "w") as lock:  # pytest-xdist workers build it once
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (BUILD / "CMakeCache.txt").exists():
+            subprocess.run(
+                ["cmake", "-S", str(CORE), "-B", str(BUILD)], check=True, capture_output=True
+            )
+        build = subprocess.run(
+            ["cmake", "--build", str(BUILD), "--target", "mjtestbed_mirror", "-j2"],
+            capture_output=True,
+            text=True,
         )
-    build = subprocess.run(
-        ["cmake", "--build", str(BUILD), "--target", "mjtestbed_mirror", "-j2"],
-        capture_output=True,
-        text=True,
-    )
     assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
     assert MIRROR.exists()
     return MIRROR
