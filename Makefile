@@ -27,8 +27,11 @@ format: install
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
 
+# The suite on PYTEST_WORKERS pytest-xdist workers (0: serial); tests/conftest.py keeps each test
+# file on one worker.
+PYTEST_WORKERS ?= 2
 pytest: install
-	$(BIN)/pytest
+	$(BIN)/pytest -n $(PYTEST_WORKERS)
 
 # Debian packages the tests need, installed when missing (as root, with apt-get): ZeroMQ and
 # nlohmann/json for the C++ lockstep SUT client, tshark (Wireshark's DIS dissector judges our
