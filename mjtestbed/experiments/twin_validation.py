@@ -431,4 +431,3 @@ PAIR_FIELDS = (
 def json_summary(res: dict[str, Any]) -> dict[str, Any]:
     """Exactly the ``--json`` keys (:data:`JSON_KEYS`)."""
     return {k: res[k] for k in JSON_KEYS}
-
