@@ -20,6 +20,7 @@ from mjtestbed.cli.options import (
     SutEndpointOption,
     ao_terrain,
     parse_set,
+    saved_on_interrupt,
     sut_link_of,
 )
 from mjtestbed.errors import ConfigError
@@ -127,23 +128,18 @@ def run(
         raise ConfigError(f"campaign options: {format_validation_error(exc)}") from None
     out_dir = out if out is not None else Path("out") / "campaigns" / resolve_space_path(space).stem
     try:
-        summary = _run_campaign(
-            space,
-            ao,
-            settings,
-            out_dir,
-            resume=resume,
-            workers=workers,
-            backend=backend,
-            ray_address=ray_address,
-            progress=progress and not as_json,
-        )
-    except KeyboardInterrupt:
-        _err.print(
-            f"[yellow]interrupted:[/] finished episodes are saved in {out_dir}; run the same "
-            "command with --resume to finish"
-        )
-        raise typer.Exit(130) from None
+        with saved_on_interrupt(out_dir, "episodes"):
+            summary = _run_campaign(
+                space,
+                ao,
+                settings,
+                out_dir,
+                resume=resume,
+                workers=workers,
+                backend=backend,
+                ray_address=ray_address,
+                progress=progress and not as_json,
+            )
     finally:
         close_worker_suts()  # the external SUT this process launched for --workers 1
     if as_json:

@@ -20,6 +20,7 @@ from mjtestbed.cli.options import (
     SUT_ENDPOINT_HELP,
     TERRAIN_FILE_HELP,
     ao_terrain,
+    saved_on_interrupt,
     sut_link_of,
 )
 from mjtestbed.errors import ConfigError
@@ -138,18 +139,13 @@ def _run(
     t0 = time.perf_counter()
     sut_link = link.to_dict() if link is not None else None
     try:
-        if name == "a":
-            res = a.run_a(cfg, physics=physics or "mujoco", **kwargs)
-        elif name == "b":
-            res = b.run_b(cfg, physics=physics, sut_link=sut_link, **kwargs)
-        else:
-            res = sensitivity.run_sensitivity(cfg, physics=physics, sut_link=sut_link, **kwargs)
-    except KeyboardInterrupt:
-        _err.print(
-            f"[yellow]interrupted:[/] finished episodes are saved in {out_dir}; "
-            "run the same command with --resume to finish"
-        )
-        raise typer.Exit(130) from None
+        with saved_on_interrupt(out_dir, "episodes"):
+            if name == "a":
+                res = a.run_a(cfg, physics=physics or "mujoco", **kwargs)
+            elif name == "b":
+                res = b.run_b(cfg, physics=physics, sut_link=sut_link, **kwargs)
+            else:
+                res = sensitivity.run_sensitivity(cfg, physics=physics, sut_link=sut_link, **kwargs)
     finally:
         close_worker_suts()
     wall = time.perf_counter() - t0

@@ -3,14 +3,17 @@ options, and the checks that turn a bad flag value into a one-line error naming 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import tomllib
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
 import typer
 from pydantic import BaseModel, ValidationError
+from rich.console import Console
 
 from mjtestbed.errors import ConfigError
 
@@ -179,3 +182,17 @@ def positive_flag(value: float | None, flag: str) -> float | None:
     if value is not None and not (math.isfinite(value) and value > 0):
         raise ConfigError(f"{flag}={value:g} must be a finite length > 0 m")
     return value
+
+
+@contextlib.contextmanager
+def saved_on_interrupt(out_dir: Path | str, what: str) -> Iterator[None]:
+    """Ctrl-C inside: say that the finished ``what`` are kept in ``out_dir`` and how to finish
+    them (``--resume``), then exit with status 130."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        Console(stderr=True, soft_wrap=True).print(
+            f"[yellow]interrupted:[/] finished {what} are saved in {out_dir}; "
+            "run the same command with --resume to finish"
+        )
+        raise typer.Exit(130) from None

@@ -11,7 +11,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from mjtestbed.cli.options import SET_HELP, parse_set
+from mjtestbed.cli.options import SET_HELP, parse_set, saved_on_interrupt
 from mjtestbed.errors import ConfigError
 
 app = typer.Typer(help="Audit the testbed against its own physics.", no_args_is_help=True)
@@ -58,6 +58,38 @@ def _report(res: dict, cfg_path: str, workers: int | None) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _audit_setup(
+    runs: int,
+    seed: int,
+    workers: int | None,
+    config: Path | None,
+    set_: list[str] | None,
+    out: Path | None,
+    default_out: str,
+):
+    """Check the counts, load the episode config with its ``--set`` overrides, make the output
+    folder (``out/<default_out>`` unless given): the ``(config, folder)`` of a validation run.
+
+    Raises:
+        ConfigError: a count out of range, or a bad config or override.
+    """
+    from mjtestbed.kernel.config import load_config
+
+    if runs < 1:
+        raise ConfigError(f"--runs={runs} must be >= 1")
+    if seed < 0:
+        raise ConfigError(f"--seed={seed} is below 0")
+    if workers is not None and workers < 1:
+        raise ConfigError(f"--workers={workers} must be >= 1")
+    cfg = load_config(config)
+    updates = parse_set(set_ or [])
+    if updates:
+        cfg = cfg.override(updates)
+    out_dir = Path(out) if out is not None else Path("out") / default_out
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return cfg, out_dir
+
+
 @app.command()
 def consistency(
     runs: Annotated[int, typer.Option("--runs", help="Supply-run routes to drive.")] = 200,
@@ -96,21 +128,10 @@ def consistency(
     Exit status 1 when any testbed failure was found.
     """
     from mjtestbed.experiments.consistency import run_consistency
-    from mjtestbed.kernel.config import default_config_path, load_config
+    from mjtestbed.kernel.config import default_config_path
 
-    if runs < 1:
-        raise ConfigError(f"--runs={runs} must be >= 1")
-    if seed < 0:
-        raise ConfigError(f"--seed={seed} is below 0")
-    if workers is not None and workers < 1:
-        raise ConfigError(f"--workers={workers} must be >= 1")
-    cfg = load_config(config)
-    updates = parse_set(set_ or [])
-    if updates:
-        cfg = cfg.override(updates)
-    out_dir = Path(out) if out is not None else Path("out") / "validate"
-    out_dir.mkdir(parents=True, exist_ok=True)
-    try:
+    cfg, out_dir = _audit_setup(runs, seed, workers, config, set_, out, "validate")
+    with saved_on_interrupt(out_dir, "runs"):
         res = run_consistency(
             cfg.model_dump(mode="json"),
             runs=runs,
@@ -121,12 +142,6 @@ def consistency(
             workers=workers,
             progress=progress and not as_json,
         )
-    except KeyboardInterrupt:
-        _err.print(
-            f"[yellow]interrupted:[/] finished runs are saved in {out_dir}; "
-            "run the same command with --resume to finish"
-        )
-        raise typer.Exit(130) from None
     res["mobility"] = cfg.terrain.mobility.model_dump(mode="json")
     res.pop("episodes")
     with (out_dir / "failures.csv").open("w", newline="") as fh:
@@ -212,27 +227,15 @@ def twin(
         report_md,
         run_twin_validation,
     )
-    from mjtestbed.kernel.config import load_config
 
-    if runs < 1:
-        raise ConfigError(f"--runs={runs} must be >= 1")
-    if seed < 0:
-        raise ConfigError(f"--seed={seed} is below 0")
-    if workers is not None and workers < 1:
-        raise ConfigError(f"--workers={workers} must be >= 1")
     plist = [p.strip() for p in planners.split(",") if p.strip()]
     clist = [c.strip() for c in conditions.split(",") if c.strip()]
     if not plist:
         raise ConfigError("--planners is empty; give greedy, risk_aware or both")
     if not clist:
         raise ConfigError("--conditions is empty; give permissive, contested or both")
-    cfg = load_config(config)
-    updates = parse_set(set_ or [])
-    if updates:
-        cfg = cfg.override(updates)
-    out_dir = Path(out) if out is not None else Path("out") / "validate_twin"
-    out_dir.mkdir(parents=True, exist_ok=True)
-    try:
+    cfg, out_dir = _audit_setup(runs, seed, workers, config, set_, out, "validate_twin")
+    with saved_on_interrupt(out_dir, "runs"):
         res = run_twin_validation(
             cfg.model_dump(mode="json"),
             runs=runs,
@@ -244,12 +247,6 @@ def twin(
             workers=workers,
             progress=progress and not as_json,
         )
-    except KeyboardInterrupt:
-        _err.print(
-            f"[yellow]interrupted:[/] finished runs are saved in {out_dir}; "
-            "run the same command with --resume to finish"
-        )
-        raise typer.Exit(130) from None
     res["kinematic_model"] = cfg.vehicle.kinematic_model
     res["calibration"] = _CALIBRATION_NOTE
     with (out_dir / "pairs.csv").open("w", newline="") as fh:

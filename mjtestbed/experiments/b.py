@@ -6,6 +6,7 @@ import itertools
 from pathlib import Path
 from typing import Any
 
+from mjtestbed.experiments.batch import run_supply_tasks
 from mjtestbed.experiments.config import ExperimentBConfig
 from mjtestbed.experiments.episodes import (
     EXTERNAL_SUT,
@@ -16,9 +17,8 @@ from mjtestbed.experiments.episodes import (
     first_service_draws,
     stream_check,
     summarise_condition,
-    supply_run,
 )
-from mjtestbed.experiments.runner import Task, run_tasks
+from mjtestbed.experiments.runner import Task
 
 PAPER_B = {
     "permissive": {
@@ -84,25 +84,18 @@ def run_b(
             ``cfg.sut``.
     """
     tasks = b_tasks(cfg, physics, sut_link)
-    if (physics or cfg.physics) == "warp":  # all runs as one MuJoCo Warp batch
-        from mjtestbed.experiments.batch import run_tasks_warp
-
-        results = run_tasks_warp(
-            tasks, resume=resume, progress=progress, limit=limit, description="B: supply runs"
-        )
-    else:
-        results = run_tasks(
-            supply_run,
-            tasks,
-            out_dir=out_dir,
-            resume=resume,
-            workers=workers,
-            backend=backend,
-            ray_address=ray_address,
-            progress=progress,
-            description="B: supply runs",
-            limit=limit,
-        )
+    results = run_supply_tasks(
+        tasks,
+        physics or cfg.physics,
+        description="B: supply runs",
+        out_dir=out_dir,
+        resume=resume,
+        workers=workers,
+        backend=backend,
+        ray_address=ray_address,
+        progress=progress,
+        limit=limit,
+    )
     out: dict[str, Any] = {
         "experiment": "b",
         "seed": cfg.seed,

@@ -17,7 +17,8 @@ from collections.abc import Sequence
 from typing import Any
 
 from mjtestbed.errors import ConfigError
-from mjtestbed.experiments.runner import Task
+from mjtestbed.experiments.episodes import supply_run
+from mjtestbed.experiments.runner import Task, run_tasks
 
 
 def batch_size_from_env(default: int) -> int:
@@ -36,6 +37,42 @@ def batch_size_from_env(default: int) -> int:
     if n < 1:
         raise ConfigError(f"MJTESTBED_BATCH_SIZE={raw!r} must be a whole number >= 1")
     return n
+
+
+def run_supply_tasks(
+    tasks: Sequence[Task],
+    physics: str,
+    *,
+    description: str,
+    out_dir: Any = None,
+    resume: bool = False,
+    workers: int | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
+    progress: bool = True,
+    limit: int | None = None,
+) -> list[dict[str, Any] | None]:
+    """Supply-run tasks on the experiments runner, or as MuJoCo Warp batches for ``warp``.
+
+    The arguments are :func:`mjtestbed.experiments.runner.run_tasks`'s; see
+    :func:`run_tasks_warp` for what a batch refuses.
+    """
+    if physics == "warp":
+        return run_tasks_warp(
+            tasks, resume=resume, progress=progress, limit=limit, description=description
+        )
+    return run_tasks(
+        supply_run,
+        tasks,
+        out_dir=out_dir,
+        resume=resume,
+        workers=workers,
+        backend=backend,
+        ray_address=ray_address,
+        progress=progress,
+        description=description,
+        limit=limit,
+    )
 
 
 def run_tasks_warp(

@@ -15,6 +15,7 @@ import numpy as np
 
 from mjtestbed.enums import TerrainClass
 from mjtestbed.experiments.a import analysis_of, heightmap_of
+from mjtestbed.experiments.batch import run_supply_tasks
 from mjtestbed.experiments.config import SensitivityConfig
 from mjtestbed.experiments.episodes import (
     EXTERNAL_SUT,
@@ -25,9 +26,8 @@ from mjtestbed.experiments.episodes import (
     first_service_draws,
     stream_check,
     summarise_condition,
-    supply_run,
 )
-from mjtestbed.experiments.runner import Task, run_tasks, task_seed
+from mjtestbed.experiments.runner import Task, task_seed
 from mjtestbed.experiments.stats import monotone, trend
 
 PAPER_TABLE3 = {
@@ -143,25 +143,18 @@ def run_sensitivity(
     }
     out.update(terrain_sweeps(cfg))
     tasks = sweep_tasks(cfg, physics, sut_link)
-    if (physics or cfg.physics) == "warp":  # all runs as one MuJoCo Warp batch
-        from mjtestbed.experiments.batch import run_tasks_warp
-
-        results = run_tasks_warp(
-            tasks, resume=resume, progress=progress, limit=limit, description="sensitivity"
-        )
-    else:
-        results = run_tasks(
-            supply_run,
-            tasks,
-            out_dir=out_dir,
-            resume=resume,
-            workers=workers,
-            backend=backend,
-            ray_address=ray_address,
-            progress=progress,
-            description="sensitivity: supply runs",
-            limit=limit,
-        )
+    results = run_supply_tasks(
+        tasks,
+        physics or cfg.physics,
+        description="sensitivity: supply runs",
+        out_dir=out_dir,
+        resume=resume,
+        workers=workers,
+        backend=backend,
+        ray_address=ray_address,
+        progress=progress,
+        limit=limit,
+    )
     sweep: dict[str, list[dict[str, Any]]] = {}
     for sut in sweep_suts(cfg, sut_link):
         rows = []

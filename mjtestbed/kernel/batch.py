@@ -30,7 +30,7 @@ from mjtestbed.errors import ConfigError
 from mjtestbed.icd import Event, EventPayload
 from mjtestbed.kernel.config import EpisodeConfig
 from mjtestbed.kernel.episode import EpisodeSummary, ServiceCounts
-from mjtestbed.kernel.kernel import SCRIPTED_EVENT_ID_BASE
+from mjtestbed.kernel.kernel import SCRIPTED_EVENT_ID_BASE, mission_context_for
 from mjtestbed.kernel.mujoco_backend import MujocoBackend
 from mjtestbed.kernel.scenario import Scenario, build_scenario
 from mjtestbed.logistics import ConstraintManager
@@ -38,7 +38,6 @@ from mjtestbed.logistics.constraints import ConstraintConfig
 from mjtestbed.logistics.energy import MAX_SLOPE_DEG, get_profile
 from mjtestbed.logistics.triggers import EnvironmentConditions, TriggerManager
 from mjtestbed.sut.planners import SUTS, default_request_pct
-from mjtestbed.sut.protocol import MissionContext
 
 # Status codes (the order of LogisticsManager._STATUS_CODE).
 DISABLED, RESUPPLYING, CRITICAL, NOMINAL = 0, 1, 2, 3
@@ -458,23 +457,9 @@ class BatchKernel:
         routes = []
         for c, sc, name in zip(self.configs, scs, self.sut_names, strict=True):
             sut = SUTS[name]()
-            ctx = MissionContext(
-                heightmap=sc.heightmap,
-                slope_deg=sc.analysis.slope_deg,
-                classes=sc.analysis.classes,
-                start_xy=sc.start_xy,
-                goal_xy=sc.goal_xy,
-                goal_radius_m=c.mission.goal_radius_m,
-                slope_max_deg=c.terrain.slope_max_deg,
-                max_speed_mps=c.vehicle.max_speed_mps,
-                max_yaw_rate_rps=c.vehicle.max_yaw_rate_rps,
-                entity_id="vehicle-0",
-                request_pct=0.0,
-                critical_fuel_pct=0.0,
-                scenario_id=c.scenario_id,
-                seed=0,
-                dt_s=c.dt_s,
-                max_ticks=c.mission.max_ticks,
+            # The route depends on the map and the mission only (no seed, no resupply rule).
+            ctx = mission_context_for(
+                sc, c, entity_id="vehicle-0", request_pct=0.0, critical_fuel_pct=0.0, seed=0
             )
             routes.append(sut.plan(ctx))
         self.pursuit = BatchPurePursuit(

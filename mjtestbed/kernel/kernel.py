@@ -116,6 +116,36 @@ CommandSource = Callable[[int], Mapping[str, SutCommand]]
 """Called once per tick; returns the latest external ``SutCommand`` per entity id."""
 
 
+def mission_context_for(
+    sc: Scenario,
+    cfg: EpisodeConfig,
+    *,
+    entity_id: str,
+    request_pct: float,
+    critical_fuel_pct: float,
+    seed: int,
+) -> MissionContext:
+    """What a SUT is told before the run of ``cfg`` on the scenario ``sc``."""
+    return MissionContext(
+        heightmap=sc.heightmap,
+        slope_deg=sc.analysis.slope_deg,
+        classes=sc.analysis.classes,
+        start_xy=sc.start_xy,
+        goal_xy=sc.goal_xy,
+        goal_radius_m=cfg.mission.goal_radius_m,
+        slope_max_deg=cfg.terrain.slope_max_deg,
+        max_speed_mps=cfg.vehicle.max_speed_mps,
+        max_yaw_rate_rps=cfg.vehicle.max_yaw_rate_rps,
+        entity_id=entity_id,
+        request_pct=request_pct,
+        critical_fuel_pct=critical_fuel_pct,
+        scenario_id=cfg.scenario_id,
+        seed=seed,
+        dt_s=cfg.dt_s,
+        max_ticks=cfg.mission.max_ticks,
+    )
+
+
 class EnvironmentLogicKernel:
     """Runs one supply-run episode tick by tick.
 
@@ -277,24 +307,13 @@ class EnvironmentLogicKernel:
 
     def mission_context(self) -> MissionContext:
         """What the SUT is told before the run."""
-        sc, cfg = self.scenario, self.config
-        return MissionContext(
-            heightmap=sc.heightmap,
-            slope_deg=sc.analysis.slope_deg,
-            classes=sc.analysis.classes,
-            start_xy=sc.start_xy,
-            goal_xy=sc.goal_xy,
-            goal_radius_m=cfg.mission.goal_radius_m,
-            slope_max_deg=cfg.terrain.slope_max_deg,
-            max_speed_mps=cfg.vehicle.max_speed_mps,
-            max_yaw_rate_rps=cfg.vehicle.max_yaw_rate_rps,
+        return mission_context_for(
+            self.scenario,
+            self.config,
             entity_id=LEAD_ID,
             request_pct=self.request_pct,
             critical_fuel_pct=self.logistics.config.critical_fuel_pct,
-            scenario_id=cfg.scenario_id,
             seed=self.seed,
-            dt_s=self.dt_s,
-            max_ticks=cfg.mission.max_ticks,
         )
 
     def spawn_poses(self) -> list[tuple[float, float, float]]:

@@ -137,6 +137,37 @@ def _world(slope_deg: float, heading_deg: float, travel_m: float, vehicle, confi
     return world, psi, u
 
 
+def _downslope_across(u: np.ndarray) -> np.ndarray:
+    """The unit vector across the line ``u`` that points down the plane (which falls towards
+    -x); either one for the fall line."""
+    n = np.array([-u[1], u[0]])
+    return -n if float(n @ np.array([-1.0, 0.0])) < 0.0 else n
+
+
+def _follow_line(
+    world,
+    p0: np.ndarray,
+    u: np.ndarray,
+    speed_mps: float,
+    lookahead_m: float,
+    heading_gain: float,
+    max_yaw_rate_rps: float,
+):
+    """One tick of the line follower; the telemetry after it.
+
+    Pure pursuit on the line ``p0 + s u``: aim at the point ``lookahead_m`` ahead of the hull's
+    projection on it, yaw rate ``heading_gain`` x heading error within ``max_yaw_rate_rps``.
+    """
+    t = world.telemetry()[0]
+    rel = np.asarray(t.position_m[:2], np.float64) - p0
+    aim = p0 + u * (float(rel @ u) + lookahead_m) - np.asarray(t.position_m[:2])
+    err = _wrap(math.atan2(aim[1], aim[0]) - t.heading_rad)
+    w = max(-max_yaw_rate_rps, min(max_yaw_rate_rps, heading_gain * err))
+    world.set_twist(0, speed_mps, w)
+    world.advance(TICK_S)
+    return world.telemetry()[0]
+
+
 def _classify(
     stopped: bool, tipped: bool, hull_ticks: int, drift_m: float, side_slip_m: float
 ) -> str | None:
@@ -181,25 +212,14 @@ def drive_on_plane(
     config = config or PhysicsConfig()
     travel = abs(speed_mps) * duration_s
     world, psi, u = _world(slope_deg, heading_deg, travel, vehicle, config)
-    down = np.array([-1.0, 0.0])  # the plane falls towards -x
-    n = np.array([-u[1], u[0]])
-    if float(n @ down) < 0.0:
-        n = -n  # the across-line unit vector that points down-slope (any for the fall line)
+    n = _downslope_across(u)
     p0 = np.asarray(world.telemetry()[0].position_m[:2], np.float64)
     n_ticks = round(duration_s / TICK_S)
     slips, speeds, herr, pitch, roll = [], [], [], [], []
     hull_ticks, tipped, immob = 0, False, False
     half_progress = None
     for k in range(n_ticks):
-        t = world.telemetry()[0]
-        # Pure pursuit on the line: aim at the point lookahead_m ahead of the hull's projection.
-        rel = np.asarray(t.position_m[:2], np.float64) - p0
-        aim = p0 + u * (float(rel @ u) + lookahead_m) - np.asarray(t.position_m[:2])
-        err = _wrap(math.atan2(aim[1], aim[0]) - t.heading_rad)
-        w = max(-max_yaw_rate_rps, min(max_yaw_rate_rps, heading_gain * err))
-        world.set_twist(0, speed_mps, w)
-        world.advance(TICK_S)
-        t = world.telemetry()[0]
+        t = _follow_line(world, p0, u, speed_mps, lookahead_m, heading_gain, max_yaw_rate_rps)
         xy = np.asarray(t.position_m[:2], np.float64)
         slips.append(0.5 * (abs(t.slip_left) + abs(t.slip_right)))
         speeds.append(math.hypot(t.velocity_mps[0], t.velocity_mps[1]))
@@ -596,10 +616,7 @@ def measure_cell(
     slope, heading = plane_for(grade_deg, side_deg)
     travel = abs(command_mps) * duration_s
     world, _, u = _world(slope, heading, travel, vehicle, config)
-    down = np.array([-1.0, 0.0])
-    n = np.array([-u[1], u[0]])
-    if float(n @ down) < 0.0:
-        n = -n
+    n = _downslope_across(u)
     p0 = np.asarray(world.telemetry()[0].position_m[:2], np.float64)
     n_ticks = round(duration_s / TICK_S)
     half = n_ticks // 2
@@ -609,14 +626,7 @@ def measure_cell(
     hull_ticks = 0
     xy_half = p0
     for k in range(n_ticks):
-        t = world.telemetry()[0]
-        rel = np.asarray(t.position_m[:2], np.float64) - p0
-        aim = p0 + u * (float(rel @ u) + lookahead_m) - np.asarray(t.position_m[:2])
-        err = _wrap(math.atan2(aim[1], aim[0]) - t.heading_rad)
-        w = max(-max_yaw_rate_rps, min(max_yaw_rate_rps, heading_gain * err))
-        world.set_twist(0, command_mps, w)
-        world.advance(TICK_S)
-        t = world.telemetry()[0]
+        t = _follow_line(world, p0, u, command_mps, lookahead_m, heading_gain, max_yaw_rate_rps)
         xy = np.asarray(t.position_m[:2], np.float64)
         step = xy - prev
         prev = xy
