@@ -1,7 +1,6 @@
 #include "mjt/entity_mirror.hpp"
 
 #include <algorithm>
-#include <set>
 
 namespace mjt {
 
@@ -67,9 +66,8 @@ ApplyResult EntityMirror::apply(const icd::ScenarioManifest& m, double local_tim
         clock_.observe(t, local_time_s);
     }
 
-    std::set<std::string> present;
+    const std::uint64_t serial = ++applies_;
     for (const icd::EntityState& e : m.entities) {
-        present.insert(e.id);
         auto it = tracks_.find(e.id);
         if (it == tracks_.end()) {
             if (result.stale) continue;  // never resurrect from an old manifest
@@ -78,6 +76,7 @@ ApplyResult EntityMirror::apply(const icd::ScenarioManifest& m, double local_tim
             ++counters_.spawned;
         }
         EntityTrack& track = it->second;
+        track.present_in = serial;
         PoseSample s;
         s.tick = tick;
         s.time_s = t;
@@ -111,7 +110,7 @@ ApplyResult EntityMirror::apply(const icd::ScenarioManifest& m, double local_tim
     }
     if (!result.stale) {
         for (auto it = tracks_.begin(); it != tracks_.end();) {
-            if (present.count(it->first) == 0) {
+            if (it->second.present_in != serial) {
                 result.removed.push_back(it->first);
                 ++counters_.removed;
                 it = tracks_.erase(it);

@@ -14,10 +14,15 @@ std::uint32_t crc_table_entry(std::uint32_t c) {
     return c;
 }
 
+// Slicing-by-8 (Intel's method): eight bytes a step through eight derived tables, about four
+// times the byte-at-a-time speed; a 1000-entity manifest (300 kB) is checked on every arrival.
 struct CrcTable {
-    std::uint32_t t[256];
+    std::uint32_t t[8][256];
     CrcTable() {
-        for (std::uint32_t i = 0; i < 256; ++i) t[i] = crc_table_entry(i);
+        for (std::uint32_t i = 0; i < 256; ++i) t[0][i] = crc_table_entry(i);
+        for (std::uint32_t i = 0; i < 256; ++i) {
+            for (int k = 1; k < 8; ++k) t[k][i] = (t[k - 1][i] >> 8) ^ t[0][t[k - 1][i] & 0xFFu];
+        }
     }
 };
 
@@ -46,8 +51,18 @@ std::string describe(const PartHeader& h) {
 
 std::uint32_t crc32(std::string_view bytes) {
     static const CrcTable table;
+    const auto& t = table.t;
     std::uint32_t c = 0xFFFFFFFFu;
-    for (unsigned char b : bytes) c = table.t[(c ^ b) & 0xFFu] ^ (c >> 8);
+    const auto* p = reinterpret_cast<const unsigned char*>(bytes.data());
+    std::size_t n = bytes.size();
+    for (; n >= 8; n -= 8, p += 8) {
+        // Little-endian assembly of the bytes by hand: the same result on any host byte order.
+        const std::uint32_t lo = c ^ (static_cast<std::uint32_t>(p[0]) | static_cast<std::uint32_t>(p[1]) << 8 |
+                                      static_cast<std::uint32_t>(p[2]) << 16 | static_cast<std::uint32_t>(p[3]) << 24);
+        c = t[7][lo & 0xFFu] ^ t[6][(lo >> 8) & 0xFFu] ^ t[5][(lo >> 16) & 0xFFu] ^ t[4][lo >> 24] ^ t[3][p[4]] ^
+            t[2][p[5]] ^ t[1][p[6]] ^ t[0][p[7]];
+    }
+    for (; n > 0; --n, ++p) c = t[0][(c ^ *p) & 0xFFu] ^ (c >> 8);
     return c ^ 0xFFFFFFFFu;
 }
 

@@ -327,10 +327,21 @@ public:
     ObjectReader(const Value& obj, std::string path, Errors& errs) : obj_(obj), path_(std::move(path)), errs_(errs) {}
 
     const Value* get(const char* key, bool required) {
-        used_.push_back(key);
-        const Value* v = obj_.find(key);
-        if (!v && required) errs_.add(icd_join(path_, key), nullptr, "Field required");
-        return v;
+        // Senders write the members in the order the getters ask for them: the search starts
+        // after the last match, so a manifest's thousand entities cost one compare a field.
+        const std::string_view k(key);
+        const std::vector<json::Member>& members = obj_.members();
+        const std::size_t n = members.size();
+        for (std::size_t j = 0; j < n; ++j) {
+            const std::size_t i = cursor_ + j < n ? cursor_ + j : cursor_ + j - n;
+            if (members[i].first == k) {
+                cursor_ = i + 1 < n ? i + 1 : 0;
+                mark_used(i);
+                return &members[i].second;
+            }
+        }
+        if (required) errs_.add(icd_join(path_, key), nullptr, "Field required");
+        return nullptr;
     }
     LocRef loc(const char* key) const { return LocRef{&path_, key, -1}; }
 
@@ -474,10 +485,9 @@ public:
     }
     /// Reports every member that no getter asked for.
     void forbid_extra() {
-        for (const auto& m : obj_.members()) {
-            bool known = false;
-            for (const char* k : used_) known = known || m.first == k;
-            if (!known) errs_.add(icd_join(path_, m.first), &m.second, "Extra inputs are not permitted");
+        const std::vector<json::Member>& members = obj_.members();
+        for (std::size_t i = 0; i < members.size(); ++i) {
+            if (!used(i)) errs_.add(icd_join(path_, members[i].first), &members[i].second, "Extra inputs are not permitted");
         }
     }
     Errors& errors() { return errs_; }
@@ -487,7 +497,22 @@ private:
     const Value& obj_;
     std::string path_;
     Errors& errs_;
-    std::vector<const char*> used_;  // the model's field names asked for so far
+    // Which members a getter asked for (object keys are unique: the parser refuses duplicates).
+    void mark_used(std::size_t i) {
+        if (i < 64) {
+            used_low_ |= std::uint64_t{1} << i;
+            return;
+        }
+        if (used_high_.size() < obj_.members().size() - 64) used_high_.resize(obj_.members().size() - 64, false);
+        used_high_[i - 64] = true;
+    }
+    bool used(std::size_t i) const {
+        if (i < 64) return (used_low_ >> i) & 1u;
+        return i - 64 < used_high_.size() && used_high_[i - 64];
+    }
+    std::size_t cursor_ = 0;
+    std::uint64_t used_low_ = 0;
+    std::vector<bool> used_high_;
 };
 
 bool icd_is_object(const Value& v, const std::string& loc, Errors& errs) {

@@ -61,6 +61,15 @@ MJT_TEST(crc32_matches_zlib) {
     // zlib.crc32(b"123456789") == 0xCBF43926, the CRC-32 check value.
     MJT_CHECK_EQ(fragment::crc32("123456789"), 0xCBF43926u);
     MJT_CHECK_EQ(fragment::crc32(""), 0u);
+    // Lengths around the 8-byte steps, and a long odd one: values from Python's zlib.crc32 of
+    // bytes((i * 7 + 3) % 256 for i in range(781)) and its prefixes.
+    std::string data;
+    for (int i = 0; i < 781; ++i) data.push_back(static_cast<char>((i * 7 + 3) % 256));
+    MJT_CHECK_EQ(fragment::crc32(data), 0xC21AA6E9u);
+    const std::pair<std::size_t, std::uint32_t> prefixes[] = {{1, 0x4B0BBE37u},  {7, 0x54491CDBu},  {8, 0xE2E35978u},
+                                                              {9, 0x3D351CFEu},  {15, 0x7C619EDCu}, {16, 0x191F3D9Fu},
+                                                              {17, 0x7BA75EE3u}};
+    for (const auto& p : prefixes) MJT_CHECK_EQ(fragment::crc32(std::string_view(data).substr(0, p.first)), p.second);
 }
 
 MJT_TEST(small_manifest_is_one_plain_datagram_large_one_numbered_parts) {

@@ -18,6 +18,9 @@
 #include <poll.h>
 #include <sys/socket.h>
 #include <unistd.h>
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 
 #include <algorithm>
 #include <chrono>
@@ -32,6 +35,8 @@
 #include <set>
 #include <sstream>
 #include <string>
+#include <unordered_map>
+#include <unordered_set>
 #include <vector>
 
 #include "mjt/coords.hpp"
@@ -306,11 +311,11 @@ int run_mirror(const Options& opt) {
     std::size_t telemetry_sent = 0, telemetry_errors = 0;
     std::int64_t first_tick = -1, last_tick = -1;
     std::set<std::int64_t> ticks;
-    std::map<std::string, RawSample> raw;  // newest raw sample per entity, by tick
-    std::set<std::string> seen_ids;
+    std::unordered_map<std::string, RawSample> raw;  // newest raw sample per entity, by tick
+    std::unordered_set<std::string> seen_ids;
     double first_arrival = -1.0, last_arrival = -1.0;
     std::size_t render_frames = 0;
-    std::map<std::string, std::size_t> modes;
+    std::map<mjt::SampleMode, std::size_t> mode_frames;  // entity-frames rendered per mode
     std::vector<char> buf(65536 + 1);
 
     const double start = now_s();
@@ -408,11 +413,13 @@ int run_mirror(const Options& opt) {
             if (mirror.has_stream()) {
                 const double rt = mirror.render_time(tf);
                 ++render_frames;
-                for (const auto& kv : mirror.tracks()) ++modes[mjt::to_string(kv.second.buffer.sample(rt).mode)];
+                for (const auto& kv : mirror.tracks()) ++mode_frames[kv.second.buffer.sample(rt).mode];
             }
         }
     }
     const double elapsed = now_s() - start;
+    std::map<std::string, std::size_t> modes;  // by name, for the report
+    for (const auto& kv : mode_frames) modes[mjt::to_string(kv.first)] = kv.second;
 
     // Exactness check of the shared buffer code: sampled at each retained sample's own time,
     // the interpolation must give back the sample.
@@ -525,6 +532,13 @@ int run_mirror(const Options& opt) {
 }  // namespace
 
 int main(int argc, char** argv) {
+#if defined(__GLIBC__)
+    // A 1000-entity manifest's DOM is a few hundred kB, built and freed on every arrival: keep
+    // glibc from returning that memory to the kernel each time (brk/munmap and page faults were
+    // a fifth of the mirror's CPU at 60 Hz).
+    mallopt(M_MMAP_THRESHOLD, 64 << 20);
+    mallopt(M_TRIM_THRESHOLD, 256 << 20);
+#endif
     if (argc > 1 && std::string(argv[1]) == "validate") return run_validate(argc, argv);
     if (argc > 1 && std::string(argv[1]) == "bench") return run_bench(argc, argv);
     Options opt;

@@ -40,6 +40,7 @@ struct EntityTrack {
     InterpolationBuffer buffer;
     ErrorStats leave_one_out;
     std::size_t samples_received = 0;
+    std::uint64_t present_in = 0;  ///< The last apply() whose manifest listed this entity.
     explicit EntityTrack(const BufferConfig& cfg) : buffer(cfg) {}
 };
 
@@ -97,6 +98,7 @@ private:
     std::int64_t newest_tick_ = -1;
     double newest_time_s_ = 0.0;
     MirrorCounters counters_;
+    std::uint64_t applies_ = 0;  // apply() calls so far (stamps EntityTrack::present_in)
 };
 
 }  // namespace mjt
