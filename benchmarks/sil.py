@@ -2,12 +2,15 @@
 
 Run: ``.venv/bin/python benchmarks/sil.py [--quick] [--entities 100 1000] [--json]``.
 
-Four measurements, every process separate and on loopback:
+Five measurements, every process separate and on loopback:
 
 * **tick**: the kernel's own tick at N entities in this process (kinematic physics, the
   followers, logistics and the manifest), wall and thread CPU time per tick, with the manifest
   built as the fast-codec struct and its validated bytes (what ``mjtestbed sil`` does) beside
   the pydantic models (what a headless episode does);
+* **receivers**: the CPU time a separate ``mjtestbed listen`` and ``mjtestbed_mirror`` spend
+  per N-entity manifest at 60 Hz (reassembly, CRC-32, decoding, validation, the mirror's
+  interpolation buffers), from ``/proc`` (Linux);
 * **session**: ``mjtestbed sil --rate 60 --entities N`` publishing to a separate
   ``mjtestbed listen`` and to ``mjtestbed_mirror`` (build it with ``make cpp``): manifests sent
   per listener, received, lost, invalid, and the kernel's late ticks and achieved rate.
@@ -67,13 +70,13 @@ def start_listen(*args: str) -> tuple[subprocess.Popen[str], int]:
     return proc, int(match.group(1))
 
 
-def start_mirror() -> tuple[subprocess.Popen[str], int] | None:
+def start_mirror(binary: Path = MIRROR) -> tuple[subprocess.Popen[str], int] | None:
     """``mjtestbed_mirror --port 0 --json`` when it is built, else None."""
-    if not MIRROR.exists():
-        print(f"({MIRROR} not built: run `make cpp`; the mirror is left out)", file=sys.stderr)
+    if not binary.exists():
+        print(f"({binary} not built: run `make cpp`; the mirror is left out)", file=sys.stderr)
         return None
     proc = subprocess.Popen(
-        [str(MIRROR), "--port", "0", "--json"],
+        [str(binary), "--port", "0", "--json"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -236,6 +239,39 @@ def latency(n: int, rate: float, duration: float, codec: str) -> dict[str, Any]:
     }
 
 
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a running process (Linux ``/proc``)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def receiver_cost(n: int, who: str, count: int = 300, mirror: Path = MIRROR) -> dict[str, Any]:
+    """CPU per manifest of a separate receiver (``listen`` or ``mirror``) at 60 Hz: its CPU
+    time over ``count`` manifests of ``n`` entities, start-up excluded (Linux only)."""
+    base = icd_fast.decode(ScenarioManifest, kernel_manifest(n).to_json_bytes())
+    started = start_listen() if who == "listen" else start_mirror(mirror)
+    if started is None:
+        return {"entities": len(base.entities), "receiver": who, "cpu_ms_per_manifest": None}
+    proc, port = started
+    try:
+        time.sleep(1.0)  # its start-up is over
+        before = _cpu_s(proc.pid)
+        with ManifestPublisher(("127.0.0.1", port), rate_hz=60.0) as pub:
+            for k in range(1, count + 1):
+                msg = msgspec.structs.replace(base, tick=k, sim_time_s=k / 60.0)
+                pub.publish_bytes(icd_fast.encode(msg), msg)
+        time.sleep(0.5)
+        used = _cpu_s(proc.pid) - before
+    finally:
+        stop(proc)
+    return {
+        "entities": len(base.entities),
+        "receiver": who,
+        "cpu_ms_per_manifest": used / count * 1e3,
+        "share_of_a_core_at_60hz": used / count * 60.0,
+    }
+
+
 def _slow_reader(port_out: Any, count: Any, stop_flag: Any) -> None:
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 65536)
@@ -322,7 +358,10 @@ def main() -> None:
     parser.add_argument("--rate", type=float, default=60.0)
     parser.add_argument("--physics", default="mujoco", choices=("mujoco", "kinematic"))
     parser.add_argument(
-        "--skip", nargs="*", default=[], choices=("tick", "session", "latency", "backpressure")
+        "--skip",
+        nargs="*",
+        default=[],
+        choices=("tick", "receivers", "session", "latency", "backpressure"),
     )
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = parser.parse_args()
@@ -330,6 +369,10 @@ def main() -> None:
     results: dict[str, Any] = {"load_average_1min": os.getloadavg()[0], "cpus": os.cpu_count()}
     if "tick" not in args.skip:
         results["tick"] = [tick_cost(n) for n in args.entities]
+    if "receivers" not in args.skip and Path("/proc/self/stat").exists():
+        results["receivers"] = [
+            receiver_cost(n, who) for n in args.entities for who in ("listen", "mirror")
+        ]
     if "session" not in args.skip:
         results["session"] = [session(n, args.rate, duration, args.physics) for n in args.entities]
     if "latency" not in args.skip:
@@ -360,6 +403,13 @@ def main() -> None:
             f"{p['cpu_median_ms']:.2f} (p99 {p['wall_p99_ms']:.2f}); "
             f"models/fast {p['cpu_median_ms'] / f['cpu_median_ms']:.1f}x; 60 Hz period 16.67"
         )
+    for r in results.get("receivers", []):
+        if r["cpu_ms_per_manifest"] is not None:
+            print(
+                f"{r['receiver']:<6} CPU per manifest, {r['entities']} entities: "
+                f"{r['cpu_ms_per_manifest']:.2f} ms ({100 * r['share_of_a_core_at_60hz']:.0f} % "
+                "of a core at 60 Hz)"
+            )
     for s in results.get("session", []):
         line = (
             f"sil {s['entities']} entities at {s['rate_hz']:.0f} Hz for {s['duration_s']:.0f} s: "

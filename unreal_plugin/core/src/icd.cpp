@@ -497,7 +497,7 @@ private:
     const Value& obj_;
     std::string path_;
     Errors& errs_;
-    // Which members a getter asked for (object keys are unique: the parser refuses duplicates).
+    // Which members a getter asked for (keys are unique: the parser keeps one of a repeated key).
     void mark_used(std::size_t i) {
         if (i < 64) {
             used_low_ |= std::uint64_t{1} << i;

@@ -1,5 +1,6 @@
 // Manifest structs and validation: what the ICD accepts is parsed into the structs, what it
 // refuses is refused for the same reason (Python's DropReason) with the field named.
+#include <algorithm>
 #include <functional>
 #include <limits>
 #include <string>
@@ -94,6 +95,34 @@ MJT_TEST(rejects_extra_fields_everywhere) {
     EXPECT_REJECT([](Value& v) { at(v, "environment").set("rain", Value::number(1.0)); }, SchemaInvalid, "environment.rain");
     EXPECT_REJECT([](Value& v) { at(v, "world_bounds").set("w", Value::number(1.0)); }, SchemaInvalid, "world_bounds.w");
     EXPECT_REJECT([](Value& v) { at(v, "constraints").set("x", Value::number(1.0)); }, SchemaInvalid, "constraints.x");
+}
+
+MJT_TEST(member_order_does_not_matter) {
+    // Fields are looked up from the last match on: a sender writing them in any order, with an
+    // extra member or a missing one anywhere, gets the same structs and the same verdicts.
+    Value v = fixture::manifest_value();
+    for (Value* obj : {&v, &entity(v, 0), &entity(v, 1), &at(v, "environment")}) {
+        std::reverse(obj->members().begin(), obj->members().end());
+    }
+    icd::ScenarioManifest reversed;
+    icd::ScenarioManifest original;
+    MJT_CHECK(icd::parse_manifest(json::dump(v), &reversed).ok());
+    MJT_CHECK(icd::parse_manifest(fixture::kManifest, &original).ok());
+    MJT_CHECK_EQ(icd::encode_manifest(reversed), icd::encode_manifest(original));
+    EXPECT_REJECT(
+        [](Value& m) {
+            Value& e = entity(m, 0);
+            std::reverse(e.members().begin(), e.members().end());
+            e.members().insert(e.members().begin() + 3, json::Member("colour", Value::string("red")));
+        },
+        SchemaInvalid, "entities.0.colour='red': Extra inputs are not permitted");
+    EXPECT_REJECT(
+        [](Value& m) {
+            auto& members = entity(m, 0).members();
+            std::reverse(members.begin(), members.end());
+            members.erase(std::find_if(members.begin(), members.end(), [](const json::Member& x) { return x.first == "kind"; }));
+        },
+        SchemaInvalid, "entities.0.kind: Field required");
 }
 
 MJT_TEST(rejects_bad_enums_and_types) {
