@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -20,39 +19,14 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from mjtestbed.campaigns.space import Requirement
 from mjtestbed.errors import ConfigError
+from mjtestbed.tomlio import toml_key, toml_value
 
-_BARE = re.compile(r"^[A-Za-z0-9_-]+$")
 HEADER = "# mjtestbed campaign case; replay: mjtestbed episode run --case {path} --record OUT.rrd\n"
-
-
-def _key(k: str) -> str:
-    return k if _BARE.match(k) else json.dumps(k)
-
-
-def toml_value(v: Any) -> str:
-    """A TOML literal for a JSON-like value (floats round-trip exactly via ``repr``)."""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)  # JSON string escapes are valid TOML basic-string escapes
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(toml_value(x) for x in v) + "]"
-    if isinstance(v, Mapping):
-        return "{" + ", ".join(f"{_key(k)} = {toml_value(x)}" for k, x in v.items()) + "}"
-    raise ConfigError(f"cannot write {type(v).__name__} value {v!r} to TOML")
 
 
 def _table(name: str, data: Mapping[str, Any]) -> str:
     lines = [f"[{name}]"]
-    lines += [f"{_key(k)} = {toml_value(v)}" for k, v in data.items() if v is not None]
+    lines += [f"{toml_key(k)} = {toml_value(v)}" for k, v in data.items() if v is not None]
     return "\n".join(lines) + "\n"
 
 

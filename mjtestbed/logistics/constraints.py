@@ -17,7 +17,8 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from mjtestbed import icd
 from mjtestbed.enums import ThreatLevel
 from mjtestbed.errors import ConfigError
-from mjtestbed.logistics._toml import read_toml, shipped_path, validate
+from mjtestbed.logistics.shipped import shipped_path
+from mjtestbed.tomlio import read_toml, validate
 
 log = logging.getLogger(__name__)
 

@@ -31,7 +31,6 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from mjtestbed.enums import OperationalStatus, ServiceOutcome
 from mjtestbed.errors import ConfigError
-from mjtestbed.logistics._toml import read_toml, validate
 from mjtestbed.logistics.constraints import ConstraintManager
 from mjtestbed.logistics.energy import (
     DEFAULT_PROFILE,
@@ -41,6 +40,7 @@ from mjtestbed.logistics.energy import (
     get_profile,
 )
 from mjtestbed.logistics.service import resupply_trial
+from mjtestbed.tomlio import read_toml, validate
 
 log = logging.getLogger(__name__)
 

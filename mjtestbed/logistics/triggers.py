@@ -24,8 +24,9 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from mjtestbed.enums import CommandType, EventTopic, ThreatLevel
 from mjtestbed.errors import TestbedError
 from mjtestbed.icd import Event
-from mjtestbed.logistics._toml import read_toml, shipped_path, validate
 from mjtestbed.logistics.constraints import ConstraintManager
+from mjtestbed.logistics.shipped import shipped_path
+from mjtestbed.tomlio import read_toml, validate
 
 log = logging.getLogger(__name__)
 

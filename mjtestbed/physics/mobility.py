@@ -43,6 +43,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from mjtestbed.errors import ConfigError
 from mjtestbed.paths import data_dir
+from mjtestbed.tomlio import toml_value
 
 FORMAT = "mjtestbed.mobility"
 """The ``format`` string of a mobility table file."""
@@ -320,21 +321,7 @@ class MobilityTable(BaseModel):
 
 
 def _fmt(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(round(v, 6))
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_fmt(x) for x in v) + "]"
-    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+    return toml_value(v, float_digits=6)  # a table meant for reading: 6 decimals
 
 
 def _table_lines(prefix: str, data: Mapping[str, Any]) -> list[str]:

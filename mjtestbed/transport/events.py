@@ -40,7 +40,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from mjtestbed.enums import EventTopic, EventType
 from mjtestbed.errors import ConfigError, IcdError
 from mjtestbed.icd import Event, EventPayload, IcdParseError, format_validation_error, parse_event
-from mjtestbed.logistics._toml import read_toml, shipped_path, validate
+from mjtestbed.logistics.shipped import shipped_path
+from mjtestbed.tomlio import read_toml, validate
 
 log = logging.getLogger(__name__)
 

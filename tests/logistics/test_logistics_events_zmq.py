@@ -13,7 +13,7 @@ from mjtestbed.enums import EventTopic, ThreatLevel
 from mjtestbed.errors import ConfigError
 from mjtestbed.icd import Event
 from mjtestbed.logistics import TriggerManager
-from mjtestbed.logistics._toml import shipped_path
+from mjtestbed.logistics.shipped import shipped_path
 from mjtestbed.transport.events import (
     EventInjector,
     EventSubscriber,
