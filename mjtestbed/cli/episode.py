@@ -133,11 +133,16 @@ def run(
         sys.stdout.write(json.dumps(ordered) + "\n")
         return
     # Plain text, not rich: paths stay whole on narrow terminals and in logs.
-    sys.stdout.write(human_summary(ordered, record=record, json_out=json_out) + "\n")
+    text = human_summary(ordered, record=record, json_out=json_out, tank_l=cfg.logistics.tank_l)
+    sys.stdout.write(text + "\n")
 
 
 def human_summary(
-    s: dict[str, Any], *, record: Path | None = None, json_out: Path | None = None
+    s: dict[str, Any],
+    *,
+    record: Path | None = None,
+    json_out: Path | None = None,
+    tank_l: float | None = None,
 ) -> str:
     """A few lines a person reads: outcome, fuel, services, route, and where the files are.
 
@@ -145,7 +150,13 @@ def human_summary(
         s: the ``--json`` object (``EpisodeSummary.to_dict()``).
         record: the ``.rrd`` recording written, if any.
         json_out: the file the ``--json`` object was written to, if any.
+        tank_l: the config's tank capacity (``logistics.tank_l``): fuel is then also given in
+            litres.
     """
+
+    def amount(pct: float) -> str:
+        return f"{pct:.1f} %" if tank_l is None else f"{pct:.1f} % ({pct * tank_l / 100.0:.0f} L)"
+
     outcome = s["outcome"]
     how = "reached the goal" if outcome == "COMPLETED" else s["reason"]
     lines = [
@@ -154,12 +165,12 @@ def human_summary(
         f"scenario {s['scenario_id']} (config {s['config_hash']})",
     ]
     if s["fuel_on_arrival_pct"] is not None:
-        fuel = f"arrived with {s['fuel_on_arrival_pct']:.1f} %"
+        fuel = f"arrived with {amount(s['fuel_on_arrival_pct'])}"
     else:
-        fuel = f"{s['final_fuel_pct']:.1f} % left at the end"
+        fuel = f"{amount(s['final_fuel_pct'])} left at the end"
     lines.append(
-        f"  fuel:     {fuel} (burnt {s['burn_total_pct']:.1f} %, "
-        f"refilled {s['refill_total_pct']:.1f} %)"
+        f"  fuel:     {fuel} (burnt {amount(s['burn_total_pct'])}, "
+        f"refilled {amount(s['refill_total_pct'])})"
     )
     svc = s["service"]
     trials = svc["success"] + svc["denial"] + svc["latency"]

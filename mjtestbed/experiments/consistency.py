@@ -221,28 +221,24 @@ def audit_episode(params: dict[str, Any], seed: int) -> dict[str, Any]:
         planner finds none.
     """
     from mjtestbed.kernel.config import as_config
+    from mjtestbed.kernel.kernel import LEAD_ID, mission_context_for
     from mjtestbed.kernel.mujoco_backend import MujocoBackend
     from mjtestbed.kernel.scenario import build_scenario
-    from mjtestbed.sut.planners import make_sut
+    from mjtestbed.sut.planners import default_request_pct, make_sut
     from mjtestbed.sut.planning import PlanningError
-    from mjtestbed.sut.protocol import MissionContext
 
     cfg = as_config(params["config"])
     sc = build_scenario(cfg, seed)
     an = sc.analysis
-    ctx = MissionContext(
-        heightmap=sc.heightmap,
-        slope_deg=an.slope_deg,
-        classes=an.classes,
-        start_xy=sc.start_xy,
-        goal_xy=sc.goal_xy,
-        goal_radius_m=cfg.mission.goal_radius_m,
-        slope_max_deg=cfg.terrain.slope_max_deg,
-        max_speed_mps=cfg.vehicle.max_speed_mps,
-        max_yaw_rate_rps=cfg.vehicle.max_yaw_rate_rps,
+    ctx = mission_context_for(
+        sc,
+        cfg,
+        entity_id=LEAD_ID,
+        request_pct=default_request_pct(
+            params["sut"], cfg.greedy_request_pct, cfg.risk_aware_request_pct
+        ),
+        critical_fuel_pct=cfg.logistics.manager_config().critical_fuel_pct,
         seed=seed,
-        dt_s=cfg.dt_s,
-        max_ticks=cfg.mission.max_ticks,
     )
     base = {
         "seed": int(seed),

@@ -600,14 +600,6 @@ class EnvironmentLogicKernel:
         b = self.bounds
         return b.x_min_m <= p[0] <= b.x_max_m and b.y_min_m <= p[1] <= b.y_max_m
 
-    def _clamped(self, p: tuple[float, float, float]) -> tuple[float, float, float]:
-        b = self.bounds
-        return (
-            min(max(float(p[0]), b.x_min_m), b.x_max_m),
-            min(max(float(p[1]), b.y_min_m), b.y_max_m),
-            min(max(float(p[2]), b.z_min_m), b.z_max_m),
-        )
-
     @property
     def done(self) -> bool:
         """True once an outcome is decided."""

@@ -44,3 +44,32 @@ def test_make_demo_prints_the_human_summary() -> None:
     assert len(episode) == 1 and "--record out/episode.rrd" in episode[0]
     assert "--json " not in episode[0] + " " and "--json-out out/episode.json" in episode[0]
     assert any("figures:" in ln for ln in proc.stdout.splitlines())
+
+
+def test_human_summary_gives_litres_when_the_config_has_a_tank() -> None:
+    from mjtestbed.cli.episode import human_summary
+
+    s = {
+        "outcome": "COMPLETED",
+        "reason": "reached the goal at tick 300",
+        "ticks": 300,
+        "sim_time_s": 30.0,
+        "sut": "greedy",
+        "backend": "kinematic",
+        "seed": 1,
+        "scenario_id": "supply-run",
+        "config_hash": "0" * 16,
+        "fuel_on_arrival_pct": 40.0,
+        "final_fuel_pct": 40.0,
+        "burn_total_pct": 70.0,
+        "refill_total_pct": 10.0,
+        "service": {"success": 1, "denial": 0, "latency": 0},
+        "distance_m": 150.0,
+        "straight_distance_m": 130.0,
+        "hull_collisions": 0,
+        "mean_slip": 0.1,
+    }
+    plain = human_summary(s)
+    assert "arrived with 40.0 % (burnt 70.0 %, refilled 10.0 %)" in plain
+    litres = human_summary(s, tank_l=400.0)
+    assert "arrived with 40.0 % (160 L) (burnt 70.0 % (280 L), refilled 10.0 % (40 L))" in litres
