@@ -22,6 +22,7 @@ models' JSON and parses to the same message.
 from __future__ import annotations
 
 import logging
+import re
 import sys
 import types
 import typing
@@ -31,6 +32,8 @@ from typing import Annotated, Any, Literal, TypeVar, get_args, get_origin
 
 import annotated_types as at
 import msgspec
+import msgspec.inspect
+import numpy as np
 from pydantic import AfterValidator, BaseModel, GetPydanticSchema, Strict, ValidationError
 from pydantic.fields import FieldInfo
 from pydantic_core import PydanticUndefined
@@ -51,7 +54,9 @@ __all__ = [
     "decode",
     "decoder",
     "encode",
+    "items_valid",
     "seal",
+    "seal_items",
     "struct_type",
     "to_model",
 ]
@@ -387,6 +392,126 @@ def seal(msg: Any) -> tuple[Any, bytes]:
     """
     data = _ENCODER.encode(msg)
     return decode(type(msg).MODEL, data), data
+
+
+def items_valid(owner: type[Message], field: str, columns: Mapping[str, Any]) -> bool:
+    """Whether items built from ``columns`` surely pass every per-item rule of ``owner.field``.
+
+    ``columns`` maps item field names to the values of all the items: a float64 array (``(n,)``,
+    or ``(n, k)`` for a k-tuple of floats), an int64 array, or a sequence of strings or enum
+    members. Every rule of the field's items is checked (finite floats, ranges, string lengths,
+    enum members), read from the very struct the decoder uses, so the two cannot drift; a
+    field left out must be at its default. True means a receiver decoding the items accepts
+    them; False means not sure (a value breaks a rule, or a column of another form), and the
+    caller seals the message, which decides and names the rule. The rules across items (unit
+    quaternions, the id pattern, unique ids, world bounds) are the owner's: :func:`seal_items`
+    runs them.
+    """
+    info = _list_info(owner, field)
+    if info is None:
+        return False
+    fields = {f.name: f.type for f in info.fields}
+    for name, values in columns.items():
+        tp = fields.get(name)
+        if tp is None or not _column_ok(tp, values):
+            return False
+    return True
+
+
+def seal_items(msg: Any, field: str) -> tuple[Any, bytes]:
+    """:func:`seal`, without decoding the items of the list ``field`` again.
+
+    For a message whose items were each checked field by field: made by :func:`build` or
+    ``msgspec.convert``, or with the constructors from columns that :func:`items_valid`
+    accepted. The rest of the message is validated from its own bytes, and the message's rules
+    across fields and items run on the whole. Whatever is refused goes to :func:`seal`, which
+    names the rule; the bytes are :func:`seal`'s.
+    """
+    model = type(msg).MODEL
+    data = _ENCODER.encode(msg)
+    info = _list_info(model, field, whole=True)
+    items = getattr(msg, field)
+    if info is not None and (info.max_length is None or len(items) <= info.max_length):
+        try:
+            decode(model, _ENCODER.encode(msgspec.structs.replace(msg, **{field: ()})))
+            _run_checks(model, msg)
+            return msg, data
+        except (IcdParseError, ValidationError, ValueError, TypeError):
+            pass
+    return decode(model, data), data
+
+
+_LIST_INFO: dict[tuple[type[BaseModel], str], Any] = {}
+
+
+def _list_info(model: type[BaseModel], field: str, whole: bool = False) -> Any:
+    """msgspec's type of the list ``model.field`` (``whole``) or of its struct items; None when
+    the field is no list of structs without rules of their own (only those may skip decoding)."""
+    key = (model, field)
+    if key not in _LIST_INFO:
+        found = None
+        for f in msgspec.inspect.type_info(struct_type(model)).fields:
+            tp = f.type
+            if f.name == field and isinstance(tp, msgspec.inspect.VarTupleType):
+                item = tp.item_type
+                item_model = getattr(getattr(item, "cls", None), "MODEL", None)
+                if isinstance(item, msgspec.inspect.StructType) and not _CHECKS.get(item_model):
+                    found = tp
+        _LIST_INFO[key] = found
+    tp = _LIST_INFO[key]
+    return tp if tp is None or whole else tp.item_type
+
+
+def _in_range(lo: Any, hi: Any, tp: Any) -> bool:
+    return (
+        getattr(tp, "multiple_of", None) is None
+        and (tp.ge is None or lo >= tp.ge)
+        and (tp.gt is None or lo > tp.gt)
+        and (tp.le is None or hi <= tp.le)
+        and (tp.lt is None or hi < tp.lt)
+    )
+
+
+def _column_ok(tp: Any, values: Any) -> bool:
+    """Every value of a column surely passes the rules of the msgspec type ``tp``."""
+    mi = msgspec.inspect
+    if isinstance(tp, mi.UnionType):  # Optional[X]: a column of X (None is never in an array)
+        others = [t for t in tp.types if not isinstance(t, mi.NoneType)]
+        return len(others) == 1 and len(tp.types) == 2 and _column_ok(others[0], values)
+    if isinstance(values, np.ndarray):
+        if values.size == 0:
+            return True
+        if isinstance(tp, mi.TupleType):
+            items = tp.item_types
+            if values.ndim != 2 or values.shape[1] != len(items):
+                return False
+            return all(_column_ok(t, values[:, i]) for i, t in enumerate(items))
+        if values.ndim != 1:
+            return False
+        if isinstance(tp, mi.FloatType) and values.dtype == np.float64:
+            return bool(np.isfinite(values).all()) and _in_range(values.min(), values.max(), tp)
+        if isinstance(tp, mi.IntType) and values.dtype == np.int64:  # int64: msgspec's range
+            return _in_range(int(values.min()), int(values.max()), tp)
+        return False
+    values = list(values)
+    if not values:
+        return True
+    kinds = set(map(type, values))
+    if isinstance(tp, mi.EnumType):
+        return kinds == {tp.cls}
+    if isinstance(tp, mi.StrType):
+        if kinds != {str}:
+            return False
+        lengths = list(map(len, values))
+        if (tp.min_length is not None and min(lengths) < tp.min_length) or (
+            tp.max_length is not None and max(lengths) > tp.max_length
+        ):
+            return False
+        if tp.pattern is not None:
+            search = re.compile(tp.pattern).search
+            return all(search(v) is not None for v in values)
+        return True
+    return False
 
 
 def to_model(msg: Any) -> Any:

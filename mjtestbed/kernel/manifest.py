@@ -11,8 +11,9 @@ Two ways to a validated manifest from the columns:
 
 * :func:`pydantic_manifest`: the :class:`~mjtestbed.icd.ScenarioManifest` model, its entities
   validated in one batch from plain dicts (episodes, recordings, the SUT);
-* :func:`fast_manifest`: the :mod:`mjtestbed.icd_fast` struct and its wire bytes, validated
-  by decoding the very bytes that will be sent, as a receiver does (live SIL sessions).
+* :func:`fast_manifest`: the :mod:`mjtestbed.icd_fast` struct and its wire bytes, its entities
+  validated as columns by the decoder's own rules, the rest from the bytes that will be sent
+  (live SIL sessions).
 
 Both give the same message: ``fast.to_model() == pydantic``.
 """
@@ -20,7 +21,7 @@ Both give the same message: ``fast.to_model() == pydantic``.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,7 +36,14 @@ from mjtestbed.kernel.backends import VehicleState
 from mjtestbed.kernel.convoy import FleetStates
 from mjtestbed.logistics import LogisticsManager
 
-__all__ = ["EntityColumns", "entity_columns", "fast_manifest", "heading_deg", "pydantic_manifest"]
+__all__ = [
+    "EntityColumns",
+    "entity_columns",
+    "fast_manifest",
+    "heading_deg",
+    "manifest_struct",
+    "pydantic_manifest",
+]
 
 
 def heading_deg(yaw_rad: float) -> float:
@@ -45,18 +53,52 @@ def heading_deg(yaw_rad: float) -> float:
 
 @dataclass
 class EntityColumns:
-    """The manifest's vehicle entities as columns (Python values, manifest order)."""
+    """The manifest's vehicle entities as columns, in manifest order: ids and statuses as
+    lists, the numbers as arrays (float64; ammo int64; vectors one row per entity)."""
 
     ids: list[str]
-    position: list[tuple[float, float, float]]
-    quat: list[tuple[float, float, float, float]]
-    velocity: list[tuple[float, float, float]]
-    fuel: list[float]
-    ammo: list[int]
+    position: np.ndarray
+    quat: np.ndarray
+    velocity: np.ndarray
+    fuel: np.ndarray
+    ammo: np.ndarray
     status: list[OperationalStatus]
-    speed: list[float]
-    slope: list[float]
-    heading: list[float]
+    speed: np.ndarray
+    slope: np.ndarray
+    heading: np.ndarray
+
+    def fields(self) -> dict[str, Any]:
+        """The columns by ``EntityState`` field name (what ``icd_fast.items_valid`` checks)."""
+        return {
+            "id": self.ids,
+            "kind": (EntityKind.TRACKED_VEHICLE,),
+            "position_m": self.position,
+            "quat_wxyz": self.quat,
+            "velocity_mps": self.velocity,
+            "fuel_pct": self.fuel,
+            "ammo": self.ammo,
+            "status": self.status,
+            "speed_mps": self.speed,
+            "slope_deg": self.slope,
+            "heading_deg": self.heading,
+        }
+
+    def rows(self) -> Iterator[tuple[Any, ...]]:
+        """Per entity, its Python values in ``EntityState`` field order (without ``kind``):
+        id, position, quat, velocity (tuples), fuel, ammo, status, speed, slope, heading."""
+        return zip(
+            self.ids,
+            _tuples(self.position),
+            _tuples(self.quat),
+            _tuples(self.velocity),
+            self.fuel.tolist(),
+            self.ammo.tolist(),
+            self.status,
+            self.speed.tolist(),
+            self.slope.tolist(),
+            self.heading.tolist(),
+            strict=True,
+        )
 
     def dicts(self) -> list[dict[str, Any]]:
         """One ``EntityState`` field dict per entity."""
@@ -75,20 +117,12 @@ class EntityColumns:
                 "slope_deg": sl,
                 "heading_deg": h,
             }
-            for eid, p, q, v, f, a, s, sp, sl, h in zip(
-                self.ids,
-                self.position,
-                self.quat,
-                self.velocity,
-                self.fuel,
-                self.ammo,
-                self.status,
-                self.speed,
-                self.slope,
-                self.heading,
-                strict=True,
-            )
+            for eid, p, q, v, f, a, s, sp, sl, h in self.rows()
         ]
+
+
+def _tuples(rows: np.ndarray) -> Iterator[tuple[float, ...]]:
+    return zip(*rows.T.tolist(), strict=True)  # one tuple of Python floats per row
 
 
 def _clamp(v: np.ndarray, lo: float, hi: float) -> np.ndarray:
@@ -124,36 +158,37 @@ def entity_columns(
     ids = list(states)
     physical = states.physical if isinstance(states, FleetStates) else states
     follow = states.columns if isinstance(states, FleetStates) else None
-    n_phys = len(ids) - (len(follow) if follow is not None else 0)
-    rows = [_one(physical[eid], bounds) for eid in ids[:n_phys]]
-    position = [r[0] for r in rows]
-    quat = [r[1] for r in rows]
-    velocity = [r[2] for r in rows]
-    speed = [r[3] for r in rows]
-    slope = [r[4] for r in rows]
-    heading = [r[5] for r in rows]
+    n = len(ids)
+    n_phys = n - (len(follow) if follow is not None else 0)
+    position, quat, velocity = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3))
+    speed, slope, heading = np.empty(n), np.empty(n), np.empty(n)
+    for i, eid in enumerate(ids[:n_phys]):
+        position[i], quat[i], velocity[i], speed[i], slope[i], heading[i] = _one(
+            physical[eid], bounds
+        )
     if follow is not None and len(follow):
         trail = states.trail  # type: ignore[union-attr]
         b = bounds
-        xs = _clamp(follow.x, b.x_min_m, b.x_max_m).tolist()
-        ys = _clamp(follow.y, b.y_min_m, b.y_max_m).tolist()
-        zs = _clamp(follow.z, b.z_min_m, b.z_max_m).tolist()
-        position += zip(xs, ys, zs, strict=True)
-        seg = follow.seg.tolist()
-        quats = trail.segment_quat
-        quat += [quats[j] for j in seg]
-        velocity += zip(follow.vx.tolist(), follow.vy.tolist(), [0.0] * len(seg), strict=True)
-        speed += np.abs(follow.speed).tolist()
-        slope += _clamp(follow.slope, 0.0, 90.0).tolist()
-        yaw = trail.segment_quat_yaw
-        per_seg = {j: heading_deg(yaw[j]) for j in set(seg)}
-        heading += [per_seg[j] for j in seg]
+        position[n_phys:, 0] = _clamp(follow.x, b.x_min_m, b.x_max_m)
+        position[n_phys:, 1] = _clamp(follow.y, b.y_min_m, b.y_max_m)
+        position[n_phys:, 2] = _clamp(follow.z, b.z_min_m, b.z_max_m)
+        # per trail segment once: the quaternion and the heading of its yaw
+        segments, at = np.unique(follow.seg, return_inverse=True)
+        quats, yaw = trail.segment_quat, trail.segment_quat_yaw
+        seg = segments.tolist()
+        quat[n_phys:] = np.array([quats[j] for j in seg], dtype=np.float64)[at]
+        heading[n_phys:] = np.array([heading_deg(yaw[j]) for j in seg], dtype=np.float64)[at]
+        velocity[n_phys:, 0] = follow.vx
+        velocity[n_phys:, 1] = follow.vy
+        velocity[n_phys:, 2] = 0.0
+        speed[n_phys:] = np.abs(follow.speed)
+        slope[n_phys:] = _clamp(follow.slope, 0.0, 90.0)
     cols = logistics.columns()
     if cols.entity_ids == ids:
         fuel, ammo, status = cols.fuel_pct, cols.ammo, cols.status
     else:
-        at = {eid: i for i, eid in enumerate(cols.entity_ids)}
-        order = [at[eid] for eid in ids]
+        at_id = {eid: i for i, eid in enumerate(cols.entity_ids)}
+        order = [at_id[eid] for eid in ids]
         fuel = [cols.fuel_pct[i] for i in order]
         ammo = [cols.ammo[i] for i in order]
         status = [cols.status[i] for i in order]
@@ -162,8 +197,8 @@ def entity_columns(
         position=position,
         quat=quat,
         velocity=velocity,
-        fuel=[float(f) for f in fuel],
-        ammo=[int(a) for a in ammo],
+        fuel=np.array(fuel, dtype=np.float64),
+        ammo=np.array(ammo, dtype=np.int64),
         status=list(status),
         speed=speed,
         slope=slope,
@@ -184,13 +219,25 @@ def fast_manifest(
 ) -> tuple[Any, bytes]:
     """The validated fast-codec struct of the same manifest, and its wire bytes.
 
-    The struct is made with its constructors (no checks), encoded, and the bytes are decoded
-    and checked by :func:`mjtestbed.icd_fast.decode` with every rule of the models: what is
-    returned (and sent) is what passed, exactly as a receiver sees it.
+    The struct is made with its constructors (no checks) and encoded. Its entities are
+    validated where they were built: the columns, by :func:`mjtestbed.icd_fast.items_valid`
+    (every per-entity rule, read from the decoder's own struct), then the rest of the message
+    from its bytes and every rule across entities by :func:`mjtestbed.icd_fast.seal_items`.
+    Anything not surely valid is decoded from the very bytes that will be sent, as a receiver
+    does (:func:`mjtestbed.icd_fast.seal`), which names the rule. The bytes are the same
+    either way.
 
     Raises:
         mjtestbed.icd.IcdParseError: a value breaks a rule (the reason and field named).
     """
+    manifest = manifest_struct(columns, extra, **fields)
+    if icd_fast.items_valid(ScenarioManifest, "entities", columns.fields()):
+        return icd_fast.seal_items(manifest, "entities")
+    return icd_fast.seal(manifest)
+
+
+def manifest_struct(columns: EntityColumns, extra: tuple[EntityState, ...], **fields: Any) -> Any:
+    """The fast-codec struct of the manifest, made with its constructors: not validated."""
     ent = icd_fast.struct_type(EntityState)
     kind = EntityKind.TRACKED_VEHICLE
     entities = [
@@ -207,26 +254,13 @@ def fast_manifest(
             slope_deg=sl,
             heading_deg=h,
         )
-        for eid, p, q, v, f, a, s, sp, sl, h in zip(
-            columns.ids,
-            columns.position,
-            columns.quat,
-            columns.velocity,
-            columns.fuel,
-            columns.ammo,
-            columns.status,
-            columns.speed,
-            columns.slope,
-            columns.heading,
-            strict=True,
-        )
+        for eid, p, q, v, f, a, s, sp, sl, h in columns.rows()
     ]
     entities += [_struct(e) for e in extra]
     parts = {k: _struct(v) if isinstance(v, BaseModel) else v for k, v in fields.items()}
-    manifest = icd_fast.struct_type(ScenarioManifest)(
+    return icd_fast.struct_type(ScenarioManifest)(
         schema_version=SCHEMA_VERSION, entities=tuple(entities), **parts
     )
-    return icd_fast.seal(manifest)
 
 
 def _struct(model: BaseModel) -> Any:
