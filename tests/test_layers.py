@@ -23,8 +23,8 @@ from pathlib import Path
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
     # leaves: import nothing from mjtestbed
     ("foundation", ("__init__", "errors", "enums", "paths", "procs")),
-    # process and resource helpers over the leaves, TOML in and out
-    ("utilities", ("resources", "forkserver_guard", "tomlio")),
+    # process and resource helpers over the leaves, TOML in and out, paced collection
+    ("utilities", ("resources", "forkserver_guard", "tomlio", "slack_gc")),
     # the wire contract: the ICD's pydantic models (manifest, commands, events)
     ("contract", ("icd",)),
     # the models every subsystem builds on: terrain, the logistics state (supplies, energy),

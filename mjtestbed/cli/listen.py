@@ -21,6 +21,7 @@ import typer
 from mjtestbed import icd_fast
 from mjtestbed.errors import ConfigError
 from mjtestbed.icd import DropReason, ScenarioManifest
+from mjtestbed.slack_gc import SlackCollector
 from mjtestbed.transport.udp import DEFAULT_HOST, MANIFEST_PORT, ManifestReceiver
 
 
@@ -142,14 +143,19 @@ def listen(
     # What is alive now lives as long as the listener: a full collection walking it stalls a
     # 1000-entity stream for tens of milliseconds (parts then go overdue), so freeze it.
     gc.freeze()
+    # Young garbage is collected once a manifest is handled (or when nothing came), not in the
+    # middle of decoding the next one.
+    collector = SlackCollector()
+    collector.start()
     try:
         while not stop["flag"]:
             now = time.monotonic()
             remaining = None if duration is None else start + duration - now
             if remaining is not None and remaining <= 0:
                 break
-            rx.wait(0.1 if remaining is None else min(0.1, remaining))
-            for msg, validated in rx.poll_timed():
+            ready = rx.wait(0.1 if remaining is None else min(0.1, remaining))
+            delivered = rx.poll_timed()
+            for msg, validated in delivered:
                 summary.add(msg, validated)
                 if arrivals is not None:
                     arrivals.write(f"{msg.tick} {msg.scenario_id} {validated:.6f}\n")
@@ -159,6 +165,10 @@ def listen(
                 if count is not None and summary.manifests >= count:
                     stop["flag"] = True
                     break
+            if delivered or not ready:
+                delivered.clear()  # the manifests are freed now, in the wait for the next one
+                msg = None
+                collector.idle()
             arrived = time.monotonic()
             if json_lines:
                 out.flush()
@@ -174,6 +184,7 @@ def listen(
                     flush=True,
                 )
     finally:
+        collector.stop()
         gc.unfreeze()
         for sig, handler in previous.items():
             signal.signal(sig, handler)

@@ -42,6 +42,7 @@ from mjtestbed.icd import EntityTelemetry, SutCommand, TelemetryPacket, Telemetr
 from mjtestbed.kernel.backends import DriveCommand, Pose2D, VehicleState
 from mjtestbed.kernel.config import EpisodeConfig, parse_config
 from mjtestbed.procs import die_with_parent
+from mjtestbed.slack_gc import SlackCollector
 
 if TYPE_CHECKING:
     from mjtestbed.transport.dis import DisBridge, DisSettings
@@ -514,6 +515,7 @@ class SilSession:
         kernel = None
         dis = None  # the DisBridge, once the kernel (and so the map) exists
         recorder = None  # the live rerun stream, with rerun_url
+        collector = SlackCollector()
         t_start = time.monotonic()
 
         def should_stop() -> bool:
@@ -598,11 +600,13 @@ class SilSession:
             # What is alive now lives for the session: keep the collector from walking it on
             # every full collection (a 1000-entity tick would stall for milliseconds).
             gc.freeze()
+            collector.start()  # a tick's young garbage is collected before its wait, not in it
             t_start = time.monotonic()
             n_ticks = None if self.duration_s is None else round(self.duration_s * self.rate_hz)
             while not self._stop and (n_ticks is None or kernel.tick < n_ticks):
                 rec = kernel.step()
                 self.stats.events_applied += sum(1 for e in rec.events if e.result == "APPLIED")
+                collector.idle(publisher.next_deadline() - time.monotonic())
                 if fast:
                     publisher.publish_bytes(kernel.manifest_bytes, rec.manifest)
                 else:
@@ -613,6 +617,7 @@ class SilSession:
                     log.warning("the physics runner exited (code %s)", self._runner.returncode)
                     break
         finally:
+            collector.stop()
             gc.unfreeze()
             self.stats.wall_s = time.monotonic() - t_start
             if kernel is not None:
