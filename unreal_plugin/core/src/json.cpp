@@ -491,7 +491,7 @@ private:
     bool parse_object(Value& out, int depth) {
         ++pos_;
         out = Value::object();
-        out.members().reserve(8);
+        out.members().reserve(16);  // a manifest entity has 11
         skip_ws();
         if (pos_ < text_.size() && text_[pos_] == '}') {
             ++pos_;
@@ -613,7 +613,22 @@ ParseResult parse(std::string_view text, ParseOptions options) {
 
 bool is_valid_utf8(std::string_view text) {
     std::size_t i = 0;
-    while (i < text.size()) {
+    const std::size_t n = text.size();
+    while (i < n) {
+        // ASCII runs (all of a manifest but its odd non-ASCII string) skip the decoder, eight
+        // bytes at a time.
+        if (i + 8 <= n) {
+            std::uint64_t word = 0;
+            std::memcpy(&word, text.data() + i, 8);
+            if ((word & 0x8080808080808080ull) == 0) {
+                i += 8;
+                continue;
+            }
+        }
+        if (static_cast<unsigned char>(text[i]) < 0x80) {
+            ++i;
+            continue;
+        }
         std::uint32_t cp = 0;
         const std::size_t len = json_utf8_sequence(text, i, &cp);
         if (len == 0) return false;
