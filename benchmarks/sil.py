@@ -351,6 +351,15 @@ def backpressure(n: int, rate: float, duration: float, physics: str) -> dict[str
     }
 
 
+def python_loop_s() -> float:
+    """Seconds for 10^7 additions in a Python loop: how fast this machine is right now (a
+    shared or throttled machine's speed changes from minute to minute; compare runs by it)."""
+    t, total = time.perf_counter(), 0
+    for i in range(10**7):
+        total += i
+    return time.perf_counter() - t
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="10 s runs instead of 60 s")
@@ -366,7 +375,11 @@ def main() -> None:
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = parser.parse_args()
     duration = 10.0 if args.quick else 60.0
-    results: dict[str, Any] = {"load_average_1min": os.getloadavg()[0], "cpus": os.cpu_count()}
+    results: dict[str, Any] = {
+        "load_average_1min": os.getloadavg()[0],
+        "cpus": os.cpu_count(),
+        "python_loop_s": python_loop_s(),
+    }
     if "tick" not in args.skip:
         results["tick"] = [tick_cost(n) for n in args.entities]
     if "receivers" not in args.skip and Path("/proc/self/stat").exists():
@@ -392,7 +405,8 @@ def main() -> None:
         return
     print(
         f"machine: {results['cpus']} CPUs, load average {results['load_average_1min']:.2f} "
-        f"before, {results['load_average_1min_after']:.2f} after (timings are noisy when busy)"
+        f"before, {results['load_average_1min_after']:.2f} after (timings are noisy when busy); "
+        f"speed now: 10^7 Python additions in {results['python_loop_s']:.2f} s"
     )
     for t in results.get("tick", []):
         f, p = t["fast"], t["pydantic"]
