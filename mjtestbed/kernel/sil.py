@@ -250,6 +250,8 @@ def run_physics_runner(
     drive: dict[str, DriveCommand] = {}
     source = TelemetrySource.MUJOCO
     gc.freeze()  # no full collection walks the scene in the middle of a step
+    collector = SlackCollector()  # young garbage collected in the wait, not in the step
+    collector.start()
     t0 = time.monotonic()
     k = 0
     try:
@@ -275,10 +277,12 @@ def run_physics_runner(
                 break
             if os.getppid() != parent:
                 break  # the kernel went away
+            collector.idle(t0 + k * dt - time.monotonic())
             left = t0 + k * dt - time.monotonic()
             if left > 0:
                 time.sleep(left)
     finally:
+        collector.stop()
         gc.unfreeze()
         commands.close()
         sender.close()
