@@ -46,6 +46,12 @@ __all__ = [
 ]
 
 
+COLUMN_CHECK_MIN_ENTITIES = 200
+"""From this many entities on, :func:`fast_manifest` checks the columns instead of decoding the
+entities (the checks cost about 0.1 ms whatever the count; decoding 100 entities costs as much,
+1000 about ten times more)."""
+
+
 def heading_deg(yaw_rad: float) -> float:
     """Compass heading of a yaw (0 = east, counter-clockwise), degrees clockwise from north."""
     return float((90.0 - math.degrees(yaw_rad)) % 360.0) % 360.0
@@ -231,7 +237,9 @@ def fast_manifest(
         mjtestbed.icd.IcdParseError: a value breaks a rule (the reason and field named).
     """
     manifest = manifest_struct(columns, extra, **fields)
-    if icd_fast.items_valid(ScenarioManifest, "entities", columns.fields()):
+    if len(columns.ids) >= COLUMN_CHECK_MIN_ENTITIES and icd_fast.items_valid(
+        ScenarioManifest, "entities", columns.fields()
+    ):
         return icd_fast.seal_items(manifest, "entities")
     return icd_fast.seal(manifest)
 

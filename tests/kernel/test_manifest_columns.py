@@ -18,6 +18,7 @@ import msgspec
 import numpy as np
 import pytest
 
+import mjtestbed.kernel.manifest as manifest_module
 from mjtestbed import icd_fast
 from mjtestbed.enums import OperationalStatus
 from mjtestbed.icd import (
@@ -138,12 +139,22 @@ def _mutate(cols, rng: random.Random):
     return out
 
 
-def test_unmutated_columns_take_the_column_path_and_give_seals_bytes(kernel_parts):
+@pytest.fixture(autouse=True)
+def column_path_for_every_size(monkeypatch):
+    monkeypatch.setattr(manifest_module, "COLUMN_CHECK_MIN_ENTITIES", 0)
+
+
+def test_unmutated_columns_take_the_column_path_and_give_seals_bytes(kernel_parts, monkeypatch):
     cols, extra, fields = kernel_parts
     assert icd_fast.items_valid(ScenarioManifest, "entities", cols.fields())
     struct = manifest_struct(cols, extra, **fields)
-    msg, data = fast_manifest(cols, extra, **fields)
     ref_msg, ref_data = icd_fast.seal(struct)
+
+    def no_decoding(_msg):
+        raise AssertionError("the entities were decoded again")
+
+    monkeypatch.setattr(icd_fast, "seal", no_decoding)
+    msg, data = fast_manifest(cols, extra, **fields)
     assert data == ref_data and msg == ref_msg
     assert icd_fast.decode(ScenarioManifest, data) == msg
 
