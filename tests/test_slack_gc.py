@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gc
+import weakref
 
 from mjtestbed.slack_gc import SlackCollector
 
@@ -22,11 +23,13 @@ def test_collects_in_slack_forces_without_it_and_restores_the_collector() -> Non
         assert collector.collections == 0
         collector.idle(0.001)  # third call without slack: collected anyway
         assert collector.collections == 1
-        _Cycle()  # garbage only a collection frees
-        young, full = gc.get_count()[0], gc.get_stats()[2]["collections"]
+        garbage = weakref.ref(_Cycle())  # only a collection frees a cycle
+        collector.idle(0.001)  # no slack: not collected
+        assert garbage() is not None
+        full = gc.get_stats()[2]["collections"]
         collector.idle(0.010)  # enough slack (and the 4th call: a full collection)
         assert collector.collections == 2
-        assert gc.get_count()[0] < young
+        assert garbage() is None
         assert gc.get_stats()[2]["collections"] == full + 1
         collector.idle(0.010)  # a young pass only
         assert gc.get_stats()[2]["collections"] == full + 1
