@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import sys
+import tempfile
+from collections.abc import Iterator
 
 from mjtestbed.errors import ConfigError
 
@@ -29,13 +32,43 @@ def import_warp():
         if os.environ.get("MJTESTBED_WARP_CACHE"):
             # A kernel cache of its own (the cold-cache measurement of the tests sets it).
             wp.config.kernel_cache_dir = os.environ["MJTESTBED_WARP_CACHE"]
-        import mujoco_warp as mjw
+        with _without_cuda_driver_warning():
+            import mujoco_warp as mjw
+
+            wp.init()
     except ImportError as exc:  # pragma: no cover - the gpu extra is part of make test
         raise ConfigError(
             f"backend='warp' needs the gpu extra (pip install '.[gpu]'): {exc}"
         ) from None
-    wp.init()
     return wp, mjw
+
+
+_NO_DRIVER = b"Could not find or load the NVIDIA CUDA driver"
+
+
+@contextlib.contextmanager
+def _without_cuda_driver_warning() -> Iterator[None]:
+    """Warp's native library prints a CUDA-driver warning on every machine without a GPU; the
+    device choice says that in one line of its own (:func:`resolve_device`). Everything else
+    written to stderr meanwhile is passed on."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no usable stderr: nothing to filter
+        yield
+        return
+    with tempfile.TemporaryFile() as captured:
+        os.dup2(captured.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            captured.seek(0)
+            kept = [ln for ln in captured.read().splitlines(keepends=True) if _NO_DRIVER not in ln]
+            if kept:
+                sys.stderr.write(b"".join(kept).decode("utf-8", errors="replace"))
+                sys.stderr.flush()
 
 
 def resolve_device(name: str | None = None, *, note: bool = True) -> str:

@@ -86,6 +86,20 @@ def test_the_cli_refuses_a_bad_device_in_one_line(tmp_path: Path):
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert lines[-1] == "error: device='gpu0' is unknown; choose cpu or cuda (cuda:N for GPU N)"
     assert "Traceback" not in proc.stderr
+    # Warp's native CUDA-driver warning is not passed on: the one-line note says it
+    assert "NVIDIA CUDA driver" not in proc.stderr
+
+
+def test_only_warps_cuda_driver_line_is_held_back(capfd):
+    from mjtestbed.batch.device import _without_cuda_driver_warning
+
+    with _without_cuda_driver_warning():
+        os.write(2, b"Warp CUDA warning: Could not find or load the NVIDIA CUDA driver. x\n")
+        os.write(2, b"a line of its own\n")
+        print("and one from Python", file=sys.stderr)
+    err = capfd.readouterr().err
+    assert "NVIDIA CUDA driver" not in err
+    assert "a line of its own" in err and "and one from Python" in err
 
 
 def test_a_batch_too_large_for_the_device_is_refused_before_allocating(cfg):
