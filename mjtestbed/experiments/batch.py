@@ -121,8 +121,8 @@ def run_tasks_warp(
                     file=sys.stderr,
                 )
         world = getattr(kernel.physics, "world", None)
-        if world is not None and (world.overflow() != 0).any():
-            bad = int((world.overflow() != 0).sum())
+        bad = 0 if world is None else int((world.overflow() != 0).sum())
+        if bad:
             print(
                 f"note: {bad} of {len(chunk)} worlds overflowed MuJoCo Warp's contact buffers "
                 "(a hull on the terrain meets more hfield prisms than a pair holds)",

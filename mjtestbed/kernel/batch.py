@@ -27,10 +27,9 @@ import numpy as np
 from mjtestbed.batch.physics import BatchTelemetry, WarpWorld, hull_yaw, ticks_substeps
 from mjtestbed.enums import EpisodeOutcome, OperationalStatus, ServiceOutcome
 from mjtestbed.errors import ConfigError
-from mjtestbed.icd import Event, EventPayload
 from mjtestbed.kernel.config import EpisodeConfig
 from mjtestbed.kernel.episode import EpisodeSummary, ServiceCounts
-from mjtestbed.kernel.kernel import SCRIPTED_EVENT_ID_BASE, mission_context_for
+from mjtestbed.kernel.kernel import mission_context_for, scripted_due, scripted_timeline
 from mjtestbed.kernel.mujoco_backend import MujocoBackend
 from mjtestbed.kernel.scenario import Scenario, build_scenario
 from mjtestbed.logistics import ConstraintManager
@@ -355,9 +354,7 @@ class BatchKernel:
             )
             self.constraints.append(cm)
             self.triggers.append(TriggerManager(constraints=cm, environment=env))
-            self._scripted.append(
-                _Scripted(sorted(enumerate(c.events), key=lambda ie: (ie[1].tick, ie[0])))
-            )
+            self._scripted.append(_Scripted(scripted_timeline(c)))
         for tm in self.triggers:
             tm.step(0)
         self._next_event = self._next_event_ticks()
@@ -485,21 +482,9 @@ class BatchKernel:
         changed = []
         for i in np.flatnonzero(self._next_event <= k).tolist():
             sch = self._scripted[i]
-            evs, due = sch.events, []
-            while sch.pos < len(evs) and evs[sch.pos][1].tick <= k:
-                order, ev = evs[sch.pos]
-                sch.pos += 1
-                due.append(
-                    Event(
-                        scenario_id=self.configs[i].scenario_id,
-                        tick=ev.tick,
-                        sim_time_s=ev.tick * self.dt_s,
-                        event_id=SCRIPTED_EVENT_ID_BASE + order,
-                        topic=ev.topic,
-                        event_type=ev.event_type,
-                        payload=EventPayload.model_validate(ev.payload, strict=False),
-                    )
-                )
+            due, sch.pos = scripted_due(
+                sch.events, sch.pos, k, scenario_id=self.configs[i].scenario_id, dt_s=self.dt_s
+            )
             if due:
                 self.triggers[i].submit(due)
                 self.triggers[i].step(k)

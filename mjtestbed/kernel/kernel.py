@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -114,6 +114,34 @@ EventSource = Callable[[int], Iterable[Event]]
 """Called once per tick with the tick number; returns events that arrived (may be empty)."""
 CommandSource = Callable[[int], Mapping[str, SutCommand]]
 """Called once per tick; returns the latest external ``SutCommand`` per entity id."""
+
+
+def scripted_timeline(cfg: EpisodeConfig) -> list[tuple[int, Any]]:
+    """A config's scripted events as ``(order, event)``, in ``(tick, order)`` order."""
+    return sorted(enumerate(cfg.events), key=lambda ie: (ie[1].tick, ie[0]))
+
+
+def scripted_due(
+    timeline: Sequence[tuple[int, Any]], pos: int, tick: int, *, scenario_id: str, dt_s: float
+) -> tuple[list[Event], int]:
+    """The events of ``timeline`` from ``pos`` that are due by ``tick``, as ICD events (ids
+    from :data:`SCRIPTED_EVENT_ID_BASE`), and the position after them."""
+    out = []
+    while pos < len(timeline) and timeline[pos][1].tick <= tick:
+        order, ev = timeline[pos]
+        pos += 1
+        out.append(
+            Event(
+                scenario_id=scenario_id,
+                tick=ev.tick,
+                sim_time_s=ev.tick * dt_s,
+                event_id=SCRIPTED_EVENT_ID_BASE + order,
+                topic=ev.topic,
+                event_type=ev.event_type,
+                payload=EventPayload.model_validate(ev.payload, strict=False),
+            )
+        )
+    return out, pos
 
 
 def mission_context_for(
@@ -242,9 +270,7 @@ class EnvironmentLogicKernel:
             kind=EntityKind.GOAL,
             position_m=(float(gx), float(gy), float(sc.heightmap.elevation_at(gx, gy))),
         )
-        self._scripted = sorted(
-            enumerate(config.events), key=lambda ie: (ie[1].tick, ie[0])
-        )  # (order, event)
+        self._scripted = scripted_timeline(config)
         self._scripted_pos = 0
         self.tick = 0
         self.manifest: ScenarioManifest | None = None
@@ -399,22 +425,13 @@ class EnvironmentLogicKernel:
 
     # ------------------------------------------------------------------------------ events
     def _scripted_due(self, tick: int) -> list[Event]:
-        out = []
-        evs = self._scripted
-        while self._scripted_pos < len(evs) and evs[self._scripted_pos][1].tick <= tick:
-            order, ev = evs[self._scripted_pos]
-            self._scripted_pos += 1
-            out.append(
-                Event(
-                    scenario_id=self.config.scenario_id,
-                    tick=ev.tick,
-                    sim_time_s=ev.tick * self.dt_s,
-                    event_id=SCRIPTED_EVENT_ID_BASE + order,
-                    topic=ev.topic,
-                    event_type=ev.event_type,
-                    payload=EventPayload.model_validate(ev.payload, strict=False),
-                )
-            )
+        out, self._scripted_pos = scripted_due(
+            self._scripted,
+            self._scripted_pos,
+            tick,
+            scenario_id=self.config.scenario_id,
+            dt_s=self.dt_s,
+        )
         return out
 
     # ------------------------------------------------------------------------------ the tick

@@ -27,10 +27,9 @@ def setup():
     return scs, template, spawns
 
 
-@pytest.fixture(scope="module")
-def worlds(setup):
+def _two_map_batch(setup) -> WarpWorld:
     scs, t, spawns = setup
-    warp = WarpWorld(
+    return WarpWorld(
         [sc.heightmap for sc in scs],
         spawns,
         map_index=[0, 1],
@@ -38,6 +37,12 @@ def worlds(setup):
         config=t.physics,
         device="cpu",
     )
+
+
+@pytest.fixture(scope="module")
+def worlds(setup):
+    scs, t, spawns = setup
+    warp = _two_map_batch(setup)
     settled = warp.states()
     natives = [
         PhysicsWorld(sc.heightmap, [Spawn(*sp)], vehicle=t.vehicle, config=t.physics)
@@ -65,17 +70,8 @@ def test_vehicle_and_its_sphere_wheels_settle_on_the_hfield_as_in_native_mujoco(
 
 
 def test_a_batch_is_reproducible_on_the_same_device(setup, worlds):
-    scs, t, spawns = setup
     _, settled, _ = worlds
-    again = WarpWorld(
-        [sc.heightmap for sc in scs],
-        spawns,
-        map_index=[0, 1],
-        vehicle=t.vehicle,
-        config=t.physics,
-        device="cpu",
-    )
-    assert np.array_equal(again.states(), settled)
+    assert np.array_equal(_two_map_batch(setup).states(), settled)
 
 
 def test_driving_tracks_native_mujoco_per_world_command(worlds):

@@ -8,6 +8,7 @@ listener costs the kernel nothing and the other listeners still get every manife
 
 from __future__ import annotations
 
+import gc
 import socket
 import threading
 
@@ -127,6 +128,7 @@ def test_sil_session_with_a_slow_listener_keeps_every_tick_for_the_other_listene
         kept = _drain(stuck)
         stuck.close()
         rx.close()
+    assert gc.isenabled()  # the session's slack collector gave automatic collection back
     n = stats["ticks"]
     assert n >= 30 and stats["entities"] == 401
     sent = stats["manifests_sent"] // 2  # per listener: spawn manifests, tick 0, the ticks
