@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from machine import python_loop_s
 
 from mjtestbed.kernel import load_config
 from mjtestbed.kernel.episode import summarise
@@ -63,30 +64,35 @@ def _episode(cfg: Any, seed: int, sut: Any) -> tuple[list[float], float, dict[st
     return ticks, wall, summary
 
 
-def _run(cfg: Any, seeds: list[int], link: SutLink | None) -> dict[str, Any]:
-    ticks: list[float] = []
-    walls: list[float] = []
-    summaries = []
-    sut = RemoteSut(link) if link is not None else None
-    try:
-        if sut is not None:
-            sut.prepare()  # launch and connect outside the timed episodes
-        for seed in seeds:
-            t, w, s = _episode(cfg, seed, sut)
-            ticks += t
-            walls.append(w)
-            summaries.append(s)
-    finally:
-        if sut is not None:
-            sut.close()
-    arr = np.array(ticks) * 1e6
-    return {
-        "tick_median_us": float(np.median(arr)),
-        "tick_p99_us": float(np.percentile(arr, 99)),
-        "episode_wall_s": float(statistics.mean(walls)),
-        "ticks": len(ticks),
-        "summaries": summaries,
-    }
+class _Case:
+    """One way of driving the episodes: in process (``link`` None) or over a lockstep link."""
+
+    def __init__(self, link: SutLink | None) -> None:
+        self.sut = RemoteSut(link) if link is not None else None
+        if self.sut is not None:
+            self.sut.prepare()  # launch and connect outside the timed episodes
+        self.ticks: list[float] = []
+        self.walls: list[float] = []
+        self.summaries: list[dict[str, Any]] = []
+
+    def episode(self, cfg: Any, seed: int) -> None:
+        ticks, wall, summary = _episode(cfg, seed, self.sut)
+        self.ticks += ticks
+        self.walls.append(wall)
+        self.summaries.append(summary)
+
+    def result(self) -> dict[str, Any]:
+        arr = np.array(self.ticks) * 1e6
+        return {
+            "tick_median_us": float(np.median(arr)),
+            "tick_p99_us": float(np.percentile(arr, 99)),
+            "episode_wall_s": float(statistics.mean(self.walls)),
+            "ticks": len(self.ticks),
+        }
+
+    def close(self) -> None:
+        if self.sut is not None:
+            self.sut.close()
 
 
 def _encoding() -> dict[str, float]:
@@ -155,61 +161,92 @@ while True:
 """
 
 
-def _zmq_floor(n: int = 3000, size: int = 1700) -> dict[str, float]:
-    """Round trip of a ``size``-byte frame to a plain pyzmq echo process: the transport floor."""
-    import subprocess
+class _Echo:
+    """A plain pyzmq echo process: its round trip is the transport floor of the machine now."""
 
-    import zmq
+    def __init__(self) -> None:
+        import subprocess
 
-    ctx = zmq.Context()
-    sock = ctx.socket(zmq.ROUTER)
-    sock.bind("tcp://127.0.0.1:*")
-    proc = subprocess.Popen(
-        [sys.executable, "-c", _ECHO, sock.getsockopt_string(zmq.LAST_ENDPOINT)]
-    )
-    ident, _ = sock.recv_multipart()
-    payload = b"x" * size
-    rtts = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        sock.send_multipart([ident, payload])
-        sock.recv_multipart()
-        rtts.append(time.perf_counter() - t0)
-    sock.send_multipart([ident, b"bye"])
-    proc.wait(10)
-    sock.close(0)
-    ctx.term()
-    arr = np.array(rtts) * 1e6
-    return {"rtt_median_us": float(np.median(arr)), "rtt_p99_us": float(np.percentile(arr, 99))}
+        import zmq
+
+        self._zmq = zmq
+        self._ctx = zmq.Context()
+        self._sock = self._ctx.socket(zmq.ROUTER)
+        self._sock.bind("tcp://127.0.0.1:*")
+        endpoint = self._sock.getsockopt_string(zmq.LAST_ENDPOINT)
+        self._proc = subprocess.Popen([sys.executable, "-c", _ECHO, endpoint])
+        self._ident, _ = self._sock.recv_multipart()
+        self.rtts: list[float] = []
+
+    def measure(self, n: int, size: int = 1700) -> None:
+        """``n`` round trips of a ``size``-byte frame."""
+        payload = b"x" * size
+        for _ in range(n):
+            t0 = time.perf_counter()
+            self._sock.send_multipart([self._ident, payload])
+            self._sock.recv_multipart()
+            self.rtts.append(time.perf_counter() - t0)
+
+    def result(self) -> dict[str, float]:
+        arr = np.array(self.rtts) * 1e6
+        return {"rtt_median_us": float(np.median(arr)), "rtt_p99_us": float(np.percentile(arr, 99))}
+
+    def close(self) -> None:
+        self._sock.send_multipart([self._ident, b"bye"])
+        self._proc.wait(10)
+        self._sock.close(0)
+        self._ctx.term()
 
 
 def main() -> None:
-    """Run the cases and print a table (or JSON)."""
+    """Run the cases, interleaved episode by episode, and print a table (or JSON)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=5, help="episodes per case")
     parser.add_argument("--seed", type=int, default=1, help="first episode seed")
+    parser.add_argument(
+        "--spin-us", type=float, default=1e6 * SutLink.spin_s,
+        help="SutLink.spin_s of the remote cases, µs (a C++ case without spin is run beside)",
+    )  # fmt: skip
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args()
     cfg = load_config(None).override({"backend": "kinematic", "sut": "direct"})
     seeds = list(range(args.seed, args.seed + args.episodes))
-    results: dict[str, Any] = {"in_process": _run(cfg, seeds, None)}
+    spin_s = args.spin_us / 1e6
+    links: dict[str, SutLink | None] = {"in_process": None}
     for name, cmd in CLIENTS.items():
         if name == "cpp" and not Path(cmd.split()[0]).is_file():
             print(f"skipping the C++ client: build it with `make cpp` ({cmd.split()[0]})")
             continue
-        results[name] = _run(cfg, seeds, SutLink(cmd=cmd))
-    ref = results["in_process"]
-    expected = ref["summaries"]
-    for name, res in results.items():
-        if res.pop("summaries") != expected:
+        links[name] = SutLink(cmd=cmd, spin_s=spin_s)
+        if name == "cpp" and spin_s > 0:
+            links["cpp_no_spin"] = SutLink(cmd=cmd, spin_s=0.0)
+    speed_before = python_loop_s()
+    cases = {name: _Case(link) for name, link in links.items()}
+    echo = _Echo()
+    try:  # every case runs each seed in turn, so a change of the machine's speed hits them all
+        for seed in seeds:
+            for case in cases.values():
+                case.episode(cfg, seed)
+            echo.measure(300)
+    finally:
+        for case in cases.values():
+            case.close()
+        echo.close()
+    expected = cases["in_process"].summaries
+    for name, case in cases.items():
+        if case.summaries != expected:
             raise SystemExit(f"{name}: the remote summaries differ from the in-process ones")
+    ref = cases["in_process"].result()
     out: dict[str, Any] = {
         "episodes": len(seeds),
+        "spin_us": args.spin_us,
+        "python_loop_s": [speed_before, python_loop_s()],
         "cases": {},
         "encoding": _encoding(),
-        "zmq_echo_floor": _zmq_floor(),
+        "zmq_echo_floor": echo.result(),
     }
-    for name, res in results.items():
+    for name, case in cases.items():
+        res = case.result()
         res["overhead_us"] = res["tick_median_us"] - ref["tick_median_us"]
         res["speed_vs_in_process"] = ref["episode_wall_s"] / res["episode_wall_s"]
         out["cases"][name] = res
@@ -217,20 +254,23 @@ def main() -> None:
         print(json.dumps(out, indent=2))
         return
     print(f"lockstep benchmark: {len(seeds)} kinematic `direct` episodes per case ({ref['ticks']} "
-          "ticks); reference = the built-in direct SUT in this process")  # fmt: skip
-    print(f"{'case':<12}{'tick median':>14}{'tick p99':>12}{'overhead':>12}{'episode':>11}"
+          "ticks), interleaved; reference = the built-in direct SUT in this process; remote "
+          f"cases spin {args.spin_us:g} µs before sleeping")  # fmt: skip
+    print(f"{'case':<13}{'tick median':>14}{'tick p99':>12}{'overhead':>12}{'episode':>11}"
           f"{'speed':>9}")  # fmt: skip
     for name, r in out["cases"].items():
         print(
-            f"{name:<12}{r['tick_median_us']:>11.1f} µs{r['tick_p99_us']:>9.1f} µs"
+            f"{name:<13}{r['tick_median_us']:>11.1f} µs{r['tick_p99_us']:>9.1f} µs"
             f"{r['overhead_us']:>9.1f} µs{r['episode_wall_s']:>9.3f} s"
             f"{100 * r['speed_vs_in_process']:>8.0f}%"
         )
     floor = out["zmq_echo_floor"]
     print(
-        f"transport floor (plain pyzmq echo of 1.7 kB, same machine now): median "
+        f"transport floor (plain pyzmq echo of 1.7 kB, sleeping in recv, interleaved): median "
         f"{floor['rtt_median_us']:.1f} µs, p99 {floor['rtt_p99_us']:.1f} µs"
     )
+    before, after = out["python_loop_s"]
+    print(f"speed: 10^7 Python additions in {before:.2f} s before, {after:.2f} s after")
     print("frame encoding (µs, lower is better):")
     for key, value in out["encoding"].items():
         print(f"  {key:<42}{value:>10.1f}")

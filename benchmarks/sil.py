@@ -43,6 +43,7 @@ from typing import Any
 
 import msgspec
 import numpy as np
+from machine import python_loop_s
 
 from mjtestbed import icd_fast
 from mjtestbed.icd import ScenarioManifest
@@ -349,15 +350,6 @@ def backpressure(n: int, rate: float, duration: float, physics: str) -> dict[str
         "slow_listener_sent": with_slow["manifests_sent"] // 2,
         "normal_listener_lost": with_slow["manifests_sent"] // 2 - summary["valid_manifests"],
     }
-
-
-def python_loop_s() -> float:
-    """Seconds for 10^7 additions in a Python loop: how fast this machine is right now (a
-    shared or throttled machine's speed changes from minute to minute; compare runs by it)."""
-    t, total = time.perf_counter(), 0
-    for i in range(10**7):
-        total += i
-    return time.perf_counter() - t
 
 
 def main() -> None:

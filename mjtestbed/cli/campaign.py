@@ -13,11 +13,13 @@ from rich.console import Console
 from mjtestbed.cli.options import (
     BBOX_CRS_HELP,
     BBOX_HELP,
+    SUT_SPIN_US,
     TERRAIN_FILE_HELP,
     SutCmdOption,
     SutConnectOption,
     SutDeadlineOption,
     SutEndpointOption,
+    SutSpinOption,
     ao_terrain,
     parse_set,
     saved_on_interrupt,
@@ -86,6 +88,7 @@ def run(
     sut_endpoint: SutEndpointOption = None,
     sut_deadline: SutDeadlineOption = 1.0,
     sut_connect_timeout: SutConnectOption = 10.0,
+    sut_spin_us: SutSpinOption = SUT_SPIN_US,
     terrain_file: Annotated[
         Path | None, typer.Option("--terrain-file", help=TERRAIN_FILE_HELP)
     ] = None,
@@ -110,7 +113,9 @@ def run(
         select_device(device)
     if workers is not None and workers < 1:
         raise ConfigError(f"--workers={workers} is below 1")
-    link = sut_link_of(sut_cmd, sut_endpoint, sut_deadline, sut_connect_timeout, sut=sut)
+    link = sut_link_of(
+        sut_cmd, sut_endpoint, sut_deadline, sut_connect_timeout, sut_spin_us, sut=sut
+    )
     ao = ao_terrain(terrain_file, bbox, bbox_crs)
     try:
         settings = CampaignSettings(

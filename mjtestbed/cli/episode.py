@@ -13,11 +13,13 @@ from mjtestbed.cli.options import (
     BBOX_CRS_HELP,
     BBOX_HELP,
     SET_HELP,
+    SUT_SPIN_US,
     TERRAIN_FILE_HELP,
     SutCmdOption,
     SutConnectOption,
     SutDeadlineOption,
     SutEndpointOption,
+    SutSpinOption,
     ao_terrain,
     parse_set,
     sut_link_of,
@@ -87,6 +89,7 @@ def run(
     sut_endpoint: SutEndpointOption = None,
     sut_deadline: SutDeadlineOption = 1.0,
     sut_connect_timeout: SutConnectOption = 10.0,
+    sut_spin_us: SutSpinOption = SUT_SPIN_US,
 ) -> None:
     """Run one supply run: start on a corridor, reach key terrain, resupply on request."""
     if case is not None:  # the case file fixes config, seed, SUT and backend
@@ -97,7 +100,9 @@ def run(
     from mjtestbed.kernel import load_config, run_episode
     from mjtestbed.sut.remote import close_worker_suts
 
-    link = sut_link_of(sut_cmd, sut_endpoint, sut_deadline, sut_connect_timeout, sut=sut)
+    link = sut_link_of(
+        sut_cmd, sut_endpoint, sut_deadline, sut_connect_timeout, sut_spin_us, sut=sut
+    )
     cfg = load_config(config)
     updates = parse_set(set_ or [])
     if preset is not None:

@@ -18,6 +18,8 @@ from mjtestbed.cli.options import (
     SUT_CONNECT_HELP,
     SUT_DEADLINE_HELP,
     SUT_ENDPOINT_HELP,
+    SUT_SPIN_HELP,
+    SUT_SPIN_US,
     TERRAIN_FILE_HELP,
     ao_terrain,
     saved_on_interrupt,
@@ -51,6 +53,7 @@ _SUT_CMD = typer.Option(None, "--sut-cmd", help=SUT_CMD_HELP)
 _SUT_ENDPOINT = typer.Option(None, "--sut-endpoint", help=SUT_ENDPOINT_HELP)
 _SUT_DEADLINE = typer.Option(1.0, "--sut-deadline", help=SUT_DEADLINE_HELP)
 _SUT_CONNECT = typer.Option(10.0, "--sut-connect-timeout", help=SUT_CONNECT_HELP)
+_SUT_SPIN = typer.Option(SUT_SPIN_US, "--sut-spin-us", help=SUT_SPIN_HELP)
 _TERRAIN_FILE = typer.Option(None, "--terrain-file", help=TERRAIN_FILE_HELP)
 _BBOX = typer.Option(None, "--bbox", help=BBOX_HELP)
 _BBOX_CRS = typer.Option("lonlat", "--bbox-crs", help=BBOX_CRS_HELP)
@@ -190,6 +193,7 @@ def _register_command(name: str, summary: str) -> None:
         sut_endpoint: str | None = _SUT_ENDPOINT,
         sut_deadline: float = _SUT_DEADLINE,
         sut_connect_timeout: float = _SUT_CONNECT,
+        sut_spin_us: float = _SUT_SPIN,
         terrain_file: Path | None = _TERRAIN_FILE,
         bbox: str | None = _BBOX,
         bbox_crs: str = _BBOX_CRS,
@@ -199,7 +203,7 @@ def _register_command(name: str, summary: str) -> None:
             from mjtestbed.batch.device import select_device
 
             select_device(device)
-        link = sut_link_of(sut_cmd, sut_endpoint, sut_deadline, sut_connect_timeout)
+        link = sut_link_of(sut_cmd, sut_endpoint, sut_deadline, sut_connect_timeout, sut_spin_us)
         ao = ao_terrain(terrain_file, bbox, bbox_crs)
         _run(
             name, config, seed, runs, workers, backend, ray_address, physics, out, resume,

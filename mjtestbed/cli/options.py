@@ -67,6 +67,13 @@ SUT_ENDPOINT_HELP = (
 )
 SUT_DEADLINE_HELP = "Wall-clock seconds an external SUT may take per command."
 SUT_CONNECT_HELP = "Seconds to wait for an external SUT to connect."
+SUT_SPIN_US = 500.0
+"""Default of ``--sut-spin-us`` (``SutLink.spin_s`` in µs)."""
+SUT_SPIN_HELP = (
+    "Microseconds each wait for an external SUT's command polls without sleeping before it "
+    "sleeps (0: sleep at once). Cuts the lockstep round trip of a fast SUT; costs a slow one at "
+    "most this much CPU a tick."
+)
 
 SutCmdOption = Annotated[str | None, typer.Option("--sut-cmd", help=SUT_CMD_HELP)]
 """``--sut-cmd`` as a Typer parameter type (default None)."""
@@ -76,6 +83,8 @@ SutDeadlineOption = Annotated[float, typer.Option("--sut-deadline", help=SUT_DEA
 """``--sut-deadline`` as a Typer parameter type (default 1.0)."""
 SutConnectOption = Annotated[float, typer.Option("--sut-connect-timeout", help=SUT_CONNECT_HELP)]
 """``--sut-connect-timeout`` as a Typer parameter type (default 10.0)."""
+SutSpinOption = Annotated[float, typer.Option("--sut-spin-us", help=SUT_SPIN_HELP)]
+"""``--sut-spin-us`` as a Typer parameter type (default :data:`SUT_SPIN_US`)."""
 
 
 def sut_link_of(
@@ -83,6 +92,7 @@ def sut_link_of(
     sut_endpoint: str | None,
     deadline_s: float,
     connect_timeout_s: float,
+    spin_us: float = SUT_SPIN_US,
     *,
     sut: str | None = None,
 ) -> Any:
@@ -91,6 +101,8 @@ def sut_link_of(
     Raises:
         ConfigError: ``--sut`` with an external SUT, or a bad flag value (named).
     """
+    if not (isinstance(spin_us, int | float) and 0 <= spin_us < 1e6):
+        raise ConfigError(f"--sut-spin-us={spin_us!r} must be a number of µs in [0, 1000000)")
     if sut_cmd is None and sut_endpoint is None:
         return None
     if sut is not None:
@@ -105,6 +117,7 @@ def sut_link_of(
         endpoint=sut_endpoint,
         deadline_s=deadline_s,
         connect_timeout_s=connect_timeout_s,
+        spin_s=spin_us / 1e6,
     )
 
 

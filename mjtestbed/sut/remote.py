@@ -73,6 +73,10 @@ class SutLink:
         deadline_s: wall-clock time a SUT may take to answer one observation, s.
         connect_timeout_s: time to wait for the SUT's ``hello``, s.
         start_timeout_s: time a SUT may take to plan after an ``episode_start``, s.
+        spin_s: how long each wait for a command first polls the socket without sleeping, s
+            (0: sleep at once). A process that sleeps is woken late and runs its next steps on
+            cold caches, which costs a fast SUT more than its own answer; the spin is bounded,
+            so a slow SUT loses at most this much CPU per tick to the testbed.
     """
 
     cmd: str | None = None
@@ -80,6 +84,7 @@ class SutLink:
     deadline_s: float = 1.0
     connect_timeout_s: float = 10.0
     start_timeout_s: float = 30.0
+    spin_s: float = 0.0005
 
     def __post_init__(self) -> None:
         if self.cmd is None and self.endpoint is None:
@@ -105,6 +110,8 @@ class SutLink:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and 0 < value < float("inf")):
                 raise ConfigError(f"{name}={value!r} must be a finite number > 0 s")
+        if not (isinstance(self.spin_s, int | float) and 0 <= self.spin_s < 1):
+            raise ConfigError(f"spin_s={self.spin_s!r} must be a number of s in [0, 1)")
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form (``SutLink(**d)`` rebuilds it)."""
@@ -281,6 +288,7 @@ class RemoteSut:
                 self.link.deadline_s,
                 "deadline",
                 f"no command for tick {tick} within {self.link.deadline_s:g} s",
+                self.link.spin_s,
             )
         finally:
             self._awaiting_command = False
@@ -326,11 +334,15 @@ class RemoteSut:
         except zmq.ZMQError as exc:  # EHOSTUNREACH: the peer's connection is gone
             raise self._fault("disconnected", f"cannot reach the SUT ({exc})") from None
 
-    def _await(self, timeout_s: float, kind: str, what: str) -> Any:
-        """The next frame of the current peer for the current episode (drops the rest)."""
+    def _await(self, timeout_s: float, kind: str, what: str, spin_s: float = 0.0) -> Any:
+        """The next frame of the current peer for the current episode (drops the rest).
+
+        The wait first polls without sleeping for up to ``spin_s``, once.
+        """
         deadline = time.monotonic() + timeout_s
+        spin_until = time.perf_counter() + min(spin_s, timeout_s)
         while True:
-            frame = self._receive(deadline, kind, what)
+            frame = self._receive(deadline, kind, what, spin_until)
             if frame is None:
                 continue
             ident, msg = frame
@@ -346,8 +358,12 @@ class RemoteSut:
                 continue
             return msg
 
-    def _receive(self, deadline: float, kind: str, what: str) -> tuple[bytes, Any] | None:
+    def _receive(
+        self, deadline: float, kind: str, what: str, spin_until: float = 0.0
+    ) -> tuple[bytes, Any] | None:
         """One parsed frame, or None after a poll slice with nothing to read.
+
+        Until ``spin_until`` (``time.perf_counter``) it polls without sleeping.
 
         Raises:
             SutFault: the deadline passed (``kind``), the SUT disconnected or its process
@@ -356,7 +372,7 @@ class RemoteSut:
         try:  # the common case: the answer is already here (no poll, one call)
             parts = self._sock.recv_multipart(zmq.NOBLOCK, copy=False)
         except zmq.Again:
-            parts = None
+            parts = self._spin(spin_until)
         if parts is None:
             left = deadline - time.monotonic()
             if left <= 0:
@@ -375,6 +391,16 @@ class RemoteSut:
             return ident, parse_sut_frame(parts[1].bytes)
         except LockstepError as exc:
             return self._reject_frame(ident, exc.kind, str(exc))
+
+    def _spin(self, until: float) -> list[zmq.Frame] | None:
+        """Poll for a frame without sleeping until ``until`` (``time.perf_counter``)."""
+        sock = self._sock
+        while time.perf_counter() < until:
+            try:
+                return sock.recv_multipart(zmq.NOBLOCK, copy=False)
+            except zmq.Again:
+                pass
+        return None
 
     def _check_alive(self) -> None:
         """After an empty wait: fault if the SUT's connection closed or its process exited.

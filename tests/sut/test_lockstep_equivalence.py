@@ -34,6 +34,8 @@ def test_cpp_client_equals_builtin_direct(direct_config, cpp_client):
     link = SutLink(cmd=f"{cpp_client} {{endpoint}}")
     remote = _summaries(direct_config, link)
     assert remote == _summaries(direct_config)
+    # Waiting asleep instead of spinning changes the timing only, never the results.
+    assert _summaries(direct_config, SutLink(cmd=link.cmd, spin_s=0.0)) == remote
     assert {json.loads(r)["outcome"] for r in remote} == {"COMPLETED"}
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 
 import pytest
 from sut_helpers import FAULTY, PY_CLIENT, py_cmd
@@ -118,3 +119,20 @@ def test_a_second_sut_on_the_same_link_is_rejected(direct_config):
     assert set(outcomes) == {"COMPLETED"}
     assert intruder.returncode == 2
     assert "already has a SUT" in err
+
+
+def test_a_slow_answer_costs_at_most_the_spin_in_cpu(direct_config, monkeypatch):
+    """A wait polls without sleeping for ``spin_s`` only, then sleeps; results do not change."""
+    monkeypatch.setenv("FAULTY_SUT_SLEEP_S", "0.6")  # tick 20 of episode 0, inside the deadline
+    cpu, summaries = {}, {}
+    expected = run_episode(direct_config, 10).to_dict()  # also warms this process's caches
+    for spin_s in (0.0, 0.15):
+        link = SutLink(cmd=py_cmd(FAULTY, "late"), deadline_s=5.0, spin_s=spin_s)
+        with RemoteSut(link) as sut:
+            sut.prepare()  # launched and connected outside the measured episode
+            t0 = time.thread_time()
+            summaries[spin_s] = run_episode(direct_config, 10, sut=sut).to_dict()
+            cpu[spin_s] = time.thread_time() - t0
+    assert summaries[0.0] == summaries[0.15] == expected
+    extra = cpu[0.15] - cpu[0.0]
+    assert 0.04 < extra < 0.4, cpu  # it spun at tick 20, but not for the whole 0.6 s

@@ -127,6 +127,10 @@ def test_cli_sut_endpoint_waits_for_a_running_sut():
     [
         (["episode", "run", "--sut", "direct", "--sut-cmd", "x {endpoint}"], "give one or the"),
         (["episode", "run", "--sut-cmd", "prog"], "must contain {endpoint}"),
+        (
+            ["episode", "run", "--sut-cmd", "x {endpoint}", "--sut-spin-us", "-3"],
+            "--sut-spin-us=-3.0 must be a number of µs",
+        ),
         (["experiment", "a", "--sut-cmd", "x {endpoint}"], "experiment a drives no SUT"),
         (
             ["episode", "run", "--sut-cmd", "/nonexistent/sut {endpoint}"],
@@ -154,6 +158,7 @@ def test_cli_refuses_bad_external_sut_flags_in_one_line(args, words, tmp_path):
         ({"endpoint": "127.0.0.1:5"}, "must be a ZeroMQ endpoint"),
         ({"cmd": "x {endpoint}", "deadline_s": 0}, "deadline_s=0 must be"),
         ({"cmd": "x {endpoint}", "connect_timeout_s": float("inf")}, "connect_timeout_s=inf"),
+        ({"cmd": "x {endpoint}", "spin_s": -0.1}, "spin_s=-0.1 must be"),
         ({"cmd": "'unclosed {endpoint}"}, "does not parse"),
         ({}, "needs --sut-cmd or --sut-endpoint"),
     ],
