@@ -14,7 +14,8 @@ Five measurements, every process separate and on loopback:
 * **session**: ``mjtestbed sil --rate 60 --entities N`` publishing to a separate
   ``mjtestbed listen`` and to ``mjtestbed_mirror`` (build it with ``make cpp``): manifests sent
   per listener, received, lost, invalid, and the kernel's late ticks and achieved rate.
-* **latency**: this process publishes the kernel's N-entity manifest at 60 Hz with the ICD's
+* **latency** (with ``listen`` asleep until data comes, and with ``--spin-us``): this process
+  publishes the kernel's N-entity manifest at 60 Hz with the ICD's
   ``ManifestPublisher`` (the kernel's own publisher) to a separate ``mjtestbed listen
   --log-arrivals``; one-way latency = the listener's monotonic time once the manifest is
   reassembled and validated, minus the moment ``publish`` began sending (``sent_at``, after
@@ -203,12 +204,14 @@ def tick_cost(n: int, ticks: int = 120) -> dict[str, Any]:
     return out
 
 
-def latency(n: int, rate: float, duration: float, codec: str) -> dict[str, Any]:
-    """Publish here, reassemble and validate in a separate ``mjtestbed listen``."""
+def latency(n: int, rate: float, duration: float, codec: str, spin_us: float = 0.0) -> dict:
+    """Publish here, reassemble and validate in a separate ``mjtestbed listen`` (which polls
+    without sleeping around each manifest's due time with ``spin_us``)."""
     base = icd_fast.decode(ScenarioManifest, kernel_manifest(n).to_json_bytes())
     with tempfile.TemporaryDirectory() as tmp:
         log = Path(tmp) / "arrivals.txt"
-        listen, port = start_listen("--codec", codec, "--log-arrivals", str(log))
+        args = ("--codec", codec, "--log-arrivals", str(log), "--spin-us", str(spin_us))
+        listen, port = start_listen(*args)
         sent: dict[int, float] = {}
         try:
             with ManifestPublisher(("127.0.0.1", port), rate_hz=rate) as pub:
@@ -228,6 +231,8 @@ def latency(n: int, rate: float, duration: float, codec: str) -> dict[str, Any]:
     return {
         "entities": len(base.entities),
         "codec": codec,
+        "spin_us": spin_us,
+        "caught_spinning": summary["caught_spinning"],
         "sent": len(sent),
         "received": len(arrived),
         "lost": len(sent) - len(arrived),
@@ -359,6 +364,9 @@ def main() -> None:
     parser.add_argument("--rate", type=float, default=60.0)
     parser.add_argument("--physics", default="mujoco", choices=("mujoco", "kinematic"))
     parser.add_argument(
+        "--spin-us", type=float, default=2000.0, help="listen --spin-us of the latency's spin rows"
+    )
+    parser.add_argument(
         "--skip",
         nargs="*",
         default=[],
@@ -382,9 +390,9 @@ def main() -> None:
         results["session"] = [session(n, args.rate, duration, args.physics) for n in args.entities]
     if "latency" not in args.skip:
         results["latency"] = [
-            latency(n, args.rate, duration, codec)
+            latency(n, args.rate, duration, codec, spin)
             for n in args.entities
-            for codec in ("fast", "pydantic")
+            for codec, spin in (("fast", 0.0), ("fast", args.spin_us), ("pydantic", 0.0))
         ]
     if "backpressure" not in args.skip:
         results["send_cost"] = [send_cost(n) for n in args.entities]
@@ -437,11 +445,16 @@ def main() -> None:
             "one-way latency, publish -> reassembled and validated in mjtestbed listen (ms; "
             "goal p99 < 1 for 100 entities, < 5 for 1000):"
         )
-        print(f"  {'entities':>8} {'codec':>9} {'parts':>5} {'lost':>5} {'p50':>8} {'p99':>8}")
+        print(
+            f"  {'entities':>8} {'codec':>9} {'spin µs':>8} {'parts':>5} {'lost':>5} {'p50':>8} "
+            f"{'p99':>8}"
+        )
         for r in results["latency"]:
             print(
-                f"  {r['entities']:>8} {r['codec']:>9} {r['parts_per_manifest']:>5.0f} "
-                f"{r['lost']:>5} {r['p50_ms']:>8.3f} {r['p99_ms']:>8.3f}  (max {r['max_ms']:.3f})"
+                f"  {r['entities']:>8} {r['codec']:>9} {r['spin_us']:>8g} "
+                f"{r['parts_per_manifest']:>5.0f} {r['lost']:>5} {r['p50_ms']:>8.3f} "
+                f"{r['p99_ms']:>8.3f}  (max {r['max_ms']:.3f}; {r['caught_spinning']} caught "
+                "polling)"
             )
     for c in results.get("send_cost", []):
         print(

@@ -22,6 +22,7 @@ from mjtestbed import icd_fast
 from mjtestbed.errors import ConfigError
 from mjtestbed.icd import DropReason, ScenarioManifest
 from mjtestbed.slack_gc import SlackCollector
+from mjtestbed.transport.arrivals import ArrivalClock
 from mjtestbed.transport.udp import DEFAULT_HOST, MANIFEST_PORT, ManifestReceiver
 
 
@@ -72,6 +73,44 @@ class StreamSummary:
         return (self.manifests - 1) / span if span > 0 else None
 
 
+class _Spinner:
+    """The listener's wait: asleep until data comes, or, with a spin, asleep until just before
+    the next manifest is due and then polling without sleeping (``--spin-us``)."""
+
+    def __init__(self, rx: ManifestReceiver, spin_s: float) -> None:
+        self.rx = rx
+        self.spin_s = spin_s
+        self.clock = ArrivalClock() if spin_s > 0 else None
+        self.caught = 0
+        """Manifests whose first datagram came while polling."""
+        self._first_seen: float | None = None  # first datagram since the last delivery
+        self._spun = False
+
+    def wait(self, now: float, cap_s: float) -> bool:
+        """Wait at most ``cap_s`` for a datagram; True if one is ready."""
+        due = self.clock.next_due() if self.clock is not None else None
+        spun = False
+        if due is None or now >= due + self.spin_s:
+            ready = self.rx.wait(cap_s)
+        else:
+            begin = due - self.spin_s / 4  # arrivals jitter a little either side of the estimate
+            ready = begin > now and self.rx.wait(min(cap_s, begin - now))
+            if not ready and time.monotonic() >= begin:
+                ready = spun = self.rx.spin(min(due + self.spin_s, now + cap_s))
+        if ready and self._first_seen is None:
+            self._first_seen, self._spun = time.monotonic(), spun
+        return ready
+
+    def delivered(self) -> None:
+        """A manifest was delivered: learn when its first datagram came."""
+        if self._first_seen is None:
+            return
+        if self.clock is not None:
+            self.clock.observe(self._first_seen)
+            self.caught += self._spun
+        self._first_seen = None
+
+
 def _verdict(summary: StreamSummary, dropped: dict[str, int]) -> tuple[str, int]:
     invalid = sum(dropped.values())
     if invalid:
@@ -113,6 +152,17 @@ def listen(
             help="Write 'tick scenario_id t_monotonic_s' per valid manifest (latency studies)."
         ),
     ] = None,
+    spin_us: Annotated[
+        float,
+        typer.Option(
+            "--spin-us",
+            min=0.0,
+            max=100_000.0,
+            help="Poll without sleeping from just before the next manifest is due (learnt from "
+            "the stream's arrivals) for up to this many µs: lower latency where idle CPUs wake "
+            "slowly, for that much CPU a manifest. 0: always sleep until data comes.",
+        ),
+    ] = 0.0,
 ) -> None:
     """Validate the ScenarioManifest stream on UDP and print a summary and a verdict.
 
@@ -147,14 +197,17 @@ def listen(
     # middle of decoding the next one.
     collector = SlackCollector()
     collector.start()
+    spinner = _Spinner(rx, spin_us / 1e6)
     try:
         while not stop["flag"]:
             now = time.monotonic()
             remaining = None if duration is None else start + duration - now
             if remaining is not None and remaining <= 0:
                 break
-            ready = rx.wait(0.1 if remaining is None else min(0.1, remaining))
+            ready = spinner.wait(now, 0.1 if remaining is None else min(0.1, remaining))
             delivered = rx.poll_timed()
+            if delivered:
+                spinner.delivered()
             for msg, validated in delivered:
                 summary.add(msg, validated)
                 if arrivals is not None:
@@ -217,6 +270,8 @@ def listen(
         "ticks_out_of_order": summary.ticks_out_of_order,
         "invalid": dropped,
         "invalid_total": sum(dropped.values()),
+        "spin_us": spin_us,
+        "caught_spinning": spinner.caught,
         "verdict": verdict,
     }
     if summary_json:
@@ -250,6 +305,11 @@ def _print_summary(report: dict[str, Any], last_error: dict[str, str]) -> None:
         f"{report['ticks_out_of_order']} out of order)",
         f"invalid total:    {report['invalid_total']}",
     ]
+    if report["spin_us"]:
+        lines.append(
+            f"spin:             {report['spin_us']:g} µs; {report['caught_spinning']} manifests "
+            "arrived while polling"
+        )
     for reason in DropReason:
         n = report["invalid"].get(reason.value, 0)
         line = f"  {reason.value + ':':16s}{n}"

@@ -487,6 +487,19 @@ class DatagramReceiver(Generic[_M]):
             return False
         return bool(ready)
 
+    def spin(self, until: float) -> bool:
+        """Poll without sleeping until a datagram is ready or ``time.monotonic()`` reaches
+        ``until``; True if one is (see :class:`~mjtestbed.transport.arrivals.ArrivalClock`)."""
+        sock = [self._sock]
+        while True:
+            try:
+                if select.select(sock, [], [], 0)[0]:
+                    return True
+            except (OSError, ValueError):
+                return False
+            if time.monotonic() >= until:
+                return False
+
     def _drop(self, reason: DropReason, message: str) -> None:
         key = reason.value
         if key not in self.stats.dropped:

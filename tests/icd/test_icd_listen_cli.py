@@ -86,3 +86,38 @@ def test_listen_stops_after_duration_with_no_data_verdict():
     assert time.monotonic() - t0 < 25
     assert proc.returncode == 1
     assert "NO DATA" in proc.stdout
+
+
+def test_listen_spin_polls_around_each_due_manifest_and_loses_nothing():
+    """``--spin-us``: after a few arrivals the listener is polling when each manifest comes;
+    what it delivers and counts is the same as asleep."""
+    proc, port = _start("--count", "40", "--summary-json", "--spin-us", "20000")
+    try:
+        m = example_manifest(100)
+        with ManifestPublisher(("127.0.0.1", port), rate_hz=20) as pub:
+            for k in range(40):
+                pub.publish(m.model_copy(update={"tick": k}))
+        out, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err
+    summary = json.loads(out.strip().splitlines()[-1])["summary"]
+    assert summary["valid_manifests"] == 40
+    assert summary["ticks_missing"] == 0
+    assert summary["spin_us"] == 20000
+    # The clock needs 8 arrivals to learn the period; most of the other 32 come while polling
+    # (a window of 25 ms in a period of 50 ms; a busy machine delays some past it; how well the
+    # clock predicts is tests/transport/test_arrivals.py's).
+    assert 8 <= summary["caught_spinning"] <= 32, summary
+
+
+def test_listen_refuses_a_negative_spin_in_one_line():
+    res = subprocess.run(
+        [sys.executable, "-m", "mjtestbed", "listen", "--spin-us", "-1", "--duration", "0.1"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert res.returncode == 2
+    assert "--spin-us" in res.stderr
+    assert "Traceback" not in res.stderr
