@@ -248,7 +248,7 @@ class EnvironmentLogicKernel:
             config.logistics.manager_config(), self.constraints, rng=sc.streams.service
         )
         self.entity_ids = [follower_id(i) for i in range(config.entities)]
-        for eid in self.entity_ids:
+        for eid in self.entity_ids:  # in this order: the kernel reads logistics columns by it
             self.logistics.add_entity(eid)
         self.n_physical = 1 + min(config.physical_followers, config.entities - 1)
         self.physical_ids = self.entity_ids[: self.n_physical]
@@ -657,10 +657,8 @@ class EnvironmentLogicKernel:
         cols = trail.follower_columns()
         ids = self.entity_ids[self.n_physical :]
         if isinstance(before, FleetStates) and before.columns is not None:
-            disabled = OperationalStatus.DISABLED
-            stopped = np.fromiter(
-                (self.logistics.status(fid) is disabled for fid in ids), bool, len(ids)
-            )
+            # The logistics registered every entity in this order (see __init__).
+            stopped = self.logistics.disabled()[self.n_physical :]
             cols = cols.stopped(stopped, before.columns)
         return FleetStates(phys, ids, cols, trail)
 

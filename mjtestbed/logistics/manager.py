@@ -275,6 +275,10 @@ class LogisticsManager:
         """
         return self._get(entity_id).status
 
+    def disabled(self) -> np.ndarray:
+        """Whether each entity is DISABLED, in registration order (a new bool array)."""
+        return self._code == _STATUS_CODE[OperationalStatus.DISABLED]
+
     def columns(self) -> LogisticsColumns:
         """Every entity's logistic state as columns in registration order (no snapshots)."""
         ents = self._list

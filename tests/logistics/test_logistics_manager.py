@@ -225,3 +225,14 @@ def test_logistics_config_from_toml(tmp_path):
     path.write_text('[logistics]\nprofile = "steam"\n')
     with pytest.raises(ConfigError, match="profile"):
         LogisticsConfig.from_toml(path)
+
+
+def test_disabled_flags_follow_each_entitys_status_in_registration_order():
+    lm = LogisticsManager(LogisticsConfig(r_base=0.5, critical_fuel_pct=20.0))
+    for eid, fuel in (("a", 50.0), ("b", 1.0), ("c", 0.0), ("d", 3.0)):
+        lm.add_entity(eid, fuel_pct=fuel)
+    for t in range(3):
+        lm.tick(t, {"b": (4.0, 0.0), "d": (0.5, 0.0)})
+        flags = lm.disabled().tolist()
+        assert flags == [lm.status(e) is OperationalStatus.DISABLED for e in lm.entity_ids]
+    assert lm.disabled().tolist() == [False, True, True, False]
