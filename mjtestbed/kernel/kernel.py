@@ -527,21 +527,12 @@ class EnvironmentLogicKernel:
         ``risk_aware_request_pct``), unless it is waiting for a delivery, disabled, or in a
         denial cooldown.
         """
-        out = []
-        threshold = self.request_pct
-        cols = self.logistics.columns()
-        waiting = (OperationalStatus.DISABLED, OperationalStatus.RESUPPLYING)
-        for eid, fuel, status, cooldown in zip(
-            cols.entity_ids, cols.fuel_pct, cols.status, cols.cooldown_until_tick, strict=True
-        ):
-            if (
-                eid != LEAD_ID
-                and fuel < threshold
-                and status not in waiting
-                and (cooldown is None or k >= cooldown)
-            ):
-                out.append(self.logistics.request_service(eid, k))
-        return out
+        logistics = self.logistics
+        return [
+            logistics.request_service(eid, k)
+            for eid in logistics.may_request(self.request_pct, k)
+            if eid != LEAD_ID
+        ]
 
     def _lead_command(self, k: int) -> Command:
         if self.command_source is not None:

@@ -279,6 +279,18 @@ class LogisticsManager:
         """Whether each entity is DISABLED, in registration order (a new bool array)."""
         return self._code == _STATUS_CODE[OperationalStatus.DISABLED]
 
+    def may_request(self, below_pct: float, tick: int) -> list[str]:
+        """Ids, in registration order, of the entities with fuel below ``below_pct`` that may ask
+        for resupply at ``tick``: not DISABLED or RESUPPLYING, and not in a denial cooldown."""
+        waiting = (OperationalStatus.DISABLED, OperationalStatus.RESUPPLYING)
+        return [
+            e.entity_id
+            for e in self._list
+            if e.fuel_pct < below_pct
+            and e.status not in waiting
+            and (e.cooldown_until is None or tick >= e.cooldown_until)
+        ]
+
     def columns(self) -> LogisticsColumns:
         """Every entity's logistic state as columns in registration order (no snapshots)."""
         ents = self._list

@@ -236,3 +236,30 @@ def test_disabled_flags_follow_each_entitys_status_in_registration_order():
         flags = lm.disabled().tolist()
         assert flags == [lm.status(e) is OperationalStatus.DISABLED for e in lm.entity_ids]
     assert lm.disabled().tolist() == [False, True, True, False]
+
+
+def test_may_request_lists_exactly_who_the_rule_lets_ask():
+    lm = LogisticsManager(
+        LogisticsConfig(r_base=0.5, critical_fuel_pct=20.0, denial_cooldown_ticks=3),
+        _constraints(p=0.6, latency=2),
+        rng=7,
+    )
+    for i, fuel in enumerate((50.0, 12.0, 0.0, 9.0, 15.0, 30.0, 4.0)):
+        lm.add_entity(f"e{i}", fuel_pct=fuel)
+    waiting = (OperationalStatus.DISABLED, OperationalStatus.RESUPPLYING)
+    asked = set()
+    for t in range(12):
+        states = [lm.state(e) for e in lm.entity_ids]
+        expected = [
+            s.entity_id
+            for s in states
+            if s.fuel_pct < 25.0
+            and s.status not in waiting
+            and (s.cooldown_until_tick is None or t >= s.cooldown_until_tick)
+        ]
+        got = lm.may_request(25.0, t)
+        assert got == expected
+        for eid in got:
+            asked.add(lm.request_service(eid, t).outcome)
+        lm.tick(t, {e: (1.0, 5.0) for e in lm.entity_ids})
+    assert {ServiceOutcome.SUCCESS, ServiceOutcome.DENIAL} <= asked  # cooldowns were exercised
