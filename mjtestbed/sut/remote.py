@@ -339,8 +339,8 @@ class RemoteSut:
 
         The wait first polls without sleeping for up to ``spin_s``, once.
         """
-        deadline = time.monotonic() + timeout_s
-        spin_until = time.perf_counter() + min(spin_s, timeout_s)
+        now = time.monotonic()
+        deadline, spin_until = now + timeout_s, now + min(spin_s, timeout_s)
         while True:
             frame = self._receive(deadline, kind, what, spin_until)
             if frame is None:
@@ -363,7 +363,7 @@ class RemoteSut:
     ) -> tuple[bytes, Any] | None:
         """One parsed frame, or None after a poll slice with nothing to read.
 
-        Until ``spin_until`` (``time.perf_counter``) it polls without sleeping.
+        Until ``spin_until`` (``time.monotonic``, as ``deadline``) it polls without sleeping.
 
         Raises:
             SutFault: the deadline passed (``kind``), the SUT disconnected or its process
@@ -393,9 +393,9 @@ class RemoteSut:
             return self._reject_frame(ident, exc.kind, str(exc))
 
     def _spin(self, until: float) -> list[zmq.Frame] | None:
-        """Poll for a frame without sleeping until ``until`` (``time.perf_counter``)."""
+        """Poll for a frame without sleeping until ``until`` (``time.monotonic``)."""
         sock = self._sock
-        while time.perf_counter() < until:
+        while time.monotonic() < until:
             try:
                 return sock.recv_multipart(zmq.NOBLOCK, copy=False)
             except zmq.Again:

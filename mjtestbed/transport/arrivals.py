@@ -16,6 +16,7 @@ go by. A gap of several periods (a paused or restarted stream) starts the estima
 from __future__ import annotations
 
 from collections import deque
+from itertools import pairwise
 from statistics import median
 
 __all__ = ["ArrivalClock"]
@@ -36,48 +37,44 @@ class ArrivalClock:
         self.min_arrivals = min_arrivals
         self.restart_periods = float(restart_periods)
         self._times: deque[float] = deque(maxlen=window)
+        self._period: float | None = None
         self._due: float | None = None
 
     def observe(self, t: float) -> None:
         """One message arrived at monotonic time ``t`` (non-decreasing between calls)."""
-        times = self._times
-        if times and (t < times[-1] or (self._due is not None and t > self._restart_after())):
+        times, period = self._times, self._period
+        if times and (
+            t < times[-1] or (period is not None and t - times[-1] > self.restart_periods * period)
+        ):
             times.clear()
         times.append(t)
-        self._due = self._estimate()
+        self._period, self._due = self._estimate()
 
     def reset(self) -> None:
         """Forget every arrival (the stream stopped, or another one began)."""
         self._times.clear()
-        self._due = None
+        self._period = self._due = None
 
     def next_due(self) -> float | None:
         """The earliest monotonic time the next message can be expected (None: not known yet)."""
         return self._due
 
     def period_s(self) -> float | None:
-        """The stream's period: the median interval between consecutive arrivals (None until
-        ``min_arrivals`` arrived)."""
+        """The stream's period as estimated (None until ``min_arrivals`` arrived)."""
+        return self._period
+
+    def _estimate(self) -> tuple[float | None, float | None]:
+        """The period and the next due time from the arrivals in the window."""
         times = self._times
         if len(times) < self.min_arrivals:
-            return None
-        period = median([b - a for a, b in zip(times, list(times)[1:], strict=False)])
-        return period if period > 0 else None
-
-    def _restart_after(self) -> float:
-        period = self.period_s()
-        last = self._times[-1]
-        return last + self.restart_periods * period if period is not None else float("inf")
-
-    def _estimate(self) -> float | None:
-        rough = self.period_s()
-        if rough is None:
-            return None
+            return None, None
+        rough = median(b - a for a, b in pairwise(times))
+        if rough <= 0:
+            return None, None
         # Each arrival's slot is its distance from the first in whole periods, so a lost message
         # skips a slot instead of shifting the later ones. The period is then the least-squares
         # slope of arrival time against slot (the median interval alone is off by a jitter's
         # worth, which the distance to the earliest arrival would multiply).
-        times = self._times
         first = times[0]
         slots = [round((t - first) / rough) for t in times]
         n = len(slots)
@@ -89,4 +86,4 @@ class ArrivalClock:
         if not 0.5 * rough < period < 1.5 * rough:
             period = rough
         phase = min(t - k * period for t, k in zip(times, slots, strict=True))
-        return phase + (slots[-1] + 1) * period
+        return period, phase + (slots[-1] + 1) * period

@@ -16,6 +16,7 @@ import psutil
 import pytest
 from sut_helpers import PY_CLIENT, py_cmd
 
+from mjtestbed.cli.options import SUT_SPIN_US, sut_link_of
 from mjtestbed.errors import ConfigError
 from mjtestbed.experiments.b import run_b
 from mjtestbed.experiments.config import load_experiment_config, parse_experiment_config
@@ -166,3 +167,10 @@ def test_cli_refuses_bad_external_sut_flags_in_one_line(args, words, tmp_path):
 def test_sut_link_names_the_bad_field(fields, words):
     with pytest.raises(ConfigError, match=re.escape(words)):
         SutLink(**fields)
+
+
+def test_sut_spin_flag_reaches_the_link_and_defaults_to_the_links_default():
+    assert SUT_SPIN_US / 1e6 == SutLink.spin_s  # the CLI's default is the API's
+    link = sut_link_of("x {endpoint}", None, 1.0, 10.0, 250.0)
+    assert link.spin_s == 0.00025
+    assert sut_link_of("x {endpoint}", None, 1.0, 10.0, 0.0).spin_s == 0.0
