@@ -9,6 +9,7 @@ export MUJOCO_GL ?= disable
 .PHONY: install deps lint format test pytest cpp docs demo clean
 
 $(STAMP): pyproject.toml
+	@echo "installing mjtestbed and its dependencies into $(VENV) (quiet; a few minutes the first time) ..."
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev,ray,docs,gpu]'

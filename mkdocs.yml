@@ -66,8 +66,11 @@ nav:
       - Certify on your own terrain: certify-on-your-terrain.md
       - Physics and the vehicle: physics.md
       - Mobility consistency: mobility.md
+      - Soil and moisture: soil.md
       - Logistics and events: logistics.md
       - Episodes and recording: episodes.md
+      - Fleets and convoys: fleets.md
+      - Resupply as physics: resupply.md
       - Live and web viewing: viewing.md
       - Digital twin and line of sight: twin.md
       - Experiments: experiments.md
@@ -76,6 +79,7 @@ nav:
       - SIL and Unreal: sil-and-unreal.md
       - The wire at scale: wire.md
       - DIS: dis.md
+      - ROS 2: ros2.md
       - Batch physics: batch-physics.md
       - Reliability: reliability.md
   - Reference:
@@ -87,10 +91,12 @@ nav:
           - terrain: api/terrain.md
           - physics: api/physics.md
           - logistics: api/logistics.md
+          - fleet: api/fleet.md
           - kernel: api/kernel.md
           - wire (icd, transport): api/wire.md
           - sensing and twin: api/sensing-twin.md
           - recording and envs: api/recording.md
           - experiments and campaigns: api/experiments.md
           - SUTs: api/sut.md
+          - ROS 2: api/ros2.md
   - Writing docs: contributing-docs.md

@@ -57,7 +57,7 @@ def cpu_reference(sc, template, seconds: float) -> float:
 
 def warp_figures(sc, template, nworld: int, device: str, seconds: float) -> dict:
     """Vehicle-steps/s of a WarpWorld batch, with and without the per-tick telemetry read."""
-    from mjtestbed.batch.physics import WarpWorld
+    from mjtestbed.physics.warp import WarpWorld
 
     spawns = np.tile([*sc.start_xy, sc.start_yaw_rad], (nworld, 1))
     t0 = time.perf_counter()
@@ -110,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--b-runs", type=int, default=0, help="also time Experiment B, N runs")
     ap.add_argument("--json", default=None, help="write the figures to this file")
     a = ap.parse_args(argv)
-    from mjtestbed.batch.device import resolve_device
+    from mjtestbed.physics.warp_device import resolve_device
 
     device = resolve_device(a.device)
     sizes = a.nworld or (

@@ -43,8 +43,8 @@ def run_part(part: str, runs: int, out: Path, device: str | None) -> None:
         tasks = _tasks(runs, "mujoco")
         results = run_tasks(supply_run, tasks, workers=1, progress=False)
     else:
-        from mjtestbed.batch.device import select_device
         from mjtestbed.experiments.batch import run_tasks_warp
+        from mjtestbed.physics.warp_device import select_device
 
         select_device(device)
         tasks = _tasks(runs, "warp")

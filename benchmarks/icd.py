@@ -1,7 +1,7 @@
 """ICD benchmark: build + validate + serialise manifests, parse them back, and UDP at 60 Hz.
 
 Run: ``.venv/bin/python benchmarks/icd.py [--quick] [--json]``. Prints medians (µs) of the fast
-codec (``mjtestbed.icd_fast``: msgspec structs generated from the models) and of our pydantic
+codec (``mjtestbed.icd.fast``: msgspec structs generated from the models) and of our pydantic
 models beside a plain pydantic reference in the same process (vanilla models with the same fields
 and rules, ``model_validate`` from a dict + ``model_dump_json``), the largest entity count that
 fits a datagram, and loss / one-way latency of 60 Hz manifest streams on loopback: 100 entities
@@ -24,7 +24,6 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, Field, model_validator
 
-from mjtestbed import icd_fast
 from mjtestbed.icd import (
     MAX_DATAGRAM_BYTES,
     EntityKind,
@@ -35,6 +34,7 @@ from mjtestbed.icd import (
     example_manifest,
     parse_manifest,
 )
+from mjtestbed.icd import fast as icd_fast
 from mjtestbed.transport import ManifestPublisher, ManifestReceiver
 
 # --------------------------------------------------------------------------- plain reference

@@ -24,6 +24,13 @@ Five measurements, every process separate and on loopback:
   reference (``--codec pydantic``).
 * **backpressure**: the same ``mjtestbed sil`` run with and without an extra listener that reads
   one datagram every 50 ms from a small socket buffer; the kernel's late-tick count is the figure.
+* **budget**: the SIL tick loop of ``mjtestbed sil`` (kinematic kernel, fast manifest,
+  ``ManifestPublisher`` to a UDP socket, the young-garbage collector in the wait), in this
+  process for ``--budget-duration`` s at each N: the thread CPU of the kernel's tick and of the
+  codec (building, encoding and validating the manifest's wire bytes, then fragmenting and
+  sending them) as a share of the period, and the late ticks; beside it, as the reference, a
+  loop that only sleeps until each deadline at the same rate (its CPU share and late ticks: what
+  pacing alone costs and misses on this machine now), and the load average before and after.
 """
 
 from __future__ import annotations
@@ -46,8 +53,8 @@ import msgspec
 import numpy as np
 from machine import python_loop_s
 
-from mjtestbed import icd_fast
 from mjtestbed.icd import ScenarioManifest
+from mjtestbed.icd import fast as icd_fast
 from mjtestbed.transport import ManifestPublisher
 
 REPO = Path(__file__).resolve().parents[1]
@@ -202,6 +209,99 @@ def tick_cost(n: int, ticks: int = 120) -> dict[str, Any]:
             "cpu_median_ms": float(np.median(cpu)),
         }
     return out
+
+
+def _sleep_loop(rate: float, ticks: int) -> dict[str, float]:
+    """A loop that only sleeps until each deadline (the schedule of ``ManifestPublisher``)."""
+    period = 1.0 / rate
+    late, c0, t0 = 0, time.thread_time(), time.monotonic()
+    for k in range(1, ticks + 1):
+        now = time.monotonic()
+        deadline = t0 + k * period
+        if now < deadline:
+            time.sleep(deadline - now)
+        else:
+            late += 1
+    wall = time.monotonic() - t0
+    return {"cpu_share": (time.thread_time() - c0) / wall, "late_ticks": late, "ticks": ticks}
+
+
+def budget(n: int, rate: float, duration: float) -> dict[str, Any]:
+    """The CPU of the SIL tick loop as a share of the period, its late ticks, and the sleep loop."""
+    import gc
+
+    from mjtestbed.kernel import kernel as kernel_module
+    from mjtestbed.kernel import load_config
+    from mjtestbed.runtime.slack_gc import SlackCollector
+
+    cfg = load_config(None).override(
+        {"entities": n, "mission.control_rate_hz": rate, "mission.max_ticks": 10**9}
+    )
+    encode_cpu = [0.0]
+    build = kernel_module.fast_manifest
+
+    def timed_build(*a: Any, **k: Any) -> Any:  # the manifest codec inside kernel.step()
+        c = time.thread_time()
+        try:
+            return build(*a, **k)
+        finally:
+            encode_cpu[0] += time.thread_time() - c
+
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # bound, never read: the send is real
+    sink.bind(("127.0.0.1", 0))
+    publisher = ManifestPublisher([sink.getsockname()[1]], rate_hz=rate)
+    kernel_module.fast_manifest = timed_build
+    kernel = kernel_module.EnvironmentLogicKernel(
+        cfg, 0, backend="kinematic", stop_at_outcome=False, fast_manifest=True
+    )
+    collector = SlackCollector()
+    ticks = max(2, round(duration * rate))
+    step_cpu, codec_cpu = [], []
+    load_before = os.getloadavg()
+    try:
+        kernel.reset()
+        publisher.send_bytes(kernel.manifest_bytes, kernel.manifest)
+        gc.freeze()  # as mjtestbed sil does
+        collector.start()
+        t0 = time.monotonic()
+        for _ in range(ticks):
+            encode_cpu[0] = 0.0
+            c0 = time.thread_time()
+            rec = kernel.step()
+            c1 = time.thread_time()
+            collector.idle(publisher.next_deadline() - time.monotonic())
+            c2 = time.thread_time()
+            publisher.publish_bytes(kernel.manifest_bytes, rec.manifest)
+            c3 = time.thread_time()
+            step_cpu.append(c1 - c0 - encode_cpu[0])
+            codec_cpu.append(encode_cpu[0] + (c3 - c2))
+        wall = time.monotonic() - t0
+    finally:
+        collector.stop()
+        gc.unfreeze()
+        kernel_module.fast_manifest = build
+        kernel.close()
+        publisher.close()
+        sink.close()
+    period = 1.0 / rate
+    kern, codec = np.array(step_cpu), np.array(codec_cpu)
+    total = kern + codec
+    return {
+        "entities": n + 1,
+        "rate_hz": rate,
+        "ticks": ticks,
+        "wall_s": wall,
+        "kernel_cpu_share": float(kern.mean() / period),
+        "codec_cpu_share": float(codec.mean() / period),
+        "cpu_share": float(total.mean() / period),
+        "cpu_share_p99": float(np.percentile(total, 99) / period),
+        "late_ticks": publisher.stats.late_ticks,
+        "late_share": publisher.stats.late_ticks / ticks,
+        "max_lateness_ms": publisher.stats.max_lateness_s * 1e3,
+        "sleep_loop": _sleep_loop(rate, ticks),
+        "load_average_before": list(load_before),
+        "load_average_after": list(os.getloadavg()),
+    }
 
 
 def latency(n: int, rate: float, duration: float, codec: str, spin_us: float = 0.0) -> dict:
@@ -370,7 +470,10 @@ def main() -> None:
         "--skip",
         nargs="*",
         default=[],
-        choices=("tick", "receivers", "session", "latency", "backpressure"),
+        choices=("tick", "receivers", "session", "latency", "backpressure", "budget"),
+    )
+    parser.add_argument(
+        "--budget-duration", type=float, default=60.0, help="seconds of each budget run"
     )
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = parser.parse_args()
@@ -399,6 +502,8 @@ def main() -> None:
         results["backpressure"] = backpressure(
             min(args.entities), args.rate, duration / 2, args.physics
         )
+    if "budget" not in args.skip:
+        results["budget"] = [budget(n, args.rate, args.budget_duration) for n in args.entities]
     results["load_average_1min_after"] = os.getloadavg()[0]
     if args.json:
         print(json.dumps(results, indent=2))
@@ -461,6 +566,18 @@ def main() -> None:
             f"send cost per manifest, {c['entities']} entities: to a listener that never reads "
             f"{c['never_reads']['mean_ms']:.3f} ms (p99 {c['never_reads']['p99_ms']:.3f}), to "
             f"nobody {c['nobody']['mean_ms']:.3f} ms (p99 {c['nobody']['p99_ms']:.3f})"
+        )
+    for b in results.get("budget", []):
+        ref = b["sleep_loop"]
+        print(
+            f"budget, {b['entities']} entities at {b['rate_hz']:.0f} Hz for {b['wall_s']:.0f} s "
+            f"(load average {b['load_average_before'][0]:.2f} before, "
+            f"{b['load_average_after'][0]:.2f} after): CPU per tick {100 * b['cpu_share']:.1f} % "
+            f"of the period (kernel {100 * b['kernel_cpu_share']:.1f} %, codec "
+            f"{100 * b['codec_cpu_share']:.1f} %; p99 {100 * b['cpu_share_p99']:.1f} %), late "
+            f"ticks {b['late_ticks']} of {b['ticks']} ({100 * b['late_share']:.2f} %, max "
+            f"{b['max_lateness_ms']:.1f} ms); a sleep loop alone: CPU {100 * ref['cpu_share']:.2f} "
+            f"%, late ticks {ref['late_ticks']} of {ref['ticks']}"
         )
     if "backpressure" in results:
         b = results["backpressure"]

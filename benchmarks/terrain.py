@@ -8,6 +8,15 @@ Runs, in one process on the same map (``high_relief``, seed 7):
   ``np.percentile``), as the paper describes (~200 ms there).
 
 Each prints the median and the minimum over interleaved runs, and the ratio to the reference.
+
+Then the soil layer's cost (issue 29, goal: <= 20 % on top of ``terrain analyze``), timed
+interleaved with the work ``terrain analyze DEM.tif`` does before writing files (read the
+GeoTIFF, analyze, summary) on the same map written as a 1000 x 1000 GeoTIFF:
+
+* soil (procedural): the temperate procedural layer, the soil-aware classes and the soil summary
+  (what ``--soil-climate temperate`` adds),
+* soil (class raster): a 250 x 250 class GeoTIFF read, aligned and classified (``--soil-file``).
+
 The process is pinned to one CPU. Usage: ``.venv/bin/python benchmarks/terrain.py [--repeat N]``.
 """
 
@@ -85,6 +94,104 @@ def main() -> None:
     # the same classes as the reference (up to float ties at the thresholds)
     _, ref_classes = analyze_reference(hm)
     print(f"class agreement with the reference: {100 * (a30.classes == ref_classes).mean():.4f} %")
+    _soil(hm, args.repeat)
+
+
+def _soil(hm, repeat: int) -> None:
+    """The soil layer's cost as a ratio on top of ``terrain analyze`` (same run, interleaved)."""
+    import tempfile
+    from pathlib import Path
+
+    import rasterio
+
+    from mjtestbed.terrain.analysis import analyze
+    from mjtestbed.terrain.io import read_heightmap, write_heightmap
+    from mjtestbed.terrain.soil import analyze_soil, build_soil, load_soil_table, soil_rng
+    from mjtestbed.terrain.soil.nrmm import tracked_vehicle_figures
+    from mjtestbed.terrain.soil.raster import grid_transform
+
+    table, vehicle = load_soil_table(), tracked_vehicle_figures()
+    with tempfile.TemporaryDirectory() as tmp:
+        dem_path = write_heightmap(
+            hm.__class__.from_array(hm.elevation_m, 1.0, crs="EPSG:32633"), Path(tmp) / "dem.tif"
+        )
+        dem = read_heightmap(dem_path)
+        t = grid_transform(dem)
+        procedural_codes = build_soil(dem, "temperate", table=table, rng=soil_rng(7))
+        coarse = np.ascontiguousarray(procedural_codes.type_code[::4, ::4])
+        soil_path = Path(tmp) / "soil.tif"
+        profile = {"driver": "GTiff", "width": coarse.shape[1], "height": coarse.shape[0]}
+        profile |= {"count": 1, "dtype": "uint8", "crs": dem.crs}
+        profile["transform"] = rasterio.Affine(4 * t.a, 0.0, t.c, 0.0, 4 * t.e, t.f)
+        with rasterio.open(soil_path, "w", **profile) as dst:
+            dst.write(coarse, 1)
+
+        def command():
+            analyze(read_heightmap(dem_path)).summary()
+
+        def procedural():
+            layer = build_soil(dem, "temperate", table=table, rng=soil_rng(7))
+            analyze_soil(base, layer, vehicle).soil.summary()
+
+        def from_raster():
+            layer = build_soil(dem, "temperate", soil_file=soil_path, table=table)
+            analyze_soil(base, layer, vehicle).soil.summary()
+
+        base = analyze(dem)
+        fns = {
+            "terrain analyze DEM.tif": command,
+            "analyze() kernel alone": lambda: analyze(dem),
+            "soil (procedural)": procedural,
+            "soil (class raster)": from_raster,
+        }
+        res = _time_interleaved(fns, repeat)
+    cmd = res["terrain analyze DEM.tif"][0]
+    kern = res["analyze() kernel alone"][0]
+    print(f"soil layer, {dem.shape[0]} x {dem.shape[1]} (GeoTIFF DEM), one core")
+    print(f"{'variant':28s} {'median ms':>10s} {'min ms':>8s} {'/command':>9s} {'/kernel':>8s}")
+    for name, (med, best) in res.items():
+        print(f"{name:28s} {med:10.2f} {best:8.2f} {med / cmd:8.1%} {med / kern:7.1f}x")
+    worst = max(res["soil (procedural)"][0], res["soil (class raster)"][0]) / cmd
+    print(
+        f"target: soil <= 20 % on top of terrain analyze (in-process work): "
+        f"{'MET' if worst <= 0.2 else 'NOT MET'} ({worst:.1%} at worst)"
+    )
+    _soil_cli(hm, max(3, repeat // 5))
+
+
+def _soil_cli(hm, repeat: int) -> None:
+    """The same ratio as a user meets it: ``mjtestbed terrain analyze DEM.tif --json`` wall time
+    with and without ``--soil-climate temperate`` (whole processes, interleaved)."""
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    from mjtestbed.terrain.io import write_heightmap
+
+    with tempfile.TemporaryDirectory() as tmp:
+        dem = write_heightmap(
+            hm.__class__.from_array(hm.elevation_m, 1.0, crs="EPSG:32633"), Path(tmp) / "dem.tif"
+        )
+        base = [sys.executable, "-m", "mjtestbed", "terrain", "analyze", str(dem), "--json"]
+
+        def run(extra):
+            return lambda: subprocess.run(base + extra, check=True, capture_output=True)
+
+        res = _time_interleaved(
+            {"terrain analyze": run([]), "+ --soil-climate temperate": run(
+                ["--soil-climate", "temperate"])},
+            repeat,
+        )  # fmt: skip
+    plain = res["terrain analyze"][0]
+    soil = res["+ --soil-climate temperate"][0]
+    print(
+        f"the command, whole process ({repeat} runs each): {plain:.0f} ms, with soil {soil:.0f} ms"
+    )
+    print(
+        f"target: soil <= 20 % on top of the terrain analyze command: "
+        f"{'MET' if soil / plain - 1 <= 0.2 else 'NOT MET'} (+{soil / plain - 1:.1%})"
+    )
 
 
 if __name__ == "__main__":

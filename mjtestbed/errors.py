@@ -15,7 +15,7 @@ class TestbedError(Exception):
     """Base class of every error mjtestbed raises on purpose."""
 
     __test__ = False  # not a pytest test class, despite the name
-    exit_code = 2  # the command's exit status (mjtestbed.resources.EXIT_CODES)
+    exit_code = 2  # the command's exit status (mjtestbed.runtime.resources.EXIT_CODES)
 
 
 class ConfigError(TestbedError):
@@ -42,7 +42,8 @@ class ResourceError(TestbedError):
     """The machine refused a resource: disk space, file descriptors, a port, a writable folder.
 
     Attributes:
-        exit_code: the command's exit status for this fault (see :mod:`mjtestbed.resources`).
+        exit_code: the command's exit status for this fault (see
+            :mod:`mjtestbed.runtime.resources`).
     """
 
     def __init__(self, message: str, exit_code: int) -> None:
@@ -53,7 +54,7 @@ class ResourceError(TestbedError):
 class WorkerError(TestbedError):
     """A worker process of a sweep died (killed, or crashed) before its episode finished."""
 
-    exit_code = 70  # EX_SOFTWARE (mjtestbed.resources.EXIT_WORKER_DIED)
+    exit_code = 70  # EX_SOFTWARE (mjtestbed.runtime.resources.EXIT_WORKER_DIED)
 
 
 def format_validation_error(

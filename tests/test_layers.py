@@ -22,24 +22,26 @@ from pathlib import Path
 
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
     # leaves: import nothing from mjtestbed
-    ("foundation", ("__init__", "errors", "enums", "paths", "procs")),
-    # process and resource helpers over the leaves, TOML in and out, paced collection
-    ("utilities", ("resources", "forkserver_guard", "tomlio", "slack_gc")),
-    # the wire contract: the ICD's pydantic models (manifest, commands, events)
+    ("foundation", ("__init__", "errors", "enums", "paths")),
+    # child processes and resources, paced collection, TOML in and out
+    ("utilities", ("runtime",)),
+    # the wire contract: the ICD's pydantic models (manifest, commands, events) and their codec
     ("contract", ("icd",)),
-    # the models every subsystem builds on: terrain, the logistics state (supplies, energy),
-    # the fast codec of the ICD
-    ("models", ("terrain", "logistics", "icd_fast")),
+    # the models every subsystem builds on: terrain, the logistics state (supplies, energy)
+    ("models", ("terrain", "logistics")),
     # subsystems over terrain and logistics: MuJoCo physics and the vehicle, line of sight,
     # UDP/DIS/event transport, the systems under test and their protocol, rerun recording
     # (and the viewer launcher of those recordings)
-    ("subsystems", ("physics", "sensing", "transport", "sut", "recording", "viewer")),
-    # batched (GPU) physics: a physics engine the kernel may choose
-    ("batch physics", ("batch",)),
-    # the kernel ticks the subsystems; bridge collects the ICD and SUT-wire schemas
-    ("kernel", ("kernel", "bridge")),
+    ("subsystems", ("physics", "sensing", "transport", "sut", "recording")),
+    # a world's vehicles (fleets, their spawn and mission rules) and resupply as physics
+    ("fleet", ("fleet",)),
+    # the kernel ticks the subsystems
+    ("kernel", ("kernel",)),
     # consumers of the kernel: the 2-D twin, the gymnasium env, the experiments
     ("consumers", ("twin", "envs", "experiments")),
+    # ROS 2 output: bags of recordings (read back with the twin's sources) and the core of the
+    # live bridge (a lockstep SUT)
+    ("ros2", ("ros2",)),
     # campaigns search over experiments' episodes
     ("campaigns", ("campaigns",)),
     # the mjtestbed command line: one module per area, each registering its commands

@@ -5,7 +5,7 @@ from __future__ import annotations
 import gc
 import weakref
 
-from mjtestbed.slack_gc import SlackCollector
+from mjtestbed.runtime.slack_gc import SlackCollector
 
 
 class _Cycle:

@@ -4,11 +4,13 @@
   ``experiments/results/README.md``, ``README.md``), so the site shows those files, not copies.
 - ``<!-- cli-reference -->`` becomes the reference of every ``mjtestbed`` command, generated from
   the Typer app (its help texts, arguments, options and defaults).
+- ``<!-- exit-codes -->`` becomes the table of the command's exit statuses,
+  ``mjtestbed.runtime.resources.EXIT_CODES``.
 - ``<!-- layers -->`` becomes the table of import layers that ``tests/test_layers.py`` enforces
   (its ``LAYERS`` list and comments), each group linked to its folder or module.
 - ``<!-- icd-schemas -->`` becomes one section per JSON Schema in ``bridge/schemas/`` with the
   matching example from ``bridge/examples/``.
-- The docs-test words of a fence's info string (``norun``, ``file=NAME``; see
+- The docs-test words of a fence's info string (``norun``, ``output``, ``file=NAME``; see
   ``tests/docs/test_docs_examples.py``) are dropped for rendering; ``file=NAME`` becomes the
   block's title.
 - Relative links that leave ``docs/`` are rewritten: to the page that shows that file (the ICD,
@@ -96,7 +98,7 @@ def rewrite_links(text: str, origin: str, page_uri: str) -> str:
 def _fence_info(m: re.Match) -> str:
     words = m["rest"].split()
     title = next((w[5:] for w in words if w.startswith("file=")), None)
-    kept = [w for w in words if w != "norun" and not w.startswith("file=")]
+    kept = [w for w in words if w not in ("norun", "output") and not w.startswith("file=")]
     if title:
         kept.append(f'title="{title}"')
     return f"{m['lead']}{m['lang']}{' ' + ' '.join(kept) if kept else ''}"
@@ -118,6 +120,8 @@ def expand(markdown: str, src_uri: str) -> str:
     text = "".join(out)
     if "<!-- cli-reference -->" in text:
         text = text.replace("<!-- cli-reference -->", cli_reference())
+    if "<!-- exit-codes -->" in text:
+        text = text.replace("<!-- exit-codes -->", exit_codes_table())
     if "<!-- layers -->" in text:
         text = text.replace("<!-- layers -->", layers_table())
     if "<!-- icd-schemas -->" in text:
@@ -194,6 +198,14 @@ def cli_reference() -> str:
     root = typer.main.get_command(app)
     ctx = root.context_class(root, info_name="mjtestbed")
     return "\n".join(_command_md(root, ["mjtestbed"], ctx, 2))
+
+
+def exit_codes_table() -> str:
+    """Markdown table of every exit status of ``mjtestbed`` (``resources.EXIT_CODES``)."""
+    from mjtestbed.runtime.resources import EXIT_CODES
+
+    rows = [f"| {code} | {_cell(meaning)} |" for code, meaning in sorted(EXIT_CODES.items())]
+    return "\n".join(["| status | meaning |", "|---|---|", *rows])
 
 
 # -- import layers from tests/test_layers.py ----------------------------------------------------

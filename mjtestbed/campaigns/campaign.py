@@ -24,9 +24,12 @@ from mjtestbed.errors import ConfigError
 from mjtestbed.experiments.report.common import git_commit, versions
 from mjtestbed.experiments.runner import (
     EPISODES_FILE,
+    ERROR,
     EpisodeStore,
     Task,
     corrupt_lines,
+    error_rows,
+    is_error,
     run_tasks,
     task_seed,
     write_jsonl_atomic,
@@ -139,8 +142,13 @@ class Campaign:
         backend: str = "local",
         ray_address: str | None = None,
         progress: bool = True,
+        retry_errors: bool = False,
     ) -> dict[str, Any]:
         """Evaluate the budget, write every output, return the summary.
+
+        A case whose episode raises is an ERROR row: the method is told NaN robustness (it
+        excludes the point from its estimate and its adaptation), the summary counts it in
+        ``errors``, and ``retry_errors`` reruns it on ``resume``.
 
         Raises:
             ConfigError: ``out_dir`` holds a campaign and ``resume`` is False, or a stored case
@@ -170,10 +178,13 @@ class Campaign:
                 ray_address=ray_address,
                 progress=progress and design,
                 description=f"campaign {self.space.name} ({self.method.name})",
+                retry_errors=retry_errors,
             )
             for (t, ov), r in zip(pairs, results, strict=True):
                 self.cases.append({"task": t, "overrides": ov, "result": r})
-            return np.array([r["robustness"] for r in results], dtype=float)
+            return np.array(
+                [math.nan if is_error(r) else r["robustness"] for r in results], dtype=float
+            )
 
         with bar:
             search(self.method, evaluate, on_batch=lambda m: bar.update(m.evaluated))
@@ -187,6 +198,9 @@ class Campaign:
         rows = []
         for i, c in enumerate(self.cases):
             t, r = c["task"], c["result"]
+            if is_error(r):
+                rows.append(_error_row(i, t, r, h.stage[i], h.log_weight[i]))
+                continue
             rows.append(
                 {
                     "index": i,
@@ -211,7 +225,10 @@ class Campaign:
         return rows
 
     def summary(self, rows: list[dict[str, Any]]) -> dict[str, Any]:
-        """The campaign summary (``--json`` prints it)."""
+        """The campaign summary (``--json`` prints it); ERROR rows are counted in ``errors``
+        and excluded from every other figure."""
+        errors = error_rows([c["task"] for c in self.cases], [c["result"] for c in self.cases])
+        rows = [r for r in rows if r["outcome"] != ERROR]
         rob = np.array([r["robustness"] for r in rows], dtype=float)
         est = self.method.estimate()
         modes: dict[str, int] = {}
@@ -221,6 +238,7 @@ class Campaign:
         first = first_violation(rob)
         return {
             "evaluations": len(rows),
+            "errors": len(errors),
             "violations": int(np.sum(rob < 0)),
             "min_robustness": _finite_or_none(float(rob.min())) if rob.size else None,
             "p_violation": est.to_dict(),
@@ -231,7 +249,9 @@ class Campaign:
             "budget": self.settings.budget,
             "requirements": self.requirements,
             "modes": dict(sorted(modes.items(), key=lambda kv: (-kv[1], kv[0]))),
+            "sut_faults": sum(r["outcome"] == "SUT_FAULT" for r in rows),
             "out": str(self.out_dir),
+            "error_rows": errors,
         }
 
     def write(self) -> dict[str, Any]:
@@ -264,6 +284,8 @@ class Campaign:
             )  # fmt: skip
         write_jsonl_atomic(cases, rows)
         for row, c in zip(rows, self.cases, strict=True):
+            if row["outcome"] == ERROR:
+                continue  # nothing was measured; errors.log holds its traceback
             info = {
                 "index": row["index"],
                 "seed": row["seed"],
@@ -283,13 +305,37 @@ class Campaign:
                 row["params"],
                 c["overrides"],
                 c["task"].params,
+                {p.name: p.key for p in self.space.parameters},
             )
         summary = self.summary(rows)
         extra = getattr(self.method, "levels", None)
         summary_file = {**summary, "levels": extra} if extra is not None else summary
         (self.out_dir / SUMMARY_FILE).write_text(json.dumps(summary_file, indent=2) + "\n")
-        write_report(self.out_dir, self.space, summary, rows)
+        write_report(self.out_dir, self.space, summary, [r for r in rows if r["outcome"] != ERROR])
         return summary
+
+
+def _error_row(i: int, t: Task, r: dict[str, Any], stage: int, lw: float) -> dict[str, Any]:
+    """The ``cases.jsonl`` row of a case whose episode raised (no measurement, no case file)."""
+    return {
+        "index": i,
+        "key": t.key,
+        "seed": t.seed,
+        "params": t.params["params"],
+        "u": t.params["u"],
+        "robustness": None,
+        "requirements": None,
+        "outcome": ERROR,
+        "reason": r["error"],
+        "violated": None,
+        "clause": None,
+        "mode": None,
+        "ticks": None,
+        "stage": stage,
+        "log_weight": lw,
+        "signals_digest": None,
+        "case_file": None,
+    }
 
 
 def _finite_or_none(x: float) -> float | None:

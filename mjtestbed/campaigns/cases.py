@@ -4,6 +4,12 @@ A case holds the resolved episode config, the seed, the requirements and what th
 measured (robustness, outcome, signal digest). :func:`replay_case` runs it again through the
 campaign's task function and compares: the same (config, seed) gives byte-identical signals,
 so the robustness must match to the last bit.
+
+The replay runs from the case's parameters: ``[overrides]`` is applied to the resolved episode
+(a no-op for an untouched file), so an edited override is replayed and every changed field is
+listed, and the replay is then never "identical". ``[params]`` only reports the values; a case
+whose ``[params]`` no longer match its ``[overrides]`` (through ``[param_keys]``) is refused with
+the parameter named.
 """
 
 from __future__ import annotations
@@ -19,7 +25,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from mjtestbed.campaigns.space import Requirement
 from mjtestbed.errors import ConfigError
-from mjtestbed.tomlio import toml_key, toml_value
+from mjtestbed.runtime.tomlio import toml_key, toml_value
 
 HEADER = "# mjtestbed campaign case; replay: mjtestbed episode run --case {path} --record OUT.rrd\n"
 
@@ -59,6 +65,9 @@ class CaseFile(BaseModel):
     requirements: tuple[Requirement, ...] = Field(min_length=1)
     episode: dict[str, Any] = Field(description="Resolved episode config.")
     sut_link: dict[str, Any] | None = Field(None, description="External SUT link, if any.")
+    param_keys: dict[str, str] | None = Field(
+        None, description="The episode-config key each parameter sets (absent in older cases)."
+    )
 
     def task_params(self) -> dict[str, Any]:
         """The params of the campaign's task function for this case."""
@@ -79,11 +88,15 @@ def write_case(
     params: Mapping[str, Any],
     overrides: Mapping[str, Any],
     task_params: Mapping[str, Any],
+    param_keys: Mapping[str, str] | None = None,
 ) -> None:
-    """Write one case file (``info``: the :class:`CaseInfo` fields)."""
+    """Write one case file (``info``: the :class:`CaseInfo` fields; ``param_keys``: the
+    dotted key each parameter sets)."""
     CaseInfo.model_validate(dict(info))
     text = HEADER.format(path=path.as_posix())
     text += _table("case", info) + "\n" + _table("params", params) + "\n"
+    if param_keys:
+        text += _table("param_keys", param_keys) + "\n"
     text += _table("overrides", overrides) + "\n"
     for r in task_params["requirements"]:
         text += (
@@ -119,11 +132,23 @@ def load_case(path: str | Path) -> CaseFile:
     except json.JSONDecodeError as exc:
         raise ConfigError(f"case file {p}: episode_json.config is not valid JSON: {exc}") from None
     try:
-        return CaseFile.model_validate(data)
+        case = CaseFile.model_validate(data)
     except ValidationError as exc:
         from mjtestbed.icd import format_validation_error
 
         raise ConfigError(f"case file {p}: {format_validation_error(exc)}") from None
+    for name, key in (case.param_keys or {}).items():
+        have, want = case.params.get(name, _MISSING), case.overrides.get(key, _MISSING)
+        if have != want:
+            raise ConfigError(
+                f"case file {p}: [params] {name}={have!r} does not match [overrides] "
+                f"{key!r}={want!r}; edit [overrides] to replay other parameters (the replay "
+                "applies them), and keep [params] equal"
+            )
+    return case
+
+
+_MISSING = "<missing>"
 
 
 def replay_case(path: str | Path, *, record: str | Path | None = None) -> dict[str, Any]:
@@ -133,11 +158,18 @@ def replay_case(path: str | Path, *, record: str | Path | None = None) -> dict[s
         The task result plus ``"replay": {"identical", "differences", "expected"}``.
     """
     from mjtestbed.campaigns.evaluate import run_case
+    from mjtestbed.campaigns.space import episode_dict
+    from mjtestbed.experiments.fingerprint import differences
 
     case = load_case(path)
-    result = run_case(case.task_params(), case.case.seed, record=record)
+    params = case.task_params()
+    params["episode"] = episode_dict(case.episode, case.overrides)
+    # Both sides through today's model: a field added since the case was written (its
+    # default on both) is not an edit.
+    edited = differences(episode_dict(case.episode, {}), params["episode"])
+    result = run_case(params, case.case.seed, record=record)
     expected = case.case
-    diffs = []
+    diffs = [f"edited: episode.{d}" for d in edited]
     for name in ("robustness", "outcome", "signals_digest"):
         want, got = getattr(expected, name), result[name]
         same = want == got or (
@@ -151,6 +183,7 @@ def replay_case(path: str | Path, *, record: str | Path | None = None) -> dict[s
     result["replay"] = {
         "identical": not diffs,
         "differences": diffs,
+        "edited": edited,
         "expected": expected.model_dump(mode="json"),
     }
     return result
@@ -199,8 +232,23 @@ def replay_command(
         if record is not None:
             con.print(f"recording: {record}  (replay: mjtestbed replay {record})")
     if not rep["identical"]:
-        Console(stderr=True).print(
-            "[red]replay differs:[/] " + "; ".join(rep["differences"]) + " (same case, other "
-            "code? the campaign's campaign.json names the git commit that ran it)"
+        err = Console(stderr=True, soft_wrap=True)
+        if rep["edited"]:
+            err.print(
+                "[yellow]case edited:[/] [overrides] differ from the stored episode ("
+                + "; ".join(rep["edited"])
+                + "); replayed from the edited parameters, so it is not the campaign's case",
+                highlight=False,
+            )
+        measured = [d for d in rep["differences"] if not d.startswith("edited: ")]
+        why = (
+            ""
+            if rep["edited"]
+            else " (same case, other code? the campaign's campaign.json names the git commit "
+            "that ran it)"
+        )
+        err.print(
+            "[red]replay differs:[/] " + ("; ".join(measured) or "only by the edit") + why,
+            highlight=False,
         )
         raise typer.Exit(1)

@@ -18,7 +18,13 @@ distribution and ``P(violation) = P_uniform(robustness(u) < 0)``.
 * ``cross-entropy``: adaptive importance sampling in standard-normal space
   ``z = Φ⁻¹(u)`` with a diagonal Gaussian proposal raised level by level toward the violations
   (Rubinstein's multilevel CE); the estimate is the likelihood-ratio mean of a final sample
-  drawn from the frozen proposal, unbiased, with a normal 95 % CI.
+  drawn from the frozen proposal, unbiased, with a normal 95 % CI. When that final sample holds
+  no violation, there is no estimate: the estimator says so and reports the zero-hit (one-sided
+  95 %) upper bound of its draws from the nominal distribution (its first level), never an
+  interval of width 0.
+
+A robustness of NaN is a case whose episode raised (an ERROR row): every method leaves it out of
+its estimate and its adaptation.
 """
 
 from __future__ import annotations
@@ -50,6 +56,19 @@ ROBUSTNESS_CLIP = 1e6
 _Z = stats.norm.ppf(0.975)
 
 
+def zero_hit_upper(k: int, n: int, confidence: float = 0.95) -> float:
+    """One-sided Clopper-Pearson upper bound of a binomial share ``k / n`` (1 when n is 0).
+
+    With ``k = 0`` it is ``1 - (1 - confidence) ** (1 / n)``, about ``3 / n`` at 95 % (the rule
+    of three).
+    """
+    if n == 0:
+        return 1.0
+    if k >= n:
+        return 1.0
+    return float(stats.beta.ppf(confidence, k + 1, n - k))
+
+
 def wilson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
     """Wilson score interval of a binomial share ``k / n``."""
     if n == 0:
@@ -72,6 +91,8 @@ class Estimate:
     method: str
     samples: int = 0
     relative_error: float | None = None
+    warning: str | None = None
+    """Why the estimate is weaker than it looks (no violation seen, samples left out)."""
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict."""
@@ -82,6 +103,7 @@ class Estimate:
             "method": self.method,
             "samples": self.samples,
             "relative_error": self.relative_error,
+            "warning": self.warning,
         }
 
 
@@ -117,6 +139,23 @@ class Method:
         self.options = options
 
     option_names: tuple[str, ...] = ()
+
+    def _num(self, name: str, default: Any, kind: type = float) -> Any:
+        """Option ``name`` as a finite ``kind`` (int or float), ``default`` when not given.
+
+        Raises:
+            ConfigError: the value is not a (whole, for int) finite number.
+        """
+        v = self.options.get(name, default)
+        if v is None:
+            return None
+        ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+        if ok and kind is int and float(v) != int(v):
+            ok = False
+        if not ok:
+            rule = "a whole number" if kind is int else "a finite number"
+            raise ConfigError(f"method {self.name!r} option {name}={v!r} is not {rule}")
+        return kind(v)
 
     @property
     def evaluated(self) -> int:
@@ -155,12 +194,30 @@ class _Design(Method):
         raise NotImplementedError
 
     def estimate(self) -> Estimate:
-        r = np.array(self.history.robustness)
+        r = np.array(self.history.robustness, dtype=float)
+        errors = int(np.isnan(r).sum())
+        r = r[~np.isnan(r)]
         n, k = r.size, int(np.sum(r < 0))
         lo, hi = wilson(k, n)
         p = k / n if n else None
         rel = math.sqrt((1 - p) / (p * n)) if p else None
-        return Estimate(p, lo, hi, f"{self.name}: violation share, Wilson 95 % CI", n, rel)
+        notes = []
+        if n and k == 0:
+            notes.append(
+                f"no violation in {n} samples: P(violation) < {zero_hit_upper(0, n):.3g} "
+                "(one-sided 95 %, rule of three)"
+            )
+        if errors:
+            notes.append(f"{errors} ERROR case(s) left out")
+        return Estimate(
+            p,
+            lo,
+            hi,
+            f"{self.name}: violation share, Wilson 95 % CI",
+            n,
+            rel,
+            "; ".join(notes) or None,
+        )
 
 
 class RandomSearch(_Design):
@@ -213,7 +270,7 @@ class OptunaSearch(Method):
         import optuna
 
         optuna.logging.set_verbosity(optuna.logging.WARNING)
-        self.batch = int(options.get("batch", 8))
+        self.batch = self._num("batch", 8, int)
         if self.batch < 1:
             raise ConfigError(f"batch={self.batch} is below 1")
         s = int(seed) % (2**32)
@@ -229,21 +286,21 @@ class OptunaSearch(Method):
             if sampler == "tpe":
                 smp = optuna.samplers.TPESampler(
                     seed=s,
-                    n_startup_trials=int(options.get("startup", 10)),
+                    n_startup_trials=self._num("startup", 10, int),
                     multivariate=(
                         None if "multivariate" not in options else bool(options["multivariate"])
                     ),
                 )
             else:
-                sigma0 = options.get("sigma0")
-                if sigma0 is not None and not 0 < float(sigma0) <= 1:
+                sigma0 = self._num("sigma0", None, float)
+                if sigma0 is not None and not 0 < sigma0 <= 1:
                     raise ConfigError(f"sigma0={sigma0} is outside (0, 1]")
-                popsize = options.get("popsize")
-                if popsize is not None and int(popsize) < 2:
+                popsize = self._num("popsize", None, int)
+                if popsize is not None and popsize < 2:
                     raise ConfigError(f"popsize={popsize} is below 2")
                 smp = optuna.samplers.CmaEsSampler(
                     seed=s,
-                    n_startup_trials=int(options.get("startup", 1)),
+                    n_startup_trials=self._num("startup", 1, int),
                     sigma0=None if sigma0 is None else float(sigma0),
                     popsize=None if popsize is None else int(popsize),
                     warn_independent_sampling=False,
@@ -259,8 +316,13 @@ class OptunaSearch(Method):
         )
 
     def tell(self, u: np.ndarray, robustness: np.ndarray) -> None:
+        import optuna
+
         for t, r in zip(self._trials, robustness, strict=True):
-            self.study.tell(t, float(np.clip(r, -ROBUSTNESS_CLIP, ROBUSTNESS_CLIP)))
+            if math.isnan(r):  # an ERROR case: the trial failed, its point tells nothing
+                self.study.tell(t, state=optuna.trial.TrialState.FAIL)
+            else:
+                self.study.tell(t, float(np.clip(r, -ROBUSTNESS_CLIP, ROBUSTNESS_CLIP)))
         super().tell(u, robustness)
 
 
@@ -289,11 +351,11 @@ class LocalSearch(Method):
 
     def __init__(self, dims: int, budget: int, seed: int, **options: Any) -> None:
         super().__init__(dims, budget, seed, **options)
-        self.startup = int(options.get("startup", dims + 2))
-        self.batch = int(options.get("batch", 1))
-        self.radius = float(options.get("radius", 0.5))
-        self.overshoot = float(options.get("overshoot", 1.5))
-        self.min_radius = float(options.get("min_radius", 0.01))
+        self.startup = self._num("startup", dims + 2, int)
+        self.batch = self._num("batch", 1, int)
+        self.radius = self._num("radius", 0.5, float)
+        self.overshoot = self._num("overshoot", 1.5, float)
+        self.min_radius = self._num("min_radius", 0.01, float)
         for name, v, lo in (("startup", self.startup, 1), ("batch", self.batch, 1)):
             if v < lo:
                 raise ConfigError(f"{name}={v} is below {lo}")
@@ -310,8 +372,10 @@ class LocalSearch(Method):
     _TOP = np.nextafter(1.0, 0.0)
 
     def _best(self) -> int:
-        r = np.array(self.history.robustness[self.origin :])
-        return self.origin + int(np.argmin(r))
+        r = np.array(self.history.robustness[self.origin :], dtype=float)
+        if np.isnan(r).all():  # every point since the start raised: any of them will do
+            return self.origin
+        return self.origin + int(np.nanargmin(r))
 
     def ask(self, n_left: int) -> np.ndarray:
         if self._pending_start:
@@ -322,6 +386,7 @@ class LocalSearch(Method):
         b = self._best()
         ub, rb = u[b], r[b]
         pool = np.arange(self.origin, len(r))
+        pool = pool[~np.isnan(r[pool])]  # ERROR cases carry no robustness to fit
         near = pool[np.argsort(np.linalg.norm(u[pool] - ub, axis=1))][: 2 * self.dims + 1]
         x = np.column_stack([np.ones(near.size), u[near] - ub])
         coef, *_ = np.linalg.lstsq(x, r[near], rcond=None)
@@ -353,7 +418,9 @@ class LocalSearch(Method):
         if self._pending_start:
             self._pending_start = False
             return
-        if float(np.min(robustness)) < before:
+        finite = np.asarray(robustness, dtype=float)
+        finite = finite[~np.isnan(finite)]
+        if finite.size and (math.isnan(before) or float(finite.min()) < before):
             self.delta = min(2 * self.delta, 2.0)
         else:
             self.delta /= 2
@@ -392,13 +459,13 @@ class CrossEntropy(Method):
 
     def __init__(self, dims: int, budget: int, seed: int, **options: Any) -> None:
         super().__init__(dims, budget, seed, **options)
-        self.level_size = int(options.get("level_size", max(50, min(500, budget // 10))))
-        self.rho = float(options.get("quantile", 0.1))
-        self.adapt_share = float(options.get("adapt_share", 0.5))
-        self.alpha = float(options.get("smoothing", 0.8))
-        self.min_std = float(options.get("min_std", 0.05))
-        self.widen = float(options.get("widen", 1.2))
-        self.final_min_std = float(options.get("final_min_std", 0.8))
+        self.level_size = self._num("level_size", max(50, min(500, budget // 10)), int)
+        self.rho = self._num("quantile", 0.1, float)
+        self.adapt_share = self._num("adapt_share", 0.5, float)
+        self.alpha = self._num("smoothing", 0.8, float)
+        self.min_std = self._num("min_std", 0.05, float)
+        self.widen = self._num("widen", 1.2, float)
+        self.final_min_std = self._num("final_min_std", 0.8, float)
         if self.level_size < 2:
             raise ConfigError(f"level_size={self.level_size} is below 2")
         for name, v in (
@@ -440,7 +507,11 @@ class CrossEntropy(Method):
         self._record(u, robustness, stage=stage, log_weight=lw)
         if self.final:
             return
-        gamma = max(float(np.quantile(r, self.rho)), 0.0)
+        finite = r[~np.isnan(r)]  # NaN: an ERROR case, never an elite
+        if finite.size == 0:
+            self.level += 1
+            return
+        gamma = max(float(np.quantile(finite, self.rho)), 0.0)
         elite = r <= gamma if gamma > 0 else r < 0
         w = np.exp(lw - lw.max()) * elite
         self.levels.append(
@@ -488,23 +559,57 @@ class CrossEntropy(Method):
     def estimate(self) -> Estimate:
         h = self.history
         st = np.array(h.stage)
-        final = st == -1
-        if not final.any():
+        if not (st == -1).any():
             return Estimate(None, None, None, "cross-entropy: no final stage yet", self.evaluated)
-        r = np.array(h.robustness)[final]
+        r_all = np.array(h.robustness, dtype=float)
+        ok = ~np.isnan(r_all)  # ERROR cases are left out (as if never drawn)
+        final = (st == -1) & ok
+        r = r_all[final]
         w = np.exp(np.array(h.log_weight)[final]) * (r < 0)
         n = w.size
-        p = float(w.mean())
+        hits = int(np.count_nonzero(r < 0))
+        errors = int(np.count_nonzero(~ok))
+        p = float(w.mean()) if n else 0.0
         se = float(w.std(ddof=1) / math.sqrt(n)) if n > 1 else math.inf
-        rel = se / p if p > 0 else None
+        lo, hi = max(0.0, p - _Z * se), p + _Z * se
+        what = (
+            f"cross-entropy importance sampling, {len(self.levels)} level(s) + a final sample "
+            f"of {n}"
+        )
+        notes = [f"{errors} ERROR case(s) left out"] if errors else []
+        if hits == 0 or not hi > lo:
+            # No violation in the final sample: the likelihood-ratio mean is 0 with a standard
+            # error of 0, which says nothing. The only honest statement left is the zero-hit
+            # bound of the draws from the nominal distribution (the first level).
+            nominal = (st == 0) & ok
+            n0 = int(np.count_nonzero(nominal))
+            k0 = int(np.count_nonzero(r_all[nominal] < 0))
+            bound = zero_hit_upper(k0, n0)
+            seen = int(np.count_nonzero(r_all[ok] < 0))
+            notes.insert(
+                0,
+                f"cross-entropy found no violation in its final sample of {n} ({seen} in all "
+                f"{int(ok.sum())} evaluations): no estimate; P(violation) < {bound:.3g}, the "
+                f"one-sided 95 % bound of {k0} violation(s) in its {n0} draws from the nominal "
+                "distribution (a Monte Carlo run of the same budget bounds it tighter)",
+            )
+            return Estimate(
+                None,
+                0.0,
+                bound,
+                f"{what}; no violation reached: nominal-draw upper bound",
+                self.evaluated,
+                None,
+                "; ".join(notes),
+            )
         return Estimate(
             p,
-            max(0.0, p - _Z * se),
-            p + _Z * se,
-            f"cross-entropy importance sampling, {len(self.levels)} level(s) + a final sample "
-            f"of {n}; likelihood-ratio mean, normal 95 % CI",
+            lo,
+            hi,
+            f"{what}; likelihood-ratio mean, normal 95 % CI",
             self.evaluated,
-            rel,
+            se / p if p > 0 else None,
+            "; ".join(notes) or None,
         )
 
 

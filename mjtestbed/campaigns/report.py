@@ -197,13 +197,27 @@ def write_report(
         else "- violations: 0",
         f"- lowest robustness: {_fmt(summary['min_robustness'])}",
     ]
+    if summary.get("errors"):
+        keys = ", ".join(f"`{e['key']}`" for e in summary["error_rows"][:10])
+        lines.append(
+            f"- **{summary['errors']} case(s) raised (ERROR rows)**: {keys}; excluded from every "
+            "figure and estimate here, tracebacks in `errors.log`; `--resume --retry-errors` "
+            "reruns them"
+        )
     if p["estimate"] is not None:
         lines.append(
             f"- P(violation) = {p['estimate']:.4g}, 95 % CI [{p['ci_low']:.4g}, "
             f"{p['ci_high']:.4g}] ({p['method']})"
         )
+    elif p["ci_high"] is not None:
+        lines.append(
+            f"- P(violation): no estimate; 95 % bound [{p['ci_low']:.4g}, {p['ci_high']:.4g}] "
+            f"({p['method']})"
+        )
     else:
         lines.append(f"- P(violation): {p['method']}")
+    if p.get("warning"):
+        lines.append(f"- **warning**: {p['warning']}")
     lines += ["", "## Requirements", ""]
     lines.append(
         md_table(

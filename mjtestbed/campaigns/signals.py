@@ -15,7 +15,6 @@ import numpy as np
 
 from mjtestbed.enums import OperationalStatus, ThreatLevel
 
-LEAD_ID = "vehicle-0"  # the kernel's id of the SUT's vehicle (mjtestbed.kernel.kernel.LEAD_ID)
 GOAL_ID = "goal"  # the kernel's id of the goal marker in the manifest
 
 STATUS_CODES = {
@@ -65,13 +64,14 @@ class SignalRecorder:
     def __call__(self, rec: Any) -> None:
         """Record one ``TickRecord``."""
         m = rec.manifest
-        lead = rec.states[LEAD_ID]
+        lead_id = rec.lead_id  # the SUT's vehicle (a fleet's first unit)
+        lead = rec.states[lead_id]
         ents = {e.id: e for e in m.entities}
-        me, goal = ents[LEAD_ID], ents.get(GOAL_ID)
+        me, goal = ents[lead_id], ents.get(GOAL_ID)
         x, y = lead.position_m[0], lead.position_m[1]
         dist = math.hypot(goal.position_m[0] - x, goal.position_m[1] - y) if goal else math.nan
         for e in rec.services:
-            if e.entity_id != LEAD_ID or e.kind != "SERVICE":
+            if e.entity_id != lead_id or e.kind != "SERVICE":
                 continue
             self._counts["requests"] += 1
             out = _outcome(e)

@@ -16,12 +16,14 @@ from typing import Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
-from scipy import special
+from scipy import special, stats
 
 from mjtestbed.errors import ConfigError
 from mjtestbed.paths import data_dir
 
 _FROZEN = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+_RESOLVED_MASS = 1e-6
+"""Normal mass inside a truncated normal's bounds above which the plain inverse CDF is exact."""
 
 Value = float | int | str | bool
 
@@ -91,7 +93,39 @@ class Parameter(BaseModel):
             raise ValueError(f"empty range: low={self.low} is not below high={self.high}")
         if t == "int" and math.floor(hi) < math.ceil(lo):
             raise ValueError(f"range [{self.low}, {self.high}] holds no integer")
+        if d == "normal":
+            za, zb = (lo - self.mean) / self.std, (hi - self.mean) / self.std
+            probe = [float(stats.truncnorm.ppf(q, za, zb)) for q in (0.25, 0.5, 0.75)]
+            if not all(math.isfinite(z) and za <= z <= zb for z in probe) or probe[0] == probe[2]:
+                raise ValueError(
+                    f"normal(mean={self.mean:g}, std={self.std:g}) has no mass that double "
+                    f"precision can sample inside [{self.low}, {self.high}] (the bounds lie "
+                    f"{min(abs(za), abs(zb)):.3g} std from the mean): move the mean or widen std"
+                )
         return self
+
+    def _normal_ppf(self, u: float) -> float:
+        """The truncated normal's inverse CDF at ``u``.
+
+        Inverting the normal CDF between the bounds' CDF values is exact while the mass inside
+        the bounds is resolved in double precision (at least 1e-6: the results of every space so
+        far). Bounds far in one tail leave both CDF values at 0 or 1 (every sample would be a
+        bound), so there scipy's ``truncnorm``, which works in log space, inverts it.
+        """
+        lo = -math.inf if self.low is None else (self.low - self.mean) / self.std
+        hi = math.inf if self.high is None else (self.high - self.mean) / self.std
+        a, b = float(special.ndtr(lo)), float(special.ndtr(hi))
+        if b - a >= _RESOLVED_MASS:
+            z = float(special.ndtri(a + u * (b - a)))
+        else:
+            z = float(stats.truncnorm.ppf(u, lo, hi))
+        return float(
+            np.clip(
+                self.mean + self.std * z,
+                self.low if self.low is not None else -np.inf,
+                self.high if self.high is not None else np.inf,
+            )
+        )
 
     def extremes(self) -> tuple[Value, ...]:
         """The values at the ends of the range (every choice of a categorical)."""
@@ -115,17 +149,7 @@ class Parameter(BaseModel):
                 lo, hi = math.ceil(self.low), math.floor(self.high)
                 return int(min(lo + math.floor(u * (hi - lo + 1)), hi))
             return float(self.low + u * (self.high - self.low))
-        # truncated normal by inverting the normal CDF between the bounds' CDF values
-        a = 0.0 if self.low is None else float(special.ndtr((self.low - self.mean) / self.std))
-        b = 1.0 if self.high is None else float(special.ndtr((self.high - self.mean) / self.std))
-        z = float(special.ndtri(a + u * (b - a)))
-        x = float(
-            np.clip(
-                self.mean + self.std * z,
-                self.low if self.low is not None else -np.inf,
-                self.high if self.high is not None else np.inf,
-            )
-        )
+        x = self._normal_ppf(u)
         if self.type == "int":
             a = -math.inf if self.low is None else math.ceil(self.low)
             b = math.inf if self.high is None else math.floor(self.high)

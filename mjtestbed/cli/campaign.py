@@ -13,14 +13,21 @@ from rich.console import Console
 from mjtestbed.cli.options import (
     BBOX_CRS_HELP,
     BBOX_HELP,
+    RETRY_ERRORS_HELP,
     SUT_SPIN_US,
     TERRAIN_FILE_HELP,
+    FailOnFaultOption,
     SutCmdOption,
     SutConnectOption,
     SutDeadlineOption,
     SutEndpointOption,
     SutSpinOption,
+    SutStartOption,
     ao_terrain,
+    check_retry,
+    exit_if_errors,
+    exit_on_sut_faults,
+    hold_output_folder,
     parse_set,
     saved_on_interrupt,
     sut_link_of,
@@ -80,6 +87,7 @@ def run(
         str | None, typer.Option(help="Ray address (default $RAY_ADDRESS, else local).")
     ] = None,
     resume: Annotated[bool, typer.Option(help="Finish an interrupted campaign in --out.")] = False,
+    retry_errors: Annotated[bool, typer.Option("--retry-errors", help=RETRY_ERRORS_HELP)] = False,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the summary as one JSON object.")
     ] = False,
@@ -89,6 +97,8 @@ def run(
     sut_deadline: SutDeadlineOption = 1.0,
     sut_connect_timeout: SutConnectOption = 10.0,
     sut_spin_us: SutSpinOption = SUT_SPIN_US,
+    sut_start_timeout: SutStartOption = 30.0,
+    fail_on_fault: FailOnFaultOption = False,
     terrain_file: Annotated[
         Path | None, typer.Option("--terrain-file", help=TERRAIN_FILE_HELP)
     ] = None,
@@ -108,14 +118,16 @@ def run(
     if physics is not None and physics not in ("mujoco", "kinematic", "warp"):
         raise ConfigError(f"--physics={physics!r} is not one of mujoco, kinematic, warp")
     if device is not None:
-        from mjtestbed.batch.device import select_device
+        from mjtestbed.physics.warp_device import select_device
 
         select_device(device)
     if workers is not None and workers < 1:
         raise ConfigError(f"--workers={workers} is below 1")
+    check_retry(retry_errors, resume)
     link = sut_link_of(
-        sut_cmd, sut_endpoint, sut_deadline, sut_connect_timeout, sut_spin_us, sut=sut
-    )
+        sut_cmd, sut_endpoint, sut_deadline, sut_connect_timeout, sut_spin_us, sut=sut,
+        start_timeout_s=sut_start_timeout,
+    )  # fmt: skip
     ao = ao_terrain(terrain_file, bbox, bbox_crs)
     try:
         settings = CampaignSettings(
@@ -132,6 +144,7 @@ def run(
     except ValidationError as exc:
         raise ConfigError(f"campaign options: {format_validation_error(exc)}") from None
     out_dir = out if out is not None else Path("out") / "campaigns" / resolve_space_path(space).stem
+    hold_output_folder(out_dir, f"campaign {resolve_space_path(space).stem}")
     try:
         with saved_on_interrupt(out_dir, "episodes"):
             summary = _run_campaign(
@@ -140,6 +153,7 @@ def run(
                 settings,
                 out_dir,
                 resume=resume,
+                retry_errors=retry_errors,
                 workers=workers,
                 backend=backend,
                 ray_address=ray_address,
@@ -152,6 +166,8 @@ def run(
         ordered = {k: summary[k] for k in keys}
         ordered.update({k: v for k, v in summary.items() if k not in ordered})
         sys.stdout.write(json.dumps(ordered) + "\n")
+        exit_if_errors(summary["error_rows"], out_dir, "case")
+        exit_on_sut_faults(["SUT_FAULT"] * summary["sut_faults"], fail_on_fault)
         return
     p = summary["p_violation"]
     con = Console()
@@ -163,9 +179,15 @@ def run(
         con.print(
             f"P(violation) = {p['estimate']:.4g}  95% CI [{p['ci_low']:.4g}, {p['ci_high']:.4g}]"
         )
+    elif p["ci_high"] is not None:
+        con.print(f"P(violation): no estimate; below {p['ci_high']:.4g} (95 % upper bound)")
+    if p.get("warning"):
+        _err.print(f"[yellow]warning:[/] {p['warning']}", highlight=False)
     for mode, n in summary["modes"].items():
         con.print(f"  {n:5d}  {mode}")
     con.print(f"report: {out_dir / 'report.md'}")
+    exit_if_errors(summary["error_rows"], out_dir, "case")
+    exit_on_sut_faults(["SUT_FAULT"] * summary["sut_faults"], fail_on_fault)
 
 
 def _run_campaign(space: str, ao: dict | None, settings, out_dir: Path, **run_options):

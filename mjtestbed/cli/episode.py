@@ -12,19 +12,26 @@ import typer
 from mjtestbed.cli.options import (
     BBOX_CRS_HELP,
     BBOX_HELP,
+    DEPRECATED_BACKEND_HELP,
     SET_HELP,
     SUT_SPIN_US,
     TERRAIN_FILE_HELP,
+    FailOnFaultOption,
     SutCmdOption,
     SutConnectOption,
     SutDeadlineOption,
     SutEndpointOption,
     SutSpinOption,
+    SutStartOption,
     ao_terrain,
+    exit_on_sut_faults,
     parse_set,
+    physics_flag,
+    preset_help,
     sut_link_of,
 )
 from mjtestbed.errors import ConfigError
+from mjtestbed.runtime.resources import prepare_output
 
 app = typer.Typer(help="Run supply-run episodes.", no_args_is_help=True)
 
@@ -42,7 +49,9 @@ SUMMARY_KEYS = (
 """The keys the issue asks ``--json`` to print (it prints a few more after them)."""
 
 
-@app.command("run")
+@app.command(
+    "run", epilog="Example: mjtestbed episode run --seed 3 --physics kinematic --record out/ep.rrd"
+)
 def run(
     case: Annotated[
         Path | None,
@@ -53,7 +62,7 @@ def run(
         typer.Option(help="Episode TOML (default: the shipped experiments/supply_run.toml)."),
     ] = None,
     preset: Annotated[
-        str | None, typer.Option(help="Terrain preset, replacing the config's terrain.")
+        str | None, typer.Option(help=preset_help("A terrain preset replacing the config's map"))
     ] = None,
     terrain_file: Annotated[
         Path | None, typer.Option("--terrain-file", help=TERRAIN_FILE_HELP)
@@ -62,13 +71,17 @@ def run(
     bbox_crs: Annotated[str, typer.Option("--bbox-crs", help=BBOX_CRS_HELP)] = "lonlat",
     seed: Annotated[int, typer.Option(min=0, help="Episode seed.")] = 0,
     sut: Annotated[str | None, typer.Option(help="SUT: greedy, risk_aware or direct.")] = None,
+    physics: Annotated[
+        str | None,
+        typer.Option(help="Physics: mujoco, kinematic or warp (MuJoCo Warp) [default: config's]"),
+    ] = None,
     backend: Annotated[
-        str | None, typer.Option(help="Physics backend: mujoco, kinematic or warp (MuJoCo Warp).")
+        str | None, typer.Option("--backend", hidden=True, help=DEPRECATED_BACKEND_HELP)
     ] = None,
     device: Annotated[
         str | None,
         typer.Option(
-            help="Warp device for --backend warp: cpu or cuda (default: cuda if present)."
+            help="Warp device for --physics warp: cpu or cuda (default: cuda if present)."
         ),
     ] = None,
     record: Annotated[
@@ -85,24 +98,41 @@ def run(
         Path | None,
         typer.Option("--json-out", help="Also write the --json object to this file."),
     ] = None,
+    progress: Annotated[
+        bool | None,
+        typer.Option(
+            "--progress/--no-progress",
+            help="A progress line on stderr (tick, simulated time, fuel) every 2 s of a long "
+            "episode [default: on when stderr is a terminal]",
+            show_default=False,
+        ),
+    ] = None,
     sut_cmd: SutCmdOption = None,
     sut_endpoint: SutEndpointOption = None,
     sut_deadline: SutDeadlineOption = 1.0,
     sut_connect_timeout: SutConnectOption = 10.0,
     sut_spin_us: SutSpinOption = SUT_SPIN_US,
+    sut_start_timeout: SutStartOption = 30.0,
+    fail_on_fault: FailOnFaultOption = False,
 ) -> None:
     """Run one supply run: start on a corridor, reach key terrain, resupply on request."""
+    backend = physics_flag(physics, backend)
+    if record is not None:
+        prepare_output(record, flag="--record")
+    if json_out is not None:
+        prepare_output(json_out, flag="--json-out")
     if case is not None:  # the case file fixes config, seed, SUT and backend
         from mjtestbed.campaigns.cases import replay_command
 
-        given = {"config": config, "preset": preset, "seed": seed, "sut": sut, "backend": backend}
+        given = {"config": config, "preset": preset, "seed": seed, "sut": sut, "physics": backend}
         return replay_command(case, record=record, as_json=as_json, others={**given, "set": set_})
     from mjtestbed.kernel import load_config, run_episode
     from mjtestbed.sut.remote import close_worker_suts
 
     link = sut_link_of(
-        sut_cmd, sut_endpoint, sut_deadline, sut_connect_timeout, sut_spin_us, sut=sut
-    )
+        sut_cmd, sut_endpoint, sut_deadline, sut_connect_timeout, sut_spin_us, sut=sut,
+        start_timeout_s=sut_start_timeout,
+    )  # fmt: skip
     cfg = load_config(config)
     updates = parse_set(set_ or [])
     if preset is not None:
@@ -117,29 +147,100 @@ def run(
         updates["sut"] = sut
     if backend is not None:
         if backend not in ("mujoco", "kinematic", "warp"):
-            raise ConfigError(f"--backend {backend!r} must be mujoco, kinematic or warp")
+            raise ConfigError(f"--physics {backend!r} must be mujoco, kinematic or warp")
         updates["backend"] = backend
     if device is not None:
-        from mjtestbed.batch.device import select_device
+        from mjtestbed.physics.warp_device import select_device
 
         select_device(device)
     if updates:
         cfg = cfg.override(updates)
+    shown = TickProgress(cfg.mission.max_ticks, cfg.mission.control_rate_hz, enabled=progress)
     try:
-        summary = run_episode(cfg, seed, record=record, sut_link=link).to_dict()
+        summary = run_episode(cfg, seed, record=record, sut_link=link, on_tick=shown).to_dict()
+    except KeyboardInterrupt:
+        shown.close()
+        _interrupted(shown.tick, record)
     finally:
+        shown.close()
         close_worker_suts()
     ordered = {k: summary[k] for k in SUMMARY_KEYS}
     ordered.update({k: v for k, v in summary.items() if k not in ordered})
     if json_out is not None:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
         json_out.write_text(json.dumps(ordered) + "\n", encoding="utf-8")
     if as_json:
         sys.stdout.write(json.dumps(ordered) + "\n")
-        return
-    # Plain text, not rich: paths stay whole on narrow terminals and in logs.
-    text = human_summary(ordered, record=record, json_out=json_out, tank_l=cfg.logistics.tank_l)
-    sys.stdout.write(text + "\n")
+    else:  # plain text, not rich: paths stay whole on narrow terminals and in logs
+        text = human_summary(ordered, record=record, json_out=json_out, tank_l=cfg.logistics.tank_l)
+        sys.stdout.write(text + "\n")
+    exit_on_sut_faults([ordered["outcome"]], fail_on_fault)
+
+
+class TickProgress:
+    """The ``on_tick`` of a single episode: a progress line on stderr every ``every_s`` seconds.
+
+    On a terminal the line is rewritten in place and cleared at the end; elsewhere (a log, a
+    pipe) each update is a line of its own. Nothing is shown before ``every_s`` has passed, so
+    a short episode prints nothing.
+
+    Args:
+        max_ticks: the episode's tick limit (``mission.max_ticks``).
+        rate_hz: ticks a simulated second.
+        enabled: show it (None: when stderr is a terminal).
+        every_s: wall-clock seconds between updates.
+    """
+
+    def __init__(
+        self, max_ticks: int, rate_hz: float, *, enabled: bool | None, every_s: float = 2.0
+    ) -> None:
+        import time
+
+        self._clock = time.monotonic
+        self.max_ticks, self.rate_hz, self.every_s = max_ticks, rate_hz, every_s
+        self.tty = sys.stderr.isatty()
+        self.enabled = self.tty if enabled is None else enabled
+        self.tick = 0
+        self._t0 = self._clock()
+        self._next = self._t0 + every_s
+        self._drawn = False
+
+    def __call__(self, record: Any) -> None:
+        self.tick = record.tick
+        if not self.enabled or self._clock() < self._next:
+            return
+        self._next = self._clock() + self.every_s
+        fuel = next((e.fuel_pct for e in record.manifest.entities if e.id == "vehicle-0"), None)
+        line = (
+            f"episode: tick {self.tick}/{self.max_ticks} ({self.tick / self.rate_hz:.1f} s "
+            f"simulated, {self._clock() - self._t0:.0f} s wall)"
+            + (f", fuel {fuel:.1f} %" if fuel is not None else "")
+        )
+        sys.stderr.write(f"\r{line}\x1b[K" if self.tty else line + "\n")
+        sys.stderr.flush()
+        self._drawn = True
+
+    def close(self) -> None:
+        """Clear the terminal's progress line (once)."""
+        if self._drawn and self.tty:
+            sys.stderr.write("\r\x1b[K")
+            sys.stderr.flush()
+        self._drawn = False
+
+
+def _interrupted(tick: int, record: Path | None) -> None:
+    """Ctrl-C (or SIGTERM) during the episode: say where it stopped, then exit 130."""
+    from rich.console import Console
+
+    kept = (
+        f"; the recording {record} is kept and marked incomplete (it has no summary; "
+        f"`mjtestbed replay {record} --check` names its last tick)"
+        if record is not None
+        else ""
+    )
+    Console(stderr=True, soft_wrap=True).print(
+        f"[yellow]interrupted:[/] the episode stopped after tick {tick}{kept}", highlight=False
+    )
+    raise typer.Exit(130) from None
 
 
 def human_summary(
@@ -175,7 +276,7 @@ def human_summary(
         fuel = f"{amount(s['final_fuel_pct'])} left at the end"
     lines.append(
         f"  fuel:     {fuel} (burnt {amount(s['burn_total_pct'])}, "
-        f"refilled {amount(s['refill_total_pct'])})"
+        f"refilled {amount(s['refill_total_pct'])}: sums over the run, in % of a full tank)"
     )
     svc = s["service"]
     trials = svc["success"] + svc["denial"] + svc["latency"]
@@ -189,6 +290,12 @@ def human_summary(
     )
     if s.get("sut_fault"):
         lines.append(f"  SUT fault: {s['sut_fault']}")
+    if s.get("vehicles"):
+        lines[0] = f"Fleet mission {outcome}: {s['reason']} after {s['ticks']} ticks"
+        lines.append(
+            f"  vehicles: {len(s['vehicles'])} (the fuel, services and route above are the first's)"
+        )
+        lines.extend(_vehicle_line(v) for v in s["vehicles"])
     if record is not None:
         lines.append(f"  recording: {record}")
         lines.append(f"  open it:   mjtestbed replay {record}")
@@ -197,11 +304,20 @@ def human_summary(
     return "\n".join(lines)
 
 
+def _vehicle_line(v: dict) -> str:
+    """One fleet unit in a line: id, platform, outcome, distance and fuel."""
+    fuel = v["fuel_on_arrival_pct"] if v["fuel_on_arrival_pct"] is not None else v["final_fuel_pct"]
+    return (
+        f"    {v['id']:<12} {v['platform'] or '':<16} {v['outcome'] or 'running':<12} "
+        f"{v['distance_m']:6.0f} m  fuel {fuel:5.1f} %  {v['reason']}"
+    )
+
+
 def register(root: typer.Typer) -> None:
     """Attach ``episode``, ``replay`` and ``sil`` to the root app."""
     from mjtestbed.cli.replay import replay
     from mjtestbed.cli.sil import sil
 
     root.add_typer(app, name="episode")
-    root.command("replay")(replay)
+    root.command("replay", epilog="Example: mjtestbed replay out/ep.rrd --web")(replay)
     root.command("sil")(sil)

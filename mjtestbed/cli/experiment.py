@@ -14,14 +14,21 @@ from rich.console import Console
 from mjtestbed.cli.options import (
     BBOX_CRS_HELP,
     BBOX_HELP,
+    FAIL_ON_FAULT_HELP,
+    RETRY_ERRORS_HELP,
     SUT_CMD_HELP,
     SUT_CONNECT_HELP,
     SUT_DEADLINE_HELP,
     SUT_ENDPOINT_HELP,
     SUT_SPIN_HELP,
     SUT_SPIN_US,
+    SUT_START_HELP,
     TERRAIN_FILE_HELP,
     ao_terrain,
+    check_retry,
+    exit_if_errors,
+    exit_on_sut_faults,
+    hold_output_folder,
     saved_on_interrupt,
     sut_link_of,
 )
@@ -47,6 +54,7 @@ _DEVICE = typer.Option(
 )
 _OUT = typer.Option(None, "--out", help="Output folder (default out/experiments/<name>).")
 _RESUME = typer.Option(False, "--resume", help="Skip the episodes already finished in --out.")
+_RETRY = typer.Option(False, "--retry-errors", help=RETRY_ERRORS_HELP)
 _JSON = typer.Option(False, "--json", help="Print the results as one JSON object on stdout.")
 _PROGRESS = typer.Option(True, "--progress/--no-progress", help="Show a progress bar.")
 _SUT_CMD = typer.Option(None, "--sut-cmd", help=SUT_CMD_HELP)
@@ -54,6 +62,8 @@ _SUT_ENDPOINT = typer.Option(None, "--sut-endpoint", help=SUT_ENDPOINT_HELP)
 _SUT_DEADLINE = typer.Option(1.0, "--sut-deadline", help=SUT_DEADLINE_HELP)
 _SUT_CONNECT = typer.Option(10.0, "--sut-connect-timeout", help=SUT_CONNECT_HELP)
 _SUT_SPIN = typer.Option(SUT_SPIN_US, "--sut-spin-us", help=SUT_SPIN_HELP)
+_SUT_START = typer.Option(30.0, "--sut-start-timeout", help=SUT_START_HELP)
+_FAIL_ON_FAULT = typer.Option(False, "--fail-on-fault", help=FAIL_ON_FAULT_HELP)
 _TERRAIN_FILE = typer.Option(None, "--terrain-file", help=TERRAIN_FILE_HELP)
 _BBOX = typer.Option(None, "--bbox", help=BBOX_HELP)
 _BBOX_CRS = typer.Option("lonlat", "--bbox-crs", help=BBOX_CRS_HELP)
@@ -110,11 +120,14 @@ def _run(
     progress: bool,
     link: Any = None,
     ao: dict | None = None,
+    retry_errors: bool = False,
+    fail_on_fault: bool = False,
 ) -> None:
     from mjtestbed.experiments import a, b, report, sensitivity
     from mjtestbed.sut.remote import close_worker_suts
 
     _check(backend, physics)
+    check_retry(retry_errors, resume)
     if link is not None:
         if name == "a":
             raise ConfigError(
@@ -131,6 +144,7 @@ def _run(
             workers = 1
     cfg = _load(name, config, seed, runs, ao)
     out_dir = Path(out) if out is not None else Path("out") / "experiments" / name
+    hold_output_folder(out_dir, f"experiment {name}")
     kwargs: dict[str, Any] = {
         "out_dir": out_dir,
         "resume": resume,
@@ -138,6 +152,7 @@ def _run(
         "backend": backend,
         "ray_address": ray_address,
         "progress": progress,
+        "retry_errors": retry_errors,
     }
     t0 = time.perf_counter()
     sut_link = link.to_dict() if link is not None else None
@@ -166,12 +181,20 @@ def _run(
     )
     if as_json:
         sys.stdout.write(json.dumps(report.public(res), indent=2) + "\n")
-        return
-    failed = [c for c in res["checks"] if not c["passed"]]
-    _err.print(f"wrote {len(files)} files to {out_dir} in {wall:.1f} s")
-    sys.stdout.write((out_dir / "tables.md").read_text())
-    if failed:
-        _err.print(f"[yellow]{len(failed)} shape check(s) failed[/]; see tables.md")
+    else:
+        failed = [c for c in res["checks"] if c["passed"] is False]  # None: too few runs
+        _err.print(f"wrote {len(files)} files to {out_dir} in {wall:.1f} s")
+        sys.stdout.write((out_dir / "tables.md").read_text())
+        if failed:
+            _err.print(f"[yellow]{len(failed)} shape check(s) failed[/]; see tables.md")
+        unjudged = [c for c in res["checks"] if c["passed"] is None]
+        if unjudged:
+            _err.print(
+                f"{len(unjudged)} statistical check(s): not enough runs to judge (more --runs "
+                "judge them)"
+            )
+    exit_if_errors(res["errors"], out_dir)
+    exit_on_sut_faults((r["outcome"] for r in res.get("_episodes", ())), fail_on_fault)
 
 
 def _register_command(name: str, summary: str) -> None:
@@ -187,6 +210,7 @@ def _register_command(name: str, summary: str) -> None:
         physics: str | None = _PHYSICS,
         out: Path | None = _OUT,
         resume: bool = _RESUME,
+        retry_errors: bool = _RETRY,
         as_json: bool = _JSON,
         progress: bool = _PROGRESS,
         sut_cmd: str | None = _SUT_CMD,
@@ -194,24 +218,30 @@ def _register_command(name: str, summary: str) -> None:
         sut_deadline: float = _SUT_DEADLINE,
         sut_connect_timeout: float = _SUT_CONNECT,
         sut_spin_us: float = _SUT_SPIN,
+        sut_start_timeout: float = _SUT_START,
+        fail_on_fault: bool = _FAIL_ON_FAULT,
         terrain_file: Path | None = _TERRAIN_FILE,
         bbox: str | None = _BBOX,
         bbox_crs: str = _BBOX_CRS,
         device: str | None = _DEVICE,
     ) -> None:
         if device is not None:
-            from mjtestbed.batch.device import select_device
+            from mjtestbed.physics.warp_device import select_device
 
             select_device(device)
-        link = sut_link_of(sut_cmd, sut_endpoint, sut_deadline, sut_connect_timeout, sut_spin_us)
+        link = sut_link_of(
+            sut_cmd, sut_endpoint, sut_deadline, sut_connect_timeout, sut_spin_us,
+            start_timeout_s=sut_start_timeout,
+        )  # fmt: skip
         ao = ao_terrain(terrain_file, bbox, bbox_crs)
         _run(
             name, config, seed, runs, workers, backend, ray_address, physics, out, resume,
-            as_json, progress, link, ao,
+            as_json, progress, link, ao, retry_errors, fail_on_fault,
         )  # fmt: skip
 
     command.__doc__ = summary
-    app.command(name)(command)
+    example = f"mjtestbed experiment {name} --physics kinematic --runs 4 --out out/{name}"
+    app.command(name, epilog=f"Example: {example}")(command)
 
 
 _register_command(

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -20,6 +20,7 @@ from mjtestbed.icd import (
     parse_message,
     schema_text,
 )
+from mjtestbed.runtime.resources import prepare_output
 
 _CHECK_HELP = "Fail (exit 2) if the files are missing or differ from the models; write nothing."
 
@@ -47,7 +48,7 @@ def _write_or_check(files: dict[str, str], out_dir: Path, check: bool, command: 
             )
         typer.echo(f"{out_dir}: {len(files)} files match the models")
         return
-    out_dir.mkdir(parents=True, exist_ok=True)
+    prepare_output(out_dir, flag="OUT_DIR", folder=True)
     for name, text in files.items():
         (out_dir / name).write_text(text, encoding="utf-8")
     typer.echo(f"wrote {len(files)} files to {out_dir}")
@@ -71,7 +72,6 @@ def export(
     """Write one JSON Schema (draft 2020-12) per message type, generated from the models."""
     # Imported here: bridge pulls in the SUT wire and its planners (scipy, skimage), which every
     # other command would otherwise pay for at start-up.
-    from mjtestbed.bridge import bridge_schemas
 
     out_dir = _bridge("schemas") if out_dir is None else out_dir
     files = {name: schema_text(schema) for name, schema in bridge_schemas().items()}
@@ -198,3 +198,12 @@ def register(root: typer.Typer) -> None:
 
     root.add_typer(app, name="icd")
     root.command("listen")(listen)
+
+
+def bridge_schemas() -> dict[str, dict[str, Any]]:
+    """File name to JSON Schema of every message the testbed exchanges (``bridge/schemas``:
+    the ICD's datagrams and the lockstep SUT frames, one file each)."""
+    from mjtestbed.icd import json_schemas
+    from mjtestbed.sut.wire import lockstep_schemas
+
+    return {**json_schemas(), **lockstep_schemas()}

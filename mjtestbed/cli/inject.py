@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
@@ -42,6 +43,12 @@ def inject(
         False, "--dry-run", help="Print the events as JSON lines and exit; no socket."
     ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="Do not echo events to stdout."),
+    as_json: bool = typer.Option(
+        False,
+        "--json",
+        help="Print one JSON object on stdout instead of the event lines: the summary, or with "
+        "--dry-run the events.",
+    ),
 ) -> None:
     """Publish ENVIRONMENT_UPDATE / THREAT_VECTOR events on a ZeroMQ PUB socket.
 
@@ -76,6 +83,10 @@ def inject(
 
     events = generate_events(cfg)
     if dry_run:
+        if as_json:
+            objs = [json.loads(ev.to_json()) for ev in events]
+            typer.echo(json.dumps({"mode": cfg.resolved_mode, "events": objs}))
+            return
         for ev in events:
             typer.echo(ev.to_json())
         return
@@ -97,7 +108,7 @@ def inject(
             f"inject: publishing {len(events)} {cfg.resolved_mode} event(s), pace {cfg.pace}",
             err=True,
         )
-        echo = None if quiet else (lambda ev: typer.echo(ev.to_json()))
+        echo = None if quiet or as_json else (lambda ev: typer.echo(ev.to_json()))
         until = cfg.duration_s if cfg.pace == "realtime" else None
         try:
             n = inj.run(
@@ -112,3 +123,6 @@ def inject(
             typer.echo(f"inject: interrupted after {inj.published} event(s)", err=True)
             raise typer.Exit(130) from None
         typer.echo(f"inject: published {n} event(s)", err=True)
+    if as_json:
+        summary = {"endpoint": inj.endpoint, "mode": cfg.resolved_mode, "pace": cfg.pace}
+        typer.echo(json.dumps({**summary, "events": len(events), "published": n}))

@@ -1,7 +1,7 @@
 """``mjtestbed listen``: validate a ScenarioManifest stream on UDP and print a verdict.
 
 Fragmented manifests (ICD 1.1) are reassembled; by default the fast codec
-(:mod:`mjtestbed.icd_fast`) validates them, ``--codec pydantic`` uses the reference models.
+(:mod:`mjtestbed.icd.fast`) validates them, ``--codec pydantic`` uses the reference models.
 """
 
 from __future__ import annotations
@@ -18,10 +18,11 @@ from typing import Annotated, Any
 
 import typer
 
-from mjtestbed import icd_fast
 from mjtestbed.errors import ConfigError
 from mjtestbed.icd import DropReason, ScenarioManifest
-from mjtestbed.slack_gc import SlackCollector
+from mjtestbed.icd import fast as icd_fast
+from mjtestbed.runtime.resources import prepare_output
+from mjtestbed.runtime.slack_gc import SlackCollector
 from mjtestbed.transport.arrivals import ArrivalClock
 from mjtestbed.transport.udp import DEFAULT_HOST, MANIFEST_PORT, ManifestReceiver
 
@@ -175,6 +176,8 @@ def listen(
     """
     if codec not in ("fast", "pydantic"):
         raise ConfigError(f"--codec {codec!r} must be fast or pydantic")
+    if log_arrivals is not None:
+        prepare_output(log_arrivals, flag="--log-arrivals")
     rx = ManifestReceiver(host, port, fast=codec == "fast")
     arrivals = None if log_arrivals is None else open(log_arrivals, "w")
     bound_host, bound_port = rx.address

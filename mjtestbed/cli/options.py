@@ -17,6 +17,15 @@ from rich.console import Console
 
 from mjtestbed.errors import ConfigError
 
+
+def preset_help(what: str) -> str:
+    """Help of a ``--preset`` option: ``what`` it does, and the shipped presets by name."""
+    from mjtestbed.paths import data_dir
+
+    names = ", ".join(sorted(p.stem for p in data_dir("terrain").glob("*.toml")))
+    return f"{what}: {names} (terrain/*.toml), or a preset TOML's path."
+
+
 SET_HELP = (
     "Config override dotted.key=value, repeatable; the value is read as TOML "
     '(5, 0.4, true, inf, nan, "text", [1, 2]), else as JSON (null, Infinity), else as text.'
@@ -70,9 +79,17 @@ SUT_CONNECT_HELP = "Seconds to wait for an external SUT to connect."
 SUT_SPIN_US = 500.0
 """Default of ``--sut-spin-us`` (``SutLink.spin_s`` in µs)."""
 SUT_SPIN_HELP = (
-    "Microseconds each wait for an external SUT's command polls without sleeping before it "
-    "sleeps (0: sleep at once). Cuts the lockstep round trip of a fast SUT; costs a slow one at "
-    "most this much CPU a tick."
+    "Microseconds each wait for an external SUT's command may poll without sleeping before it "
+    "sleeps (0: sleep at once). Cuts the lockstep round trip of a fast SUT; adaptive: off while "
+    "the load average reaches the cores, and after spins that rarely caught the reply."
+)
+
+SUT_START_HELP = (
+    "Seconds an external SUT may take to plan after an episode_start, before it answers ready."
+)
+FAIL_ON_FAULT_HELP = (
+    "Exit with status 4 when an episode ended SUT_FAULT (after writing every output), so a CI "
+    "job fails without parsing the outcome."
 )
 
 SutCmdOption = Annotated[str | None, typer.Option("--sut-cmd", help=SUT_CMD_HELP)]
@@ -85,6 +102,10 @@ SutConnectOption = Annotated[float, typer.Option("--sut-connect-timeout", help=S
 """``--sut-connect-timeout`` as a Typer parameter type (default 10.0)."""
 SutSpinOption = Annotated[float, typer.Option("--sut-spin-us", help=SUT_SPIN_HELP)]
 """``--sut-spin-us`` as a Typer parameter type (default :data:`SUT_SPIN_US`)."""
+SutStartOption = Annotated[float, typer.Option("--sut-start-timeout", help=SUT_START_HELP)]
+"""``--sut-start-timeout`` as a Typer parameter type (default 30.0)."""
+FailOnFaultOption = Annotated[bool, typer.Option("--fail-on-fault", help=FAIL_ON_FAULT_HELP)]
+"""``--fail-on-fault`` as a Typer parameter type (default False)."""
 
 
 def sut_link_of(
@@ -95,6 +116,7 @@ def sut_link_of(
     spin_us: float = SUT_SPIN_US,
     *,
     sut: str | None = None,
+    start_timeout_s: float = 30.0,
 ) -> Any:
     """The :class:`~mjtestbed.sut.remote.SutLink` of the external-SUT flags (None without them).
 
@@ -117,8 +139,51 @@ def sut_link_of(
         endpoint=sut_endpoint,
         deadline_s=deadline_s,
         connect_timeout_s=connect_timeout_s,
+        start_timeout_s=start_timeout_s,
         spin_s=spin_us / 1e6,
     )
+
+
+DEPRECATED_BACKEND_HELP = "Deprecated spelling of --physics (removed in the next release)."
+
+
+def physics_flag(physics: str | None, backend: str | None) -> str | None:
+    """``--physics``, or the deprecated ``--backend`` that meant the same (with a warning line).
+
+    ``--backend`` names the executor (local, ray) on ``experiment`` and ``campaign``; where it
+    named the physics, ``--physics`` replaces it, and the old spelling works for one release.
+
+    Raises:
+        ConfigError: both given, with different values.
+    """
+    if backend is None:
+        return physics
+    if physics is not None and physics != backend:
+        raise ConfigError(f"--physics {physics} and --backend {backend} disagree: give --physics")
+    Console(stderr=True, soft_wrap=True).print(
+        f"warning: --backend is deprecated here (it names the physics): use --physics {backend}; "
+        "--backend will be removed in the next release",
+        highlight=False,
+        markup=False,
+    )
+    return backend
+
+
+def exit_on_sut_faults(outcomes: Iterable[str], fail_on_fault: bool) -> None:
+    """With ``--fail-on-fault``, exit 4 when any episode outcome is ``SUT_FAULT`` (one line why).
+
+    Raises:
+        typer.Exit: status :data:`~mjtestbed.runtime.resources.EXIT_SUT_FAULT`.
+    """
+    from mjtestbed.runtime.resources import EXIT_SUT_FAULT
+
+    faults = sum(o == "SUT_FAULT" for o in outcomes)
+    if fail_on_fault and faults:
+        Console(stderr=True, soft_wrap=True).print(
+            f"[bold red]error:[/] {faults} episode(s) ended SUT_FAULT (--fail-on-fault)",
+            highlight=False,
+        )
+        raise typer.Exit(EXIT_SUT_FAULT)
 
 
 TERRAIN_FILE_HELP = (
@@ -197,6 +262,33 @@ def positive_flag(value: float | None, flag: str) -> float | None:
     return value
 
 
+_HELD: dict[Path, contextlib.ExitStack] = {}
+"""The output folders this process holds, by resolved path (see :func:`hold_output_folder`)."""
+
+
+def hold_output_folder(folder: Path | str, holder: str, *, flag: str = "--out") -> Path:
+    """Lock ``folder`` for ``holder`` (``"experiment b"``) for the rest of this command.
+
+    A command is one process: the lock (:func:`mjtestbed.experiments.lock.output_folder`) goes
+    when the process ends, however it ends. A later command of the same process (a test's
+    ``CliRunner``) on the same folder takes it over.
+
+    Raises:
+        ResourceError: another run holds the folder, or it cannot be written.
+        ConfigError: it holds the output of another command.
+    """
+    from mjtestbed.experiments.lock import output_folder
+
+    key = Path(folder).resolve()
+    previous = _HELD.pop(key, None)
+    if previous is not None:
+        previous.close()
+    stack = contextlib.ExitStack()
+    path = stack.enter_context(output_folder(folder, holder, flag=flag))
+    _HELD[key] = stack
+    return path
+
+
 @contextlib.contextmanager
 def saved_on_interrupt(out_dir: Path | str, what: str) -> Iterator[None]:
     """Ctrl-C inside: say that the finished ``what`` are kept in ``out_dir`` and how to finish
@@ -209,3 +301,44 @@ def saved_on_interrupt(out_dir: Path | str, what: str) -> Iterator[None]:
             "run the same command with --resume to finish"
         )
         raise typer.Exit(130) from None
+
+
+RETRY_ERRORS_HELP = (
+    "With --resume: run the ERROR rows (episodes that raised) of the earlier run again; without "
+    "it they are kept as they are."
+)
+"""Help text of ``--retry-errors``."""
+
+
+def check_retry(retry_errors: bool, resume: bool) -> None:
+    """``--retry-errors`` reruns rows of a run being resumed, so it needs ``--resume``.
+
+    Raises:
+        ConfigError: ``--retry-errors`` without ``--resume``.
+    """
+    if retry_errors and not resume:
+        raise ConfigError("--retry-errors reruns the ERROR rows of an earlier run: add --resume")
+
+
+def exit_if_errors(
+    errors: list[dict[str, Any]], out_dir: Path | str, what: str = "episode"
+) -> None:
+    """End a sweep that finished with ERROR rows: one line naming them, exit status 3.
+
+    Args:
+        errors: the sweep's ERROR rows (``runner.error_rows``); nothing happens when empty.
+        out_dir: the run's folder (its ``errors.log`` holds the tracebacks).
+        what: the noun of a row (``episode``, ``case``, ``run``).
+    """
+    from mjtestbed.runtime.resources import EXIT_FINISHED_WITH_ERRORS
+
+    if not errors:
+        return
+    keys = ", ".join(e["key"] for e in errors[:3]) + (", ..." if len(errors) > 3 else "")
+    Console(stderr=True, soft_wrap=True).print(
+        f"[yellow]finished with errors:[/] {len(errors)} {what}(s) raised ({keys}); they are "
+        f"ERROR rows, excluded from the results; tracebacks in {Path(out_dir) / 'errors.log'}; "
+        "rerun them with --resume --retry-errors",
+        highlight=False,
+    )
+    raise typer.Exit(EXIT_FINISHED_WITH_ERRORS)

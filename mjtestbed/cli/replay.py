@@ -6,6 +6,7 @@ prints the URL to open, for a recording on a machine without a screen.
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
@@ -16,8 +17,8 @@ import typer
 from rich.console import Console
 
 from mjtestbed.errors import ConfigError, ResourceError
-from mjtestbed.procs import die_with_parent
-from mjtestbed.viewer import has_display, rerun_binary
+from mjtestbed.recording.viewer import has_display, rerun_binary
+from mjtestbed.runtime.procs import die_with_parent
 
 __all__ = ["GrpcPort", "ViewerBind", "WebPort", "has_display", "replay", "rerun_binary", "verify"]
 
@@ -81,7 +82,11 @@ def replay(
         Path, typer.Argument(help="A .rrd recording (mjtestbed episode run --record).")
     ],
     check: Annotated[
-        bool, typer.Option(help="Only verify the file and count its manifests; open no viewer.")
+        bool,
+        typer.Option(
+            help="Only verify the file and count its manifests; open no viewer. An incomplete "
+            "recording (an interrupted run) fails with exit 2."
+        ),
     ] = False,
     web: Annotated[
         bool,
@@ -92,6 +97,14 @@ def replay(
     viewer_bind: ViewerBind = "127.0.0.1",
     web_port: WebPort = 0,
     grpc_port: GrpcPort = 0,
+    as_json: Annotated[
+        bool,
+        typer.Option(
+            "--json",
+            help='Print {"path", "manifests", "last_tick", "complete"} as one JSON object on '
+            "stdout (not with --web, whose stdout is the URL).",
+        ),
+    ] = False,
 ) -> None:
     """Verify a recording and open it in the rerun viewer.
 
@@ -99,15 +112,33 @@ def replay(
     serve the web viewer instead and print its URL (it serves until Ctrl-C). With --check,
     only verify it (headless machines, CI).
     """
-    from mjtestbed.recording import read_manifests
+    from mjtestbed.recording.recorder import read_recording
 
+    if as_json and web:
+        raise ConfigError("--json and --web both use stdout (the URL): give one")
     verify(path)
     try:
-        n = len(read_manifests(path))
+        episode = read_recording(path)
     except (RuntimeError, OSError, ValueError) as exc:
         raise ConfigError(f"recording {path} cannot be read: {exc}") from exc
+    n = len(episode.manifests)
     err = Console(stderr=True, soft_wrap=True)
-    err.print(f"{path}: verified, {n} manifests on timeline 'tick'", highlight=False)
+    if as_json:
+        doc = {"path": str(path), "manifests": n, "last_tick": episode.last_tick}
+        sys.stdout.write(json.dumps({**doc, "complete": not n or episode.complete}) + "\n")
+        sys.stdout.flush()
+    if n and not episode.complete:
+        # Manifests but no summary: the run stopped before its end (Ctrl-C, a crash); its ticks
+        # are readable. (A recording of something else holds neither.)
+        incomplete = (
+            f"recording {path} is incomplete: ended at tick {episode.last_tick} "
+            f"({n} manifests, no episode summary: the run was interrupted)"
+        )
+        if check:
+            raise ConfigError(incomplete)
+        err.print(f"[yellow]warning:[/] {incomplete}", highlight=False)
+    else:
+        err.print(f"{path}: verified, {n} manifests on timeline 'tick'", highlight=False)
     if check:
         return
     if web:
@@ -141,7 +172,7 @@ def serve_web(path: Path, *, bind: str, web_port: int, grpc_port: int, err: Cons
 
     The server is this command's child and dies with it, however the command ends.
     """
-    from mjtestbed.viewer import start_web_viewer
+    from mjtestbed.recording.viewer import start_web_viewer
 
     viewer = start_web_viewer(path, bind=bind, web_port=web_port, grpc_port=grpc_port)
     try:

@@ -7,7 +7,9 @@ from pathlib import Path
 
 import typer
 
+from mjtestbed.cli.options import preset_help
 from mjtestbed.errors import ConfigError
+from mjtestbed.runtime.resources import prepare_output
 
 app = typer.Typer(help="MuJoCo scenes built from terrain.", no_args_is_help=True)
 
@@ -21,7 +23,9 @@ _OUT = typer.Option(..., "--out", help="Folder to write scene.xml and the height
 def export(
     source: Path | None = _SOURCE,
     out: Path = _OUT,
-    preset: str | None = typer.Option(None, "--preset", help="Generate this terrain preset."),
+    preset: str | None = typer.Option(
+        None, "--preset", help=preset_help("Generate this terrain preset")
+    ),
     seed: int = typer.Option(0, "--seed", min=0, help="Seed of the preset."),
     size: int | None = typer.Option(None, "--size", min=2, help="Preset grid size (posts a side)."),
     z_range: str | None = typer.Option(None, "--z-range", help="PNG range ZMIN,ZMAX in metres."),
@@ -58,6 +62,7 @@ def export(
         {"physics_cell_size_m": physics_cell},
         {"physics_cell_size_m": "--physics-cell"},
     )
+    prepare_output(out, flag="--out", folder=True)
     if source is not None:
         from mjtestbed.terrain.io import read_heightmap
 

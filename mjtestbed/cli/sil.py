@@ -15,7 +15,7 @@ from rich.table import Table
 from mjtestbed.cli.replay import GrpcPort, ViewerBind, WebPort
 
 if TYPE_CHECKING:
-    from mjtestbed.viewer import ViewerProcess
+    from mjtestbed.recording.viewer import ViewerProcess
 
 
 def sil(
@@ -167,13 +167,13 @@ def sil(
     # it is this command's child and dies with it.
     viewer = None
     if rerun == "web":
-        from mjtestbed.viewer import start_web_viewer
+        from mjtestbed.recording.viewer import start_web_viewer
 
         viewer = start_web_viewer(bind=viewer_bind, web_port=web_port, grpc_port=grpc_port)
         # on stderr: stdout carries the --json object alone
         Console(stderr=True, soft_wrap=True).print(f"web viewer: {viewer.web_url}", highlight=False)
     elif rerun == "native":
-        from mjtestbed.viewer import start_native_viewer
+        from mjtestbed.recording.viewer import start_native_viewer
 
         viewer = start_native_viewer(grpc_port=grpc_port)
     if viewer is not None:

@@ -8,7 +8,10 @@ from pathlib import Path
 
 import typer
 
+from mjtestbed.cli import soil_options as soil_opt
+from mjtestbed.cli.options import BBOX_CRS_HELP, preset_help
 from mjtestbed.errors import ConfigError
+from mjtestbed.runtime.resources import prepare_output
 
 app = typer.Typer(help="Generate, analyze and sample terrain.", no_args_is_help=True)
 
@@ -23,10 +26,18 @@ CLASS_COLOURS_RGB = {
 _SOURCE = typer.Argument(
     None, help="Heightmap file: .png (with sidecar or --z-range), .npy, .tif, .dt0/1/2, .hgt."
 )
-_PRESET = typer.Option(None, "--preset", help="Generate this preset instead of reading a file.")
+_PRESET = typer.Option(
+    None, "--preset", help=preset_help("Generate this preset instead of reading a file")
+)
 _SEED = typer.Option(0, "--seed", min=0, help="Seed of the preset (and of the sampler).")
 _SIZE = typer.Option(None, "--size", min=2, help="Preset grid size (posts per side).")
-_BBOX = typer.Option(None, "--bbox", help="Crop W,S,E,N in the source CRS (metres or degrees).")
+_BBOX = typer.Option(
+    None,
+    "--bbox",
+    help="Crop W,S,E,N: WGS-84 lon/lat degrees (as on episode run and experiment), or in the "
+    "map's own coordinates (a preset's or PNG's metres, a file's CRS) with --bbox-crs file.",
+)
+_BBOX_CRS = typer.Option("lonlat", "--bbox-crs", help=BBOX_CRS_HELP)
 _WINDOW = typer.Option(None, "--window", help="Pixel crop ROW0,COL0,ROWS,COLS.")
 _ZRANGE = typer.Option(None, "--z-range", help="PNG elevation range ZMIN,ZMAX in metres.")
 _CELL = typer.Option(None, "--cell-size", help="Cell size (m, > 0) of a PNG/npy without sidecar.")
@@ -72,6 +83,7 @@ def _load(
     z_range: str | None,
     cell_size: float | None,
     resample: float | None,
+    bbox_crs: str = "lonlat",
 ):
     """The heightmap named by SOURCE or --preset, cropped and resampled as asked."""
     from mjtestbed.cli.options import positive_flag
@@ -85,6 +97,8 @@ def _load(
     win = _floats(window, 4, "--window")
     win_i = tuple(int(v) for v in win) if win else None
     box = parse_bbox(bbox) if bbox else None
+    if box is not None:
+        box = _bbox_in_map_crs(box, bbox_crs, source, preset)
     if source is not None:
         return read_heightmap(
             source,
@@ -106,28 +120,73 @@ def _load(
     return hm
 
 
+def _bbox_in_map_crs(box, bbox_crs: str, source: Path | None, preset: str | None):
+    """``--bbox`` in the coordinates the map is read in (``--bbox-crs`` lonlat or file)."""
+    from mjtestbed.errors import TerrainError
+    from mjtestbed.terrain.ao import bbox_in_file_crs
+
+    if bbox_crs not in ("lonlat", "file"):
+        raise ConfigError(f"--bbox-crs={bbox_crs!r} is not one of lonlat, file")
+    crs = None
+    if source is not None and source.suffix.lower() not in (".png", ".npy"):
+        import rasterio
+        from rasterio.errors import RasterioError
+
+        try:
+            with rasterio.open(source) as src:
+                crs = src.crs
+        except RasterioError:
+            pass  # reading the map names what is wrong with the file
+    name = source.name if source is not None else f"preset {preset}"
+    try:
+        return bbox_in_file_crs(box, bbox_crs, crs, name, field="--bbox-crs")
+    except TerrainError as exc:
+        text = str(exc).replace("--bbox-crs='file'", "--bbox-crs file")
+        raise ConfigError(
+            text.replace("--bbox-crs='lonlat'", "--bbox (lon/lat: --bbox-crs lonlat)")
+        ) from None
+
+
 def _print_json(obj: object) -> None:
     sys.stdout.write(json.dumps(obj) + "\n")
     sys.stdout.flush()
 
 
 # generate ------------------------------------------------------------------------------------
-@app.command()
+@app.command(
+    epilog="Example: mjtestbed terrain generate --preset rolling --seed 7 --out out/map.tif"
+)
 def generate(
-    preset: str = typer.Option(..., "--preset", help="Preset name (terrain/*.toml) or TOML path."),
+    preset: str = typer.Option(..., "--preset", help=preset_help("The preset to generate")),
     out: Path = _GEN_OUT,
     seed: int = _SEED,
     size: int | None = _SIZE,
     bit_depth: int = typer.Option(16, "--bit-depth", help="PNG bit depth: 8 or 16."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object to stdout."),
 ) -> None:
     """Generate a preset heightmap and write it (PNG16 + JSON sidecar, GeoTIFF or npy)."""
     from mjtestbed.terrain.io import sidecar_path, write_heightmap
     from mjtestbed.terrain.presets import generate_preset
 
+    prepare_output(out, flag="--out")
     hm = generate_preset(preset, seed=seed, size=size)
     path = write_heightmap(hm, out, bit_depth=bit_depth)
     z_min, z_max = hm.valid_range_m
-    extra = f" + {sidecar_path(path).name}" if sidecar_path(path).is_file() else ""
+    sidecar = sidecar_path(path) if sidecar_path(path).is_file() else None
+    if as_json:
+        _print_json(
+            {
+                "path": str(path),
+                "sidecar": None if sidecar is None else str(sidecar),
+                "shape": list(hm.shape),
+                "cell_size_m": list(hm.cell_size_m),
+                "z_range_m": [z_min, z_max],
+                "preset": preset,
+                "seed": seed,
+            }
+        )
+        return
+    extra = f" + {sidecar.name}" if sidecar is not None else ""
     typer.echo(
         f"wrote {path}{extra}: {hm.shape[0]} x {hm.shape[1]} posts, "
         f"{hm.cell_size_m[0]:g} m cells, z {z_min:.2f}..{z_max:.2f} m"
@@ -135,7 +194,9 @@ def generate(
 
 
 # analyze -------------------------------------------------------------------------------------
-@app.command()
+@app.command(
+    epilog="Example: mjtestbed terrain analyze --preset high_relief --seed 7 --out out/terrain"
+)
 def analyze(
     source: Path | None = _SOURCE,
     preset: str | None = _PRESET,
@@ -145,24 +206,41 @@ def analyze(
     slope_max: float = _SLOPE_MAX,
     key_percentile: float = _KEY_P,
     bbox: str | None = _BBOX,
+    bbox_crs: str = _BBOX_CRS,
     window: str | None = _WINDOW,
     z_range: str | None = _ZRANGE,
     cell_size: float | None = _CELL,
     resample: float | None = _RESAMPLE,
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object to stdout."),
     out: Path | None = _ANALYZE_OUT,
+    soil_climate: str | None = soil_opt.CLIMATE,
+    soil_file: Path | None = soil_opt.FILE,
+    soil_lookup: Path | None = soil_opt.LOOKUP,
+    soil_texture: str | None = soil_opt.TEXTURE,
+    soil_table: Path | None = soil_opt.TABLE,
+    soil_rain: str | None = soil_opt.RAIN,
 ) -> None:
-    """Slope field, NO_GO / KEY_TERRAIN / MOBILITY_CORRIDOR classes and statistics."""
+    """Slope field, NO_GO / KEY_TERRAIN / MOBILITY_CORRIDOR classes and statistics.
+
+    With a --soil-* option the classes are soil- and moisture-aware (docs/soil.md).
+    """
     from mjtestbed.terrain.analysis import analyze as run_analysis
 
-    hm = _load(source, preset, seed, size, bbox, window, z_range, cell_size, resample)
-    result = run_analysis(hm, slope_max, key_percentile, method)
+    soils = (soil_climate, soil_file, soil_lookup, soil_texture, soil_table, soil_rain)
+    soil_opt.wants_soil(*soils)  # a contradictory --soil-* set fails before any work
+    if out is not None:
+        prepare_output(out, flag="--out", folder=True)
+    hm = _load(source, preset, seed, size, bbox, window, z_range, cell_size, resample, bbox_crs)
+    result = soil_opt.with_soil(
+        run_analysis(hm, slope_max, key_percentile, method), source, seed, *soils
+    )
     summary = result.summary()
     summary["source"] = str(source) if source is not None else f"preset:{preset}"
     if preset is not None:
         summary["seed"] = seed
     if out is not None:
-        summary["outputs"] = [str(p) for p in write_analysis(result, out, summary)]
+        outputs = write_analysis(result, out, summary) + soil_opt.write_outputs(result, out)
+        summary["outputs"] = [str(p) for p in outputs]
     if as_json:
         _print_json(summary)
     else:
@@ -174,13 +252,9 @@ def write_analysis(result, out_dir: Path, summary: dict | None = None) -> list[P
     ``summary.json`` into ``out_dir``; the rasters share the heightmap's georeferencing."""
     import numpy as np
     import rasterio
-    from PIL import Image
     from rasterio.transform import Affine
 
-    from mjtestbed.enums import TerrainClass
-
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = prepare_output(out_dir, flag="--out", folder=True)
     hm = result.heightmap
     rows, cols = hm.shape
     if hm.transform is not None:
@@ -198,13 +272,69 @@ def write_analysis(result, out_dir: Path, summary: dict | None = None) -> list[P
         dst.write(slope, 1)
     with rasterio.open(paths[1], "w", dtype="uint8", **common) as dst:
         dst.write(result.classes, 1)
-    lut = np.zeros((256, 3), np.uint8)
-    for tc in TerrainClass:
-        lut[int(tc)] = CLASS_COLOURS_RGB[tc.name]
-    Image.fromarray(lut[result.classes], mode="RGB").save(paths[2])
+    class_figure(result.classes, hm.cell_size_m[0]).save(paths[2])
     summary_path = out_dir / "summary.json"
     summary_path.write_text(json.dumps(summary or result.summary(), indent=2) + "\n", "utf-8")
     return [*paths, summary_path]
+
+
+def map_scale(classes_shape: tuple[int, int]) -> int:
+    """Screen pixels per cell of ``classes.png``: small maps are enlarged to about 512 px."""
+    return max(1, min(8, 512 // max(classes_shape)))
+
+
+def scale_bar_m(width_m: float) -> float:
+    """The longest round length (1, 2 or 5 × 10^n m) at most a quarter of ``width_m``."""
+    import math
+
+    target = width_m / 4.0
+    power = 10.0 ** math.floor(math.log10(target))
+    return max(step * power for step in (1.0, 2.0, 5.0) if step * power <= target)
+
+
+def class_figure(classes, cell_m: float):
+    """``classes.png``: the class map, then a legend of the three classes and a scale bar.
+
+    Args:
+        classes: ``(rows, cols)`` uint8 :class:`~mjtestbed.enums.TerrainClass` codes, row 0 north.
+        cell_m: east-west cell size, m (the scale bar's unit).
+
+    Returns:
+        An RGB PIL image: the map at :func:`map_scale` pixels a cell (its top-left
+        ``rows·k × cols·k`` pixels, one colour a cell), the legend strip below it.
+    """
+    import numpy as np
+    from PIL import Image, ImageDraw, ImageFont
+
+    from mjtestbed.enums import TerrainClass
+
+    lut = np.zeros((256, 3), np.uint8)
+    for tc in TerrainClass:
+        lut[int(tc)] = CLASS_COLOURS_RGB[tc.name]
+    rows, cols = classes.shape
+    k = map_scale(classes.shape)
+    picture = Image.fromarray(lut[classes], mode="RGB").resize((cols * k, rows * k), Image.NEAREST)
+    font = ImageFont.load_default()
+    line = 18  # px a legend line
+    width = max(cols * k, 420)
+    canvas = Image.new("RGB", (width, rows * k + 3 * line + 8), "white")
+    canvas.paste(picture, (0, 0))
+    draw = ImageDraw.Draw(canvas)
+    y = rows * k + 6
+    x = 6
+    for tc in (TerrainClass.NO_GO, TerrainClass.KEY_TERRAIN, TerrainClass.MOBILITY_CORRIDOR):
+        draw.rectangle((x, y, x + 12, y + 12), fill=CLASS_COLOURS_RGB[tc.name], outline="black")
+        draw.text((x + 18, y), tc.name, fill="black", font=font)
+        x += 18 + int(draw.textlength(tc.name, font=font)) + 16
+    bar_m = scale_bar_m(cols * cell_m)
+    bar_px = max(1, round(bar_m / cell_m * k))
+    y += line + 4
+    draw.rectangle((6, y + 4, 6 + bar_px, y + 8), fill="black")
+    label = f"{bar_m:g} m" if bar_m < 1000 else f"{bar_m / 1000:g} km"
+    draw.text(
+        (12 + bar_px, y), f"{label}   (north up; {cell_m:g} m cells)", fill="black", font=font
+    )
+    return canvas
 
 
 def _print_table(summary: dict) -> None:
@@ -227,6 +357,8 @@ def _print_table(summary: dict) -> None:
     e = summary["elevation_m"]
     table.add_row("elevation (m)", f"{e['min']:.2f} .. {e['max']:.2f}")
     table.add_row(f"P{summary['key_percentile']:g} (m)", f"{summary['key_threshold_m']:.2f}")
+    for row in soil_opt.table_rows(summary):
+        table.add_row(*row)
     for p in summary.get("outputs", []):
         table.add_row("wrote", p)
     Console().print(table)
@@ -251,6 +383,7 @@ def sample(
     slope_max: float = _SLOPE_MAX,
     key_percentile: float = _KEY_P,
     bbox: str | None = _BBOX,
+    bbox_crs: str = _BBOX_CRS,
     window: str | None = _WINDOW,
     z_range: str | None = _ZRANGE,
     cell_size: float | None = _CELL,
@@ -267,7 +400,7 @@ def sample(
     from mjtestbed.terrain.analysis import analyze as run_analysis
     from mjtestbed.terrain.sampling import TerrainSampler, uniform_random
 
-    hm = _load(source, preset, seed, size, bbox, window, z_range, cell_size, resample)
+    hm = _load(source, preset, seed, size, bbox, window, z_range, cell_size, resample, bbox_crs)
     result = run_analysis(hm, slope_max, key_percentile, method)
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1,)))
     names = [c.strip() for item in classes for c in item.split(",") if c.strip()]

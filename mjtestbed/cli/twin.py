@@ -12,8 +12,9 @@ from typing import Annotated, Any
 import typer
 from rich.console import Console
 
-from mjtestbed.cli.options import SET_HELP, parse_set
+from mjtestbed.cli.options import DEPRECATED_BACKEND_HELP, SET_HELP, parse_set, physics_flag
 from mjtestbed.errors import ConfigError
+from mjtestbed.runtime.resources import prepare_output
 
 
 def twin(
@@ -43,9 +44,13 @@ def twin(
         Path | None, typer.Option(help="Run this episode config with the kernel and render it.")
     ] = None,
     seed: Annotated[int, typer.Option(min=0, help="Episode seed with --config.")] = 0,
+    physics: Annotated[
+        str | None,
+        typer.Option(help="Physics with --config: kinematic (fast) or mujoco [default: kinematic]"),
+    ] = None,
     backend: Annotated[
-        str, typer.Option(help="Physics backend with --config: kinematic (fast) or mujoco.")
-    ] = "kinematic",
+        str | None, typer.Option("--backend", hidden=True, help=DEPRECATED_BACKEND_HELP)
+    ] = None,
     max_ticks: Annotated[
         int | None, typer.Option(min=1, help="With --config: cap the episode length, ticks.")
     ] = None,
@@ -100,6 +105,7 @@ def twin(
     sensor = SensorParams(
         sensor_height_m=sensor_height, target_height_m=target_height, max_range_m=sensor_range
     )
+    prepare_output(out, flag="--out", folder=True)
     terrain = None
     if heightmap is not None:
         terrain = tw.TwinTerrain.from_file(heightmap)
@@ -112,7 +118,7 @@ def twin(
             config,
             out,
             seed=seed,
-            backend=backend,
+            backend=physics_flag(physics, backend) or "kinematic",
             max_ticks=max_ticks,
             overrides=parse_set(set_ or []),
             **common,

@@ -11,7 +11,15 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from mjtestbed.cli.options import SET_HELP, parse_set, saved_on_interrupt
+from mjtestbed.cli.options import (
+    RETRY_ERRORS_HELP,
+    SET_HELP,
+    check_retry,
+    exit_if_errors,
+    hold_output_folder,
+    parse_set,
+    saved_on_interrupt,
+)
 from mjtestbed.errors import ConfigError
 
 app = typer.Typer(help="Audit the testbed against its own physics.", no_args_is_help=True)
@@ -50,6 +58,19 @@ def _report(res: dict, cfg_path: str, workers: int | None) -> str:
         f"- runs: {res['runs']} ({outcomes})",
         f"- **testbed failures: {res['testbed_failures']}** ({by_cause})\n",
     ]
+    if res.get("skipped_draws"):
+        lines.insert(
+            -1,
+            f"- skipped draws (no admissible start/goal pair; the run drew again from its own "
+            f"stream, task_seed(run seed, k)): {res['skipped_draws']}; runs with no scenario "
+            f"after every redraw: {res['skipped_runs']}",
+        )
+    if res.get("errors"):
+        lines.insert(
+            -1,
+            f"- **{len(res['errors'])} run(s) raised (ERROR rows, left out; tracebacks in "
+            "errors.log)**",
+        )
     if res["failures"]:
         lines.append("| " + " | ".join(_FAILURE_FIELDS) + " |")
         lines.append("|" + "---|" * len(_FAILURE_FIELDS))
@@ -66,9 +87,11 @@ def _audit_setup(
     set_: list[str] | None,
     out: Path | None,
     default_out: str,
+    command: str,
 ):
     """Check the counts, load the episode config with its ``--set`` overrides, make the output
-    folder (``out/<default_out>`` unless given): the ``(config, folder)`` of a validation run.
+    folder (``out/<default_out>`` unless given) and lock it for ``validate <command>``: the
+    ``(config, folder)`` of a validation run.
 
     Raises:
         ConfigError: a count out of range, or a bad config or override.
@@ -86,7 +109,7 @@ def _audit_setup(
     if updates:
         cfg = cfg.override(updates)
     out_dir = Path(out) if out is not None else Path("out") / default_out
-    out_dir.mkdir(parents=True, exist_ok=True)
+    hold_output_folder(out_dir, f"validate {command}")
     return cfg, out_dir
 
 
@@ -116,6 +139,7 @@ def consistency(
     resume: Annotated[
         bool, typer.Option("--resume", help="Skip the runs already finished in --out.")
     ] = False,
+    retry_errors: Annotated[bool, typer.Option("--retry-errors", help=RETRY_ERRORS_HELP)] = False,
     progress: Annotated[
         bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")
     ] = True,
@@ -125,12 +149,13 @@ def consistency(
     Every stop before the goal, on a route planned over cells the classes call traversable,
     is a testbed failure: written with its location, slope, heading from the fall line and
     cause (traction, side_slip, hull_contact, rollover, spawn) to failures.csv and report.md.
-    Exit status 1 when any testbed failure was found.
+    Exit status 1 when any testbed failure was found, else 3 when a run raised (an ERROR row).
     """
     from mjtestbed.experiments.consistency import run_consistency
     from mjtestbed.kernel.config import default_config_path
 
-    cfg, out_dir = _audit_setup(runs, seed, workers, config, set_, out, "validate")
+    check_retry(retry_errors, resume)
+    cfg, out_dir = _audit_setup(runs, seed, workers, config, set_, out, "validate", "consistency")
     with saved_on_interrupt(out_dir, "runs"):
         res = run_consistency(
             cfg.model_dump(mode="json"),
@@ -139,6 +164,7 @@ def consistency(
             sut=sut,
             out_dir=out_dir,
             resume=resume,
+            retry_errors=retry_errors,
             workers=workers,
             progress=progress and not as_json,
         )
@@ -156,13 +182,14 @@ def consistency(
         shown = str(cfg_path)
     (out_dir / "report.md").write_text(_report(res, shown, workers))
     if as_json:
-        keys = ("runs", "testbed_failures", "by_cause", "by_outcome", "failures")
+        keys = ("runs", "testbed_failures", "by_cause", "by_outcome", "failures", "skipped_draws")
         sys.stdout.write(json.dumps({k: res[k] for k in keys}, indent=2) + "\n")
     else:
         _err.print(f"wrote failures.csv, results.json, report.md to {out_dir}")
         sys.stdout.write((out_dir / "report.md").read_text())
     if res["testbed_failures"]:
         raise typer.Exit(1)
+    exit_if_errors(res["errors"], out_dir, "run")
 
 
 _CALIBRATION_NOTE = (
@@ -209,6 +236,7 @@ def twin(
     resume: Annotated[
         bool, typer.Option("--resume", help="Skip the runs already finished in --out.")
     ] = False,
+    retry_errors: Annotated[bool, typer.Option("--retry-errors", help=RETRY_ERRORS_HELP)] = False,
     progress: Annotated[
         bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")
     ] = True,
@@ -234,7 +262,8 @@ def twin(
         raise ConfigError("--planners is empty; give greedy, risk_aware or both")
     if not clist:
         raise ConfigError("--conditions is empty; give permissive, contested or both")
-    cfg, out_dir = _audit_setup(runs, seed, workers, config, set_, out, "validate_twin")
+    check_retry(retry_errors, resume)
+    cfg, out_dir = _audit_setup(runs, seed, workers, config, set_, out, "validate_twin", "twin")
     with saved_on_interrupt(out_dir, "runs"):
         res = run_twin_validation(
             cfg.model_dump(mode="json"),
@@ -244,6 +273,7 @@ def twin(
             conditions=clist,
             out_dir=out_dir,
             resume=resume,
+            retry_errors=retry_errors,
             workers=workers,
             progress=progress and not as_json,
         )
@@ -264,3 +294,4 @@ def twin(
     else:
         _err.print(f"wrote pairs.csv, results.json, report.md, fig_twin.png to {out_dir}")
         sys.stdout.write((out_dir / "report.md").read_text())
+    exit_if_errors(res["errors"], out_dir)

@@ -9,6 +9,7 @@ import typer
 
 from mjtestbed.cli.options import model_from_flags
 from mjtestbed.errors import ConfigError
+from mjtestbed.runtime.resources import prepare_output
 
 app = typer.Typer(
     help="Self-checks of the tracked vehicle: ramp climbs and gradeability.", no_args_is_help=True
@@ -163,12 +164,13 @@ def characterize(
     as_dir = out is not None and out.suffix.lower() != ".json"
     if not limits and not as_dir:
         raise ConfigError("--no-limits needs --out DIR (the mobility table is all it writes)")
+    if out is not None:
+        prepare_output(out, flag="--out", folder=as_dir)
     res = run_characterize(vehicle=vehicle, tol_deg=tol_deg, speed_mps=speed) if limits else {}
     if as_dir:
         _write_table(out, vehicle, grid, workers, res)  # type: ignore[arg-type]
     text = json.dumps(res, indent=2)
     if out is not None and not as_dir:
-        out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(text + "\n")
     if not limits:
         return

@@ -12,7 +12,7 @@ from gymnasium import spaces
 
 from mjtestbed.enums import EpisodeOutcome, OperationalStatus
 from mjtestbed.kernel.config import EpisodeConfig, as_config
-from mjtestbed.kernel.kernel import LEAD_ID, EnvironmentLogicKernel
+from mjtestbed.kernel.kernel import EnvironmentLogicKernel
 from mjtestbed.sut.protocol import Command, MissionContext
 
 TRACK_GAUGE_M = 2.2
@@ -146,15 +146,15 @@ class SupplyRunEnv(gym.Env):
     # ------------------------------------------------------------------------------ helpers
     def _goal_distance(self) -> float:
         assert self.kernel is not None
-        st = self.kernel.states[LEAD_ID]
+        st = self.kernel.states[self.kernel.units[0].id]
         gx, gy = self.kernel.scenario.goal_xy
         return math.hypot(gx - st.position_m[0], gy - st.position_m[1])
 
     def _obs(self) -> np.ndarray:
         k = self.kernel
         assert k is not None
-        st = k.states[LEAD_ID]
-        lg = k.logistics.state(LEAD_ID)
+        st = k.states[k.units[0].id]
+        lg = k.logistics.state(k.units[0].id)
         x, y = st.position_m[0], st.position_m[1]
         yaw = st.yaw_rad
         ch, sh = math.cos(yaw), math.sin(yaw)

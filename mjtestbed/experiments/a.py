@@ -17,8 +17,8 @@ import numpy as np
 
 from mjtestbed.enums import TerrainClass
 from mjtestbed.experiments.config import ExperimentAConfig, TerrainSpec
-from mjtestbed.experiments.runner import Task, run_tasks, task_seed
-from mjtestbed.experiments.stats import binomial_check, share
+from mjtestbed.experiments.runner import Task, error_rows, is_error, run_tasks, task_seed
+from mjtestbed.experiments.stats import binomial_check, judged, share
 from mjtestbed.terrain.analysis import TerrainAnalysis
 from mjtestbed.terrain.ao import area_manifest
 from mjtestbed.terrain.heightmap import Heightmap
@@ -240,7 +240,8 @@ def physics_tasks(cfg: ExperimentAConfig, points: dict[str, Any]) -> list[Task]:
 
 
 def summarise_physics(tasks: list[Task], results: list[dict[str, Any]]) -> dict[str, Any]:
-    """Counts per method, split by the classifier's verdict (NO_GO or traversable)."""
+    """Counts per method, split by the classifier's verdict (NO_GO or traversable); ERROR rows
+    (probes that raised) are left out and counted in ``errors``."""
     out: dict[str, Any] = {"backend": "mujoco"}
     no_go = int(TerrainClass.NO_GO)
     agree = total = 0
@@ -248,7 +249,7 @@ def summarise_physics(tasks: list[Task], results: list[dict[str, Any]]) -> dict[
         rows = [
             (t.params, r)
             for t, r in zip(tasks, results, strict=True)
-            if t.params["method"] == method and r is not None
+            if t.params["method"] == method and r is not None and not is_error(r)
         ]
         n = len(rows)
         if method not in _METHODS and n == 0:
@@ -266,6 +267,7 @@ def summarise_physics(tasks: list[Task], results: list[dict[str, Any]]) -> dict[
         total += n
     # Share of probes where the classifier's verdict (NO_GO) equals the physics verdict (failed).
     out["classifier_agreement"] = share(agree, total)
+    out["errors"] = sum(1 for r in results if is_error(r))
     return out
 
 
@@ -279,6 +281,7 @@ def run_a(
     backend: str = "local",
     ray_address: str | None = None,
     progress: bool = True,
+    retry_errors: bool = False,
 ) -> dict[str, Any]:
     """Run Experiment A and return its results (the ``--json`` object).
 
@@ -287,7 +290,7 @@ def run_a(
         physics: ``mujoco`` runs the physics check; ``kinematic`` skips it (the kinematic
             backend treats NO_GO as impassable by definition, so it would only echo the
             classifier).
-        out_dir, resume, workers, backend, ray_address, progress: see
+        out_dir, resume, workers, backend, ray_address, progress, retry_errors: see
             :func:`mjtestbed.experiments.runner.run_tasks`.
     """
     sampled = sample_spawns(cfg)
@@ -317,13 +320,16 @@ def run_a(
             ray_address=ray_address,
             progress=progress,
             description="A: MuJoCo spawn probes",
+            retry_errors=retry_errors,
         )
         result["physics"] = summarise_physics(tasks, results)
         result["physics"]["check"] = cfg.physics.model_dump(mode="json")
         probes = [
             {**{k: t.params[k] for k in ("method", "x_m", "y_m", "slope_deg", "cls")}, **r}
             for t, r in zip(tasks, results, strict=True)
+            if r is not None and not is_error(r)
         ]
+        result["errors"] = error_rows(tasks, results)
     else:
         result["physics"] = {
             "backend": physics,
@@ -331,6 +337,7 @@ def run_a(
             "reason": "the physics check needs --physics mujoco and physics.n > 0",
         }
         probes = []
+        result["errors"] = []
     result["checks"] = checks_a(result)
     result["_points"] = sampled["points"]
     result["_probes"] = probes
@@ -350,15 +357,14 @@ def checks_a(res: dict[str, Any]) -> list[dict[str, Any]]:
             }
         )
         b = lvl["random_vs_no_go_share"]
-        checks.append(
-            {
-                "name": f"random failure share matches the NO_GO share at "
-                f"θ_max={lvl['slope_max_deg']:g}° (binomial 95%)",
-                "passed": b["inside"],
-                "detail": f"{b['observed']:.3f} in [{b['ci_low']:.3f}, {b['ci_high']:.3f}], "
-                f"expected {b['expected']:.3f}",
-            }
-        )
+        check = {
+            "name": f"random failure share matches the NO_GO share at "
+            f"θ_max={lvl['slope_max_deg']:g}° (binomial 95%)",
+            "passed": b["inside"],
+            "detail": f"{b['observed']:.3f} in [{b['ci_low']:.3f}, {b['ci_high']:.3f}], "
+            f"expected {b['expected']:.3f}",
+        }
+        checks.append(judged(check, b["n"]))
     fr = [lvl["random"]["failure_rate"] for lvl in res["levels"]]
     th = [lvl["slope_max_deg"] for lvl in res["levels"]]
     order = np.argsort(th)

@@ -18,7 +18,8 @@ from mjtestbed.experiments.episodes import (
     stream_check,
     summarise_condition,
 )
-from mjtestbed.experiments.runner import Task
+from mjtestbed.experiments.runner import Task, error_rows
+from mjtestbed.experiments.stats import judged
 
 PAPER_B = {
     "permissive": {
@@ -71,6 +72,7 @@ def run_b(
     progress: bool = True,
     limit: int | None = None,
     sut_link: dict[str, Any] | None = None,
+    retry_errors: bool = False,
 ) -> dict[str, Any]:
     """Run Experiment B and return its results (the ``--json`` object).
 
@@ -78,7 +80,7 @@ def run_b(
         cfg: the experiment config.
         physics: override of ``cfg.physics`` (``mujoco``, ``kinematic`` or ``warp``: one
             MuJoCo Warp batch, :mod:`mjtestbed.experiments.batch`).
-        out_dir, resume, workers, backend, ray_address, progress, limit: see
+        out_dir, resume, workers, backend, ray_address, progress, limit, retry_errors: see
             :func:`mjtestbed.experiments.runner.run_tasks`.
         sut_link: an external SUT (a :class:`~mjtestbed.sut.remote.SutLink` dict) instead of
             ``cfg.sut``.
@@ -95,6 +97,7 @@ def run_b(
         ray_address=ray_address,
         progress=progress,
         limit=limit,
+        retry_errors=retry_errors,
     )
     out: dict[str, Any] = {
         "experiment": "b",
@@ -107,6 +110,7 @@ def run_b(
     for cond in cfg.conditions:
         res = [r for t, r in zip(tasks, results, strict=True) if t.params["condition"] == cond.name]
         out[cond.name] = summarise_condition(res, cond.interdiction_rate)
+    out["errors"] = error_rows(tasks, results)
     out["episode_base"] = base_episode_dict(cfg.episode)
     t = out["episode_base"]["terrain"]
     if t.get("file"):  # an AO from a DEM: its name, bbox and CRS go with the results
@@ -162,14 +166,13 @@ def checks_b(cfg: ExperimentBConfig, res: dict[str, Any]) -> list[dict[str, Any]
             ("service_check", "all requests pooled (descriptive: optional stopping biases it)"),
         ):
             sc = res[c.name][key]
-            checks.append(
-                {
-                    "name": f"{c.name}: service outcome shares inside binomial 95% CI of "
-                    f"(1-p, p/2, p/2), p={c.interdiction_rate:g}; {what}",
-                    "passed": sc["all_inside"],
-                    "detail": share_detail(sc),
-                }
-            )
+            check = {
+                "name": f"{c.name}: service outcome shares inside binomial 95% CI of "
+                f"(1-p, p/2, p/2), p={c.interdiction_rate:g}; {what}",
+                "passed": sc["all_inside"],
+                "detail": share_detail(sc),
+            }
+            checks.append(judged(check, sc["requests"]))
     return checks
 
 

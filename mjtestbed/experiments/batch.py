@@ -1,7 +1,8 @@
 """Experiment tasks (B, sensitivity) run as batches on MuJoCo Warp instead of a process pool.
 
 Each supply-run task of :mod:`mjtestbed.experiments.episodes` becomes one world of a
-:class:`~mjtestbed.kernel.batch.BatchKernel`. Every episode keeps its own map: the batch model
+:class:`~mjtestbed.kernel.worlds.Worlds` batch on one
+:class:`~mjtestbed.kernel.warp_backend.WarpWorlds`. Every episode keeps its own map: the batch model
 holds one hfield per distinct (terrain, seed), and paired conditions (run ``i`` of every
 condition shares its seed) share theirs. Worlds run until all have an outcome, so a batch lasts
 as long as its longest episode. ``MJTESTBED_BATCH_SIZE`` caps the worlds per batch (default:
@@ -10,15 +11,24 @@ all tasks in one batch).
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
 import time
 from collections.abc import Sequence
 from typing import Any
 
-from mjtestbed.errors import ConfigError
+from mjtestbed.errors import ConfigError, TestbedError
 from mjtestbed.experiments.episodes import supply_run
-from mjtestbed.experiments.runner import Task, run_tasks
+from mjtestbed.experiments.runner import (
+    Task,
+    error_result,
+    is_error,
+    planted_fault,
+    run_tasks,
+)
+
+log = logging.getLogger(__name__)
 
 
 def batch_size_from_env(default: int) -> int:
@@ -51,6 +61,7 @@ def run_supply_tasks(
     ray_address: str | None = None,
     progress: bool = True,
     limit: int | None = None,
+    retry_errors: bool = False,
 ) -> list[dict[str, Any] | None]:
     """Supply-run tasks on the experiments runner, or as MuJoCo Warp batches for ``warp``.
 
@@ -72,6 +83,7 @@ def run_supply_tasks(
         progress=progress,
         description=description,
         limit=limit,
+        retry_errors=retry_errors,
     )
 
 
@@ -86,14 +98,18 @@ def run_tasks_warp(
     """Run supply-run tasks in batches on MuJoCo Warp; results in task order.
 
     The result dicts are those of :func:`mjtestbed.experiments.episodes.supply_run` (the
-    episode summary plus ``service_sequence``). The device is ``$MJTESTBED_DEVICE`` (set by
-    ``--device``), else cuda when present, else cpu.
+    episode summary plus ``service_sequence``), or ERROR rows (``runner.error_result``), as in
+    the runner: a world whose config or summary raises is one; a batch that raises anything
+    but a :class:`~mjtestbed.errors.TestbedError` (a device, memory or config refusal of the
+    whole batch, which stops the sweep in one line) makes each of its worlds one, and the next
+    batch goes on. The device is ``$MJTESTBED_DEVICE`` (set by ``--device``), else cuda when
+    present, else cpu.
 
     Raises:
         ConfigError: ``resume`` (batches are not stored episode by episode) or an external SUT.
     """
-    from mjtestbed.kernel.batch import BatchKernel
     from mjtestbed.kernel.config import parse_config
+    from mjtestbed.kernel.worlds import Worlds
 
     if resume:
         raise ConfigError("--resume is not supported with --physics warp (batches run whole)")
@@ -107,29 +123,51 @@ def run_tasks_warp(
     size = batch_size_from_env(max(1, len(todo)))
     t0 = time.monotonic()
     for start in range(0, len(todo), size):
-        chunk = todo[start : start + size]
-        configs = [parse_config(tasks[i].params["episode"], source="task") for i in chunk]
-        kernel = BatchKernel(configs, [tasks[i].seed for i in chunk], physics="warp")
-        kernel.reset()
-        while not kernel.done:
-            kernel.step()
-            if progress and kernel.tick % 100 == 0:
+        chunk, configs = [], []
+        for i in todo[start : start + size]:
+            try:
+                planted_fault(tasks[i].key)
+                configs.append(parse_config(tasks[i].params["episode"], source="task"))
+                chunk.append(i)
+            except Exception as exc:
+                results[i] = error_result(exc)
+        if not chunk:
+            continue
+
+        def report(b: Worlds, number: int = start // size + 1, n: int = len(chunk)) -> None:
+            if progress and b.tick % 100 == 0:
                 print(
-                    f"{description}: batch {start // size + 1}, {len(chunk)} worlds, tick "
-                    f"{kernel.tick}, {int((~kernel.running).sum())} done, "
-                    f"{time.monotonic() - t0:.0f} s",
+                    f"{description}: batch {number}, {n} worlds, tick {b.tick}, "
+                    f"{n - sum(b.running)} done, {time.monotonic() - t0:.0f} s",
                     file=sys.stderr,
                 )
-        world = getattr(kernel.physics, "world", None)
-        bad = 0 if world is None else int((world.overflow() != 0).sum())
+
+        batch = None
+        try:
+            batch = Worlds(configs, [tasks[i].seed for i in chunk], physics="warp")
+            summaries = batch.run(report)
+            bad = int((batch.worlds[0].backend.world.overflow() != 0).sum())
+        except TestbedError:
+            raise
+        except Exception as exc:
+            for i in chunk:
+                results[i] = error_result(exc)
+            continue
+        finally:
+            if batch is not None:
+                batch.close()
         if bad:
             print(
                 f"note: {bad} of {len(chunk)} worlds overflowed MuJoCo Warp's contact buffers "
                 "(a hull on the terrain meets more hfield prisms than a pair holds)",
                 file=sys.stderr,
             )
-        for j, i in enumerate(chunk):
-            d = kernel.summary(j).to_dict()
-            d["service_sequence"] = list(kernel.service_sequence[j])
-            results[i] = d
+        for i, summary, world in zip(chunk, summaries, batch.worlds, strict=True):
+            try:
+                results[i] = {**summary.to_dict(), "service_sequence": world.service_sequence()}
+            except Exception as exc:
+                results[i] = error_result(exc)
+    for t, r in zip(tasks, results, strict=True):
+        if is_error(r):
+            log.warning("episode %s (seed %d) raised %s", t.key, t.seed, r["error"])
     return results

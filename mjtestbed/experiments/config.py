@@ -10,6 +10,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from mjtestbed.errors import ConfigError
 from mjtestbed.paths import data_dir
+from mjtestbed.runtime.tomlio import deep_merge  # noqa: F401  (re-exported)
 from mjtestbed.terrain.mobility import MobilityConfig
 
 _FROZEN = ConfigDict(frozen=True, extra="forbid")
@@ -232,14 +233,3 @@ def parse_experiment_config(name: str, data: dict[str, Any], *, source: str = "c
             for e in exc.errors()
         )
         raise ConfigError(f"{source}: {errs}") from exc
-
-
-def deep_merge(base: dict[str, Any], updates: dict[str, Any]) -> dict[str, Any]:
-    """A copy of ``base`` with ``updates`` merged in, tables recursively."""
-    out = dict(base)
-    for key, value in updates.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = deep_merge(out[key], value)
-        else:
-            out[key] = value
-    return out

@@ -15,6 +15,12 @@ relative to the fall line, and its cause:
 * ``traction``: the tracks spun without progress (the rest).
 
 A stop is the vehicle's own immobilisation rule (the one that ends an episode IMMOBILIZED).
+
+A draw whose terrain holds no admissible start/goal pair (the sampler's ``SamplingError``) is
+not a failure of anything: it is recorded as a *skipped draw* with its reason, and the run draws
+again from its own stream: draw ``k`` (1, 2, ...) of the run with seed ``s`` uses the episode
+seed ``task_seed(s, k)``, at most :data:`REDRAWS` times. A run whose every draw is skipped ends
+``skipped``. The summary counts the skipped draws and the skipped runs.
 """
 
 from __future__ import annotations
@@ -27,8 +33,8 @@ from typing import Any
 import numpy as np
 
 from mjtestbed.enums import TerrainClass
-from mjtestbed.errors import ConfigError, PhysicsError
-from mjtestbed.experiments.runner import Task, run_tasks, task_seed
+from mjtestbed.errors import ConfigError, PhysicsError, SamplingError
+from mjtestbed.experiments.runner import Task, error_rows, is_error, run_tasks, task_seed
 from mjtestbed.terrain.analysis import TerrainAnalysis
 from mjtestbed.terrain.heightmap import Heightmap
 
@@ -44,6 +50,9 @@ DEFAULT_SEED = 2027
 
 _SEED_BRANCH = 20
 """Seed-tree branch of the audit's episode seeds (task_seed(seed, 20, i))."""
+
+REDRAWS = 3
+"""Draws a run may make after one with no admissible start/goal pair (seeds task_seed(s, k))."""
 
 _WINDOW_S = 5.0
 """Seconds of history before a stop that its cause is read from."""
@@ -218,7 +227,9 @@ def audit_episode(params: dict[str, Any], seed: int) -> dict[str, Any]:
         :func:`drive_route`'s dict plus ``seed``, ``sut``, ``start``, ``goal``,
         ``route_points`` and ``route_max_slope_deg`` / ``route_max_footprint_slope_deg``
         (the steepest cells the route crosses); ``outcome`` is ``"no_route"`` when the
-        planner finds none.
+        planner finds none. After a redraw, ``seed`` is the seed of the draw that ran and
+        ``skipped_draws`` lists ``{"seed", "reason"}`` of those skipped; ``outcome`` is
+        ``"skipped"`` when all :data:`REDRAWS` + 1 were.
     """
     from mjtestbed.kernel.config import as_config
     from mjtestbed.kernel.kernel import LEAD_ID, mission_context_for
@@ -228,7 +239,26 @@ def audit_episode(params: dict[str, Any], seed: int) -> dict[str, Any]:
     from mjtestbed.sut.planning import PlanningError
 
     cfg = as_config(params["config"])
-    sc = build_scenario(cfg, seed)
+    skipped: list[dict[str, Any]] = []
+    for k in range(REDRAWS + 1):
+        draw = seed if k == 0 else task_seed(seed, k)
+        try:
+            sc = build_scenario(cfg, draw)
+            break
+        except SamplingError as exc:
+            skipped.append({"seed": int(draw), "reason": str(exc)})
+    else:
+        return {
+            "seed": int(seed),
+            "sut": params["sut"],
+            "outcome": "skipped",
+            "ticks": 0,
+            "distance_m": 0.0,
+            "failure": None,
+            "route_points": 0,
+            "skipped_draws": skipped,
+        }
+    seed = draw
     an = sc.analysis
     ctx = mission_context_for(
         sc,
@@ -245,6 +275,7 @@ def audit_episode(params: dict[str, Any], seed: int) -> dict[str, Any]:
         "sut": params["sut"],
         "start": [round(v, 3) for v in sc.start_xy],
         "goal": [round(v, 3) for v in sc.goal_xy],
+        **({"skipped_draws": skipped} if skipped else {}),
     }
     sut = make_sut(params["sut"])
     try:
@@ -307,19 +338,30 @@ def audit_tasks(
 
 
 def summarise(results: list[dict[str, Any] | None]) -> dict[str, Any]:
-    """``{"runs", "testbed_failures", "by_cause", "by_outcome", "failures"}`` of the runs."""
-    done = [r for r in results if r is not None]
+    """``{"runs", "testbed_failures", "by_cause", "by_outcome", "failures", "skipped_draws",
+    "skipped_runs", "skips"}`` of the runs (ERROR rows, runs that raised, are left out:
+    :func:`run_consistency` lists them in ``errors``). ``skips`` lists each skipped draw as
+    ``{"run_seed", "seed", "reason"}``."""
+    done = [r for r in results if r is not None and not is_error(r)]
     by_outcome: dict[str, int] = {}
     for r in done:
         by_outcome[r["outcome"]] = by_outcome.get(r["outcome"], 0) + 1
     failures = [{"seed": r["seed"], **r["failure"]} for r in done if r["failure"] is not None]
     by_cause = {c: sum(1 for f in failures if f["cause"] == c) for c in CAUSES}
+    skips = [
+        {"run_seed": (r["skipped_draws"][0]["seed"]), **d}
+        for r in done
+        for d in r.get("skipped_draws", [])
+    ]
     return {
         "runs": len(done),
         "testbed_failures": len(failures),
         "by_cause": by_cause,
         "by_outcome": dict(sorted(by_outcome.items())),
         "failures": failures,
+        "skipped_draws": len(skips),
+        "skipped_runs": sum(1 for r in done if r["outcome"] == "skipped"),
+        "skips": skips,
     }
 
 
@@ -335,6 +377,7 @@ def run_consistency(
     backend: str = "local",
     ray_address: str | None = None,
     progress: bool = True,
+    retry_errors: bool = False,
 ) -> dict[str, Any]:
     """Run the audit over ``runs`` seeds and return :func:`summarise`'s dict (plus settings).
 
@@ -352,7 +395,15 @@ def run_consistency(
         ray_address=ray_address,
         progress=progress,
         description="consistency audit",
+        retry_errors=retry_errors,
     )
     out = summarise(results)
-    out.update({"seed": seed, "sut": sut, "episodes": [r for r in results if r is not None]})
+    out.update(
+        {
+            "seed": seed,
+            "sut": sut,
+            "errors": error_rows(tasks, results),
+            "episodes": [r for r in results if r is not None and not is_error(r)],
+        }
+    )
     return out

@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 
 from mjtestbed.experiments.config import deep_merge
-from mjtestbed.experiments.runner import Task, task_seed
-from mjtestbed.experiments.stats import service_share_checks, share
+from mjtestbed.experiments.runner import ERROR, Task, is_error, task_seed
+from mjtestbed.experiments.stats import judged, service_share_checks, share
 
 OUTCOMES = ("COMPLETED", "STARVED", "IMMOBILIZED", "TIMEOUT", "SUT_FAULT")
 SERVICE = ("success", "denial", "latency")
@@ -94,14 +94,13 @@ def supply_run(params: dict[str, Any], seed: int) -> dict[str, Any]:
     """
     from mjtestbed.kernel import run_episode
     from mjtestbed.kernel.config import parse_config
-    from mjtestbed.kernel.kernel import LEAD_ID
 
     sequence: list[str] = []
 
     def on_tick(rec: Any) -> None:
         # The order of the SUT's trial outcomes: the first one is free of optional stopping.
         for e in rec.services:
-            if e.kind == "SERVICE" and e.entity_id == LEAD_ID and e.outcome is not None:
+            if e.kind == "SERVICE" and e.entity_id == rec.lead_id and e.outcome is not None:
                 sequence.append(str(getattr(e.outcome, "value", e.outcome)).lower())
 
     summary = run_episode(
@@ -121,8 +120,9 @@ def summarise_condition(
     """The paper's Table 2 / Table 3 figures of one condition.
 
     Returns:
-        ``{"runs", "completion_rate", "completed", "starvations", "immobilized", "timeouts",
-        "sut_faults", "sut_faults_by_kind", "failures", "mttf_ticks", "mean_fuel_on_arrival",
+        ``{"runs", "errors", "completion_rate", "completed", "starvations", "immobilized",
+        "timeouts", "sut_faults", "sut_faults_by_kind", "failures", "mttf_ticks",
+        "mean_fuel_on_arrival",
         "service": {success, denial, latency}, "service_check", "first_service",
         "first_service_check",
         "interdiction_rate"}``. ``mttf_ticks`` is the mean episode length of the runs that
@@ -134,8 +134,12 @@ def summarise_condition(
         ends its requests; a SUCCESS lets it live to ask again): that is optional stopping.
         ``first_service_check`` uses only each run's first request, one independent trial a
         run, so it is the unbiased test of eq. 6.
+
+        ERROR rows (episodes that raised) are counted in ``errors`` and excluded from every
+        other figure: ``runs`` counts the episodes that ended with an outcome.
     """
-    results = [r for r in results if r is not None]
+    errors = sum(1 for r in results if is_error(r))
+    results = [r for r in results if r is not None and not is_error(r)]
     n = len(results)
     counts = {o: sum(1 for r in results if r["outcome"] == o) for o in OUTCOMES}
     failed = [r for r in results if r["outcome"] in ("STARVED", "IMMOBILIZED")]
@@ -149,6 +153,7 @@ def summarise_condition(
     first = {k: sum(1 for f in firsts if f == k) for k in SERVICE}
     return {
         "runs": n,
+        "errors": errors,
         "interdiction_rate": float(interdiction_rate),
         "completion_rate": share(counts["COMPLETED"], n),
         "completed": counts["COMPLETED"],
@@ -170,11 +175,14 @@ def summarise_condition(
 
 
 def episode_rows(tasks: Sequence[Task], results: Sequence[dict[str, Any] | None]) -> list[dict]:
-    """One flat row per episode (for CSV and figures)."""
+    """One flat row per episode (for CSV and figures); an ERROR row has outcome ``ERROR`` and
+    no figures."""
     rows = []
     for t, r in zip(tasks, results, strict=True):
         if r is None:
             continue
+        if is_error(r):
+            r = {"outcome": ERROR, "ticks": None}
         ep = t.params["episode"]
         svc = r.get("service", {})
         rows.append(
@@ -232,10 +240,11 @@ def stream_check(diag: dict[str, Any] | None) -> dict[str, Any] | None:
     """The check row of :func:`first_service_draws` (None when there is no diagnostic)."""
     if diag is None:
         return None
-    return {
+    check = {
         "name": "diagnostic: the first service draws of the run seeds are uniform "
         "(Kolmogorov-Smirnov, 5%)",
         "passed": diag["ks_p_value"] >= 0.05,
         "detail": f"{diag['n']} draws, KS p = {diag['ks_p_value']:.4f}; share below 0.4 / 0.6 / "
         f"0.8: {diag['ecdf']['0.4']:.2f} / {diag['ecdf']['0.6']:.2f} / {diag['ecdf']['0.8']:.2f}",
     }
+    return judged(check, diag["n"])

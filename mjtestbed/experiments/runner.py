@@ -6,6 +6,11 @@ one :class:`Task`. Seeds come from a ``numpy.random.SeedSequence`` tree
 never on the worker count, the backend or the completion order. Every finished task is appended
 to a JSON-lines file with ``fsync`` before the next one is collected: an interrupted sweep keeps
 everything that finished, and ``resume=True`` runs only what is missing.
+
+Faults are isolated here, once, for every sweep: a task that raises becomes an *ERROR row* (its
+result is :func:`error_result`'s dict, stored like any other), its traceback goes to the run's
+``errors.log``, and the sweep goes on. Callers count and exclude these rows (:func:`is_error`,
+:func:`error_rows`); ``resume=True`` keeps them unless ``retry_errors=True`` reruns them.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import multiprocessing
 import os
 import signal
 import time
+import traceback
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -35,9 +41,10 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
-from mjtestbed.errors import ConfigError, WorkerError
-from mjtestbed.procs import Reaper, tie_to
-from mjtestbed.resources import check_writable_dir, resource_error
+from mjtestbed.errors import ConfigError, ResourceError, WorkerError
+from mjtestbed.experiments.fingerprint import RESULTS_VERSION, fingerprint, resume_mismatch
+from mjtestbed.runtime.procs import Reaper, tie_to
+from mjtestbed.runtime.resources import check_writable_dir, resource_error
 
 log = logging.getLogger(__name__)
 
@@ -46,6 +53,13 @@ TaskFn = Callable[[dict[str, Any], int], dict[str, Any]]
 
 BACKENDS = ("local", "ray")
 EPISODES_FILE = "episodes.jsonl"
+ERRORS_LOG = "errors.log"
+"""The run's log of ERROR rows (key, seed, exception and traceback), beside ``episodes.jsonl``."""
+ERROR = "ERROR"
+"""``status`` of a task that raised (an ERROR row)."""
+PLANT_FAULT_ENV = "MJTESTBED_TEST_RAISE"
+"""Test hook: a comma-separated list of task keys (``fnmatch`` patterns) that raise a
+:class:`PlantedFault` instead of running. Only for testing fault isolation; unset in normal use."""
 _SEED_MASK = (1 << 53) - 1  # JSON-safe integers (IEEE doubles hold 53 bits exactly)
 INCOMPLETE = "incomplete last line: the run stopped while writing it"
 REPEATS = "repeats episode"
@@ -69,9 +83,45 @@ class Task:
 
     @property
     def fingerprint(self) -> str:
-        """SHA-256 (first 16 hex digits) of the canonical JSON of params and seed."""
-        blob = json.dumps({"params": self.params, "seed": self.seed}, sort_keys=True)
-        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+        """SHA-256 (first 16 hex digits) of what decides the result: the non-default params, the
+        seed and the results version (:func:`mjtestbed.experiments.fingerprint.fingerprint`)."""
+        return fingerprint(self.params, self.seed)
+
+
+class PlantedFault(RuntimeError):
+    """The exception :data:`PLANT_FAULT_ENV` plants in a task (tests of fault isolation)."""
+
+
+def error_result(exc: BaseException) -> dict[str, Any]:
+    """The result of a task that raised: ``{"status": "ERROR", "error", "traceback"}``."""
+    return {
+        "status": ERROR,
+        "error": f"{type(exc).__name__}: {exc}",
+        "traceback": "".join(traceback.format_exception(exc)),
+    }
+
+
+def is_error(result: dict[str, Any] | None) -> bool:
+    """The result is an ERROR row (its task raised)."""
+    return isinstance(result, dict) and result.get("status") == ERROR
+
+
+def error_rows(tasks: Sequence[Task], results: Sequence[dict[str, Any] | None]) -> list[dict]:
+    """``{"key", "seed", "error"}`` of every ERROR row, in task order (for summaries)."""
+    return [
+        {"key": t.key, "seed": t.seed, "error": r["error"]}
+        for t, r in zip(tasks, results, strict=True)
+        if is_error(r)
+    ]
+
+
+def planted_fault(key: str) -> None:
+    """Raise :class:`PlantedFault` when :data:`PLANT_FAULT_ENV` names the task ``key``."""
+    import fnmatch
+
+    patterns = [p.strip() for p in os.environ.get(PLANT_FAULT_ENV, "").split(",") if p.strip()]
+    if any(fnmatch.fnmatchcase(key, p) for p in patterns):
+        raise PlantedFault(f"fault planted by ${PLANT_FAULT_ENV} in episode {key!r}")
 
 
 def task_seed(root_seed: int, *path: int) -> int:
@@ -129,7 +179,8 @@ def record_digest(record: dict[str, Any]) -> str:
 class EpisodeStore:
     """Append-only JSON-lines store of finished tasks (one record a line, fsync'd).
 
-    A record is ``{"key", "fingerprint", "seed", "params", "result", "wall_s", "digest"}``;
+    A record is ``{"key", "fingerprint", "results_version", "seed", "params", "result", "wall_s",
+    "digest"}`` (an ERROR row adds ``"status": "ERROR"``);
     ``digest`` (:func:`record_digest`) catches a line altered in place. :meth:`load` sets aside
     every line that holds no usable record (a torn write from a killed run, bytes that are not
     JSON, a checksum mismatch, a repeat of an episode already stored) in :attr:`corrupt`, by line
@@ -209,12 +260,28 @@ class EpisodeStore:
                 q.write(json.dumps(entry, sort_keys=True).encode() + b"\n")
             q.flush()
             os.fsync(q.fileno())
+        self._replace(kept)
+
+    def drop(self, keys: set[str]) -> None:
+        """Rewrite the file without the records of ``keys`` (ERROR rows about to be retried), so
+        each episode stays stored once. Call it before :meth:`open`."""
+        lines = self.path.read_bytes().split(b"\n")
+        kept = []
+        for ln in lines:
+            if not ln.strip():
+                continue
+            rec, _ = _parse_record(ln)
+            if rec is None or rec["key"] not in keys:
+                kept.append(ln + b"\n")
+        self._replace(b"".join(kept))
+
+    def _replace(self, data: bytes) -> None:
         tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
         with tmp.open("wb") as fh:
-            fh.write(kept)
+            fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
-        os.replace(tmp, self.path)  # atomic: the file is the old one or the clean one
+        os.replace(tmp, self.path)  # atomic: the file is the old one or the new one
         dir_fd = os.open(self.path.parent, os.O_RDONLY)
         try:
             os.fsync(dir_fd)
@@ -283,9 +350,19 @@ def _init_worker(main_pid: int) -> None:
     tie_to(main_pid)
 
 
-def _call(fn: TaskFn, params: dict[str, Any], seed: int) -> tuple[dict[str, Any], float]:
+def _call(
+    fn: TaskFn, params: dict[str, Any], seed: int, key: str = ""
+) -> tuple[dict[str, Any], float]:
     t0 = time.perf_counter()
-    result = fn(params, seed)
+    try:
+        planted_fault(key)
+        result = fn(params, seed)
+    except ResourceError:
+        raise  # the machine's fault (disk, files, port), not the episode's: the sweep stops
+    except Exception as exc:
+        if resource_error(exc) is not None:
+            raise
+        result = error_result(exc)
     return result, time.perf_counter() - t0
 
 
@@ -309,8 +386,13 @@ def run_tasks(
     progress: bool = True,
     description: str = "episodes",
     limit: int | None = None,
+    retry_errors: bool = False,
 ) -> list[dict[str, Any] | None]:
     """Run every task and return the results in task order.
+
+    A task that raises becomes an ERROR row (:func:`error_result`): it is stored, its traceback
+    is appended to ``out_dir/errors.log`` and logged, and the other tasks go on. A resource
+    fault (disk full, too many open files) still stops the sweep.
 
     Args:
         fn: the task function (module level, picklable).
@@ -318,7 +400,8 @@ def run_tasks(
         out_dir: folder holding ``episodes.jsonl``; None keeps results in memory only.
         resume: reuse the records already in ``out_dir`` and run only the missing tasks.
             Without it, an ``out_dir`` that already holds records is an error (nothing finished
-            is ever overwritten).
+            is ever overwritten). A record is reused when what decides its result is unchanged
+            (:func:`mjtestbed.experiments.fingerprint.resume_mismatch`).
         workers: worker processes (default: the CPUs available). 1 runs in this process.
         backend: ``"local"`` (process pool) or ``"ray"``.
         ray_address: Ray cluster address; default ``$RAY_ADDRESS``, else a local Ray.
@@ -326,14 +409,16 @@ def run_tasks(
         description: label of the progress bar.
         limit: run at most this many of the missing tasks, then stop (for partial runs); the
             results of tasks not run are None.
+        retry_errors: with ``resume``, run the stored ERROR rows again (they are kept
+            otherwise).
 
     Returns:
         One result dict per task, in the order of ``tasks`` (None only for tasks skipped by
-        ``limit``).
+        ``limit``; an ERROR row's dict satisfies :func:`is_error`).
 
     Raises:
         ConfigError: on a bad backend or worker count, an ``out_dir`` holding records without
-            ``resume``, or a stored record whose params or seed differ from its task's.
+            ``resume``, or a stored record whose deciding params or seed differ from its task's.
         KeyboardInterrupt: re-raised after the finished tasks are saved and the workers stopped.
     """
     tasks = list(tasks)
@@ -346,6 +431,7 @@ def run_tasks(
 
     results: dict[str, dict[str, Any]] = {}
     store = EpisodeStore(Path(out_dir) / EPISODES_FILE) if out_dir is not None else None
+    retry: set[str] = set()
     if store is not None:
         check_writable_dir(store.path.parent)
         existing = store.load()
@@ -360,31 +446,46 @@ def run_tasks(
             task = by_key.get(key)
             if task is None:
                 continue
-            if rec.get("fingerprint") != task.fingerprint:
+            why = resume_mismatch(rec, task.params, task.seed)
+            if why is not None:
                 raise ConfigError(
-                    f"{store.path}: episode {key!r} was run with other params or seed "
-                    f"(fingerprint {rec.get('fingerprint')} != {task.fingerprint}); the config "
-                    "changed, so use a fresh --out"
+                    f"{store.path}: episode {key!r} was run with other params or seed ({why}); "
+                    "the config changed, so use a fresh --out"
                 )
+            if is_error(rec["result"]) and retry_errors:
+                retry.add(key)
+                continue
             results[key] = rec["result"]
         store.report()
+        kept = sum(1 for r in results.values() if is_error(r))
+        if kept:
+            log.warning(
+                "%s: %d ERROR row(s) kept from the earlier run; pass --retry-errors to rerun them",
+                store.path,
+                kept,
+            )
     pending = [t for t in tasks if t.key not in results]
     if limit is not None:
         pending = pending[: max(0, limit)]
+    errors_log = Path(out_dir) / ERRORS_LOG if out_dir is not None else None
 
     def finish(task: Task, result: dict[str, Any], wall_s: float) -> None:
         results[task.key] = result
+        if is_error(result):
+            _log_error(errors_log, task, result)
         if store is not None:
-            store.append(
-                {
-                    "key": task.key,
-                    "fingerprint": task.fingerprint,
-                    "seed": task.seed,
-                    "params": task.params,
-                    "result": result,
-                    "wall_s": round(wall_s, 4),
-                }
-            )
+            record = {
+                "key": task.key,
+                "fingerprint": task.fingerprint,
+                "results_version": RESULTS_VERSION,
+                "seed": task.seed,
+                "params": task.params,
+                "result": result,
+                "wall_s": round(wall_s, 4),
+            }
+            if is_error(result):
+                record["status"] = ERROR
+            store.append(record)
 
     bar = Progress(
         TextColumn("[bold]{task.description}"),
@@ -398,6 +499,8 @@ def run_tasks(
         transient=False,
     )
     if store is not None:
+        if retry:
+            store.drop(retry)
         store.open()
     try:
         with bar:
@@ -408,7 +511,7 @@ def run_tasks(
                 _run_ray(fn, pending, workers, ray_address, finish, lambda: bar.advance(bar_id))
             elif workers == 1 or len(pending) == 1:
                 for task in pending:
-                    finish(task, *_call(fn, task.params, task.seed))
+                    finish(task, *_call(fn, task.params, task.seed, task.key))
                     bar.advance(bar_id)
             else:
                 _run_pool(fn, pending, workers, finish, lambda: bar.advance(bar_id))
@@ -416,6 +519,22 @@ def run_tasks(
         if store is not None:
             store.close()
     return [results.get(t.key) for t in tasks]
+
+
+def _log_error(path: Path | None, task: Task, result: dict[str, Any]) -> None:
+    """One warning line, and the traceback appended to the run's ``errors.log``."""
+    where = f"; traceback in {path}" if path is not None else ""
+    log.warning("episode %s (seed %d) raised %s%s", task.key, task.seed, result["error"], where)
+    if path is None:
+        log.info("%s", result["traceback"])
+        return
+    text = f"=== {task.key} (seed {task.seed}): ERROR\n{result['traceback'].rstrip()}\n\n"
+    try:
+        with path.open("a") as fh:
+            fh.write(text)
+    except OSError as exc:
+        err = resource_error(exc, path=path.parent, what=f"writing {path.name}")
+        raise err if err is not None else exc from None
 
 
 def _run_pool(
@@ -430,14 +549,14 @@ def _run_pool(
     # nothing of the pool outlives the run however it ends (kill -9 included).
     ctx = multiprocessing.get_context("forkserver")
     # The task's module is imported once there too: workers fork with it loaded.
-    ctx.set_forkserver_preload(["__main__", "mjtestbed.forkserver_guard", fn.__module__])
+    ctx.set_forkserver_preload(["__main__", "mjtestbed.runtime.forkserver_guard", fn.__module__])
     pool = cf.ProcessPoolExecutor(
         max_workers=min(workers, len(pending)),
         mp_context=ctx,
         initializer=_init_worker,
         initargs=(os.getpid(),),
     )
-    futures = {pool.submit(_call, fn, t.params, t.seed): t for t in pending}
+    futures = {pool.submit(_call, fn, t.params, t.seed, t.key): t for t in pending}
     done = 0
     try:
         for fut in cf.as_completed(futures):
@@ -497,7 +616,7 @@ def _run_ray(
             reaper = Reaper([p.pid for p in psutil.Process().children(recursive=True)])
         started = True
     remote = ray.remote(num_cpus=1, max_retries=0)(_call)
-    refs = {remote.remote(fn, t.params, t.seed): t for t in pending}
+    refs = {remote.remote(fn, t.params, t.seed, t.key): t for t in pending}
     try:
         waiting = list(refs)
         while waiting:

@@ -27,8 +27,8 @@ from mjtestbed.experiments.episodes import (
     stream_check,
     summarise_condition,
 )
-from mjtestbed.experiments.runner import Task, task_seed
-from mjtestbed.experiments.stats import monotone, trend
+from mjtestbed.experiments.runner import Task, error_rows, task_seed
+from mjtestbed.experiments.stats import judged, monotone, trend
 
 PAPER_TABLE3 = {
     "interdiction_rate": [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
@@ -127,6 +127,7 @@ def run_sensitivity(
     progress: bool = True,
     limit: int | None = None,
     sut_link: dict[str, Any] | None = None,
+    retry_errors: bool = False,
 ) -> dict[str, Any]:
     """Run the sensitivity sweeps and return their results (the ``--json`` object).
 
@@ -154,6 +155,7 @@ def run_sensitivity(
         ray_address=ray_address,
         progress=progress,
         limit=limit,
+        retry_errors=retry_errors,
     )
     sweep: dict[str, list[dict[str, Any]]] = {}
     for sut in sweep_suts(cfg, sut_link):
@@ -164,6 +166,7 @@ def run_sensitivity(
             rows.append(summarise_condition(res, p))
         sweep[sut] = rows
     out["interdiction_sweep"] = sweep
+    out["errors"] = error_rows(tasks, results)
     out["paper"] = {"table3": PAPER_TABLE3, "key_p95_fraction": PAPER_KEY_P95_FRACTION}
     out["episode_base"] = base_episode_dict(cfg.episode)
     out["checks"] = checks_sensitivity(out)
@@ -230,16 +233,15 @@ def checks_sensitivity(res: dict[str, Any]) -> list[dict[str, Any]]:
         ):
             bad = [f"p={r['interdiction_rate']:g}" for r in rows if not r[key]["all_inside"]]
             n_req = sum(r[key]["requests"] for r in rows)
-            checks.append(
-                {
-                    "name": f"{sut}: service outcome shares inside binomial 95% CI of "
-                    f"(1-p, p/2, p/2) at every rate; {what}",
-                    "passed": not bad,
-                    "detail": f"{n_req} requests in all; outside at {', '.join(bad)}"
-                    if bad
-                    else f"{n_req} requests in all",
-                }
-            )
+            check = {
+                "name": f"{sut}: service outcome shares inside binomial 95% CI of "
+                f"(1-p, p/2, p/2) at every rate; {what}",
+                "passed": not bad,
+                "detail": f"{n_req} requests in all; outside at {', '.join(bad)}"
+                if bad
+                else f"{n_req} requests in all",
+            }
+            checks.append(judged(check, min(r[key]["requests"] for r in rows)))
     suts = list(res["interdiction_sweep"])
     if "greedy" in suts and "risk_aware" in suts:
         g = res["interdiction_sweep"]["greedy"]

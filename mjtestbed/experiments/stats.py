@@ -8,6 +8,25 @@ from typing import Any
 
 from scipy import stats
 
+MIN_SAMPLES = 20
+"""Fewest samples (runs, requests, draws) a statistical check judges: with fewer, its verdict
+would be the luck of a handful of seeds, so it neither passes nor fails."""
+NOT_JUDGED = "not enough runs to judge"
+"""What a report says of a check with fewer than :data:`MIN_SAMPLES` samples."""
+
+
+def judged(check: dict[str, Any], n: int) -> dict[str, Any]:
+    """``check`` (``{name, passed, detail}``), with ``passed`` None when ``n < MIN_SAMPLES``.
+
+    Args:
+        check: a statistical shape check.
+        n: the samples it rests on.
+    """
+    if n >= MIN_SAMPLES:
+        return check
+    why = f"{n} samples, fewer than the {MIN_SAMPLES} a verdict needs"
+    return {**check, "passed": None, "detail": f"{why}; {check['detail']}"}
+
 
 def share(k: int, n: int) -> float:
     """``k / n``, or 0.0 when ``n`` is 0."""

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from mjtestbed.errors import ConfigError, PhysicsError
-from mjtestbed.experiments.runner import Task, run_tasks, task_seed
+from mjtestbed.experiments.runner import Task, error_rows, is_error, run_tasks, task_seed
 
 PLANNERS = ("greedy", "risk_aware")
 """The built-in planners that plan on the classes."""
@@ -114,13 +114,12 @@ def twin_episode(params: dict[str, Any], seed: int) -> dict[str, Any]:
     """
     from mjtestbed.kernel import run_episode
     from mjtestbed.kernel.config import parse_config
-    from mjtestbed.kernel.kernel import LEAD_ID
 
     path: list[list[float]] = []
     last: list[Any] = [None]
 
     def on_tick(rec: Any) -> None:
-        p = rec.states[LEAD_ID].position_m
+        p = rec.states[rec.lead_id].position_m
         last[0] = [round(float(p[0]), 2), round(float(p[1]), 2)]
         if rec.tick % PATH_EVERY_TICKS == 0:
             path.append(last[0])
@@ -164,10 +163,11 @@ def path_deviation(twin: Sequence[Sequence[float]], ref: Sequence[Sequence[float
 
 
 def pair_rows(results: Sequence[dict[str, Any] | None]) -> list[dict[str, Any]]:
-    """One row per (planner, condition, run) with both backends' figures side by side."""
+    """One row per (planner, condition, run) with both backends' figures side by side; a pair
+    with an ERROR row (an episode that raised) has no row."""
     by: dict[tuple, dict[str, dict]] = {}
     for r in results:
-        if r is None:
+        if r is None or is_error(r):
             continue
         by.setdefault((r["planner"], r["condition"], r["run"]), {})[r["backend"]] = r
     rows = []
@@ -258,9 +258,11 @@ def run_twin_validation(
     backend: str = "local",
     ray_address: str | None = None,
     progress: bool = True,
+    retry_errors: bool = False,
 ) -> dict[str, Any]:
     """Run the paired episodes and return :func:`summarise`'s dict plus ``seed``, ``planners``,
-    ``conditions`` and ``pairs`` (the rows of :func:`pair_rows`)."""
+    ``conditions``, ``pairs`` (the rows of :func:`pair_rows`) and ``errors`` (the ERROR rows,
+    whose pairs are left out)."""
     tasks = twin_tasks(config, runs, seed, planners, conditions)
     results = run_tasks(
         twin_episode,
@@ -272,6 +274,7 @@ def run_twin_validation(
         ray_address=ray_address,
         progress=progress,
         description="twin validation",
+        retry_errors=retry_errors,
     )
     rows = pair_rows(results)
     out = summarise(rows)
@@ -282,6 +285,7 @@ def run_twin_validation(
             "planners": list(planners),
             "conditions": list(conditions),
             "pairs": rows,
+            "errors": error_rows(tasks, results),
         }
     )
     return out
@@ -301,7 +305,14 @@ def report_md(res: dict[str, Any], *, command: str = "", calibration: str = "") 
         f"{res['runs_per_group']} runs x planners {', '.join(res['planners'])} x conditions "
         f"{', '.join(res['conditions'])}",
         f"- calibration: {calibration}" if calibration else "",
-        f"- pairs: {res['runs']}; both completed: {res['both_completed']}\n",
+        f"- pairs: {res['runs']}; both completed: {res['both_completed']}"
+        + (
+            f"; **{len(res['errors'])} episode(s) raised (ERROR rows, tracebacks in "
+            "errors.log): their pairs are left out**"
+            if res.get("errors")
+            else ""
+        )
+        + "\n",
         "| figure | value | goal |",
         "|---|---|---|",
         f"| outcome agreement | **{f(res['outcome_agreement'])}** ({res['agree']} of "

@@ -103,6 +103,32 @@ class PhysicsBackend(Protocol):
         """Release resources."""
 
 
+@runtime_checkable
+class WorldsBackend(Protocol):
+    """A backend that steps the vehicles of many worlds in one call (MuJoCo Warp's worlds).
+
+    Each kernel world that uses it holds a slot (``backend_slot``); the tick hands the backend
+    the slots of the worlds that tick, with their spawn poses or drives, in one call.
+    """
+
+    name: str
+    dt_s: float
+
+    def reset_worlds(
+        self, slots: Sequence[int], spawns: Sequence[Sequence[Pose2D]]
+    ) -> list[list[VehicleState]]:
+        """Place every slot's vehicles; their states, per slot."""
+
+    def step_worlds(
+        self, slots: Sequence[int], commands: Sequence[Sequence[DriveCommand]]
+    ) -> list[list[VehicleState]]:
+        """Advance one control tick: the given slots under their commands, the others at rest;
+        the given slots' states."""
+
+    def close(self) -> None:
+        """Release resources."""
+
+
 class SurfaceGrid:
     """Fast scalar look-ups on a heightmap (cached geometry; the Heightmap API is vectorised).
 

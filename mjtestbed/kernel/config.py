@@ -14,9 +14,12 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from mjtestbed.enums import EventTopic
 from mjtestbed.errors import ConfigError
+from mjtestbed.fleet.config import FleetConfig
+from mjtestbed.fleet.resupply import ResupplyConfig
 from mjtestbed.logistics.constraints import ConstraintConfig
 from mjtestbed.logistics.manager import LogisticsConfig as _ManagerLogisticsConfig
 from mjtestbed.paths import data_dir
+from mjtestbed.runtime.tomlio import deep_merge
 from mjtestbed.terrain.ao import DEFAULT_MAX_MEMORY_MB
 from mjtestbed.terrain.geo import GeoConfig
 from mjtestbed.terrain.mobility import MobilityConfig
@@ -374,6 +377,14 @@ class EpisodeConfig(BaseModel):
     events: tuple[ScriptedEvent, ...] = Field(
         (), description="Scripted event timeline, applied in (tick, order) order."
     )
+    fleet: FleetConfig = Field(
+        default_factory=FleetConfig,
+        description="Independent vehicles (units) and the mission rule; none: one vehicle.",
+    )
+    resupply: ResupplyConfig = Field(
+        default_factory=ResupplyConfig,
+        description="The resupply model: the paper's trial, or tankers, depots and threats.",
+    )
 
     @model_validator(mode="before")
     @classmethod
@@ -387,6 +398,27 @@ class EpisodeConfig(BaseModel):
                 f"physical_followers={self.physical_followers} exceeds entities - 1 = "
                 f"{self.entities - 1} (entities={self.entities} is the lead and its followers)"
             )
+        if self.fleet.active and self.entities != 1:
+            raise ValueError(
+                f"entities={self.entities} with fleet.units: a fleet's vehicles are its units "
+                "(a convoy is units with role='follower'); set entities = 1"
+            )
+        tankers = [u for u in self.fleet.units or () if u.role == "tanker"]
+        if self.resupply.physical and not tankers:
+            raise ValueError(
+                "resupply.model='rendezvous' needs tankers: fleet units with role='tanker' "
+                "and a home depot"
+            )
+        if tankers and not self.resupply.physical:
+            raise ValueError(
+                f"unit {tankers[0].id!r} is a tanker: set resupply.model = 'rendezvous'"
+            )
+        depots = {d.id for d in self.resupply.depots}
+        for u in tankers:
+            if u.home not in depots:
+                raise ValueError(
+                    f"unit {u.id!r}: home={u.home!r} is not one of resupply.depots {sorted(depots)}"
+                )
         return self
 
     @property
@@ -397,14 +429,19 @@ class EpisodeConfig(BaseModel):
     def config_hash(self) -> str:
         """First 16 hex digits of the SHA-256 of the canonical JSON of this config.
 
-        ``sensing`` and ``terrain.geo`` are left out while they have their defaults, so
-        configs written before those sections existed keep their hash.
+        ``sensing``, ``terrain.geo``, ``fleet`` and ``resupply`` are left out while they have
+        their defaults,
+        so configs written before those sections existed keep their hash.
         """
         data = self.model_dump(mode="json")
         if self.sensing == SensingConfig():
             del data["sensing"]
         if self.terrain.geo == GeoConfig():
             del data["terrain"]["geo"]
+        if self.fleet == FleetConfig():
+            del data["fleet"]
+        if self.resupply == ResupplyConfig():
+            del data["resupply"]
         for key, default in _AO_DEFAULTS.items():  # AO fields (issue 19), hashed when set
             if data["terrain"].get(key) == default:
                 del data["terrain"][key]
@@ -486,12 +523,7 @@ def load_config(path: str | Path | None = None) -> EpisodeConfig:
         ConfigError: missing file, bad TOML, or invalid field.
     """
     path = default_config_path() if path is None else Path(path)
-    if not path.is_file():
-        raise ConfigError(f"config file {path} does not exist")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"config file {path} is not valid TOML: {exc}") from exc
+    data = _read_with_base(path, ())
     terrain = data.get("terrain")
     if isinstance(terrain, dict) and isinstance(terrain.get("file"), str):
         # A relative heightmap path is relative to the TOML file, not to the working directory.
@@ -499,6 +531,26 @@ def load_config(path: str | Path | None = None) -> EpisodeConfig:
         if not f.is_absolute():
             terrain["file"] = str((path.parent / f).resolve())
     return parse_config(data, source=str(path))
+
+
+def _read_with_base(path: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
+    """The TOML at ``path``; a top-level ``base = "other.toml"`` (relative to the file) names
+    a config whose values this one overrides, table by table."""
+    if not path.is_file():
+        raise ConfigError(f"config file {path} does not exist")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config file {path} is not valid TOML: {exc}") from exc
+    base = data.pop("base", None)
+    if base is None:
+        return data
+    if not isinstance(base, str):
+        raise ConfigError(f"{path}: base={base!r} must be the path of a config TOML")
+    base_path = (path.parent / base).resolve()
+    if base_path in seen or base_path == path.resolve():
+        raise ConfigError(f"{path}: base={base!r} makes a cycle of base configs")
+    return deep_merge(_read_with_base(base_path, (*seen, path.resolve())), data)
 
 
 def default_config_path() -> Path:

@@ -31,6 +31,29 @@ class ServiceCounts(BaseModel):
     latency: int = Field(0, ge=0, description="LATENCY outcomes (delivered δ ticks later).")
 
 
+class VehicleSummary(BaseModel):
+    """One unit of a fleet: how it fared (``episode run --json`` lists them under vehicles)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    id: str = Field(description="Unit id (the manifest entity id).")
+    role: str = Field(description="manoeuvre or follower.")
+    platform: str | None = Field(description="Powertrain profile.")
+    outcome: EpisodeOutcome | None = Field(description="The unit's outcome.")
+    reason: str = Field(description="Why the unit's run ended, in words.")
+    ticks: int | None = Field(description="Tick of the unit's outcome.")
+    fuel_on_arrival_pct: float | None = Field(description="Fuel at its goal, % (if it arrived).")
+    final_fuel_pct: float = Field(description="Fuel at the end of the episode, %.")
+    distance_m: float = Field(ge=0, description="Distance driven until its outcome, m.")
+    service: ServiceCounts = Field(description="Its resupply outcome counts.")
+    hull_collisions: int = Field(ge=0, description="Hull collision onsets.")
+    mean_slip: float = Field(ge=0, description="Mean track slip ratio (0..1).")
+    burn_total_pct: float = Field(ge=0, description="Sum of its per-tick fuel burns, %.")
+    refill_total_pct: float = Field(ge=0, description="Sum of fuel delivered to it, %.")
+    start_xy: tuple[float, float] = Field(description="Spawn (x, y), m.")
+    goal_xy: tuple[float, float] = Field(description="Goal (x, y), m.")
+
+
 class EpisodeSummary(BaseModel):
     """The result of one supply run (``mjtestbed episode run --json`` prints it).
 
@@ -69,6 +92,21 @@ class EpisodeSummary(BaseModel):
     start_xy: tuple[float, float] = Field(description="Start (x, y), m.")
     goal_xy: tuple[float, float] = Field(description="Goal (x, y), m.")
     terrain_seed: int | None = Field(description="Seed the terrain was generated with.")
+    vehicles: tuple[VehicleSummary, ...] | None = Field(
+        None,
+        description="A fleet's units, each with its own outcome (None: one vehicle; the "
+        "fields above are then its figures, and for a fleet the first unit's, with the "
+        "outcome and reason of the mission rule).",
+    )
+    fuel_balance: dict[str, float] | None = Field(
+        None,
+        description="resupply.model = rendezvous: the fuel ledger in % of a tank (start_pct, "
+        "burnt_pct, transferred_pct, lost_pct, end_pct, residual_pct = start - burnt - lost - "
+        "end, zero up to rounding): nothing is created; None under the paper's trial.",
+    )
+    depots: dict[str, float] | None = Field(
+        None, description="resupply.model = rendezvous: each depot's stock at the end, %."
+    )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (enums as strings)."""
@@ -102,6 +140,9 @@ def summarise(kernel: EnvironmentLogicKernel) -> EpisodeSummary:
         start_xy=sc.start_xy,
         goal_xy=sc.goal_xy,
         terrain_seed=sc.terrain_seed,
+        vehicles=f["vehicles"],
+        fuel_balance=f["fuel_balance"],
+        depots=f["depots"],
     )
 
 

@@ -24,13 +24,14 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from mjtestbed.enums import EpisodeOutcome, OperationalStatus, ServiceOutcome
 from mjtestbed.errors import ConfigError
+from mjtestbed.fleet.units import Unit, mission_outcome, plan_units
 from mjtestbed.icd import (
     ActiveConstraints,
     EntityKind,
@@ -43,15 +44,21 @@ from mjtestbed.icd import (
     WorldBounds,
 )
 from mjtestbed.kernel.backends import (
+    DriveCommand,
     Immobilisation,
     KinematicBackend,
     PhysicsBackend,
+    Pose2D,
     VehicleState,
+    WorldsBackend,
 )
 from mjtestbed.kernel.config import EpisodeConfig
 from mjtestbed.kernel.convoy import ConvoyTrail, FleetStates
 from mjtestbed.kernel.manifest import entity_columns, fast_manifest, pydantic_manifest
 from mjtestbed.kernel.scenario import Scenario, build_scenario
+
+if TYPE_CHECKING:
+    from mjtestbed.fleet.rendezvous import Rendezvous
 from mjtestbed.logistics import ConstraintManager, LogisticsManager, consumption
 from mjtestbed.logistics.constraints import ConstraintConfig
 from mjtestbed.logistics.triggers import EnvironmentConditions, TriggerManager
@@ -93,11 +100,12 @@ class TickRecord:
         tick: tick number.
         manifest: the validated manifest of this tick.
         states: telemetry per entity id.
-        command: the lead's command.
-        burn_pct: fuel charged to the lead this tick (eq. 5 + idle + leak), %.
-        refill_pct: fuel delivered to the lead this tick, %.
+        command: the first vehicle's command (the SUT's).
+        burn_pct: fuel charged to the first vehicle this tick (eq. 5 + idle + leak), %.
+        refill_pct: fuel delivered to the first vehicle this tick, %.
         services: logistics log entries of this tick (all entities).
         events: trigger records of this tick.
+        commands: every unit's command (capped), by entity id.
     """
 
     tick: int
@@ -108,6 +116,12 @@ class TickRecord:
     refill_pct: float = 0.0
     services: list = field(default_factory=list)
     events: list = field(default_factory=list)
+    commands: dict[str, Command] = field(default_factory=dict)
+
+    @property
+    def lead_id(self) -> str:
+        """Id of the tick's first vehicle: the SUT's (``vehicle-0``), or a fleet's first unit."""
+        return next(iter(self.states))
 
 
 EventSource = Callable[[int], Iterable[Event]]
@@ -174,6 +188,54 @@ def mission_context_for(
     )
 
 
+def reset_worlds(worlds: Sequence[EnvironmentLogicKernel]) -> list[ScenarioManifest]:
+    """Reset every world (place its vehicles, plan its SUT's route); their tick-0 manifests."""
+    placed = _physics(worlds, [w.spawn_poses() for w in worlds], reset=True)
+    return [w.finish_reset(p) for w, p in zip(worlds, placed, strict=True)]
+
+
+def tick_worlds(worlds: Sequence[EnvironmentLogicKernel]) -> list[TickRecord]:
+    """The tick, for one world or many: every world that has not ended advances one tick.
+
+    Each world runs its events and commands (:meth:`~EnvironmentLogicKernel.begin_tick`), the
+    physics steps all of them (a :class:`~mjtestbed.kernel.backends.WorldsBackend` in one call
+    for all its worlds, any other backend world by world), and each world takes its telemetry
+    through fuel, services, outcome and manifest (:meth:`~EnvironmentLogicKernel.end_tick`).
+    World ``w`` of many is therefore the same computation as world ``w`` run alone.
+
+    Returns:
+        The :class:`TickRecord` of each world that ticked, in the order given.
+    """
+    live = [w for w in worlds if not w.ended]
+    drives = [w.begin_tick() for w in live]
+    physical = _physics(live, drives, reset=False)
+    return [w.end_tick(p) for w, p in zip(live, physical, strict=True)]
+
+
+def _physics(
+    worlds: Sequence[EnvironmentLogicKernel],
+    args: Sequence[Sequence[Pose2D]] | Sequence[Sequence[DriveCommand]],
+    *,
+    reset: bool,
+) -> list[list[VehicleState]]:
+    """Reset (spawn poses) or step (drives) the backends of ``worlds``; states per world."""
+    out: list[list[VehicleState]] = [[] for _ in worlds]
+    groups: dict[int, list[int]] = {}
+    for i, w in enumerate(worlds):
+        groups.setdefault(id(w.backend), []).append(i)
+    for rows in groups.values():
+        backend = worlds[rows[0]].backend
+        if isinstance(backend, WorldsBackend):
+            slots = [worlds[i].backend_slot for i in rows]
+            call = backend.reset_worlds if reset else backend.step_worlds
+            for i, states in zip(rows, call(slots, [args[i] for i in rows]), strict=True):
+                out[i] = states
+        else:
+            for i in rows:
+                out[i] = backend.reset(args[i]) if reset else backend.step(args[i])
+    return out
+
+
 class EnvironmentLogicKernel:
     """Runs one supply-run episode tick by tick.
 
@@ -182,17 +244,19 @@ class EnvironmentLogicKernel:
         seed: the episode seed (>= 0).
         sut: a SUT instance or a built-in name; None uses ``config.sut``. Ignored for entities
             an external ``command_source`` commands.
-        backend: a :class:`PhysicsBackend` or ``"mujoco"`` / ``"kinematic"``; None uses
-            ``config.backend``.
+        backend: a :class:`PhysicsBackend`, a :class:`WorldsBackend` shared with other worlds
+            (this world's vehicles are its slot ``backend_slot``), or ``"mujoco"`` /
+            ``"kinematic"`` / ``"warp"``; None uses ``config.backend``.
         scenario: a prebuilt scenario (default: :func:`build_scenario` of config and seed).
         event_source: external events (e.g. ``EventSubscriber.poll``), polled every tick.
         command_source: external SUT commands, polled every tick; when it returns a command for
             the lead, that command replaces the built-in SUT's.
         stop_at_outcome: end the episode at its outcome (headless); False keeps ticking with
             the lead stopped (a live SIL session runs for its duration).
-        fast_manifest: build each tick's manifest as the :mod:`mjtestbed.icd_fast` struct
+        fast_manifest: build each tick's manifest as the :mod:`mjtestbed.icd.fast` struct
             (validated from its wire bytes, kept in :attr:`manifest_bytes`) instead of the
             pydantic model: the same message, several times cheaper (live SIL sessions).
+        backend_slot: this world's slot in a shared :class:`WorldsBackend`.
     """
 
     def __init__(
@@ -207,6 +271,7 @@ class EnvironmentLogicKernel:
         command_source: CommandSource | None = None,
         stop_at_outcome: bool = True,
         fast_manifest: bool = False,
+        backend_slot: int = 0,
     ) -> None:
         self.config = config
         self.fast_manifest = bool(fast_manifest)
@@ -220,6 +285,7 @@ class EnvironmentLogicKernel:
         self.sut: Sut = make_sut(sut_name) if sut_name is not None else sut  # type: ignore[assignment]
         self._bind_sut_name()
         self.backend = self._make_backend(backend)
+        self.backend_slot = int(backend_slot)
         sensing = config.sensing
         self.sensor: SensorParams | None = (
             SensorParams(
@@ -247,12 +313,26 @@ class EnvironmentLogicKernel:
         self.logistics = LogisticsManager(
             config.logistics.manager_config(), self.constraints, rng=sc.streams.service
         )
-        self.entity_ids = [follower_id(i) for i in range(config.entities)]
-        for eid in self.entity_ids:  # in this order: the kernel reads logistics columns by it
-            self.logistics.add_entity(eid)
-        self.n_physical = 1 + min(config.physical_followers, config.entities - 1)
+        self.units = self._plan_units(sut)
+        self._groups = self._sut_groups()
+        self._shared_suts = {id(sut) for sut, units in self._groups if len(units) > 1}
+        if config.fleet.active:
+            self.entity_ids = [u.id for u in self.units]
+            self.n_physical = len(self.units)
+        else:
+            self.entity_ids = [follower_id(i) for i in range(config.entities)]
+            self.n_physical = 1 + min(config.physical_followers, config.entities - 1)
+        for i, eid in enumerate(self.entity_ids):  # in this order: the tick reads columns by it
+            u = self.units[i] if config.fleet.active else None
+            if u is None:
+                self.logistics.add_entity(eid)
+            else:
+                self.logistics.add_entity(eid, fuel_pct=u.fuel_pct, profile=u.platform)
         self.physical_ids = self.entity_ids[: self.n_physical]
+        self.rendezvous = self._new_rendezvous()
         self._convoy = self._new_convoy()
+        self._trails = self._new_trails()
+        self._led = {u.id: i in self._trails for i, u in enumerate(self.units)}  # others follow it
         self._spawn_manifest: ScenarioManifest | None = None
         x0, y0, x1, y1 = sc.heightmap.extent_m
         z0, z1 = sc.heightmap.valid_range_m
@@ -278,16 +358,114 @@ class EnvironmentLogicKernel:
         self.outcome: EpisodeOutcome | None = None
         self.outcome_reason = ""
         self.sut_fault: str | None = None
-        self.distance_m = 0.0
-        self.hull_collisions = 0
-        self._slip_sum = 0.0
-        self._slip_n = 0
-        self._in_collision = False
-        self.burn_total_pct = 0.0
-        self.refill_total_pct = 0.0
-        self.arrival_fuel_pct: float | None = None
 
     # ------------------------------------------------------------------------------ set-up
+    def _plan_units(self, sut: Sut | str | None) -> list[Unit]:
+        """The world's vehicles: the fleet's units, or the SUT's vehicle alone."""
+        sc, cfg = self.scenario, self.config
+        if not cfg.fleet.active:
+            lead = Unit(LEAD_ID, start=(*sc.start_xy, sc.start_yaw_rad), goal_xy=sc.goal_xy)
+            lead.sut, lead.request_pct = self.sut, self.request_pct
+            return [lead]
+        units = plan_units(
+            cfg.fleet,
+            sc,
+            clearance_m=cfg.mission.clearance_m,
+            min_distance_m=cfg.mission.min_distance_m,
+        )
+        for i, u in enumerate(units):
+            if u.role != "manoeuvre":
+                continue
+            if i == 0:  # the kernel's SUT (given, or the unit's planner) drives the first unit
+                if sut is None and u.sut_name not in (None, "external"):
+                    self.sut = make_sut(u.sut_name)
+                    self._bind_sut_name()
+                u.sut = self.sut
+            elif u.sut_name == "external":  # the kernel's SUT commands it too
+                u.sut = self.sut if hasattr(self.sut, "observe_fleet") else make_sut(self.sut_name)
+            else:
+                u.sut = make_sut(u.sut_name or cfg.sut)
+            u.request_pct = default_request_pct(
+                getattr(u.sut, "name", ""), cfg.greedy_request_pct, cfg.risk_aware_request_pct
+            )
+        for u in units:  # a follower asks for fuel at its leader's threshold
+            if u.follow is not None:
+                u.request_pct = units[u.follow].request_pct
+        return units
+
+    def _new_rendezvous(self) -> Rendezvous | None:
+        """Resupply as physics (``resupply.model = "rendezvous"``), or None for the trial."""
+        cfg = self.config
+        if not cfg.resupply.physical:
+            return None
+        from mjtestbed.fleet.rendezvous import Rendezvous
+
+        lm = self.logistics.config
+        return Rendezvous(
+            cfg.resupply,
+            self.units,
+            self.scenario,
+            self.logistics,
+            dt_s=self.dt_s,
+            refill_pct=lm.refill_fuel_pct,
+            cooldown_ticks=lm.denial_cooldown_ticks,
+            max_speed_mps=cfg.vehicle.max_speed_mps,
+            max_yaw_rate_rps=cfg.vehicle.max_yaw_rate_rps,
+            time_of_day_h=cfg.environment.time_of_day_h,
+            spacing_m=cfg.fleet.spacing_m,
+        )
+
+    def _sut_groups(self) -> list[tuple[Sut, list[Unit]]]:
+        """Each SUT object with the units it commands, in fleet order."""
+        groups: dict[int, tuple[Sut, list[Unit]]] = {}
+        for u in self.units:
+            if u.sut is not None:
+                groups.setdefault(id(u.sut), (u.sut, []))[1].append(u)
+        return list(groups.values())
+
+    def _fleet_commands(self, k: int) -> dict[str, Command]:
+        """The commands of the units a multi-unit SUT commands: one observation for all."""
+        out: dict[str, Command] = {}
+        for sut, units in self._groups:
+            if len(units) < 2 or self.outcome is not None:
+                continue
+            live = [
+                u
+                for u in units
+                if u.outcome is None
+                and self.logistics.status(u.id) is not OperationalStatus.DISABLED
+            ]
+            if not live:
+                continue
+            telemetry = {u.id: self.states[u.id] for u in live}
+            try:
+                out.update(sut.observe_fleet(self.observation(entity_id=live[0].id), telemetry))
+            except SutFault as fault:
+                self._sut_fault(fault, f"at tick {k}")  # its units stop; the tick runs, then ends
+        return out
+
+    def _new_trails(self) -> dict[int, ConvoyTrail]:
+        """A fleet's trails, one per unit that others follow (its followers drive on it)."""
+        if not self.config.fleet.active:
+            return {}
+        counts: dict[int, int] = {}
+        for u in self.units:
+            if u.follow is not None:
+                counts[u.follow] = counts.get(u.follow, 0) + 1
+        sc = self.scenario
+        return {
+            i: ConvoyTrail(
+                sc.analysis,
+                self.units[i].start[:2],
+                self.units[i].start[2],
+                n,
+                spacing_m=self.config.fleet.spacing_m,
+                dt_s=self.dt_s,
+                first_kinematic=n + 1,
+            )
+            for i, n in counts.items()
+        }
+
     def _bind_sut_name(self) -> None:
         """Take the SUT's name, and the resupply threshold that goes with it."""
         self.sut_name = getattr(self.sut, "name", type(self.sut).__name__)
@@ -295,6 +473,9 @@ class EnvironmentLogicKernel:
         self.request_pct = default_request_pct(
             self.sut_name, self.config.greedy_request_pct, self.config.risk_aware_request_pct
         )
+        units = getattr(self, "units", None)
+        if units and units[0].sut is self.sut:
+            units[0].request_pct = self.request_pct
 
     def _make_backend(self, backend: PhysicsBackend | str | None) -> PhysicsBackend:
         if backend is not None and not isinstance(backend, str):
@@ -307,9 +488,9 @@ class EnvironmentLogicKernel:
 
             return MujocoBackend.from_config(self.config, self.scenario)
         if name == "warp":
-            from mjtestbed.kernel.warp_backend import WarpBackend
+            from mjtestbed.kernel.warp_backend import WarpWorlds
 
-            return WarpBackend.from_config(self.config, self.scenario)
+            return WarpWorlds.from_configs([self.config], [self.scenario])
         raise ConfigError(f"backend={name!r} is unknown; choose mujoco, kinematic or warp")
 
     def _kinematic_backend(self) -> KinematicBackend:
@@ -331,19 +512,27 @@ class EnvironmentLogicKernel:
             immobilisation=immobilisation_of(v),
         )
 
-    def mission_context(self) -> MissionContext:
-        """What the SUT is told before the run."""
-        return mission_context_for(
+    def mission_context(self, unit: Unit | None = None) -> MissionContext:
+        """What the SUT of ``unit`` (default: the first) is told before the run."""
+        u = self.units[0] if unit is None else unit
+        ctx = mission_context_for(
             self.scenario,
             self.config,
-            entity_id=LEAD_ID,
-            request_pct=self.request_pct,
+            entity_id=u.id,
+            request_pct=u.request_pct,
             critical_fuel_pct=self.logistics.config.critical_fuel_pct,
             seed=self.seed,
         )
+        ctx = replace(ctx, platform=u.platform or self.config.logistics.profile)
+        if self.config.fleet.active:
+            ctx = replace(ctx, start_xy=u.start[:2], goal_xy=u.goal_xy)
+        return ctx
 
     def spawn_poses(self) -> list[tuple[float, float, float]]:
-        """``(x, y, heading)`` of the backend's vehicles: the lead, then physical followers."""
+        """``(x, y, heading)`` of the backend's vehicles: the fleet's units in order, or the
+        lead and its physical followers."""
+        if self.config.fleet.active:
+            return [u.start for u in self.units]
         sc = self.scenario
         poses = [(sc.start_xy[0], sc.start_xy[1], sc.start_yaw_rad)]
         if self._convoy is not None:
@@ -353,7 +542,7 @@ class EnvironmentLogicKernel:
     def _new_convoy(self) -> ConvoyTrail | None:
         """The followers' trail at the start (None without followers)."""
         sc, n = self.scenario, self.config.entities
-        if n <= 1:
+        if n <= 1 or self.config.fleet.active:
             return None
         return ConvoyTrail(
             sc.analysis,
@@ -386,11 +575,17 @@ class EnvironmentLogicKernel:
 
     def _follow_command(self, i: int) -> tuple[float, float]:
         """Drive physical follower ``i`` toward its trail slot (lead speed + a pull ∝ distance)."""
-        fid = follower_id(i)
+        return self._drive_to_slot(follower_id(i), self._convoy.slot(i), LEAD_ID)  # type: ignore[union-attr]
+
+    def _drive_to_slot(
+        self, fid: str, slot: tuple[float, float, float], leader_id: str
+    ) -> tuple[float, float]:
+        """Drive vehicle ``fid`` toward its trail ``slot``: the leader's speed fed forward plus a
+        pull proportional to the distance, so it keeps its gap with a small steady lag."""
         if self.logistics.status(fid) is OperationalStatus.DISABLED:
             return (0.0, 0.0)
         st = self.states[fid]
-        tx, ty, _ = self._convoy.slot(i)  # type: ignore[union-attr]
+        tx, ty, _ = slot
         x, y = st.position_m[0], st.position_m[1]
         dist = math.hypot(tx - x, ty - y)
         if dist < 1.5:
@@ -398,7 +593,7 @@ class EnvironmentLogicKernel:
         v = self.config.vehicle
         err = (math.atan2(ty - y, tx - x) - st.yaw_rad + math.pi) % (2 * math.pi) - math.pi
         # Feed-forward of the lead's speed plus a pull toward the slot: a small steady lag.
-        pull = self.states[LEAD_ID].speed_mps + 0.5 * (dist - 1.0)
+        pull = self.states[leader_id].speed_mps + 0.5 * (dist - 1.0)
         fwd = 0.0 if abs(err) > 1.0 else min(v.max_speed_mps, max(0.0, pull)) * math.cos(err)
         return (fwd, max(-v.max_yaw_rate_rps, min(v.max_yaw_rate_rps, 2.0 * err)))
 
@@ -408,13 +603,20 @@ class EnvironmentLogicKernel:
         A :class:`SutFault` while the SUT connects or plans ends the episode at tick 0 with
         ``SUT_FAULT``.
         """
-        physical = self.backend.reset(self.spawn_poses())
+        return reset_worlds([self])[0]
+
+    def finish_reset(self, physical: list[VehicleState]) -> ScenarioManifest:
+        """The rest of :meth:`reset` once the backend placed the vehicles (``physical``)."""
         try:
             prepare = getattr(self.sut, "prepare", None)
             if prepare is not None:
                 prepare()  # a remote SUT connects here and announces its name
                 self._bind_sut_name()
-            self.sut.reset(self.mission_context())
+            for sut, units in self._groups:
+                if len(units) > 1:  # one SUT commands several units (lockstep protocol 2)
+                    sut.reset_fleet([self.mission_context(u) for u in units])
+                else:
+                    sut.reset(self.mission_context(units[0]))
         except SutFault as fault:
             self._sut_fault(fault, "before tick 1")
         self.tick = 0
@@ -439,8 +641,17 @@ class EnvironmentLogicKernel:
         """Advance one tick; returns what it did. Raises ConfigError once the episode ended."""
         if self.manifest is None:
             self.reset()
-        if self.outcome is not None and self.stop_at_outcome:
+        if self.ended:
             raise ConfigError(f"episode already ended at tick {self.tick} ({self.outcome.value})")
+        return tick_worlds([self])[0]
+
+    @property
+    def ended(self) -> bool:
+        """True once the episode has an outcome and stops there (``stop_at_outcome``)."""
+        return self.outcome is not None and self.stop_at_outcome
+
+    def begin_tick(self) -> list[DriveCommand]:
+        """Stages 1-2 of the next tick (events, commands); the drive of each backend vehicle."""
         k = self.tick + 1
         # 1. events
         events = self._scripted_due(k)
@@ -449,76 +660,131 @@ class EnvironmentLogicKernel:
         if events:
             self.triggers.submit(events)
         trig = self.triggers.step(k)
-        # 2. commands
-        try:
-            cmd = self._steer_to(self._lead_command(k))
-        except SutFault as fault:
-            self._sut_fault(fault, f"at tick {k}")  # the vehicle stops; the tick runs, then ends
-            cmd = Command()
+        # 2. commands: each manoeuvre unit's SUT (or an external command), each follower's
+        # gap keeping; the constraints cap the speed
         limit = self.constraints.table.speed_limit_factor * self.config.vehicle.max_speed_mps
-        fwd = max(-limit, min(limit, cmd.forward_mps))
-        # 3-4. physics and telemetry
-        lead_before = self.states[LEAD_ID]
-        drive = [(fwd, cmd.yaw_rate_rps)]
-        drive.extend(self._follow_command(i) for i in range(1, self.n_physical))
-        physical = self.backend.step(drive)
-        lead = physical[0]
+        cmds: list[Command] = []
+        drive: list[DriveCommand] = []
+        tankers = self.rendezvous.commands(self.states) if self.rendezvous is not None else {}
+        fleet_cmds = self._fleet_commands(k) if self.config.fleet.active else {}
+        for u in self.units:
+            if u.id in tankers:
+                cmd = Command(*tankers[u.id])
+            elif u.follow is not None:
+                cmd = Command()
+                if u.outcome is None:
+                    leader = self.units[u.follow]
+                    slot = self._trails[u.follow].slot(u.rank)
+                    cmd = Command(*self._drive_to_slot(u.id, slot, leader.id))
+            else:
+                try:
+                    cmd = self._steer_to(self._unit_command(u, k, fleet_cmds), u.id)
+                except SutFault as fault:
+                    self._sut_fault(fault, f"at tick {k}")  # it stops; the tick runs, then ends
+                    cmd = Command()
+                if self.rendezvous is not None and self.rendezvous.holds(u):
+                    cmd = Command()  # it waits for its tanker where it asked
+            cap = limit * self.config.fleet.lead_speed_factor if self._led[u.id] else limit
+            fwd = max(-cap, min(cap, cmd.forward_mps))
+            cmds.append(Command(fwd, cmd.yaw_rate_rps, cmd.request_resupply))
+            drive.append((fwd, cmd.yaw_rate_rps))
+        self._pending = (k, cmds, trig)
+        drive.extend(self._follow_command(i) for i in range(len(self.units), self.n_physical))
+        return drive
+
+    def end_tick(self, physical: list[VehicleState]) -> TickRecord:
+        """Stages 4-7 of the tick :meth:`begin_tick` began, from the backend's ``physical``
+        telemetry (stage 3): telemetry, fuel, services, outcome and manifest."""
+        k, cmds, trig = self._pending
+        units = self.units
+        before = [self.states[u.id] for u in units]
         if self._convoy is not None:
+            lead = physical[0]
             self._convoy.update((lead.position_m[0], lead.position_m[1]))
+        for i, trail in self._trails.items():
+            trail.update((physical[i].position_m[0], physical[i].position_m[1]))
         states = self._fleet(physical, self.states)
         self.states = states
         # 5. fuel
-        fuel_before = self.logistics.state(LEAD_ID).fuel_pct
-        lead_log = self.logistics.state(LEAD_ID)
-        expected_burn = 0.0
-        if lead_log.status is not OperationalStatus.DISABLED:
-            lc = self.config.logistics
-            expected_burn = consumption(
-                lc.r_base,
-                lead.speed_mps,
-                lead.slope_deg,
-                lc.profile,
-                soc_pct=fuel_before,
-                idle_burn=lc.idle_burn_pct_per_tick,
-            )
-            expected_burn += self.constraints.table.fuel_leak_pct_per_tick
+        lc = self.config.logistics
+        leak = self.constraints.table.fuel_leak_pct_per_tick
+        fuel_before, expected = [], []
+        for u, st in zip(units, physical, strict=False):
+            log_u = self.logistics.state(u.id)
+            fuel_before.append(log_u.fuel_pct)
+            burn = 0.0
+            if log_u.status is not OperationalStatus.DISABLED:
+                burn = consumption(
+                    lc.r_base,
+                    st.speed_mps,
+                    st.slope_deg,
+                    u.platform or lc.profile,
+                    soc_pct=log_u.fuel_pct,
+                    idle_burn=lc.idle_burn_pct_per_tick,
+                )
+                burn += leak
+            expected.append(burn)
         svc = list(self.logistics.tick_arrays(k, *self._motion(states)))
         # 6. services
-        if cmd.request_resupply:
-            svc.append(self.logistics.request_service(LEAD_ID, k))
-        svc.extend(self._follower_requests(k))
-        fuel_after = self.logistics.state(LEAD_ID).fuel_pct
-        refill = sum(1 for e in svc if e.entity_id == LEAD_ID and e.kind in ("DELIVERY", "SERVICE"))
-        delivered = any(e.entity_id == LEAD_ID and e.kind == "DELIVERY" for e in svc)
-        # The manager never burns below 0: clip, unless a delivery refilled the tank first.
-        burn = expected_burn if delivered else min(expected_burn, fuel_before)
-        refill_pct = max(0.0, fuel_after - (fuel_before - burn)) if refill else 0.0
-        self.burn_total_pct += burn
-        self.refill_total_pct += refill_pct
-        # bookkeeping for the summary
-        self.distance_m += math.dist(lead_before.position_m[:2], lead.position_m[:2])
-        self._slip_sum += 0.5 * (lead.slip_left + lead.slip_right)
-        self._slip_n += 1
-        hit = lead.hull_collision_count > 0
-        if hit and not self._in_collision:
-            self.hull_collisions += 1
-        self._in_collision = hit
+        for u, cmd in zip(units, cmds, strict=True):
+            if cmd.request_resupply:
+                svc.extend(self._ask(u, k, states))
+        svc.extend(self._follower_requests(k, states))
+        if self.rendezvous is not None:  # everything it logged: transfers, outcomes, status
+            mark = self.logistics.log_size
+            self.rendezvous.step(k, states)
+            svc.extend(self.logistics.entries_since(mark))
+        burns = []
+        for u, st, st0, f0, exp in zip(
+            units, physical, before, fuel_before, expected, strict=False
+        ):
+            fuel_after = self.logistics.state(u.id).fuel_pct
+            mine = [e for e in svc if e.entity_id == u.id]
+            refill = sum(1 for e in mine if e.kind in ("DELIVERY", "SERVICE", "TRANSFER"))
+            delivered = any(e.kind == "DELIVERY" for e in mine)
+            # The manager never burns below 0: clip, unless a delivery refilled the tank first.
+            burn = exp if delivered else min(exp, f0)
+            refill_pct = max(0.0, fuel_after - (f0 - burn)) if refill else 0.0
+            burns.append((burn, refill_pct))
+            u.burn_total_pct += burn
+            u.refill_total_pct += refill_pct
+            for e in mine:
+                if e.kind == "SERVICE" and e.outcome is not None:
+                    u.services[ServiceOutcome(e.outcome).value.lower()] += 1
+            # bookkeeping for the summary (a fleet's unit stops counting at its outcome)
+            if u.outcome is None or not self.config.fleet.active:
+                u.distance_m += math.dist(st0.position_m[:2], st.position_m[:2])
+                u.slip_sum += 0.5 * (st.slip_left + st.slip_right)
+                u.slip_n += 1
+                hit = st.hull_collision_count > 0
+                if hit and not u.in_collision:
+                    u.hull_collisions += 1
+                u.in_collision = hit
         # 7. manifest
         self.tick = k
         self.manifest = self._build_manifest()
-        self._check_end(lead)
+        self._check_end(physical)
         return TickRecord(
             tick=k,
             manifest=self.manifest,
             states=states,
-            command=Command(fwd, cmd.yaw_rate_rps, cmd.request_resupply),
-            burn_pct=burn,
-            refill_pct=refill_pct,
+            command=cmds[0],
+            burn_pct=burns[0][0],
+            refill_pct=burns[0][1],
             services=svc,
             events=list(trig),
+            commands={u.id: c for u, c in zip(units, cmds, strict=True)},
         )
 
-    def _follower_requests(self, k: int) -> list:
+    def _ask(self, u: Unit, k: int, states: Mapping[str, VehicleState]) -> list:
+        """A unit's request for fuel: the paper's trial, or the rendezvous planner's dispatch."""
+        if self.rendezvous is None:
+            return [self.logistics.request_service(u.id, k)]
+        mark = self.logistics.log_size
+        self.rendezvous.request(u, k, states)
+        return self.logistics.entries_since(mark)
+
+    def _follower_requests(self, k: int, states: Mapping[str, VehicleState]) -> list:
         """Followers ask for resupply on their own, below the lead SUT's threshold.
 
         Each follower is its own ``LogisticsManager`` entity: its request is one service trial
@@ -528,25 +794,43 @@ class EnvironmentLogicKernel:
         denial cooldown.
         """
         logistics = self.logistics
+        if self.config.fleet.active:  # a fleet's followers, at their leader's threshold
+            asked = []
+            for u in self.units:
+                if u.follow is not None and u.outcome is None:
+                    if u.id in logistics.may_request(u.request_pct, k):
+                        asked.extend(self._ask(u, k, states))
+            return asked
         return [
             logistics.request_service(eid, k)
             for eid in logistics.may_request(self.request_pct, k)
             if eid != LEAD_ID
         ]
 
-    def _lead_command(self, k: int) -> Command:
+    def _unit_command(self, u: Unit, k: int, fleet_cmds: Mapping[str, Command]) -> Command:
+        """A manoeuvre unit's command: an external one for its id, else its SUT's (for a SUT
+        of several units, its answer to their one observation, ``fleet_cmds``)."""
         if self.command_source is not None:
-            ext = self.command_source(k).get(LEAD_ID)
+            ext = self.command_source(k).get(u.id)
             if ext is not None:
                 return command_from_wire(ext)
-        if self.outcome is not None or (
-            self.logistics.state(LEAD_ID).status is OperationalStatus.DISABLED
+        if (
+            self.outcome is not None
+            or u.outcome is not None
+            or self.logistics.status(u.id) is OperationalStatus.DISABLED
         ):
             return Command()
-        return self.sut.observe(self.observation(), self.states[LEAD_ID])
+        if u.id in fleet_cmds:
+            return fleet_cmds[u.id]
+        if id(u.sut) in self._shared_suts:
+            return Command()  # a SUT of several units answered for all of them (or faulted)
+        return u.sut.observe(self.observation(entity_id=u.id), self.states[u.id])
 
-    def observation(self, manifest: ScenarioManifest | None = None) -> ScenarioManifest:
-        """What the built-in SUT observes of ``manifest`` (default: the latest one).
+    def observation(
+        self, manifest: ScenarioManifest | None = None, *, entity_id: str | None = None
+    ) -> ScenarioManifest:
+        """What the built-in SUT of ``entity_id`` (default: the first vehicle) observes of
+        ``manifest`` (default: the latest one).
 
         With ``[sensing] partial_observability`` on: the manifest without the entities the
         lead's sensor does not see (line of sight over the terrain, range, the manifest's
@@ -558,13 +842,14 @@ class EnvironmentLogicKernel:
             return m  # type: ignore[return-value]
         if not isinstance(m, ScenarioManifest):  # the fast-codec struct (``fast_manifest``)
             m = m.to_model()
-        return observed_manifest(m, self.scenario.heightmap, LEAD_ID, self.sensor)
+        observer = self.units[0].id if entity_id is None else entity_id
+        return observed_manifest(m, self.scenario.heightmap, observer, self.sensor)
 
-    def _steer_to(self, cmd: Command) -> Command:
-        """Turn a waypoint command into forward speed and yaw rate for the lead."""
+    def _steer_to(self, cmd: Command, entity_id: str) -> Command:
+        """Turn a waypoint command into forward speed and yaw rate for vehicle ``entity_id``."""
         if cmd.waypoint_xy is None:
             return cmd
-        st = self.states[LEAD_ID]
+        st = self.states[entity_id]
         tx, ty = cmd.waypoint_xy
         x, y = st.position_m[0], st.position_m[1]
         err = (math.atan2(ty - y, tx - x) - st.yaw_rad + math.pi) % (2 * math.pi) - math.pi
@@ -580,29 +865,51 @@ class EnvironmentLogicKernel:
         self.outcome_reason = f"SUT fault {when}: {fault}"
         log.info("episode %s seed %d: %s", self.config.scenario_id, self.seed, self.outcome_reason)
 
-    def _check_end(self, lead: VehicleState) -> None:
+    def _check_end(self, physical: list[VehicleState]) -> None:
+        """Each unit's outcome (the first that applies), then the world's."""
         if self.outcome is not None:
             return
+        fleet = self.config.fleet
+        for u, st in zip(self.units, physical, strict=False):
+            if u.outcome is None:
+                self._unit_end(u, st)
+            if not fleet.active:  # one vehicle: its outcome is the episode's
+                if u.outcome is not None:
+                    self.outcome, self.outcome_reason = u.outcome, u.reason
+                return
+        if all(u.outcome is not None for u in self.units if u.role != "tanker"):
+            for u in self.units:  # tankers serve until the mission is decided
+                u.end(
+                    EpisodeOutcome.COMPLETED, f"in service at the end (tick {self.tick})", self.tick
+                )
+            self.outcome, self.outcome_reason = mission_outcome(fleet, self.units)
+
+    def _unit_end(self, u: Unit, st: VehicleState) -> None:
         cfg = self.config
-        gx, gy = self.scenario.goal_xy
-        st = self.logistics.state(LEAD_ID)
-        x, y = lead.position_m[0], lead.position_m[1]
-        if math.hypot(gx - x, gy - y) <= cfg.mission.goal_radius_m:
-            self.outcome = EpisodeOutcome.COMPLETED
-            self.arrival_fuel_pct = st.fuel_pct
-            self.outcome_reason = f"reached the goal at tick {self.tick}"
-        elif st.status is OperationalStatus.DISABLED:
-            self.outcome = EpisodeOutcome.STARVED
-            self.outcome_reason = f"fuel exhausted at tick {self.tick}"
-        elif lead.immobilised:
-            self.outcome = EpisodeOutcome.IMMOBILIZED
-            self.outcome_reason = f"immobilised at tick {self.tick}"
-        elif not self._inside(lead.position_m):
-            self.outcome = EpisodeOutcome.IMMOBILIZED
-            self.outcome_reason = f"left the map at tick {self.tick}"
+        gx, gy = u.goal_xy
+        log_u = self.logistics.state(u.id)
+        x, y = st.position_m[0], st.position_m[1]
+        reach = cfg.mission.goal_radius_m
+        if u.follow is not None:  # a follower arrives with its leader, at its place behind it
+            gx, gy, _ = self._trails[u.follow].slot(u.rank)
+            if self.units[u.follow].outcome is not EpisodeOutcome.COMPLETED:
+                reach = -1.0
+        if u.role == "tanker":
+            reach = -1.0  # a tanker has no goal of its own
+        if math.hypot(gx - x, gy - y) <= reach:
+            where = (
+                "the goal" if u.follow is None else f"its place behind {self.units[u.follow].id}"
+            )
+            u.end(EpisodeOutcome.COMPLETED, f"reached {where} at tick {self.tick}", self.tick)
+            u.arrival_fuel_pct = log_u.fuel_pct
+        elif log_u.status is OperationalStatus.DISABLED:
+            u.end(EpisodeOutcome.STARVED, f"fuel exhausted at tick {self.tick}", self.tick)
+        elif st.immobilised:
+            u.end(EpisodeOutcome.IMMOBILIZED, f"immobilised at tick {self.tick}", self.tick)
+        elif not self._inside(st.position_m):
+            u.end(EpisodeOutcome.IMMOBILIZED, f"left the map at tick {self.tick}", self.tick)
         elif self.tick >= cfg.mission.max_ticks:
-            self.outcome = EpisodeOutcome.TIMEOUT
-            self.outcome_reason = f"max_ticks={cfg.mission.max_ticks} reached"
+            u.end(EpisodeOutcome.TIMEOUT, f"max_ticks={cfg.mission.max_ticks} reached", self.tick)
 
     def _inside(self, p: tuple[float, float, float]) -> bool:
         b = self.bounds
@@ -615,8 +922,33 @@ class EnvironmentLogicKernel:
 
     @property
     def mean_slip(self) -> float:
-        """Mean track slip of the lead over the ticks so far (0..1)."""
-        return self._slip_sum / self._slip_n if self._slip_n else 0.0
+        """Mean track slip of the first vehicle over the ticks so far (0..1)."""
+        return self.units[0].mean_slip
+
+    @property
+    def distance_m(self) -> float:
+        """Distance the first vehicle drove, m."""
+        return self.units[0].distance_m
+
+    @property
+    def hull_collisions(self) -> int:
+        """Hull collision onsets of the first vehicle."""
+        return self.units[0].hull_collisions
+
+    @property
+    def burn_total_pct(self) -> float:
+        """Sum of the first vehicle's per-tick fuel burns, %."""
+        return self.units[0].burn_total_pct
+
+    @property
+    def refill_total_pct(self) -> float:
+        """Sum of fuel delivered to the first vehicle, %."""
+        return self.units[0].refill_total_pct
+
+    @property
+    def arrival_fuel_pct(self) -> float | None:
+        """The first vehicle's fuel when it reached its goal, % (None until it did)."""
+        return self.units[0].arrival_fuel_pct
 
     # ------------------------------------------------------------------------------ manifest
     def _environment(self, tick: int) -> EnvironmentState:
@@ -700,12 +1032,17 @@ class EnvironmentLogicKernel:
         self.backend.close()
 
     def service_counts(self) -> dict[str, int]:
-        """SERVICE trial outcomes of the lead: ``{"success", "denial", "latency"}``."""
-        counts = {"success": 0, "denial": 0, "latency": 0}
-        for e in self.logistics.log:
-            if e.entity_id == LEAD_ID and e.kind == "SERVICE" and e.outcome is not None:
-                counts[ServiceOutcome(e.outcome).value.lower()] += 1
-        return counts
+        """SERVICE trial outcomes of the first vehicle: ``{"success", "denial", "latency"}``."""
+        return dict(self.units[0].services)
+
+    def service_sequence(self) -> list[str]:
+        """The lead's SERVICE outcomes in order (``"success"``, ``"denial"``, ``"latency"``)."""
+        first = self.units[0].id
+        return [
+            ServiceOutcome(e.outcome).value.lower()
+            for e in self.logistics.log
+            if e.entity_id == first and e.kind == "SERVICE" and e.outcome is not None
+        ]
 
     def summary_fields(self) -> dict[str, Any]:
         """Episode figures so far (the kernel part of the episode summary)."""
@@ -714,10 +1051,27 @@ class EnvironmentLogicKernel:
             "reason": self.outcome_reason,
             "ticks": self.tick,
             "fuel_on_arrival_pct": self.arrival_fuel_pct,
-            "final_fuel_pct": self.logistics.state(LEAD_ID).fuel_pct,
+            "final_fuel_pct": self.logistics.state(self.units[0].id).fuel_pct,
             "distance_m": self.distance_m,
             "service": self.service_counts(),
             "sut_fault": self.sut_fault,
             "hull_collisions": self.hull_collisions,
             "mean_slip": self.mean_slip,
+            "vehicles": self.vehicle_summaries() if self.config.fleet.active else None,
+            "fuel_balance": self.fuel_balance(),
+            "depots": self.rendezvous.depot_stocks() if self.rendezvous is not None else None,
         }
+
+    def fuel_balance(self) -> dict[str, float] | None:
+        """The fuel ledger of a rendezvous episode (start, burnt, transferred, lost, end), or
+        None under the paper's trial (it creates fuel at each delivery)."""
+        if self.rendezvous is None:
+            return None
+        return self.rendezvous.balance(math.fsum(u.burn_total_pct for u in self.units))
+
+    def vehicle_summaries(self) -> list[dict[str, Any]]:
+        """Each unit's line of the summary, with its final fuel."""
+        return [
+            {**u.summary(), "final_fuel_pct": self.logistics.state(u.id).fuel_pct}
+            for u in self.units
+        ]

@@ -11,7 +11,7 @@ Two ways to a validated manifest from the columns:
 
 * :func:`pydantic_manifest`: the :class:`~mjtestbed.icd.ScenarioManifest` model, its entities
   validated in one batch from plain dicts (episodes, recordings, the SUT);
-* :func:`fast_manifest`: the :mod:`mjtestbed.icd_fast` struct and its wire bytes, its entities
+* :func:`fast_manifest`: the :mod:`mjtestbed.icd.fast` struct and its wire bytes, its entities
   validated as columns by the decoder's own rules, the rest from the bytes that will be sent
   (live SIL sessions).
 
@@ -29,9 +29,9 @@ import msgspec
 import numpy as np
 from pydantic import BaseModel
 
-from mjtestbed import icd_fast
 from mjtestbed.enums import OperationalStatus
 from mjtestbed.icd import SCHEMA_VERSION, EntityKind, EntityState, ScenarioManifest, WorldBounds
+from mjtestbed.icd import fast as icd_fast
 from mjtestbed.kernel.backends import VehicleState
 from mjtestbed.kernel.convoy import FleetStates
 from mjtestbed.logistics import LogisticsManager
@@ -226,11 +226,11 @@ def fast_manifest(
     """The validated fast-codec struct of the same manifest, and its wire bytes.
 
     The struct is made with its constructors (no checks) and encoded. Its entities are
-    validated where they were built: the columns, by :func:`mjtestbed.icd_fast.items_valid`
+    validated where they were built: the columns, by :func:`mjtestbed.icd.fast.items_valid`
     (every per-entity rule, read from the decoder's own struct), then the rest of the message
-    from its bytes and every rule across entities by :func:`mjtestbed.icd_fast.seal_items`.
+    from its bytes and every rule across entities by :func:`mjtestbed.icd.fast.seal_items`.
     Anything not surely valid is decoded from the very bytes that will be sent, as a receiver
-    does (:func:`mjtestbed.icd_fast.seal`), which names the rule. The bytes are the same
+    does (:func:`mjtestbed.icd.fast.seal`), which names the rule. The bytes are the same
     either way.
 
     Raises:

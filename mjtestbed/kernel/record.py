@@ -1,8 +1,9 @@
-"""What the kernel hands the recorder: a :class:`~mjtestbed.recording.RecordingScene` and ticks.
+"""What the kernel hands the recorder: a
+:class:`~mjtestbed.recording.recorder.RecordingScene` and ticks.
 
-The recorder (:mod:`mjtestbed.recording`) sits below the kernel and never sees it; this module,
-on the kernel's side, turns a reset kernel into the plain data a recording shows and opens a
-recorder on it (a file for an episode, a live stream for a SIL session).
+The recorder (:mod:`mjtestbed.recording.recorder`) sits below the kernel and never sees it;
+this module, on the kernel's side, turns a reset kernel into the plain data a recording shows
+and opens a recorder on it (a file for an episode, a live stream for a SIL session).
 """
 
 from __future__ import annotations
@@ -13,12 +14,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mjtestbed.recording import EpisodeRecorder, RecordingScene
+from mjtestbed.recording.recorder import EpisodeRecorder, RecordingScene
 
 if TYPE_CHECKING:
     from mjtestbed.kernel.kernel import EnvironmentLogicKernel
-
-LEAD_ID = "vehicle-0"
 
 
 def recording_scene(kernel: EnvironmentLogicKernel) -> RecordingScene:
@@ -78,7 +77,8 @@ def open_recorder(
     """
     recorder = EpisodeRecorder(recording_scene(kernel), path, grpc_url=grpc_url)
     if kernel.manifest is not None:
-        recorder.log_start(manifest_json(kernel, kernel.manifest), kernel.states.get(LEAD_ID))
+        first = kernel.units[0].id  # the SUT's vehicle, or a fleet's first unit
+        recorder.log_start(manifest_json(kernel, kernel.manifest), kernel.states.get(first))
     return recorder
 
 

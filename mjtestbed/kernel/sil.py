@@ -41,8 +41,8 @@ from mjtestbed.errors import ConfigError, PhysicsError
 from mjtestbed.icd import EntityTelemetry, SutCommand, TelemetryPacket, TelemetrySource
 from mjtestbed.kernel.backends import DriveCommand, Pose2D, VehicleState
 from mjtestbed.kernel.config import EpisodeConfig, parse_config
-from mjtestbed.procs import die_with_parent
-from mjtestbed.slack_gc import SlackCollector
+from mjtestbed.runtime.procs import die_with_parent
+from mjtestbed.runtime.slack_gc import SlackCollector
 
 if TYPE_CHECKING:
     from mjtestbed.transport.dis import DisBridge, DisSettings

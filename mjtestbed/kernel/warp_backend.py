@@ -1,9 +1,11 @@
-"""The ``warp`` physics backend of the serial kernel: one episode's vehicles on MuJoCo Warp.
+"""The ``warp`` physics backend: the vehicles of many kernel worlds on MuJoCo Warp at once.
 
-``mjtestbed episode run --backend warp`` uses it. Each vehicle runs in a world of its own on the
-episode's map (so convoy vehicles do not collide with each other here, unlike ``mujoco``);
-commands, sub-step schedule and telemetry are those of
-:class:`~mjtestbed.kernel.mujoco_backend.MujocoBackend`.
+``mjtestbed episode run --physics warp`` uses it for one world, and a batch of kernel worlds
+(:class:`~mjtestbed.kernel.worlds.Worlds`, Experiment B with ``--physics warp``) shares one
+for all of its worlds: it is a :class:`~mjtestbed.kernel.backends.WorldsBackend`. Each
+(world, vehicle) runs in a Warp world of its own on its kernel world's map (so a world's
+vehicles do not collide with each other here, unlike ``mujoco``); commands, sub-step schedule
+and telemetry are those of :class:`~mjtestbed.kernel.mujoco_backend.MujocoBackend`.
 """
 
 from __future__ import annotations
@@ -12,12 +14,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mjtestbed.batch.physics import BatchTelemetry, WarpWorld, ticks_substeps
 from mjtestbed.errors import ConfigError
 from mjtestbed.kernel.backends import DriveCommand, Pose2D, VehicleState
 from mjtestbed.kernel.config import EpisodeConfig
 from mjtestbed.kernel.mujoco_backend import MujocoBackend
 from mjtestbed.kernel.scenario import Scenario
+from mjtestbed.physics.warp import BatchTelemetry, WarpWorld, ticks_substeps
 
 
 def vehicle_states(tel: BatchTelemetry, rows: Sequence[int] | None = None) -> list[VehicleState]:
@@ -45,53 +47,117 @@ def vehicle_states(tel: BatchTelemetry, rows: Sequence[int] | None = None) -> li
     return out
 
 
-class WarpBackend:
-    """Tracked vehicles on MuJoCo Warp, one world each, behind the kernel's backend protocol.
+class WarpWorlds:
+    """Tracked vehicles on MuJoCo Warp for any number of kernel worlds (slots), one Warp
+    world per vehicle, each on its kernel world's map.
 
     Args:
-        template: a :class:`MujocoBackend` whose heightmap, vehicle, physics settings and
-            command limits this backend takes.
+        templates: one :class:`MujocoBackend` per slot: its heightmap is the slot's map; all
+            must agree on the vehicle, physics settings and command limits (the model is one).
         device: ``cpu``, ``cuda`` or None (cuda when present, else cpu with a note).
+
+    Raises:
+        ConfigError: the templates differ in vehicle or physics, or a map is paged (it must
+            fit one hfield).
     """
 
     name = "warp"
 
-    def __init__(self, template: MujocoBackend, device: str | None = None) -> None:
-        if template.window_posts is not None:
-            raise ConfigError(
-                "backend='warp' needs the map in one hfield; this map pages a window "
-                f"(terrain.physics_window_posts={template.window_posts}): use backend='mujoco'"
+    def __init__(self, templates: Sequence[MujocoBackend], device: str | None = None) -> None:
+        if not templates:
+            raise ConfigError("the warp backend needs at least one world")
+        t0 = templates[0]
+        for t in templates:
+            if t.window_posts is not None:
+                raise ConfigError(
+                    "backend='warp' needs the map in one hfield; this map pages a window "
+                    f"(terrain.physics_window_posts={t.window_posts}): use backend='mujoco'"
+                )
+            same = (
+                t.vehicle == t0.vehicle
+                and t.physics == t0.physics
+                and (t.max_speed, t.max_yaw) == (t0.max_speed, t0.max_yaw)
             )
-        self.template = template
-        self.dt_s = template.dt_s
+            if not same:
+                raise ConfigError("the warp worlds differ in vehicle or physics settings")
+        self.template = t0
+        self.dt_s = t0.dt_s
         self.device = device
+        maps, index, seen = [], [], {}
+        for t in templates:
+            key = id(t.heightmap)
+            if key not in seen:
+                seen[key] = len(maps)
+                maps.append(t.heightmap)
+            index.append(seen[key])
+        self.maps, self.slot_map = maps, index
         self.world: WarpWorld | None = None
+        self._rows: list[range] = []  # the Warp worlds of each slot
         self._k = 0
 
     @classmethod
-    def from_config(
-        cls, config: EpisodeConfig, scenario: Scenario, device: str | None = None
-    ) -> WarpBackend:
-        """The backend an episode config asks for (the ``mujoco`` backend's settings)."""
-        return cls(MujocoBackend.from_config(config, scenario), device=device)
+    def from_configs(
+        cls,
+        configs: Sequence[EpisodeConfig],
+        scenarios: Sequence[Scenario],
+        device: str | None = None,
+    ) -> WarpWorlds:
+        """The backend for kernel worlds of these configs and scenarios (slot ``i`` = world i),
+        with the ``mujoco`` backend's settings."""
+        return cls(
+            [MujocoBackend.from_config(c, s) for c, s in zip(configs, scenarios, strict=True)],
+            device=device,
+        )
 
+    # the single-world protocol (PhysicsBackend) ------------------------------------------
     def reset(self, spawns: Sequence[Pose2D]) -> list[VehicleState]:
+        """:meth:`reset_worlds` for a backend of one slot."""
+        return self.reset_worlds([0], [spawns])[0]
+
+    def step(self, commands: Sequence[DriveCommand]) -> list[VehicleState]:
+        """:meth:`step_worlds` for a backend of one slot."""
+        return self.step_worlds([0], [commands])[0]
+
+    # the many-world protocol (WorldsBackend) ---------------------------------------------
+    def reset_worlds(
+        self, slots: Sequence[int], spawns: Sequence[Sequence[Pose2D]]
+    ) -> list[list[VehicleState]]:
+        """Build the Warp worlds of every slot (all slots must be reset together)."""
+        if sorted(slots) != list(range(len(self.slot_map))):
+            raise ConfigError(
+                f"the warp worlds are reset together: got slots {list(slots)} of "
+                f"{len(self.slot_map)}"
+            )
+        by_slot = dict(zip(slots, spawns, strict=True))
+        flat, map_index, self._rows = [], [], []
+        for slot, m in enumerate(self.slot_map):
+            poses = list(by_slot[slot])
+            self._rows.append(range(len(flat), len(flat) + len(poses)))
+            flat.extend(poses)
+            map_index.extend([m] * len(poses))
         t = self.template
         self.world = WarpWorld(
-            [t.heightmap],
-            np.asarray(spawns, np.float64),
+            self.maps,
+            np.asarray(flat, np.float64),
+            map_index=np.asarray(map_index),
             vehicle=t.vehicle,
             config=t.physics,
             device=self.device,
         )
         self._k = 0
-        return vehicle_states(self.world.telemetry())
+        return self._states(slots)
 
-    def step(self, commands: Sequence[DriveCommand]) -> list[VehicleState]:
+    def step_worlds(
+        self, slots: Sequence[int], commands: Sequence[Sequence[DriveCommand]]
+    ) -> list[list[VehicleState]]:
+        """One control tick for every Warp world: the slots' vehicles under their commands,
+        every other vehicle at rest."""
         world = self.world
         if world is None:
-            raise RuntimeError("WarpBackend.step before reset")
-        cmd = np.asarray(commands, np.float64).reshape(-1, 2)
+            raise RuntimeError("WarpWorlds.step_worlds before reset_worlds")
+        cmd = np.zeros((world.nworld, 2))
+        for slot, drive in zip(slots, commands, strict=True):
+            cmd[self._rows[slot]] = np.asarray(drive, np.float64).reshape(-1, 2)
         t = self.template
         world.set_twist(
             np.clip(cmd[:, 0], -t.max_speed, t.max_speed), np.clip(cmd[:, 1], -t.max_yaw, t.max_yaw)
@@ -100,7 +166,11 @@ class WarpBackend:
         self._k += 1
         if n > 0:
             world.step(n)
-        return vehicle_states(world.telemetry())
+        return self._states(slots)
+
+    def _states(self, slots: Sequence[int]) -> list[list[VehicleState]]:
+        tel = self.world.telemetry()  # type: ignore[union-attr]
+        return [vehicle_states(tel, self._rows[s]) for s in slots]
 
     def close(self) -> None:
         self.world = None

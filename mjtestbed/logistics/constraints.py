@@ -18,7 +18,7 @@ from mjtestbed import icd
 from mjtestbed.enums import ThreatLevel
 from mjtestbed.errors import ConfigError
 from mjtestbed.logistics.shipped import shipped_path
-from mjtestbed.tomlio import read_toml, validate
+from mjtestbed.runtime.tomlio import read_toml, validate
 
 log = logging.getLogger(__name__)
 

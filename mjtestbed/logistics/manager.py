@@ -40,7 +40,7 @@ from mjtestbed.logistics.energy import (
     get_profile,
 )
 from mjtestbed.logistics.service import resupply_trial
-from mjtestbed.tomlio import read_toml, validate
+from mjtestbed.runtime.tomlio import read_toml, validate
 
 log = logging.getLogger(__name__)
 
@@ -111,7 +111,7 @@ class EntityLogistics(BaseModel):
     cooldown_until_tick: int | None = Field(description="Requests before this tick are rejected.")
 
 
-EventKind = Literal["SERVICE", "DELIVERY", "REJECTED", "CANCELLED", "STATUS"]
+EventKind = Literal["SERVICE", "DELIVERY", "REJECTED", "CANCELLED", "STATUS", "TRANSFER"]
 
 
 class LogisticsEvent(BaseModel):
@@ -161,6 +161,7 @@ class _Entity:
     pending_due: int | None = None
     pending_requested: int | None = None
     cooldown_until: int | None = None
+    waiting: bool = False  # held for a rendezvous (RESUPPLYING without a due delivery)
     index: int = -1  # registration order
 
 
@@ -193,6 +194,7 @@ class LogisticsManager:
         # is due (inf when none), so the tick reads them without a pass over the entities.
         self._code = np.zeros(0, dtype=np.int64)
         self._due = np.zeros(0)
+        self._wait = np.zeros(0, dtype=bool)
         self._log: list[LogisticsEvent] = []
 
     # -- entities -------------------------------------------------------------------------
@@ -231,6 +233,7 @@ class LogisticsManager:
         self._curve = np.append(self._curve, bool(prof.soc_curve))
         self._code = np.append(self._code, 0)
         self._due = np.append(self._due, math.inf)
+        self._wait = np.append(self._wait, False)
         self._sync(ent)
         return self.state(entity_id)
 
@@ -392,7 +395,7 @@ class LogisticsManager:
         left = fuel - burn - leak
         new_fuel = np.where(left > 0.0, left, 0.0)  # max(0.0, left)
         # The status each fast entity would have after the burn; a change goes the slow way.
-        pending = np.isfinite(self._due)
+        pending = np.isfinite(self._due) | self._wait
         code = np.where(
             new_fuel <= 0.0,
             0,
@@ -445,16 +448,9 @@ class LogisticsManager:
             ConfigError: unknown entity.
         """
         e = self._get(entity_id)
-        if e.status is OperationalStatus.DISABLED:
-            return self._record(e, tick, "REJECTED", reason="entity is DISABLED (fuel exhausted)")
-        if e.pending_due is not None:
-            return self._record(
-                e, tick, "REJECTED", reason=f"a delivery is already due at tick {e.pending_due}"
-            )
-        if e.cooldown_until is not None and tick < e.cooldown_until:
-            return self._record(
-                e, tick, "REJECTED", reason=f"denial cooldown until tick {e.cooldown_until}"
-            )
+        why = self.rejection(entity_id, tick)
+        if why is not None:
+            return self._record(e, tick, "REJECTED", reason=why)
         c = self.constraints
         engaged = c.interdiction_engaged
         p = c.interdiction_p
@@ -485,6 +481,83 @@ class LogisticsManager:
         self._update_status(e, tick)
         return entry
 
+    def rejection(self, entity_id: str, tick: int) -> str | None:
+        """Why a request of ``entity_id`` at ``tick`` is refused without a trial (DISABLED, a
+        delivery or a rendezvous already on its way, a denial cooldown), or None.
+
+        Raises:
+            ConfigError: unknown entity.
+        """
+        e = self._get(entity_id)
+        if e.status is OperationalStatus.DISABLED:
+            return "entity is DISABLED (fuel exhausted)"
+        if e.pending_due is not None:
+            return f"a delivery is already due at tick {e.pending_due}"
+        if e.waiting:
+            return "a tanker is already on its way"
+        if e.cooldown_until is not None and tick < e.cooldown_until:
+            return f"denial cooldown until tick {e.cooldown_until}"
+        return None
+
+    def reject(self, entity_id: str, tick: int, reason: str) -> LogisticsEvent:
+        """Log a refused request (REJECTED, no trial)."""
+        return self._record(self._get(entity_id), tick, "REJECTED", reason=reason)
+
+    def hold(self, entity_id: str, tick: int, reason: str) -> None:
+        """Mark an entity as waiting for a rendezvous: RESUPPLYING until :meth:`release`.
+
+        Raises:
+            ConfigError: unknown entity.
+        """
+        e = self._get(entity_id)
+        e.waiting = True
+        self._update_status(e, tick, why=reason)
+
+    def release(self, entity_id: str, tick: int, reason: str) -> None:
+        """End an entity's wait for a rendezvous (its status follows its fuel again)."""
+        e = self._get(entity_id)
+        e.waiting = False
+        self._update_status(e, tick, why=reason)
+
+    def note_service(
+        self,
+        entity_id: str,
+        tick: int,
+        outcome: ServiceOutcome,
+        reason: str,
+        *,
+        cooldown_ticks: int = 0,
+    ) -> LogisticsEvent:
+        """Record how a request that was served elsewhere ended (a rendezvous), as a SERVICE
+        entry with no trial; a DENIAL starts the denial cooldown of ``cooldown_ticks``.
+
+        Raises:
+            ConfigError: unknown entity.
+        """
+        e = self._get(entity_id)
+        if outcome is ServiceOutcome.DENIAL and cooldown_ticks > 0:
+            e.cooldown_until = tick + cooldown_ticks
+        return self._record(e, tick, "SERVICE", outcome=outcome, reason=reason)
+
+    def add_fuel(self, entity_id: str, amount_pct: float, tick: int, reason: str) -> float:
+        """Pour up to ``amount_pct`` into an entity's tank (never past 100 %, nothing into a
+        DISABLED tank); returns what went in, logged as a TRANSFER.
+
+        Raises:
+            ConfigError: unknown entity or a negative or non-finite amount.
+        """
+        if not (math.isfinite(amount_pct) and amount_pct >= 0.0):
+            raise ConfigError(f"amount_pct={amount_pct!r} must be a finite number >= 0")
+        e = self._get(entity_id)
+        if e.status is OperationalStatus.DISABLED:
+            return 0.0
+        taken = min(amount_pct, FUEL_MAX_PCT - e.fuel_pct)
+        if taken > 0.0:
+            e.fuel_pct += taken
+            self._record(e, tick, "TRANSFER", reason=reason)
+            self._update_status(e, tick)
+        return taken
+
     def expend_ammo(self, entity_id: str, rounds: int) -> int:
         """Use up to ``rounds`` of ammunition (never below 0); returns the rounds expended.
 
@@ -504,6 +577,15 @@ class LogisticsManager:
     def log(self) -> tuple[LogisticsEvent, ...]:
         """Every entry so far, in order."""
         return tuple(self._log)
+
+    @property
+    def log_size(self) -> int:
+        """Entries so far (a mark for :meth:`entries_since`)."""
+        return len(self._log)
+
+    def entries_since(self, mark: int) -> list[LogisticsEvent]:
+        """The entries logged after ``mark`` (a :attr:`log_size`), in order."""
+        return self._log[mark:]
 
     def log_records(self) -> list[dict[str, Any]]:
         """The log as JSON-ready dicts."""
@@ -541,13 +623,13 @@ class LogisticsManager:
     def _status_of(self, e: _Entity) -> OperationalStatus:
         if e.fuel_pct <= 0.0:
             return OperationalStatus.DISABLED
-        if e.pending_due is not None:
+        if e.pending_due is not None or e.waiting:
             return OperationalStatus.RESUPPLYING
         if e.fuel_pct < self.config.critical_fuel_pct or e.immobilised:
             return OperationalStatus.CRITICAL
         return OperationalStatus.NOMINAL
 
-    def _update_status(self, e: _Entity, tick: int) -> None:
+    def _update_status(self, e: _Entity, tick: int, why: str | None = None) -> None:
         new = self._status_of(e)
         if new is OperationalStatus.DISABLED and e.pending_due is not None:
             due = e.pending_due
@@ -555,18 +637,23 @@ class LogisticsManager:
             self._record(
                 e, tick, "CANCELLED", reason=f"ran dry before the delivery due at tick {due}"
             )
+        if new is OperationalStatus.DISABLED:
+            e.waiting = False
         if new is not e.status:
             old, e.status = e.status, new
-            why = {
-                OperationalStatus.DISABLED: "fuel exhausted",
-                OperationalStatus.RESUPPLYING: "waiting on a delivery",
-                OperationalStatus.CRITICAL: (
-                    "immobilised"
-                    if e.immobilised and e.fuel_pct >= self.config.critical_fuel_pct
-                    else f"fuel below {self.config.critical_fuel_pct:g} %"
-                ),
-                OperationalStatus.NOMINAL: "fuel and mobility nominal",
-            }[new]
+            why = (
+                why
+                or {
+                    OperationalStatus.DISABLED: "fuel exhausted",
+                    OperationalStatus.RESUPPLYING: "waiting on a delivery",
+                    OperationalStatus.CRITICAL: (
+                        "immobilised"
+                        if e.immobilised and e.fuel_pct >= self.config.critical_fuel_pct
+                        else f"fuel below {self.config.critical_fuel_pct:g} %"
+                    ),
+                    OperationalStatus.NOMINAL: "fuel and mobility nominal",
+                }[new]
+            )
             self._record(e, tick, "STATUS", reason=f"{old.value} -> {new.value}: {why}")
         e.status = new
         self._sync(e)
@@ -575,6 +662,7 @@ class LogisticsManager:
         """Copy the entity's status and due delivery into the tick's arrays."""
         self._code[e.index] = _STATUS_CODE[e.status]
         self._due[e.index] = math.inf if e.pending_due is None else float(e.pending_due)
+        self._wait[e.index] = e.waiting
 
     def _record(
         self, e: _Entity, tick: int, kind: EventKind, *, reason: str, **fields: Any

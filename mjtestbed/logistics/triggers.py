@@ -26,7 +26,7 @@ from mjtestbed.errors import TestbedError
 from mjtestbed.icd import Event
 from mjtestbed.logistics.constraints import ConstraintManager
 from mjtestbed.logistics.shipped import shipped_path
-from mjtestbed.tomlio import read_toml, validate
+from mjtestbed.runtime.tomlio import read_toml, validate
 
 log = logging.getLogger(__name__)
 

@@ -43,7 +43,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from mjtestbed.errors import ConfigError
 from mjtestbed.paths import data_dir
-from mjtestbed.tomlio import toml_value
+from mjtestbed.runtime.tomlio import toml_value
 
 FORMAT = "mjtestbed.mobility"
 """The ``format`` string of a mobility table file."""

@@ -69,6 +69,7 @@ class MissionContext:
         seed: the episode seed.
         dt_s: the control period (one tick), s.
         max_ticks: the episode ends in TIMEOUT at this tick.
+        platform: the vehicle's powertrain profile.
     """
 
     heightmap: Heightmap
@@ -87,6 +88,7 @@ class MissionContext:
     seed: int = 0
     dt_s: float = 0.1
     max_ticks: int = 1500
+    platform: str = "tracked_diesel"
 
 
 class SutFault(TestbedError):
@@ -129,7 +131,7 @@ class Sut(Protocol):
 def command_from_wire(c: Any) -> Command:
     """The :class:`Command` of a validated ICD ``SutCommand`` (any of its control modes).
 
-    ``c`` is the pydantic model or its :mod:`mjtestbed.icd_fast` struct; validation left exactly
+    ``c`` is the pydantic model or its :mod:`mjtestbed.icd.fast` struct; validation left exactly
     one control mode complete.
     """
     if c.speed_mps is not None:

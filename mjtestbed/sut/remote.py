@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import errno
 import logging
 import multiprocessing.util
 import shlex
@@ -30,21 +31,28 @@ from typing import Any
 import zmq
 from zmq.utils.monitor import recv_monitor_message
 
-from mjtestbed.errors import ConfigError
-from mjtestbed.procs import die_with_parent
+from mjtestbed.errors import ConfigError, ResourceError
+from mjtestbed.runtime.procs import die_with_parent
+from mjtestbed.runtime.resources import EXIT_PORT_IN_USE
 from mjtestbed.sut.protocol import STOP, Command, MissionContext, SutFault, command_from_wire
+from mjtestbed.sut.spin import AdaptiveSpin
 from mjtestbed.sut.wire import (
     PROTOCOL,
+    PROTOCOL_FLEET,
+    PROTOCOLS,
     TERRAIN_FRAMES,
     EpisodeEnd,
     EpisodeStart,
+    FleetEpisodeStart,
     Hello,
     LockstepError,
     Ready,
     Reject,
     Shutdown,
     TerrainHeader,
+    UnitStart,
     encode,
+    encode_fleet_observation,
     encode_observation,
     parse_sut_frame,
     terrain_frames,
@@ -57,6 +65,8 @@ _GONE = frozenset({"disconnected", "exited", "protocol"})
 _WEDGED = frozenset({"deadline", "start_timeout", "connect_timeout"})
 _POLL_CAP_S = 0.05  # how often a wait also checks that a launched SUT process is still alive
 _KILL_GRACE_S = 2.0
+SIM_TIME_TOLERANCE_S = 1e-6
+"""A command's ``sim_time_s`` must be its observation's within this, s (it echoes the value)."""
 _EXIT_GRACE_S = 0.5
 
 
@@ -73,10 +83,12 @@ class SutLink:
         deadline_s: wall-clock time a SUT may take to answer one observation, s.
         connect_timeout_s: time to wait for the SUT's ``hello``, s.
         start_timeout_s: time a SUT may take to plan after an ``episode_start``, s.
-        spin_s: how long each wait for a command first polls the socket without sleeping, s
-            (0: sleep at once). A process that sleeps is woken late and runs its next steps on
+        spin_s: how long each wait for a command may first poll the socket without sleeping,
+            s (0: sleep at once). A process that sleeps is woken late and runs its next steps on
             cold caches, which costs a fast SUT more than its own answer; the spin is bounded,
-            so a slow SUT loses at most this much CPU per tick to the testbed.
+            so a slow SUT loses at most this much CPU per tick to the testbed, and it adapts
+            (:mod:`mjtestbed.sut.spin`): off while the load average is at or above the cores,
+            and after a run of spins that rarely caught the reply.
     """
 
     cmd: str | None = None
@@ -123,32 +135,22 @@ class RemoteSut:
 
     Args:
         link: how to reach the SUT.
+        adaptive_spin: False spins ``link.spin_s`` on every wait, whatever it costs (for
+            benchmarks that compare it with the adaptive spin).
 
     Attributes:
         name: the SUT's name from its ``hello`` (``"remote"`` until it connects).
         endpoint: the endpoint the testbed bound (give it to the SUT).
         stats: counts of frames received (``received``, ``malformed``, ``invalid``, ``stale``,
             ``foreign``) and of faults by kind (``fault:<kind>``).
+        spin: the spin policy of the waits for a command (its ``stats`` count the spins).
     """
 
-    def __init__(self, link: SutLink) -> None:
+    def __init__(self, link: SutLink, *, adaptive_spin: bool = True) -> None:
         self.link = link
         self.name = "remote"
+        self.spin = AdaptiveSpin(link.spin_s, adaptive=adaptive_spin)
         self.stats: Counter[str] = Counter()
-        self._ctx = zmq.Context()
-        self._sock = self._ctx.socket(zmq.ROUTER)
-        self._sock.setsockopt(zmq.LINGER, 0)
-        self._sock.setsockopt(zmq.ROUTER_MANDATORY, 1)
-        self._monitor = self._sock.get_monitor_socket(zmq.EVENT_ACCEPTED | zmq.EVENT_DISCONNECTED)
-        try:
-            if link.endpoint is not None:
-                self._sock.bind(link.endpoint)
-            else:
-                self._sock.bind("tcp://127.0.0.1:*")
-        except zmq.ZMQError as exc:
-            self.close()
-            raise ConfigError(f"cannot bind the SUT endpoint {link.endpoint!r}: {exc}") from None
-        self.endpoint: str = self._sock.getsockopt_string(zmq.LAST_ENDPOINT)
         self._peer: bytes | None = None
         self._peer_fd: int | None = None  # the connection the SUT's hello came on
         self._live_fds: set[int] = set()  # connections the monitor saw accepted and not closed
@@ -158,8 +160,31 @@ class RemoteSut:
         self._awaiting_command = False
         self._dropped_detail = ""
         self._context: MissionContext | None = None
+        self._contexts: dict[str, MissionContext] = {}
+        self.protocol = PROTOCOL
         self._closed = False
         self._last_fd: int | None = None
+        self._greeting = False  # waiting for a hello in prepare()
+        self._former_peers: set[bytes] = set()  # their late frames are stale, never a bad hello
+        # Every attribute is set before the bind, so close() works on a link that failed to bind.
+        self._ctx = zmq.Context()
+        self._sock = self._ctx.socket(zmq.ROUTER)
+        self._sock.setsockopt(zmq.LINGER, 0)
+        self._sock.setsockopt(zmq.ROUTER_MANDATORY, 1)
+        self._monitor = self._sock.get_monitor_socket(zmq.EVENT_ACCEPTED | zmq.EVENT_DISCONNECTED)
+        try:
+            self._sock.bind(link.endpoint if link.endpoint is not None else "tcp://127.0.0.1:*")
+        except zmq.ZMQError as exc:
+            self.close()
+            where = f"the SUT endpoint {link.endpoint!r}"
+            if exc.errno == errno.EADDRINUSE:
+                raise ResourceError(
+                    f"port already in use: cannot bind {where}; stop the program holding it or "
+                    "choose another port (tcp://127.0.0.1:* picks a free one)",
+                    EXIT_PORT_IN_USE,
+                ) from None
+            raise ConfigError(f"cannot bind {where}: {exc}") from None
+        self.endpoint: str = self._sock.getsockopt_string(zmq.LAST_ENDPOINT)
 
     # ------------------------------------------------------------------ connection
     @property
@@ -172,7 +197,9 @@ class RemoteSut:
 
         Raises:
             SutFault: ``connect_timeout`` (no ``hello`` in time), ``exited`` (the launched SUT
-                died before it said hello) or ``protocol`` (a wrong protocol version).
+                died before it said hello), ``protocol`` (a wrong protocol version), or
+                ``malformed``/``invalid`` (its first frame is not a valid ``hello``); a SUT
+                refused for a bad greeting is sent ``reject`` first.
         """
         if self._peer is not None:
             return
@@ -180,15 +207,19 @@ class RemoteSut:
             self._launch()
         deadline = time.monotonic() + self.link.connect_timeout_s
         what = f"no SUT said hello on {self.endpoint} within {self.link.connect_timeout_s:g} s"
-        while self._peer is None:
-            frame = self._receive(deadline, "connect_timeout", what)
-            if frame is None:
-                continue
-            ident, msg = frame
-            if isinstance(msg, Hello):
-                self._accept(ident, msg, self._last_fd)
-            else:
-                self.stats["stale"] += 1  # a frame of an earlier connection
+        self._greeting = True
+        try:
+            while self._peer is None:
+                frame = self._receive(deadline, "connect_timeout", what)
+                if frame is None:
+                    continue
+                ident, msg = frame
+                if isinstance(msg, Hello):
+                    self._accept(ident, msg, self._last_fd)
+                else:
+                    self.stats["stale"] += 1  # a frame of an earlier connection
+        finally:
+            self._greeting = False
 
     def _launch(self) -> None:
         argv = [a.replace(ENDPOINT_PLACEHOLDER, self.endpoint) for a in shlex.split(self.link.cmd)]
@@ -205,15 +236,34 @@ class RemoteSut:
         log.info("launched SUT pid %d: %s", self._proc.pid, " ".join(argv))
 
     def _accept(self, ident: bytes, hello: Hello, fd: int | None) -> None:
-        if hello.protocol != PROTOCOL:
-            self._send(ident, Reject(reason=f"protocol {hello.protocol!r} is not {PROTOCOL!r}"))
-            # A launched SUT is stopped (it was told why), so the next episode relaunches it.
-            raise self._fault("protocol", f"the SUT speaks {hello.protocol!r}, not {PROTOCOL!r}")
+        if hello.protocol not in PROTOCOLS:
+            raise self._refuse(
+                ident,
+                "protocol",
+                f"protocol {hello.protocol!r} is not {PROTOCOL!r} or {PROTOCOL_FLEET!r}",
+                f"the SUT speaks {hello.protocol!r}, not {PROTOCOL!r} or {PROTOCOL_FLEET!r}",
+            )
+        self.protocol = hello.protocol
         self._peer = ident
         self._peer_fd = fd if fd is not None and fd >= 0 else None
         self.name = hello.sut_name
 
+    def _refuse(self, ident: bytes, kind: str, reason: str, detail: str) -> SutFault:
+        """Send a SUT that failed its greeting its ``reject``, then the fault of the episode.
+
+        A launched SUT is given the grace to read the reject and exit before it is stopped (so
+        its author sees why), and the next episode launches it afresh.
+        """
+        self._send(ident, Reject(reason=reason))
+        if self._proc is not None:
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                self._proc.wait(_KILL_GRACE_S)
+            self._stop_process()
+        return self._fault(kind, detail)
+
     def _drop_peer(self) -> None:
+        if self._peer is not None:
+            self._former_peers.add(self._peer)
         self._peer = None
         if self._proc is not None and self._proc.poll() is None:
             self._stop_process()
@@ -225,11 +275,30 @@ class RemoteSut:
         Raises:
             SutFault: the SUT did not answer in ``start_timeout_s``, or answered wrongly.
         """
+        self.reset_fleet([context])
+
+    def reset_fleet(self, contexts: list[MissionContext]) -> None:
+        """Send the ``episode_start`` of the units this SUT commands (a ``fleet_episode_start``
+        under protocol 2; protocol 1 commands one unit) and wait for ``ready``.
+
+        Raises:
+            SutFault: a protocol-1 SUT given several units (``protocol``), or the SUT did not
+                answer in ``start_timeout_s``, or answered wrongly.
+        """
         self.prepare()
+        fleet = self.protocol == PROTOCOL_FLEET
+        if not fleet and len(contexts) != 1:
+            raise self._fault(
+                "protocol",
+                f"this episode gives the SUT {len(contexts)} units to command; "
+                f"{PROTOCOL!r} commands one: say {PROTOCOL_FLEET!r} in the hello",
+            )
         self._episode += 1
+        context = contexts[0]
         self._context = context
+        self._contexts = {c.entity_id: c for c in contexts}
         hm = context.heightmap
-        start = EpisodeStart(
+        fields = dict(
             episode=self._episode,
             scenario_id=context.scenario_id,
             seed=context.seed,
@@ -254,6 +323,21 @@ class RemoteSut:
                 frames=TERRAIN_FRAMES,
             ),
         )
+        if fleet:
+            units = tuple(
+                UnitStart(
+                    entity_id=c.entity_id,
+                    role="manoeuvre",
+                    platform=c.platform,
+                    start_xy=tuple(float(v) for v in c.start_xy),
+                    goal_xy=tuple(float(v) for v in c.goal_xy),
+                    request_pct=float(c.request_pct),
+                )
+                for c in contexts
+            )
+            start: EpisodeStart = FleetEpisodeStart(**fields, units=units)
+        else:
+            start = EpisodeStart(**fields)
         frames = [encode(start), *terrain_frames(hm, context.slope_deg, context.classes)]
         self.drain()  # what an earlier episode left queued is not this episode's answer
         self._in_episode = True
@@ -278,29 +362,84 @@ class RemoteSut:
         ctx = self._context
         if ctx is None:
             return STOP
+        if self.protocol == PROTOCOL_FLEET:
+            return self.observe_fleet(manifest, {ctx.entity_id: telemetry})[ctx.entity_id]
         tick = int(manifest.tick) + 1
-        self._send_parts(
-            [encode_observation(self._episode, tick, tick * ctx.dt_s, manifest, telemetry)]
-        )
+        frame = encode_observation(self._episode, tick, tick * ctx.dt_s, manifest, telemetry)
+        # a CommandReply (or its fast-path FastCommandReply)
+        cmd = self._ask(frame, tick, "command").command
+        if cmd.entity_id != ctx.entity_id:
+            raise self._fault(
+                "invalid", f"the command is for entity {cmd.entity_id!r}, not {ctx.entity_id!r}"
+            )
+        return self._checked(cmd, tick, ctx)
+
+    def observe_fleet(self, manifest: Any, telemetry: dict[str, Any]) -> dict[str, Command]:
+        """Protocol 2: one ``fleet_observation`` of every unit in ``telemetry`` (entity id to
+        state) and the SUT's ``fleet_command`` for them, one command per unit.
+
+        Raises:
+            SutFault: as :meth:`observe`, and ``invalid`` when the reply does not command each
+                unit exactly once.
+        """
+        ctx = self._context
+        if ctx is None:
+            return {eid: STOP for eid in telemetry}
+        if self.protocol != PROTOCOL_FLEET:
+            (eid, st), *rest = telemetry.items()
+            if rest:
+                raise self._fault("protocol", f"{PROTOCOL!r} commands one unit")
+            return {eid: self.observe(manifest, st)}
+        tick = int(manifest.tick) + 1
+        frame = encode_fleet_observation(self._episode, tick, tick * ctx.dt_s, manifest, telemetry)
+        reply = self._ask(frame, tick, "fleet_command")
+        got = [c.entity_id for c in reply.commands]
+        if sorted(got) != sorted(telemetry) or len(set(got)) != len(got):
+            raise self._fault(
+                "invalid",
+                f"the fleet_command commands {got}; it must command each of {list(telemetry)} once",
+            )
+        return {
+            c.entity_id: self._checked(c, tick, self._contexts[c.entity_id]) for c in reply.commands
+        }
+
+    def _ask(self, frame: bytes, tick: int, answer: str) -> Any:
+        """Send one observation frame and wait out the deadline for its ``answer`` frame.
+
+        Raises:
+            SutFault: ``deadline`` and the wait's other faults, or ``protocol`` for a frame of
+                another type.
+        """
+        self._send_parts([frame])
         self._awaiting_command = True
         try:
             reply = self._await(
                 self.link.deadline_s,
                 "deadline",
-                f"no command for tick {tick} within {self.link.deadline_s:g} s",
-                self.link.spin_s,
+                f"no {answer} for tick {tick} within {self.link.deadline_s:g} s",
+                self.spin.budget(),
             )
         finally:
             self._awaiting_command = False
-        if reply.type != "command":  # a CommandReply (or its fast-path FastCommandReply)
-            raise self._fault("protocol", f"expected a command for tick {tick}, got "
+        if reply.type != answer:
+            raise self._fault("protocol", f"expected a {answer} for tick {tick}, got "
                               f"{type(reply).__name__}")  # fmt: skip
-        cmd = reply.command
+        return reply
+
+    def _checked(self, cmd: Any, tick: int, ctx: MissionContext) -> Command:
+        """The command of one unit, once its tick, scenario and time echo the observation's."""
         if cmd.tick != tick:
             raise self._fault("wrong_tick", f"the command is for tick {cmd.tick}, not {tick}")
-        if cmd.entity_id != ctx.entity_id:
+        if cmd.scenario_id != ctx.scenario_id:
             raise self._fault(
-                "invalid", f"the command is for entity {cmd.entity_id!r}, not {ctx.entity_id!r}"
+                "invalid",
+                f"the command is for scenario {cmd.scenario_id!r}, not {ctx.scenario_id!r}",
+            )
+        if abs(cmd.sim_time_s - tick * ctx.dt_s) > SIM_TIME_TOLERANCE_S:
+            raise self._fault(
+                "invalid",
+                f"the command's sim_time_s={cmd.sim_time_s!r} is not the observation's "
+                f"{tick * ctx.dt_s!r}",
             )
         return command_from_wire(cmd)
 
@@ -372,7 +511,10 @@ class RemoteSut:
         try:  # the common case: the answer is already here (no poll, one call)
             parts = self._sock.recv_multipart(zmq.NOBLOCK, copy=False)
         except zmq.Again:
-            parts = self._spin(spin_until)
+            parts = None
+            if spin_until > time.monotonic():
+                parts = self._spin(spin_until)
+                self.spin.record(parts is not None)
         if parts is None:
             left = deadline - time.monotonic()
             if left <= 0:
@@ -438,6 +580,10 @@ class RemoteSut:
         self.stats[kind] += 1
         if ident == self._peer and self._awaiting_command:
             raise self._fault(kind, f"{kind} frame: {detail}")
+        if self._greeting and ident not in self._former_peers:
+            # A new connection's first frame must be a hello: say so now, not at the timeout.
+            why = f"the first frame must be a hello; got a {kind} frame: {detail}"
+            raise self._refuse(ident, kind, why, why)
         # Outside a command wait a bad frame cannot be told from the tail of an earlier burst:
         # count it, drop it, and name it if the wait then times out.
         self._dropped_detail = f"{self.stats[kind]} {kind} frame(s), last: {detail}"

@@ -28,10 +28,15 @@ from pydantic import (
     ValidationError,
 )
 
-from mjtestbed import icd_fast
 from mjtestbed.icd import IcdParseError, ScenarioManifest, SutCommand, format_validation_error
+from mjtestbed.icd import fast as icd_fast
 
 PROTOCOL = "mjtestbed-lockstep/1"
+PROTOCOL_FLEET = "mjtestbed-lockstep/2"
+"""The fleet version: one observation holds every unit the SUT commands, one reply commands
+them all (``fleet_episode_start``, ``fleet_observation``, ``fleet_command``). Version 1 is
+unchanged and stays served: a SUT says in its ``hello`` which it speaks."""
+PROTOCOLS = (PROTOCOL, PROTOCOL_FLEET)
 """Protocol name and major version; a SUT's ``hello`` must name exactly this."""
 
 TERRAIN_FRAMES: tuple[tuple[str, str], ...] = (
@@ -72,7 +77,10 @@ class Hello(_Frame):
     """First frame of a SUT after it connects: who it is and which protocol it speaks."""
 
     type: Literal["hello"] = "hello"
-    protocol: StrictStr = Field(description=f"Protocol name and version; must be {PROTOCOL!r}.")
+    protocol: StrictStr = Field(
+        description=f"Protocol name and version: {PROTOCOL!r}, or {PROTOCOL_FLEET!r} to "
+        "command several units."
+    )
     sut_name: Annotated[StrictStr, Field(min_length=1, max_length=64, pattern=r"^[!-~]+$")] = Field(
         description="SUT name as it appears in episode summaries (printable ASCII)."
     )
@@ -95,7 +103,18 @@ class CommandReply(_Frame):
     )
 
 
-SutFrame = Annotated[Hello | Ready | CommandReply, Field(discriminator="type")]
+class FleetCommandReply(_Frame):
+    """Protocol 2: the SUT's answer to a ``fleet_observation``, one command per unit."""
+
+    type: Literal["fleet_command"] = "fleet_command"
+    episode: StrictInt = Field(ge=0, description="Episode number of the observation answered.")
+    commands: tuple[SutCommand, ...] = Field(
+        description="One SutCommand per unit of the observation (any order; each names its "
+        "entity_id and echoes tick, scenario_id and sim_time_s)."
+    )
+
+
+SutFrame = Annotated[Hello | Ready | CommandReply | FleetCommandReply, Field(discriminator="type")]
 _SUT_FRAME = TypeAdapter(SutFrame)
 
 
@@ -166,6 +185,43 @@ class Observation(_Frame):
     telemetry: SutTelemetry = Field(description="The SUT's own vehicle telemetry.")
 
 
+class UnitStart(_Frame):
+    """Protocol 2: one unit the SUT commands, as its ``episode_start`` would describe it."""
+
+    entity_id: StrictStr = Field(description="Manifest id of the unit.")
+    role: StrictStr = Field(description="The unit's role (manoeuvre).")
+    platform: StrictStr = Field(description="Its powertrain profile.")
+    start_xy: Vec2 = Field(description="Its start (x, y), m (ENU).")
+    goal_xy: Vec2 = Field(description="Its goal (x, y), m (ENU).")
+    request_pct: StrictFloat = Field(description="Fuel below which it asks for resupply, %.")
+
+
+class FleetEpisodeStart(EpisodeStart):
+    """Protocol 2: an ``episode_start`` whose SUT commands ``units`` (the fields it shares with
+    version 1 describe the first unit); the same binary terrain frames follow."""
+
+    type: Literal["fleet_episode_start"] = "fleet_episode_start"  # type: ignore[assignment]
+    units: tuple[UnitStart, ...] = Field(min_length=1, description="The units, in fleet order.")
+
+
+class UnitTelemetry(_Frame):
+    """Protocol 2: one unit's telemetry in a ``fleet_observation``."""
+
+    entity_id: StrictStr = Field(description="Manifest id of the unit.")
+    telemetry: SutTelemetry = Field(description="Its telemetry after the last physics step.")
+
+
+class FleetObservation(_Frame):
+    """Protocol 2: one tick's question for every unit: answer with a ``fleet_command``."""
+
+    type: Literal["fleet_observation"] = "fleet_observation"
+    episode: StrictInt = Field(ge=0, description="Episode number.")
+    tick: StrictInt = Field(ge=1, description="The tick the commands are for.")
+    sim_time_s: StrictFloat = Field(ge=0, description="Simulated time of that tick, s.")
+    manifest: ScenarioManifest = Field(description="The manifest of the previous tick.")
+    units: tuple[UnitTelemetry, ...] = Field(description="Each commanded unit's telemetry.")
+
+
 class EpisodeEnd(_Frame):
     """The episode is over; no reply is expected."""
 
@@ -197,6 +253,9 @@ LOCKSTEP_MESSAGES: tuple[type[BaseModel], ...] = (
     EpisodeEnd,
     Shutdown,
     Reject,
+    FleetEpisodeStart,
+    FleetObservation,
+    FleetCommandReply,
 )
 """Every lockstep frame type (one ``Lockstep<Name>.schema.json`` each in ``bridge/schemas``)."""
 
@@ -206,11 +265,17 @@ def lockstep_schemas() -> dict[str, dict[str, Any]]:
     out = {}
     for cls in LOCKSTEP_MESSAGES:
         name = f"Lockstep{cls.__name__}"
+        body = cls.model_json_schema(mode="validation")
+        for sub in body.get("$defs", {}).values():
+            # An ICD message inside a frame (the command, the manifest) is on the wire too.
+            required = sub.get("required", [])
+            if "schema_version" in sub.get("properties", {}) and "schema_version" not in required:
+                sub["required"] = ["schema_version", *required]
         out[f"{name}.schema.json"] = {
             "$schema": "https://json-schema.org/draft/2020-12/schema",
             "$id": f"https://mjtestbed.invalid/bridge/schemas/{name}.schema.json",
-            "x-protocol": PROTOCOL,
-            **cls.model_json_schema(mode="validation"),
+            "x-protocol": PROTOCOL_FLEET if cls.__name__.startswith("Fleet") else PROTOCOL,
+            **body,
         }
     return out
 
@@ -221,7 +286,7 @@ def lockstep_schemas() -> dict[str, dict[str, Any]]:
 class FastCommandReply(msgspec.Struct, frozen=True):
     """A ``command`` frame accepted by the fast path: same fields as :class:`CommandReply`.
 
-    ``command`` is the :mod:`mjtestbed.icd_fast` struct of the ICD ``SutCommand`` (the same
+    ``command`` is the :mod:`mjtestbed.icd.fast` struct of the ICD ``SutCommand`` (the same
     field names and values as the model).
     """
 
@@ -243,7 +308,7 @@ def parse_sut_frame(data: bytes) -> Hello | Ready | CommandReply | FastCommandRe
     """Validate one frame from a SUT.
 
     A valid ``command`` frame (the per-tick hot path) is accepted by msgspec structs generated
-    from the same models (:mod:`mjtestbed.icd_fast`) and comes back as a
+    from the same models (:mod:`mjtestbed.icd.fast`) and comes back as a
     :class:`FastCommandReply`; anything else, and everything the fast path refuses, is judged by
     the pydantic models, so the verdict and the message are theirs.
 
@@ -257,13 +322,22 @@ def parse_sut_frame(data: bytes) -> Hello | Ready | CommandReply | FastCommandRe
     except (msgspec.MsgspecError, IcdParseError):
         pass
     try:
-        return _SUT_FRAME.validate_json(data)
+        frame = _SUT_FRAME.validate_json(data)
     except ValidationError as exc:
         kinds = {e["type"] for e in exc.errors(include_url=False)}
         kind = "malformed" if kinds & {"json_invalid", "union_tag_not_found"} else "invalid"
         if kinds & {"union_tag_invalid"}:
             kind = "malformed"
         raise LockstepError(kind, format_validation_error(exc)) from None
+    if isinstance(frame, CommandReply) and "schema_version" not in frame.command.model_fields_set:
+        raise LockstepError("invalid", "command.schema_version is missing (required on the wire)")
+    if isinstance(frame, FleetCommandReply):
+        for i, c in enumerate(frame.commands):
+            if "schema_version" not in c.model_fields_set:
+                raise LockstepError(
+                    "invalid", f"commands.{i}.schema_version is missing (required on the wire)"
+                )
+    return frame
 
 
 def encode(frame: BaseModel) -> bytes:
@@ -289,6 +363,35 @@ def encode_observation(
             b"}",
         )
     )
+
+
+def encode_fleet_observation(
+    episode: int,
+    tick: int,
+    sim_time_s: float,
+    manifest: ScenarioManifest,
+    telemetry: dict[str, Any],
+) -> bytes:
+    """The ``fleet_observation`` frame (protocol 2): the manifest's cached wire JSON and each
+    unit's telemetry, in the order of ``telemetry`` (entity id to kernel ``VehicleState``)."""
+    units = b",".join(
+        b'{"entity_id":%s,"telemetry":%s}' % (_json_str(eid), telemetry_json(st))
+        for eid, st in telemetry.items()
+    )
+    return b"".join(
+        (
+            b'{"type":"fleet_observation","episode":%d,"tick":%d,"sim_time_s":%s,"manifest":'
+            % (episode, tick, _num(sim_time_s)),
+            manifest.to_json_bytes(),
+            b',"units":[',
+            units,
+            b"]}",
+        )
+    )
+
+
+def _json_str(text: str) -> bytes:
+    return msgspec.json.encode(text)
 
 
 _TELEMETRY_JSON = (

@@ -141,6 +141,9 @@ class TerrainAnalysis:
         footprint_method: ``"plane"`` or ``"max"`` (None for ``point``).
         footprint_slope_deg: ``(rows, cols)`` float32 footprint slope in degrees (None for
             ``point``).
+        soil: None for the slope-only classes (the default, the paper's); with a soil layer a
+            :class:`mjtestbed.terrain.soil.SoilClasses` (see
+            :func:`mjtestbed.terrain.soil.apply_soil`), and ``summary()`` gains a ``soil`` key.
     """
 
     slope_deg: np.ndarray
@@ -154,6 +157,7 @@ class TerrainAnalysis:
     footprint_radius_m: float = 0.0
     footprint_method: str | None = None
     footprint_slope_deg: np.ndarray | None = None
+    soil: object | None = None
 
     @property
     def mobility_slope_deg(self) -> np.ndarray:
@@ -218,7 +222,7 @@ class TerrainAnalysis:
         (``mean``, ``p50``, ``p95``, ``max`` over valid cells), ``elevation_m`` (``min``,
         ``max`` over valid cells), ``c_free``, ``slope_max_deg``, ``key_percentile``,
         ``key_threshold_m``, ``method``, ``classifier``, ``footprint_radius_m``,
-        ``footprint_method``.
+        ``footprint_method``; and ``soil`` only when a soil layer classified the cells.
         """
         hm = self.heightmap
         counts = np.bincount(self.classes.ravel(), minlength=3)
@@ -227,7 +231,7 @@ class TerrainAnalysis:
         s = self.slope_deg[valid] if hm.nodata.any() else self.slope_deg.ravel()
         p50, p95 = np.percentile(s, [50.0, 95.0])
         z_min, z_max = hm.valid_range_m
-        return {
+        out = {
             "shape": [int(self.shape[0]), int(self.shape[1])],
             "cell_size_m": [float(hm.cell_size_m[0]), float(hm.cell_size_m[1])],
             "nodata_fraction": float(np.count_nonzero(hm.nodata) / n),
@@ -248,6 +252,9 @@ class TerrainAnalysis:
             "footprint_radius_m": float(self.footprint_radius_m),
             "footprint_method": self.footprint_method,
         }
+        if self.soil is not None:
+            out["soil"] = self.soil.summary()
+        return out
 
 
 def _percentile_valid(elev: np.ndarray, nodata: np.ndarray, q: float) -> float:

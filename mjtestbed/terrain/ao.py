@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -83,6 +83,33 @@ def _fmt_bbox(b) -> str:
     return "(" + ", ".join(f"{v:.9g}" for v in b) + ")"
 
 
+def bbox_in_file_crs(
+    bbox: BBox, bbox_crs: BBoxCrs, crs: Any, name: str, field: str = "terrain.bbox_crs"
+) -> BBox:
+    """``bbox`` in the file's CRS: a lon/lat one transformed (densified edges), else as given.
+
+    Args:
+        bbox: ``(W, S, E, N)`` in ``bbox_crs``.
+        bbox_crs: ``lonlat`` (WGS-84 degrees) or ``file``.
+        crs: the file's CRS (a rasterio ``CRS``), or None when it has none.
+        name: the file's name, for the message.
+        field: the setting that chose ``bbox_crs``, for the message.
+
+    Raises:
+        TerrainError: a lon/lat bbox on a file without a CRS.
+    """
+    from rasterio.warp import transform_bounds
+
+    if bbox_crs != "lonlat":
+        return tuple(float(v) for v in bbox)  # type: ignore[return-value]
+    if crs is None:
+        raise TerrainError(
+            f"{field}='lonlat': {name} has no CRS, so a lon/lat bbox cannot be placed on it; "
+            f"give the bbox in its own coordinates with {field}='file'"
+        )
+    return tuple(transform_bounds("EPSG:4326", crs, *bbox, densify_pts=21))  # type: ignore[return-value]
+
+
 def inspect_area(
     path: str | Path,
     *,
@@ -99,7 +126,6 @@ def inspect_area(
     """
     import rasterio
     from rasterio.errors import RasterioError
-    from rasterio.warp import transform_bounds
 
     path = Path(path)
     if not path.is_file():
@@ -116,16 +142,7 @@ def inspect_area(
     bbox_file = None
     r0, c0, r1, c1 = 0, 0, height - 1, width - 1
     if bbox is not None:
-        if bbox_crs == "lonlat":
-            if crs is None:
-                raise TerrainError(
-                    f"terrain.bbox_crs='lonlat': {path.name} has no CRS, so a lon/lat bbox "
-                    "cannot be placed on it; give the bbox in its pixel coordinates with "
-                    "terrain.bbox_crs='file'"
-                )
-            bbox_file = tuple(transform_bounds("EPSG:4326", crs, *bbox, densify_pts=21))
-        else:
-            bbox_file = tuple(float(v) for v in bbox)
+        bbox_file = bbox_in_file_crs(bbox, bbox_crs, crs, path.name)
         w, s, e, n = bbox_file
         tol_x, tol_y = 0.5 * t.a, 0.5 * -t.e  # half a pixel: a bbox drawn on the tile's edge
         if (

@@ -15,8 +15,12 @@ Conventions:
 
 from __future__ import annotations
 
+import contextlib
 import json
+import logging
 import math
+import warnings
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -244,17 +248,53 @@ def _window_or_error(hm: Heightmap, r0: int, c0: int, r1: int, c1: int, bbox: BB
     return hm.window(r0, c0, r1 - r0 + 1, c1 - c0 + 1)
 
 
+def _gdal_cause(exc: BaseException) -> str:
+    """The GDAL message behind a rasterio error (rasterio's own says "See previous exception")."""
+    inner = exc.__cause__ or exc.__context__
+    return str(inner if inner is not None else exc)
+
+
+@contextlib.contextmanager
+def _gdal_io_errors() -> Iterator[list[str]]:
+    """Collect GDAL's "IO error" messages (logged by rasterio, not raised) inside the block.
+
+    A file cut short in its header opens with the tags it could not read dropped; these
+    messages are then the only sign of it.
+    """
+    found: list[str] = []
+
+    def catch(record: logging.LogRecord) -> bool:  # taken into the one error line, not logged
+        text = record.getMessage()
+        if "IO error" in text or "Read error" in text:
+            found.append(text)
+            return False
+        return True
+
+    log = logging.getLogger("rasterio._env")
+    log.addFilter(catch)
+    try:
+        yield found
+    finally:
+        log.removeFilter(catch)
+
+
 def _read_raster(path: Path, bbox: BBox | None) -> Heightmap:
     import rasterio
-    from rasterio.errors import RasterioError
+    from rasterio.errors import NotGeoreferencedWarning, RasterioError
     from rasterio.transform import Affine
     from rasterio.windows import Window as RWindow
 
     kind = "a GeoTIFF" if path.suffix.lower() in GEOTIFF_SUFFIXES else "a DEM raster"
+    damaged = f"the file is damaged or cut short ({path.stat().st_size} bytes)"
     try:
-        src = rasterio.open(path)
+        with _gdal_io_errors() as io_errors, warnings.catch_warnings():
+            warnings.simplefilter("ignore", NotGeoreferencedWarning)  # a symptom: see io_errors
+            src = rasterio.open(path)
     except RasterioError as exc:
-        raise TerrainError(f"cannot read {path.name} as {kind} (GDAL: {exc})") from exc
+        raise TerrainError(f"cannot read {path.name} as {kind} (GDAL: {_gdal_cause(exc)})") from exc
+    if io_errors:
+        src.close()
+        raise TerrainError(f"{path.name}: {damaged} (GDAL: {io_errors[0]})")
     with src:
         t = src.transform
         if t.b != 0.0 or t.d != 0.0:
@@ -280,7 +320,9 @@ def _read_raster(path: Path, bbox: BBox | None) -> Heightmap:
         try:
             band = src.read(1, window=rwin, masked=True)
         except RasterioError as exc:  # a truncated or corrupt file opens but fails here
-            raise TerrainError(f"{path.name}: cannot read its pixels (GDAL: {exc})") from exc
+            raise TerrainError(
+                f"{path.name}: cannot read its pixels: {damaged} (GDAL: {_gdal_cause(exc)})"
+            ) from exc
         crs = src.crs
     data = np.ma.getdata(band).astype(np.float64)
     nodata = np.ma.getmaskarray(band) | ~np.isfinite(data)

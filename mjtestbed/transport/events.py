@@ -41,7 +41,7 @@ from mjtestbed.enums import EventTopic, EventType
 from mjtestbed.errors import ConfigError, IcdError
 from mjtestbed.icd import Event, EventPayload, IcdParseError, format_validation_error, parse_event
 from mjtestbed.logistics.shipped import shipped_path
-from mjtestbed.tomlio import read_toml, validate
+from mjtestbed.runtime.tomlio import read_toml, validate
 
 log = logging.getLogger(__name__)
 

@@ -216,10 +216,10 @@ class DatagramSender:
         return self._send_datagrams(self._payload(message))
 
     def send_bytes(self, data: bytes, message: Any) -> int:
-        """Send wire bytes already validated by the fast codec (:mod:`mjtestbed.icd_fast`).
+        """Send wire bytes already validated by the fast codec (:mod:`mjtestbed.icd.fast`).
 
         Args:
-            data: the message's wire JSON, from :func:`mjtestbed.icd_fast.encode`.
+            data: the message's wire JSON, from :func:`mjtestbed.icd.fast.encode`.
             message: the validated struct it was encoded from (its ``tick`` numbers the parts).
         """
         self._check_type(message)
@@ -230,7 +230,7 @@ class DatagramSender:
         if model is None or (self.message_type is not None and model is not self.message_type):
             raise IcdError(
                 f"message is a {type(message).__name__}; send_bytes takes a struct of "
-                f"mjtestbed.icd_fast for {getattr(self.message_type, '__name__', 'any message')}"
+                f"mjtestbed.icd.fast for {getattr(self.message_type, '__name__', 'any message')}"
             )
 
     def _send_datagrams(self, datagrams: list[bytes]) -> int:
@@ -331,7 +331,7 @@ class ManifestPublisher(DatagramSender):
         return self._publish(self._payload(manifest))  # refuse before waiting or sending
 
     def publish_bytes(self, data: bytes, manifest: Any) -> int:
-        """:meth:`publish` for wire bytes of :func:`mjtestbed.icd_fast.build_bytes`."""
+        """:meth:`publish` for wire bytes of :func:`mjtestbed.icd.fast.build_bytes`."""
         self._check_type(manifest)
         return self._publish(self._datagrams(data, manifest))
 
@@ -579,7 +579,7 @@ class ManifestReceiver(DatagramReceiver[ScenarioManifest]):
     """Receive :class:`ScenarioManifest` datagrams and reassemble fragmented ones.
 
     Listeners bind 127.0.0.1:3000 by default. With ``fast=True`` :meth:`poll` returns the
-    validated msgspec structs of :mod:`mjtestbed.icd_fast` (same field names, verdicts and drop
+    validated msgspec structs of :mod:`mjtestbed.icd.fast` (same field names, verdicts and drop
     reasons as the pydantic models, several times faster; ``.to_model()`` gives the
     :class:`ScenarioManifest`); by default it returns :class:`ScenarioManifest` instances.
     """
@@ -588,7 +588,7 @@ class ManifestReceiver(DatagramReceiver[ScenarioManifest]):
         self, host: str = DEFAULT_HOST, port: int = MANIFEST_PORT, *, fast: bool = False, **kw: Any
     ) -> None:
         if fast:
-            from mjtestbed import icd_fast
+            from mjtestbed.icd import fast as icd_fast
 
             kw.setdefault("decode", icd_fast.decoder(ScenarioManifest))
         kw.setdefault("reassemble", True)

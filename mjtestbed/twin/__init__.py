@@ -6,8 +6,8 @@ far, which entities the SUT sees (filled, with a sight line) and which it does n
 and a header with the tick, the threat level, visibility and the effective sensor range.
 
 Manifests come from a rerun ``.rrd`` recording (``world/manifest``, see
-:mod:`mjtestbed.recording`), a JSONL file (one manifest a line), a live UDP stream (the ICD's
-port 3000) or a kernel run. Every manifest is validated against the ICD
+:mod:`mjtestbed.recording.recorder`), a JSONL file (one manifest a line), a live UDP stream
+(the ICD's port 3000) or a kernel run. Every manifest is validated against the ICD
 (:func:`mjtestbed.icd.parse_manifest`) before anything is drawn; invalid ones are counted with
 their reasons in the :class:`TwinReport` and never drawn.
 

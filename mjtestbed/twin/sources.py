@@ -22,6 +22,7 @@ from mjtestbed.twin.terrain import TwinTerrain
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "episode_documents",
     "manifests_from_jsonl",
     "manifests_from_rrd",
     "run_config",
@@ -55,7 +56,7 @@ def manifests_from_rrd(path: str | Path) -> list[str]:
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"recording {p} does not exist")
-    from mjtestbed.recording import read_manifests
+    from mjtestbed.recording.recorder import read_manifests
 
     try:
         return read_manifests(p)
@@ -97,6 +98,12 @@ def _rrd_static(path: Path) -> dict[str, Any]:
         if arr.size == f["width"] * f["height"]:
             out[ep] = arr.reshape(f["height"], f["width"])
     return out
+
+
+def episode_documents(path: str | Path) -> dict[str, str]:
+    """The JSON texts of a recording's ``/episode/config`` and ``/episode/seed`` (those logged)."""
+    st = _rrd_static(Path(path))
+    return {k: v for k, v in st.items() if k in ("/episode/config", "/episode/seed")}
 
 
 def terrain_from_rrd(path: str | Path, manifest: ScenarioManifest | None = None) -> TwinTerrain:
@@ -159,11 +166,12 @@ def write_rrd_manifests(path: str | Path, texts: Iterable[tuple[int, str]]) -> P
     """Write ``(tick, manifest JSON)`` pairs to a ``.rrd`` with the recorder's layout.
 
     ``world/manifest`` as ``TextDocument(media_type="application/json")`` on timeline
-    ``tick``, as :mod:`mjtestbed.recording` logs it (for tests and for converting JSONL logs).
+    ``tick``, as :mod:`mjtestbed.recording.recorder` logs it (for tests and for converting JSONL
+    logs).
     """
     import rerun as rr
 
-    from mjtestbed.recording import MANIFEST_PATH, TIMELINE
+    from mjtestbed.recording.recorder import MANIFEST_PATH, TIMELINE
 
     p = Path(path)
     rec = rr.RecordingStream("mjtestbed", recording_id=f"twin-{p.stem}", send_properties=False)

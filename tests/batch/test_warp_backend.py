@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjtestbed.batch.device import import_warp, resolve_device
-from mjtestbed.batch.physics import WarpWorld
 from mjtestbed.errors import ConfigError, PhysicsError
 from mjtestbed.kernel import run_episode
-from mjtestbed.kernel.batch import BatchKernel
 from mjtestbed.kernel.config import load_config
+from mjtestbed.kernel.worlds import Worlds
+from mjtestbed.physics.warp import WarpWorld
+from mjtestbed.physics.warp_device import import_warp, resolve_device
 
 SEED = 3
 TICKS = 30
@@ -37,13 +37,14 @@ def cpu_run(cfg):
 
 def test_batch_of_one_agrees_with_the_cpu_mujoco_backend(cfg, cpu_run):
     cpu, last = cpu_run
-    kernel = BatchKernel(cfg.override({"backend": "warp"}), [SEED], physics="warp", device="cpu")
-    warp = kernel.run()[0].to_dict()
+    batch = Worlds(cfg, [SEED], physics="warp", device="cpu")
+    warp = batch.run()[0].to_dict()
     assert warp["backend"] == "warp" and cpu["backend"] == "mujoco"
     assert warp["outcome"] == cpu["outcome"] == "TIMEOUT"
     assert warp["ticks"] == cpu["ticks"] == TICKS
     # Same start, same planner, same vehicle: within centimetres after 3 s of driving.
-    assert np.hypot(*(kernel.tel.position_m[0, :2] - np.array(last.position_m[:2]))) < 0.15
+    here = batch.worlds[0].states["vehicle-0"].position_m
+    assert np.hypot(here[0] - last.position_m[0], here[1] - last.position_m[1]) < 0.15
     assert warp["distance_m"] == pytest.approx(cpu["distance_m"], rel=0.03)
     assert warp["final_fuel_pct"] == pytest.approx(cpu["final_fuel_pct"], abs=0.2)
     assert warp["burn_total_pct"] == pytest.approx(cpu["burn_total_pct"], rel=0.03)
@@ -76,7 +77,7 @@ def test_bad_device_names_get_one_clear_line():
 def test_the_cli_refuses_a_bad_device_in_one_line(tmp_path: Path):
     exe = Path(sys.executable).with_name("mjtestbed")
     proc = subprocess.run(
-        [str(exe), "episode", "run", "--backend", "warp", "--device", "gpu0"],
+        [str(exe), "episode", "run", "--physics", "warp", "--device", "gpu0"],
         capture_output=True,
         text=True,
         timeout=120,
@@ -91,7 +92,7 @@ def test_the_cli_refuses_a_bad_device_in_one_line(tmp_path: Path):
 
 
 def test_only_warps_cuda_driver_line_is_held_back(capfd):
-    from mjtestbed.batch.device import _without_cuda_driver_warning
+    from mjtestbed.physics.warp_device import _without_cuda_driver_warning
 
     with _without_cuda_driver_warning():
         os.write(2, b"Warp CUDA warning: Could not find or load the NVIDIA CUDA driver. x\n")

@@ -9,11 +9,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mjtestbed.batch.physics import WarpWorld
 from mjtestbed.kernel.config import load_config
 from mjtestbed.kernel.mujoco_backend import MujocoBackend
 from mjtestbed.kernel.scenario import build_scenario
 from mjtestbed.physics import PhysicsWorld, Spawn
+from mjtestbed.physics.warp import WarpWorld
 
 SEEDS = (12345, 777)  # two maps: each world collides with its own hfield
 

@@ -9,6 +9,7 @@ by the chaos tests and ``benchmarks/chaos.py``.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import random
@@ -17,6 +18,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,6 +33,30 @@ SIGNALS = {"SIGKILL": signal.SIGKILL, "SIGTERM": signal.SIGTERM, "SIGINT": signa
 RESULT_FILES = ("results.json", "tables.md", "episodes.csv", "conditions.csv")
 CPU = {"runs": 0, "cpu_s": 0.0}
 """CPU seconds used by the processes of every :class:`Run` of this interpreter (sampled)."""
+
+
+@contextlib.contextmanager
+def read_only_folder(path: Path) -> Iterator[Path]:
+    """``path`` made read-only for this process: a read-only tmpfs mounted there as root, else
+    a folder without write bits (skips where neither stops a write: root without ``mount``)."""
+    import pytest
+
+    path.mkdir(parents=True, exist_ok=True)
+    mounted = os.geteuid() == 0 and (
+        subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(path)],
+                       capture_output=True, check=False).returncode == 0
+    )  # fmt: skip
+    if not mounted:
+        if os.geteuid() == 0:
+            pytest.skip("root without mount: permission bits do not stop root")
+        path.chmod(0o555)
+    try:
+        yield path
+    finally:
+        if mounted:
+            subprocess.run(["umount", "-l", str(path)], check=False)
+        else:
+            path.chmod(0o755)
 
 
 def cli_env(marker: str) -> dict[str, str]:

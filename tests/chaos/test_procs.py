@@ -1,4 +1,4 @@
-"""The mechanisms of mjtestbed.procs one by one, with real processes killed by SIGKILL."""
+"""The mechanisms of mjtestbed.runtime.procs one by one, with real processes killed by SIGKILL."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import time
 
 import psutil
 
-from mjtestbed.procs import Reaper, exit_with
+from mjtestbed.runtime.procs import Reaper, exit_with
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 ENV = dict(
@@ -43,7 +43,7 @@ def _parent(code: str) -> tuple[subprocess.Popen, int]:
 def test_a_child_started_with_die_with_parent_dies_with_a_killed_parent():
     parent, child = _parent(
         "import subprocess, time\n"
-        "from mjtestbed.procs import die_with_parent\n"
+        "from mjtestbed.runtime.procs import die_with_parent\n"
         "p = subprocess.Popen(['sleep', '60'], preexec_fn=die_with_parent)\n"
         "print(p.pid, flush=True); time.sleep(60)\n"
     )
@@ -57,7 +57,8 @@ def test_exit_with_ends_a_process_when_the_watched_one_dies():
     watched = subprocess.Popen(["sleep", "60"])
     watcher = subprocess.Popen(
         [sys.executable, "-c",
-         f"import time; from mjtestbed.procs import exit_with; exit_with({watched.pid}, code=7); "
+         "import time; from mjtestbed.runtime.procs import exit_with; "
+         f"exit_with({watched.pid}, code=7); "
          "print('armed', flush=True); time.sleep(60)"],
         stdout=subprocess.PIPE, text=True, env=ENV,
     )  # fmt: skip
@@ -79,7 +80,7 @@ def test_exit_with_refuses_itself():
 def test_reaper_kills_what_it_guards_when_its_owner_is_killed_and_not_after_close():
     parent, child = _parent(
         "import subprocess, time\n"
-        "from mjtestbed.procs import Reaper\n"
+        "from mjtestbed.runtime.procs import Reaper\n"
         "p = subprocess.Popen(['sleep', '60'], start_new_session=True)  # not tied to us\n"
         "r = Reaper([p.pid]); time.sleep(0.5)\n"
         "print(p.pid, flush=True); time.sleep(60)\n"

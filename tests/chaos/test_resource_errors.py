@@ -9,13 +9,14 @@ import resource
 import socket
 import subprocess
 import uuid
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from harness import b_args, cli_env, mjt_argv
+from harness import b_args, cli_env, mjt_argv, read_only_folder
 
 from mjtestbed.errors import ConfigError, ResourceError
-from mjtestbed.resources import (
+from mjtestbed.runtime.resources import (
     EXIT_CANNOT_WRITE,
     EXIT_DISK_FULL,
     EXIT_PORT_IN_USE,
@@ -40,23 +41,10 @@ def _one_line(stderr: str) -> str:
 
 
 @pytest.fixture
-def read_only_dir(tmp_path) -> Path:
+def read_only_dir(tmp_path) -> Iterator[Path]:
     """A read-only file system (tmpfs mounted ro) as root, else a folder without write bits."""
-    path = tmp_path / "ro"
-    path.mkdir()
-    mounted = os.geteuid() == 0 and (
-        subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(path)],
-                       capture_output=True, check=False).returncode == 0
-    )  # fmt: skip
-    if not mounted:
-        if os.geteuid() == 0:
-            pytest.skip("root without mount: permission bits do not stop root")
-        path.chmod(0o555)
-    yield path
-    if mounted:
-        subprocess.run(["umount", "-l", str(path)], check=False)
-    else:
-        path.chmod(0o755)
+    with read_only_folder(tmp_path / "ro") as path:
+        yield path
 
 
 def test_read_only_out_is_one_line_exit_73(read_only_dir):

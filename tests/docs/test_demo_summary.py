@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_episode_run_prints_a_human_summary_and_keeps_the_json(tmp_path: Path) -> None:
     rrd, out_json = tmp_path / "ep.rrd", tmp_path / "ep.json"
     cmd = [sys.executable, "-m", "mjtestbed", "episode", "run", "--seed", "3"]
-    cmd += ["--backend", "kinematic", "--record", str(rrd), "--json-out", str(out_json)]
+    cmd += ["--physics", "kinematic", "--record", str(rrd), "--json-out", str(out_json)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
     assert proc.returncode == 0, proc.stderr
     text = proc.stdout
@@ -70,6 +70,10 @@ def test_human_summary_gives_litres_when_the_config_has_a_tank() -> None:
         "mean_slip": 0.1,
     }
     plain = human_summary(s)
-    assert "arrived with 40.0 % (burnt 70.0 %, refilled 10.0 %)" in plain
+    meaning = ": sums over the run, in % of a full tank)"  # so a burn may pass 100 %
+    assert f"arrived with 40.0 % (burnt 70.0 %, refilled 10.0 %{meaning}" in plain
     litres = human_summary(s, tank_l=400.0)
-    assert "arrived with 40.0 % (160 L) (burnt 70.0 % (280 L), refilled 10.0 % (40 L))" in litres
+    assert (
+        f"arrived with 40.0 % (160 L) (burnt 70.0 % (280 L), refilled 10.0 % (40 L){meaning}"
+        in litres
+    )

@@ -105,3 +105,14 @@ def test_links_out_of_docs_are_rewritten_and_broken_ones_kept_for_strict_to_fail
     assert "[guide](terrain.md)" in out
     assert "[code](../bridge/README.md)" in out  # code blocks are left alone
     assert "experiments/results/b/fig3_endurance.png" in hooks._needed
+
+
+def test_cli_reference_lists_every_exit_status_from_exit_codes() -> None:
+    from mjtestbed.runtime.resources import EXIT_CODES
+
+    hooks = _hooks()
+    for page in ("cli.md", "reliability.md"):
+        text = hooks.expand((ROOT / "docs" / page).read_text(encoding="utf-8"), page)
+        assert "<!-- exit-codes -->" not in text
+        for code, meaning in EXIT_CODES.items():
+            assert f"| {code} | {hooks._cell(meaning)} |" in text, (page, code)

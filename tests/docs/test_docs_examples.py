@@ -12,14 +12,19 @@ The convention (also in docs/contributing-docs.md):
   what cannot run in CI (a GPU, Unreal, a live viewer, a long server).
 - A fence whose info string holds ``file=NAME`` (```` ```toml file=space.toml ````) is written
   to ``NAME`` in the page's folder before the blocks after it run.
-- Output shown to the reader goes in ```text blocks; other languages are never run.
+- Output shown to the reader goes in ```text blocks; other languages are never run. A
+  ```` ```text output ```` block is checked: it must be what the run block just before it
+  printed on stdout, line for line (trailing whitespace aside; ``…`` in a shown line stands for
+  any text: a port, a hash, a wall time), so a shown output never drifts from a real run.
 
 Run one guide: ``.venv/bin/pytest tests/docs/test_docs_examples.py -k mobility``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import gc
+import io
 import os
 import re
 import resource
@@ -38,6 +43,8 @@ PYTHON = {"python", "py", "python3"}
 BASH = {"bash", "sh", "shell"}
 OPEN = re.compile(r"^(?P<indent> *)(?P<fence>`{3,}|~{3,})\s*(?P<info>[^`]*)$")
 BLOCK_TIMEOUT_S = 120
+ANY = "…"
+"""In a ```text output block: stands for any text (ports, hashes, wall times)."""
 
 
 @dataclass(frozen=True)
@@ -53,6 +60,11 @@ class Block:
     def file(self) -> str | None:
         """The ``file=NAME`` target, if the fence names one."""
         return next((w[5:] for w in self.words if w.startswith("file=")), None)
+
+    @property
+    def checks_output(self) -> bool:
+        """A ```text output block: the previous run block's stdout must equal it."""
+        return self.lang == "text" and "output" in self.words
 
     @property
     def runs(self) -> bool:
@@ -81,6 +93,22 @@ def blocks(text: str) -> list[Block]:
         out.append(Block(i + 2, lang, words[1:], "\n".join(body) + "\n"))
         i = j + 1
     return out
+
+
+def shown_output_mismatch(shown: str, real: str) -> str | None:
+    """Why the ```text output ``shown`` is not the ``real`` output (None: it is).
+
+    Lines are compared after stripping trailing blanks; ``…`` in a shown line matches any text.
+    """
+    want = [ln.rstrip() for ln in shown.strip("\n").splitlines()]
+    got = [ln.rstrip() for ln in real.strip("\n").splitlines()]
+    for i, (w, g) in enumerate(zip(want, got, strict=False)):
+        pattern = ".*".join(re.escape(part) for part in w.split(ANY))
+        if not re.fullmatch(pattern, g):
+            return f"line {i + 1}: shown {w!r}, real {g!r}"
+    if len(want) != len(got):
+        return f"{len(want)} lines shown, {len(got)} real:\n" + "\n".join(got)
+    return None
 
 
 def pages() -> list[Path]:
@@ -127,8 +155,19 @@ def run_page(page: Path, workdir: Path) -> list[tuple[int, str, float, float]]:
     os.chdir(workdir)
     # Python blocks start processes too (a SUT command, a CLI): the same PATH as bash blocks.
     os.environ.update({k: env[k] for k in ("PATH", "MUJOCO_GL", "MPLBACKEND")})
+    printed: tuple[int, str] | None = None  # the last run block's line and stdout
     try:
-        for b in blocks(page.read_text(encoding="utf-8")):
+        page_blocks = blocks(page.read_text(encoding="utf-8"))
+        for i, b in enumerate(page_blocks):
+            shown_next = i + 1 < len(page_blocks) and page_blocks[i + 1].checks_output
+            if b.checks_output:
+                assert printed is not None, f"{rel}:{b.line}: a text output block follows no run"
+                why = shown_output_mismatch(b.code, printed[1])
+                assert why is None, (
+                    f"{rel}:{b.line}: the shown output is not what the block at line "
+                    f"{printed[0]} printed: {why}"
+                )
+                continue
             if b.file:
                 (workdir / b.file).parent.mkdir(parents=True, exist_ok=True)
                 (workdir / b.file).write_text(b.code, encoding="utf-8")
@@ -139,7 +178,10 @@ def run_page(page: Path, workdir: Path) -> list[tuple[int, str, float, float]]:
             if b.lang in PYTHON:
                 # Padding puts the block's lines at their line numbers in the page's tracebacks.
                 code = compile("\n" * (b.line - 1) + b.code, str(rel), "exec")
-                exec(code, namespace)
+                out = io.StringIO()  # captured only when the page shows it
+                with contextlib.redirect_stdout(out) if shown_next else contextlib.nullcontext():
+                    exec(code, namespace)
+                printed = (b.line, out.getvalue())
             else:
                 try:
                     proc = subprocess.run(
@@ -162,6 +204,7 @@ def run_page(page: Path, workdir: Path) -> list[tuple[int, str, float, float]]:
                         f"--- stdout (tail) ---\n{proc.stdout[-3000:]}"
                         f"--- stderr (tail) ---\n{proc.stderr[-3000:]}"
                     )
+                printed = (b.line, proc.stdout)
             timings.append((b.line, b.lang, time.perf_counter() - t0, _cpu_s() - c0))
     finally:
         os.chdir(old_cwd)
@@ -178,3 +221,16 @@ def test_docs_page_examples_run(page: Path, tmp_path: Path) -> None:
     timings = run_page(page, tmp_path)
     for line, lang, wall_s, cpu_s in timings:
         print(f"{page.relative_to(ROOT)}:{line} {lang} {wall_s:.2f} s wall, {cpu_s:.2f} s CPU")
+
+
+def test_a_shown_output_must_match_the_real_one_line_for_line() -> None:
+    real = "out/ep.rrd: verified, 256 manifests on timeline 'tick'\nweb viewer: http://h:4011/\n"
+    assert (
+        shown_output_mismatch(
+            "out/ep.rrd: verified, 256 manifests on … 'tick'\nweb viewer: …\n", real
+        )
+        is None
+    )
+    why = shown_output_mismatch("out/ep.rrd: verified, 181 manifests on timeline 'tick'\n", real)
+    assert why is not None and "181" in why and "256" in why
+    assert "1 lines shown, 2 real" in shown_output_mismatch("out/ep.rrd: …\n", real)

@@ -115,3 +115,63 @@ def test_validate_consistency_refuses_bad_flags(tmp_path):
     assert p.returncode == 2 and "--runs=0" in p.stderr and "Traceback" not in p.stderr
     p = _cli("--sut", "direct", "--runs", "1", "--out", str(tmp_path / "x"), tmp_path=tmp_path)
     assert p.returncode == 2 and "sut='direct'" in p.stderr
+
+
+# A 61 m map and a 60 m minimum start-goal distance: some terrains hold no admissible pair.
+# Under root seed 2032, run 0's first draw has none and its first redraw has one.
+_TIGHT = (
+    "--set", "terrain.size=61", "--set", "terrain.procedural.size=61",
+    "--set", "mission.max_ticks=400", "--workers", "1", "--no-progress", "--json",
+)  # fmt: skip
+
+
+def test_a_draw_without_an_admissible_pair_is_skipped_and_redrawn_from_the_run_stream(tmp_path):
+    from mjtestbed.experiments.runner import task_seed
+
+    out = tmp_path / "audit"
+    p = _cli("--runs", "1", "--seed", "2032", "--set", "mission.min_distance_m=60", *_TIGHT,
+             "--out", str(out), tmp_path=tmp_path)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    res = json.loads(p.stdout)
+    assert res["runs"] == 1 and res["skipped_draws"] == 1
+    saved = json.loads((out / "results.json").read_text())
+    run_seed = task_seed(2032, 20, 0)
+    (skip,) = saved["skips"]
+    assert skip["run_seed"] == skip["seed"] == run_seed
+    assert "no admissible start/goal pair at min_distance_m=60" in skip["reason"]
+    assert saved["skipped_runs"] == 0
+    # the audit drove the redraw: the next seed of the run's own stream
+    assert "skipped draws (no admissible start/goal pair" in (out / "report.md").read_text()
+    assert set(saved["by_outcome"]) <= {"completed", "stopped", "timeout", "no_route"}
+    assert task_seed(run_seed, 1) != run_seed
+
+
+def test_runs_whose_every_draw_is_skipped_end_skipped_and_the_audit_goes_on(tmp_path):
+    from mjtestbed.experiments.consistency import REDRAWS
+
+    out = tmp_path / "audit"
+    p = _cli("--runs", "2", "--set", "mission.min_distance_m=1000", *_TIGHT, "--out", str(out),
+             tmp_path=tmp_path)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    res = json.loads(p.stdout)
+    assert res["by_outcome"] == {"skipped": 2} and res["testbed_failures"] == 0
+    assert res["skipped_draws"] == 2 * (REDRAWS + 1)
+    assert json.loads((out / "results.json").read_text())["skipped_runs"] == 2
+
+
+def test_a_run_that_raises_is_an_error_row_and_the_audit_exits_3(tmp_path):
+    from mjtestbed.experiments.runner import PLANT_FAULT_ENV
+
+    out = tmp_path / "audit"
+    env = {**os.environ, "MUJOCO_GL": "disable", PLANT_FAULT_ENV: "consistency/greedy/00001"}
+    p = subprocess.run(
+        [sys.executable, "-m", "mjtestbed", "validate", "consistency", "--runs", "2",
+         "--set", "mission.min_distance_m=1000", *_TIGHT, "--out", str(out)],
+        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300,
+    )  # fmt: skip
+    assert p.returncode == 3, p.stderr
+    assert "1 run(s) raised (consistency/greedy/00001)" in p.stderr
+    res = json.loads((out / "results.json").read_text())
+    assert res["runs"] == 1 and [e["key"] for e in res["errors"]] == ["consistency/greedy/00001"]
+    assert "1 run(s) raised (ERROR rows" in (out / "report.md").read_text()
+    assert "PlantedFault" in (out / "errors.log").read_text()

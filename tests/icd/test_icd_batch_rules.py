@@ -1,8 +1,8 @@
 """Per-entity rules that messages apply to their whole entity list in one pass.
 
 `ScenarioManifest` and `TelemetryPacket` check the unit quaternion, the id pattern and unknown
-keys of their entities in batch (see `mjtestbed.icd._entity_list`). These tests pin that every
-input path still enforces each rule with the entity model's own error, and that a message
+keys of their entities in batch (see `mjtestbed.icd.models._entity_list`). These tests pin that
+every input path still enforces each rule with the entity model's own error, and that a message
 accepts exactly what the entity model accepts on its own.
 """
 
@@ -18,7 +18,6 @@ from pydantic import ValidationError
 
 from mjtestbed.enums import OperationalStatus
 from mjtestbed.icd import (
-    QUAT_NORM_TOLERANCE,
     DropReason,
     EntityKind,
     EntityState,
@@ -31,6 +30,7 @@ from mjtestbed.icd import (
     parse_manifest,
     parse_telemetry,
 )
+from mjtestbed.icd.models import QUAT_NORM_TOLERANCE
 
 
 def _manifest(n: int = 3) -> dict:

@@ -11,7 +11,7 @@ from pathlib import Path
 import jsonschema
 import pytest
 
-from mjtestbed.bridge import bridge_schemas
+from mjtestbed.cli.icd import bridge_schemas
 from mjtestbed.icd import (
     SCHEMA_VERSION,
     WIRE_MESSAGES,

@@ -20,7 +20,6 @@ import msgspec
 import pytest
 from pydantic import ValidationError
 
-from mjtestbed import icd_fast
 from mjtestbed.icd import (
     IcdParseError,
     Message,
@@ -31,6 +30,7 @@ from mjtestbed.icd import (
     message_type_of,
     parse_message,
 )
+from mjtestbed.icd import fast as icd_fast
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "bridge" / "examples"
 

@@ -15,7 +15,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mjtestbed import icd_fast
 from mjtestbed.errors import IcdError
 from mjtestbed.icd import (
     MAX_DATAGRAM_BYTES,
@@ -24,6 +23,7 @@ from mjtestbed.icd import (
     example_manifest,
     parse_manifest,
 )
+from mjtestbed.icd import fast as icd_fast
 from mjtestbed.transport import ManifestPublisher, ManifestReceiver
 from mjtestbed.transport.fragment import (
     PART_HEADER_BYTES,

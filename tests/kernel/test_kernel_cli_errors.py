@@ -35,14 +35,14 @@ def one_line_error(r: subprocess.CompletedProcess) -> str:
     ],
 )
 def test_episode_run_refuses_non_finite_overrides(override, expected):
-    err = one_line_error(mjt("episode", "run", "--backend", "kinematic", "--set", override))
+    err = one_line_error(mjt("episode", "run", "--physics", "kinematic", "--set", override))
     assert expected in err
 
 
 def test_episode_run_refuses_inf_in_a_toml_config(tmp_path):
     cfg = tmp_path / "inf.toml"
     cfg.write_text('[terrain]\npreset = "rolling"\n[vehicle]\nmax_speed_mps = inf\n')
-    err = one_line_error(mjt("episode", "run", "--backend", "kinematic", "--config", str(cfg)))
+    err = one_line_error(mjt("episode", "run", "--physics", "kinematic", "--config", str(cfg)))
     assert "vehicle.max_speed_mps=inf is not a finite number" in err
 
 

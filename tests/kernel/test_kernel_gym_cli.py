@@ -65,7 +65,7 @@ def test_episode_run_json_summary(tmp_path):
 
 def test_episode_run_bad_input_is_one_clear_line(tmp_path):
     bad = subprocess.run(
-        [*MJT, "episode", "run", "--set", "logistics.r_base=-1", "--backend", "kinematic"],
+        [*MJT, "episode", "run", "--set", "logistics.r_base=-1", "--physics", "kinematic"],
         capture_output=True,
         text=True,
         timeout=120,

@@ -117,7 +117,7 @@ def test_campaign_cases_run_on_the_ao(tmp_path):
     ],
 )
 def test_bad_ao_on_the_cli_is_one_line(tmp_path, args, message):
-    run = _cli("episode", "run", "--config", str(REAL_SCALE), "--backend", "kinematic", *args,
+    run = _cli("episode", "run", "--config", str(REAL_SCALE), "--physics", "kinematic", *args,
                tmp_path=tmp_path)  # fmt: skip
     assert run.returncode != 0 and "Traceback" not in run.stderr
     assert re.search(message, run.stderr), run.stderr

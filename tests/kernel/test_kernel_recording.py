@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+import pytest
+
 from mjtestbed.kernel import EnvironmentLogicKernel, run_episode
-from mjtestbed.recording import MANIFEST_PATH, read_manifests
+from mjtestbed.recording.recorder import MANIFEST_PATH, read_manifests
 
 RERUN = str(Path(sys.executable).with_name("rerun"))
 
@@ -58,7 +62,8 @@ def test_recording_entities_and_media_type(base_config, rerun_home, tmp_path):
         "/map/classes",
         "/map/elevation",
         "/world/vehicle/0",
-        "/world/vehicle/0/trajectory",
+        "/world/vehicle/0/hull",
+        "/world/trail/0",
         "/vehicle/0/fuel_pct",
         "/vehicle/0/slope_deg",
         "/vehicle/0/speed_mps",
@@ -94,3 +99,54 @@ def test_recorded_quaternion_is_xyzw(base_config, rerun_home, tmp_path):
             break
     else:
         raise AssertionError("no vehicle transform recorded")
+
+
+def _by_entity(path) -> dict[str, list]:
+    from rerun.chunk import RrdReader
+
+    out: dict[str, list] = {}
+    for chunk in RrdReader(str(path)).stream().to_chunks():
+        out.setdefault(str(chunk.entity_path), []).append(chunk.to_record_batch())
+    return out
+
+
+def _column(batches, name: str) -> list:
+    return [v for b in batches for v in b.column(name).to_pylist()]
+
+
+def test_each_vehicle_has_its_own_box_trail_and_colour_and_the_recording_a_name(
+    base_config, rerun_home, tmp_path
+):
+    from mjtestbed.recording.recorder import HULL_HALF_SIZES_M, TRAIL_LIFT_M, vehicle_color
+
+    path = tmp_path / "fleet.rrd"
+    cfg = base_config.override({"entities": 3, "mission.max_ticks": 40})
+    run_episode(cfg, 3, record=path)
+    chunks = _by_entity(path)
+    assert _column(chunks["/__properties"], "RecordingInfo:name") == [["supply-run, seed 3"]]
+    manifests = [json.loads(t) for t in read_manifests(path)]
+    packed = set()
+    for i in range(3):
+        # the box: the hull's real size, solid, in the vehicle's colour, under its pose
+        hull = chunks[f"/world/vehicle/{i}/hull"]
+        assert _column(hull, "Boxes3D:half_sizes")[0][0] == pytest.approx(HULL_HALF_SIZES_M)
+        assert _column(hull, "Boxes3D:fill_mode") == [[3]]  # solid
+        r, g, b = vehicle_color(i)
+        assert _column(hull, "Boxes3D:colors")[0][0] == (r << 24) | (g << 16) | (b << 8) | 255
+        packed.add(_column(hull, "Boxes3D:colors")[0][0])
+        # the trail: one segment a tick from the last position to this one, chained end to
+        # start, along the positions the manifests report for this vehicle
+        strips = [s[0] for s in _column(chunks[f"/world/trail/{i}"], "LineStrips3D:strips")]
+        assert len(strips) >= 10
+        for a, b in itertools.pairwise(strips):
+            assert a[1] == b[0]
+        seen = [
+            next(e["position_m"] for e in m["entities"] if e["id"] == f"vehicle-{i}")
+            for m in manifests
+        ]
+        ends = np.array([s[1] for s in strips]) - [0.0, 0.0, TRAIL_LIFT_M]
+        dist = np.linalg.norm(ends[:, None, :] - np.array(seen)[None, :, :], axis=2).min(axis=1)
+        assert dist.max() < 0.01, dist.max()
+        assert set(_column(chunks[f"/world/trail/{i}"], "LineStrips3D:colors")[0]) <= packed
+    assert len(packed) == 3  # three vehicles, three colours
+    assert "/world/convoy" not in chunks and "/world/vehicle/0/trajectory" not in chunks

@@ -19,7 +19,6 @@ import numpy as np
 import pytest
 
 import mjtestbed.kernel.manifest as manifest_module
-from mjtestbed import icd_fast
 from mjtestbed.enums import OperationalStatus
 from mjtestbed.icd import (
     ActiveConstraints,
@@ -28,6 +27,7 @@ from mjtestbed.icd import (
     IcdParseError,
     ScenarioManifest,
 )
+from mjtestbed.icd import fast as icd_fast
 from mjtestbed.kernel import load_config
 from mjtestbed.kernel.kernel import EnvironmentLogicKernel
 from mjtestbed.kernel.manifest import entity_columns, fast_manifest, manifest_struct

@@ -37,15 +37,23 @@ def _sweep(direct_config, mode, n=3, **link):
         ("exit", "exited", "exited with code 3"),
         ("silent", "connect_timeout", "no SUT said hello"),
         ("old_protocol", "protocol", "mjtestbed-lockstep/0"),
+        ("junk_hello", "malformed", "the first frame must be a hello"),
+        ("slow_start", "start_timeout", "no ready for episode 0 within 0.5 s"),
+        ("wrong_scenario", "invalid", "for scenario 'someone_else', not "),
+        ("wrong_time", "invalid", "sim_time_s=2.1 is not the observation's 2.0"),
+        ("no_version", "invalid", "schema_version is missing"),
     ],
 )
-def test_each_fault_ends_its_episode_and_the_sweep_goes_on(direct_config, mode, kind, words):
-    results = _sweep(direct_config, mode)
+def test_each_fault_ends_its_episode_and_the_sweep_goes_on(
+    direct_config, mode, kind, words, monkeypatch
+):
+    monkeypatch.setenv("FAULTY_SUT_SLEEP_S", "1.5")  # slow_start: past a 0.5 s start timeout
+    results = _sweep(direct_config, mode, start_timeout_s=0.5)
     first, rest = results[0], results[1:]
     assert first["outcome"] == "SUT_FAULT"
     assert first["sut_fault"] == kind
     assert words in first["reason"]
-    if mode in ("silent", "old_protocol"):  # every episode meets the same broken SUT
+    if mode in ("silent", "old_protocol", "junk_hello"):  # every episode meets the same SUT
         assert [r["sut_fault"] for r in rest] == [kind] * len(rest)
     else:
         expected = [run_episode(direct_config, 10 + i).to_dict() for i in (1, 2)]
@@ -128,7 +136,7 @@ def test_a_slow_answer_costs_at_most_the_spin_in_cpu(direct_config, monkeypatch)
     expected = run_episode(direct_config, 10).to_dict()  # also warms this process's caches
     for spin_s in (0.0, 0.15):
         link = SutLink(cmd=py_cmd(FAULTY, "late"), deadline_s=5.0, spin_s=spin_s)
-        with RemoteSut(link) as sut:
+        with RemoteSut(link, adaptive_spin=False) as sut:  # the fixed spin, whatever the load
             sut.prepare()  # launched and connected outside the measured episode
             t0 = time.thread_time()
             summaries[spin_s] = run_episode(direct_config, 10, sut=sut).to_dict()

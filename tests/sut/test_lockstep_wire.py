@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from mjtestbed import icd_fast
+from mjtestbed.icd import fast as icd_fast
 from mjtestbed.kernel.kernel import EnvironmentLogicKernel
 from mjtestbed.sut.serve import mission_context
 from mjtestbed.sut.wire import (
@@ -102,6 +102,12 @@ def test_episode_start_terrain_round_trips(kernel):
         (b'{"type":"ready","episode":-1}', "invalid", "episode"),
         (b'{"type":"hello","protocol":"p","sut_name":"has space"}', "invalid", "sut_name"),
         (b'{"type":"command","episode":0,"command":{"tick":1}}', "invalid", "command"),
+        (
+            b'{"type":"command","episode":0,"command":{"scenario_id":"s","tick":1,'
+            b'"sim_time_s":0.1,"entity_id":"v","speed_mps":1.0,"yaw_rate_rps":0.0}}',
+            "invalid",
+            "command.schema_version is missing",
+        ),
     ],
 )
 def test_bad_sut_frames_are_classified(frame, kind, words):
@@ -126,10 +132,15 @@ def test_a_command_reply_parses(kernel):
 
 
 def _slow_verdict(data: bytes):
-    """What the pydantic models alone say of a frame: (type, episode, command dict) or the kind."""
+    """What the pydantic models alone say of a frame: (type, episode, command dict) or the kind.
+
+    ``schema_version`` is required on the wire, though the models fill in a missing one.
+    """
     try:
         frame = _SUT_FRAME.validate_json(data)
     except ValidationError:
+        return "refused"
+    if "schema_version" not in frame.command.model_fields_set:
         return "refused"
     return frame.type, frame.episode, frame.command.model_dump()
 

@@ -5,15 +5,18 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 import rasterio
 from PIL import Image
 
-from mjtestbed.cli.terrain import CLASS_COLOURS_RGB
+from mjtestbed.cli.terrain import CLASS_COLOURS_RGB, map_scale, scale_bar_m
 from mjtestbed.enums import TerrainClass
 from mjtestbed.terrain.io import read_heightmap
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def run(*args: str, check: bool = True) -> subprocess.CompletedProcess:
@@ -47,8 +50,17 @@ def test_analyze_json_and_out_dir(tmp_path):
     assert np.all((slope > 30.0) == (classes == TerrainClass.NO_GO))
     with Image.open(out / "classes.png") as img:
         rgb = np.asarray(img.convert("RGB"))
+    k = map_scale(classes.shape)  # the 128-cell map is drawn 4 px a cell
+    assert k == 4 and rgb.shape[1] == 128 * k and rgb.shape[0] > 128 * k
+    cells = rgb[: 128 * k, : 128 * k][::k, ::k]
     for tc in TerrainClass:
-        assert np.all(rgb[classes == tc] == CLASS_COLOURS_RGB[tc.name])
+        assert np.all(cells[classes == tc] == CLASS_COLOURS_RGB[tc.name])
+    legend = rgb[128 * k :]  # below the map: a swatch of each class, then the scale bar
+    for tc in TerrainClass:
+        assert np.all(legend == CLASS_COLOURS_RGB[tc.name], axis=-1).sum() >= 100, tc.name
+    assert scale_bar_m(128.0) == 20.0  # a quarter of the map's 128 m, rounded down to 1-2-5
+    bar = np.all(legend == 0, axis=-1).sum(axis=1).max()  # the longest black run of a row
+    assert bar >= 20 * k, bar  # 20 m of 1 m cells at 4 px a cell (and the text beside it)
     assert json.loads((out / "summary.json").read_text())["shape"] == [128, 128]
 
 
@@ -119,3 +131,23 @@ def test_analyze_and_sample_a_real_srtm_tile_with_bbox(tmp_path):
     )
     rows_cols = {(p["row"], p["col"]) for p in out["points"]}
     assert not any(500 - 480 <= r < 510 - 480 and 500 - 480 <= c < 520 - 480 for r, c in rows_cols)
+
+
+def test_bbox_is_lon_lat_by_default_as_on_episode_run(tmp_path):
+    from mjtestbed.terrain.ao import inspect_area
+
+    dem = ROOT / "terrain" / "jacksboro_fault_dem.tif"
+    bbox = "-84.228,36.5775,-84.172,36.6225"  # the real-scale supply run's AO
+    s = json.loads(run("analyze", str(dem), f"--bbox={bbox}", "--json").stdout)
+    area = inspect_area(dem, bbox=tuple(float(v) for v in bbox.split(",")), bbox_crs="lonlat")
+    assert tuple(s["shape"]) == tuple(area.grid_shape)  # the AO an episode drives
+    same = json.loads(run("analyze", str(dem), f"--bbox={bbox}", "--bbox-crs", "file",
+                          "--json").stdout)  # fmt: skip
+    assert same["shape"] == s["shape"]  # this file's CRS is lon/lat itself
+    # a preset has no CRS: a lon/lat bbox cannot be placed on it, the map's metres can
+    bad = run("analyze", "--preset", "small_test", "--bbox", "0,0,50,50", check=False)
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr
+    assert bad.stderr.strip().endswith("with --bbox-crs file"), bad.stderr
+    ok = run("analyze", "--preset", "small_test", "--bbox", "0,0,50,50", "--bbox-crs", "file",
+             "--json")  # fmt: skip
+    assert json.loads(ok.stdout)["shape"] == [51, 51]

@@ -129,3 +129,16 @@ def test_bad_preset_file_names_each_field_and_value(tmp_path: Path):
     line = _fails("analyze", "--preset", str(bad))
     assert "preset bad.toml: cell_size_m=-1.0: Input should be greater than 0" in line
     assert "noise.wobble=2: Extra inputs are not permitted" in line
+
+
+@pytest.mark.parametrize("kept_bytes", [300, 30_000], ids=["header", "pixels"])
+def test_a_truncated_geotiff_names_the_real_cause_in_one_line(tmp_path: Path, kept_bytes: int):
+    # A real DEM cut short, in its tags (header) or in its pixel strips (pixels).
+    dem = Path(__file__).resolve().parents[2] / "terrain" / "jacksboro_fault_dem.tif"
+    cut = tmp_path / "cut.tif"
+    cut.write_bytes(dem.read_bytes()[:kept_bytes])
+    line = _fails("analyze", str(cut))
+    assert line.startswith("error: cut.tif: "), line
+    assert f"the file is damaged or cut short ({kept_bytes} bytes)" in line, line
+    assert "See previous exception" not in line and "south-up" not in line, line
+    assert "IO error" in line or "TIFFReadEncodedStrip" in line, line  # GDAL's own words

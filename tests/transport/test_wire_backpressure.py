@@ -14,8 +14,8 @@ import threading
 
 import msgspec
 
-from mjtestbed import icd_fast
 from mjtestbed.icd import ScenarioManifest, TelemetryPacket, TelemetrySource, example_manifest
+from mjtestbed.icd import fast as icd_fast
 from mjtestbed.kernel import load_config
 from mjtestbed.kernel.backends import VehicleState
 from mjtestbed.kernel.sil import SilSession, to_entity_telemetry

@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mjtestbed import icd_fast
 from mjtestbed.enums import OperationalStatus, ThreatLevel
 from mjtestbed.icd import ScenarioManifest
+from mjtestbed.icd import fast as icd_fast
 from mjtestbed.kernel import load_config
 from mjtestbed.kernel.kernel import EnvironmentLogicKernel
 from mjtestbed.logistics import (

@@ -23,9 +23,10 @@ def rerun_env(tmp_path_factory) -> dict[str, str]:
 
 @pytest.fixture(scope="session")
 def short_rrd(tmp_path_factory, rerun_env):
-    """A 15-tick kinematic supply run recorded to a ``.rrd`` file (with its default blueprint)."""
+    """A 150-tick kinematic supply run recorded to a ``.rrd`` file (with its default blueprint):
+    long enough for its trail to show in the 3-D view (about 60 m of the 100 m route)."""
     path = tmp_path_factory.mktemp("web") / "short.rrd"
-    cfg = load_config(None).override({"backend": "kinematic", "mission.max_ticks": 15})
+    cfg = load_config(None).override({"backend": "kinematic", "mission.max_ticks": 150})
     with pytest.MonkeyPatch.context() as mp:
         for var in ("XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME"):
             mp.setenv(var, rerun_env[var])

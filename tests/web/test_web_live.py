@@ -13,9 +13,9 @@ import numpy as np
 
 from mjtestbed.kernel import load_config
 from mjtestbed.kernel.sil import SilSession
-from mjtestbed.recording import RecordingScene, default_camera, read_manifests
+from mjtestbed.recording.recorder import RecordingScene, default_camera, read_manifests
+from mjtestbed.recording.viewer import free_port, grpc_url, rerun_binary
 from mjtestbed.transport.udp import ManifestReceiver
-from mjtestbed.viewer import free_port, grpc_url, rerun_binary
 
 SIL = [sys.executable, "-m", "mjtestbed", "sil", "--physics", "kinematic", "--rate", "20"]
 
@@ -153,7 +153,7 @@ def test_default_camera_frames_the_whole_terrain_with_the_start_in_front():
 
 def test_the_recorder_does_not_import_the_kernel():
     code = (
-        "import sys, mjtestbed.recording; "
+        "import sys, mjtestbed.recording.recorder; "
         "print(sorted(m for m in sys.modules if m.startswith('mjtestbed.kernel')))"
     )
     out = subprocess.run(

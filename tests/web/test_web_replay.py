@@ -24,7 +24,7 @@ import psutil
 import pytest
 from PIL import Image
 
-from mjtestbed.recording import VIEW_3D, VIEW_MAP
+from mjtestbed.recording.recorder import ROUTE_COLOR, VIEW_3D, VIEW_MAP, vehicle_color
 
 CHROMIUM = "/usr/bin/chromium"
 # WebGL on the CPU: headless Chromium has no GPU here (FACTS.md, "A real browser").
@@ -117,6 +117,46 @@ def _screenshot(cdp) -> np.ndarray:
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
 
 
+def _near(img: np.ndarray, rgb, tol: int = 25) -> np.ndarray:
+    """Pixels within ``tol`` of colour ``rgb`` in every channel (a bool mask)."""
+    return np.all(np.abs(img.astype(np.int16) - np.asarray(rgb, np.int16)) <= tol, axis=-1)
+
+
+def _dilate(mask: np.ndarray, px: int) -> np.ndarray:
+    out = mask.copy()
+    for dy in range(-px, px + 1):
+        for dx in range(-px, px + 1):
+            out |= np.roll(np.roll(mask, dy, axis=0), dx, axis=1)
+    return out
+
+
+def _node(page, label: str) -> dict:
+    return next(p for _, p in _tree(page) if p.get("label") == label)
+
+
+def _click(page, label: str) -> None:
+    x0, y0, x1, y1 = _node(page, label)["bounds"]
+    page.mouse.click((x0 + x1) / 2, (y0 + y1) / 2)
+
+
+def _pause_at(page, tick: int) -> None:
+    """Stop playback at ``tick``, as a person would: the play/pause button, then the tick typed
+    into the time panel's "Current time" field."""
+    for _ in range(2):  # the viewer plays a recording it opens: the first click pauses it
+        # one input a frame or so: software WebGL draws a few frames a second
+        _click(page, "Toggle play/pause")
+        time.sleep(1.5)
+        _click(page, "Current time")
+        time.sleep(1.0)
+        page.keyboard.press("Control+A")
+        page.keyboard.type(str(tick))
+        page.keyboard.press("Enter")
+        time.sleep(4.0)
+        if _node(page, "Current time").get("value") == f"#{tick}":
+            return
+    raise AssertionError(f"the time cursor did not stay at tick {tick}")
+
+
 def _coloured_share(img: np.ndarray, bounds) -> float:
     """Share of a view's pixels that are clearly coloured (the terrain classes' greens, yellows
     and reds); the viewer's own chrome, an empty view and a loading one are grey."""
@@ -137,6 +177,8 @@ def test_replay_web_shows_the_recording_in_a_real_browser(short_rrd, rerun_env):
             browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
             page = browser.new_page(viewport={"width": 1024, "height": 760})
             # nothing leaves the machine (the page links web fonts and analytics)
+            asked: list[str] = []
+            page.on("request", lambda r: asked.append(r.url))
             page.route(re.compile(r"^https?://(?!127\.0\.0\.1[:/]).*"), lambda r: r.abort())
             page.goto(url + "&renderer=webgl")
             page.wait_for_function("window._handle !== undefined", timeout=LOAD_TIMEOUT_S * 1000)
@@ -164,10 +206,36 @@ def test_replay_web_shows_the_recording_in_a_real_browser(short_rrd, rerun_env):
             # the 3-D view shows the terrain (its camera frames it), the map view the classes
             assert shares[0] >= 0.10 and shares[1] >= 0.10
 
+            # The lead's trail lies along its planned route in the 3-D view: the recording opens
+            # at its last tick, where the trail is drawn; at tick 0 it is not (a render without
+            # it). Compare the pixels along the route (the route's light blue, seen at tick 0).
+            x0, y0, x1, y1 = (round(v) for v in panes[VIEW_3D])
+            deadline_trail = time.monotonic() + 120
+            while True:
+                with_trail = _screenshot(cdp)[y0:y1, x0:x1]
+                drawn = _near(with_trail, vehicle_color(0))
+                if drawn.sum() >= 150 or time.monotonic() > deadline_trail:
+                    break
+                time.sleep(2)
+            _pause_at(page, 0)
+            time.sleep(3.0)  # a frame at tick 0
+            without = _screenshot(cdp)[y0:y1, x0:x1]
+            along = _dilate(_near(without, ROUTE_COLOR), 4)  # the route, and a few pixels beside it
+            assert along.sum() >= 200, "the planned route is not in the 3-D view"
+            trail_px = drawn & along
+            at_start = _near(without, vehicle_color(0)) & along  # the box at the start, no trail
+            assert trail_px.sum() >= 150, (trail_px.sum(), drawn.sum(), at_start.sum())
+            assert at_start.sum() <= trail_px.sum() / 4, (trail_px.sum(), at_start.sum())
+            route_cols = np.flatnonzero(along.any(axis=0))
+            trail_cols = np.flatnonzero(trail_px.any(axis=0))
+            # not a blob (the box): a line along a good part of the route
+            assert np.ptp(trail_cols) >= 0.3 * np.ptp(route_cols), (trail_cols, route_cols)
+            _pause_at(page, 150)
+
             # the Streams panel lists the recording's entities (scrolled through, as a person
             # would: it shows a few rows at a time)
             listed: set[str] = set()
-            for _ in range(12):
+            for _ in range(60):  # small steps: a short panel must not scroll past a row
                 tree = _tree(page)
                 streams = _panes(tree).get(STREAMS_PANE)
                 if streams is None:
@@ -180,9 +248,17 @@ def test_replay_web_shows_the_recording_in_a_real_browser(short_rrd, rerun_env):
                 if set(TOP_LEVEL) <= listed:
                     break
                 page.mouse.move((x0 + x1) / 2, (y0 + y1) / 2)
-                page.mouse.wheel(0, 150)
+                page.mouse.wheel(0, 40)
             assert set(TOP_LEVEL) <= listed, sorted(listed)
             assert {"config", "seed"} <= listed  # episode/ opens expanded
+            # the recording is listed by its name ("supply-run, seed 3"), not "<unknown>"
+            names = {p.get("label") or p.get("value") or "" for _, p in _tree(page)}
+            assert "<unknown>" not in names
+            assert any(n.startswith("supply-ru") for n in names), sorted(n for n in names if n)
+            # the page asked the internet for nothing but the font its stylesheet links (which
+            # fails silently offline): no examples manifest, hence no error toast
+            external = {u.split("?")[0] for u in asked if not u.startswith("http://127.0.0.1")}
+            assert external <= {"https://fonts.googleapis.com/css2"}, external
 
             code, err = _end(proc, signal.SIGINT)
             assert code == 130, err  # Ctrl-C ends it

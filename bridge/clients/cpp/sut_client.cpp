@@ -3,6 +3,7 @@
 // summaries as `--sut direct`, byte for byte.
 //
 //   sut_client tcp://127.0.0.1:5600
+//   sut_client --fleet tcp://127.0.0.1:5600   # protocol 2: every unit it is given, as `direct`
 #include <zmq.h>
 
 #include <cmath>
@@ -10,6 +11,7 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <utility>
 #include <vector>
 
 using nlohmann::json;
@@ -17,6 +19,7 @@ using nlohmann::json;
 namespace {
 
 constexpr const char* kProtocol = "mjtestbed-lockstep/1";
+constexpr const char* kProtocolFleet = "mjtestbed-lockstep/2";
 constexpr double kPi = 3.141592653589793;
 constexpr double kLookaheadM = 4.0;
 constexpr double kYawGain = 2.0;
@@ -90,7 +93,8 @@ struct Direct {
     *speed = py_min(v, max_speed * py_max(0.25, dist_goal / (3.0 * goal_radius)));
   }
 
-  std::string command(const json& obs) {
+  // The SutCommand object of one tick (the telemetry is the observation's or a fleet unit's).
+  std::string sut_command(const json& obs, const json& tel) {
     double fuel = 100.0;
     std::string status = "NOMINAL";
     for (const auto& ent : obs["manifest"]["entities"]) {
@@ -102,22 +106,53 @@ struct Direct {
     double speed = 0.0, yaw_rate = 0.0;
     bool request = false;
     if (status != "DISABLED") {
-      const json& tel = obs["telemetry"];
       const json& q = tel["quat_wxyz"];
       double w = q[0], qx = q[1], qy = q[2], qz = q[3];
       double yaw = std::atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz));
       steer(tel["position_m"][0], tel["position_m"][1], yaw, &speed, &yaw_rate);
       request = fuel < start["request_pct"].get<double>() && status != "RESUPPLYING";
     }
-    return std::string("{\"type\":\"command\",\"episode\":") + obs["episode"].dump() +
-           ",\"command\":{\"schema_version\":" + obs["manifest"]["schema_version"].dump() +
+    return std::string("{\"schema_version\":") + obs["manifest"]["schema_version"].dump() +
            ",\"scenario_id\":" + start["scenario_id"].dump() + ",\"tick\":" + obs["tick"].dump() +
            ",\"sim_time_s\":" + num(obs["sim_time_s"].get<double>()) +
            ",\"entity_id\":" + start["entity_id"].dump() + ",\"speed_mps\":" + num(speed) +
            ",\"yaw_rate_rps\":" + num(yaw_rate) +
-           ",\"request_resupply\":" + (request ? "true" : "false") + "}}";
+           ",\"request_resupply\":" + (request ? "true" : "false") + "}";
+  }
+
+  std::string command(const json& obs) {
+    return std::string("{\"type\":\"command\",\"episode\":") + obs["episode"].dump() +
+           ",\"command\":" + sut_command(obs, obs["telemetry"]) + "}";
   }
 };
+
+// Protocol 2: one Direct per unit of a fleet_episode_start, each from its own start to its goal.
+std::vector<std::pair<std::string, Direct>> unit_drivers(const json& start) {
+  std::vector<std::pair<std::string, Direct>> out;
+  for (const auto& unit : start["units"]) {
+    json own = start;
+    own["entity_id"] = unit["entity_id"];
+    own["start_xy"] = unit["start_xy"];
+    own["goal_xy"] = unit["goal_xy"];
+    own["request_pct"] = unit["request_pct"];
+    out.emplace_back(unit["entity_id"].get<std::string>(), Direct(own));
+  }
+  return out;
+}
+
+std::string fleet_command(std::vector<std::pair<std::string, Direct>>& drivers, const json& obs) {
+  std::string cmds;
+  for (const auto& unit : obs["units"]) {
+    for (auto& [id, d] : drivers) {
+      if (id == unit["entity_id"].get<std::string>()) {
+        if (!cmds.empty()) cmds += ",";
+        cmds += d.sut_command(obs, unit["telemetry"]);
+      }
+    }
+  }
+  return std::string("{\"type\":\"fleet_command\",\"episode\":") + obs["episode"].dump() +
+         ",\"commands\":[" + cmds + "]}";
+}
 
 bool send(void* sock, const std::string& text) {
   return zmq_send(sock, text.data(), text.size(), 0) == static_cast<int>(text.size());
@@ -145,21 +180,24 @@ bool recv_head(void* sock, std::string* head) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc != 2) {
-    std::cerr << "usage: sut_client ENDPOINT\n";
+  bool fleet = argc == 3 && std::string(argv[1]) == "--fleet";
+  if (argc != 2 && !fleet) {
+    std::cerr << "usage: sut_client [--fleet] ENDPOINT\n";
     return 64;
   }
+  const char* endpoint = argv[argc - 1];
   void* ctx = zmq_ctx_new();
   void* sock = zmq_socket(ctx, ZMQ_DEALER);
   int linger = 1000;
   zmq_setsockopt(sock, ZMQ_LINGER, &linger, sizeof linger);
-  if (zmq_connect(sock, argv[1]) != 0) {
-    std::cerr << "cannot connect to " << argv[1] << ": " << zmq_strerror(zmq_errno()) << "\n";
+  if (zmq_connect(sock, endpoint) != 0) {
+    std::cerr << "cannot connect to " << endpoint << ": " << zmq_strerror(zmq_errno()) << "\n";
     return 1;
   }
-  send(sock, std::string("{\"type\":\"hello\",\"protocol\":\"") + kProtocol +
-                 "\",\"sut_name\":\"direct\"}");
+  send(sock, std::string("{\"type\":\"hello\",\"protocol\":\"") +
+                 (fleet ? kProtocolFleet : kProtocol) + "\",\"sut_name\":\"direct\"}");
   std::vector<Direct> driver;
+  std::vector<std::pair<std::string, Direct>> drivers;
   int code = 1;
   std::string head;
   while (recv_head(sock, &head)) {
@@ -169,8 +207,13 @@ int main(int argc, char** argv) {
     if (kind == "episode_start") {
       driver.assign(1, Direct(msg));
       send(sock, "{\"type\":\"ready\",\"episode\":" + msg["episode"].dump() + "}");
+    } else if (kind == "fleet_episode_start") {
+      drivers = unit_drivers(msg);
+      send(sock, "{\"type\":\"ready\",\"episode\":" + msg["episode"].dump() + "}");
     } else if (kind == "observation" && !driver.empty()) {
       send(sock, driver[0].command(msg));
+    } else if (kind == "fleet_observation") {
+      send(sock, fleet_command(drivers, msg));
     } else if (kind == "shutdown") {
       code = 0;
       break;

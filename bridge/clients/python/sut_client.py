@@ -6,6 +6,11 @@ pure pursuit, ask for resupply below the testbed's threshold) from ``bridge/READ
 so the episodes it drives give the same summaries as ``--sut direct``, byte for byte.
 
     python sut_client.py tcp://127.0.0.1:5600
+    python sut_client.py --fleet tcp://127.0.0.1:5600   # protocol 2: every unit it is given
+
+With ``--fleet`` it speaks ``mjtestbed-lockstep/2``: one ``fleet_observation`` a tick holds
+every unit it commands, and one ``fleet_command`` answers for all (each unit driven as
+``direct``, from its own start to its own goal).
 """
 
 import json
@@ -15,6 +20,7 @@ import sys
 import zmq
 
 PROTOCOL = "mjtestbed-lockstep/1"
+PROTOCOL_FLEET = "mjtestbed-lockstep/2"
 LOOKAHEAD_M = 4.0
 YAW_GAIN = 2.0
 TURN_IN_PLACE_RAD = math.radians(35)
@@ -60,7 +66,7 @@ class Direct:
         speed = min(speed, st["max_speed_mps"] * max(0.25, dist_goal / (3.0 * st["goal_radius_m"])))
         return speed, yaw_rate
 
-    def command(self, obs):
+    def command(self, obs, tel=None):
         st = self.start
         fuel, status = 100.0, "NOMINAL"
         for ent in obs["manifest"]["entities"]:
@@ -68,7 +74,7 @@ class Direct:
                 fuel, status = ent.get("fuel_pct", 100.0), ent.get("status", "NOMINAL")
         speed, yaw_rate, request = 0.0, 0.0, False
         if status != "DISABLED":
-            tel = obs["telemetry"]
+            tel = obs["telemetry"] if tel is None else tel
             x, y = tel["position_m"][0], tel["position_m"][1]
             speed, yaw_rate = self.steer(x, y, yaw_of(tel["quat_wxyz"]))
             request = fuel < st["request_pct"] and status != "RESUPPLYING"
@@ -84,14 +90,24 @@ class Direct:
         }
 
 
-def main(endpoint):
+def unit_drivers(start):
+    """One Direct driver per unit of a fleet_episode_start (each unit's start and goal)."""
+    drivers = {}
+    for unit in start["units"]:
+        own = dict(start, entity_id=unit["entity_id"], start_xy=unit["start_xy"],
+                   goal_xy=unit["goal_xy"], request_pct=unit["request_pct"])  # fmt: skip
+        drivers[unit["entity_id"]] = Direct(own)
+    return drivers
+
+
+def main(endpoint, fleet=False):
     ctx = zmq.Context()
     sock = ctx.socket(zmq.DEALER)
     sock.setsockopt(zmq.LINGER, 1000)
     sock.connect(endpoint)
     send = lambda msg: sock.send(json.dumps(msg, separators=(",", ":")).encode())  # noqa: E731
-    send({"type": "hello", "protocol": PROTOCOL, "sut_name": "direct"})
-    driver = None
+    send({"type": "hello", "protocol": PROTOCOL_FLEET if fleet else PROTOCOL, "sut_name": "direct"})
+    driver = drivers = None
     while True:
         frames = sock.recv_multipart()
         msg = json.loads(frames[0])
@@ -99,8 +115,14 @@ def main(endpoint):
         if kind == "episode_start":  # frames[1:] hold the terrain; a straight line needs none
             driver = Direct(msg)
             send({"type": "ready", "episode": msg["episode"]})
+        elif kind == "fleet_episode_start":
+            drivers = unit_drivers(msg)
+            send({"type": "ready", "episode": msg["episode"]})
         elif kind == "observation":
             send({"type": "command", "episode": msg["episode"], "command": driver.command(msg)})
+        elif kind == "fleet_observation":
+            commands = [drivers[u["entity_id"]].command(msg, u["telemetry"]) for u in msg["units"]]
+            send({"type": "fleet_command", "episode": msg["episode"], "commands": commands})
         elif kind == "shutdown":
             return 0
         elif kind == "reject":
@@ -109,6 +131,7 @@ def main(endpoint):
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 2:
-        sys.exit("usage: sut_client.py ENDPOINT")
-    sys.exit(main(sys.argv[1]))
+    args = [a for a in sys.argv[1:] if a != "--fleet"]
+    if len(args) != 1:
+        sys.exit("usage: sut_client.py [--fleet] ENDPOINT")
+    sys.exit(main(args[0], fleet="--fleet" in sys.argv[1:]))

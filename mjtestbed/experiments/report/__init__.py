@@ -17,6 +17,7 @@ from mjtestbed.experiments.report.a import CLASS_RGB, class_rgb, figures_a, tabl
 from mjtestbed.experiments.report.b import figures_b, tables_b, write_b
 from mjtestbed.experiments.report.common import (
     checks_md,
+    errors_md,
     manifest,
     md_table,
     num,
@@ -36,6 +37,7 @@ __all__ = [
     "CLASS_RGB",
     "checks_md",
     "class_rgb",
+    "errors_md",
     "figures_a",
     "figures_b",
     "figures_sensitivity",

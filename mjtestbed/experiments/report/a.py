@@ -10,6 +10,7 @@ import numpy as np
 from mjtestbed.enums import TerrainClass
 from mjtestbed.experiments.report.common import (
     checks_md,
+    errors_md,
     figure,
     md_table,
     pct,
@@ -134,6 +135,8 @@ def tables_a(res: dict[str, Any]) -> str:
         )
     out.append("### Shape checks\n")
     out.append(checks_md(res["checks"]) + "\n")
+    if res.get("errors"):
+        out.append(errors_md(res["errors"]))
     return "\n".join(out)
 
 
@@ -230,6 +233,25 @@ def figures_a(res: dict[str, Any], out_dir: Path) -> list[str]:
     return files
 
 
+def spawn_rows(points: dict[str, Any]) -> list[dict[str, Any]]:
+    """One ``spawns.csv`` row per spawn of both sets (random, then terrain-aware)."""
+    rows = []
+    for m in ("random", "terrain_aware"):
+        pts = points[m]
+        for i in range(len(pts["x_m"])):
+            rows.append(
+                {
+                    "method": m,
+                    "i": i,
+                    "x_m": pts["x_m"][i],
+                    "y_m": pts["y_m"][i],
+                    "slope_deg": pts["slope_deg"][i],
+                    "cls": TerrainClass(pts["cls"][i]).name,
+                }
+            )
+    return rows
+
+
 def write_a(res: dict[str, Any], out_dir: Path) -> list[str]:
     """CSV, tables and figures of Experiment A; returns the files written."""
     rows = []
@@ -246,21 +268,7 @@ def write_a(res: dict[str, Any], out_dir: Path) -> list[str]:
                 }
             )
     write_csv(out_dir / "validity.csv", rows)
-    spawn_rows = []
-    for m in ("random", "terrain_aware"):
-        pts = res["_points"][m]
-        for i in range(len(pts["x_m"])):
-            spawn_rows.append(
-                {
-                    "method": m,
-                    "i": i,
-                    "x_m": pts["x_m"][i],
-                    "y_m": pts["y_m"][i],
-                    "slope_deg": pts["slope_deg"][i],
-                    "cls": TerrainClass(pts["cls"][i]).name,
-                }
-            )
-    write_csv(out_dir / "spawns.csv", spawn_rows)
+    write_csv(out_dir / "spawns.csv", spawn_rows(res["_points"]))
     files = ["validity.csv", "spawns.csv"]
     if res["_probes"]:
         write_csv(out_dir / "physics_probes.csv", res["_probes"])

@@ -12,6 +12,7 @@ from mjtestbed.experiments.report.common import (
     SERVICE_OUTCOMES,
     checks_md,
     condition_row,
+    errors_md,
     figure,
     md_table,
     num,
@@ -126,6 +127,8 @@ def tables_b(res: dict[str, Any]) -> str:
     )
     out.append("### Shape checks\n")
     out.append(checks_md(res["checks"]) + "\n")
+    if res.get("errors"):
+        out.append(errors_md(res["errors"]))
     return "\n".join(out)
 
 

@@ -17,10 +17,13 @@ from typing import Any
 
 import numpy as np
 
+from mjtestbed.experiments.stats import NOT_JUDGED
+
 __all__ = [
     "SERVICE_OUTCOMES",
     "checks_md",
     "condition_row",
+    "errors_md",
     "figure",
     "git_commit",
     "manifest",
@@ -50,12 +53,18 @@ def write_json(path: Path, obj: Any) -> None:
 def write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> None:
     """Write dict rows (keys of the first row are the header)."""
     with path.open("w", newline="") as fh:
-        if not rows:
-            return
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        write_csv_rows(fh, rows)
+
+
+def write_csv_rows(fh: Any, rows: Sequence[dict[str, Any]], *, header: bool = True) -> None:
+    """Write dict rows to an open text file as :func:`write_csv` does (floats to 6 digits)."""
+    if not rows:
+        return
+    w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+    if header:
         w.writeheader()
-        for r in rows:
-            w.writerow({k: _cell(v) for k, v in r.items()})
+    for r in rows:
+        w.writerow({k: _cell(v) for k, v in r.items()})
 
 
 def _cell(v: Any) -> Any:
@@ -82,10 +91,28 @@ def num(v: float | None, digits: int = 1) -> str:
 
 
 def checks_md(checks: Sequence[dict[str, Any]]) -> str:
-    """The shape checks as a table: PASS/FAIL, name, detail."""
+    """The shape checks as a table: PASS, FAIL or not judged (too few runs), name, detail."""
+    verdict = {True: "PASS", False: "**FAIL**", None: NOT_JUDGED}
     return md_table(
         ["check", "result", "detail"],
-        [[c["name"], "PASS" if c["passed"] else "**FAIL**", c["detail"]] for c in checks],
+        [[c["name"], verdict[c["passed"]], c["detail"]] for c in checks],
+    )
+
+
+def errors_md(errors: Sequence[dict[str, Any]]) -> str:
+    """A paragraph on the ERROR rows (episodes that raised), or '' when there are none.
+
+    They are excluded from every table and figure; the paragraph says how many, which ones and
+    where their tracebacks are.
+    """
+    if not errors:
+        return ""
+    shown = ", ".join(f"`{e['key']}`" for e in errors[:10])
+    more = f" and {len(errors) - 10} more" if len(errors) > 10 else ""
+    return (
+        f"**{len(errors)} episode(s) raised (ERROR rows)**: {shown}{more}. They are excluded "
+        "from every figure above; their tracebacks are in `errors.log`, and "
+        "`--resume --retry-errors` reruns them.\n"
     )
 
 

@@ -1,0 +1,106 @@
+"""The soil options of ``terrain analyze`` (``--soil-climate``, ``--soil-file``, ...) and the
+soil-aware analysis they ask for."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from mjtestbed.errors import ConfigError
+
+CLIMATE = typer.Option(
+    None,
+    "--soil-climate",
+    help="Soil layer climate: arid, temperate or wet (table's [climates]); 'paper' or absent: "
+    "no soil, the slope-only classes. Default temperate when another --soil-* option is given.",
+)
+FILE = typer.Option(
+    None, "--soil-file", help="GeoTIFF of soil classes in the DEM's CRS covering its extent."
+)
+LOOKUP = typer.Option(
+    None, "--soil-lookup", help="TOML [codes] mapping --soil-file values to USCS types."
+)
+TEXTURE = typer.Option(
+    None, "--soil-texture", help="SAND,SILT,CLAY GeoTIFFs (g/kg, SoilGrids), classified to USCS."
+)
+TABLE = typer.Option(None, "--soil-table", help="Soil table TOML (default terrain/soil/uscs.toml).")
+RAIN = typer.Option(
+    None,
+    "--soil-rain",
+    help="MM_PER_H,HOURS: rain on the initial moisture before classifying (e.g. 10,8).",
+)
+
+
+def wants_soil(climate, soil_file, lookup, texture, table, rain) -> bool:
+    """True when any soil option asks for a layer (and the climate is not ``paper``)."""
+    if climate == "paper":
+        if any(v is not None for v in (soil_file, lookup, texture, table, rain)):
+            raise ConfigError(
+                "--soil-climate paper means no soil layer; drop the other --soil-* options"
+            )
+        return False
+    return any(v is not None for v in (climate, soil_file, lookup, texture, table, rain))
+
+
+def with_soil(
+    result, source: Path | None, seed: int, climate, soil_file, lookup, texture, table, rain
+):
+    """``result`` with soil-aware classes built from the options (or ``result`` unchanged)."""
+    if not wants_soil(climate, soil_file, lookup, texture, table, rain):
+        return result
+    from mjtestbed.terrain.soil import analyze_soil, build_soil, soil_rng
+
+    tex = None
+    if texture is not None:
+        tex = tuple(p.strip() for p in texture.split(","))
+        if len(tex) != 3 or not all(tex):
+            raise ConfigError(f"--soil-texture={texture!r} must be three paths SAND,SILT,CLAY")
+    layer = build_soil(
+        result.heightmap,
+        climate or "temperate",
+        soil_file=soil_file,
+        lookup=lookup,
+        texture=tex,
+        table=table,
+        rng=soil_rng(seed),
+        dem_name=source.name if source is not None else "the preset DEM",
+    )
+    if rain is not None:
+        try:
+            rate, hours = (float(v) for v in rain.split(","))
+        except ValueError:
+            raise ConfigError(f"--soil-rain={rain!r} must be MM_PER_H,HOURS") from None
+        if not (0.0 <= rate < float("inf") and 0.0 <= hours < float("inf")):
+            raise ConfigError(f"--soil-rain={rain!r}: rate and hours must be finite and >= 0")
+        steps = max(1, round(hours))
+        layer = layer.after_weather([rate] * steps, hours / steps)
+    return analyze_soil(result, layer)
+
+
+def write_outputs(result, out_dir: Path) -> list[Path]:
+    """The soil rasters and ``soil.png`` of a soil-aware result (none without soil)."""
+    if result.soil is None:
+        return []
+    from mjtestbed.terrain.soil.raster import write_soil_outputs
+
+    return write_soil_outputs(result, out_dir)
+
+
+def table_rows(summary: dict) -> list[tuple[str, str]]:
+    """Rows of the terminal table for the ``soil`` summary (none without soil)."""
+    soil = summary.get("soil")
+    if soil is None:
+        return []
+    v = soil["vehicle"]
+    rows = [
+        ("soil", f"{soil['source']}, climate {soil['climate']}"),
+        (
+            "vehicle NRMM",
+            f"MI {v['mobility_index']:.1f}  VCI1 {v['vci1']:.1f}  VCI50 {v['vci50']:.1f}",
+        ),
+        ("wetness", f"mean {soil['wetness']['mean']:.2f}  p95 {soil['wetness']['p95']:.2f}"),
+    ]
+    for cause, frac in soil["no_go_by_cause"].items():
+        rows.append((f"NO_GO by {cause}", f"{100 * frac:.2f} %"))
+    return rows

@@ -1,0 +1,411 @@
+"""Resupply as physics (``resupply.model = "rendezvous"``): tankers, depots, transfers, threats.
+
+One :class:`Rendezvous` per kernel world. Each tick the kernel asks it for the tankers'
+commands and which units stand still for a transfer (stage 2), and after the burn (stage 5) it
+runs the services (stage 6):
+
+- a **request** of a unit goes to the logistics planner (``nearest``: the nearest tanker that
+  is at home or on its way back, with cargo, straight-line distance), which plans the tanker's
+  route on the classes to where the unit stands and dispatches it at once; the unit holds
+  (RESUPPLYING) until it is served. No tanker free with cargo: a DENIAL, with the cooldown;
+- a **transfer** runs while the tanker and its customer stand within ``radius_m`` of each other,
+  both slower than 0.2 m/s, at ``transfer_pct_per_s``, until the customer's tank is at
+  ``logistics.refill_fuel_pct`` or the cargo is out. It is a SUCCESS when it began within
+  ``on_time_s`` of the request, else a LATENCY; the tanker then drives home;
+- a tanker runs on its cargo (what it burns is pumped from its cargo into its tank each
+  tick); at home (within ``radius_m`` of its depot, stopped, the depot open) it loads cargo
+  from the depot's stock;
+- a **threat** that sees a vehicle (line of sight within its radius, :mod:`mjtestbed.sensing`)
+  interdicts it with probability ``1 - exp(-hazard_per_s * dt)`` per tick of exposure, drawn
+  from the world's own threat stream; an interdicted vehicle stops for good (IMMOBILIZED, its
+  reason says by what), a tanker's cargo is lost, and a customer whose tanker was lost gets a
+  DENIAL.
+
+Fuel moves only between tanks and stores (:mod:`mjtestbed.logistics.stores`), so the episode's
+:meth:`Rendezvous.balance` closes: start = end + burnt + lost.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mjtestbed.enums import EpisodeOutcome, OperationalStatus, ServiceOutcome
+from mjtestbed.errors import ConfigError
+from mjtestbed.fleet.resupply import ResupplyConfig
+from mjtestbed.fleet.units import Unit, cell_of, check_ground
+from mjtestbed.logistics.manager import LogisticsEvent, LogisticsManager
+from mjtestbed.logistics.stores import FuelStores, Store, fuel_balance
+from mjtestbed.sensing import SensorParams, visible_entities
+from mjtestbed.sut.planning import PlanningError, PurePursuit, geometric_costs, plan_route
+
+DEPOT_STREAM = 18
+"""Spawn-key head of the depots' streams: depot ``j`` draws from ``SeedSequence(seed,
+spawn_key=(18, j))``."""
+THREAT_STREAM = 17
+"""Spawn-key head of a world's threat stream: ``SeedSequence(seed, spawn_key=(17,))``."""
+CREEP_MPS = 1.0
+"""A tanker's least forward speed while it follows a route, m/s."""
+STOPPED_MPS = 0.2
+"""A vehicle slower than this stands still for a transfer, m/s."""
+IDLE, OUTBOUND, TRANSFER, HOMEBOUND = "idle", "outbound", "transfer", "homebound"
+
+
+@dataclass
+class Tanker:
+    """A tanker's job: its home, its state and the customer it serves."""
+
+    unit: Unit
+    home: str
+    state: str = IDLE
+    customer: Unit | None = None
+    route: PurePursuit | None = None
+    requested: int = 0
+    started: int | None = None
+
+
+class Rendezvous:
+    """One world's physical resupply.
+
+    Args:
+        config: the ``[resupply]`` section (``model = "rendezvous"``).
+        units: the world's units (tankers among them); tankers are placed at their depot.
+        scenario: the world's scenario (terrain, classes, seed).
+        logistics: the world's logistics (the tanks).
+        dt_s: the tick, s.
+        refill_pct: a customer is served up to this fuel share, %.
+        cooldown_ticks: ticks a DENIAL keeps a unit from asking again.
+        max_speed_mps, max_yaw_rate_rps: the tankers' command limits.
+        time_of_day_h: local time at tick 0 (depot opening hours), h.
+        spacing_m: the fleet's gap (tankers of one depot stand this far apart), m.
+
+    Raises:
+        ConfigError: a tanker's home is not a depot, or a depot stands where a vehicle cannot.
+    """
+
+    def __init__(
+        self,
+        config: ResupplyConfig,
+        units: list[Unit],
+        scenario: Any,
+        logistics: LogisticsManager,
+        *,
+        dt_s: float,
+        refill_pct: float,
+        cooldown_ticks: int,
+        max_speed_mps: float,
+        max_yaw_rate_rps: float,
+        time_of_day_h: float,
+        spacing_m: float,
+    ) -> None:
+        self.config, self.scenario, self.logistics = config, scenario, logistics
+        self.dt_s, self.refill_pct, self.cooldown_ticks = dt_s, refill_pct, cooldown_ticks
+        self.max_speed, self.max_yaw = max_speed_mps, max_yaw_rate_rps
+        self.time_of_day_h = time_of_day_h
+        self.units = units
+        self.stores = FuelStores()
+        depots = {d.id: d for d in config.depots}
+        self.depot_xy = {
+            d.id: place_depot(d, i, scenario, spacing_m) for i, d in enumerate(config.depots)
+        }
+        for d in config.depots:
+            self.stores.add(Store(d.id, "depot", d.stock_pct, rate_pct_per_s=d.pump_pct_per_s))
+        self._hours = {d.id: d.open_h for d in config.depots}
+        self.tankers: list[Tanker] = []
+        at_depot: dict[str, int] = {}
+        for u in units:
+            if u.role != "tanker":
+                continue
+            if u.home not in depots:
+                raise ConfigError(
+                    f"unit {u.id!r}: home={u.home!r} is not one of resupply.depots {sorted(depots)}"
+                )
+            x, y = self.depot_xy[u.home]
+            k = at_depot.get(u.home, 0)
+            at_depot[u.home] = k + 1
+            if k:  # the k-th tanker of a depot stands k gaps east of it
+                x += k * spacing_m
+                check_ground(scenario, (x, y), f"unit {u.id!r}: tanker {k + 1} of {u.home!r}")
+            sx, sy = scenario.start_xy  # it faces where its customers come from
+            u.start, u.goal_xy = (x, y, math.atan2(sy - y, sx - x)), self.depot_xy[u.home]
+            self.stores.add(
+                Store(
+                    u.id,
+                    "cargo",
+                    u.cargo_pct,
+                    capacity_pct=u.cargo_pct,
+                    rate_pct_per_s=config.transfer_pct_per_s,
+                )
+            )
+            self.tankers.append(Tanker(u, u.home))
+        self._costs = geometric_costs(
+            scenario.analysis.classes, scenario.heightmap.cell_size_m, clearance_m=1.5
+        )
+        self._fallback = geometric_costs(scenario.analysis.classes)
+        self._rng = np.random.default_rng(
+            np.random.SeedSequence(scenario.streams.seed, spawn_key=(THREAT_STREAM,))
+        )
+        self._sensors = [
+            SensorParams(
+                sensor_height_m=t.height_m,
+                target_height_m=config.target_height_m,
+                max_range_m=t.radius_m,
+            )
+            for t in config.threats
+        ]
+        self._waiting: dict[str, Tanker | None] = {}  # customer id -> its tanker
+        self.start_total_pct = self._tanks() + self.stores.total()
+
+    # -------------------------------------------------------------------- commands (stage 2)
+    def holds(self, u: Unit) -> bool:
+        """Whether ``u`` stands still this tick: a customer waits where it asked (the
+        ``nearest`` planner's rendezvous point) until its tanker has served it."""
+        return u.id in self._waiting
+
+    def tanker_command(self, t: Tanker, states: Any) -> tuple[float, float]:
+        """The drive of a tanker this tick (its route, or a stop)."""
+        u = t.unit
+        if u.outcome is not None or self.logistics.status(u.id) is OperationalStatus.DISABLED:
+            return (0.0, 0.0)
+        st = states[u.id]
+        x, y = st.position_m[0], st.position_m[1]
+        if t.state in (OUTBOUND, HOMEBOUND) and t.route is not None:
+            if t.state == OUTBOUND and self._near(st, states[t.customer.id]):  # type: ignore[union-attr]
+                t.state, t.started = TRANSFER, None
+                return (0.0, 0.0)
+            if (
+                t.state == HOMEBOUND
+                and math.dist((x, y), self.depot_xy[t.home]) <= self.config.radius_m
+            ):
+                t.state, t.route = IDLE, None
+                return (0.0, 0.0)
+            fwd, yaw = t.route.command(x, y, st.yaw_rad)
+            # A tanker turns on an arc, not on the spot: a long turn in place would read as
+            # immobilised (commanded to move, going nowhere).
+            return (max(fwd, CREEP_MPS), yaw)
+        return (0.0, 0.0)
+
+    def commands(self, states: Any) -> dict[str, tuple[float, float]]:
+        """Every tanker's drive this tick, by unit id."""
+        return {t.unit.id: self.tanker_command(t, states) for t in self.tankers}
+
+    # -------------------------------------------------------------------- services (stage 6)
+    def request(self, u: Unit, tick: int, states: Any) -> LogisticsEvent | None:
+        """A unit asks for fuel: dispatch the nearest free tanker, or deny at once."""
+        why = self.logistics.rejection(u.id, tick)
+        if why is not None:
+            return self.logistics.reject(u.id, tick, why)
+        st = states[u.id]
+        here = (st.position_m[0], st.position_m[1])
+        free = [
+            t
+            for t in self.tankers
+            if t.state in (IDLE, HOMEBOUND)
+            and t.unit.outcome is None
+            and self.stores.amount(t.unit.id) > 0.0
+            and self.logistics.status(t.unit.id) is not OperationalStatus.DISABLED
+        ]
+        free.sort(key=lambda t: math.dist(here, states[t.unit.id].position_m[:2]))
+        for t in free:
+            route = self._route(states[t.unit.id].position_m[:2], here)
+            if route is None:
+                continue
+            t.state, t.customer, t.route, t.requested = OUTBOUND, u, route, tick
+            self._waiting[u.id] = t
+            self.logistics.hold(u.id, tick, f"waiting on tanker {t.unit.id}")
+            return None
+        return self.logistics.note_service(
+            u.id,
+            tick,
+            ServiceOutcome.DENIAL,
+            "no tanker free with cargo and a route to it",
+            cooldown_ticks=self.cooldown_ticks,
+        )
+
+    def step(self, tick: int, states: Any) -> None:
+        """Transfers, depot loading and threats of this tick (after the burn); what happened
+        is in the logistics log."""
+        for t in self.tankers:
+            self._own_fuel(t, tick)
+            self._serve(t, tick, states)
+            self._load(t, tick, states)
+        self._threats(tick, states)
+
+    def _serve(self, t: Tanker, tick: int, states: Any) -> list[LogisticsEvent]:
+        c = t.customer
+        if c is None:
+            return []
+        lost = t.unit.outcome is not None or (
+            self.logistics.status(t.unit.id) is OperationalStatus.DISABLED
+        )
+        if lost or c.outcome is not None:
+            why = f"tanker {t.unit.id} was lost" if lost else f"{c.id} ended before the transfer"
+            return self._finish(t, tick, ServiceOutcome.DENIAL, why, states)
+        if t.state != TRANSFER:
+            return []
+        ts, cs = states[t.unit.id], states[c.id]
+        if not (self._near(ts, cs) and ts.speed_mps < STOPPED_MPS and cs.speed_mps < STOPPED_MPS):
+            return []
+        if t.started is None:
+            t.started = tick
+        want = self.refill_pct - self.logistics.fuel_pct(c.id)
+        taken = self.stores.draw(t.unit.id, want, self.dt_s, self.config.transfer_pct_per_s)
+        put = self.logistics.add_fuel(c.id, taken, tick, f"from tanker {t.unit.id}")
+        if put < taken:
+            self.stores.put_back(t.unit.id, taken - put)
+        full = self.logistics.fuel_pct(c.id) >= self.refill_pct - 1e-9
+        if not (full or self.stores.amount(t.unit.id) <= 0.0):
+            return []
+        late = (t.started - t.requested) * self.dt_s > self.config.on_time_s
+        outcome = ServiceOutcome.LATENCY if late else ServiceOutcome.SUCCESS
+        return self._finish(
+            t,
+            tick,
+            outcome,
+            f"served by tanker {t.unit.id}: asked at tick {t.requested}, transfer from tick "
+            f"{t.started}",
+            states,
+        )
+
+    def _finish(
+        self, t: Tanker, tick: int, outcome: ServiceOutcome, why: str, states: Any
+    ) -> list[LogisticsEvent]:
+        c = t.customer
+        assert c is not None
+        self._waiting.pop(c.id, None)
+        t.customer = None
+        entries = []
+        if self.logistics.status(c.id) is not OperationalStatus.DISABLED:
+            self.logistics.release(c.id, tick, f"{why}")
+        entries.append(
+            self.logistics.note_service(
+                c.id,
+                tick,
+                outcome,
+                why,
+                cooldown_ticks=self.cooldown_ticks if outcome is ServiceOutcome.DENIAL else 0,
+            )
+        )
+        t.state, t.route = IDLE, None
+        if t.unit.outcome is None:
+            t.route = self._route(states[t.unit.id].position_m[:2], self.depot_xy[t.home])
+            if t.route is not None:
+                t.state = HOMEBOUND
+        return entries
+
+    def _own_fuel(self, t: Tanker, tick: int) -> None:
+        """A tanker runs on its cargo: what it burnt is pumped from its cargo into its tank."""
+        u = t.unit
+        if u.outcome is not None or self.logistics.status(u.id) is OperationalStatus.DISABLED:
+            return
+        want = self.refill_pct - self.logistics.fuel_pct(u.id)
+        if want > 0.0:
+            taken = self.stores.draw(u.id, want, self.dt_s, math.inf)
+            put = self.logistics.add_fuel(u.id, taken, tick, "from its own cargo")
+            if put < taken:
+                self.stores.put_back(u.id, taken - put)
+
+    def _load(self, t: Tanker, tick: int, states: Any) -> None:
+        u = t.unit
+        if t.state != IDLE or u.outcome is not None or not self._open(t.home, tick):
+            return
+        st = states[u.id]
+        if math.dist(st.position_m[:2], self.depot_xy[t.home]) > self.config.radius_m:
+            return
+        if st.speed_mps >= STOPPED_MPS:
+            return
+        self.stores.move(t.home, u.id, self.stores.stores[u.id].room(), self.dt_s)
+
+    def _threats(self, tick: int, states: Any) -> list[LogisticsEvent]:
+        if not self.config.threats:
+            return []
+        alive = [u for u in self.units if u.outcome is None]
+        if not alive:
+            return []
+        xyz = np.array([states[u.id].position_m for u in alive], np.float64)
+        hm = self.scenario.heightmap
+        for threat, sensor in zip(self.config.threats, self._sensors, strict=True):
+            seen = visible_entities(hm, np.asarray(threat.xy, np.float64), xyz, sensor)
+            p = 1.0 - math.exp(-threat.hazard_per_s * self.dt_s)
+            for u, exposed in zip(alive, seen.tolist(), strict=True):
+                if not exposed or u.outcome is not None:
+                    continue
+                if self._rng.random() < p:
+                    u.end(
+                        EpisodeOutcome.IMMOBILIZED,
+                        f"interdicted by threat {threat.id} at tick {tick}",
+                        tick,
+                    )
+                    u.interdicted = True
+                    if u.role == "tanker":
+                        self.stores.lose(u.id)
+        return []
+
+    # -------------------------------------------------------------------- results
+    def balance(self, burnt_pct: float) -> dict[str, float]:
+        """The episode's fuel ledger (:func:`~mjtestbed.logistics.stores.fuel_balance`)."""
+        return fuel_balance(self.start_total_pct, burnt_pct, self.stores, self._tanks())
+
+    def depot_stocks(self) -> dict[str, float]:
+        """Each depot's stock now, %."""
+        return {d: self.stores.amount(d) for d in self.depot_xy}
+
+    # -------------------------------------------------------------------- helpers
+    def _tanks(self) -> float:
+        return math.fsum(self.logistics.fuel_pct(u.id) for u in self.units)
+
+    def _near(self, a: Any, b: Any) -> bool:
+        return math.dist(a.position_m[:2], b.position_m[:2]) <= self.config.radius_m
+
+    def _route(self, start: Any, goal: Any) -> PurePursuit | None:
+        try:
+            pts = plan_route(
+                self.scenario.heightmap,
+                self._costs,
+                (float(start[0]), float(start[1])),
+                (float(goal[0]), float(goal[1])),
+                fallback_costs=self._fallback,
+            )
+        except PlanningError:
+            return None
+        return PurePursuit(pts, self.max_speed, self.max_yaw, goal_radius_m=self.config.radius_m)
+
+    def _open(self, depot: str, tick: int) -> bool:
+        """Whether ``depot`` is open at ``tick`` (local time from the environment's)."""
+        span = self._hours[depot]
+        if span is None:
+            return True
+        hour = (self.time_of_day_h + tick * self.dt_s / 3600.0) % 24.0
+        a, b = span
+        return a <= hour < b if a <= b else (hour >= a or hour < b)
+
+
+def place_depot(d: Any, j: int, sc: Any, spacing_m: float) -> tuple[float, float]:
+    """Where depot ``d`` (the ``j``-th) stands on this world's terrain.
+
+    Raises:
+        ConfigError: an (x, y) off the map or on NO_GO, or no corridor cell to draw.
+    """
+    who = f"resupply.depots[{j}] (id {d.id!r})"
+    if d.xy != "sampled":
+        check_ground(sc, d.xy, f"{who}: xy={tuple(d.xy)}")
+        return float(d.xy[0]), float(d.xy[1])
+    from mjtestbed.enums import TerrainClass
+    from mjtestbed.terrain.sampling import TerrainSampler
+
+    rng = np.random.default_rng(
+        np.random.SeedSequence(sc.streams.seed, spawn_key=(DEPOT_STREAM, j))
+    )
+    sampler = TerrainSampler(sc.heightmap, sc.analysis, clearance_m=3.0)
+    labels = sampler.component_labels
+    start_label = labels[cell_of(sc.heightmap, sc.start_xy)]
+    for _ in range(64):
+        p = sampler.sample(1, classes=(TerrainClass.MOBILITY_CORRIDOR,), rng=rng)
+        x, y = float(p.x_m[0]), float(p.y_m[0])
+        same = labels[cell_of(sc.heightmap, (x, y))] == start_label
+        if same and math.dist((x, y), sc.start_xy) >= 3.0 * spacing_m:
+            return x, y
+    raise ConfigError(f"{who}: xy='sampled' found no corridor cell in the start's component")

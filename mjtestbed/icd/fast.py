@@ -1,0 +1,528 @@
+"""The fast wire codec: msgspec structs generated from the pydantic ICD models.
+
+The pydantic models of :mod:`mjtestbed.icd` stay the contract (and the source of the JSON
+Schemas); this module derives one ``msgspec.Struct`` per model from their fields, so the two
+cannot drift: every field, default and range of the models is carried over, and a rule the
+generator does not know is an error at import, not a silently weaker check. The cross-field
+rules (unit quaternions, id pattern, unique ids, world bounds, ordered bounds, one control mode)
+run the models' own functions on the structs.
+
+Accepting is fast; refusing is exact. A message the structs refuse is handed to the pydantic
+model, which names the field, the rule and the :class:`~mjtestbed.icd.DropReason`, so a drop
+reason is the reference's by construction; ``tests/icd/test_icd_fast_equivalence.py`` proves on
+every example in ``bridge/examples`` and on more than 10,000 mutated messages that the structs
+accept exactly what the models accept, with equal values.
+
+Structs have the models' field names (``m.entities[0].position_m``); enums are the models' enum
+members; ``.to_model()`` gives the pydantic message. The wire JSON written by :func:`encode`
+leaves out fields at their ICD default (receivers fill them in), so it is shorter than the
+models' JSON and parses to the same message.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import sys
+import types
+import typing
+from collections.abc import Callable, Mapping
+from enum import Enum
+from typing import Annotated, Any, Literal, TypeVar, get_args, get_origin
+
+import annotated_types as at
+import msgspec
+import msgspec.inspect
+import numpy as np
+from pydantic import AfterValidator, BaseModel, GetPydanticSchema, Strict, ValidationError
+from pydantic.fields import FieldInfo
+from pydantic_core import PydanticUndefined
+
+from mjtestbed.icd import models as icd
+from mjtestbed.icd.models import (
+    _MAX_ENTITIES,
+    DropReason,
+    IcdParseError,
+    Message,
+    format_validation_error,
+    parse_message,
+)
+
+__all__ = [
+    "build",
+    "build_bytes",
+    "decode",
+    "decoder",
+    "encode",
+    "items_valid",
+    "seal",
+    "seal_items",
+    "struct_type",
+    "to_model",
+]
+
+log = logging.getLogger(__name__)
+
+_M = TypeVar("_M", bound=Message)
+
+# Lists of items whose per-item rules (unit quaternion, id pattern) the owning message checks
+# for the whole list in its ``_check`` (see icd._entity_list); only these may skip them here.
+_BATCH_CHECKED = {
+    (icd.ScenarioManifest, "entities"): icd.EntityState,
+    (icd.TelemetryPacket, "entities"): icd.EntityTelemetry,
+}
+
+_STRUCTS: dict[type[BaseModel], type[msgspec.Struct]] = {}
+_CHECKS: dict[type[BaseModel], list[tuple[tuple[str, ...], Callable[[Any], Any]]]] = {}
+
+
+def _anchored(pattern: str) -> str:
+    # pydantic-core's Rust regex reads a final ``$`` as the end of the text; Python's ``re``
+    # (msgspec) would also match before a final newline: make it ``\Z``.
+    if pattern.endswith("$") and not pattern.endswith(r"\$"):
+        return pattern[:-1] + r"\Z"
+    return pattern
+
+
+def _constraints(items: typing.Iterable[Any], where: str, batch: bool) -> dict[str, Any]:
+    meta: dict[str, Any] = {}
+    for m in items:
+        if isinstance(m, at.Ge):
+            meta["ge"] = m.ge
+        elif isinstance(m, at.Gt):
+            meta["gt"] = m.gt
+        elif isinstance(m, at.Le):
+            meta["le"] = m.le
+        elif isinstance(m, at.Lt):
+            meta["lt"] = m.lt
+        elif isinstance(m, at.MinLen):
+            meta["min_length"] = m.min_length
+        elif isinstance(m, at.MaxLen):
+            meta["max_length"] = m.max_length
+        elif isinstance(m, Strict):
+            pass  # msgspec decodes strictly; the only lax inputs (tuples, enums) are JSON's own
+        elif isinstance(m, FieldInfo):
+            meta.update(_constraints(m.metadata, where, batch))
+        elif type(m).__name__ == "_PydanticGeneralMetadata":
+            extra = dict(vars(m))
+            if set(extra) - {"pattern"}:
+                raise TypeError(f"{where}: rule {extra} has no fast-path equivalent")
+            if "pattern" in extra and not batch:
+                meta["pattern"] = _anchored(extra["pattern"])
+        elif isinstance(m, AfterValidator) and m.func is icd._unit_quat and batch:
+            pass  # checked for the whole list by the owning message
+        elif isinstance(m, GetPydanticSchema):
+            pass  # serialisation of enums, or the batch-validated entity list (bounded below)
+        else:
+            raise TypeError(f"{where}: rule {m!r} has no fast-path equivalent")
+    return meta
+
+
+def _convert(tp: Any, meta: dict[str, Any], where: str, batch: bool) -> Any:
+    """The msgspec type of a pydantic annotation ``tp`` with the constraints ``meta``."""
+    origin = get_origin(tp)
+    if origin is Annotated:
+        inner, *extra = get_args(tp)
+        return _convert(inner, {**_constraints(extra, where, batch), **meta}, where, batch)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in get_args(tp) if a is not type(None)]
+        if len(args) != 1 or len(get_args(tp)) != 2:
+            raise TypeError(f"{where}: only Optional unions are supported, not {tp}")
+        return _convert(args[0], meta, where, batch) | None
+    if origin is tuple:
+        args = get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            base: Any = tuple[_convert(args[0], {}, where, batch), ...]
+        else:
+            base = tuple[tuple(_convert(a, {}, where, batch) for a in args)]
+    elif tp is float:
+        # allow_inf_nan=False: bounds at the largest finite double refuse inf and NaN (from
+        # Python; msgspec's JSON decoder never yields them).
+        base = tp
+        meta = dict(meta)
+        if "ge" not in meta and "gt" not in meta:
+            meta["ge"] = -sys.float_info.max
+        if "le" not in meta and "lt" not in meta:
+            meta["le"] = sys.float_info.max
+    elif origin is Literal or tp in (int, bool, str):
+        base = tp
+    elif isinstance(tp, type) and issubclass(tp, Enum):
+        base = tp
+    elif isinstance(tp, type) and issubclass(tp, BaseModel):
+        base = struct_type(tp)
+    else:
+        raise TypeError(f"{where}: type {tp!r} has no fast-path equivalent")
+    return Annotated[base, msgspec.Meta(**meta)] if meta else base
+
+
+def struct_type(model: type[BaseModel]) -> type[msgspec.Struct]:
+    """The msgspec struct generated from a pydantic ICD model (cached)."""
+    found = _STRUCTS.get(model)
+    if found is not None:
+        return found
+    fields = []
+    checks: list[tuple[tuple[str, ...], Callable[[Any], Any]]] = []
+    for name, info in model.model_fields.items():
+        where = f"{model.__name__}.{name}"
+        item_model = _BATCH_CHECKED.get((model, name))
+        meta = _constraints(info.metadata, where, batch=False)
+        if item_model is not None:
+            meta["max_length"] = _MAX_ENTITIES
+            _STRUCTS.setdefault(item_model, _make(item_model, batch=True))
+        tp = _convert(info.annotation, meta, where, batch=False)
+        if issubclass(model, Message) and name == "schema_version":
+            fields.append((name, tp))  # required on the wire: a missing one is a `version` drop
+        elif info.default_factory is not None:
+            factory = info.default_factory
+            sub = struct_type(factory) if isinstance(factory, type) else None
+            if sub is None:
+                raise TypeError(f"{where}: default_factory {factory!r} is not a model")
+            fields.append((name, tp, msgspec.field(default_factory=sub)))
+        elif info.default is PydanticUndefined:
+            fields.append((name, tp))
+        else:
+            fields.append((name, tp, info.default))
+        sub_model = _model_of(info.annotation)
+        if sub_model is not None:
+            checks += [((name, *path), fn) for path, fn in _checks_of(sub_model)]
+    struct = msgspec.defstruct(
+        f"{model.__name__}Struct",
+        fields,
+        kw_only=True,
+        frozen=True,
+        forbid_unknown_fields=True,
+        omit_defaults=True,
+        namespace={"MODEL": model, "to_model": to_model, "__doc__": _doc(model)},
+        module=__name__,
+    )
+    _STRUCTS[model] = struct
+    checks += _validators(model)
+    _CHECKS[model] = checks
+    return struct
+
+
+def _make(model: type[BaseModel], batch: bool) -> type[msgspec.Struct]:
+    fields = []
+    for name, info in model.model_fields.items():
+        where = f"{model.__name__}.{name}"
+        tp = _convert(info.annotation, _constraints(info.metadata, where, batch), where, batch)
+        if _model_of(info.annotation) is not None or _validators(model):
+            raise TypeError(f"{where}: list items with nested models or validators are unsupported")
+        if info.default is PydanticUndefined and info.default_factory is None:
+            fields.append((name, tp))
+        else:
+            fields.append((name, tp, info.default))
+    return msgspec.defstruct(
+        f"{model.__name__}Struct",
+        fields,
+        kw_only=True,
+        frozen=True,
+        forbid_unknown_fields=True,
+        omit_defaults=True,
+        namespace={"MODEL": model, "__doc__": _doc(model)},
+        module=__name__,
+    )
+
+
+def _doc(model: type[BaseModel]) -> str:
+    first = (model.__doc__ or "").strip().splitlines()
+    return f"Fast-codec struct of :class:`mjtestbed.icd.{model.__name__}`. " + (
+        first[0] if first else ""
+    )
+
+
+def _model_of(tp: Any) -> type[BaseModel] | None:
+    """The model of a field typed ``Model`` or ``Model | None`` (not of lists of models)."""
+    if get_origin(tp) in (typing.Union, types.UnionType):
+        args = [a for a in get_args(tp) if a is not type(None)]
+        tp = args[0] if len(args) == 1 else None
+    return tp if isinstance(tp, type) and issubclass(tp, BaseModel) else None
+
+
+def _validators(model: type[BaseModel]) -> list[tuple[tuple[str, ...], Callable[[Any], Any]]]:
+    out: list[tuple[tuple[str, ...], Callable[[Any], Any]]] = []
+    for name, deco in model.__pydantic_decorators__.model_validators.items():
+        if deco.info.mode != "after":
+            raise TypeError(f"{model.__name__}.{name}: only 'after' model validators are supported")
+        if name == "_finish" and issubclass(model, Message):
+            out.append(((), model._check))  # the message's cross-field rules
+        else:
+            out.append(((), deco.func))
+    for name in model.__pydantic_decorators__.field_validators:
+        raise TypeError(f"{model.__name__}.{name}: field validators are unsupported")
+    return out
+
+
+def _checks_of(model: type[BaseModel]) -> list[tuple[tuple[str, ...], Callable[[Any], Any]]]:
+    struct_type(model)
+    return _CHECKS[model]
+
+
+def _run_checks(model: type[BaseModel], msg: Any) -> None:
+    for path, fn in _CHECKS[model]:
+        obj = msg
+        for attr in path:
+            obj = getattr(obj, attr)
+            if obj is None:
+                break
+        else:
+            fn(obj)
+
+
+# --------------------------------------------------------------------------- the codec
+
+_DECODERS: dict[type[BaseModel], msgspec.json.Decoder] = {}
+_ENCODER = msgspec.json.Encoder()
+_warned: set[str] = set()
+
+
+def _decoder_of(cls: type[Message]) -> msgspec.json.Decoder:
+    dec = _DECODERS.get(cls)
+    if dec is None:
+        dec = _DECODERS[cls] = msgspec.json.Decoder(struct_type(cls), strict=True)
+    return dec
+
+
+def _disagree(cls: type[Message], msg: Message) -> Any:
+    # Never seen in the equivalence tests; if it happens, the reference decides and we say so.
+    if cls.__name__ not in _warned:
+        _warned.add(cls.__name__)
+        log.warning("fast path refused a %s that the models accept (logged once)", cls.__name__)
+    return msgspec.convert(
+        msg.model_dump(mode="python"), struct_type(cls), strict=True, from_attributes=True
+    )
+
+
+def decode(cls: type[_M], data: bytes | bytearray | memoryview | str) -> Any:
+    """Validate one message from the wire into its struct.
+
+    Args:
+        cls: the expected message model (``ScenarioManifest``, ...).
+        data: UTF-8 JSON of one message (for a fragmented manifest, the reassembled whole).
+
+    Returns:
+        The validated struct (``struct_type(cls)``).
+
+    Raises:
+        IcdParseError: with the reason and message of :func:`mjtestbed.icd.parse_message`.
+    """
+    try:
+        msg = _decoder_of(cls).decode(data)
+        _run_checks(cls, msg)
+        return msg
+    except (msgspec.MsgspecError, ValidationError, ValueError, TypeError):
+        pass
+    return _disagree(cls, parse_message(cls, data))  # raises IcdParseError with the reason
+
+
+def decoder(cls: type[_M]) -> Callable[[bytes | bytearray | memoryview | str], Any]:
+    """``decode`` bound to ``cls`` (for :class:`~mjtestbed.transport.udp.DatagramReceiver`)."""
+    dec = _decoder_of(cls)
+    run = _run_checks
+
+    def decode_one(data: bytes | bytearray | memoryview | str) -> Any:
+        try:
+            msg = dec.decode(data)
+            run(cls, msg)
+            return msg
+        except (msgspec.MsgspecError, ValidationError, ValueError, TypeError):
+            return _disagree(cls, parse_message(cls, data))
+
+    return decode_one
+
+
+def build(cls: type[_M], fields: Mapping[str, Any]) -> Any:
+    """Validate Python values (dicts or the models' instances, tuples, enums or their strings).
+
+    The values are checked by the same rules as ``cls(**fields)``, without the datagram size
+    limit (a large manifest is sent in parts).
+
+    Raises:
+        pydantic.ValidationError: the error the model raises for these values.
+    """
+    struct = struct_type(cls)
+    data = {k: _plain(v) for k, v in fields.items()}
+    if issubclass(cls, Message):
+        data.setdefault("schema_version", icd.SCHEMA_VERSION)
+    try:
+        msg = msgspec.convert(data, struct, strict=True)
+        _run_checks(cls, msg)
+        return msg
+    except (msgspec.MsgspecError, ValidationError, ValueError, TypeError):
+        pass
+    return _disagree(cls, cls.model_validate(data, context={"unbounded": True}))
+
+
+def _plain(value: Any) -> Any:
+    """Model instances (a field's, or a list's items) as dicts; other values as they are.
+
+    Only the models' own instances: any other object is refused, as the strict models do.
+    """
+    if isinstance(value, BaseModel):
+        return value.model_dump()
+    if type(value) in (list, tuple) and value and isinstance(value[0], BaseModel):
+        return [v.model_dump() if isinstance(v, BaseModel) else v for v in value]
+    return value
+
+
+def encode(msg: Any) -> bytes:
+    """Wire JSON of a struct from :func:`build` or :func:`decode` (fields at their default left
+    out). A struct made with its constructor is not validated: use :func:`build`."""
+    return _ENCODER.encode(msg)
+
+
+def build_bytes(cls: type[_M], fields: Mapping[str, Any]) -> tuple[Any, bytes]:
+    """:func:`build` then :func:`encode`: the validated struct and its wire JSON."""
+    msg = build(cls, fields)
+    return msg, _ENCODER.encode(msg)
+
+
+def seal(msg: Any) -> tuple[Any, bytes]:
+    """Encode a struct made with its constructors, then validate those bytes as a receiver does.
+
+    The way to build a large message fast: constructors check nothing, so the wire bytes are
+    decoded with every rule of the models (:func:`decode`) before they may be sent.
+
+    Returns:
+        The validated struct (decoded from the bytes) and the bytes.
+
+    Raises:
+        IcdParseError: a value breaks a rule (the reason and the field named, as a receiver
+            would drop it).
+    """
+    data = _ENCODER.encode(msg)
+    return decode(type(msg).MODEL, data), data
+
+
+def items_valid(owner: type[Message], field: str, columns: Mapping[str, Any]) -> bool:
+    """Whether items built from ``columns`` surely pass every per-item rule of ``owner.field``.
+
+    ``columns`` maps item field names to the values of all the items: a float64 array (``(n,)``,
+    or ``(n, k)`` for a k-tuple of floats), an int64 array, or a sequence of strings or enum
+    members. Every rule of the field's items is checked (finite floats, ranges, string lengths,
+    enum members), read from the very struct the decoder uses, so the two cannot drift; a
+    field left out must be at its default. True means a receiver decoding the items accepts
+    them; False means not sure (a value breaks a rule, or a column of another form), and the
+    caller seals the message, which decides and names the rule. The rules across items (unit
+    quaternions, the id pattern, unique ids, world bounds) are the owner's: :func:`seal_items`
+    runs them.
+    """
+    info = _list_info(owner, field)
+    if info is None:
+        return False
+    fields = {f.name: f.type for f in info.fields}
+    for name, values in columns.items():
+        tp = fields.get(name)
+        if tp is None or not _column_ok(tp, values):
+            return False
+    return True
+
+
+def seal_items(msg: Any, field: str) -> tuple[Any, bytes]:
+    """:func:`seal`, without decoding the items of the list ``field`` again.
+
+    For a message whose items were each checked field by field: made by :func:`build` or
+    ``msgspec.convert``, or with the constructors from columns that :func:`items_valid`
+    accepted. The rest of the message is validated from its own bytes, and the message's rules
+    across fields and items run on the whole. Whatever is refused goes to :func:`seal`, which
+    names the rule; the bytes are :func:`seal`'s.
+    """
+    model = type(msg).MODEL
+    data = _ENCODER.encode(msg)
+    info = _list_info(model, field, whole=True)
+    items = getattr(msg, field)
+    if info is not None and (info.max_length is None or len(items) <= info.max_length):
+        try:
+            decode(model, _ENCODER.encode(msgspec.structs.replace(msg, **{field: ()})))
+            _run_checks(model, msg)
+            return msg, data
+        except (IcdParseError, ValidationError, ValueError, TypeError):
+            pass
+    return decode(model, data), data
+
+
+_LIST_INFO: dict[tuple[type[BaseModel], str], Any] = {}
+
+
+def _list_info(model: type[BaseModel], field: str, whole: bool = False) -> Any:
+    """msgspec's type of the list ``model.field`` (``whole``) or of its struct items; None when
+    the field is no list of structs without rules of their own (only those may skip decoding)."""
+    key = (model, field)
+    if key not in _LIST_INFO:
+        found = None
+        for f in msgspec.inspect.type_info(struct_type(model)).fields:
+            tp = f.type
+            if f.name == field and isinstance(tp, msgspec.inspect.VarTupleType):
+                item = tp.item_type
+                item_model = getattr(getattr(item, "cls", None), "MODEL", None)
+                if isinstance(item, msgspec.inspect.StructType) and not _CHECKS.get(item_model):
+                    found = tp
+        _LIST_INFO[key] = found
+    tp = _LIST_INFO[key]
+    return tp if tp is None or whole else tp.item_type
+
+
+def _in_range(lo: Any, hi: Any, tp: Any) -> bool:
+    return (
+        getattr(tp, "multiple_of", None) is None
+        and (tp.ge is None or lo >= tp.ge)
+        and (tp.gt is None or lo > tp.gt)
+        and (tp.le is None or hi <= tp.le)
+        and (tp.lt is None or hi < tp.lt)
+    )
+
+
+def _column_ok(tp: Any, values: Any) -> bool:
+    """Every value of a column surely passes the rules of the msgspec type ``tp``."""
+    mi = msgspec.inspect
+    if isinstance(tp, mi.UnionType):  # Optional[X]: a column of X (None is never in an array)
+        others = [t for t in tp.types if not isinstance(t, mi.NoneType)]
+        return len(others) == 1 and len(tp.types) == 2 and _column_ok(others[0], values)
+    if isinstance(values, np.ndarray):
+        if values.size == 0:
+            return True
+        if isinstance(tp, mi.TupleType):
+            items = tp.item_types
+            if values.ndim != 2 or values.shape[1] != len(items):
+                return False
+            return all(_column_ok(t, values[:, i]) for i, t in enumerate(items))
+        if values.ndim != 1:
+            return False
+        if isinstance(tp, mi.FloatType) and values.dtype == np.float64:
+            return bool(np.isfinite(values).all()) and _in_range(values.min(), values.max(), tp)
+        if isinstance(tp, mi.IntType) and values.dtype == np.int64:  # int64: msgspec's range
+            return _in_range(int(values.min()), int(values.max()), tp)
+        return False
+    values = list(values)
+    if not values:
+        return True
+    kinds = set(map(type, values))
+    if isinstance(tp, mi.EnumType):
+        return kinds == {tp.cls}
+    if isinstance(tp, mi.StrType):
+        if kinds != {str}:
+            return False
+        lengths = list(map(len, values))
+        if (tp.min_length is not None and min(lengths) < tp.min_length) or (
+            tp.max_length is not None and max(lengths) > tp.max_length
+        ):
+            return False
+        if tp.pattern is not None:
+            search = re.compile(tp.pattern).search
+            return all(search(v) is not None for v in values)
+        return True
+    return False
+
+
+def to_model(msg: Any) -> Any:
+    """The pydantic message of a struct (validated again by the model)."""
+    model = type(msg).MODEL
+    try:
+        return model.model_validate(msgspec.to_builtins(msg), context={"unbounded": True})
+    except ValidationError as exc:  # only for a struct made with its constructor
+        raise IcdParseError(DropReason.SCHEMA_INVALID, format_validation_error(exc)) from None
+
+
+for _cls in icd.WIRE_MESSAGES:  # generate at import: an unknown rule fails here, not later
+    struct_type(_cls)
+del _cls

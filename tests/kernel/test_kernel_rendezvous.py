@@ -1,0 +1,179 @@
+"""Resupply as physics: tankers drive to the unit that asked, pump what they carry, and die to
+what sees them; nothing is created or lost on the way."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from kernel_scenarios import designed
+
+from mjtestbed.errors import ConfigError
+from mjtestbed.kernel import EnvironmentLogicKernel
+from mjtestbed.kernel.config import load_config
+from mjtestbed.logistics.stores import FuelStores, Store
+
+
+def _wall_map() -> np.ndarray:
+    """200 x 100 m flat at 100 m, with a 30 m wall (NO_GO) along y = 50 from x = 0 to 140."""
+    z = np.full((101, 201), 100.0)
+    rows = slice(100 - 53, 100 - 47 + 1)  # row 0 is north: y = 50 is row 50
+    z[rows, :141] = 130.0
+    return z
+
+
+def _kernel(units, *, depot_xy, threats=(), max_ticks=900, scenario=None, stock_pct=500.0):
+    cfg = load_config(None).override(
+        {
+            "backend": "kinematic",
+            "mission.max_ticks": max_ticks,
+            "fleet.units": units,
+            "fleet.mission": "unit",
+            "fleet.unit": units[0]["id"],
+            "resupply.model": "rendezvous",
+            "resupply.depots": [{"id": "d", "xy": list(depot_xy), "stock_pct": stock_pct}],
+            "resupply.threats": list(threats),
+        }
+    )
+    sc = scenario or designed(_wall_map(), (20.0, 20.0), (190.0, 20.0))
+    return EnvironmentLogicKernel(cfg, 1, scenario=sc)
+
+
+def _run(k):
+    k.reset()
+    cargo_cap = {t.unit.id: t.unit.cargo_pct for t in k.rendezvous.tankers}
+    while not k.done:
+        k.step()
+        for u in k.units:
+            assert 0.0 <= k.logistics.fuel_pct(u.id) <= 100.0
+        for tid, cap in cargo_cap.items():
+            assert 0.0 <= k.rendezvous.stores.amount(tid) <= cap
+        assert k.rendezvous.stores.amount("d") >= 0.0
+    k.close()
+    return k
+
+
+def test_stores_move_fuel_without_creating_or_losing_any():
+    st = FuelStores()
+    st.add(Store("depot", "depot", 50.0, rate_pct_per_s=10.0))
+    st.add(Store("cargo", "cargo", 5.0, capacity_pct=20.0, rate_pct_per_s=4.0))
+    total = st.total()
+    assert st.move("depot", "cargo", 100.0, 1.0) == 4.0  # the slower pump sets the rate
+    assert st.move("depot", "cargo", 100.0, 10.0) == 11.0  # then the cargo's room
+    assert (st.amount("cargo"), st.total()) == (20.0, total)
+    taken = st.draw("cargo", 7.0, 1.0, 5.0)
+    st.put_back("cargo", taken - 2.0)  # a tank held 2 of the 5
+    assert st.amount("cargo") == 18.0 and st.total() + 2.0 == total
+    assert st.lose("cargo") == 18.0 and st.lost_pct == 18.0
+    with pytest.raises(ConfigError, match=r"amount_pct=30\.0 is outside"):
+        st.add(Store("x", "cargo", 30.0, capacity_pct=20.0))
+
+
+def test_a_tanker_drives_to_the_unit_that_asked_and_the_fuel_ledger_closes():
+    units = [
+        {"id": "alpha", "spawn": [120.0, 20.0], "goal": [190.0, 20.0], "fuel_pct": 5.0},
+        {"id": "tanker", "role": "tanker", "home": "d", "cargo_pct": 200.0},
+    ]
+    k = _run(_kernel(units, depot_xy=(20.0, 20.0)))
+    alpha, tanker = k.units
+    assert alpha.services["success"] + alpha.services["latency"] == 1
+    assert alpha.outcome.value == "COMPLETED" and tanker.outcome.value == "COMPLETED"
+    assert tanker.distance_m > 85.0  # it drove out to alpha, 100 m away
+    assert tanker.refill_total_pct > 0.0  # it ran on its cargo
+    fb = k.fuel_balance()
+    assert fb["transferred_pct"] > 80.0  # a tank's worth into alpha, and the tanker's own burn
+    assert abs(fb["residual_pct"]) < 1e-9
+    assert fb["start_pct"] == pytest.approx(fb["end_pct"] + fb["burnt_pct"] + fb["lost_pct"])
+
+
+@pytest.mark.parametrize(("exposed", "customer"), [(True, (120.0, 80.0)), (False, (120.0, 20.0))])
+def test_a_threat_interdicts_a_tanker_it_sees_and_not_one_behind_the_ridge(exposed, customer):
+    threat = {"id": "t", "xy": [60.0, 88.0], "radius_m": 90.0, "hazard_per_s": 5.0}
+    depot = (20.0, 80.0) if exposed else (20.0, 20.0)
+    units = [
+        {"id": "alpha", "spawn": list(customer), "goal": [190.0, customer[1]], "fuel_pct": 5.0},
+        {"id": "tanker", "role": "tanker", "home": "d"},
+    ]
+    k = _kernel(units, depot_xy=depot, threats=[threat])
+    # alpha stands in the threat's sight too on the north side: keep the test about the tanker
+    k = _run(k) if not exposed else _run_until_tanker_ends(k)
+    tanker = k.units[1]
+    if exposed:
+        assert tanker.outcome.value == "IMMOBILIZED" and "interdicted by threat t" in tanker.reason
+        assert k.rendezvous.stores.lost_pct > 0.0  # its cargo burnt with it
+    else:
+        assert not tanker.interdicted and k.units[0].services["denial"] == 0
+
+
+def _run_until_tanker_ends(k):
+    k.reset()
+    while not k.done and k.units[1].outcome is None:
+        k.step()
+    k.close()
+    return k
+
+
+def test_a_tanker_that_runs_dry_is_starved_and_its_customer_denied():
+    units = [
+        {"id": "alpha", "spawn": [120.0, 20.0], "goal": [190.0, 20.0], "fuel_pct": 5.0},
+        {"id": "tanker", "role": "tanker", "home": "d", "cargo_pct": 0.5, "fuel_pct": 2.0},
+    ]
+    k = _run(_kernel(units, depot_xy=(20.0, 20.0), stock_pct=0.0))  # nothing to reload
+    alpha, tanker = k.units
+    assert tanker.outcome.value == "STARVED" and "fuel exhausted" in tanker.reason
+    assert alpha.services["denial"] >= 1
+    assert abs(k.fuel_balance()["residual_pct"]) < 1e-9
+
+
+@pytest.mark.parametrize(
+    ("overrides", "rule"),
+    [
+        ({"resupply.model": "rendezvous", "fleet.units": [{"id": "a"}]}, "needs tankers"),
+        (
+            {"fleet.units": [{"id": "a"}, {"id": "t", "role": "tanker", "home": "d"}]},
+            "is a tanker: set resupply.model = 'rendezvous'",
+        ),
+        (
+            {
+                "resupply.model": "rendezvous",
+                "fleet.units": [{"id": "a"}, {"id": "t", "role": "tanker", "home": "nowhere"}],
+            },
+            r"home='nowhere' is not one of resupply.depots",
+        ),
+        ({"fleet.units": [{"id": "a", "home": "d"}]}, r"a tanker \(and only a tanker\)"),
+    ],
+)
+def test_a_bad_resupply_config_is_named(overrides, rule):
+    with pytest.raises(ConfigError, match=rule):
+        load_config(None).override(overrides)
+
+
+def test_the_paper_trial_stays_the_default_and_creates_its_fuel():
+    cfg = load_config(None)
+    assert cfg.resupply.model == "bernoulli"
+    k = EnvironmentLogicKernel(cfg.override({"backend": "kinematic"}), 3)
+    assert k.rendezvous is None and k.fuel_balance() is None
+    k.close()
+    assert math.isfinite(cfg.resupply.on_time_s)
+
+
+def test_the_shipped_rendezvous_scenario_and_its_benchmark_run_from_the_cli():
+    root = Path(__file__).resolve().parents[2]
+    out = subprocess.run(
+        [sys.executable, "-m", "mjtestbed", "episode", "run", "--config",
+         str(root / "experiments" / "rendezvous_default.toml"), "--seed", "3", "--json"],
+        capture_output=True, text=True, check=True,
+    ).stdout  # fmt: skip
+    s = json.loads(out)
+    assert [v["role"] for v in s["vehicles"]] == ["manoeuvre", "tanker"]
+    assert abs(s["fuel_balance"]["residual_pct"]) < 1e-9 and s["depots"]["depot-a"] <= 1000.0
+    bench = subprocess.run(
+        [sys.executable, str(root / "benchmarks" / "rendezvous.py"), "--seeds", "2"],
+        capture_output=True, text=True, check=True, cwd=root / "benchmarks",
+    ).stdout  # fmt: skip
+    assert "95 % CI" in bench and "paper 60%" in bench and "residual" in bench
