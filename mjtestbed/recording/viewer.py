@@ -28,6 +28,7 @@ from pathlib import Path
 from urllib.parse import quote
 
 from mjtestbed.errors import ConfigError, ResourceError
+from mjtestbed.recording.web_front import WebFront
 from mjtestbed.runtime.procs import die_with_parent
 
 _ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")  # rerun colours its log even into a pipe
@@ -38,8 +39,8 @@ _WILDCARD = ("0.0.0.0", "::", "")
 OFFLINE_EXAMPLES = "manifest_url=" + quote("data:application/json,[]", safe="")
 """The page's query that hands the viewer an empty list of examples: without it the page fetches
 ``app.rerun.io/.../examples_manifest.json`` for its welcome screen (and, offline, shows an error
-toast). The page's stylesheet still links Google's "Inter" font, a request that fails silently
-offline (the viewer carries its own fonts)."""
+toast). The page's web-font links and analytics are taken out by
+:class:`~mjtestbed.recording.web_front.WebFront`."""
 
 
 def rerun_binary() -> str:
@@ -109,14 +110,18 @@ class ViewerProcess:
     proc: subprocess.Popen
     grpc_url: str
     web_url: str | None = None
+    front: WebFront | None = None
     _tail: collections.deque = field(default_factory=lambda: collections.deque(maxlen=20))
+    _drainer: threading.Thread | None = None
 
     def wait(self) -> int:
         """Wait for the viewer to exit (its window closed, or it was stopped); its status."""
         return self.proc.wait()
 
     def close(self, timeout_s: float = 5.0) -> None:
-        """Stop the viewer: SIGTERM, then SIGKILL after ``timeout_s``."""
+        """Stop the viewer (and its web front): SIGTERM, then SIGKILL after ``timeout_s``."""
+        if self.front is not None:
+            self.front.close()
         if self.proc.poll() is None:
             self.proc.terminate()
             try:
@@ -124,6 +129,10 @@ class ViewerProcess:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait()
+        if self._drainer is not None:
+            self._drainer.join(timeout=timeout_s)  # it reads the pipe to its end
+        if self.proc.stdout is not None and (self._drainer is None or not self._drainer.is_alive()):
+            self.proc.stdout.close()
 
     def last_output(self) -> str:
         """The viewer's last lines of output (for error messages)."""
@@ -164,7 +173,10 @@ def _start(
         preexec_fn=die_with_parent,
     )
     view = ViewerProcess(proc, "")
-    threading.Thread(target=_drain, args=(view, echo), name="rerun-output", daemon=True).start()
+    view._drainer = threading.Thread(
+        target=_drain, args=(view, echo), name="rerun-output", daemon=True
+    )
+    view._drainer.start()
     deadline = time.monotonic() + timeout_s
     waiting = list(ports)
     while waiting:
@@ -204,6 +216,10 @@ def start_web_viewer(
 ) -> ViewerProcess:
     """Serve rerun's web viewer (and a gRPC relay) from a child ``rerun --serve-web`` process.
 
+    The page the browser opens comes through a :class:`~mjtestbed.recording.web_front.WebFront`
+    on ``web_port``, which serves it with nothing that reaches outside this machine; rerun's own
+    web server listens on a free loopback port behind it.
+
     Args:
         rrd: a recording to serve to every browser that connects; None to relay whatever an SDK
             streams to ``grpc_url`` (a live session).
@@ -221,16 +237,24 @@ def start_web_viewer(
     """
     if rrd is not None and not Path(rrd).is_file():
         raise ConfigError(f"recording {rrd} does not exist")
-    web_port = web_port or free_port(bind)
     grpc_port = grpc_port or free_port(bind)
-    if web_port == grpc_port:
+    if web_port and web_port == grpc_port:
         raise ConfigError(f"--web-port and --grpc-port are both {web_port}: give two ports")
-    args = ["--serve-web", "--bind", bind, "--web-viewer-port", str(web_port)]
-    args += ["--port", str(grpc_port)]
-    if rrd is not None:
-        args.append(str(rrd))
     probe = "127.0.0.1" if bind in _WILDCARD or bind in _LOOPBACK else bind
-    view = _start(args, [(probe, web_port), (probe, grpc_port)], timeout_s, echo=True)
+    rerun_web_port = free_port(bind)
+    # the front binds first, so that a taken --web-port fails before rerun starts
+    front = WebFront(bind, web_port, upstream=(probe, rerun_web_port))
+    try:
+        args = ["--serve-web", "--bind", bind, "--web-viewer-port", str(rerun_web_port)]
+        args += ["--port", str(grpc_port)]
+        if rrd is not None:
+            args.append(str(rrd))
+        view = _start(args, [(probe, rerun_web_port), (probe, grpc_port)], timeout_s, echo=True)
+    except BaseException:
+        front.close()
+        raise
+    view.front = front
+    web_port = front.port
     # The page's viewer connects to the relay from the browser, so both URLs name this machine
     # as the browser reaches it: loopback (or an SSH tunnel), else this host's name.
     host = "127.0.0.1" if bind in _LOOPBACK else (socket.getfqdn() if bind in _WILDCARD else bind)

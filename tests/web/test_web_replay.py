@@ -176,7 +176,7 @@ def test_replay_web_shows_the_recording_in_a_real_browser(short_rrd, rerun_env):
         with sync_playwright() as pw:
             browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
             page = browser.new_page(viewport={"width": 1024, "height": 760})
-            # nothing leaves the machine (the page links web fonts and analytics)
+            # nothing leaves the machine (rerun's own page links web fonts and analytics)
             asked: list[str] = []
             page.on("request", lambda r: asked.append(r.url))
             page.route(re.compile(r"^https?://(?!127\.0\.0\.1[:/]).*"), lambda r: r.abort())
@@ -255,10 +255,10 @@ def test_replay_web_shows_the_recording_in_a_real_browser(short_rrd, rerun_env):
             names = {p.get("label") or p.get("value") or "" for _, p in _tree(page)}
             assert "<unknown>" not in names
             assert any(n.startswith("supply-ru") for n in names), sorted(n for n in names if n)
-            # the page asked the internet for nothing but the font its stylesheet links (which
-            # fails silently offline): no examples manifest, hence no error toast
+            # the page asked the internet for nothing: no examples manifest (hence no error
+            # toast), no web font, no analytics
             external = {u.split("?")[0] for u in asked if not u.startswith("http://127.0.0.1")}
-            assert external <= {"https://fonts.googleapis.com/css2"}, external
+            assert not external, external
 
             code, err = _end(proc, signal.SIGINT)
             assert code == 130, err  # Ctrl-C ends it
