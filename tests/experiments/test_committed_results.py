@@ -14,6 +14,7 @@ import pytest
 
 from mjtestbed.campaigns.cases import replay_case
 from mjtestbed.experiments.reproduce import committed_lines, rerun_rows, rerun_spawn_rows
+from mjtestbed.runtime.float_platform import float_platform
 
 RESULTS = Path(__file__).resolve().parents[2] / "experiments" / "results"
 LINEAR_TWIN = {"vehicle.kinematic_model": "linear"}  # before the calibrated twin (issue 14)
@@ -26,6 +27,8 @@ EPISODE_TABLES = {
     "sensitivity": {**LINEAR_TWIN, "terrain.mobility.classifier": "point"},  # before issue 12
 }
 ROWS_PER_TABLE = 3
+MUJOCO_CAMPAIGNS_PLATFORM = "x86_64/avx512f"
+"""The CPU family the committed MuJoCo campaigns replay byte for byte on (where they ran)."""
 
 
 def _sample(n_rows: int, name: str) -> list[int]:
@@ -56,6 +59,14 @@ def test_committed_spawns_reproduce_byte_for_byte(name):
 def test_committed_campaign_cases_replay_identically(name):
     cases = sorted((RESULTS / "campaigns" / name / "cases").glob("*.toml"))
     assert cases, f"campaigns/{name} holds no case files"
+    # MuJoCo's last bits differ between CPU families (mjtestbed.runtime.float_platform): on
+    # another family than the one the campaign ran on, a MuJoCo case's robustness and outcome
+    # must replay exactly, and the digest of its per-tick signals may differ.
+    other_family = name.endswith("_mujoco") and float_platform() != MUJOCO_CAMPAIGNS_PLATFORM
     for path in cases[:2]:
         replay = replay_case(path)["replay"]
-        assert replay["identical"], f"campaigns/{name}/{path.name}: {replay['differences']}"
+        if other_family:
+            differences = [d for d in replay["differences"] if not d.startswith("signals_digest")]
+            assert not differences, f"campaigns/{name}/{path.name}: {differences}"
+        else:
+            assert replay["identical"], f"campaigns/{name}/{path.name}: {replay['differences']}"

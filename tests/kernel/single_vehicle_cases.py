@@ -5,6 +5,12 @@ case is the episode summary (every field), the SHA-256 of every tick's manifest 
 and the SUT's resupply trial outcomes in order. ``python tests/kernel/single_vehicle_cases.py``
 rewrites ``fixtures/single_vehicle.json`` from the code as it is; do that only when a result is
 meant to move, and say so in the commit.
+
+MuJoCo's arithmetic differs in the last bits between CPU families (see
+:mod:`mjtestbed.runtime.float_platform`), so a MuJoCo case's exact values hold for the CPU family
+in its ``platform``; another family's exact values live under
+``by_platform``, and where none is recorded the test compares the summary within a relative
+1e-6 and the episode's length and trials exactly. The kinematic cases are exact everywhere.
 """
 
 from __future__ import annotations
@@ -15,7 +21,17 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from mjtestbed.runtime.float_platform import float_platform
+
 FIXTURE = Path(__file__).with_name("fixtures") / "single_vehicle.json"
+AVX512_PLATFORM = "x86_64/avx512f"
+"""Where the fixture's first MuJoCo values were written (the session that wrote it)."""
+
+
+def is_platform_sensitive(name: str) -> bool:
+    """Whether a case's exact values depend on the CPU family (it runs MuJoCo)."""
+    return CASES[name][0].get("backend") == "mujoco"
+
 
 _KIN = {"backend": "kinematic"}
 CASES: dict[str, tuple[dict[str, Any], int]] = {
@@ -65,10 +81,24 @@ def run_case(name: str) -> dict[str, Any]:
 
 
 def main() -> int:
-    out = {name: run_case(name) for name in CASES}
+    """Rewrite the fixture; a MuJoCo case of another CPU family goes under its ``by_platform``."""
+    here = float_platform()
+    old = json.loads(FIXTURE.read_text()) if FIXTURE.is_file() else {}
+    out = {}
+    for name in CASES:
+        got = run_case(name)
+        if not is_platform_sensitive(name):
+            out[name] = got
+            continue
+        case = dict(old.get(name, {}))
+        if case.get("platform", here) == here:
+            case.update(got, platform=here)
+        else:
+            case.setdefault("by_platform", {})[here] = got
+        out[name] = case
     FIXTURE.parent.mkdir(exist_ok=True)
     FIXTURE.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
-    print(f"wrote {FIXTURE} ({len(out)} cases)")
+    print(f"wrote {FIXTURE} ({len(out)} cases; MuJoCo's on {here})")
     return 0
 
 
