@@ -152,11 +152,21 @@ def yaw_from_quat_wxyz(q: Any) -> float:
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
+_last_index: tuple[Any, dict[str, Any]] = (None, {})
+"""The entity index of the last manifest looked into: every unit of a fleet looks up its own
+entry in the same manifest each tick, which a scan per unit would make quadratic."""
+
+
 def own_entity(manifest: Any, entity_id: str) -> Any | None:
     """The manifest entry of ``entity_id``, or None when absent (or no manifest yet)."""
+    global _last_index
     if manifest is None:
         return None
-    for ent in getattr(manifest, "entities", ()):
-        if str(getattr(ent, "entity_id", getattr(ent, "id", None))) == entity_id:
-            return ent
-    return None
+    seen, index = _last_index  # one read: a thread that swaps it in between is harmless
+    if seen is not manifest:
+        index = {}
+        for ent in getattr(manifest, "entities", ()):
+            key = str(getattr(ent, "entity_id", getattr(ent, "id", None)))
+            index.setdefault(key, ent)  # the first entry of an id, as a scan would find
+        _last_index = (manifest, index)
+    return index.get(entity_id)
