@@ -114,10 +114,72 @@ def test_json_on_terrain_generate_replay_and_inject(tmp_path):
     assert events == [json.loads(ln) for ln in lines] and events, dry.stdout
 
 
-def test_help_names_the_presets_and_shows_an_example():
+def _leaves(group, path=()):
+    for name, cmd in group.commands.items():
+        if hasattr(cmd, "commands"):
+            yield from _leaves(cmd, (*path, name))
+        else:
+            yield (*path, name), cmd
+
+
+def _says_its_default(p) -> bool:
+    """Typer shows ``[default: X]`` (a flag with a --no- twin included), or the help says it."""
+    if p.show_default is not False and p.default not in (None, "", (), []):
+        return True
+    return "default" in (p.help or "").lower()
+
+
+def test_every_command_shows_an_example_and_every_option_its_default():
     runner = CliRunner()
-    for path in (["episode", "run"], ["terrain", "analyze"], ["experiment", "b"], ["replay"]):
-        out = " ".join(runner.invoke(app, [*path, "--help"], env={"COLUMNS": "80"}).output.split())
-        assert "Example: mjtestbed " + " ".join(path) in out.replace("│", " ").replace("  ", " ")
+    leaves = list(_leaves(typer.main.get_command(app)))
+    assert len(leaves) > 20
+    for path, cmd in leaves:
+        r = runner.invoke(app, [*path, "--help"], env={"COLUMNS": "80"})
+        out = " ".join(r.output.replace("│", " ").split())
+        assert "Example: mjtestbed " + " ".join(path) + " " in out, (path, r.output[-400:])
+        silent = [
+            p.opts[0]
+            for p in cmd.params
+            if p.param_type_name == "option"
+            and not (p.hidden or p.required or (p.is_flag and not p.secondary_opts))
+            and not _says_its_default(p)
+        ]
+        assert not silent, f"mjtestbed {' '.join(path)}: say the default of {silent} in its help"
     text = runner.invoke(app, ["terrain", "analyze", "--help"], env={"COLUMNS": "200"}).output
     assert all(name in text for name in ("high_relief", "rolling", "small_test")), text
+
+
+def test_help_defaults_counted_or_read_where_they_are_resolved():
+    from mjtestbed.cli.inject import SHIPPED
+    from mjtestbed.experiments.runner import default_workers
+    from mjtestbed.transport.events import InjectorConfig
+
+    root = typer.main.get_command(app)
+    for path in (("experiment", "b"), ("campaign", "run"), ("validate", "twin")):
+        cmd = root
+        for name in path:
+            cmd = cmd.commands[name]
+        (workers,) = (p for p in cmd.params if p.name == "workers")
+        assert f"the CPUs available, {default_workers()} here" in workers.help, path
+    shipped = InjectorConfig.from_toml()  # what inject runs without --config
+    assert (SHIPPED["seed"], SHIPPED["duration_s"], SHIPPED["random"]["rate_hz"]) == (
+        shipped.seed, shipped.duration_s, shipped.random.rate_hz
+    )  # fmt: skip
+    assert (SHIPPED["endpoint"], SHIPPED["wait_subscribers"], SHIPPED["wait_timeout_s"]) == (
+        shipped.endpoint, shipped.wait_subscribers, shipped.wait_timeout_s
+    )  # fmt: skip
+
+
+def test_help_texts_lose_nothing_to_rich_markup():
+    # Typer renders help as Rich markup: "[default: x]" or "[vehicle]" would vanish from it.
+    from rich.markup import render
+
+    def walk(cmd, path=()):
+        yield path, cmd
+        for name, sub in getattr(cmd, "commands", {}).items():
+            yield from walk(sub, (*path, name))
+
+    for path, cmd in walk(typer.main.get_command(app)):
+        for text in (cmd.help, cmd.epilog, *(getattr(p, "help", None) for p in cmd.params)):
+            if text:
+                assert render(text).plain == text.replace("\\[", "["), (path, text)

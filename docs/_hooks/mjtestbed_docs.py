@@ -154,6 +154,11 @@ def _command_md(cmd, path: list[str], ctx, level: int) -> list[str]:
         lines += [help_text.replace("\b\n", ""), ""]
     usage = " ".join(cmd.collect_usage_pieces(ctx))
     lines += ["```text", f"{' '.join(path)} {usage}".rstrip(), "```", ""]
+    example = (cmd.epilog or "").strip()  # "Example: mjtestbed ...", as --help ends
+    if example.startswith("Example: "):
+        lines += [f"Example: `{example.removeprefix('Example: ')}`", ""]
+    elif example:
+        lines += [example, ""]
     rows = []
     for p in cmd.params:
         if getattr(p, "hidden", False):

@@ -91,9 +91,15 @@ def _register() -> None:
     vehicle_cli.register(app)  # `vehicle climb|gradeability|characterize`
     app.add_typer(scene_cli.app, name="scene")  # `scene export`
     icd_cli.register(app)  # `icd ...`, `listen`
-    app.command(name="inject")(inject_cli.inject)
+    app.command(name="inject", epilog="Example: mjtestbed inject --seed 4 --duration 30 --dry-run")(
+        inject_cli.inject
+    )
     episode_cli.register(app)  # `episode run`, `replay`, `sil`
-    app.command(name="twin")(twin_cli.twin)
+    app.command(
+        name="twin",
+        epilog="Example: mjtestbed twin --config experiments/supply_run.toml --max-ticks 200 "
+        "--every 20 --out out/twin",
+    )(twin_cli.twin)
     app.add_typer(experiment_cli.app, name="experiment")
     __import__("mjtestbed.cli.campaign", fromlist=["register"]).register(app)  # `campaign run`
     app.add_typer(dis_cli.app, name="dis")  # `dis listen`

@@ -13,6 +13,7 @@ from rich.console import Console
 from mjtestbed.cli.options import (
     BBOX_CRS_HELP,
     BBOX_HELP,
+    DEVICE_HELP,
     RETRY_ERRORS_HELP,
     SUT_SPIN_US,
     TERRAIN_FILE_HELP,
@@ -31,6 +32,7 @@ from mjtestbed.cli.options import (
     parse_set,
     saved_on_interrupt,
     sut_link_of,
+    workers_help,
 )
 from mjtestbed.errors import ConfigError
 
@@ -41,7 +43,11 @@ app = typer.Typer(
 _err = Console(stderr=True)
 
 
-@app.command("run")
+@app.command(
+    "run",
+    epilog="Example: mjtestbed campaign run supply_run --physics kinematic --budget 8 "
+    "--out out/campaign",
+)
 def run(
     space: Annotated[
         str, typer.Argument(help="Scenario space TOML, or a shipped space name (supply_run).")
@@ -63,25 +69,26 @@ def run(
         str | None,
         typer.Option(help="mujoco, kinematic or warp (MuJoCo Warp; default: the space's)."),
     ] = None,
-    device: Annotated[
-        str | None, typer.Option(help="Warp device for --physics warp: cpu or cuda.")
-    ] = None,
+    device: Annotated[str | None, typer.Option(help=DEVICE_HELP)] = None,
     seed: Annotated[int, typer.Option(min=0, help="Root seed (method and episode seeds).")] = 0,
     require: Annotated[
         list[str] | None,
-        typer.Option("--require", help="Extra STL requirement (ticks as time unit), repeatable."),
+        typer.Option(
+            "--require",
+            help="Extra STL requirement (ticks as time unit), repeatable (default: none: the "
+            "space's requirements only).",
+        ),
     ] = None,
     option: Annotated[
         list[str] | None,
         typer.Option(
             "--option",
-            help="Method option key=value, repeatable (batch=8, level_size=200, quantile=0.1).",
+            help="Method option key=value, repeatable (batch=8, level_size=200, quantile=0.1; "
+            "default: none: the method's defaults).",
         ),
     ] = None,
     engine: Annotated[str, typer.Option(help="STL engine: auto, numpy or rtamt.")] = "auto",
-    workers: Annotated[
-        int | None, typer.Option(help="Worker processes (default: CPUs available).")
-    ] = None,
+    workers: Annotated[int | None, typer.Option(help=workers_help())] = None,
     backend: Annotated[str, typer.Option(help="local (process pool) or ray.")] = "local",
     ray_address: Annotated[
         str | None, typer.Option(help="Ray address (default $RAY_ADDRESS, else local).")

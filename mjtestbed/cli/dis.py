@@ -62,7 +62,7 @@ def _summary(receiver: Any, entities: dict, detonations: list, wall_s: float) ->
     }
 
 
-@app.command("listen")
+@app.command("listen", epilog="Example: mjtestbed dis listen --port 3003 --duration 30")
 def listen(
     port: Annotated[int, typer.Option(min=0, max=65535, help="UDP port to listen on.")] = 3000,
     host: Annotated[str, typer.Option(help="Bind address (loopback unless given).")] = "127.0.0.1",
@@ -73,7 +73,8 @@ def listen(
         float | None, typer.Option(min=0.0, help="Stop after this many seconds (default: Ctrl-C).")
     ] = None,
     count: Annotated[
-        int | None, typer.Option(min=1, help="Stop after this many usable PDUs.")
+        int | None,
+        typer.Option(min=1, help="Stop after this many usable PDUs (default: no limit)."),
     ] = None,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the summary as one JSON object.")

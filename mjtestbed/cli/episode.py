@@ -13,6 +13,7 @@ from mjtestbed.cli.options import (
     BBOX_CRS_HELP,
     BBOX_HELP,
     DEPRECATED_BACKEND_HELP,
+    DEVICE_HELP,
     SET_HELP,
     SUT_SPIN_US,
     TERRAIN_FILE_HELP,
@@ -55,14 +56,17 @@ SUMMARY_KEYS = (
 def run(
     case: Annotated[
         Path | None,
-        typer.Option(help="Replay a campaign case file (DIR/cases/NNNN.toml) and compare."),
+        typer.Option(
+            help="Replay a campaign case file (DIR/cases/NNNN.toml) and compare (default: none)."
+        ),
     ] = None,
     config: Annotated[
         Path | None,
         typer.Option(help="Episode TOML (default: the shipped experiments/supply_run.toml)."),
     ] = None,
     preset: Annotated[
-        str | None, typer.Option(help=preset_help("A terrain preset replacing the config's map"))
+        str | None,
+        typer.Option(help=preset_help("A terrain preset replacing the config's map", "none")),
     ] = None,
     terrain_file: Annotated[
         Path | None, typer.Option("--terrain-file", help=TERRAIN_FILE_HELP)
@@ -70,22 +74,22 @@ def run(
     bbox: Annotated[str | None, typer.Option("--bbox", help=BBOX_HELP)] = None,
     bbox_crs: Annotated[str, typer.Option("--bbox-crs", help=BBOX_CRS_HELP)] = "lonlat",
     seed: Annotated[int, typer.Option(min=0, help="Episode seed.")] = 0,
-    sut: Annotated[str | None, typer.Option(help="SUT: greedy, risk_aware or direct.")] = None,
+    sut: Annotated[
+        str | None, typer.Option(help="SUT: greedy, risk_aware or direct (default: the config's).")
+    ] = None,
     physics: Annotated[
         str | None,
-        typer.Option(help="Physics: mujoco, kinematic or warp (MuJoCo Warp) [default: config's]"),
+        typer.Option(
+            help="Physics: mujoco, kinematic or warp (MuJoCo Warp; default: the config's)."
+        ),
     ] = None,
     backend: Annotated[
         str | None, typer.Option("--backend", hidden=True, help=DEPRECATED_BACKEND_HELP)
     ] = None,
-    device: Annotated[
-        str | None,
-        typer.Option(
-            help="Warp device for --physics warp: cpu or cuda (default: cuda if present)."
-        ),
-    ] = None,
+    device: Annotated[str | None, typer.Option(help=DEVICE_HELP)] = None,
     record: Annotated[
-        Path | None, typer.Option(help="Write a rerun recording (.rrd) here.")
+        Path | None,
+        typer.Option(help="Write a rerun recording (.rrd) here (default: none: no recording)."),
     ] = None,
     set_: Annotated[
         list[str] | None,
@@ -96,14 +100,16 @@ def run(
     ] = False,
     json_out: Annotated[
         Path | None,
-        typer.Option("--json-out", help="Also write the --json object to this file."),
+        typer.Option(
+            "--json-out", help="Also write the --json object to this file (default: none)."
+        ),
     ] = None,
     progress: Annotated[
         bool | None,
         typer.Option(
             "--progress/--no-progress",
             help="A progress line on stderr (tick, simulated time, fuel) every 2 s of a long "
-            "episode [default: on when stderr is a terminal]",
+            "episode (default: on when stderr is a terminal).",
             show_default=False,
         ),
     ] = None,
@@ -320,4 +326,4 @@ def register(root: typer.Typer) -> None:
 
     root.add_typer(app, name="episode")
     root.command("replay", epilog="Example: mjtestbed replay out/ep.rrd --web")(replay)
-    root.command("sil")(sil)
+    root.command("sil", epilog="Example: mjtestbed sil --physics kinematic --duration 10")(sil)

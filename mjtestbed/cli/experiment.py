@@ -14,6 +14,7 @@ from rich.console import Console
 from mjtestbed.cli.options import (
     BBOX_CRS_HELP,
     BBOX_HELP,
+    DEVICE_HELP,
     FAIL_ON_FAULT_HELP,
     RETRY_ERRORS_HELP,
     SUT_CMD_HELP,
@@ -31,6 +32,7 @@ from mjtestbed.cli.options import (
     hold_output_folder,
     saved_on_interrupt,
     sut_link_of,
+    workers_help,
 )
 from mjtestbed.errors import ConfigError
 
@@ -41,17 +43,21 @@ app = typer.Typer(
 _err = Console(stderr=True)
 
 _CONFIG = typer.Option(None, "--config", help="Experiment TOML (default: the shipped one).")
-_SEED = typer.Option(None, "--seed", help="Root seed of the SeedSequence tree.")
-_RUNS = typer.Option(None, "--runs", help="Spawns per method (A) or runs per condition (B, sweep).")
-_WORKERS = typer.Option(None, "--workers", help="Worker processes (default: CPUs available).")
+_SEED = typer.Option(
+    None, "--seed", help="Root seed of the SeedSequence tree (default: the config's seed)."
+)
+_RUNS = typer.Option(
+    None,
+    "--runs",
+    help="Spawns per method (A) or runs per condition (B, sweep) (default: the config's runs).",
+)
+_WORKERS = typer.Option(None, "--workers", help=workers_help("; 1 with --sut-endpoint"))
 _BACKEND = typer.Option("local", "--backend", help="local (process pool) or ray.")
 _RAY = typer.Option(None, "--ray-address", help="Ray address (default $RAY_ADDRESS, else local).")
 _PHYSICS = typer.Option(
     None, "--physics", help="mujoco, kinematic or warp (MuJoCo Warp batch; default: the config's)."
 )
-_DEVICE = typer.Option(
-    None, "--device", help="Warp device for --physics warp: cpu or cuda (default: cuda if present)."
-)
+_DEVICE = typer.Option(None, "--device", help=DEVICE_HELP)
 _OUT = typer.Option(None, "--out", help="Output folder (default out/experiments/<name>).")
 _RESUME = typer.Option(False, "--resume", help="Skip the episodes already finished in --out.")
 _RETRY = typer.Option(False, "--retry-errors", help=RETRY_ERRORS_HELP)

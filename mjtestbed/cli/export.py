@@ -15,7 +15,7 @@ from mjtestbed.errors import ConfigError
 app = typer.Typer(help="Export recorded episodes to other tools' formats.", no_args_is_help=True)
 
 
-@app.command(name="ros2bag")
+@app.command(name="ros2bag", epilog="Example: mjtestbed export ros2bag out/ep.rrd --out out/ep_bag")
 def ros2bag(
     source: Annotated[
         Path,

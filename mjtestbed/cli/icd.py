@@ -61,7 +61,7 @@ def _bridge(sub: str) -> Path:
     return data_dir("bridge") / sub
 
 
-@app.command("export")
+@app.command("export", epilog="Example: mjtestbed icd export out/schemas")
 def export(
     out_dir: Annotated[
         Path | None,
@@ -78,7 +78,7 @@ def export(
     _write_or_check(files, out_dir, check, "export")
 
 
-@app.command("examples")
+@app.command("examples", epilog="Example: mjtestbed icd examples out/examples")
 def examples(
     out_dir: Annotated[
         Path | None,
@@ -95,7 +95,9 @@ def examples(
     _write_or_check(files, out_dir, check, "examples")
 
 
-@app.command("validate")
+@app.command(
+    "validate", epilog="Example: mjtestbed icd validate bridge/examples/scenario_manifest.json"
+)
 def validate(
     files: Annotated[
         list[Path], typer.Argument(help="JSON files (one message each) or .jsonl (one a line).")
@@ -197,7 +199,7 @@ def register(root: typer.Typer) -> None:
     from mjtestbed.cli.listen import listen
 
     root.add_typer(app, name="icd")
-    root.command("listen")(listen)
+    root.command("listen", epilog="Example: mjtestbed listen --port 3000 --duration 30")(listen)
 
 
 def bridge_schemas() -> dict[str, dict[str, Any]]:

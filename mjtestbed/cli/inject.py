@@ -4,11 +4,32 @@ from __future__ import annotations
 
 import json
 import time
+import tomllib
+from importlib.resources import files
 from pathlib import Path
+from typing import Any
 
 import typer
 
 from mjtestbed.errors import ConfigError
+
+
+def _shipped() -> dict[str, Any]:
+    """The shipped random process, ``--config``'s default (``InjectorConfig.from_toml()`` reads
+    ``transport.events.DEFAULT_INJECT_FILE``): the defaults the help names. Read as TOML here;
+    the config model would import ZeroMQ into every command's start-up."""
+    path = files("mjtestbed").joinpath("logistics", "data", "inject_random.toml")
+    return tomllib.loads(path.read_text(encoding="utf-8"))
+
+
+SHIPPED = _shipped()
+"""The shipped injector config's values (``inject_random.toml``)."""
+
+
+def _default(key: str, value: Any) -> str:
+    """``(default: the config's KEY, VALUE in the shipped one)`` of a flag that overrides it."""
+    return f"(default: the config's {key}, {value} in the shipped one)"
+
 
 _CONFIG = typer.Option(
     None,
@@ -20,24 +41,46 @@ _CONFIG = typer.Option(
 
 def inject(
     config: Path | None = _CONFIG,
-    seed: int | None = typer.Option(None, "--seed", min=0, help="Seed of the random process."),
+    seed: int | None = typer.Option(
+        None,
+        "--seed",
+        min=0,
+        help=f"Seed of the random process {_default('seed', SHIPPED['seed'])}.",
+    ),
     rate: float | None = typer.Option(
-        None, "--rate", min=0.0, help="Random mode: mean events per simulated second (Hz)."
+        None,
+        "--rate",
+        min=0.0,
+        help="Random mode: mean events per simulated second, Hz "
+        f"{_default('random.rate_hz', SHIPPED['random']['rate_hz'])}.",
     ),
     duration: float | None = typer.Option(
-        None, "--duration", min=0.0, help="Simulated span covered (s); also the run time."
+        None,
+        "--duration",
+        min=0.0,
+        help="Simulated span covered (s); also the run time "
+        f"{_default('duration_s', SHIPPED['duration_s'])}.",
     ),
     endpoint: str | None = typer.Option(
-        None, "--endpoint", help="Bind address, e.g. tcp://127.0.0.1:5555 (port * = any free)."
+        None,
+        "--endpoint",
+        help=f"Bind address, port * = any free {_default('endpoint', SHIPPED['endpoint'])}.",
     ),
     burst: bool = typer.Option(
         False, "--burst", help="Publish everything right after the handshake, not at tick times."
     ),
     wait_subscribers: int | None = typer.Option(
-        None, "--wait-subscribers", min=0, help="Subscribers to wait for (0: warm-up sleep)."
+        None,
+        "--wait-subscribers",
+        min=0,
+        help="Subscribers to wait for, 0: a warm-up sleep "
+        f"{_default('wait_subscribers', SHIPPED['wait_subscribers'])}.",
     ),
     wait_timeout: float | None = typer.Option(
-        None, "--wait-timeout", min=0.0, help="Longest handshake wait (s)."
+        None,
+        "--wait-timeout",
+        min=0.0,
+        help=f"Longest handshake wait, s {_default('wait_timeout_s', SHIPPED['wait_timeout_s'])}.",
     ),
     dry_run: bool = typer.Option(
         False, "--dry-run", help="Print the events as JSON lines and exit; no socket."

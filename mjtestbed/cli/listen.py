@@ -130,10 +130,14 @@ def listen(
         str, typer.Option("--host", help="Address to bind (loopback unless you say otherwise).")
     ] = DEFAULT_HOST,
     count: Annotated[
-        int | None, typer.Option("--count", "-n", min=1, help="Stop after N valid manifests.")
+        int | None,
+        typer.Option(
+            "--count", "-n", min=1, help="Stop after N valid manifests (default: no limit)."
+        ),
     ] = None,
     duration: Annotated[
-        float | None, typer.Option("--duration", "-d", min=0.0, help="Stop after S seconds.")
+        float | None,
+        typer.Option("--duration", "-d", min=0.0, help="Stop after S seconds (default: no limit)."),
     ] = None,
     json_lines: Annotated[
         bool,
@@ -150,7 +154,8 @@ def listen(
     log_arrivals: Annotated[
         Path | None,
         typer.Option(
-            help="Write 'tick scenario_id t_monotonic_s' per valid manifest (latency studies)."
+            help="Write 'tick scenario_id t_monotonic_s' per valid manifest to this file "
+            "(latency studies; default: none: not written)."
         ),
     ] = None,
     spin_us: Annotated[

@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import os
 import tomllib
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -18,16 +19,50 @@ from rich.console import Console
 from mjtestbed.errors import ConfigError
 
 
-def preset_help(what: str) -> str:
-    """Help of a ``--preset`` option: ``what`` it does, and the shipped presets by name."""
+def preset_help(what: str, default: str | None = None) -> str:
+    """Help of a ``--preset`` option: ``what`` it does, the shipped presets by name, and what
+    happens without it (``default``; None for a required option)."""
     from mjtestbed.paths import data_dir
 
     names = ", ".join(sorted(p.stem for p in data_dir("terrain").glob("*.toml")))
-    return f"{what}: {names} (terrain/*.toml), or a preset TOML's path."
+    shown = "" if default is None else f" (default: {default})"
+    return f"{what}: {names} (terrain/*.toml), or a preset TOML's path{shown}."
+
+
+PRESET_SIZE_HELP = "Preset grid size, posts per side (default: the preset's own size)."
+"""Help of a ``--size`` option that overrides a preset's ``size``."""
+Z_RANGE_HELP = (
+    "PNG elevation range ZMIN,ZMAX in metres (default: the sidecar's; required without one)."
+)
+"""Help of ``--z-range`` (a PNG heightmap's intensity range)."""
+CELL_SIZE_HELP = "Cell size (m, > 0) of a PNG/npy (default: its sidecar's, else 1 m)."
+"""Help of ``--cell-size`` (a PNG's or ``.npy``'s spacing; it wins over the sidecar)."""
+
+
+def workers_help(more: str = "") -> str:
+    """Help of a ``--workers`` option whose None is the runner's default, the CPUs this process
+    may use, counted when the help is built (``more``: a case that fixes another number).
+
+    The count is :func:`mjtestbed.experiments.runner.default_workers`'s rule (a test holds them
+    equal), not a call to it: importing the runner (multiprocessing, rich.progress) would slow
+    every command's start-up.
+    """
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cpus = os.cpu_count() or 1
+    return f"Worker processes (default: the CPUs available, {cpus} here{more})."
+
+
+DEVICE_HELP = (
+    "Warp device for --physics warp: cpu or cuda (default: $MJTESTBED_DEVICE, else cuda if "
+    "present, else cpu)."
+)
+"""Help of a ``--device`` option (:func:`mjtestbed.physics.warp_device.resolve_device`)."""
 
 
 SET_HELP = (
-    "Config override dotted.key=value, repeatable; the value is read as TOML "
+    "Config override dotted.key=value, repeatable (default: none); the value is read as TOML "
     '(5, 0.4, true, inf, nan, "text", [1, 2]), else as JSON (null, Infinity), else as text.'
 )
 """Help text of a ``--set`` option."""
@@ -68,11 +103,12 @@ def parse_set(items: Iterable[str]) -> dict[str, Any]:
 
 SUT_CMD_HELP = (
     'Launch an external SUT per worker: "COMMAND {endpoint}" (no shell; {endpoint} is replaced '
-    "by the ZeroMQ endpoint it must connect to). It drives every episode in lockstep."
+    "by the ZeroMQ endpoint it must connect to). It drives every episode in lockstep "
+    "(default: none: the config's built-in SUT)."
 )
 SUT_ENDPOINT_HELP = (
     "Bind this ZeroMQ endpoint (e.g. tcp://127.0.0.1:5600) and wait for an already-running "
-    "external SUT to connect (one worker)."
+    "external SUT to connect (one worker; default: none: the config's built-in SUT)."
 )
 SUT_DEADLINE_HELP = "Wall-clock seconds an external SUT may take per command."
 SUT_CONNECT_HELP = "Seconds to wait for an external SUT to connect."
@@ -187,11 +223,12 @@ def exit_on_sut_faults(outcomes: Iterable[str], fail_on_fault: bool) -> None:
 
 
 TERRAIN_FILE_HELP = (
-    "A DEM (GeoTIFF, DTED, SRTM .hgt) or heightmap file whose AO replaces the config's terrain."
+    "A DEM (GeoTIFF, DTED, SRTM .hgt) or heightmap file whose AO replaces the config's terrain "
+    "(default: none: the config's terrain)."
 )
 BBOX_HELP = (
     "The AO cut from --terrain-file: W,S,E,N in WGS-84 lon/lat degrees (or in the file's CRS "
-    "with --bbox-crs file); read windowed, only these pixels."
+    "with --bbox-crs file); read windowed, only these pixels (default: none: the whole file)."
 )
 BBOX_CRS_HELP = "CRS of --bbox: lonlat (WGS-84 degrees) or file (the file's own CRS units)."
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from mjtestbed.cli.options import preset_help
+from mjtestbed.cli.options import CELL_SIZE_HELP, PRESET_SIZE_HELP, Z_RANGE_HELP, preset_help
 from mjtestbed.errors import ConfigError
 from mjtestbed.runtime.resources import prepare_output
 
@@ -19,23 +19,22 @@ _SOURCE = typer.Argument(
 _OUT = typer.Option(..., "--out", help="Folder to write scene.xml and the heightmap to.")
 
 
-@app.command("export")
+@app.command("export", epilog="Example: mjtestbed scene export --preset small_test --out out/scene")
 def export(
     source: Path | None = _SOURCE,
     out: Path = _OUT,
     preset: str | None = typer.Option(
-        None, "--preset", help=preset_help("Generate this terrain preset")
+        None, "--preset", help=preset_help("Generate this terrain preset", "none: read SOURCE")
     ),
     seed: int = typer.Option(0, "--seed", min=0, help="Seed of the preset."),
-    size: int | None = typer.Option(None, "--size", min=2, help="Preset grid size (posts a side)."),
-    z_range: str | None = typer.Option(None, "--z-range", help="PNG range ZMIN,ZMAX in metres."),
-    cell_size: float | None = typer.Option(
-        None, "--cell-size", help="Cell size (m, > 0) of a PNG/npy without a sidecar."
-    ),
+    size: int | None = typer.Option(None, "--size", min=2, help=PRESET_SIZE_HELP),
+    z_range: str | None = typer.Option(None, "--z-range", help=Z_RANGE_HELP),
+    cell_size: float | None = typer.Option(None, "--cell-size", help=CELL_SIZE_HELP),
     physics_cell: float | None = typer.Option(
         None,
         "--physics-cell",
-        help="Resample to about this cell size (m, > 0; adjusted to tile the extent) for physics.",
+        help="Resample to about this cell size (m, > 0; adjusted to tile the extent) for physics "
+        "(default: none: the map's own cells).",
     ),
     slope_max_deg: float = typer.Option(
         30.0, "--slope-max-deg", help="θ_max (°): friction μ = tan θ_max on terrain and wheels."

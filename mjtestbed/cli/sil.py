@@ -51,7 +51,10 @@ def sil(
         int, typer.Option(help="UDP port the kernel receives external SUT commands on (0 = any).")
     ] = 3002,
     events: Annotated[
-        str | None, typer.Option(help="ZeroMQ endpoint of an event injector (tcp://host:port).")
+        str | None,
+        typer.Option(
+            help="ZeroMQ endpoint of an event injector, tcp://host:port (default: none: no events)."
+        ),
     ] = None,
     physics: Annotated[
         str,
@@ -62,24 +65,37 @@ def sil(
     ] = "mujoco",
     runner_command_to: Annotated[
         str | None,
-        typer.Option(help="physics=external: HOST:PORT to send drive commands to."),
+        typer.Option(
+            help="physics=external: HOST:PORT to send drive commands to (default: none: no "
+            "commands are sent)."
+        ),
     ] = None,
     sut: Annotated[
-        str | None, typer.Option(help="Built-in SUT for the lead (external commands override).")
+        str | None,
+        typer.Option(
+            help="Built-in SUT for the lead, external commands override (default: the config's)."
+        ),
     ] = None,
     dis_to: Annotated[
         list[str] | None,
-        typer.Option(help="DIS: send Entity State PDUs to HOST:PORT (repeatable; broadcast ok)."),
+        typer.Option(
+            help="DIS: send Entity State PDUs to HOST:PORT (repeatable; broadcast ok; default: "
+            "none)."
+        ),
     ] = None,
     dis_listen: Annotated[
-        str | None, typer.Option(help="DIS: receive the exercise's PDUs on HOST:PORT.")
+        str | None,
+        typer.Option(help="DIS: receive the exercise's PDUs on HOST:PORT (default: none)."),
     ] = None,
     dis_exercise: Annotated[int | None, typer.Option(help="DIS exercise id (default 1).")] = None,
     dis_site: Annotated[int | None, typer.Option(help="DIS site id (default 1).")] = None,
     dis_app: Annotated[int | None, typer.Option(help="DIS application id (default 1).")] = None,
     dis_config: Annotated[
         Path | None,
-        typer.Option(help="DIS settings TOML (thresholds, entity types; see docs/dis.md)."),
+        typer.Option(
+            help="DIS settings TOML (thresholds, entity types; see docs/dis.md; default: none: "
+            "the built-in settings)."
+        ),
     ] = None,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the statistics as one JSON object.")
@@ -89,7 +105,8 @@ def sil(
         typer.Option(
             metavar="native|web",
             help="Stream the session to a rerun viewer: native (a window; the command ends when "
-            "it is closed) or web (serves the web viewer and prints the URL to open).",
+            "it is closed) or web (serves the web viewer and prints the URL to open; default: "
+            "none: no viewer).",
         ),
     ] = None,
     viewer_bind: ViewerBind = "127.0.0.1",

@@ -12,23 +12,32 @@ from mjtestbed.errors import ConfigError
 CLIMATE = typer.Option(
     None,
     "--soil-climate",
-    help="Soil layer climate: arid, temperate or wet (table's [climates]); 'paper' or absent: "
+    help="Soil layer climate: arid, temperate or wet (the table's climates); 'paper' or absent: "
     "no soil, the slope-only classes. Default temperate when another --soil-* option is given.",
 )
 FILE = typer.Option(
-    None, "--soil-file", help="GeoTIFF of soil classes in the DEM's CRS covering its extent."
+    None,
+    "--soil-file",
+    help="GeoTIFF of soil classes in the DEM's CRS covering its extent (default: none: "
+    "procedural soil from --seed, unless --soil-texture).",
 )
 LOOKUP = typer.Option(
-    None, "--soil-lookup", help="TOML [codes] mapping --soil-file values to USCS types."
+    None,
+    "--soil-lookup",
+    help="TOML \\[codes] table mapping --soil-file values to USCS types (default: none: the "
+    "values are the soil table's codes).",
 )
 TEXTURE = typer.Option(
-    None, "--soil-texture", help="SAND,SILT,CLAY GeoTIFFs (g/kg, SoilGrids), classified to USCS."
+    None,
+    "--soil-texture",
+    help="SAND,SILT,CLAY GeoTIFFs (g/kg, SoilGrids), classified to USCS (default: none).",
 )
 TABLE = typer.Option(None, "--soil-table", help="Soil table TOML (default terrain/soil/uscs.toml).")
 RAIN = typer.Option(
     None,
     "--soil-rain",
-    help="MM_PER_H,HOURS: rain on the initial moisture before classifying (e.g. 10,8).",
+    help="MM_PER_H,HOURS: rain on the initial moisture before classifying (e.g. 10,8; "
+    "default: none: no rain).",
 )
 
 

@@ -9,7 +9,13 @@ from pathlib import Path
 import typer
 
 from mjtestbed.cli import soil_options as soil_opt
-from mjtestbed.cli.options import BBOX_CRS_HELP, preset_help
+from mjtestbed.cli.options import (
+    BBOX_CRS_HELP,
+    CELL_SIZE_HELP,
+    PRESET_SIZE_HELP,
+    Z_RANGE_HELP,
+    preset_help,
+)
 from mjtestbed.errors import ConfigError
 from mjtestbed.runtime.resources import prepare_output
 
@@ -27,24 +33,32 @@ _SOURCE = typer.Argument(
     None, help="Heightmap file: .png (with sidecar or --z-range), .npy, .tif, .dt0/1/2, .hgt."
 )
 _PRESET = typer.Option(
-    None, "--preset", help=preset_help("Generate this preset instead of reading a file")
+    None,
+    "--preset",
+    help=preset_help("Generate this preset instead of reading a file", "none: read SOURCE"),
 )
 _SEED = typer.Option(0, "--seed", min=0, help="Seed of the preset (and of the sampler).")
-_SIZE = typer.Option(None, "--size", min=2, help="Preset grid size (posts per side).")
+_SIZE = typer.Option(None, "--size", min=2, help=PRESET_SIZE_HELP)
 _BBOX = typer.Option(
     None,
     "--bbox",
     help="Crop W,S,E,N: WGS-84 lon/lat degrees (as on episode run and experiment), or in the "
-    "map's own coordinates (a preset's or PNG's metres, a file's CRS) with --bbox-crs file.",
+    "map's own coordinates (a preset's or PNG's metres, a file's CRS) with --bbox-crs file "
+    "(default: none: the whole map).",
 )
 _BBOX_CRS = typer.Option("lonlat", "--bbox-crs", help=BBOX_CRS_HELP)
-_WINDOW = typer.Option(None, "--window", help="Pixel crop ROW0,COL0,ROWS,COLS.")
-_ZRANGE = typer.Option(None, "--z-range", help="PNG elevation range ZMIN,ZMAX in metres.")
-_CELL = typer.Option(None, "--cell-size", help="Cell size (m, > 0) of a PNG/npy without sidecar.")
+_WINDOW = typer.Option(
+    None,
+    "--window",
+    help="Pixel crop ROW0,COL0,ROWS,COLS, after --bbox (default: none: the whole map).",
+)
+_ZRANGE = typer.Option(None, "--z-range", help=Z_RANGE_HELP)
+_CELL = typer.Option(None, "--cell-size", help=CELL_SIZE_HELP)
 _RESAMPLE = typer.Option(
     None,
     "--resample",
-    help="Resample to about this cell size (m, > 0), adjusted so whole cells tile the extent.",
+    help="Resample to about this cell size (m, > 0), adjusted so whole cells tile the extent "
+    "(default: none: the map's own cells).",
 )
 _METHOD = typer.Option("central", "--method", help="Slope method: central or horn.")
 _SLOPE_MAX = typer.Option(30.0, "--slope-max", help="θ_max in degrees: steeper is NO_GO.")
@@ -52,7 +66,10 @@ _KEY_P = typer.Option(80.0, "--key-percentile", help="Key terrain: traversable a
 
 _GEN_OUT = typer.Option(..., "--out", help="Output .png (16-bit + sidecar), .tif or .npy.")
 _ANALYZE_OUT = typer.Option(
-    None, "--out", help="Write slope_deg.tif, classes.tif, classes.png, summary.json here."
+    None,
+    "--out",
+    help="Write slope_deg.tif, classes.tif, classes.png, summary.json here (default: none: "
+    "print only).",
 )
 _CLASSES = typer.Option(
     ["MOBILITY_CORRIDOR", "KEY_TERRAIN"],
@@ -365,7 +382,7 @@ def _print_table(summary: dict) -> None:
 
 
 # sample --------------------------------------------------------------------------------------
-@app.command()
+@app.command(epilog="Example: mjtestbed terrain sample --preset small_test --seed 7 --n 5")
 def sample(
     source: Path | None = _SOURCE,
     preset: str | None = _PRESET,

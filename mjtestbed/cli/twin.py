@@ -12,7 +12,13 @@ from typing import Annotated, Any
 import typer
 from rich.console import Console
 
-from mjtestbed.cli.options import DEPRECATED_BACKEND_HELP, SET_HELP, parse_set, physics_flag
+from mjtestbed.cli.options import (
+    DEPRECATED_BACKEND_HELP,
+    PRESET_SIZE_HELP,
+    SET_HELP,
+    parse_set,
+    physics_flag,
+)
 from mjtestbed.errors import ConfigError
 from mjtestbed.runtime.resources import prepare_output
 
@@ -27,44 +33,71 @@ def twin(
     ),
     every: Annotated[int, typer.Option(min=1, help="Draw one frame every N manifests.")] = 1,
     listen: Annotated[
-        int | None, typer.Option(min=0, max=65535, help="Render a live UDP manifest stream.")
+        int | None,
+        typer.Option(
+            min=0,
+            max=65535,
+            help="Render the live UDP manifest stream on this port (default: none).",
+        ),
     ] = None,
     host: Annotated[str, typer.Option(help="Address to bind with --listen.")] = "127.0.0.1",
     duration: Annotated[
-        float | None, typer.Option(min=0.0, help="With --listen: stop after this many seconds.")
+        float | None,
+        typer.Option(
+            min=0.0, help="With --listen: stop after this many seconds (default: no limit)."
+        ),
     ] = None,
     idle_timeout: Annotated[
         float,
         typer.Option(min=0.0, help="With --listen: stop this long after the last datagram, s."),
     ] = 2.0,
     max_manifests: Annotated[
-        int | None, typer.Option(min=1, help="With --listen: stop after this many manifests.")
+        int | None,
+        typer.Option(
+            min=1, help="With --listen: stop after this many manifests (default: no limit)."
+        ),
     ] = None,
     config: Annotated[
-        Path | None, typer.Option(help="Run this episode config with the kernel and render it.")
+        Path | None,
+        typer.Option(help="Run this episode config with the kernel and render it (default: none)."),
     ] = None,
     seed: Annotated[int, typer.Option(min=0, help="Episode seed with --config.")] = 0,
     physics: Annotated[
         str | None,
-        typer.Option(help="Physics with --config: kinematic (fast) or mujoco [default: kinematic]"),
+        typer.Option(
+            help="Physics with --config: kinematic (fast) or mujoco (default: kinematic)."
+        ),
     ] = None,
     backend: Annotated[
         str | None, typer.Option("--backend", hidden=True, help=DEPRECATED_BACKEND_HELP)
     ] = None,
     max_ticks: Annotated[
-        int | None, typer.Option(min=1, help="With --config: cap the episode length, ticks.")
+        int | None,
+        typer.Option(
+            min=1,
+            help="With --config: cap the episode length, ticks (default: the config's "
+            "mission.max_ticks).",
+        ),
     ] = None,
     set_: Annotated[
         list[str] | None,
         typer.Option("--set", help="With --config: " + SET_HELP),
     ] = None,
     preset: Annotated[
-        str | None, typer.Option(help="Terrain preset for the background (streams, JSONL).")
+        str | None,
+        typer.Option(
+            help="Terrain preset for the background of a stream or JSONL (default: none: a grey "
+            "map; a .rrd and --config bring their own terrain)."
+        ),
     ] = None,
     terrain_seed: Annotated[int, typer.Option(min=0, help="Seed of --preset.")] = 0,
-    size: Annotated[int | None, typer.Option(min=8, help="Posts per side of --preset.")] = None,
+    size: Annotated[int | None, typer.Option(min=8, help=PRESET_SIZE_HELP)] = None,
     heightmap: Annotated[
-        Path | None, typer.Option(help="Heightmap file for the background (PNG+JSON, npy, tif).")
+        Path | None,
+        typer.Option(
+            help="Heightmap file for the background, PNG+JSON, npy, tif (default: none, as for "
+            "--preset)."
+        ),
     ] = None,
     sensor_height: Annotated[
         float, typer.Option(min=0.0, help="SUT sensor height above ground, m.")

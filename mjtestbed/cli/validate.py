@@ -19,6 +19,7 @@ from mjtestbed.cli.options import (
     hold_output_folder,
     parse_set,
     saved_on_interrupt,
+    workers_help,
 )
 from mjtestbed.errors import ConfigError
 
@@ -113,7 +114,7 @@ def _audit_setup(
     return cfg, out_dir
 
 
-@app.command()
+@app.command(epilog="Example: mjtestbed validate consistency --runs 2 --out out/validate")
 def consistency(
     runs: Annotated[int, typer.Option("--runs", help="Supply-run routes to drive.")] = 200,
     seed: Annotated[
@@ -133,9 +134,7 @@ def consistency(
     sut: Annotated[
         str, typer.Option("--sut", help="Planner whose routes are driven: greedy or risk_aware.")
     ] = "greedy",
-    workers: Annotated[
-        int | None, typer.Option("--workers", help="Worker processes (default: CPUs).")
-    ] = None,
+    workers: Annotated[int | None, typer.Option("--workers", help=workers_help())] = None,
     resume: Annotated[
         bool, typer.Option("--resume", help="Skip the runs already finished in --out.")
     ] = False,
@@ -200,7 +199,10 @@ _CALIBRATION_NOTE = (
 )
 
 
-@app.command()
+@app.command(
+    epilog="Example: mjtestbed validate twin --runs 2 --planners greedy --conditions permissive "
+    "--out out/validate_twin"
+)
 def twin(
     runs: Annotated[
         int, typer.Option("--runs", help="Runs per planner and condition (paired seeds).")
@@ -230,9 +232,7 @@ def twin(
     conditions: Annotated[
         str, typer.Option("--conditions", help="Comma-separated: permissive, contested.")
     ] = "permissive,contested",
-    workers: Annotated[
-        int | None, typer.Option("--workers", help="Worker processes (default: CPUs).")
-    ] = None,
+    workers: Annotated[int | None, typer.Option("--workers", help=workers_help())] = None,
     resume: Annotated[
         bool, typer.Option("--resume", help="Skip the runs already finished in --out.")
     ] = False,

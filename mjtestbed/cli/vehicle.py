@@ -28,7 +28,10 @@ _SLOPE_MAX = typer.Option(
     "wheels and terrain.",
 )
 _CONFIG = typer.Option(
-    None, "--config", help="TOML file whose [vehicle] table is a VehicleConfig (a platform)."
+    None,
+    "--config",
+    help="TOML file whose \\[vehicle] table is a VehicleConfig, a platform (default: none: the "
+    "built-in M113-class carrier).",
 )
 
 
@@ -53,11 +56,11 @@ _OUT_DIR = typer.Option(
     None,
     "--out",
     help="Output folder: limits.json and the mobility table mobility.toml (a path ending in "
-    ".json writes only the limits there, as before).",
+    ".json writes only the limits there, as before; default: none: print the limits only).",
 )
 
 
-@app.command()
+@app.command(epilog="Example: mjtestbed vehicle climb --slope-deg 25")
 def climb(
     slope_deg: float = typer.Option(..., "--slope-deg", help="Ramp slope in degrees."),
     slope_max_deg: float | None = _SLOPE_MAX,
@@ -93,7 +96,7 @@ def climb(
     )
 
 
-@app.command()
+@app.command(epilog="Example: mjtestbed vehicle gradeability --tol-deg 1")
 def gradeability(
     slope_max_deg: float | None = _SLOPE_MAX,
     config: Path | None = _CONFIG,
@@ -118,7 +121,9 @@ def gradeability(
     )
 
 
-@app.command()
+@app.command(
+    epilog="Example: mjtestbed vehicle characterize --no-limits --grid quick --out out/mobility"
+)
 def characterize(
     slope_max_deg: float | None = _SLOPE_MAX,
     config: Path | None = _CONFIG,
