@@ -152,9 +152,29 @@ def yaw_from_quat_wxyz(q: Any) -> float:
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
-_last_index: tuple[Any, dict[str, Any]] = (None, {})
-"""The entity index of the last manifest looked into: every unit of a fleet looks up its own
-entry in the same manifest each tick, which a scan per unit would make quadratic."""
+class _EntityIndex:
+    """The entries of one manifest by id, filled in as far as lookups have scanned: a lead
+    found first costs one step, and a fleet whose every unit looks itself up costs one pass."""
+
+    def __init__(self, manifest: Any) -> None:
+        self.manifest = manifest
+        self._entities = iter(getattr(manifest, "entities", ()))
+        self._seen: dict[str, Any] = {}
+
+    def get(self, entity_id: str) -> Any | None:
+        found = self._seen.get(entity_id)
+        if found is not None:
+            return found
+        for ent in self._entities:
+            key = str(getattr(ent, "entity_id", getattr(ent, "id", None)))
+            self._seen.setdefault(key, ent)  # the first entry of an id, as a scan finds it
+            if key == entity_id:
+                return self._seen[key]
+        return None
+
+
+_last_index = _EntityIndex(None)
+"""The index of the last manifest looked into (each unit of a fleet looks into the same one)."""
 
 
 def own_entity(manifest: Any, entity_id: str) -> Any | None:
@@ -162,11 +182,7 @@ def own_entity(manifest: Any, entity_id: str) -> Any | None:
     global _last_index
     if manifest is None:
         return None
-    seen, index = _last_index  # one read: a thread that swaps it in between is harmless
-    if seen is not manifest:
-        index = {}
-        for ent in getattr(manifest, "entities", ()):
-            key = str(getattr(ent, "entity_id", getattr(ent, "id", None)))
-            index.setdefault(key, ent)  # the first entry of an id, as a scan would find
-        _last_index = (manifest, index)
+    index = _last_index  # one read: a thread that swaps it in between is harmless
+    if index.manifest is not manifest:
+        index = _last_index = _EntityIndex(manifest)
     return index.get(entity_id)
