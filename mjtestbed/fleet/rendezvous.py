@@ -15,7 +15,13 @@ runs the services (stage 6):
 - a tanker runs on its cargo (what it burns is pumped from its cargo into its tank each
   tick); at home (within ``radius_m`` of its depot, stopped, the depot open) it loads cargo
   from the depot's stock;
-- a **threat** that sees a vehicle (line of sight within its radius, :mod:`mjtestbed.sensing`)
+- the ``covered`` planner instead plans the tanker's route on costs that charge
+  ``exposure_weight`` extra per metre of ground a known threat sees, meets a unit that stands
+  on seen ground at the first covered point ahead of it toward its goal within
+  ``rv_search_m`` (the unit drives there and waits), and keeps ``reserve_pct`` of cargo for
+  the tanker's own drive (it is dispatched only with more, and stops pumping at it);
+- a **threat** (``targets = "all"``; ``"supply"``: tankers only) that sees a vehicle (line of
+  sight within its radius, :mod:`mjtestbed.sensing`)
   interdicts it with probability ``1 - exp(-hazard_per_s * dt)`` per tick of exposure, drawn
   from the world's own threat stream; an interdicted vehicle stops for good (IMMOBILIZED, its
   reason says by what), a tanker's cargo is lost, and a customer whose tanker was lost gets a
@@ -47,10 +53,15 @@ DEPOT_STREAM = 18
 spawn_key=(18, j))``."""
 THREAT_STREAM = 17
 """Spawn-key head of a world's threat stream: ``SeedSequence(seed, spawn_key=(17,))``."""
+THREAT_PLACE_STREAM = 19
+"""Spawn-key head of the sampled threats' places: threat ``j`` draws from ``SeedSequence(seed,
+spawn_key=(19, j))``."""
 CREEP_MPS = 1.0
 """A tanker's least forward speed while it follows a route, m/s."""
 STOPPED_MPS = 0.2
 """A vehicle slower than this stands still for a transfer, m/s."""
+WALK_ARRIVE_M = 2.0
+"""A unit walked to its rendezvous point (``covered``) is there within this distance, m."""
 IDLE, OUTBOUND, TRANSFER, HOMEBOUND = "idle", "outbound", "transfer", "homebound"
 
 
@@ -156,14 +167,40 @@ class Rendezvous:
             )
             for t in config.threats
         ]
+        self.threat_xy = [place_threat(t, j, scenario) for j, t in enumerate(config.threats)]
+        self.covered = config.planner == "covered"
+        self.exposed: np.ndarray | None = None  # cells a known threat sees (covered only)
+        if self.covered and config.threats:
+            self.exposed = exposure_grid(scenario.heightmap, self.threat_xy, self._sensors)
+            penalty = 1.0 + config.exposure_weight
+            self._costs = np.where(self.exposed, self._costs * penalty, self._costs)
+        # a customer's walk to its rendezvous point (covered): its route and end point
+        self._rv: dict[str, tuple[PurePursuit, tuple[float, float]]] = {}
+        self.waits_s: list[float] = []  # each served request: request to transfer start, s
         self._waiting: dict[str, Tanker | None] = {}  # customer id -> its tanker
         self.start_total_pct = self._tanks() + self.stores.total()
 
     # -------------------------------------------------------------------- commands (stage 2)
     def holds(self, u: Unit) -> bool:
-        """Whether ``u`` stands still this tick: a customer waits where it asked (the
-        ``nearest`` planner's rendezvous point) until its tanker has served it."""
+        """Whether the planner drives ``u`` this tick (:meth:`customer_command`) instead of its
+        SUT: a customer waits for its tanker (``covered`` first walks it to its rendezvous
+        point)."""
         return u.id in self._waiting
+
+    def customer_command(self, u: Unit, states: Any) -> tuple[float, float]:
+        """The drive of a unit that waits for its tanker: to its rendezvous point (``covered``,
+        on seen ground), else a stop where it stands."""
+        rv = self._rv.get(u.id)
+        if rv is None:
+            return (0.0, 0.0)
+        route, point = rv
+        st = states[u.id]
+        x, y = st.position_m[0], st.position_m[1]
+        if math.dist((x, y), point) <= WALK_ARRIVE_M:
+            del self._rv[u.id]  # there: it waits
+            return (0.0, 0.0)
+        fwd, yaw = route.command(x, y, st.yaw_rad)
+        return (max(fwd, CREEP_MPS), yaw)
 
     def tanker_command(self, t: Tanker, states: Any) -> tuple[float, float]:
         """The drive of a tanker this tick (its route, or a stop)."""
@@ -200,21 +237,25 @@ class Rendezvous:
             return self.logistics.reject(u.id, tick, why)
         st = states[u.id]
         here = (st.position_m[0], st.position_m[1])
+        reserve = self.config.reserve_pct if self.covered else 0.0
         free = [
             t
             for t in self.tankers
             if t.state in (IDLE, HOMEBOUND)
             and t.unit.outcome is None
-            and self.stores.amount(t.unit.id) > 0.0
+            and self.stores.amount(t.unit.id) > reserve
             and self.logistics.status(t.unit.id) is not OperationalStatus.DISABLED
         ]
         free.sort(key=lambda t: math.dist(here, states[t.unit.id].position_m[:2]))
+        meet, walk = self._meeting_point(here, u.goal_xy)
         for t in free:
-            route = self._route(states[t.unit.id].position_m[:2], here)
+            route = self._route(states[t.unit.id].position_m[:2], meet)
             if route is None:
                 continue
             t.state, t.customer, t.route, t.requested = OUTBOUND, u, route, tick
             self._waiting[u.id] = t
+            if walk is not None:
+                self._rv[u.id] = (walk, meet)
             self.logistics.hold(u.id, tick, f"waiting on tanker {t.unit.id}")
             return None
         return self.logistics.note_service(
@@ -251,13 +292,17 @@ class Rendezvous:
             return []
         if t.started is None:
             t.started = tick
+            self.waits_s.append((tick - t.requested) * self.dt_s)
+        reserve = self.config.reserve_pct if self.covered else 0.0
         want = self.refill_pct - self.logistics.fuel_pct(c.id)
+        if reserve:
+            want = min(want, max(0.0, self.stores.amount(t.unit.id) - reserve))
         taken = self.stores.draw(t.unit.id, want, self.dt_s, self.config.transfer_pct_per_s)
         put = self.logistics.add_fuel(c.id, taken, tick, f"from tanker {t.unit.id}")
         if put < taken:
             self.stores.put_back(t.unit.id, taken - put)
         full = self.logistics.fuel_pct(c.id) >= self.refill_pct - 1e-9
-        if not (full or self.stores.amount(t.unit.id) <= 0.0):
+        if not (full or self.stores.amount(t.unit.id) <= reserve):
             return []
         late = (t.started - t.requested) * self.dt_s > self.config.on_time_s
         outcome = ServiceOutcome.LATENCY if late else ServiceOutcome.SUCCESS
@@ -276,6 +321,7 @@ class Rendezvous:
         c = t.customer
         assert c is not None
         self._waiting.pop(c.id, None)
+        self._rv.pop(c.id, None)
         t.customer = None
         entries = []
         if self.logistics.status(c.id) is not OperationalStatus.DISABLED:
@@ -327,11 +373,15 @@ class Rendezvous:
             return []
         xyz = np.array([states[u.id].position_m for u in alive], np.float64)
         hm = self.scenario.heightmap
-        for threat, sensor in zip(self.config.threats, self._sensors, strict=True):
-            seen = visible_entities(hm, np.asarray(threat.xy, np.float64), xyz, sensor)
+        for threat, where, sensor in zip(
+            self.config.threats, self.threat_xy, self._sensors, strict=True
+        ):
+            seen = visible_entities(hm, np.asarray(where, np.float64), xyz, sensor)
             p = 1.0 - math.exp(-threat.hazard_per_s * self.dt_s)
             for u, exposed in zip(alive, seen.tolist(), strict=True):
                 if not exposed or u.outcome is not None:
+                    continue
+                if threat.targets == "supply" and u.role != "tanker":
                     continue
                 if self._rng.random() < p:
                     u.end(
@@ -357,10 +407,53 @@ class Rendezvous:
     def _tanks(self) -> float:
         return math.fsum(self.logistics.fuel_pct(u.id) for u in self.units)
 
+    def _meeting_point(
+        self, here: tuple[float, float], goal: tuple[float, float] | None
+    ) -> tuple[tuple[float, float], PurePursuit | None]:
+        """Where a tanker meets a unit at ``here``, and the unit's route there (None: it waits
+        where it stands). ``covered`` meets a unit that stands on seen ground at the first
+        reachable point ahead of it toward its ``goal``, within ``rv_search_m`` (the way it
+        goes anyway), that no threat sees within half the transfer range; when there is none
+        it meets it where it is."""
+        if self.exposed is None or goal is None:
+            return here, None
+        hm = self.scenario.heightmap
+        if not self.exposed[cell_of(hm, here)]:
+            return here, None
+        span = min(self.config.rv_search_m, math.dist(here, goal))
+        step = min(hm.cell_size_m)
+        for k in range(1, int(span / step) + 1):
+            f = k * step / math.dist(here, goal)
+            point = (here[0] + f * (goal[0] - here[0]), here[1] + f * (goal[1] - here[1]))
+            rc = cell_of(hm, point)
+            if not math.isfinite(self._costs[rc]) or self._seen_near(
+                rc, 0.5 * self.config.radius_m
+            ):
+                continue
+            walk = self._route(here, point, arrive_m=WALK_ARRIVE_M)
+            if walk is not None:
+                return point, walk
+        return here, None
+
+    def _seen_near(self, rc: tuple[int, int], margin_m: float) -> bool:
+        """Whether a threat sees any cell within ``margin_m`` of cell ``rc`` (covered only):
+        a tanker that stops to pump within its range of a point stands there."""
+        assert self.exposed is not None
+        dx, dy = self.scenario.heightmap.cell_size_m
+        kr, kc = int(margin_m / dy), int(margin_m / dx)
+        r, c = rc
+        rows, cols = self.exposed.shape
+        r0, c0 = max(r - kr, 0), max(c - kc, 0)
+        window = self.exposed[r0 : min(r + kr + 1, rows), c0 : min(c + kc + 1, cols)]
+        rr, cc = np.nonzero(window)
+        return bool(np.any(np.hypot((rr + r0 - r) * dy, (cc + c0 - c) * dx) <= margin_m))
+
     def _near(self, a: Any, b: Any) -> bool:
         return math.dist(a.position_m[:2], b.position_m[:2]) <= self.config.radius_m
 
-    def _route(self, start: Any, goal: Any) -> PurePursuit | None:
+    def _route(self, start: Any, goal: Any, arrive_m: float | None = None) -> PurePursuit | None:
+        """A route from ``start`` to ``goal`` on the planner's costs, done within ``arrive_m``
+        (default: the transfer range), or None when there is none."""
         try:
             pts = plan_route(
                 self.scenario.heightmap,
@@ -371,7 +464,8 @@ class Rendezvous:
             )
         except PlanningError:
             return None
-        return PurePursuit(pts, self.max_speed, self.max_yaw, goal_radius_m=self.config.radius_m)
+        arrive = self.config.radius_m if arrive_m is None else arrive_m
+        return PurePursuit(pts, self.max_speed, self.max_yaw, goal_radius_m=arrive)
 
     def _open(self, depot: str, tick: int) -> bool:
         """Whether ``depot`` is open at ``tick`` (local time from the environment's)."""
@@ -381,6 +475,66 @@ class Rendezvous:
         hour = (self.time_of_day_h + tick * self.dt_s / 3600.0) % 24.0
         a, b = span
         return a <= hour < b if a <= b else (hour >= a or hour < b)
+
+
+def exposure_grid(
+    hm: Any, threats_xy: list[tuple[float, float]], sensors: list[SensorParams]
+) -> np.ndarray:
+    """``(rows, cols)`` bool: the cells some threat sees (line of sight within its range)."""
+    rows, cols = hm.shape
+    dx, dy = hm.cell_size_m
+    x0, y0 = hm.origin_m
+    seen = np.zeros((rows, cols), bool)
+    for (tx, ty), sensor in zip(threats_xy, sensors, strict=True):
+        reach = sensor.max_range_m
+        c0, c1 = max(int((tx - reach - x0) / dx), 0), min(int((tx + reach - x0) / dx) + 2, cols)
+        rlo = rows - 1 - int((ty + reach - y0) / dy) - 1
+        rhi = rows - 1 - int((ty - reach - y0) / dy) + 2
+        r0, r1 = max(rlo, 0), min(rhi, rows)
+        if r0 >= r1 or c0 >= c1:
+            continue
+        rr, cc = np.mgrid[r0:r1, c0:c1]
+        xy = np.column_stack([x0 + cc.ravel() * dx, y0 + (rows - 1 - rr.ravel()) * dy])
+        near = np.hypot(xy[:, 0] - tx, xy[:, 1] - ty) <= reach
+        if not near.any():
+            continue
+        vis = visible_entities(hm, np.asarray((tx, ty), np.float64), xy[near], sensor)
+        flat = np.flatnonzero(near)[vis]
+        seen[rr.ravel()[flat], cc.ravel()[flat]] = True
+    return seen
+
+
+def place_threat(t: Any, j: int, sc: Any) -> tuple[float, float]:
+    """Where threat ``t`` (the ``j``-th) stands: its xy, or a traversable cell drawn from its
+    own stream at least its radius from the start.
+
+    Raises:
+        ConfigError: an xy off the map, or no cell to draw.
+    """
+    if t.xy != "sampled":
+        return float(t.xy[0]), float(t.xy[1])
+    from mjtestbed.enums import TerrainClass
+
+    rng = np.random.default_rng(
+        np.random.SeedSequence(sc.streams.seed, spawn_key=(THREAT_PLACE_STREAM, j))
+    )
+    classes = sc.analysis.classes
+    cells = np.argwhere(classes != TerrainClass.NO_GO)
+    if not len(cells):
+        raise ConfigError(f"resupply.threats[{j}] (id {t.id!r}): xy='sampled': no traversable cell")
+    hm = sc.heightmap
+    dx, dy = hm.cell_size_m
+    x0, y0 = hm.origin_m
+    rows = classes.shape[0]
+    for _ in range(64):
+        r, c = cells[int(rng.integers(len(cells)))]
+        x, y = x0 + float(c) * dx, y0 + float(rows - 1 - r) * dy
+        if math.dist((x, y), sc.start_xy) >= t.radius_m:
+            return x, y
+    raise ConfigError(
+        f"resupply.threats[{j}] (id {t.id!r}): xy='sampled' found no traversable cell "
+        f"{t.radius_m:g} m or more from the start"
+    )
 
 
 def place_depot(d: Any, j: int, sc: Any, spacing_m: float) -> tuple[float, float]:

@@ -51,7 +51,10 @@ class ThreatConfig(BaseModel):
     model_config = _FROZEN
 
     id: str = Field(pattern=r"^[A-Za-z0-9_.-]{1,64}$", description="Threat id.")
-    xy: Point = Field(description="Position (x, y), m.")
+    xy: Point | Literal["sampled"] = Field(
+        description="Position (x, y), m; or sampled: a traversable cell drawn from the "
+        "threat's own stream, at least its radius from the start."
+    )
     radius_m: float = Field(gt=0.0, description="Reach: range of sight and fire, m.")
     hazard_per_s: float = Field(
         ge=0.0,
@@ -59,6 +62,11 @@ class ThreatConfig(BaseModel):
         "interdicted within dt with probability 1 - exp(-hazard * dt)).",
     )
     height_m: float = Field(3.0, ge=0.0, description="Its sensor height above the ground, m.")
+    targets: Literal["all", "supply"] = Field(
+        "all",
+        description="What it interdicts: all (every vehicle it sees) or supply (tankers only: "
+        "an ambush on the supply lines).",
+    )
 
 
 class ResupplyConfig(BaseModel):
@@ -71,10 +79,30 @@ class ResupplyConfig(BaseModel):
         description="bernoulli: the paper's trial at the request (eq. 6); rendezvous: tankers "
         "drive to the unit that asked.",
     )
-    planner: Literal["nearest"] = Field(
+    planner: Literal["nearest", "covered"] = Field(
         "nearest",
         description="Built-in logistics planner: nearest (the nearest tanker with cargo, at "
-        "once, on the shortest route).",
+        "once, on the shortest route, to where the unit stands); covered (routes that avoid "
+        "ground a known threat sees, a rendezvous point on covered ground ahead of the unit, "
+        "and a cargo reserve the tanker keeps for its own drive).",
+    )
+    reserve_pct: float = Field(
+        30.0,
+        ge=0.0,
+        description="covered: cargo a tanker keeps for its own drive, % of a tank (it is "
+        "dispatched only with more, and stops pumping at it).",
+    )
+    exposure_weight: float = Field(
+        10.0,
+        ge=0.0,
+        description="covered: extra route cost per metre on ground a threat sees, in metres "
+        "of unseen ground.",
+    )
+    rv_search_m: float = Field(
+        15.0,
+        gt=0.0,
+        description="covered: how far ahead of a unit on seen ground, toward its goal, its "
+        "rendezvous point may be, m (it drives there and waits).",
     )
     radius_m: float = Field(12.0, gt=0.0, description="Transfer range between two vehicles, m.")
     transfer_pct_per_s: float = Field(

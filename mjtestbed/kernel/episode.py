@@ -107,6 +107,11 @@ class EpisodeSummary(BaseModel):
     depots: dict[str, float] | None = Field(
         None, description="resupply.model = rendezvous: each depot's stock at the end, %."
     )
+    rendezvous_waits_s: tuple[float, ...] | None = Field(
+        None,
+        description="resupply.model = rendezvous: each served request's wait, from the "
+        "request to the start of its transfer, s, in the order the transfers began.",
+    )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (enums as strings)."""
@@ -143,6 +148,7 @@ def summarise(kernel: EnvironmentLogicKernel) -> EpisodeSummary:
         vehicles=f["vehicles"],
         fuel_balance=f["fuel_balance"],
         depots=f["depots"],
+        rendezvous_waits_s=f["rendezvous_waits_s"],
     )
 
 

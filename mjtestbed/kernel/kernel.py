@@ -683,7 +683,8 @@ class EnvironmentLogicKernel:
                     self._sut_fault(fault, f"at tick {k}")  # it stops; the tick runs, then ends
                     cmd = Command()
                 if self.rendezvous is not None and self.rendezvous.holds(u):
-                    cmd = Command()  # it waits for its tanker where it asked
+                    # it waits for its tanker: where it asked, or at its rendezvous point
+                    cmd = Command(*self.rendezvous.customer_command(u, self.states))
             cap = limit * self.config.fleet.lead_speed_factor if self._led[u.id] else limit
             fwd = max(-cap, min(cap, cmd.forward_mps))
             cmds.append(Command(fwd, cmd.yaw_rate_rps, cmd.request_resupply))
@@ -1060,6 +1061,9 @@ class EnvironmentLogicKernel:
             "vehicles": self.vehicle_summaries() if self.config.fleet.active else None,
             "fuel_balance": self.fuel_balance(),
             "depots": self.rendezvous.depot_stocks() if self.rendezvous is not None else None,
+            "rendezvous_waits_s": (
+                tuple(self.rendezvous.waits_s) if self.rendezvous is not None else None
+            ),
         }
 
     def fuel_balance(self) -> dict[str, float] | None:

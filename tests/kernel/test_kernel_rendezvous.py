@@ -177,3 +177,95 @@ def test_the_shipped_rendezvous_scenario_and_its_benchmark_run_from_the_cli():
         capture_output=True, text=True, check=True, cwd=root / "benchmarks",
     ).stdout  # fmt: skip
     assert "95 % CI" in bench and "paper 60%" in bench and "residual" in bench
+
+
+def _screen_map() -> np.ndarray:
+    """200 x 100 m flat at 100 m with a 30 m screen (NO_GO) along y = 45 from x = 60 to 140:
+    the straight line from (20, 50) to (180, 50) passes north of it, in a threat's sight."""
+    z = np.full((101, 201), 100.0)
+    z[100 - 48 : 100 - 42 + 1, 60:141] = 130.0
+    return z
+
+
+SCREEN_THREAT = {
+    "id": "t", "xy": [100.0, 90.0], "radius_m": 60.0, "hazard_per_s": 0.5, "targets": "supply",
+}  # fmt: skip
+
+
+def _screened(planner: str, alpha: dict, max_ticks: int = 900):
+    units = [alpha, {"id": "tanker", "role": "tanker", "home": "d", "cargo_pct": 200.0}]
+    sc = designed(_screen_map(), (20.0, 50.0), (190.0, 50.0))
+    k = _kernel(units, depot_xy=(20.0, 50.0), threats=[SCREEN_THREAT], scenario=sc,
+                max_ticks=max_ticks)  # fmt: skip
+    cfg = k.config.override({"resupply.planner": planner, "greedy_request_pct": 40.0})
+    return k.__class__(cfg, 1, scenario=sc)
+
+
+@pytest.mark.parametrize("planner", ["nearest", "covered"])
+def test_covered_routes_the_tanker_behind_the_screen_and_nearest_through_the_threat(planner):
+    from mjtestbed.fleet.rendezvous import exposure_grid
+    from mjtestbed.fleet.units import cell_of
+
+    alpha = {"id": "alpha", "spawn": [180.0, 50.0], "goal": [190.0, 50.0], "fuel_pct": 35.0}
+    k = _screened(planner, alpha)
+    k.reset()
+    seen = exposure_grid(k.scenario.heightmap, k.rendezvous.threat_xy, k.rendezvous._sensors)
+    exposed_ticks = 0
+    while not k.done and k.units[1].outcome is None and not k.units[0].services["success"]:
+        k.step()
+        xy = k.states["tanker"].position_m[:2]
+        exposed_ticks += bool(seen[cell_of(k.scenario.heightmap, xy)])
+    tanker = k.units[1]
+    if planner == "nearest":  # the short way, along the threat's side of the screen
+        assert exposed_ticks > 0 and tanker.interdicted
+        assert not k.units[0].interdicted  # targets = "supply": the unit is never fired at
+    else:  # the way behind the screen: never in sight, and the unit is served
+        assert exposed_ticks == 0 and not tanker.interdicted
+        assert k.units[0].services["success"] + k.units[0].services["latency"] == 1
+        assert k.summary_fields()["rendezvous_waits_s"][0] > 10.0  # it drove ~170 m
+    k.close()
+
+
+def test_covered_meets_a_unit_on_seen_ground_ahead_of_it_on_covered_ground():
+    # alpha stands 58 m from the threat (seen); 2 m further east it is out of its reach
+    alpha = {"id": "alpha", "spawn": [150.0, 60.0], "goal": [190.0, 60.0], "fuel_pct": 35.0}
+    k = _screened("covered", alpha)
+    k.reset()
+    k.step()
+    from mjtestbed.fleet.units import cell_of
+
+    _, point = k.rendezvous._rv["alpha"]
+    # the first point east whose 6 m around no threat sees: about 8 m ahead
+    assert 156.0 < point[0] <= 165.0 and point[1] == pytest.approx(60.0, abs=1.0)
+    assert not k.rendezvous.exposed[cell_of(k.scenario.heightmap, point)]
+    while not k.done and not k.units[0].services["success"] + k.units[0].services["latency"]:
+        k.step()
+    x = k.states["alpha"].position_m[0]
+    assert math.dist(k.states["alpha"].position_m[:2], point) <= 2.5  # served where it met
+    assert x > 155.0
+    k.close()
+
+
+def test_sampled_threats_stand_on_traversable_ground_the_same_for_every_planner():
+    units = [{"id": "alpha"}, {"id": "tanker", "role": "tanker", "home": "d"}]
+    threats = [{"id": f"t{j}", "xy": "sampled", "radius_m": 30.0, "hazard_per_s": 0.0}
+               for j in range(3)]  # fmt: skip
+    places = []
+    for planner in ("nearest", "covered"):
+        cfg = load_config(None).override({
+            "backend": "kinematic", "fleet.units": units, "resupply.model": "rendezvous",
+            "resupply.planner": planner, "resupply.threats": threats,
+            "resupply.depots": [{"id": "d", "xy": "sampled"}],
+        })  # fmt: skip
+        k = EnvironmentLogicKernel(cfg, 5)
+        k.reset()
+        places.append(k.rendezvous.threat_xy)
+        sc = k.scenario
+        for xy in k.rendezvous.threat_xy:
+            from mjtestbed.enums import TerrainClass
+            from mjtestbed.fleet.units import cell_of
+
+            assert sc.analysis.classes[cell_of(sc.heightmap, xy)] != TerrainClass.NO_GO
+            assert math.dist(xy, sc.start_xy) >= 30.0
+        k.close()
+    assert places[0] == places[1] and len(set(places[0])) == 3
