@@ -129,12 +129,17 @@ def _run(
     retry_errors: bool = False,
     fail_on_fault: bool = False,
 ) -> None:
-    from mjtestbed.experiments import a, b, report, sensitivity
+    from mjtestbed.experiments import a, b, c, report, sensitivity
     from mjtestbed.sut.remote import close_worker_suts
 
     _check(backend, physics)
     check_retry(retry_errors, resume)
     if link is not None:
+        if name == "c":
+            raise ConfigError(
+                "experiment c compares the built-in logistics planners (nearest, covered); "
+                "its units drive the built-in SUT, so --sut-cmd/--sut-endpoint do not apply"
+            )
         if name == "a":
             raise ConfigError(
                 "experiment a drives no SUT (it judges spawn points, then probes them with a "
@@ -168,6 +173,8 @@ def _run(
                 res = a.run_a(cfg, physics=physics or "mujoco", **kwargs)
             elif name == "b":
                 res = b.run_b(cfg, physics=physics, sut_link=sut_link, **kwargs)
+            elif name == "c":
+                res = c.run_c(cfg, physics=physics, **kwargs)
             else:
                 res = sensitivity.run_sensitivity(cfg, physics=physics, sut_link=sut_link, **kwargs)
     finally:
@@ -254,6 +261,11 @@ _register_command(
     "a", "Experiment A: uniform-random vs terrain-aware spawns on high_relief, plus MuJoCo probes."
 )
 _register_command("b", "Experiment B: permissive (0%) vs contested (40% interdiction) supply runs.")
+_register_command(
+    "c",
+    "Experiment C: logistics planners nearest vs covered, tankers and depots, across threat "
+    "densities.",
+)
 _register_command(
     "sensitivity",
     "Sensitivity: θ_max 15-45°, key percentile 50-95, interdiction 0-60% for each planner.",

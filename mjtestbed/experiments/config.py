@@ -1,4 +1,5 @@
-"""Experiment configs (A, B, sensitivity): pydantic models loaded from ``experiments/*.toml``."""
+"""Experiment configs (A, B, C, sensitivity): pydantic models loaded from
+``experiments/*.toml``."""
 
 from __future__ import annotations
 
@@ -185,9 +186,68 @@ class SensitivityConfig(BaseModel):
     )
 
 
+class ThreatTemplate(BaseModel):
+    """The threats of Experiment C: each drawn on the map (``xy = "sampled"``) with these."""
+
+    model_config = _FROZEN
+
+    radius_m: float = Field(30.0, gt=0, description="Reach: range of sight and fire, m.")
+    hazard_per_s: float = Field(0.02, ge=0, description="Interdiction rate per second of exposure.")
+    height_m: float = Field(3.0, ge=0, description="Sensor height above the ground, m.")
+    targets: Literal["all", "supply"] = Field(
+        "supply",
+        description="What the threats interdict: supply (tankers only, an ambush on the "
+        "supply lines, so that the logistics planner's choices decide) or all.",
+    )
+
+
+class ExperimentCConfig(BaseModel):
+    """Experiment C: the logistics stress test, logistics planners against threat densities."""
+
+    model_config = _FROZEN
+
+    seed: int = Field(2026, ge=0, description="Root seed of the SeedSequence tree.")
+    runs: int = Field(40, ge=1, description="Episodes per planner and threat density.")
+    physics: Literal["mujoco", "kinematic"] = Field(
+        "kinematic", description="Physics backend of the episodes."
+    )
+    paired: bool = Field(
+        True, description="Run i of every condition shares its episode seed (common numbers)."
+    )
+    planners: tuple[Literal["nearest", "covered"], ...] = Field(
+        ("nearest", "covered"),
+        min_length=1,
+        description="Logistics planners compared (the first is the reference).",
+    )
+    threat_densities: tuple[int, ...] = Field(
+        (0, 2, 4), min_length=1, description="Threats on the map, one condition each."
+    )
+    threat: ThreatTemplate = Field(default_factory=ThreatTemplate)
+    episode: dict[str, Any] = Field(
+        default_factory=dict,
+        description="Overrides (nested tables) on top of the shipped supply-run episode "
+        "config: the fleet, and a [resupply] with model = 'rendezvous'.",
+    )
+
+    @field_validator("threat_densities")
+    @classmethod
+    def _densities(cls, v: tuple[int, ...]) -> tuple[int, ...]:
+        if any(d < 0 for d in v) or len(set(v)) != len(v):
+            raise ValueError(f"threat_densities={list(v)} must be distinct counts >= 0")
+        return v
+
+    @field_validator("planners")
+    @classmethod
+    def _planners(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        if len(set(v)) != len(v):
+            raise ValueError(f"planners={list(v)} names a planner twice")
+        return v
+
+
 _MODELS: dict[str, type[BaseModel]] = {
     "a": ExperimentAConfig,
     "b": ExperimentBConfig,
+    "c": ExperimentCConfig,
     "sensitivity": SensitivityConfig,
 }
 
@@ -201,7 +261,7 @@ def load_experiment_config(name: str, path: str | Path | None = None) -> BaseMod
     """Load and validate an experiment config.
 
     Args:
-        name: ``a``, ``b`` or ``sensitivity``.
+        name: ``a``, ``b``, ``c`` or ``sensitivity``.
         path: a TOML file; None loads the shipped one.
 
     Raises:

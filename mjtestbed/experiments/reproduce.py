@@ -15,16 +15,16 @@ from pathlib import Path
 from typing import Any
 
 from mjtestbed.errors import ConfigError
-from mjtestbed.experiments.config import ExperimentBConfig, SensitivityConfig
+from mjtestbed.experiments.config import ExperimentBConfig, ExperimentCConfig, SensitivityConfig
 from mjtestbed.experiments.episodes import episode_rows, supply_run
 from mjtestbed.experiments.report.common import write_csv_rows
 from mjtestbed.experiments.runner import Task
 
-_SWEEPS = {"b": ExperimentBConfig, "sensitivity": SensitivityConfig}
+_SWEEPS = {"b": ExperimentBConfig, "c": ExperimentCConfig, "sensitivity": SensitivityConfig}
 
 
 def sweep_tasks_of(results_dir: str | Path) -> list[Task]:
-    """The episode tasks of the B or sensitivity run stored in ``results_dir``.
+    """The episode tasks of the B, C or sensitivity run stored in ``results_dir``.
 
     Raises:
         ConfigError: the folder holds no manifest, or another experiment.
@@ -36,7 +36,7 @@ def sweep_tasks_of(results_dir: str | Path) -> list[Task]:
     name = manifest.get("experiment")
     if name not in _SWEEPS:
         raise ConfigError(
-            f"{path}: experiment={name!r} has no episode rows; choose b or sensitivity"
+            f"{path}: experiment={name!r} has no episode rows; choose b, c or sensitivity"
         )
     cfg = _SWEEPS[name].model_validate(manifest["config"])
     physics = manifest.get("run", {}).get("physics")
@@ -44,6 +44,10 @@ def sweep_tasks_of(results_dir: str | Path) -> list[Task]:
         from mjtestbed.experiments.b import b_tasks
 
         return b_tasks(cfg, physics)
+    if name == "c":
+        from mjtestbed.experiments.c import c_tasks
+
+        return c_tasks(cfg, physics)
     from mjtestbed.experiments.sensitivity import sweep_tasks
 
     return sweep_tasks(cfg, physics)
@@ -57,7 +61,7 @@ def rerun_rows(
     """Rerun the episodes of the rows ``indices`` (in ``episodes.csv`` order); their CSV lines.
 
     Args:
-        results_dir: a B or sensitivity results folder.
+        results_dir: a B, C or sensitivity results folder.
         indices: row numbers, 0 for the first data line.
         overrides: dotted-key episode settings a folder ran with that its manifest does not
             hold (the defaults of its day, e.g. ``{"vehicle.kinematic_model": "linear"}``).
@@ -81,6 +85,10 @@ def rerun_rows(
             for t in chosen
         ]
     results: list[dict[str, Any] | None] = [supply_run(t.params, t.seed) for t in chosen]
+    if _manifest(results_dir, "b", "c", "sensitivity")["experiment"] == "c":
+        from mjtestbed.experiments.c import episode_rows_c
+
+        return _csv_lines(episode_rows_c(chosen, results))
     return _csv_lines(episode_rows(chosen, results))
 
 

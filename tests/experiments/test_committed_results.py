@@ -21,6 +21,7 @@ LINEAR_TWIN = {"vehicle.kinematic_model": "linear"}  # before the calibrated twi
 EPISODE_TABLES = {
     "b": {},
     "b_permissive": {},
+    "c": {},
     "b_kinematic_table": {},
     "sensitivity_table": {},
     "b_kinematic": LINEAR_TWIN,

@@ -2,7 +2,8 @@
 and ``manifest.json`` (config, seed, versions, command).
 
 One module per experiment (:mod:`~mjtestbed.experiments.report.a`,
-:mod:`~mjtestbed.experiments.report.b`, :mod:`~mjtestbed.experiments.report.sensitivity`);
+:mod:`~mjtestbed.experiments.report.b`, :mod:`~mjtestbed.experiments.report.c`,
+:mod:`~mjtestbed.experiments.report.sensitivity`);
 what they share is in :mod:`~mjtestbed.experiments.report.common`. The names of every module
 are re-exported here.
 """
@@ -15,6 +16,7 @@ from typing import Any
 
 from mjtestbed.experiments.report.a import CLASS_RGB, class_rgb, figures_a, tables_a, write_a
 from mjtestbed.experiments.report.b import figures_b, tables_b, write_b
+from mjtestbed.experiments.report.c import figures_c, tables_c, write_c
 from mjtestbed.experiments.report.common import (
     checks_md,
     errors_md,
@@ -40,6 +42,7 @@ __all__ = [
     "errors_md",
     "figures_a",
     "figures_b",
+    "figures_c",
     "figures_sensitivity",
     "manifest",
     "md_table",
@@ -48,17 +51,19 @@ __all__ = [
     "public",
     "tables_a",
     "tables_b",
+    "tables_c",
     "tables_sensitivity",
     "versions",
     "write_a",
     "write_b",
+    "write_c",
     "write_csv",
     "write_json",
     "write_outputs",
     "write_sensitivity",
 ]
 
-_WRITERS = {"a": write_a, "b": write_b, "sensitivity": write_sensitivity}
+_WRITERS = {"a": write_a, "b": write_b, "c": write_c, "sensitivity": write_sensitivity}
 
 
 def write_outputs(
@@ -73,7 +78,7 @@ def write_outputs(
     """Write everything an experiment produces into ``out_dir``.
 
     Args:
-        name: ``a``, ``b`` or ``sensitivity``.
+        name: ``a``, ``b``, ``c`` or ``sensitivity``.
         res: the experiment's result (with its private ``_`` parts).
         out_dir: the output folder (created).
         config: the effective config (``model_dump(mode="json")``).

@@ -1,0 +1,315 @@
+"""Experiment C: the logistics stress test. Logistics planners against threat densities.
+
+A fleet of manoeuvre units, tankers and depots drives one scenario (the config's ``episode``:
+the shipped supply run plus a ``fleet`` and a ``[resupply]`` with ``model = "rendezvous"``).
+Each condition is a (logistics planner, threat density) pair: ``density`` threats are drawn on
+the map from their own streams (``xy = "sampled"``) with the config's radius and lethality.
+Run ``i`` of every condition shares its episode seed (a paired design): the same starts, goals,
+depots and threat places, so two planners differ only in what they decide.
+
+Per condition it reports the unit completion (the share of manoeuvre units that arrive, mean
+over runs), starvations, tankers lost, fuel delivered and the wait at the rendezvous, each
+with a 95 % interval; and, per density, the paired difference in unit completion between each
+planner and the first.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from mjtestbed.experiments.batch import run_supply_tasks
+from mjtestbed.experiments.config import ExperimentCConfig, deep_merge
+from mjtestbed.experiments.episodes import base_episode_dict, condition_tasks
+from mjtestbed.experiments.runner import ERROR, Task, error_rows, is_error
+from mjtestbed.experiments.stats import judged
+
+SHARE = (0.0, 1.0)
+LOST = ("IMMOBILIZED", "STARVED")
+"""Tanker outcomes that count as a tanker lost (interdicted, stuck or run dry)."""
+
+
+def condition_name(planner: str, density: int) -> str:
+    """``covered-t4``: the key prefix of a (planner, threats) condition."""
+    return f"{planner}-t{density}"
+
+
+def c_episode(base: dict[str, Any], cfg: ExperimentCConfig, planner: str, density: int,
+              physics: str) -> dict[str, Any]:  # fmt: skip
+    """The episode config of one condition (validated, JSON-ready)."""
+    from mjtestbed.kernel.config import parse_config
+
+    threat = cfg.threat.model_dump(mode="json")
+    threats = [{"id": f"t{j + 1}", "xy": "sampled", **threat} for j in range(density)]
+    data = deep_merge(
+        base,
+        {"backend": physics, "resupply": {"planner": planner, "threats": threats}},
+    )
+    return parse_config(data, source=f"experiment c condition {condition_name(planner, density)}")
+
+
+def c_tasks(cfg: ExperimentCConfig, physics: str | None = None) -> list[Task]:
+    """Every episode task of Experiment C, density by density, planner by planner."""
+    base = base_episode_dict(cfg.episode)
+    if (base.get("resupply") or {}).get("model") != "rendezvous":
+        from mjtestbed.errors import ConfigError
+
+        raise ConfigError(
+            "experiment c: episode.resupply.model must be 'rendezvous' (tankers that drive), "
+            f"got {(base.get('resupply') or {}).get('model')!r}"
+        )
+    tasks: list[Task] = []
+    branch = 0
+    for density in cfg.threat_densities:
+        for planner in cfg.planners:
+            ep = c_episode(base, cfg, planner, density, physics or cfg.physics).model_dump(
+                mode="json"
+            )
+            name = condition_name(planner, density)
+            tasks += condition_tasks(name, ep, cfg.runs, cfg.seed, paired=cfg.paired, branch=branch)
+            for t in tasks[-cfg.runs :]:
+                t.params.update(planner=planner, threats=density)
+            branch += 1
+    return tasks
+
+
+def episode_figures(summary: dict[str, Any]) -> dict[str, Any]:
+    """One episode's Experiment C figures from its summary (its ``vehicles`` and waits)."""
+    units = [v for v in summary["vehicles"] if v["role"] != "tanker"]
+    tankers = [v for v in summary["vehicles"] if v["role"] == "tanker"]
+    return {
+        "units": len(units),
+        "units_completed": sum(v["outcome"] == "COMPLETED" for v in units),
+        "units_starved": sum(v["outcome"] == "STARVED" for v in units),
+        "units_interdicted": sum("interdicted" in (v["reason"] or "") for v in units),
+        "units_stuck": sum(
+            v["outcome"] == "IMMOBILIZED" and "interdicted" not in (v["reason"] or "")
+            for v in units
+        ),
+        "units_timeout": sum(v["outcome"] == "TIMEOUT" for v in units),
+        "tankers": len(tankers),
+        "tankers_lost": sum(v["outcome"] in LOST for v in tankers),
+        "fuel_delivered_pct": math.fsum(v["refill_total_pct"] for v in units),
+        "waits_s": list(summary.get("rendezvous_waits_s") or ()),
+        "denials": sum(v["service"]["denial"] for v in units),
+        "outcome": summary["outcome"],  # the mission's (the fleet's rule)
+        "ticks": summary["ticks"],
+    }
+
+
+def mean_ci(
+    values: Sequence[float],
+    confidence: float = 0.95,
+    bounds: tuple[float, float] = (-math.inf, math.inf),
+) -> dict[str, Any]:
+    """Mean of ``values`` with its Student-t interval, clipped to ``bounds`` (a share's
+    interval stays in [0, 1]); ``None`` bounds below two values."""
+    x = np.asarray(values, np.float64)
+    if x.size == 0:
+        return {"n": 0, "mean": None, "ci_low": None, "ci_high": None}
+    mean = float(x.mean())
+    if x.size < 2:
+        return {"n": 1, "mean": mean, "ci_low": None, "ci_high": None}
+    half = float(stats.t.ppf(0.5 + confidence / 2, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
+    lo, hi = max(mean - half, bounds[0]), min(mean + half, bounds[1])
+    return {"n": int(x.size), "mean": mean, "ci_low": lo, "ci_high": hi}
+
+
+def summarise_c(figures: Sequence[dict[str, Any]], errors: int) -> dict[str, Any]:
+    """A condition's figures over its runs (ERROR rows excluded, counted in ``errors``)."""
+    units = sum(f["units"] for f in figures)
+    tankers = sum(f["tankers"] for f in figures)
+    return {
+        "runs": len(figures),
+        "errors": errors,
+        "unit_completion": mean_ci(
+            [f["units_completed"] / f["units"] for f in figures], bounds=SHARE
+        ),
+        "units": units,
+        "units_completed": sum(f["units_completed"] for f in figures),
+        "starvations": sum(f["units_starved"] for f in figures),
+        "units_interdicted": sum(f["units_interdicted"] for f in figures),
+        "units_stuck": sum(f["units_stuck"] for f in figures),
+        "units_timeout": sum(f["units_timeout"] for f in figures),
+        "tankers": tankers,
+        "tankers_lost": sum(f["tankers_lost"] for f in figures),
+        "tanker_loss": mean_ci(
+            [f["tankers_lost"] / f["tankers"] for f in figures if f["tankers"]], bounds=SHARE
+        ),
+        "fuel_delivered_pct": mean_ci([f["fuel_delivered_pct"] for f in figures]),
+        "wait_s": mean_ci([w for f in figures for w in f["waits_s"]]),
+        "denials": sum(f["denials"] for f in figures),
+        "missions_completed": sum(f["outcome"] == "COMPLETED" for f in figures),
+    }
+
+
+def paired_difference(
+    a: dict[int, float], b: dict[int, float], confidence: float = 0.95
+) -> dict[str, Any]:
+    """Mean of ``b[i] - a[i]`` over the runs both have, with its Student-t interval."""
+    runs = sorted(set(a) & set(b))
+    out = mean_ci([b[i] - a[i] for i in runs], confidence, bounds=(-1.0, 1.0))
+    excludes = out["ci_low"] is not None and (out["ci_low"] > 0 or out["ci_high"] < 0)
+    return {**out, "excludes_zero": bool(excludes)}
+
+
+def run_c(
+    cfg: ExperimentCConfig,
+    *,
+    physics: str | None = None,
+    out_dir: Path | None = None,
+    resume: bool = False,
+    workers: int | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
+    progress: bool = True,
+    limit: int | None = None,
+    retry_errors: bool = False,
+) -> dict[str, Any]:
+    """Run Experiment C and return its results (the ``--json`` object).
+
+    Args:
+        cfg: the experiment config.
+        physics: override of ``cfg.physics`` (``mujoco`` or ``kinematic``).
+        out_dir, resume, workers, backend, ray_address, progress, limit, retry_errors: see
+            :func:`mjtestbed.experiments.runner.run_tasks`.
+    """
+    physics = physics or cfg.physics
+    if physics == "warp":
+        from mjtestbed.errors import ConfigError
+
+        raise ConfigError(
+            "experiment c runs fleets, which a MuJoCo Warp batch does not: use --physics "
+            "mujoco or kinematic"
+        )
+    tasks = c_tasks(cfg, physics)
+    results = run_supply_tasks(
+        tasks,
+        physics,
+        description="C: logistics stress",
+        out_dir=out_dir,
+        resume=resume,
+        workers=workers,
+        backend=backend,
+        ray_address=ray_address,
+        progress=progress,
+        limit=limit,
+        retry_errors=retry_errors,
+    )
+    figs: dict[str, dict[int, dict[str, Any]]] = {}
+    errors: dict[str, int] = {}
+    for t, r in zip(tasks, results, strict=True):
+        name = t.params["condition"]
+        figs.setdefault(name, {})
+        errors.setdefault(name, 0)
+        if r is None:
+            continue
+        if is_error(r):
+            errors[name] += 1
+            continue
+        figs[name][t.params["run"]] = episode_figures(r)
+    conditions = []
+    for density in cfg.threat_densities:
+        for planner in cfg.planners:
+            name = condition_name(planner, density)
+            row = summarise_c(list(figs[name].values()), errors[name])
+            conditions.append({"name": name, "planner": planner, "threats": density, **row})
+    comparisons = []
+    first = cfg.planners[0]
+    for density in cfg.threat_densities:
+        base = {
+            i: f["units_completed"] / f["units"]
+            for i, f in figs[condition_name(first, density)].items()
+        }
+        for planner in cfg.planners[1:]:
+            other = {
+                i: f["units_completed"] / f["units"]
+                for i, f in figs[condition_name(planner, density)].items()
+            }
+            comparisons.append(
+                {
+                    "threats": density,
+                    "planner": planner,
+                    "against": first,
+                    "unit_completion_difference": paired_difference(base, other),
+                }
+            )
+    out: dict[str, Any] = {
+        "experiment": "c",
+        "seed": cfg.seed,
+        "physics": physics,
+        "runs": cfg.runs,
+        "paired": cfg.paired,
+        "planners": list(cfg.planners),
+        "threat_densities": list(cfg.threat_densities),
+        "threat": cfg.threat.model_dump(mode="json"),
+        "conditions": conditions,
+        "comparisons": comparisons,
+        "errors": error_rows(tasks, results),
+        "episode_base": base_episode_dict(cfg.episode),
+    }
+    out["checks"] = checks_c(cfg, out)
+    out["_episodes"] = episode_rows_c(tasks, results)
+    return out
+
+
+def checks_c(cfg: ExperimentCConfig, res: dict[str, Any]) -> list[dict[str, Any]]:
+    """The issue's goal as a check: at the highest threat density, each later planner's unit
+    completion exceeds the first's by a paired 95 % interval that excludes 0."""
+    top = max(cfg.threat_densities)
+    checks = []
+    for comp in res["comparisons"]:
+        if comp["threats"] != top:
+            continue
+        d = comp["unit_completion_difference"]
+        passed = bool(d["excludes_zero"] and d["mean"] > 0)
+        detail = (
+            f"{d['n']} paired runs: {d['mean']:+.3f} [{d['ci_low']:+.3f}, {d['ci_high']:+.3f}]"
+            if d["ci_low"] is not None
+            else f"{d['n']} paired runs: too few for an interval"
+        )
+        check = {
+            "name": f"{comp['planner']}'s unit completion exceeds {comp['against']}'s at "
+            f"{top} threats (paired 95% CI of the difference above 0)",
+            "passed": passed,
+            "detail": detail,
+        }
+        checks.append(judged(check, d["n"]))
+    return checks
+
+
+def episode_rows_c(
+    tasks: Sequence[Task], results: Sequence[dict[str, Any] | None]
+) -> list[dict[str, Any]]:
+    """One flat row per episode (CSV); an ERROR row has outcome ``ERROR`` and no figures."""
+    rows = []
+    for t, r in zip(tasks, results, strict=True):
+        if r is None:
+            continue
+        row = {
+            "condition": t.params["condition"],
+            "planner": t.params["planner"],
+            "threats": t.params["threats"],
+            "run": t.params["run"],
+            "seed": t.seed,
+            "physics": t.params["episode"]["backend"],
+        }
+        if is_error(r):
+            rows.append({**row, "outcome": ERROR})
+            continue
+        f = episode_figures(r)
+        waits = f.pop("waits_s")
+        rows.append(
+            {
+                **row,
+                **f,
+                "rendezvous": len(waits),
+                "mean_wait_s": float(np.mean(waits)) if waits else None,
+            }
+        )
+    return rows

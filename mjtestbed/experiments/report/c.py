@@ -1,0 +1,142 @@
+"""Experiment C's report: the logistics planners' figures per threat density, with intervals."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from mjtestbed.experiments.report.common import (
+    checks_md,
+    errors_md,
+    figure,
+    md_table,
+    num,
+    write_csv,
+)
+
+__all__ = ["figures_c", "tables_c", "write_c"]
+
+
+def _ci(m: dict[str, Any], digits: int = 2, scale: float = 1.0) -> str:
+    """``0.62 [0.51, 0.73]`` of a :func:`~mjtestbed.experiments.c.mean_ci` (— when empty)."""
+    if m["mean"] is None:
+        return "—"
+    if m["ci_low"] is None:
+        return num(m["mean"] * scale, digits)
+    lo, hi = m["ci_low"] * scale, m["ci_high"] * scale
+    return f"{num(m['mean'] * scale, digits)} [{num(lo, digits)}, {num(hi, digits)}]"
+
+
+def tables_c(res: dict[str, Any]) -> str:
+    """Markdown tables of Experiment C: one row per condition, then the paired comparisons."""
+    out = [
+        f"## Experiment C: logistics stress ({res['runs']} runs a condition, {res['physics']} "
+        f"physics, {'paired' if res['paired'] else 'unpaired'})\n",
+        f"Threats: radius {res['threat']['radius_m']:g} m, {res['threat']['hazard_per_s']:g} "
+        "interdictions per second of exposure, drawn on the map. Unit completion is the mean "
+        "over runs of the share of manoeuvre units that arrive; brackets are 95 % intervals "
+        "(Student t over runs; the wait's over rendezvous).\n",
+    ]
+    rows = [
+        [
+            c["threats"],
+            c["planner"],
+            c["runs"],
+            _ci(c["unit_completion"], 1, 100.0) + " %",
+            c["starvations"],
+            c["units_interdicted"],
+            c["units_stuck"],
+            c["units_timeout"],
+            f"{c['tankers_lost']} / {c['tankers']}",
+            _ci(c["fuel_delivered_pct"], 0),
+            _ci(c["wait_s"], 1),
+            c["denials"],
+        ]
+        for c in res["conditions"]
+    ]
+    out.append(
+        md_table(
+            [
+                "threats",
+                "planner",
+                "runs",
+                "unit completion",
+                "starved",
+                "interdicted",
+                "stuck",
+                "timed out",
+                "tankers lost",
+                "fuel delivered (% of a tank, per run)",
+                "wait at rendezvous (s)",
+                "denials",
+            ],
+            rows,
+        )
+        + "\n"
+    )
+    if res["comparisons"]:
+        out.append("### Paired differences in unit completion\n")
+        out.append(
+            md_table(
+                ["threats", "planner", "minus", "difference", "interval excludes 0"],
+                [
+                    [
+                        c["threats"],
+                        c["planner"],
+                        c["against"],
+                        _ci(c["unit_completion_difference"], 1, 100.0) + " pp",
+                        "yes" if c["unit_completion_difference"]["excludes_zero"] else "no",
+                    ]
+                    for c in res["comparisons"]
+                ],
+            )
+            + "\n"
+        )
+    out.append(checks_md(res["checks"]))
+    out.append(errors_md(res["errors"]))
+    return "\n".join(out)
+
+
+def _bars(cis: list[dict[str, Any]]) -> tuple[list[float], list[float], list[float]]:
+    """Means (in %) and the error bars below and above them of a list of intervals."""
+    ys, below, above = [], [], []
+    for m in cis:
+        y = 100.0 * (m["mean"] or 0.0)
+        ys.append(y)
+        below.append(y - 100.0 * (m["ci_low"] if m["ci_low"] is not None else m["mean"] or 0.0))
+        above.append(100.0 * (m["ci_high"] if m["ci_high"] is not None else m["mean"] or 0.0) - y)
+    return ys, below, above
+
+
+def figures_c(res: dict[str, Any], out_dir: Path) -> list[str]:
+    """Unit completion and tankers lost against the threat density, one line per planner."""
+    fig, (ax1, ax2) = figure(9.0, 3.6, ncols=2)
+    for planner in res["planners"]:
+        rows = [c for c in res["conditions"] if c["planner"] == planner]
+        xs = [c["threats"] for c in rows]
+        for ax, key in ((ax1, "unit_completion"), (ax2, "tanker_loss")):
+            ys, below, above = _bars([c[key] for c in rows])
+            ax.errorbar(xs, ys, yerr=[below, above], marker="o", capsize=3, label=planner)
+    for ax, what in ((ax1, "unit completion (%)"), (ax2, "tankers lost (%)")):
+        ax.set(xlabel="threats on the map", ylabel=what, ylim=(0, 105))
+        ax.set_xticks(res["threat_densities"])
+    ax1.set_title("manoeuvre units that arrive")
+    ax2.set_title("tankers lost")
+    ax1.legend()
+    fig.savefig(out_dir / "fig_c_logistics.png")
+    return ["fig_c_logistics.png"]
+
+
+def write_c(res: dict[str, Any], out_dir: Path) -> list[str]:
+    """CSV, tables and figures of Experiment C; returns the files written."""
+    write_csv(out_dir / "episodes.csv", res["_episodes"])
+    flat = []
+    for c in res["conditions"]:
+        row = {k: v for k, v in c.items() if not isinstance(v, dict)}
+        for key in ("unit_completion", "tanker_loss", "fuel_delivered_pct", "wait_s"):
+            for part in ("mean", "ci_low", "ci_high"):
+                row[f"{key}_{part}"] = c[key][part]
+        flat.append(row)
+    write_csv(out_dir / "conditions.csv", flat)
+    (out_dir / "tables.md").write_text(tables_c(res))
+    return ["episodes.csv", "conditions.csv", "tables.md", *figures_c(res, out_dir)]
