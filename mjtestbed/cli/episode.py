@@ -9,6 +9,7 @@ from typing import Annotated, Any
 
 import typer
 
+from mjtestbed.cli import soil_options as soil_opt
 from mjtestbed.cli.options import (
     BBOX_CRS_HELP,
     BBOX_HELP,
@@ -120,8 +121,18 @@ def run(
     sut_spin_us: SutSpinOption = SUT_SPIN_US,
     sut_start_timeout: SutStartOption = 30.0,
     fail_on_fault: FailOnFaultOption = False,
+    soil_climate: str | None = soil_opt.CLIMATE,
+    soil_file: Path | None = soil_opt.FILE,
+    soil_lookup: Path | None = soil_opt.LOOKUP,
+    soil_texture: str | None = soil_opt.TEXTURE,
+    soil_table: Path | None = soil_opt.TABLE,
+    soil_rain: str | None = soil_opt.RAIN,
 ) -> None:
-    """Run one supply run: start on a corridor, reach key terrain, resupply on request."""
+    """Run one supply run: start on a corridor, reach key terrain, resupply on request.
+
+    With a --soil-* option the classes every layer sees are soil- and moisture-aware
+    (docs/soil.md); they replace the config's [terrain.soil].
+    """
     backend = physics_flag(physics, backend)
     if record is not None:
         prepare_output(record, flag="--record")
@@ -149,6 +160,11 @@ def run(
             raise ConfigError("--preset and --terrain-file both name the map: give one")
         updates.update({"terrain.preset": None, "terrain.procedural": None, "terrain.size": None})
         updates.update({f"terrain.{k}": v for k, v in ao.items()})
+    soil = soil_opt.soil_spec(
+        soil_climate, soil_file, soil_lookup, soil_texture, soil_table, soil_rain
+    )
+    if soil is not None or soil_climate == "paper":
+        updates["terrain.soil"] = None if soil is None else soil.model_dump(mode="json")
     if sut is not None:
         updates["sut"] = sut
     if backend is not None:

@@ -19,7 +19,7 @@ FILE = typer.Option(
     None,
     "--soil-file",
     help="GeoTIFF of soil classes in the DEM's CRS covering its extent (default: none: "
-    "procedural soil from --seed, unless --soil-texture).",
+    "procedural soil from the terrain's seed, unless --soil-texture).",
 )
 LOOKUP = typer.Option(
     None,
@@ -52,29 +52,24 @@ def wants_soil(climate, soil_file, lookup, texture, table, rain) -> bool:
     return any(v is not None for v in (climate, soil_file, lookup, texture, table, rain))
 
 
-def with_soil(
-    result, source: Path | None, seed: int, climate, soil_file, lookup, texture, table, rain
-):
-    """``result`` with soil-aware classes built from the options (or ``result`` unchanged)."""
+def soil_spec(climate, soil_file, lookup, texture, table, rain):
+    """The :class:`~mjtestbed.terrain.soil.spec.SoilSpec` the options ask for, or None.
+
+    Raises:
+        ConfigError: a contradictory set, or a malformed --soil-texture or --soil-rain.
+    """
     if not wants_soil(climate, soil_file, lookup, texture, table, rain):
-        return result
-    from mjtestbed.terrain.soil import analyze_soil, build_soil, soil_rng
+        return None
+    from pydantic import ValidationError
+
+    from mjtestbed.terrain.soil.spec import SoilSpec
 
     tex = None
     if texture is not None:
         tex = tuple(p.strip() for p in texture.split(","))
         if len(tex) != 3 or not all(tex):
             raise ConfigError(f"--soil-texture={texture!r} must be three paths SAND,SILT,CLAY")
-    layer = build_soil(
-        result.heightmap,
-        climate or "temperate",
-        soil_file=soil_file,
-        lookup=lookup,
-        texture=tex,
-        table=table,
-        rng=soil_rng(seed),
-        dem_name=source.name if source is not None else "the preset DEM",
-    )
+    rate = hours = 0.0
     if rain is not None:
         try:
             rate, hours = (float(v) for v in rain.split(","))
@@ -82,9 +77,32 @@ def with_soil(
             raise ConfigError(f"--soil-rain={rain!r} must be MM_PER_H,HOURS") from None
         if not (0.0 <= rate < float("inf") and 0.0 <= hours < float("inf")):
             raise ConfigError(f"--soil-rain={rain!r}: rate and hours must be finite and >= 0")
-        steps = max(1, round(hours))
-        layer = layer.after_weather([rate] * steps, hours / steps)
-    return analyze_soil(result, layer)
+    try:
+        return SoilSpec(
+            climate=climate or "temperate",
+            file=None if soil_file is None else str(soil_file),
+            lookup=None if lookup is None else str(lookup),
+            texture=tex,
+            table=None if table is None else str(table),
+            rain_mm_h=rate,
+            rain_h=hours,
+        )
+    except ValidationError as exc:
+        raise ConfigError(
+            "--soil-*: " + exc.errors()[0]["msg"].removeprefix("Value error, ")
+        ) from None
+
+
+def with_soil(
+    result, source: Path | None, seed: int, climate, soil_file, lookup, texture, table, rain
+):
+    """``result`` with soil-aware classes built from the options (or ``result`` unchanged)."""
+    spec = soil_spec(climate, soil_file, lookup, texture, table, rain)
+    if spec is None:
+        return result
+    from mjtestbed.terrain.soil.spec import dem_label, soil_analysis
+
+    return soil_analysis(result, spec, seed, dem_name=dem_label(source))
 
 
 def write_outputs(result, out_dir: Path) -> list[Path]:

@@ -24,6 +24,7 @@ from mjtestbed.terrain.ao import DEFAULT_MAX_MEMORY_MB
 from mjtestbed.terrain.geo import GeoConfig
 from mjtestbed.terrain.mobility import MobilityConfig
 from mjtestbed.terrain.presets import TerrainPreset
+from mjtestbed.terrain.soil.spec import SoilSpec
 
 DEFAULT_CONFIG_NAME = "supply_run.toml"
 """File name of the shipped default episode config in ``data_dir("experiments")``."""
@@ -103,6 +104,11 @@ class TerrainConfig(BaseModel):
         default_factory=MobilityConfig,
         description="Mobility classifier: footprint-aware (default, consistent with the "
         "physics) or the paper's point classifier.",
+    )
+    soil: SoilSpec | None = Field(
+        None,
+        description="A soil layer (docs/soil.md): the classes become soil- and moisture-aware "
+        "for the planners, samplers and outcome; None or climate 'paper': slope alone.",
     )
 
     @model_validator(mode="after")
@@ -429,7 +435,8 @@ class EpisodeConfig(BaseModel):
     def config_hash(self) -> str:
         """First 16 hex digits of the SHA-256 of the canonical JSON of this config.
 
-        ``sensing``, ``terrain.geo``, ``fleet`` and ``resupply`` are left out while they have
+        ``sensing``, ``terrain.geo``, ``terrain.soil``, ``fleet`` and ``resupply`` are left out
+        while they have
         their defaults,
         so configs written before those sections existed keep their hash.
         """
@@ -438,6 +445,8 @@ class EpisodeConfig(BaseModel):
             del data["sensing"]
         if self.terrain.geo == GeoConfig():
             del data["terrain"]["geo"]
+        if self.terrain.soil is None:
+            del data["terrain"]["soil"]
         if self.fleet == FleetConfig():
             del data["fleet"]
         if self.resupply == ResupplyConfig():

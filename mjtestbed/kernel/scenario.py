@@ -112,6 +112,12 @@ def build_scenario(config: EpisodeConfig, seed: int) -> Scenario:
     analysis = mobility_analysis(
         hm, config.terrain.slope_max_deg, config.terrain.key_percentile, config.terrain.mobility
     )
+    soil = config.terrain.soil
+    if soil is not None and soil.active:  # soil- and moisture-aware classes for every layer
+        from mjtestbed.terrain.soil.spec import dem_label, soil_analysis
+
+        soil_seed = terrain_seed if terrain_seed is not None else seed
+        analysis = soil_analysis(analysis, soil, soil_seed, dem_name=dem_label(config.terrain.file))
     sampler = TerrainSampler(hm, analysis, clearance_m=config.mission.clearance_m)
     try:
         start, goal = sampler.start_goal(
