@@ -131,7 +131,7 @@ def run(
     """Run one supply run: start on a corridor, reach key terrain, resupply on request.
 
     With a --soil-* option the classes every layer sees are soil- and moisture-aware
-    (docs/soil.md); they replace the config's [terrain.soil].
+    (docs/soil.md); they replace the config's terrain.soil section.
     """
     backend = physics_flag(physics, backend)
     if record is not None:
