@@ -32,7 +32,7 @@ format: install
 # file on one worker.
 PYTEST_WORKERS ?= 2
 pytest: install
-	$(BIN)/pytest -n $(PYTEST_WORKERS)
+	$(BIN)/pytest -n $(PYTEST_WORKERS) --durations=25
 
 # Debian packages the tests need, installed when missing (as root, with apt-get): ZeroMQ and
 # nlohmann/json for the C++ lockstep SUT client, tshark (Wireshark's DIS dissector judges our
