@@ -90,6 +90,14 @@ max_ticks = 300
 SMALL_B_EPISODES = 60
 
 
+def _ctrl_c_reaches_the_child() -> None:
+    """In the child, before exec: SIGINT handled by default and not blocked. A child inherits an
+    ignored SIGINT (a background shell's jobs) and a blocked one (the calling thread's mask);
+    in the full suite the run once finished with exit 0 after the Ctrl-C below."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def test_ctrl_c_keeps_finished_episodes_and_resume_finishes(tmp_path):
     out = tmp_path / "b"
     cfg = tmp_path / "b.toml"
@@ -106,8 +114,9 @@ def test_ctrl_c_keeps_finished_episodes_and_resume_finishes(tmp_path):
         "--no-progress",
     ]
     proc = subprocess.Popen(
-        [*EXE, *args], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
+        [*EXE, *args], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=_ctrl_c_reaches_the_child,
+    )  # fmt: skip
     store = out / "episodes.jsonl"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:
