@@ -439,7 +439,8 @@ class EnvironmentLogicKernel:
                 continue
             telemetry = {u.id: self.states[u.id] for u in live}
             try:
-                out.update(sut.observe_fleet(self.observation(entity_id=live[0].id), telemetry))
+                seen = self.observation(entity_id=[u.id for u in live])  # what its units see
+                out.update(sut.observe_fleet(seen, telemetry))
             except SutFault as fault:
                 self._sut_fault(fault, f"at tick {k}")  # its units stop; the tick runs, then ends
         return out
@@ -828,13 +829,16 @@ class EnvironmentLogicKernel:
         return u.sut.observe(self.observation(entity_id=u.id), self.states[u.id])
 
     def observation(
-        self, manifest: ScenarioManifest | None = None, *, entity_id: str | None = None
+        self,
+        manifest: ScenarioManifest | None = None,
+        *,
+        entity_id: str | list[str] | None = None,
     ) -> ScenarioManifest:
-        """What the built-in SUT of ``entity_id`` (default: the first vehicle) observes of
-        ``manifest`` (default: the latest one).
+        """What the built-in SUT of ``entity_id`` (default: the first vehicle; a list: the
+        units one SUT commands) observes of ``manifest`` (default: the latest one).
 
-        With ``[sensing] partial_observability`` on: the manifest without the entities the
-        lead's sensor does not see (line of sight over the terrain, range, the manifest's
+        With ``[sensing] partial_observability`` on: the manifest without the entities none of
+        the observers' sensors sees (line of sight over the terrain, range, the manifest's
         visibility; the goal marker is always kept); otherwise the manifest itself. An
         external SUT (UDP commands) receives the complete published manifest.
         """

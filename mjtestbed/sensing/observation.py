@@ -1,7 +1,8 @@
-"""A manifest as one observer's sensor sees it: partial observability for the kernel."""
+"""A manifest as its observers' sensors see it: partial observability for the kernel."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -17,45 +18,50 @@ __all__ = ["observed_manifest"]
 def observed_manifest(
     manifest: Any,
     hm: Heightmap,
-    observer_id: str,
+    observer_id: str | Sequence[str],
     params: SensorParams | None = None,
     *,
     always: tuple[str, ...] = ("GOAL", "WAYPOINT"),
 ) -> Any:
-    """The manifest as the observer's sensors see it: partial observability for the kernel.
+    """The manifest as the observers' sensors see it: partial observability for the kernel.
 
-    Keeps the observer itself, the entities whose kind is in ``always`` (mission knowledge such
-    as the goal marker), and every other entity :func:`visible_entities` says the observer sees
-    at the manifest's visibility. The result is validated again like any manifest.
+    Keeps the observers themselves, the entities whose kind is in ``always`` (mission knowledge
+    such as the goal marker), and every other entity :func:`visible_entities` says some
+    observer sees at the manifest's visibility: a SUT that commands several units shares what
+    each of them sees. The result is validated again like any manifest.
 
     Args:
         manifest: a :class:`~mjtestbed.icd.ScenarioManifest`.
         hm: the terrain.
-        observer_id: the observing entity's id (e.g. the SUT's ``"vehicle-0"``).
-        params: the observer's sensor; defaults to :class:`SensorParams`.
+        observer_id: the observing entity's id (e.g. the SUT's ``"vehicle-0"``), or several.
+        params: the observers' sensor; defaults to :class:`SensorParams`.
         always: entity kinds kept whatever the line of sight.
 
     Returns:
         A new manifest with the hidden entities removed (the input when all are seen).
 
     Raises:
-        ConfigError: no entity has ``observer_id``.
+        ConfigError: an observer id that no entity has.
     """
+    ids = [observer_id] if isinstance(observer_id, str) else list(observer_id)
     ents = manifest.entities
-    obs = next((e for e in ents if e.id == observer_id), None)
-    if obs is None:
-        raise ConfigError(f"observer_id={observer_id!r} is not an entity of the manifest")
-    others = [e for e in ents if e.id != observer_id and str(e.kind) not in always]
+    by_id: dict[str, Any] = {}
+    for e in ents:
+        by_id.setdefault(e.id, e)
+    missing = next((i for i in ids if i not in by_id), None)
+    if missing is not None or not ids:
+        raise ConfigError(f"observer_id={missing!r} is not an entity of the manifest")
+    watchers = set(ids)
+    others = [e for e in ents if e.id not in watchers and str(e.kind) not in always]
     if not others:
         return manifest
-    seen = visible_entities(
-        hm,
-        np.asarray(obs.position_m, np.float64),
-        np.asarray([e.position_m for e in others], np.float64),
-        params,
-        manifest.environment,
-    )
-    hidden = {e.id for e, v in zip(others, seen, strict=True) if not v}
+    targets = np.asarray([e.position_m for e in others], np.float64)
+    seen = np.zeros(len(others), bool)
+    for i in dict.fromkeys(ids):
+        seen |= visible_entities(
+            hm, np.asarray(by_id[i].position_m, np.float64), targets, params, manifest.environment
+        )
+    hidden = {e.id for e, v in zip(others, seen.tolist(), strict=True) if not v}
     if not hidden:
         return manifest
     return manifest.model_copy(update={"entities": [e for e in ents if e.id not in hidden]})

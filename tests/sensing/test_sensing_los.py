@@ -249,3 +249,14 @@ def test_observed_manifest_drops_what_the_observer_cannot_see():
     assert seen.tick == 3 and seen.validated
     with pytest.raises(ConfigError, match="observer_id"):
         sensing.observed_manifest(m, hm, "nobody")
+    # a SUT that commands two units sees what either sees: "near" sees "behind" over there
+    shared = sensing.observed_manifest(m, hm, ["vehicle-0", "near"])
+    assert [e.id for e in shared.entities] == ["vehicle-0", "near", "goal"]
+    m2 = m.model_copy(update={"entities": [*m.entities, ent("scout", 45, 30)]})
+    shared = sensing.observed_manifest(m2, hm, ["vehicle-0", "scout"])
+    assert [e.id for e in shared.entities] == ["vehicle-0", "near", "behind", "goal", "scout"]
+    assert [e.id for e in sensing.observed_manifest(m2, hm, "vehicle-0").entities] == [
+        "vehicle-0", "near", "goal"
+    ]  # fmt: skip
+    with pytest.raises(ConfigError, match="observer_id='nobody'"):
+        sensing.observed_manifest(m, hm, ["vehicle-0", "nobody"])
