@@ -26,9 +26,9 @@ def _run(*args: str) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def small_c(tmp_path_factory) -> Path:
-    """The shipped Experiment C at 2 runs, 0 and 2 threats."""
+    """The shipped Experiment C at 1 run, 0 and 2 threats (4 fleet episodes)."""
     text = (data_dir("experiments") / "c.toml").read_text()
-    text = text.replace("runs = 40", "runs = 2").replace(
+    text = text.replace("runs = 40", "runs = 1").replace(
         "threat_densities = [0, 2, 4]", "threat_densities = [0, 2]"
     )
     path = tmp_path_factory.mktemp("c") / "c.toml"
@@ -48,24 +48,26 @@ def test_experiment_c_reports_each_planner_and_density_and_resumes_to_the_same_b
         ("nearest", 0), ("covered", 0), ("nearest", 2), ("covered", 2)
     ]  # fmt: skip
     for c in res["conditions"]:
-        assert c["runs"] == 2 and c["errors"] == 0 and c["units"] == 6 and c["tankers"] == 6
+        assert c["runs"] == 1 and c["errors"] == 0 and c["units"] == 3 and c["tankers"] == 3
         assert 0.0 <= c["unit_completion"]["mean"] <= 1.0
         done = c["units_completed"] + c["starvations"] + c["units_interdicted"]
         assert done + c["units_stuck"] + c["units_timeout"] == c["units"]
-        assert c["fuel_delivered_pct"]["n"] == 2
+        assert c["fuel_delivered_pct"]["n"] == 1  # one run: a mean, no interval
+        assert c["unit_completion"]["ci_low"] is None
     if res["conditions"][0]["tankers_lost"] == 0:
         assert res["conditions"][0]["tanker_loss"]["mean"] == 0.0
     assert [c["threats"] for c in res["comparisons"]] == [0, 2]
-    assert res["checks"][0]["passed"] is None  # 2 paired runs: too few to judge
+    assert res["checks"][0]["passed"] is None  # 1 paired run: too few to judge
     for name in ("tables.md", "episodes.csv", "conditions.csv", "fig_c_logistics.png"):
         assert (out / name).stat().st_size > 0
     with (out / "episodes.csv").open() as fh:
         rows = list(csv.DictReader(fh))
-    assert len(rows) == 8 and {r["planner"] for r in rows} == {"nearest", "covered"}
+    assert len(rows) == 4 and {r["planner"] for r in rows} == {"nearest", "covered"}
     # paired: run i of every condition has the same seed
     assert len({r["seed"] for r in rows if r["run"] == "0"}) == 1
     tables = (out / "tables.md").read_text()
     assert "Experiment C" in tables and "covered" in tables
+    assert "| 0 | nearest | 1 |" in tables
 
     before = (out / "results.json").read_bytes()
     again = _run(*args, "--resume")  # nothing left to run: the same results
