@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from mjtestbed.errors import ConfigError
 from mjtestbed.experiments.batch import run_supply_tasks
 from mjtestbed.experiments.config import ExperimentCConfig, deep_merge
 from mjtestbed.experiments.episodes import base_episode_dict, condition_tasks
@@ -55,13 +56,12 @@ def c_episode(base: dict[str, Any], cfg: ExperimentCConfig, planner: str, densit
 
 def c_tasks(cfg: ExperimentCConfig, physics: str | None = None) -> list[Task]:
     """Every episode task of Experiment C, density by density, planner by planner."""
-    base = base_episode_dict(cfg.episode)
-    if (base.get("resupply") or {}).get("model") != "rendezvous":
-        from mjtestbed.errors import ConfigError
-
+    base = base_episode_dict(cfg.episode)  # validated: every section is there
+    model = base["resupply"]["model"]
+    if model != "rendezvous":
         raise ConfigError(
             "experiment c: episode.resupply.model must be 'rendezvous' (tankers that drive), "
-            f"got {(base.get('resupply') or {}).get('model')!r}"
+            f"got {model!r}"
         )
     tasks: list[Task] = []
     branch = 0
@@ -181,8 +181,6 @@ def run_c(
     """
     physics = physics or cfg.physics
     if physics == "warp":
-        from mjtestbed.errors import ConfigError
-
         raise ConfigError(
             "experiment c runs fleets, which a MuJoCo Warp batch does not: use --physics "
             "mujoco or kinematic"
@@ -201,18 +199,15 @@ def run_c(
         limit=limit,
         retry_errors=retry_errors,
     )
+    per_task = _figures_of(results)
     figs: dict[str, dict[int, dict[str, Any]]] = {}
     errors: dict[str, int] = {}
-    for t, r in zip(tasks, results, strict=True):
+    for t, r, f in zip(tasks, results, per_task, strict=True):
         name = t.params["condition"]
         figs.setdefault(name, {})
-        errors.setdefault(name, 0)
-        if r is None:
-            continue
-        if is_error(r):
-            errors[name] += 1
-            continue
-        figs[name][t.params["run"]] = episode_figures(r)
+        errors[name] = errors.get(name, 0) + (r is not None and is_error(r))
+        if f is not None:
+            figs[name][t.params["run"]] = f
     conditions = []
     for density in cfg.threat_densities:
         for planner in cfg.planners:
@@ -254,7 +249,7 @@ def run_c(
         "episode_base": base_episode_dict(cfg.episode),
     }
     out["checks"] = checks_c(cfg, out)
-    out["_episodes"] = episode_rows_c(tasks, results)
+    out["_episodes"] = _rows(tasks, results, per_task)
     return out
 
 
@@ -283,12 +278,25 @@ def checks_c(cfg: ExperimentCConfig, res: dict[str, Any]) -> list[dict[str, Any]
     return checks
 
 
+def _figures_of(results: Sequence[dict[str, Any] | None]) -> list[dict[str, Any] | None]:
+    """:func:`episode_figures` of each result (None for a task not run or an ERROR row)."""
+    return [None if r is None or is_error(r) else episode_figures(r) for r in results]
+
+
 def episode_rows_c(
     tasks: Sequence[Task], results: Sequence[dict[str, Any] | None]
 ) -> list[dict[str, Any]]:
     """One flat row per episode (CSV); an ERROR row has outcome ``ERROR`` and no figures."""
+    return _rows(tasks, results, _figures_of(results))
+
+
+def _rows(
+    tasks: Sequence[Task],
+    results: Sequence[dict[str, Any] | None],
+    figures: Sequence[dict[str, Any] | None],
+) -> list[dict[str, Any]]:
     rows = []
-    for t, r in zip(tasks, results, strict=True):
+    for t, r, f in zip(tasks, results, figures, strict=True):
         if r is None:
             continue
         row = {
@@ -299,15 +307,14 @@ def episode_rows_c(
             "seed": t.seed,
             "physics": t.params["episode"]["backend"],
         }
-        if is_error(r):
+        if f is None:  # an ERROR row
             rows.append({**row, "outcome": ERROR})
             continue
-        f = episode_figures(r)
-        waits = f.pop("waits_s")
+        waits = f["waits_s"]
         rows.append(
             {
                 **row,
-                **f,
+                **{k: v for k, v in f.items() if k != "waits_s"},
                 "rendezvous": len(waits),
                 "mean_wait_s": float(np.mean(waits)) if waits else None,
             }

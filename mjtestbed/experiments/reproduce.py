@@ -29,28 +29,26 @@ def sweep_tasks_of(results_dir: str | Path) -> list[Task]:
     Raises:
         ConfigError: the folder holds no manifest, or another experiment.
     """
-    path = Path(results_dir) / "manifest.json"
-    if not path.is_file():
-        raise ConfigError(f"{path} does not exist: not a results folder")
-    manifest = json.loads(path.read_text())
-    name = manifest.get("experiment")
-    if name not in _SWEEPS:
-        raise ConfigError(
-            f"{path}: experiment={name!r} has no episode rows; choose b, c or sensitivity"
-        )
+    return _sweep(results_dir)[1]
+
+
+def _sweep(results_dir: str | Path) -> tuple[str, list[Task]]:
+    """The experiment of ``results_dir`` (``b``, ``c`` or ``sensitivity``) and its tasks."""
+    manifest = _manifest(results_dir, *_SWEEPS)
+    name = manifest["experiment"]
     cfg = _SWEEPS[name].model_validate(manifest["config"])
     physics = manifest.get("run", {}).get("physics")
     if name == "b":
         from mjtestbed.experiments.b import b_tasks
 
-        return b_tasks(cfg, physics)
+        return name, b_tasks(cfg, physics)
     if name == "c":
         from mjtestbed.experiments.c import c_tasks
 
-        return c_tasks(cfg, physics)
+        return name, c_tasks(cfg, physics)
     from mjtestbed.experiments.sensitivity import sweep_tasks
 
-    return sweep_tasks(cfg, physics)
+    return name, sweep_tasks(cfg, physics)
 
 
 def rerun_rows(
@@ -66,7 +64,7 @@ def rerun_rows(
         overrides: dotted-key episode settings a folder ran with that its manifest does not
             hold (the defaults of its day, e.g. ``{"vehicle.kinematic_model": "linear"}``).
     """
-    tasks = sweep_tasks_of(results_dir)
+    name, tasks = _sweep(results_dir)
     chosen = [tasks[i] for i in indices]
     if overrides:
         from mjtestbed.kernel.config import parse_config
@@ -85,7 +83,7 @@ def rerun_rows(
             for t in chosen
         ]
     results: list[dict[str, Any] | None] = [supply_run(t.params, t.seed) for t in chosen]
-    if _manifest(results_dir, "b", "c", "sensitivity")["experiment"] == "c":
+    if name == "c":
         from mjtestbed.experiments.c import episode_rows_c
 
         return _csv_lines(episode_rows_c(chosen, results))

@@ -482,25 +482,23 @@ def exposure_grid(
 ) -> np.ndarray:
     """``(rows, cols)`` bool: the cells some threat sees (line of sight within its range)."""
     rows, cols = hm.shape
-    dx, dy = hm.cell_size_m
-    x0, y0 = hm.origin_m
     seen = np.zeros((rows, cols), bool)
     for (tx, ty), sensor in zip(threats_xy, sensors, strict=True):
         reach = sensor.max_range_m
-        c0, c1 = max(int((tx - reach - x0) / dx), 0), min(int((tx + reach - x0) / dx) + 2, cols)
-        rlo = rows - 1 - int((ty + reach - y0) / dy) - 1
-        rhi = rows - 1 - int((ty - reach - y0) / dy) + 2
-        r0, r1 = max(rlo, 0), min(rhi, rows)
+        top, left = hm.xy_to_rc(tx - reach, ty + reach)  # row 0 is north
+        bottom, right = hm.xy_to_rc(tx + reach, ty - reach)
+        r0, r1 = max(math.floor(top), 0), min(math.ceil(bottom) + 1, rows)
+        c0, c1 = max(math.floor(left), 0), min(math.ceil(right) + 1, cols)
         if r0 >= r1 or c0 >= c1:
             continue
-        rr, cc = np.mgrid[r0:r1, c0:c1]
-        xy = np.column_stack([x0 + cc.ravel() * dx, y0 + (rows - 1 - rr.ravel()) * dy])
-        near = np.hypot(xy[:, 0] - tx, xy[:, 1] - ty) <= reach
+        rr, cc = (a.ravel() for a in np.mgrid[r0:r1, c0:c1])
+        x, y = hm.rc_to_xy(rr, cc)
+        near = np.hypot(x - tx, y - ty) <= reach
         if not near.any():
             continue
-        vis = visible_entities(hm, np.asarray((tx, ty), np.float64), xy[near], sensor)
-        flat = np.flatnonzero(near)[vis]
-        seen[rr.ravel()[flat], cc.ravel()[flat]] = True
+        targets = np.column_stack([x[near], y[near]])
+        vis = visible_entities(hm, np.asarray((tx, ty), np.float64), targets, sensor)
+        seen[rr[near][vis], cc[near][vis]] = True
     return seen
 
 
@@ -518,17 +516,11 @@ def place_threat(t: Any, j: int, sc: Any) -> tuple[float, float]:
     rng = np.random.default_rng(
         np.random.SeedSequence(sc.streams.seed, spawn_key=(THREAT_PLACE_STREAM, j))
     )
-    classes = sc.analysis.classes
-    cells = np.argwhere(classes != TerrainClass.NO_GO)
+    cells = np.argwhere(sc.analysis.classes != TerrainClass.NO_GO)
     if not len(cells):
         raise ConfigError(f"resupply.threats[{j}] (id {t.id!r}): xy='sampled': no traversable cell")
-    hm = sc.heightmap
-    dx, dy = hm.cell_size_m
-    x0, y0 = hm.origin_m
-    rows = classes.shape[0]
     for _ in range(64):
-        r, c = cells[int(rng.integers(len(cells)))]
-        x, y = x0 + float(c) * dx, y0 + float(rows - 1 - r) * dy
+        x, y = (float(v) for v in sc.heightmap.rc_to_xy(*cells[int(rng.integers(len(cells)))]))
         if math.dist((x, y), sc.start_xy) >= t.radius_m:
             return x, y
     raise ConfigError(

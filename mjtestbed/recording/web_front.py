@@ -113,14 +113,13 @@ class WebFront:
         try:
             self._server = server((bind, port), _Forward)
         except OSError as exc:
-            code = EXIT_PORT_IN_USE if exc.errno == errno.EADDRINUSE else 70
-            why = "already in use" if exc.errno == errno.EADDRINUSE else exc.strerror
-            raise ResourceError(
-                f"the web viewer's port {bind}:{port} is {why} (give another, or 0 for a free one)"
-                if code == EXIT_PORT_IN_USE
-                else f"cannot serve the web viewer on {bind}:{port}: {why}",
-                code,
-            ) from exc
+            where = f"the web viewer's port {bind}:{port}"
+            if exc.errno == errno.EADDRINUSE:
+                raise ResourceError(
+                    f"{where} is already in use (give another, or 0 for a free one)",
+                    EXIT_PORT_IN_USE,
+                ) from exc
+            raise ResourceError(f"cannot serve {where}: {exc.strerror}", 70) from exc
         self._server.upstream = upstream
         self.port = int(self._server.server_address[1])
         self._thread = threading.Thread(

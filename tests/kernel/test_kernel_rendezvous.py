@@ -27,9 +27,11 @@ def _wall_map() -> np.ndarray:
     return z
 
 
-def _kernel(units, *, depot_xy, threats=(), max_ticks=900, scenario=None, stock_pct=500.0):
+def _kernel(units, *, depot_xy, threats=(), max_ticks=900, scenario=None, stock_pct=500.0,
+            overrides=None):  # fmt: skip
     cfg = load_config(None).override(
         {
+            **(overrides or {}),
             "backend": "kinematic",
             "mission.max_ticks": max_ticks,
             "fleet.units": units,
@@ -195,10 +197,9 @@ SCREEN_THREAT = {
 def _screened(planner: str, alpha: dict, max_ticks: int = 900):
     units = [alpha, {"id": "tanker", "role": "tanker", "home": "d", "cargo_pct": 200.0}]
     sc = designed(_screen_map(), (20.0, 50.0), (190.0, 50.0))
-    k = _kernel(units, depot_xy=(20.0, 50.0), threats=[SCREEN_THREAT], scenario=sc,
-                max_ticks=max_ticks)  # fmt: skip
-    cfg = k.config.override({"resupply.planner": planner, "greedy_request_pct": 40.0})
-    return k.__class__(cfg, 1, scenario=sc)
+    return _kernel(units, depot_xy=(20.0, 50.0), threats=[SCREEN_THREAT], scenario=sc,
+                   max_ticks=max_ticks,
+                   overrides={"resupply.planner": planner, "greedy_request_pct": 40.0})  # fmt: skip
 
 
 @pytest.mark.parametrize("planner", ["nearest", "covered"])
@@ -247,6 +248,9 @@ def test_covered_meets_a_unit_on_seen_ground_ahead_of_it_on_covered_ground():
 
 
 def test_sampled_threats_stand_on_traversable_ground_the_same_for_every_planner():
+    from mjtestbed.enums import TerrainClass
+    from mjtestbed.fleet.units import cell_of
+
     units = [{"id": "alpha"}, {"id": "tanker", "role": "tanker", "home": "d"}]
     threats = [{"id": f"t{j}", "xy": "sampled", "radius_m": 30.0, "hazard_per_s": 0.0}
                for j in range(3)]  # fmt: skip
@@ -262,9 +266,6 @@ def test_sampled_threats_stand_on_traversable_ground_the_same_for_every_planner(
         places.append(k.rendezvous.threat_xy)
         sc = k.scenario
         for xy in k.rendezvous.threat_xy:
-            from mjtestbed.enums import TerrainClass
-            from mjtestbed.fleet.units import cell_of
-
             assert sc.analysis.classes[cell_of(sc.heightmap, xy)] != TerrainClass.NO_GO
             assert math.dist(xy, sc.start_xy) >= 30.0
         k.close()

@@ -9,6 +9,7 @@ import sys
 
 import numpy as np
 import pytest
+from single_vehicle_cases import CASES, FIXTURE
 
 from mjtestbed.enums import TerrainClass
 from mjtestbed.errors import ConfigError
@@ -27,6 +28,10 @@ def test_no_soil_and_the_paper_climate_keep_every_result():
     for key in plain:
         if key != "config_hash":  # the paper climate is a setting written down
             assert paper[key] == plain[key], key
+    # the hash of a config without the section is the one pinned before the section existed
+    pinned = json.loads(FIXTURE.read_text())["kinematic_permissive"]["summary"]["config_hash"]
+    permissive = load_config(None).override(CASES["kinematic_permissive"][0])
+    assert permissive.config_hash() == pinned
     assert load_config(None).override(KIN).config_hash() == plain["config_hash"]
 
 

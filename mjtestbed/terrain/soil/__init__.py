@@ -19,6 +19,7 @@ from mjtestbed.terrain.soil.moisture import step_wetness, wetness_after
 from mjtestbed.terrain.soil.nrmm import NrmmFigures, NrmmVehicle, tracked_vehicle_figures
 from mjtestbed.terrain.soil.procedural import SOIL_SPAWN_KEY, procedural_soil, soil_rng
 from mjtestbed.terrain.soil.raster import (
+    broken_source_rule,
     load_lookup,
     soil_from_classes,
     soil_from_texture,
@@ -59,10 +60,9 @@ def build_soil(
     """
     if climate == PAPER:
         raise ConfigError("soil climate 'paper' means no soil layer; do not build one")
-    if soil_file is not None and texture is not None:
-        raise ConfigError("give one soil source: --soil-file or --soil-texture, not both")
-    if lookup is not None and soil_file is None:
-        raise ConfigError("--soil-lookup needs --soil-file (the class raster it maps)")
+    why = broken_source_rule(soil_file, lookup, texture)
+    if why is not None:
+        raise ConfigError(why)
     tab = table if isinstance(table, SoilTable) else load_soil_table(table)
     tab.climate(climate)
     if soil_file is not None:

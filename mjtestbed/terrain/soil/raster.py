@@ -21,6 +21,16 @@ from mjtestbed.terrain.soil.layer import SoilLayer, layer_from_codes
 from mjtestbed.terrain.soil.table import SoilTable, TextureRule
 
 
+def broken_source_rule(file: object, lookup: object, texture: object) -> str | None:
+    """The rule a combination of soil sources breaks (a class file and texture rasters at once,
+    a lookup without a class file), or None."""
+    if file is not None and texture is not None:
+        return "give one soil source: file or texture, not both"
+    if lookup is not None and file is None:
+        return "lookup needs file (the class raster it maps)"
+    return None
+
+
 def grid_transform(hm: Heightmap):
     """The DEM's pixel grid as a rasterio ``Affine`` in its CRS (pixel centres are the posts)."""
     from rasterio.transform import Affine

@@ -12,6 +12,7 @@ from pathlib import Path
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from mjtestbed.terrain.analysis import TerrainAnalysis
+from mjtestbed.terrain.soil.raster import broken_source_rule
 
 _FROZEN = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
@@ -43,10 +44,9 @@ class SoilSpec(BaseModel):
     def _sources(self) -> SoilSpec:
         if self.climate == "paper" and (self.file or self.lookup or self.texture or self.table):
             raise ValueError("climate='paper' means no soil layer: drop file, lookup, texture")
-        if self.file is not None and self.texture is not None:
-            raise ValueError("give one soil source: file or texture, not both")
-        if self.lookup is not None and self.file is None:
-            raise ValueError("lookup needs file (the class raster it maps)")
+        why = broken_source_rule(self.file, self.lookup, self.texture)
+        if why is not None:
+            raise ValueError(why)
         return self
 
     @property
