@@ -1,31 +1,29 @@
 """Resupply as physics (``resupply.model = "rendezvous"``): tankers, depots, transfers, threats.
 
-One :class:`Rendezvous` per kernel world. Each tick the kernel asks it for the tankers'
-commands and which units stand still for a transfer (stage 2), and after the burn (stage 5) it
-runs the services (stage 6):
+One :class:`Rendezvous` per kernel world. Each tick, at the commands (stage 2), the logistics
+planner reads the world's :class:`~mjtestbed.sut.logistics_protocol.LogisticsView` and answers
+with orders, which :meth:`Rendezvous.execute` carries out or refuses; then the kernel asks
+for the tankers' drives and which units stand still for a transfer. After the burn (stage 6)
+it hands over the requests of the tick and runs the services:
 
-- a **request** of a unit goes to the logistics planner (``nearest``: the nearest tanker that
-  is at home or on its way back, with cargo, straight-line distance), which plans the tanker's
-  route on the classes to where the unit stands and dispatches it at once; the unit holds
-  (RESUPPLYING) until it is served. No tanker free with cargo: a DENIAL, with the cooldown;
+- a **request** of a unit waits for the planner, which sees it at the next tick's commands
+  (the built-in ``nearest``: the nearest tanker free with cargo, dispatched at once on the
+  shortest route to where the unit stands; ``covered``: see
+  :mod:`mjtestbed.fleet.logistics_planners`; ``external``: a lockstep SUT). A dispatched
+  tanker's customer holds (RESUPPLYING) until it is served; a denied one gets a DENIAL, with
+  the cooldown;
 - a **transfer** runs while the tanker and its customer stand within ``radius_m`` of each other,
   both slower than 0.2 m/s, at ``transfer_pct_per_s``, until the customer's tank is at
-  ``logistics.refill_fuel_pct`` or the cargo is out. It is a SUCCESS when it began within
-  ``on_time_s`` of the request, else a LATENCY; the tanker then drives home;
+  ``logistics.refill_fuel_pct`` or the cargo is down to the dispatch's ``keep_pct``. It is a
+  SUCCESS when it began within ``on_time_s`` of the request, else a LATENCY; the tanker then
+  drives back to its depot;
 - a tanker runs on its cargo (what it burns is pumped from its cargo into its tank each
-  tick); at home (within ``radius_m`` of its depot, stopped, the depot open) it loads cargo
-  from the depot's stock;
-- the ``covered`` planner instead plans the tanker's route on costs that charge
-  ``exposure_weight`` extra per metre of ground a known threat sees, meets a unit that stands
-  on seen ground at the first covered point ahead of it toward its goal within
-  ``rv_search_m`` (the unit drives there and waits), and keeps ``reserve_pct`` of cargo for
-  the tanker's own drive (it is dispatched only with more, and stops pumping at it);
+  tick); at its depot (within ``radius_m``, stopped, the depot open) it loads from its stock;
 - a **threat** (``targets = "all"``; ``"supply"``: tankers only) that sees a vehicle (line of
-  sight within its radius, :mod:`mjtestbed.sensing`)
-  interdicts it with probability ``1 - exp(-hazard_per_s * dt)`` per tick of exposure, drawn
-  from the world's own threat stream; an interdicted vehicle stops for good (IMMOBILIZED, its
-  reason says by what), a tanker's cargo is lost, and a customer whose tanker was lost gets a
-  DENIAL.
+  sight within its radius, :mod:`mjtestbed.sensing`) interdicts it with probability
+  ``1 - exp(-hazard_per_s * dt)`` per tick of exposure, drawn from the world's own threat
+  stream; an interdicted vehicle stops for good (IMMOBILIZED, its reason says by what), a
+  tanker's cargo is lost, and a customer whose tanker was lost gets a DENIAL.
 
 Fuel moves only between tanks and stores (:mod:`mjtestbed.logistics.stores`), so the episode's
 :meth:`Rendezvous.balance` closes: start = end + burnt + lost.
@@ -34,18 +32,34 @@ Fuel moves only between tanks and stores (:mod:`mjtestbed.logistics.stores`), so
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections import Counter
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from mjtestbed.enums import EpisodeOutcome, OperationalStatus, ServiceOutcome
+from mjtestbed.enums import EpisodeOutcome, OperationalStatus, ServiceOutcome, TerrainClass
 from mjtestbed.errors import ConfigError
 from mjtestbed.fleet.resupply import ResupplyConfig
 from mjtestbed.fleet.units import Unit, cell_of, check_ground
 from mjtestbed.logistics.manager import LogisticsEvent, LogisticsManager
 from mjtestbed.logistics.stores import FuelStores, Store, fuel_balance
 from mjtestbed.sensing import SensorParams, visible_entities
+from mjtestbed.sut.logistics_protocol import (
+    Deny,
+    DepotView,
+    Dispatch,
+    Hold,
+    LogisticsStart,
+    LogisticsView,
+    Refusal,
+    RequestView,
+    Restock,
+    Route,
+    TankerView,
+    ThreatView,
+    parse_order,
+)
 from mjtestbed.sut.planning import PlanningError, PurePursuit, geometric_costs, plan_route
 
 DEPOT_STREAM = 18
@@ -61,21 +75,108 @@ CREEP_MPS = 1.0
 STOPPED_MPS = 0.2
 """A vehicle slower than this stands still for a transfer, m/s."""
 WALK_ARRIVE_M = 2.0
-"""A unit walked to its rendezvous point (``covered``) is there within this distance, m."""
-IDLE, OUTBOUND, TRANSFER, HOMEBOUND = "idle", "outbound", "transfer", "homebound"
+"""A unit walked to its rendezvous point is there within this distance, m."""
+IDLE, OUTBOUND, TRANSFER, HOMEBOUND, MOVING, HELD = (
+    "idle",
+    "outbound",
+    "transfer",
+    "homebound",
+    "moving",
+    "held",
+)
+DISPATCHABLE = (IDLE, HOMEBOUND, MOVING, HELD)
+"""The states in which a tanker without a customer may be dispatched."""
 
 
 @dataclass
 class Tanker:
-    """A tanker's job: its home, its state and the customer it serves."""
+    """A tanker's job: its depots, its state and the customer it serves."""
 
     unit: Unit
     home: str
+    base: str = ""  # the depot it loads at and returns to (home, or a restock's)
     state: str = IDLE
     customer: Unit | None = None
     route: PurePursuit | None = None
+    route_cost: str = "shortest"
+    meet: tuple[float, float] | None = None  # where it meets its customer
+    keep_pct: float = 0.0
     requested: int = 0
     started: int | None = None
+
+
+@dataclass
+class Request:
+    """A unit's request for fuel that waits for the planner."""
+
+    customer: Unit
+    tick: int
+    refused: list[str] = field(default_factory=list)  # tankers refused for it (no route)
+
+
+class RoutePlanner:
+    """Routes on a world's classes: ``shortest`` (cost per metre, with a clearance) or
+    ``covered`` (plus ``exposure_weight`` per metre of ground a known threat sees).
+
+    Plans are memoised for the tick (:meth:`new_tick`), so a planner that checks a route and
+    the dispatch that drives it plan once.
+    """
+
+    def __init__(self, scenario: Any, exposure_weight: float, exposed: Any) -> None:
+        hm = scenario.heightmap
+        self.heightmap = hm
+        self.classes = scenario.analysis.classes
+        self._fallback = geometric_costs(self.classes)
+        self._costs = {"shortest": geometric_costs(self.classes, hm.cell_size_m, clearance_m=1.5)}
+        self._weight = exposure_weight
+        self._exposed = exposed  # a callable giving the exposure grid (None: no threats)
+        self._memo: dict[tuple[Any, ...], np.ndarray | None] = {}
+
+    @property
+    def exposed(self) -> np.ndarray | None:
+        """The cells a known threat sees, or None without threats."""
+        return self._exposed()
+
+    def costs(self, kind: str) -> np.ndarray:
+        """The cost grid of ``kind``."""
+        if kind not in self._costs:
+            base, seen = self._costs["shortest"], self.exposed
+            self._costs[kind] = (
+                base if seen is None else np.where(seen, base * (1.0 + self._weight), base)
+            )
+        return self._costs[kind]
+
+    def new_tick(self) -> None:
+        """Forget the plans of the last tick (the vehicles moved)."""
+        self._memo.clear()
+
+    def plan(self, start: Any, goal: Any, kind: str = "shortest") -> np.ndarray | None:
+        """Waypoints from ``start`` to ``goal`` on the ``kind`` costs, or None (no route)."""
+        key = (float(start[0]), float(start[1]), float(goal[0]), float(goal[1]), kind)
+        if key not in self._memo:
+            try:
+                self._memo[key] = plan_route(
+                    self.heightmap,
+                    self.costs(kind),
+                    key[:2],
+                    key[2:4],
+                    fallback_costs=self._fallback,
+                )
+            except PlanningError:
+                self._memo[key] = None
+        return self._memo[key]
+
+    def passable(self, xy: Any) -> bool:
+        """Whether ``xy`` is on the map and its cell is not NO_GO."""
+        ex0, ey0, ex1, ey1 = self.heightmap.extent_m
+        x, y = float(xy[0]), float(xy[1])
+        if not (ex0 <= x <= ex1 and ey0 <= y <= ey1):
+            return False
+        return self.classes[cell_of(self.heightmap, (x, y))] != TerrainClass.NO_GO
+
+
+class OrderRefused(ValueError):
+    """An order breaks a rule (the message names the field and the rule)."""
 
 
 class Rendezvous:
@@ -112,6 +213,8 @@ class Rendezvous:
         time_of_day_h: float,
         spacing_m: float,
     ) -> None:
+        from mjtestbed.fleet.logistics_planners import make_logistics_planner
+
         self.config, self.scenario, self.logistics = config, scenario, logistics
         self.dt_s, self.refill_pct, self.cooldown_ticks = dt_s, refill_pct, cooldown_ticks
         self.max_speed, self.max_yaw = max_speed_mps, max_yaw_rate_rps
@@ -151,11 +254,8 @@ class Rendezvous:
                     rate_pct_per_s=config.transfer_pct_per_s,
                 )
             )
-            self.tankers.append(Tanker(u, u.home))
-        self._costs = geometric_costs(
-            scenario.analysis.classes, scenario.heightmap.cell_size_m, clearance_m=1.5
-        )
-        self._fallback = geometric_costs(scenario.analysis.classes)
+            self.tankers.append(Tanker(u, u.home, base=u.home))
+        self._by_id = {t.unit.id: t for t in self.tankers}
         self._rng = np.random.default_rng(
             np.random.SeedSequence(scenario.streams.seed, spawn_key=(THREAT_STREAM,))
         )
@@ -168,28 +268,256 @@ class Rendezvous:
             for t in config.threats
         ]
         self.threat_xy = [place_threat(t, j, scenario) for j, t in enumerate(config.threats)]
-        self.covered = config.planner == "covered"
-        self.exposed: np.ndarray | None = None  # cells a known threat sees (covered only)
-        if self.covered and config.threats:
-            self.exposed = exposure_grid(scenario.heightmap, self.threat_xy, self._sensors)
-            penalty = 1.0 + config.exposure_weight
-            self._costs = np.where(self.exposed, self._costs * penalty, self._costs)
-        # a customer's walk to its rendezvous point (covered): its route and end point
+        self._exposed: list[np.ndarray | None] = []
+        self.routes = RoutePlanner(scenario, config.exposure_weight, self._exposure)
+        self.planner = make_logistics_planner(config, self.routes)  # None: external
+        self.pending: list[Request] = []
+        self.refusals: list[Refusal] = []  # of the last orders (the next view shows them)
+        self.refusals_by_op: Counter[str] = Counter()
+        self.orders_given = 0
+        # a customer's walk to its rendezvous point: its route and end point
         self._rv: dict[str, tuple[PurePursuit, tuple[float, float]]] = {}
         self.waits_s: list[float] = []  # each served request: request to transfer start, s
         self._waiting: dict[str, Tanker | None] = {}  # customer id -> its tanker
         self.start_total_pct = self._tanks() + self.stores.total()
 
+    def _exposure(self) -> np.ndarray | None:
+        """The cells a known threat sees (computed once, when first asked), or None."""
+        if not self.config.threats:
+            return None
+        if not self._exposed:
+            self._exposed.append(
+                exposure_grid(self.scenario.heightmap, self.threat_xy, self._sensors)
+            )
+        return self._exposed[0]
+
+    @property
+    def exposed(self) -> np.ndarray | None:
+        """The cells a known threat sees, or None without threats."""
+        return self._exposure()
+
+    # -------------------------------------------------------------------- the planner (stage 2)
+    def start(self, states: Any) -> LogisticsStart:
+        """What an external planner is told at the episode start."""
+        c = self.config
+        return LogisticsStart(
+            radius_m=float(c.radius_m),
+            transfer_pct_per_s=float(c.transfer_pct_per_s),
+            on_time_s=float(c.on_time_s),
+            refill_pct=float(self.refill_pct),
+            exposure_weight=float(c.exposure_weight),
+            view=self.view(0, states),
+        )
+
+    def view(self, tick: int, states: Any) -> LogisticsView:
+        """What the planner is told at the commands of ``tick``."""
+        self.pending = [r for r in self.pending if r.customer.outcome is None]
+        requests = []
+        for r in self.pending:
+            u, st = r.customer, states[r.customer.id]
+            here = _xy(st.position_m)
+            requests.append(
+                RequestView(
+                    customer=u.id,
+                    tick=r.tick,
+                    position_xy=here,
+                    goal_xy=_xy(u.goal_xy) if u.goal_xy is not None else here,
+                    fuel_pct=float(self.logistics.fuel_pct(u.id)),
+                    refused_tankers=tuple(r.refused),
+                )
+            )
+        tankers = [
+            TankerView(
+                id=t.unit.id,
+                state=t.state,
+                customer=t.customer.id if t.customer is not None else None,
+                position_xy=_xy(states[t.unit.id].position_m),
+                cargo_pct=float(self.stores.amount(t.unit.id)),
+                fuel_pct=float(self.logistics.fuel_pct(t.unit.id)),
+                home=t.home,
+                base=t.base,
+                lost=t.unit.outcome is not None,
+                disabled=self.logistics.status(t.unit.id) is OperationalStatus.DISABLED,
+            )
+            for t in self.tankers
+        ]
+        depots = [
+            DepotView(
+                id=d,
+                xy=_xy(xy),
+                stock_pct=float(self.stores.amount(d)),
+                open=self._open(d, tick),
+            )
+            for d, xy in self.depot_xy.items()
+        ]
+        threats = [
+            ThreatView(
+                id=t.id,
+                xy=_xy(xy),
+                radius_m=float(t.radius_m),
+                hazard_per_s=float(t.hazard_per_s),
+                targets=t.targets,
+            )
+            for t, xy in zip(self.config.threats, self.threat_xy, strict=True)
+        ]
+        return LogisticsView(
+            requests=tuple(requests),
+            tankers=tuple(tankers),
+            depots=tuple(depots),
+            threats=tuple(threats),
+            refusals=tuple(self.refusals),
+        )
+
+    def plan(self, tick: int, states: Any, orders: Any = None) -> None:
+        """The planner's turn at the commands of ``tick``: the built-in planner's orders for
+        the view, or ``orders`` (an external planner's, as JSON objects), carried out."""
+        self.routes.new_tick()
+        if self.planner is not None:
+            orders = self.planner.orders(self.view(tick, states))
+        self.execute(orders or (), tick, states)
+
+    def execute(self, orders: Any, tick: int, states: Any) -> list[Refusal]:
+        """Carry out ``orders`` in turn (order models or JSON objects); the refusals."""
+        self.refusals = []
+        for i, raw in enumerate(orders):
+            self.orders_given += 1
+            order = raw if not isinstance(raw, dict) else parse_order(tick, i, raw)
+            if isinstance(order, Refusal):
+                self._refuse(order)
+                continue
+            try:
+                self._apply(order, tick, states)
+            except OrderRefused as why:
+                self._refuse(Refusal(tick=tick, index=i, op=order.op, reason=str(why)))
+        return self.refusals
+
+    def _refuse(self, refusal: Refusal) -> None:
+        self.refusals.append(refusal)
+        self.refusals_by_op[refusal.op or "?"] += 1
+
+    def _apply(self, order: Any, tick: int, states: Any) -> None:
+        if isinstance(order, Dispatch):
+            self._dispatch(order, tick, states)
+        elif isinstance(order, Deny):
+            req = self._request(order.customer)
+            self.pending.remove(req)
+            self.logistics.note_service(
+                req.customer.id,
+                tick,
+                ServiceOutcome.DENIAL,
+                order.reason,
+                cooldown_ticks=self.cooldown_ticks,
+            )
+        elif isinstance(order, Route):
+            t = self._tanker(order.tanker, moving=True)
+            if t.state == TRANSFER:
+                raise OrderRefused(f"tanker: {t.unit.id!r} is pumping to {t.customer.id!r}")  # type: ignore[union-attr]
+            points = [self._ground("waypoints", p) for p in order.waypoints]
+            here = _xy(states[t.unit.id].position_m)
+            if t.customer is not None:
+                t.route, t.state = self._pursuit([here, *points, t.meet]), OUTBOUND
+            else:
+                t.route, t.state = self._pursuit([here, *points]), MOVING
+        elif isinstance(order, Hold):
+            t = self._tanker(order.tanker, moving=True)
+            if t.state == TRANSFER:
+                raise OrderRefused(f"tanker: {t.unit.id!r} is pumping to {t.customer.id!r}")  # type: ignore[union-attr]
+            t.state = HELD
+        elif isinstance(order, Restock):
+            t = self._tanker(order.tanker, moving=True)
+            if t.customer is not None:
+                raise OrderRefused(
+                    f"tanker: {t.unit.id!r} serves {t.customer.id!r}; restock after the transfer"
+                )
+            depot = order.depot if order.depot is not None else t.home
+            if depot not in self.depot_xy:
+                raise OrderRefused(f"depot: {depot!r} is not one of {sorted(self.depot_xy)}")
+            if self.stores.amount(depot) <= 0.0:
+                raise OrderRefused(f"depot: {depot!r} is empty (stock 0 %)")
+            route = self._route(states[t.unit.id].position_m, self.depot_xy[depot], t.route_cost)
+            if route is None:
+                raise OrderRefused(f"depot: no route for tanker {t.unit.id!r} to {depot!r}")
+            t.base, t.route, t.state = depot, route, HOMEBOUND
+
+    def _dispatch(self, order: Dispatch, tick: int, states: Any) -> None:
+        t = self._tanker(order.tanker, moving=True)
+        if t.customer is not None:
+            raise OrderRefused(f"tanker: {t.unit.id!r} already serves {t.customer.id!r}")
+        req = self._request(order.customer)
+        cargo = self.stores.amount(t.unit.id)
+        if cargo <= order.keep_pct:
+            raise OrderRefused(
+                f"tanker: {t.unit.id!r} carries {cargo:.1f} % and keeps keep_pct="
+                f"{order.keep_pct:g} %: it has nothing to give"
+            )
+        u = req.customer
+        here = _xy(states[u.id].position_m)
+        meet = (
+            here
+            if order.rendezvous_xy is None
+            else self._ground("rendezvous_xy", order.rendezvous_xy)
+        )
+        start = _xy(states[t.unit.id].position_m)
+        if order.waypoints is not None:
+            points = [self._ground("waypoints", p) for p in order.waypoints]
+            route = self._pursuit([start, *points, meet])
+        else:
+            route = self._route(start, meet, order.route)
+            if route is None:
+                req.refused.append(t.unit.id)
+                raise OrderRefused(
+                    f"tanker: no {order.route} route for {t.unit.id!r} to {meet} on the classes"
+                )
+        walk = None
+        if order.rendezvous_xy is not None and math.dist(here, meet) > WALK_ARRIVE_M:
+            walk = self._route(here, meet, order.route, arrive_m=WALK_ARRIVE_M)
+            if walk is None:
+                raise OrderRefused(f"rendezvous_xy: no route for {u.id!r} from {here} to {meet}")
+        self.pending.remove(req)
+        t.state, t.customer, t.route, t.requested = OUTBOUND, u, route, req.tick
+        t.meet, t.keep_pct, t.route_cost = meet, float(order.keep_pct), order.route
+        self._waiting[u.id] = t
+        if walk is not None:
+            self._rv[u.id] = (walk, meet)
+        self.logistics.hold(u.id, tick, f"waiting on tanker {t.unit.id}")
+
+    def _tanker(self, tid: str, *, moving: bool) -> Tanker:
+        t = self._by_id.get(tid)
+        if t is None:
+            raise OrderRefused(f"tanker: {tid!r} is not one of the tankers {sorted(self._by_id)}")
+        if moving and t.unit.outcome is not None:
+            raise OrderRefused(f"tanker: {tid!r} is lost ({t.unit.reason})")
+        if moving and self.logistics.status(tid) is OperationalStatus.DISABLED:
+            raise OrderRefused(f"tanker: {tid!r} is DISABLED (its own tank ran dry)")
+        return t
+
+    def _request(self, customer: str) -> Request:
+        for r in self.pending:
+            if r.customer.id == customer:
+                return r
+        waiting = [r.customer.id for r in self.pending]
+        raise OrderRefused(f"customer: {customer!r} has no request waiting (waiting: {waiting})")
+
+    def _ground(self, name: str, xy: Any) -> tuple[float, float]:
+        if not self.routes.passable(xy):
+            raise OrderRefused(f"{name}: ({xy[0]:g}, {xy[1]:g}) is off the map or on NO_GO ground")
+        return float(xy[0]), float(xy[1])
+
+    def _pursuit(self, points: list[Any], arrive_m: float | None = None) -> PurePursuit:
+        arrive = self.config.radius_m if arrive_m is None else arrive_m
+        return PurePursuit(
+            np.asarray(points, np.float64), self.max_speed, self.max_yaw, goal_radius_m=arrive
+        )
+
     # -------------------------------------------------------------------- commands (stage 2)
     def holds(self, u: Unit) -> bool:
         """Whether the planner drives ``u`` this tick (:meth:`customer_command`) instead of its
-        SUT: a customer waits for its tanker (``covered`` first walks it to its rendezvous
-        point)."""
+        SUT: a customer waits for its tanker (first walking to its rendezvous point)."""
         return u.id in self._waiting
 
     def customer_command(self, u: Unit, states: Any) -> tuple[float, float]:
-        """The drive of a unit that waits for its tanker: to its rendezvous point (``covered``,
-        on seen ground), else a stop where it stands."""
+        """The drive of a unit that waits for its tanker: to its rendezvous point, else a stop
+        where it stands."""
         rv = self._rv.get(u.id)
         if rv is None:
             return (0.0, 0.0)
@@ -209,14 +537,17 @@ class Rendezvous:
             return (0.0, 0.0)
         st = states[u.id]
         x, y = st.position_m[0], st.position_m[1]
-        if t.state in (OUTBOUND, HOMEBOUND) and t.route is not None:
+        if t.state in (OUTBOUND, HOMEBOUND, MOVING) and t.route is not None:
             if t.state == OUTBOUND and self._near(st, states[t.customer.id]):  # type: ignore[union-attr]
                 t.state, t.started = TRANSFER, None
                 return (0.0, 0.0)
             if (
                 t.state == HOMEBOUND
-                and math.dist((x, y), self.depot_xy[t.home]) <= self.config.radius_m
+                and math.dist((x, y), self.depot_xy[t.base]) <= self.config.radius_m
             ):
+                t.state, t.route = IDLE, None
+                return (0.0, 0.0)
+            if t.state == MOVING and math.dist((x, y), t.route.route[-1]) <= self.config.radius_m:
                 t.state, t.route = IDLE, None
                 return (0.0, 0.0)
             fwd, yaw = t.route.command(x, y, st.yaw_rad)
@@ -231,40 +562,14 @@ class Rendezvous:
 
     # -------------------------------------------------------------------- services (stage 6)
     def request(self, u: Unit, tick: int, states: Any) -> LogisticsEvent | None:
-        """A unit asks for fuel: dispatch the nearest free tanker, or deny at once."""
+        """A unit asks for fuel: its request waits for the planner (at the next commands)."""
         why = self.logistics.rejection(u.id, tick)
+        if why is None and any(r.customer is u for r in self.pending):
+            why = "a request is already with the logistics planner"
         if why is not None:
             return self.logistics.reject(u.id, tick, why)
-        st = states[u.id]
-        here = (st.position_m[0], st.position_m[1])
-        reserve = self.config.reserve_pct if self.covered else 0.0
-        free = [
-            t
-            for t in self.tankers
-            if t.state in (IDLE, HOMEBOUND)
-            and t.unit.outcome is None
-            and self.stores.amount(t.unit.id) > reserve
-            and self.logistics.status(t.unit.id) is not OperationalStatus.DISABLED
-        ]
-        free.sort(key=lambda t: math.dist(here, states[t.unit.id].position_m[:2]))
-        meet, walk = self._meeting_point(here, u.goal_xy)
-        for t in free:
-            route = self._route(states[t.unit.id].position_m[:2], meet)
-            if route is None:
-                continue
-            t.state, t.customer, t.route, t.requested = OUTBOUND, u, route, tick
-            self._waiting[u.id] = t
-            if walk is not None:
-                self._rv[u.id] = (walk, meet)
-            self.logistics.hold(u.id, tick, f"waiting on tanker {t.unit.id}")
-            return None
-        return self.logistics.note_service(
-            u.id,
-            tick,
-            ServiceOutcome.DENIAL,
-            "no tanker free with cargo and a route to it",
-            cooldown_ticks=self.cooldown_ticks,
-        )
+        self.pending.append(Request(u, tick))
+        return None
 
     def step(self, tick: int, states: Any) -> None:
         """Transfers, depot loading and threats of this tick (after the burn); what happened
@@ -293,16 +598,16 @@ class Rendezvous:
         if t.started is None:
             t.started = tick
             self.waits_s.append((tick - t.requested) * self.dt_s)
-        reserve = self.config.reserve_pct if self.covered else 0.0
+        keep = t.keep_pct
         want = self.refill_pct - self.logistics.fuel_pct(c.id)
-        if reserve:
-            want = min(want, max(0.0, self.stores.amount(t.unit.id) - reserve))
+        if keep:
+            want = min(want, max(0.0, self.stores.amount(t.unit.id) - keep))
         taken = self.stores.draw(t.unit.id, want, self.dt_s, self.config.transfer_pct_per_s)
         put = self.logistics.add_fuel(c.id, taken, tick, f"from tanker {t.unit.id}")
         if put < taken:
             self.stores.put_back(t.unit.id, taken - put)
         full = self.logistics.fuel_pct(c.id) >= self.refill_pct - 1e-9
-        if not (full or self.stores.amount(t.unit.id) <= reserve):
+        if not (full or self.stores.amount(t.unit.id) <= keep):
             return []
         late = (t.started - t.requested) * self.dt_s > self.config.on_time_s
         outcome = ServiceOutcome.LATENCY if late else ServiceOutcome.SUCCESS
@@ -322,7 +627,7 @@ class Rendezvous:
         assert c is not None
         self._waiting.pop(c.id, None)
         self._rv.pop(c.id, None)
-        t.customer = None
+        t.customer, t.meet, t.keep_pct = None, None, 0.0
         entries = []
         if self.logistics.status(c.id) is not OperationalStatus.DISABLED:
             self.logistics.release(c.id, tick, f"{why}")
@@ -337,7 +642,8 @@ class Rendezvous:
         )
         t.state, t.route = IDLE, None
         if t.unit.outcome is None:
-            t.route = self._route(states[t.unit.id].position_m[:2], self.depot_xy[t.home])
+            here = states[t.unit.id].position_m
+            t.route = self._route(here, self.depot_xy[t.base], t.route_cost)
             if t.route is not None:
                 t.state = HOMEBOUND
         return entries
@@ -356,14 +662,14 @@ class Rendezvous:
 
     def _load(self, t: Tanker, tick: int, states: Any) -> None:
         u = t.unit
-        if t.state != IDLE or u.outcome is not None or not self._open(t.home, tick):
+        if t.state != IDLE or u.outcome is not None or not self._open(t.base, tick):
             return
         st = states[u.id]
-        if math.dist(st.position_m[:2], self.depot_xy[t.home]) > self.config.radius_m:
+        if math.dist(st.position_m[:2], self.depot_xy[t.base]) > self.config.radius_m:
             return
         if st.speed_mps >= STOPPED_MPS:
             return
-        self.stores.move(t.home, u.id, self.stores.stores[u.id].room(), self.dt_s)
+        self.stores.move(t.base, u.id, self.stores.stores[u.id].room(), self.dt_s)
 
     def _threats(self, tick: int, states: Any) -> list[LogisticsEvent]:
         if not self.config.threats:
@@ -403,69 +709,28 @@ class Rendezvous:
         """Each depot's stock now, %."""
         return {d: self.stores.amount(d) for d in self.depot_xy}
 
+    def order_counts(self) -> dict[str, Any]:
+        """The planner's orders of the episode and its refusals (by op)."""
+        return {
+            "orders": self.orders_given,
+            "refused": sum(self.refusals_by_op.values()),
+            "refused_by_op": dict(sorted(self.refusals_by_op.items())),
+        }
+
     # -------------------------------------------------------------------- helpers
     def _tanks(self) -> float:
         return math.fsum(self.logistics.fuel_pct(u.id) for u in self.units)
 
-    def _meeting_point(
-        self, here: tuple[float, float], goal: tuple[float, float] | None
-    ) -> tuple[tuple[float, float], PurePursuit | None]:
-        """Where a tanker meets a unit at ``here``, and the unit's route there (None: it waits
-        where it stands). ``covered`` meets a unit that stands on seen ground at the first
-        reachable point ahead of it toward its ``goal``, within ``rv_search_m`` (the way it
-        goes anyway), that no threat sees within half the transfer range; when there is none
-        it meets it where it is."""
-        if self.exposed is None or goal is None:
-            return here, None
-        hm = self.scenario.heightmap
-        if not self.exposed[cell_of(hm, here)]:
-            return here, None
-        span = min(self.config.rv_search_m, math.dist(here, goal))
-        step = min(hm.cell_size_m)
-        for k in range(1, int(span / step) + 1):
-            f = k * step / math.dist(here, goal)
-            point = (here[0] + f * (goal[0] - here[0]), here[1] + f * (goal[1] - here[1]))
-            rc = cell_of(hm, point)
-            if not math.isfinite(self._costs[rc]) or self._seen_near(
-                rc, 0.5 * self.config.radius_m
-            ):
-                continue
-            walk = self._route(here, point, arrive_m=WALK_ARRIVE_M)
-            if walk is not None:
-                return point, walk
-        return here, None
-
-    def _seen_near(self, rc: tuple[int, int], margin_m: float) -> bool:
-        """Whether a threat sees any cell within ``margin_m`` of cell ``rc`` (covered only):
-        a tanker that stops to pump within its range of a point stands there."""
-        assert self.exposed is not None
-        dx, dy = self.scenario.heightmap.cell_size_m
-        kr, kc = int(margin_m / dy), int(margin_m / dx)
-        r, c = rc
-        rows, cols = self.exposed.shape
-        r0, c0 = max(r - kr, 0), max(c - kc, 0)
-        window = self.exposed[r0 : min(r + kr + 1, rows), c0 : min(c + kc + 1, cols)]
-        rr, cc = np.nonzero(window)
-        return bool(np.any(np.hypot((rr + r0 - r) * dy, (cc + c0 - c) * dx) <= margin_m))
-
     def _near(self, a: Any, b: Any) -> bool:
         return math.dist(a.position_m[:2], b.position_m[:2]) <= self.config.radius_m
 
-    def _route(self, start: Any, goal: Any, arrive_m: float | None = None) -> PurePursuit | None:
-        """A route from ``start`` to ``goal`` on the planner's costs, done within ``arrive_m``
+    def _route(
+        self, start: Any, goal: Any, kind: str, arrive_m: float | None = None
+    ) -> PurePursuit | None:
+        """A route from ``start`` to ``goal`` on the ``kind`` costs, done within ``arrive_m``
         (default: the transfer range), or None when there is none."""
-        try:
-            pts = plan_route(
-                self.scenario.heightmap,
-                self._costs,
-                (float(start[0]), float(start[1])),
-                (float(goal[0]), float(goal[1])),
-                fallback_costs=self._fallback,
-            )
-        except PlanningError:
-            return None
-        arrive = self.config.radius_m if arrive_m is None else arrive_m
-        return PurePursuit(pts, self.max_speed, self.max_yaw, goal_radius_m=arrive)
+        pts = self.routes.plan(start, goal, kind)
+        return None if pts is None else self._pursuit(pts, arrive_m)
 
     def _open(self, depot: str, tick: int) -> bool:
         """Whether ``depot`` is open at ``tick`` (local time from the environment's)."""
@@ -475,6 +740,10 @@ class Rendezvous:
         hour = (self.time_of_day_h + tick * self.dt_s / 3600.0) % 24.0
         a, b = span
         return a <= hour < b if a <= b else (hour >= a or hour < b)
+
+
+def _xy(p: Any) -> tuple[float, float]:
+    return float(p[0]), float(p[1])
 
 
 def exposure_grid(

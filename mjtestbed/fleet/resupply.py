@@ -79,12 +79,13 @@ class ResupplyConfig(BaseModel):
         description="bernoulli: the paper's trial at the request (eq. 6); rendezvous: tankers "
         "drive to the unit that asked.",
     )
-    planner: Literal["nearest", "covered"] = Field(
+    planner: Literal["nearest", "covered", "external"] = Field(
         "nearest",
-        description="Built-in logistics planner: nearest (the nearest tanker with cargo, at "
-        "once, on the shortest route, to where the unit stands); covered (routes that avoid "
-        "ground a known threat sees, a rendezvous point on covered ground ahead of the unit, "
-        "and a cargo reserve the tanker keeps for its own drive).",
+        description="Logistics planner: nearest (the nearest tanker with cargo, at once, on "
+        "the shortest route, to where the unit stands); covered (routes that avoid ground a "
+        "known threat sees, a rendezvous point on covered ground ahead of the unit, and a "
+        "cargo reserve the tanker keeps for its own drive); external (the lockstep SUT, "
+        "protocol 2: it gets the logistics view each tick and gives the orders).",
     )
     reserve_pct: float = Field(
         30.0,

@@ -112,6 +112,11 @@ class EpisodeSummary(BaseModel):
         description="resupply.model = rendezvous: each served request's wait, from the "
         "request to the start of its transfer, s, in the order the transfers began.",
     )
+    logistics_orders: dict[str, Any] | None = Field(
+        None,
+        description="resupply.model = rendezvous: the logistics planner's orders (orders), "
+        "the refused ones (refused) and those by op (refused_by_op).",
+    )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (enums as strings)."""
@@ -149,6 +154,7 @@ def summarise(kernel: EnvironmentLogicKernel) -> EpisodeSummary:
         fuel_balance=f["fuel_balance"],
         depots=f["depots"],
         rendezvous_waits_s=f["rendezvous_waits_s"],
+        logistics_orders=f["logistics_orders"],
     )
 
 

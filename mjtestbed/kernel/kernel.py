@@ -330,6 +330,15 @@ class EnvironmentLogicKernel:
                 self.logistics.add_entity(eid, fuel_pct=u.fuel_pct, profile=u.platform)
         self.physical_ids = self.entity_ids[: self.n_physical]
         self.rendezvous = self._new_rendezvous()
+        self._plans_logistics = self.rendezvous is not None and self.rendezvous.planner is None
+        if self._plans_logistics:  # the SUT is the logistics planner too (protocol 2)
+            if not hasattr(self.sut, "observe_logistics"):
+                raise ConfigError(
+                    "resupply.planner='external': the logistics planner is a lockstep SUT; run "
+                    "with --sut-cmd or --sut-endpoint (protocol 2), or choose nearest or covered"
+                )
+            self._shared_suts.add(id(self.sut))
+        self._orders: list[Any] = []  # the external planner's orders of this tick
         self._convoy = self._new_convoy()
         self._trails = self._new_trails()
         self._led = {u.id: i in self._trails for i, u in enumerate(self.units)}  # others follow it
@@ -426,8 +435,10 @@ class EnvironmentLogicKernel:
     def _fleet_commands(self, k: int) -> dict[str, Command]:
         """The commands of the units a multi-unit SUT commands: one observation for all."""
         out: dict[str, Command] = {}
+        self._orders = []
         for sut, units in self._groups:
-            if len(units) < 2 or self.outcome is not None:
+            plans = sut is self.sut and self._plans_logistics  # asked every tick, units or not
+            if (len(units) < 2 and not plans) or self.outcome is not None:
                 continue
             live = [
                 u
@@ -435,12 +446,17 @@ class EnvironmentLogicKernel:
                 if u.outcome is None
                 and self.logistics.status(u.id) is not OperationalStatus.DISABLED
             ]
-            if not live:
+            if not live and not plans:
                 continue
             telemetry = {u.id: self.states[u.id] for u in live}
             try:
-                seen = self.observation(entity_id=[u.id for u in live])  # what its units see
-                out.update(sut.observe_fleet(seen, telemetry))
+                seen = self.observation(entity_id=[u.id for u in live or units])  # what they see
+                if plans:
+                    view = self.rendezvous.view(k, self.states)  # type: ignore[union-attr]
+                    cmds, self._orders = sut.observe_logistics(seen, telemetry, view)  # type: ignore[attr-defined]
+                    out.update(cmds)
+                else:
+                    out.update(sut.observe_fleet(seen, telemetry))
             except SutFault as fault:
                 self._sut_fault(fault, f"at tick {k}")  # its units stop; the tick runs, then ends
         return out
@@ -608,20 +624,23 @@ class EnvironmentLogicKernel:
 
     def finish_reset(self, physical: list[VehicleState]) -> ScenarioManifest:
         """The rest of :meth:`reset` once the backend placed the vehicles (``physical``)."""
+        self.tick = 0
+        self.states = self._fleet(physical)
         try:
             prepare = getattr(self.sut, "prepare", None)
             if prepare is not None:
                 prepare()  # a remote SUT connects here and announces its name
                 self._bind_sut_name()
             for sut, units in self._groups:
-                if len(units) > 1:  # one SUT commands several units (lockstep protocol 2)
-                    sut.reset_fleet([self.mission_context(u) for u in units])
+                contexts = [self.mission_context(u) for u in units]
+                if sut is self.sut and self._plans_logistics:
+                    sut.reset_fleet(contexts, logistics=self.rendezvous.start(self.states))  # type: ignore[union-attr, attr-defined]
+                elif len(units) > 1:  # one SUT commands several units (lockstep protocol 2)
+                    sut.reset_fleet(contexts)
                 else:
-                    sut.reset(self.mission_context(units[0]))
+                    sut.reset(contexts[0])
         except SutFault as fault:
             self._sut_fault(fault, "before tick 1")
-        self.tick = 0
-        self.states = self._fleet(physical)
         self.triggers.step(0)
         self.manifest = self._build_manifest()
         return self.manifest
@@ -666,8 +685,11 @@ class EnvironmentLogicKernel:
         limit = self.constraints.table.speed_limit_factor * self.config.vehicle.max_speed_mps
         cmds: list[Command] = []
         drive: list[DriveCommand] = []
-        tankers = self.rendezvous.commands(self.states) if self.rendezvous is not None else {}
         fleet_cmds = self._fleet_commands(k) if self.config.fleet.active else {}
+        tankers = {}
+        if self.rendezvous is not None:  # the logistics planner's orders, then the tankers' drives
+            self.rendezvous.plan(k, self.states, self._orders)
+            tankers = self.rendezvous.commands(self.states)
         for u in self.units:
             if u.id in tankers:
                 cmd = Command(*tankers[u.id])
@@ -1067,6 +1089,9 @@ class EnvironmentLogicKernel:
             "depots": self.rendezvous.depot_stocks() if self.rendezvous is not None else None,
             "rendezvous_waits_s": (
                 tuple(self.rendezvous.waits_s) if self.rendezvous is not None else None
+            ),
+            "logistics_orders": (
+                self.rendezvous.order_counts() if self.rendezvous is not None else None
             ),
         }
 

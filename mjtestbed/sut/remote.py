@@ -34,6 +34,7 @@ from zmq.utils.monitor import recv_monitor_message
 from mjtestbed.errors import ConfigError, ResourceError
 from mjtestbed.runtime.procs import die_with_parent
 from mjtestbed.runtime.resources import EXIT_PORT_IN_USE
+from mjtestbed.sut.logistics_protocol import LogisticsStart, LogisticsView
 from mjtestbed.sut.protocol import STOP, Command, MissionContext, SutFault, command_from_wire
 from mjtestbed.sut.spin import AdaptiveSpin
 from mjtestbed.sut.wire import (
@@ -277,21 +278,29 @@ class RemoteSut:
         """
         self.reset_fleet([context])
 
-    def reset_fleet(self, contexts: list[MissionContext]) -> None:
+    def reset_fleet(
+        self, contexts: list[MissionContext], logistics: LogisticsStart | None = None
+    ) -> None:
         """Send the ``episode_start`` of the units this SUT commands (a ``fleet_episode_start``
-        under protocol 2; protocol 1 commands one unit) and wait for ``ready``.
+        under protocol 2; protocol 1 commands one unit) and wait for ``ready``. With
+        ``logistics``, the SUT is also the episode's logistics planner (protocol 2 only).
 
         Raises:
-            SutFault: a protocol-1 SUT given several units (``protocol``), or the SUT did not
-                answer in ``start_timeout_s``, or answered wrongly.
+            SutFault: a protocol-1 SUT given several units or the logistics (``protocol``), or
+                the SUT did not answer in ``start_timeout_s``, or answered wrongly.
         """
         self.prepare()
         fleet = self.protocol == PROTOCOL_FLEET
-        if not fleet and len(contexts) != 1:
+        if not fleet and (len(contexts) != 1 or logistics is not None):
+            what = (
+                f"{len(contexts)} units to command"
+                if len(contexts) != 1
+                else "the logistics to plan (resupply.planner = 'external')"
+            )
             raise self._fault(
                 "protocol",
-                f"this episode gives the SUT {len(contexts)} units to command; "
-                f"{PROTOCOL!r} commands one: say {PROTOCOL_FLEET!r} in the hello",
+                f"this episode gives the SUT {what}; {PROTOCOL!r} commands one unit: say "
+                f"{PROTOCOL_FLEET!r} in the hello",
             )
         self._episode += 1
         context = contexts[0]
@@ -335,7 +344,7 @@ class RemoteSut:
                 )
                 for c in contexts
             )
-            start: EpisodeStart = FleetEpisodeStart(**fields, units=units)
+            start: EpisodeStart = FleetEpisodeStart(**fields, units=units, logistics=logistics)
         else:
             start = EpisodeStart(**fields)
         frames = [encode(start), *terrain_frames(hm, context.slope_deg, context.classes)]
@@ -382,16 +391,29 @@ class RemoteSut:
             SutFault: as :meth:`observe`, and ``invalid`` when the reply does not command each
                 unit exactly once.
         """
+        return self.observe_logistics(manifest, telemetry, None)[0]
+
+    def observe_logistics(
+        self, manifest: Any, telemetry: dict[str, Any], view: LogisticsView | None
+    ) -> tuple[dict[str, Command], list[Any]]:
+        """:meth:`observe_fleet` with the logistics planner's ``view`` in the observation;
+        the commands and the orders of the reply (JSON objects, checked when carried out).
+
+        Raises:
+            SutFault: as :meth:`observe_fleet`.
+        """
         ctx = self._context
         if ctx is None:
-            return {eid: STOP for eid in telemetry}
+            return {eid: STOP for eid in telemetry}, []
         if self.protocol != PROTOCOL_FLEET:
             (eid, st), *rest = telemetry.items()
             if rest:
                 raise self._fault("protocol", f"{PROTOCOL!r} commands one unit")
-            return {eid: self.observe(manifest, st)}
+            return {eid: self.observe(manifest, st)}, []
         tick = int(manifest.tick) + 1
-        frame = encode_fleet_observation(self._episode, tick, tick * ctx.dt_s, manifest, telemetry)
+        frame = encode_fleet_observation(
+            self._episode, tick, tick * ctx.dt_s, manifest, telemetry, view
+        )
         reply = self._ask(frame, tick, "fleet_command")
         got = [c.entity_id for c in reply.commands]
         if sorted(got) != sorted(telemetry) or len(set(got)) != len(got):
@@ -399,9 +421,10 @@ class RemoteSut:
                 "invalid",
                 f"the fleet_command commands {got}; it must command each of {list(telemetry)} once",
             )
-        return {
+        commands = {
             c.entity_id: self._checked(c, tick, self._contexts[c.entity_id]) for c in reply.commands
         }
+        return commands, list(reply.orders)
 
     def _ask(self, frame: bytes, tick: int, answer: str) -> Any:
         """Send one observation frame and wait out the deadline for its ``answer`` frame.

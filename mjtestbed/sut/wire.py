@@ -30,6 +30,7 @@ from pydantic import (
 
 from mjtestbed.icd import IcdParseError, ScenarioManifest, SutCommand, format_validation_error
 from mjtestbed.icd import fast as icd_fast
+from mjtestbed.sut.logistics_protocol import LogisticsOrder, LogisticsStart, LogisticsView
 
 PROTOCOL = "mjtestbed-lockstep/1"
 PROTOCOL_FLEET = "mjtestbed-lockstep/2"
@@ -111,6 +112,12 @@ class FleetCommandReply(_Frame):
     commands: tuple[SutCommand, ...] = Field(
         description="One SutCommand per unit of the observation (any order; each names its "
         "entity_id and echoes tick, scenario_id and sim_time_s)."
+    )
+    orders: tuple[dict[str, Any], ...] = Field(
+        (),
+        description="The logistics planner's orders (resupply.planner = external): each one "
+        "LockstepLogisticsOrder; one that breaks a rule is refused (in the next "
+        "observation's logistics.refusals), not a fault.",
     )
 
 
@@ -202,6 +209,9 @@ class FleetEpisodeStart(EpisodeStart):
 
     type: Literal["fleet_episode_start"] = "fleet_episode_start"  # type: ignore[assignment]
     units: tuple[UnitStart, ...] = Field(min_length=1, description="The units, in fleet order.")
+    logistics: LogisticsStart | None = Field(
+        None, description="The logistics planner's start (resupply.planner = external)."
+    )
 
 
 class UnitTelemetry(_Frame):
@@ -220,6 +230,9 @@ class FleetObservation(_Frame):
     sim_time_s: StrictFloat = Field(ge=0, description="Simulated time of that tick, s.")
     manifest: ScenarioManifest = Field(description="The manifest of the previous tick.")
     units: tuple[UnitTelemetry, ...] = Field(description="Each commanded unit's telemetry.")
+    logistics: LogisticsView | None = Field(
+        None, description="What the logistics planner sees (resupply.planner = external)."
+    )
 
 
 class EpisodeEnd(_Frame):
@@ -258,14 +271,19 @@ LOCKSTEP_MESSAGES: tuple[type[BaseModel], ...] = (
     FleetCommandReply,
 )
 """Every lockstep frame type (one ``Lockstep<Name>.schema.json`` each in ``bridge/schemas``)."""
+LOCKSTEP_PARTS: dict[str, TypeAdapter[Any]] = {"LogisticsOrder": LogisticsOrder}
+"""Parts of frames with a schema of their own (``Lockstep<Name>.schema.json``): what an item
+of ``fleet_command.orders`` must be (checked one by one: a bad order is refused, not a fault)."""
 
 
 def lockstep_schemas() -> dict[str, dict[str, Any]]:
     """File name (``Lockstep<Name>.schema.json``) to JSON Schema of every lockstep frame."""
     out = {}
-    for cls in LOCKSTEP_MESSAGES:
-        name = f"Lockstep{cls.__name__}"
-        body = cls.model_json_schema(mode="validation")
+    parts = [(f"Lockstep{c.__name__}", c.model_json_schema(mode="validation"), c.__name__)
+             for c in LOCKSTEP_MESSAGES]  # fmt: skip
+    parts += [(f"Lockstep{n}", a.json_schema(mode="validation"), "Fleet")
+              for n, a in LOCKSTEP_PARTS.items()]  # fmt: skip
+    for name, body, kind in parts:
         for sub in body.get("$defs", {}).values():
             # An ICD message inside a frame (the command, the manifest) is on the wire too.
             required = sub.get("required", [])
@@ -274,7 +292,7 @@ def lockstep_schemas() -> dict[str, dict[str, Any]]:
         out[f"{name}.schema.json"] = {
             "$schema": "https://json-schema.org/draft/2020-12/schema",
             "$id": f"https://mjtestbed.invalid/bridge/schemas/{name}.schema.json",
-            "x-protocol": PROTOCOL_FLEET if cls.__name__.startswith("Fleet") else PROTOCOL,
+            "x-protocol": PROTOCOL_FLEET if kind.startswith("Fleet") else PROTOCOL,
             **body,
         }
     return out
@@ -371,9 +389,11 @@ def encode_fleet_observation(
     sim_time_s: float,
     manifest: ScenarioManifest,
     telemetry: dict[str, Any],
+    logistics: LogisticsView | None = None,
 ) -> bytes:
     """The ``fleet_observation`` frame (protocol 2): the manifest's cached wire JSON and each
-    unit's telemetry, in the order of ``telemetry`` (entity id to kernel ``VehicleState``)."""
+    unit's telemetry, in the order of ``telemetry`` (entity id to kernel ``VehicleState``),
+    and the logistics planner's view when it is the SUT."""
     units = b",".join(
         b'{"entity_id":%s,"telemetry":%s}' % (_json_str(eid), telemetry_json(st))
         for eid, st in telemetry.items()
@@ -385,7 +405,9 @@ def encode_fleet_observation(
             manifest.to_json_bytes(),
             b',"units":[',
             units,
-            b"]}",
+            b"]",
+            b"" if logistics is None else b',"logistics":' + encode(logistics),
+            b"}",
         )
     )
 

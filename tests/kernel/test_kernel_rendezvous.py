@@ -123,9 +123,12 @@ def _run_until_tanker_ends(k):
 def test_a_tanker_that_runs_dry_is_starved_and_its_customer_denied():
     units = [
         {"id": "alpha", "spawn": [120.0, 20.0], "goal": [190.0, 20.0], "fuel_pct": 5.0},
-        {"id": "tanker", "role": "tanker", "home": "d", "cargo_pct": 0.5, "fuel_pct": 2.0},
+        {"id": "tanker", "role": "tanker", "home": "d", "cargo_pct": 9.0, "fuel_pct": 2.0},
     ]
-    k = _run(_kernel(units, depot_xy=(20.0, 20.0), stock_pct=0.0))  # nothing to reload
+    # It tops its tank up from its cargo to 10 % at once (1 % of cargo left to give), is
+    # dispatched, and runs dry on the way; the depot has nothing to reload.
+    refill = {"logistics.refill_fuel_pct": 10.0}
+    k = _run(_kernel(units, depot_xy=(20.0, 20.0), stock_pct=0.0, overrides=refill))
     alpha, tanker = k.units
     assert tanker.outcome.value == "STARVED" and "fuel exhausted" in tanker.reason
     assert alpha.services["denial"] >= 1
@@ -232,6 +235,8 @@ def test_covered_meets_a_unit_on_seen_ground_ahead_of_it_on_covered_ground():
     alpha = {"id": "alpha", "spawn": [150.0, 60.0], "goal": [190.0, 60.0], "fuel_pct": 35.0}
     k = _screened("covered", alpha)
     k.reset()
+    k.step()  # it asks; the planner dispatches at the next tick's commands
+    assert [r.customer.id for r in k.rendezvous.pending] == ["alpha"]
     k.step()
     from mjtestbed.fleet.units import cell_of
 
@@ -270,3 +275,47 @@ def test_sampled_threats_stand_on_traversable_ground_the_same_for_every_planner(
             assert math.dist(xy, sc.start_xy) >= 30.0
         k.close()
     assert places[0] == places[1] and len(set(places[0])) == 3
+
+
+def test_orders_drive_tankers_and_a_rendezvous_on_no_go_ground_is_refused():
+    units = [
+        {"id": "alpha", "spawn": [120.0, 20.0], "goal": [190.0, 20.0]},
+        {"id": "tanker", "role": "tanker", "home": "d", "cargo_pct": 200.0},
+    ]
+    k = _kernel(units, depot_xy=(20.0, 20.0))
+    k.reset()
+    rv, alpha = k.rendezvous, k.units[0]
+    rv.planner = None  # an external planner: the orders below are all it gives
+    k.step()
+    rv.request(alpha, k.tick, k.states)
+    wall = np.argwhere(k.scenario.analysis.classes == 0)[0]  # a NO_GO cell of the wall's face
+    x, y = (float(v) for v in k.scenario.heightmap.rc_to_xy(*wall))
+    refused = rv.execute(
+        [
+            {
+                "op": "dispatch",
+                "tanker": "tanker",
+                "customer": "alpha",
+                "rendezvous_xy": [x, y],
+            },
+            {"op": "route", "tanker": "tanker", "waypoints": [[60.0, 20.0]]},
+        ],
+        k.tick,
+        k.states,
+    )
+    assert [(r.index, r.op) for r in refused] == [(0, "dispatch")]
+    assert f"rendezvous_xy: ({x:g}, {y:g}) is off the map or on NO_GO ground" in refused[0].reason
+    tanker = rv.tankers[0]
+    assert tanker.state == "moving"
+    while tanker.state == "moving":
+        k.step()
+    assert math.dist(k.states["tanker"].position_m[:2], (60.0, 20.0)) <= 12.5
+    rv.execute([{"op": "hold", "tanker": "tanker"}], k.tick, k.states)
+    k.step()
+    assert tanker.state == "held" and k.states["tanker"].speed_mps < 0.2
+    rv.execute([{"op": "dispatch", "tanker": "tanker", "customer": "alpha"}], k.tick, k.states)
+    assert tanker.state == "outbound" and not rv.pending and rv.holds(alpha)
+    while not alpha.services["success"] + alpha.services["latency"]:
+        k.step()
+    assert tanker.state in ("idle", "homebound")  # served, it drives back to its depot
+    k.close()

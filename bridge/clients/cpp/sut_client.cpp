@@ -4,12 +4,16 @@
 //
 //   sut_client tcp://127.0.0.1:5600
 //   sut_client --fleet tcp://127.0.0.1:5600   # protocol 2: every unit it is given, as `direct`
+//   sut_client --logistics tcp://127.0.0.1:5600  # protocol 2, and the logistics planner
+//                                                # (resupply.planner = "external") as `nearest`
 #include <zmq.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <iostream>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <string>
 #include <utility>
 #include <vector>
@@ -140,7 +144,46 @@ std::vector<std::pair<std::string, Direct>> unit_drivers(const json& start) {
   return out;
 }
 
-std::string fleet_command(std::vector<std::pair<std::string, Direct>>& drivers, const json& obs) {
+// The built-in `nearest` logistics planner: each waiting request, oldest first, gets the free
+// tanker with cargo nearest to the unit (squared distance, ties in fleet order), not one taken
+// this tick or refused for it before; with none, a denial.
+std::string nearest_orders(const json& view) {
+  static const std::set<std::string> free_states = {"idle", "homebound", "moving", "held"};
+  std::set<std::string> taken;
+  std::string out;
+  for (const auto& req : view["requests"]) {
+    const double rx = req["position_xy"][0], ry = req["position_xy"][1];
+    std::set<std::string> refused;
+    for (const auto& r : req["refused_tankers"]) refused.insert(r.get<std::string>());
+    std::vector<std::pair<double, std::string>> free;
+    for (const auto& t : view["tankers"]) {
+      const std::string id = t["id"];
+      if (!free_states.count(t["state"].get<std::string>()) || t["lost"].get<bool>() ||
+          t["disabled"].get<bool>() || !(t["cargo_pct"].get<double>() > 0.0) || taken.count(id) ||
+          refused.count(id))
+        continue;
+      const double dx = t["position_xy"][0].get<double>() - rx;
+      const double dy = t["position_xy"][1].get<double>() - ry;
+      free.emplace_back(dx * dx + dy * dy, id);
+    }
+    std::stable_sort(free.begin(), free.end(),
+                     [](const auto& a, const auto& b) { return a.first < b.first; });
+    if (!out.empty()) out += ",";
+    const std::string customer = req["customer"].dump();
+    if (!free.empty()) {
+      taken.insert(free[0].second);
+      out += "{\"op\":\"dispatch\",\"tanker\":" + json(free[0].second).dump() +
+             ",\"customer\":" + customer + "}";
+    } else {
+      out += "{\"op\":\"deny\",\"customer\":" + customer +
+             ",\"reason\":\"no tanker free with cargo and a route to it\"}";
+    }
+  }
+  return out;
+}
+
+std::string fleet_command(std::vector<std::pair<std::string, Direct>>& drivers, const json& obs,
+                          bool plans) {
   std::string cmds;
   for (const auto& unit : obs["units"]) {
     for (auto& [id, d] : drivers) {
@@ -150,8 +193,11 @@ std::string fleet_command(std::vector<std::pair<std::string, Direct>>& drivers, 
       }
     }
   }
+  std::string orders;
+  if (plans && obs.contains("logistics") && obs["logistics"].is_object())
+    orders = ",\"orders\":[" + nearest_orders(obs["logistics"]) + "]";
   return std::string("{\"type\":\"fleet_command\",\"episode\":") + obs["episode"].dump() +
-         ",\"commands\":[" + cmds + "]}";
+         ",\"commands\":[" + cmds + "]" + orders + "}";
 }
 
 bool send(void* sock, const std::string& text) {
@@ -180,9 +226,10 @@ bool recv_head(void* sock, std::string* head) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  bool fleet = argc == 3 && std::string(argv[1]) == "--fleet";
+  const std::string flag = argc == 3 ? argv[1] : "";
+  const bool fleet = flag == "--fleet" || flag == "--logistics";
   if (argc != 2 && !fleet) {
-    std::cerr << "usage: sut_client [--fleet] ENDPOINT\n";
+    std::cerr << "usage: sut_client [--fleet | --logistics] ENDPOINT\n";
     return 64;
   }
   const char* endpoint = argv[argc - 1];
@@ -213,7 +260,7 @@ int main(int argc, char** argv) {
     } else if (kind == "observation" && !driver.empty()) {
       send(sock, driver[0].command(msg));
     } else if (kind == "fleet_observation") {
-      send(sock, fleet_command(drivers, msg));
+      send(sock, fleet_command(drivers, msg, flag == "--logistics"));
     } else if (kind == "shutdown") {
       code = 0;
       break;

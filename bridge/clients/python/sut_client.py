@@ -11,6 +11,13 @@ so the episodes it drives give the same summaries as ``--sut direct``, byte for 
 With ``--fleet`` it speaks ``mjtestbed-lockstep/2``: one ``fleet_observation`` a tick holds
 every unit it commands, and one ``fleet_command`` answers for all (each unit driven as
 ``direct``, from its own start to its own goal).
+
+With ``--logistics`` (implies ``--fleet``) it is also the episode's logistics planner
+(``resupply.planner = "external"``): it reads each observation's ``logistics`` view and
+answers with the orders of the built-in ``nearest``, so the episodes give the same summaries
+as ``resupply.planner = "nearest"``, byte for byte.
+
+    python sut_client.py --logistics tcp://127.0.0.1:5600
 """
 
 import json
@@ -100,7 +107,36 @@ def unit_drivers(start):
     return drivers
 
 
-def main(endpoint, fleet=False):
+FREE_STATES = ("idle", "homebound", "moving", "held")
+NO_TANKER = "no tanker free with cargo and a route to it"
+
+
+def d2(a, b):
+    dx, dy = a[0] - b[0], a[1] - b[1]
+    return dx * dx + dy * dy
+
+
+def nearest_orders(view):
+    """The built-in ``nearest``: each waiting request, oldest first, gets the free tanker with
+    cargo nearest to the unit (squared distance, ties in fleet order), not one already taken
+    this tick or refused for it before; with none, a denial."""
+    orders, taken = [], set()
+    for req in view["requests"]:
+        rx, ry = req["position_xy"]
+        free = [t for t in view["tankers"]
+                if t["state"] in FREE_STATES and not t["lost"] and not t["disabled"]
+                and t["cargo_pct"] > 0.0 and t["id"] not in taken
+                and t["id"] not in req["refused_tankers"]]  # fmt: skip
+        free.sort(key=lambda t: d2(t["position_xy"], (rx, ry)))
+        if free:
+            taken.add(free[0]["id"])
+            orders.append({"op": "dispatch", "tanker": free[0]["id"], "customer": req["customer"]})
+        else:
+            orders.append({"op": "deny", "customer": req["customer"], "reason": NO_TANKER})
+    return orders
+
+
+def main(endpoint, fleet=False, logistics=False):
     ctx = zmq.Context()
     sock = ctx.socket(zmq.DEALER)
     sock.setsockopt(zmq.LINGER, 1000)
@@ -122,7 +158,10 @@ def main(endpoint, fleet=False):
             send({"type": "command", "episode": msg["episode"], "command": driver.command(msg)})
         elif kind == "fleet_observation":
             commands = [drivers[u["entity_id"]].command(msg, u["telemetry"]) for u in msg["units"]]
-            send({"type": "fleet_command", "episode": msg["episode"], "commands": commands})
+            reply = {"type": "fleet_command", "episode": msg["episode"], "commands": commands}
+            if logistics and msg.get("logistics") is not None:
+                reply["orders"] = nearest_orders(msg["logistics"])
+            send(reply)
         elif kind == "shutdown":
             return 0
         elif kind == "reject":
@@ -131,7 +170,9 @@ def main(endpoint, fleet=False):
 
 
 if __name__ == "__main__":
-    args = [a for a in sys.argv[1:] if a != "--fleet"]
-    if len(args) != 1:
-        sys.exit("usage: sut_client.py [--fleet] ENDPOINT")
-    sys.exit(main(args[0], fleet="--fleet" in sys.argv[1:]))
+    flags = {a for a in sys.argv[1:] if a.startswith("--")}
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    if len(args) != 1 or flags - {"--fleet", "--logistics"}:
+        sys.exit("usage: sut_client.py [--fleet | --logistics] ENDPOINT")
+    plans = "--logistics" in flags
+    sys.exit(main(args[0], fleet=plans or "--fleet" in flags, logistics=plans))
