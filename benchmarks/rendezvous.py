@@ -2,6 +2,12 @@
 
     python benchmarks/rendezvous.py --seeds 250     # >= 200 requests on the supply-run terrain
     python benchmarks/rendezvous.py --seeds 3       # a smoke run
+    python benchmarks/rendezvous.py --seeds 0 --real-time 600   # the 20-vehicle MuJoCo episode
+
+With ``--real-time TICKS`` it also runs a rendezvous episode of 12 manoeuvre units and 6
+tankers from 2 depots on MuJoCo (one process, one core) for TICKS ticks and prints its
+simulated seconds per CPU second (goal of issue 28: >= 1x real time), beside a one-vehicle
+MuJoCo run of the same terrain in the same process (the plain reference).
 
 Runs ``experiments/rendezvous_default.toml`` (kinematic) for seeds 0..N-1 and counts how the
 SUT's unit's requests ended (SUCCESS: the transfer began within ``on_time_s``; LATENCY: later;
@@ -16,6 +22,7 @@ import math
 import time
 from pathlib import Path
 
+from fleet import cpu_per_tick
 from machine import python_loop_s
 
 from mjtestbed.kernel import run_episode
@@ -35,12 +42,57 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
+def rendezvous_fleet(units: int, tankers: int, depots: int, backend: str):
+    """The default scenario with ``units`` manoeuvre units (sampled starts and goals) and
+    ``tankers`` tankers spread over ``depots`` sampled depots; the mission: all arrive."""
+    base = load_config(SCENARIO)
+    fleet = [{"id": "alpha"}] + [
+        {"id": f"unit-{i:02d}", "spawn": "sampled", "goal": "sampled"} for i in range(1, units)
+    ]
+    fleet += [
+        {"id": f"tanker-{i:02d}", "role": "tanker", "home": f"depot-{i % depots}",
+         "platform": "wheeled_diesel", "cargo_pct": 300.0}
+        for i in range(tankers)
+    ]  # fmt: skip
+    stock = [{"id": f"depot-{j}", "xy": "sampled", "stock_pct": 1000.0} for j in range(depots)]
+    return base.override(
+        {"backend": backend, "fleet.units": fleet, "fleet.mission": "all",
+         "resupply.depots": stock, "mission.max_ticks": 10**6}
+    )  # fmt: skip
+
+
+def real_time(ticks: int) -> None:
+    """Simulated seconds per CPU second of the 20-vehicle rendezvous episode on MuJoCo."""
+    one = load_config(SCENARIO).override({"backend": "mujoco", "fleet.units": [{"id": "alpha"}],
+                                          "resupply.model": "bernoulli"})  # fmt: skip
+    per_one = cpu_per_tick(one, ticks)
+    cfg = rendezvous_fleet(12, 6, 2, "mujoco")
+    per = cpu_per_tick(cfg, ticks)
+    print(
+        f"real time: 12 units + 6 tankers (2 depots) on MuJoCo, {1e3 * per:.1f} ms CPU per "
+        f"{1e3 * cfg.dt_s:.0f} ms tick: x{cfg.dt_s / per:.2f} real time (goal >= 1); one "
+        f"vehicle: {1e3 * per_one:.1f} ms (x{cfg.dt_s / per_one:.1f}); 18 vehicles cost "
+        f"{per / per_one:.1f}x one"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=250)
     ap.add_argument("--physics", default="kinematic")
+    ap.add_argument(
+        "--real-time",
+        type=int,
+        default=0,
+        metavar="TICKS",
+        help="also time the 20-vehicle MuJoCo rendezvous episode for TICKS ticks",
+    )
     a = ap.parse_args()
     print(f"machine: 10^7 Python additions in {python_loop_s():.2f} s")
+    if a.real_time:
+        real_time(a.real_time)
+    if not a.seeds:
+        return
     cfg = load_config(SCENARIO).override({"backend": a.physics})
     svc: collections.Counter[str] = collections.Counter()
     fates: collections.Counter[str] = collections.Counter()
