@@ -42,6 +42,7 @@ from mjtestbed.enums import EpisodeOutcome, OperationalStatus, ServiceOutcome, T
 from mjtestbed.errors import ConfigError
 from mjtestbed.fleet.resupply import ResupplyConfig
 from mjtestbed.fleet.units import Unit, cell_of, check_ground
+from mjtestbed.icd import EntityKind, EntityState
 from mjtestbed.logistics.manager import LogisticsEvent, LogisticsManager
 from mjtestbed.logistics.stores import FuelStores, Store, fuel_balance
 from mjtestbed.sensing import SensorParams, visible_entities
@@ -227,6 +228,7 @@ class Rendezvous:
         }
         for d in config.depots:
             self.stores.add(Store(d.id, "depot", d.stock_pct, rate_pct_per_s=d.pump_pct_per_s))
+        self._stock0 = {d.id: float(d.stock_pct) for d in config.depots}
         self._hours = {d.id: d.open_h for d in config.depots}
         self.tankers: list[Tanker] = []
         at_depot: dict[str, int] = {}
@@ -708,6 +710,33 @@ class Rendezvous:
     def depot_stocks(self) -> dict[str, float]:
         """Each depot's stock now, %."""
         return {d: self.stores.amount(d) for d in self.depot_xy}
+
+    def entities(self) -> tuple[EntityState, ...]:
+        """The manifest's entities of the supply: each depot (``SUPPLY_DEPOT``; its
+        ``fuel_pct`` is its stock as a share of its stock at the start) and each threat
+        (``THREAT``), standing on the terrain."""
+        hm = self.scenario.heightmap
+        out = []
+        for d, (x, y) in self.depot_xy.items():
+            full = self._stock0[d]
+            share = 100.0 * self.stores.amount(d) / full if full > 0.0 else 0.0
+            out.append(
+                EntityState(
+                    id=d,
+                    kind=EntityKind.SUPPLY_DEPOT,
+                    position_m=(x, y, float(hm.elevation_at(x, y))),
+                    fuel_pct=min(100.0, max(0.0, share)),
+                )
+            )
+        for t, (x, y) in zip(self.config.threats, self.threat_xy, strict=True):
+            out.append(
+                EntityState(
+                    id=t.id,
+                    kind=EntityKind.THREAT,
+                    position_m=(x, y, float(hm.elevation_at(x, y)) + t.height_m),
+                )
+            )
+        return tuple(out)
 
     def order_counts(self) -> dict[str, Any]:
         """The planner's orders of the episode and its refusals (by op)."""

@@ -1049,10 +1049,13 @@ class EnvironmentLogicKernel:
                 speed_limit_factor=float(snap.speed_limit_factor),
             ),
         }
+        extra = (self._goal_entity,)
+        if self.rendezvous is not None:  # the depots and threats
+            extra += self.rendezvous.entities()
         if self.fast_manifest if fast is None else fast:
-            manifest, self.manifest_bytes = fast_manifest(cols, (self._goal_entity,), **fields)
+            manifest, self.manifest_bytes = fast_manifest(cols, extra, **fields)
             return manifest
-        return pydantic_manifest(cols, (self._goal_entity,), **fields)
+        return pydantic_manifest(cols, extra, **fields)
 
     def close(self) -> None:
         """Release the backend."""

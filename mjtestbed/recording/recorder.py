@@ -98,6 +98,14 @@ CLASS_COLORS: dict[TerrainClass, tuple[int, int, int]] = {
 _CLASS_OFFSET = 1  # segmentation class ids: 0 is "no class" in rerun, so code + 1
 
 
+SUPPLY_MARKERS: dict[str, tuple[tuple[int, int, int], float]] = {
+    "SUPPLY_DEPOT": ((60, 150, 255), 2.5),
+    "THREAT": ((230, 40, 40), 2.0),
+}
+"""Colour and radius (m) of the markers of depots and threats (``world/supply_depot/<id>``,
+``world/threat/<id>``)."""
+
+
 def command_path(entity_id: str) -> str:
     """Where a vehicle's commands are logged: ``vehicle/command/<entity id>`` (the id escaped;
     under the recording's ``vehicle`` root, beside the first vehicle's scalars)."""
@@ -341,6 +349,7 @@ class EpisodeRecorder:
         self._last: dict[int, list[float]] = {}  # each vehicle's last logged position
         self._index: dict[str, int] = {}  # entity id -> vehicle index (the lead 0, then in order)
         self._boxed: set[int] = set()  # vehicles whose box is logged
+        self._marked: set[str] = set()  # depots and threats whose marker is logged
         # A name the viewer shows instead of "<unknown>" (deterministic: no start time is sent).
         self.rec.send_recording_name(f"{scene.scenario_id}, seed {scene.seed}")
         self._log_static(scene)
@@ -450,6 +459,25 @@ class EpisodeRecorder:
             )
         self._last[index] = pos
 
+    def _log_supply(self, entities: Sequence[Any]) -> None:
+        """The supply assets of a rendezvous episode: each depot (a marker, once, and its
+        stock share a tick, under ``supply/<id>/stock_pct``) and each threat (a marker)."""
+        for e in entities:
+            kind = getattr(e.kind, "value", e.kind)
+            if kind not in SUPPLY_MARKERS:
+                continue
+            part = rr.escape_entity_path_part(e.id)
+            if e.id not in self._marked:
+                self._marked.add(e.id)
+                color, radius = SUPPLY_MARKERS[kind]
+                self.rec.log(
+                    f"world/{kind.lower()}/{part}",
+                    rr.Points3D([list(e.position_m)], radii=radius, colors=[color], labels=[e.id]),
+                    static=True,
+                )
+            if kind == "SUPPLY_DEPOT":
+                self.rec.log(f"supply/{part}/stock_pct", rr.Scalars(float(e.fuel_pct)))
+
     def log_start(self, manifest_json: str, lead: PoseLike | None) -> None:
         """Log tick 0: the spawn manifest (JSON text) and the lead's pose (``lead`` may be None)."""
         self._set_time(0)
@@ -486,6 +514,7 @@ class EpisodeRecorder:
             commands = {lead_id: record.command}
         for eid, c in commands.items():
             rec.log(command_path(eid), rr.Scalars([float(c.forward_mps), float(c.yaw_rate_rps)]))
+        self._log_supply(record.manifest.entities)
         for ev in record.events:
             rec.log(
                 "log/events",

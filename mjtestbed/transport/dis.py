@@ -96,10 +96,15 @@ EVENT_ID_BASE = 2**52
 DEFAULT_ENTITY_TYPES: Mapping[str, DisEntityType] = {
     EntityKind.TRACKED_VEHICLE.value: DisEntityType(category=9),  # large tracked utility vehicle
     EntityKind.WHEELED_VEHICLE.value: DisEntityType(category=7),  # large wheeled utility vehicle
+    EntityKind.SUPPLY_DEPOT.value: DisEntityType(kind=5, category=0),  # cultural feature, land
 }
-"""SISO-REF-010 types by entity kind: platform (1), land (1), United States (225), category."""
+"""SISO-REF-010 types by entity kind: platform (1), land (1), United States (225), category; a
+supply depot (a resupply-as-physics episode's) is a land cultural feature (5), category other."""
 
-SENT_KINDS = frozenset({EntityKind.TRACKED_VEHICLE, EntityKind.WHEELED_VEHICLE})
+VEHICLE_KINDS = frozenset({EntityKind.TRACKED_VEHICLE, EntityKind.WHEELED_VEHICLE})
+"""Our vehicles: a detonation near one of them raises a threat."""
+SENT_KINDS = VEHICLE_KINDS | {EntityKind.SUPPLY_DEPOT}
+"""What we send Entity State PDUs of: the vehicles and the supply depots."""
 _MAX_DATAGRAM = 65_535
 _DRM_ROTATING = frozenset({3, 4, 7, 8})
 _DRM_ACCELERATING = frozenset({4, 5, 8, 9})
@@ -299,7 +304,7 @@ class EntityStateSender:
         return None
 
     def update(self, manifest: ScenarioManifest) -> int:
-        """Consider every vehicle of ``manifest``; send the PDUs due. Returns how many."""
+        """Consider every vehicle and depot of ``manifest``; send the PDUs due. Returns how many."""
         t = float(manifest.sim_time_s)
         due: list[tuple[EntityState, str, int]] = []
         for e in manifest.entities:
@@ -771,7 +776,7 @@ class DisBridge:
     def publish(self, manifest: ScenarioManifest) -> int:
         """After a tick: remember our vehicles, send the Entity State PDUs due. Returns PDUs."""
         self._vehicles = {
-            e.id: np.array(e.position_m) for e in manifest.entities if e.kind in SENT_KINDS
+            e.id: np.array(e.position_m) for e in manifest.entities if e.kind in VEHICLE_KINDS
         }
         self._last_time_s = float(manifest.sim_time_s)
         return self.sender.update(manifest) if self.sender is not None else 0

@@ -150,3 +150,18 @@ def test_each_vehicle_has_its_own_box_trail_and_colour_and_the_recording_a_name(
         assert set(_column(chunks[f"/world/trail/{i}"], "LineStrips3D:colors")[0]) <= packed
     assert len(packed) == 3  # three vehicles, three colours
     assert "/world/convoy" not in chunks and "/world/vehicle/0/trajectory" not in chunks
+
+
+def test_a_rendezvous_recording_shows_the_depots_stocks_and_the_threats(rerun_home, tmp_path):
+    from mjtestbed.kernel.config import load_config
+
+    root = Path(__file__).resolve().parents[2]
+    cfg = load_config(root / "experiments" / "rendezvous_default.toml")
+    path = tmp_path / "rv.rrd"
+    s = run_episode(cfg.override({"mission.max_ticks": 60}), 3, record=path)
+    chunks = _by_entity(path)
+    depot = _column(chunks["/world/supply_depot/depot-a"], "Points3D:labels")
+    assert depot[0] == ["depot-a"]
+    assert _column(chunks["/world/threat/t1"], "Points3D:positions")[0][0][:2] == [80.0, 80.0]
+    stock = [v[0] for v in _column(chunks["/supply/depot-a/stock_pct"], "Scalars:scalars")]
+    assert len(stock) == s.ticks and stock[-1] == pytest.approx(s.depots["depot-a"] / 10.0)

@@ -91,6 +91,9 @@ def test_a_tanker_drives_to_the_unit_that_asked_and_the_fuel_ledger_closes():
     assert fb["transferred_pct"] > 80.0  # a tank's worth into alpha, and the tanker's own burn
     assert abs(fb["residual_pct"]) < 1e-9
     assert fb["start_pct"] == pytest.approx(fb["end_pct"] + fb["burnt_pct"] + fb["lost_pct"])
+    depot = {e.id: e for e in k.manifest.entities}["d"]  # the depot is in the manifest
+    assert depot.kind.value == "SUPPLY_DEPOT" and depot.position_m[:2] == (20.0, 20.0)
+    assert depot.fuel_pct == pytest.approx(100.0 * k.rendezvous.stores.amount("d") / 500.0)
 
 
 @pytest.mark.parametrize(("exposed", "customer"), [(True, (120.0, 80.0)), (False, (120.0, 20.0))])
@@ -105,6 +108,8 @@ def test_a_threat_interdicts_a_tanker_it_sees_and_not_one_behind_the_ridge(expos
     # alpha stands in the threat's sight too on the north side: keep the test about the tanker
     k = _run(k) if not exposed else _run_until_tanker_ends(k)
     tanker = k.units[1]
+    seen = {e.id: e for e in k.manifest.entities}["t"]  # so is the threat, on its sensor mast
+    assert seen.kind.value == "THREAT" and seen.position_m[:2] == (60.0, 88.0)
     if exposed:
         assert tanker.outcome.value == "IMMOBILIZED" and "interdicted by threat t" in tanker.reason
         assert k.rendezvous.stores.lost_pct > 0.0  # its cargo burnt with it

@@ -199,3 +199,29 @@ def test_disabled_sets_the_mobility_kill_and_damage_bits_at_once():
     assert sender.deactivate(0.3) == 1
     assert sender.stats.by_reason["deactivate"] == 1
     assert sender._sent["vehicle-0"].appearance & APPEARANCE_DEACTIVATED == 0
+
+
+def test_a_supply_depot_is_sent_as_a_land_cultural_feature_and_a_threat_is_not():
+    import socket
+
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    rx.settimeout(5.0)
+    sender = EntityStateSender(DisSettings(), GeoReference.at(45.0, 7.0), [rx.getsockname()[1]])
+    try:
+        ents = [
+            vehicle("tanker-1", (10.0, 0.0, 0.0), kind="WHEELED_VEHICLE"),
+            vehicle("depot-a", (0.0, 0.0, 0.0), kind="SUPPLY_DEPOT"),
+            vehicle("t1", (50.0, 50.0, 3.0), kind="THREAT"),
+        ]
+        assert sender.update(manifest(0, ents)) == 2
+        got = {}
+        for _ in range(2):
+            pdu = rx.recv(2048)
+            rec = decode_pdu(pdu)
+            got[rec.marking] = rec.entity_type
+            assert createPdu(pdu).entityType.entityKind == rec.entity_type[0]  # opendis agrees
+        assert got == {"tanker-1": (1, 1, 225, 7, 0, 0, 0), "depot-a": (5, 1, 225, 0, 0, 0, 0)}
+    finally:
+        sender.close()
+        rx.close()
