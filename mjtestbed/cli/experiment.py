@@ -135,15 +135,10 @@ def _run(
     _check(backend, physics)
     check_retry(retry_errors, resume)
     if link is not None:
-        if name == "c":
-            raise ConfigError(
-                "experiment c compares the built-in logistics planners (nearest, covered); "
-                "its units drive the built-in SUT, so --sut-cmd/--sut-endpoint do not apply"
-            )
         if name == "a":
             raise ConfigError(
                 "experiment a drives no SUT (it judges spawn points, then probes them with a "
-                "fixed uphill drive); --sut-cmd/--sut-endpoint apply to experiment b and "
+                "fixed uphill drive); --sut-cmd/--sut-endpoint apply to experiments b, c and "
                 "sensitivity"
             )
         if link.cmd is None:  # one endpoint, one waiting SUT: one worker, in this process
@@ -174,7 +169,7 @@ def _run(
             elif name == "b":
                 res = b.run_b(cfg, physics=physics, sut_link=sut_link, **kwargs)
             elif name == "c":
-                res = c.run_c(cfg, physics=physics, **kwargs)
+                res = c.run_c(cfg, physics=physics, sut_link=sut_link, **kwargs)
             else:
                 res = sensitivity.run_sensitivity(cfg, physics=physics, sut_link=sut_link, **kwargs)
     finally:

@@ -54,8 +54,11 @@ def c_episode(base: dict[str, Any], cfg: ExperimentCConfig, planner: str, densit
     return parse_config(data, source=f"experiment c condition {condition_name(planner, density)}")
 
 
-def c_tasks(cfg: ExperimentCConfig, physics: str | None = None) -> list[Task]:
-    """Every episode task of Experiment C, density by density, planner by planner."""
+def c_tasks(
+    cfg: ExperimentCConfig, physics: str | None = None, sut_link: dict[str, Any] | None = None
+) -> list[Task]:
+    """Every episode task of Experiment C, density by density, planner by planner
+    (``sut_link``: an external SUT that drives the first unit and plans as ``external``)."""
     base = base_episode_dict(cfg.episode)  # validated: every section is there
     model = base["resupply"]["model"]
     if model != "rendezvous":
@@ -71,7 +74,9 @@ def c_tasks(cfg: ExperimentCConfig, physics: str | None = None) -> list[Task]:
                 mode="json"
             )
             name = condition_name(planner, density)
-            tasks += condition_tasks(name, ep, cfg.runs, cfg.seed, paired=cfg.paired, branch=branch)
+            tasks += condition_tasks(
+                name, ep, cfg.runs, cfg.seed, paired=cfg.paired, branch=branch, sut_link=sut_link
+            )
             for t in tasks[-cfg.runs :]:
                 t.params.update(planner=planner, threats=density)
             branch += 1
@@ -170,12 +175,15 @@ def run_c(
     progress: bool = True,
     limit: int | None = None,
     retry_errors: bool = False,
+    sut_link: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Run Experiment C and return its results (the ``--json`` object).
 
     Args:
         cfg: the experiment config.
         physics: override of ``cfg.physics`` (``mujoco`` or ``kinematic``).
+        sut_link: an external SUT (a :class:`~mjtestbed.sut.remote.SutLink` dict): it drives
+            the first unit in every condition, and plans the logistics in ``external``'s.
         out_dir, resume, workers, backend, ray_address, progress, limit, retry_errors: see
             :func:`mjtestbed.experiments.runner.run_tasks`.
     """
@@ -185,7 +193,12 @@ def run_c(
             "experiment c runs fleets, which a MuJoCo Warp batch does not: use --physics "
             "mujoco or kinematic"
         )
-    tasks = c_tasks(cfg, physics)
+    if "external" in cfg.planners and sut_link is None:
+        raise ConfigError(
+            "experiment c: planners includes 'external' (a lockstep SUT plans the logistics): "
+            "give --sut-cmd or --sut-endpoint"
+        )
+    tasks = c_tasks(cfg, physics, sut_link)
     results = run_supply_tasks(
         tasks,
         physics,

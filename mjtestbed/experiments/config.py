@@ -214,10 +214,11 @@ class ExperimentCConfig(BaseModel):
     paired: bool = Field(
         True, description="Run i of every condition shares its episode seed (common numbers)."
     )
-    planners: tuple[Literal["nearest", "covered"], ...] = Field(
+    planners: tuple[Literal["nearest", "covered", "external"], ...] = Field(
         ("nearest", "covered"),
         min_length=1,
-        description="Logistics planners compared (the first is the reference).",
+        description="Logistics planners compared (the first is the reference); external: the "
+        "lockstep SUT of --sut-cmd or --sut-endpoint plans (protocol 2).",
     )
     threat_densities: tuple[int, ...] = Field(
         (0, 2, 4), min_length=1, description="Threats on the map, one condition each."

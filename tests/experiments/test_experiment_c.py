@@ -78,14 +78,40 @@ def test_experiment_c_reports_each_planner_and_density_and_resumes_to_the_same_b
 @pytest.mark.parametrize(
     ("extra", "says"),
     [
-        (["--sut-cmd", "x {endpoint}"], "experiment c compares the built-in logistics planners"),
+        (["--set-planners"], "planners includes 'external' (a lockstep SUT plans the logistics)"),
         (["--physics", "warp"], "experiment c runs fleets, which a MuJoCo Warp batch does not"),
     ],
 )
 def test_what_experiment_c_cannot_do_is_one_line(small_c, tmp_path, extra, says):
+    if extra == ["--set-planners"]:  # an external planner, and no SUT to plan
+        small_c, extra = _with_planners(small_c, tmp_path, '["nearest", "external"]'), []
     r = _run("--config", str(small_c), "--out", str(tmp_path / "c"), *extra)
     assert r.returncode == 2, r.stderr
     assert says in r.stderr and "Traceback" not in r.stderr
+
+
+def _with_planners(config: Path, tmp_path: Path, planners: str, densities: str = "[0, 2]") -> Path:
+    text = config.read_text().replace('planners = ["nearest", "covered"]', f"planners = {planners}")
+    path = tmp_path / "c_planners.toml"
+    path.write_text(text.replace("threat_densities = [0, 2]", f"threat_densities = {densities}"))
+    return path
+
+
+def test_an_external_logistics_sut_runs_experiment_c_and_its_nearest_equals_the_builtin(
+    small_c, tmp_path
+):
+    client = Path(__file__).resolve().parents[2] / "bridge" / "clients" / "python" / "sut_client.py"
+    cfg = _with_planners(small_c, tmp_path, '["nearest", "external"]', "[4]")
+    out = tmp_path / "c"
+    r = _run("--config", str(cfg), "--out", str(out), "--workers", "1", "--no-progress",
+             "--sut-cmd", f"{sys.executable} {client} --logistics {{endpoint}}")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    with (out / "episodes.csv").open() as fh:
+        rows = {row["planner"]: row for row in csv.DictReader(fh)}
+    assert set(rows) == {"nearest", "external"}
+    differ = {k for k in rows["nearest"] if rows["nearest"][k] != rows["external"][k]}
+    assert differ <= {"planner", "condition", "task_id", "config_hash"}, differ
+    assert "external" in (out / "tables.md").read_text()
 
 
 def test_an_episode_without_tankers_that_drive_is_refused_by_name(tmp_path):
