@@ -28,6 +28,24 @@ changes what an episode returns for the same parameters and seed; records of an 
 are then refused by ``--resume`` (records written before versions were stored count as 1)."""
 
 
+MODEL_VERSIONS: dict[str, int] = {"rendezvous": 2}
+"""Results versions of the episodes of one resupply model, beside :data:`RESULTS_VERSION`: bump
+one in the commit that changes what those episodes alone return (2: requests wait for the
+logistics planner's turn at the next tick's commands). A record of such an episode stores its
+version (``model_versions``; none stored: version 1), and a record of another is refused."""
+
+
+def model_versions(params: dict[str, Any]) -> dict[str, int]:
+    """The :data:`MODEL_VERSIONS` entry that decides the episode of ``params`` ({} for none)."""
+    for key in ("episode", "config"):
+        episode = params.get(key)
+        if isinstance(episode, dict):
+            model = (episode.get("resupply") or {}).get("model")
+            if model in MODEL_VERSIONS:
+                return {model: MODEL_VERSIONS[model]}
+    return {}
+
+
 def _episode_model() -> type[BaseModel]:
     from mjtestbed.kernel.config import EpisodeConfig
 
@@ -106,10 +124,15 @@ def deciding_params(params: dict[str, Any]) -> dict[str, Any]:
 
 def fingerprint(params: dict[str, Any], seed: int) -> str:
     """SHA-256 (first 16 hex digits) of the deciding params, the seed and the results version."""
-    blob = json.dumps(
-        {"params": deciding_params(params), "seed": seed, "results_version": RESULTS_VERSION},
-        sort_keys=True,
-    )
+    what: dict[str, Any] = {
+        "params": deciding_params(params),
+        "seed": seed,
+        "results_version": RESULTS_VERSION,
+    }
+    versions = model_versions(params)
+    if versions:  # only where one applies: every other fingerprint stays what it was
+        what["model_versions"] = versions
+    blob = json.dumps(what, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -157,6 +180,10 @@ def resume_mismatch(record: dict[str, Any], params: dict[str, Any], seed: int) -
     version = record.get("results_version", 1)
     if version != RESULTS_VERSION:
         return f"results version {version} stored, this code computes {RESULTS_VERSION}"
+    for model, now in model_versions(params).items():
+        was = record.get("model_versions", {}).get(model, 1)
+        if was != now:
+            return f"{model} results version {was} stored, this code computes {now}"
     fp = record.get("fingerprint")
     if fp is not None and fp in (fingerprint(params, seed), legacy_fingerprint(params, seed)):
         return None

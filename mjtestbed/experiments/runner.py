@@ -42,7 +42,12 @@ from rich.progress import (
 )
 
 from mjtestbed.errors import ConfigError, ResourceError, WorkerError
-from mjtestbed.experiments.fingerprint import RESULTS_VERSION, fingerprint, resume_mismatch
+from mjtestbed.experiments.fingerprint import (
+    RESULTS_VERSION,
+    fingerprint,
+    model_versions,
+    resume_mismatch,
+)
 from mjtestbed.runtime.procs import Reaper, tie_to
 from mjtestbed.runtime.resources import check_writable_dir, resource_error
 
@@ -483,6 +488,9 @@ def run_tasks(
                 "result": result,
                 "wall_s": round(wall_s, 4),
             }
+            versions = model_versions(task.params)
+            if versions:
+                record["model_versions"] = versions
             if is_error(result):
                 record["status"] = ERROR
             store.append(record)

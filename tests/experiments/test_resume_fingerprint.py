@@ -168,3 +168,25 @@ def test_refusal_through_the_api_is_a_config_error(tmp_path):
     cfg = cfg.model_copy(update={"seed": 6})
     with pytest.raises(ConfigError, match=r"other params or seed \(seed: stored"):
         run_b(cfg, out_dir=out, resume=True, workers=1, progress=False)
+
+
+def test_a_rendezvous_record_of_an_older_model_version_is_refused_and_others_are_not():
+    from mjtestbed.experiments.fingerprint import MODEL_VERSIONS, fingerprint, model_versions
+
+    rec = _today()[0]
+    params, seed = rec["params"], rec["seed"]
+    assert model_versions(params) == {}  # a supply run of the paper's trial: as it was
+    from mjtestbed.kernel.config import load_config
+    from mjtestbed.paths import data_dir
+
+    episode = load_config(data_dir("experiments") / "rendezvous_default.toml")
+    rv = {**params, "episode": episode.model_dump(mode="json")}
+    now = MODEL_VERSIONS["rendezvous"]
+    assert model_versions(rv) == {"rendezvous": now}
+    old = {**rec, "params": rv, "fingerprint": None}  # written before the version was stored
+    assert resume_mismatch(old, rv, seed) == (
+        f"rendezvous results version 1 stored, this code computes {now}"
+    )
+    today = {**old, "model_versions": {"rendezvous": now}, "fingerprint": fingerprint(rv, seed)}
+    assert resume_mismatch(today, rv, seed) is None
+    assert fingerprint(rv, seed) != fingerprint({**rv, "episode": params["episode"]}, seed)
