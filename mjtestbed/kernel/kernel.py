@@ -339,6 +339,7 @@ class EnvironmentLogicKernel:
                 )
             self._shared_suts.add(id(self.sut))
         self._orders: list[Any] = []  # the external planner's orders of this tick
+        self._planned: list = []  # what the planner's orders logged this tick
         self._convoy = self._new_convoy()
         self._trails = self._new_trails()
         self._led = {u.id: i in self._trails for i, u in enumerate(self.units)}  # others follow it
@@ -687,8 +688,11 @@ class EnvironmentLogicKernel:
         drive: list[DriveCommand] = []
         fleet_cmds = self._fleet_commands(k) if self.config.fleet.active else {}
         tankers = {}
+        self._planned = []
         if self.rendezvous is not None:  # the logistics planner's orders, then the tankers' drives
+            mark = self.logistics.log_size
             self.rendezvous.plan(k, self.states, self._orders)
+            self._planned = self.logistics.entries_since(mark)
             tankers = self.rendezvous.commands(self.states)
         for u in self.units:
             if u.id in tankers:
@@ -748,7 +752,7 @@ class EnvironmentLogicKernel:
                 )
                 burn += leak
             expected.append(burn)
-        svc = list(self.logistics.tick_arrays(k, *self._motion(states)))
+        svc = [*self._planned, *self.logistics.tick_arrays(k, *self._motion(states))]
         # 6. services
         for u, cmd in zip(units, cmds, strict=True):
             if cmd.request_resupply:

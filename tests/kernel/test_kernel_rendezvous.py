@@ -324,3 +324,19 @@ def test_orders_drive_tankers_and_a_rendezvous_on_no_go_ground_is_refused():
         k.step()
     assert tanker.state in ("idle", "homebound")  # served, it drives back to its depot
     k.close()
+
+
+def test_a_denial_of_the_planner_counts_in_the_units_services_and_the_tick_record():
+    units = [
+        {"id": "alpha", "spawn": [120.0, 20.0], "goal": [190.0, 20.0], "fuel_pct": 5.0},
+        # its own tank takes its 0.5 % of cargo at once: nothing left to give
+        {"id": "tanker", "role": "tanker", "home": "d", "cargo_pct": 0.5, "fuel_pct": 50.0},
+    ]
+    k = _kernel(units, depot_xy=(20.0, 20.0), stock_pct=0.0, max_ticks=3)
+    k.reset()
+    k.step()  # alpha asks
+    rec = k.step()  # nearest denies: no tanker with cargo
+    denials = [e for e in rec.services if e.kind == "SERVICE" and e.entity_id == "alpha"]
+    assert [e.outcome.value for e in denials] == ["DENIAL"]
+    assert k.units[0].services["denial"] == 1 and k.summary_fields()["service"]["denial"] == 1
+    k.close()
