@@ -128,8 +128,12 @@ def test_dotted_keys_reach_list_items_without_touching_the_space():
     assert sp.overrides["events"][0]["tick"] == 300  # the space's own value is untouched
 
 
-@pytest.mark.parametrize("name", ["supply_run", "terrain_stress"])
+@pytest.mark.parametrize("name", ["supply_run", "terrain_stress", "soil_weather"])
 def test_shipped_spaces_are_valid(name):
     sp, path = load_space(name)
     check_space(sp, base_episode(sp, path))
+    if name == "soil_weather":  # the weather reaches the episode's soil layer
+        values = {"climate": "wet", "rain_rate": 12.0, "rain_hours": 6.0}
+        soil = episode_dict(base_episode(sp, path), sp.overrides_for(values))["terrain"]["soil"]
+        assert (soil["climate"], soil["rain_mm_h"], soil["rain_h"]) == ("wet", 12.0, 6.0)
     assert sp.requirements and all(p.unit is not None for p in sp.parameters)

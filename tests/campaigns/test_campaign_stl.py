@@ -140,7 +140,7 @@ def test_engines_agree_on_real_episode_signals():
     assert sig["fuel_pct"][-1] == pytest.approx(summary.final_fuel_pct)
     texts = [
         r.formula
-        for name in ("supply_run", "terrain_stress")
+        for name in ("supply_run", "terrain_stress", "soil_weather")
         for r in load_space(name)[0].requirements
     ]
     texts += ["eventually[0:150] (dist_to_goal_m <= 4) and always (slip <= 0.9 or speed_mps < 1)"]
