@@ -40,7 +40,7 @@ import numpy as np
 
 from mjtestbed.enums import EpisodeOutcome, OperationalStatus, ServiceOutcome, TerrainClass
 from mjtestbed.errors import ConfigError
-from mjtestbed.fleet.resupply import ResupplyConfig
+from mjtestbed.fleet.resupply import ResupplyConfig, ThreatConfig
 from mjtestbed.fleet.units import Unit, cell_of, check_ground
 from mjtestbed.icd import EntityKind, EntityState
 from mjtestbed.logistics.manager import LogisticsEvent, LogisticsManager
@@ -146,6 +146,11 @@ class RoutePlanner:
                 base if seen is None else np.where(seen, base * (1.0 + self._weight), base)
             )
         return self._costs[kind]
+
+    def forget(self, kind: str) -> None:
+        """Drop the ``kind`` cost grid (its inputs changed: a new threat) and the plans."""
+        self._costs.pop(kind, None)
+        self._memo.clear()
 
     def new_tick(self) -> None:
         """Forget the plans of the last tick (the vehicles moved)."""
@@ -261,16 +266,12 @@ class Rendezvous:
         self._rng = np.random.default_rng(
             np.random.SeedSequence(scenario.streams.seed, spawn_key=(THREAT_STREAM,))
         )
-        self._sensors = [
-            SensorParams(
-                sensor_height_m=t.height_m,
-                target_height_m=config.target_height_m,
-                max_range_m=t.radius_m,
-            )
-            for t in config.threats
-        ]
-        self.threat_xy = [place_threat(t, j, scenario) for j, t in enumerate(config.threats)]
+        self.threats: list[ThreatConfig] = []  # the configured ones, then those events place
+        self.threat_xy: list[tuple[float, float]] = []
+        self._sensors: list[SensorParams] = []
         self._exposed: list[np.ndarray | None] = []
+        for j, t in enumerate(config.threats):
+            self._place(t, place_threat(t, j, scenario))
         self.routes = RoutePlanner(scenario, config.exposure_weight, self._exposure)
         self.planner = make_logistics_planner(config, self.routes)  # None: external
         self.pending: list[Request] = []
@@ -283,9 +284,36 @@ class Rendezvous:
         self._waiting: dict[str, Tanker | None] = {}  # customer id -> its tanker
         self.start_total_pct = self._tanks() + self.stores.total()
 
+    def _place(self, threat: ThreatConfig, xy: tuple[float, float]) -> None:
+        self.threats.append(threat)
+        self.threat_xy.append(xy)
+        self._sensors.append(
+            SensorParams(
+                sensor_height_m=threat.height_m,
+                target_height_m=self.config.target_height_m,
+                max_range_m=threat.radius_m,
+            )
+        )
+        self._exposed.clear()  # the exposure map and the covered costs follow it
+
+    def add_threat(self, event_id: int, xy: tuple[float, float], radius_m: float) -> ThreatConfig:
+        """A threat an event placed (a ``THREAT_VECTOR`` event with ``position_m`` and
+        ``radius_m``): id ``event-<event_id>``, lethality ``event_hazard_per_s``, interdicting
+        from this tick on; the planners know it from the next view."""
+        threat = ThreatConfig(
+            id=f"event-{event_id}",
+            xy=(float(xy[0]), float(xy[1])),
+            radius_m=float(radius_m),
+            hazard_per_s=self.config.event_hazard_per_s,
+            targets=self.config.event_targets,
+        )
+        self._place(threat, (float(xy[0]), float(xy[1])))
+        self.routes.forget("covered")
+        return threat
+
     def _exposure(self) -> np.ndarray | None:
-        """The cells a known threat sees (computed once, when first asked), or None."""
-        if not self.config.threats:
+        """The cells a known threat sees (computed when first asked after a change), or None."""
+        if not self.threats:
             return None
         if not self._exposed:
             self._exposed.append(
@@ -360,7 +388,7 @@ class Rendezvous:
                 hazard_per_s=float(t.hazard_per_s),
                 targets=t.targets,
             )
-            for t, xy in zip(self.config.threats, self.threat_xy, strict=True)
+            for t, xy in zip(self.threats, self.threat_xy, strict=True)
         ]
         return LogisticsView(
             requests=tuple(requests),
@@ -674,16 +702,14 @@ class Rendezvous:
         self.stores.move(t.base, u.id, self.stores.stores[u.id].room(), self.dt_s)
 
     def _threats(self, tick: int, states: Any) -> list[LogisticsEvent]:
-        if not self.config.threats:
+        if not self.threats:
             return []
         alive = [u for u in self.units if u.outcome is None]
         if not alive:
             return []
         xyz = np.array([states[u.id].position_m for u in alive], np.float64)
         hm = self.scenario.heightmap
-        for threat, where, sensor in zip(
-            self.config.threats, self.threat_xy, self._sensors, strict=True
-        ):
+        for threat, where, sensor in zip(self.threats, self.threat_xy, self._sensors, strict=True):
             seen = visible_entities(hm, np.asarray(where, np.float64), xyz, sensor)
             p = 1.0 - math.exp(-threat.hazard_per_s * self.dt_s)
             for u, exposed in zip(alive, seen.tolist(), strict=True):
@@ -728,7 +754,7 @@ class Rendezvous:
                     fuel_pct=min(100.0, max(0.0, share)),
                 )
             )
-        for t, (x, y) in zip(self.config.threats, self.threat_xy, strict=True):
+        for t, (x, y) in zip(self.threats, self.threat_xy, strict=True):
             out.append(
                 EntityState(
                     id=t.id,

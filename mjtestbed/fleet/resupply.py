@@ -120,6 +120,15 @@ class ResupplyConfig(BaseModel):
     target_height_m: float = Field(
         2.0, ge=0.0, description="Height of the point a threat must see on a vehicle, m."
     )
+    event_hazard_per_s: float = Field(
+        0.02,
+        ge=0.0,
+        description="Lethality of a threat a THREAT_VECTOR event places (one with position_m "
+        "and radius_m: a scripted or injected event, a DIS detonation), per second of exposure.",
+    )
+    event_targets: Literal["all", "supply"] = Field(
+        "all", description="What a threat an event places interdicts (as a threat's targets)."
+    )
 
     @model_validator(mode="after")
     def _rules(self) -> ResupplyConfig:

@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mjtestbed.enums import EpisodeOutcome, OperationalStatus, ServiceOutcome
+from mjtestbed.enums import EpisodeOutcome, EventTopic, OperationalStatus, ServiceOutcome
 from mjtestbed.errors import ConfigError
 from mjtestbed.fleet.units import Unit, mission_outcome, plan_units
 from mjtestbed.icd import (
@@ -340,6 +340,7 @@ class EnvironmentLogicKernel:
             self._shared_suts.add(id(self.sut))
         self._orders: list[Any] = []  # the external planner's orders of this tick
         self._planned: list = []  # what the planner's orders logged this tick
+        self._threat_events: dict[int, Event] = {}  # THREAT_VECTOR events with a place, pending
         self._convoy = self._new_convoy()
         self._trails = self._new_trails()
         self._led = {u.id: i in self._trails for i, u in enumerate(self.units)}  # others follow it
@@ -681,6 +682,8 @@ class EnvironmentLogicKernel:
         if events:
             self.triggers.submit(events)
         trig = self.triggers.step(k)
+        if self.rendezvous is not None:
+            self._place_threats(events, trig)
         # 2. commands: each manoeuvre unit's SUT (or an external command), each follower's
         # gap keeping; the constraints cap the speed
         limit = self.constraints.table.speed_limit_factor * self.config.vehicle.max_speed_mps
@@ -719,6 +722,18 @@ class EnvironmentLogicKernel:
         self._pending = (k, cmds, trig)
         drive.extend(self._follow_command(i) for i in range(len(self.units), self.n_physical))
         return drive
+
+    def _place_threats(self, events: list[Event], applied: Sequence[Any]) -> None:
+        """A ``THREAT_VECTOR`` event with ``position_m`` and ``radius_m`` places a threat of
+        the rendezvous model when it takes effect (applied, or of a type no rule knows)."""
+        for ev in events:
+            pl = ev.payload
+            if ev.topic == EventTopic.THREAT_VECTOR and pl.position_m and pl.radius_m:
+                self._threat_events.setdefault(ev.event_id, ev)
+        for r in applied:
+            ev = self._threat_events.pop(r.event_id, None) if r.result != "DUPLICATE" else None
+            if ev is not None and r.result in ("APPLIED", "UNKNOWN"):
+                self.rendezvous.add_threat(ev.event_id, ev.payload.position_m, ev.payload.radius_m)  # type: ignore[union-attr]
 
     def end_tick(self, physical: list[VehicleState]) -> TickRecord:
         """Stages 4-7 of the tick :meth:`begin_tick` began, from the backend's ``physical``

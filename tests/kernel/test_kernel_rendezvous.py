@@ -340,3 +340,25 @@ def test_a_denial_of_the_planner_counts_in_the_units_services_and_the_tick_recor
     assert [e.outcome.value for e in denials] == ["DENIAL"]
     assert k.units[0].services["denial"] == 1 and k.summary_fields()["service"]["denial"] == 1
     k.close()
+
+
+@pytest.mark.parametrize("placed", [True, False])
+def test_a_threat_vector_event_with_a_place_puts_a_threat_on_the_ground(placed):
+    # the tanker drives along y = 20 to alpha; a popup threat beside that road sees it
+    units = [
+        {"id": "alpha", "spawn": [120.0, 20.0], "goal": [190.0, 20.0], "fuel_pct": 5.0},
+        {"id": "tanker", "role": "tanker", "home": "d"},
+    ]
+    payload = {"threat_level": "HIGH", "position_m": [70.0, 5.0], "radius_m": 40.0}
+    if not placed:
+        payload.pop("position_m")
+    event = {"tick": 3, "topic": "THREAT_VECTOR", "event_type": "POPUP_THREAT", "payload": payload}
+    over = {"events": [event], "resupply.event_hazard_per_s": 5.0}
+    k = _run_until_tanker_ends(_kernel(units, depot_xy=(20.0, 20.0), overrides=over, max_ticks=400))
+    tanker = k.units[1]
+    ids = [e.id for e in k.manifest.entities if e.kind.value == "THREAT"]
+    if placed:
+        (tid,) = ids
+        assert tid.startswith("event-") and tanker.interdicted and tid in tanker.reason
+    else:  # no place, no geometry: the event only raises the threat level
+        assert ids == [] and not tanker.interdicted
