@@ -47,11 +47,3 @@ def test_sil_benchmark_prints_the_cpu_budget_late_ticks_and_the_sleep_reference(
     assert re.search(r"CPU per tick [\d.]+ % of the period \(kernel [\d.]+ %, codec [\d.]+ %", line)
     assert re.search(r"late ticks \d+ of 30 \([\d.]+ %", line)
     assert re.search(r"a sleep loop alone: CPU [\d.]+ %, late ticks \d+ of 30$", line)
-
-
-def test_rendezvous_benchmark_prints_the_shares_and_the_20_vehicle_real_time_factor():
-    out = _run("rendezvous.py", "--seeds", "1", "--real-time", "2")
-    assert re.search(r"real time: 12 units \+ 6 tankers \(2 depots\) on MuJoCo, [\d.]+ ms CPU", out)
-    assert re.search(r"x[\d.]+ real time \(goal >= 1\); one vehicle: [\d.]+ ms", out)
-    assert re.search(r"1 episodes \(kinematic, \d+ s\), \d+ requests", out)
-    assert re.search(r"success +\d+ +[\d.]+% +95 % CI \[", out)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -183,10 +184,14 @@ def test_the_shipped_rendezvous_scenario_and_its_benchmark_run_from_the_cli():
     assert [v["role"] for v in s["vehicles"]] == ["manoeuvre", "tanker"]
     assert abs(s["fuel_balance"]["residual_pct"]) < 1e-9 and s["depots"]["depot-a"] <= 1000.0
     bench = subprocess.run(
-        [sys.executable, str(root / "benchmarks" / "rendezvous.py"), "--seeds", "2"],
+        [sys.executable, str(root / "benchmarks" / "rendezvous.py"), "--seeds", "2",
+         "--real-time", "2"],
         capture_output=True, text=True, check=True, cwd=root / "benchmarks",
     ).stdout  # fmt: skip
     assert "95 % CI" in bench and "paper 60%" in bench and "residual" in bench
+    # the 20-vehicle MuJoCo episode's real-time factor, beside one vehicle's
+    assert re.search(r"real time: 12 units \+ 6 tankers \(2 depots\) on MuJoCo, [\d.]+ ms", bench)
+    assert re.search(r"x[\d.]+ real time \(goal >= 1\); one vehicle: [\d.]+ ms", bench)
 
 
 def _screen_map() -> np.ndarray:
