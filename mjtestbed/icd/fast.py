@@ -212,10 +212,13 @@ def _make(model: type[BaseModel], batch: bool) -> type[msgspec.Struct]:
             fields.append((name, tp))
         else:
             fields.append((name, tp, info.default))
+    # Positional too where no required field follows one with a default (EntityState: the
+    # kernel makes a manifest's entities with ``starmap``).
+    lengths = [len(f) for f in fields]
     return msgspec.defstruct(
         f"{model.__name__}Struct",
         fields,
-        kw_only=True,
+        kw_only=lengths != sorted(lengths),
         frozen=True,
         forbid_unknown_fields=True,
         omit_defaults=True,

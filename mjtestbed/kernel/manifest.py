@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
+from itertools import repeat, starmap
 from typing import Any
 
 import msgspec
@@ -90,10 +91,11 @@ class EntityColumns:
         }
 
     def rows(self) -> Iterator[tuple[Any, ...]]:
-        """Per entity, its Python values in ``EntityState`` field order (without ``kind``):
-        id, position, quat, velocity (tuples), fuel, ammo, status, speed, slope, heading."""
+        """Per entity, its Python values in ``EntityState`` field order: id, kind, position,
+        quat, velocity (tuples), fuel, ammo, status, speed, slope, heading."""
         return zip(
             self.ids,
+            repeat(EntityKind.TRACKED_VEHICLE, len(self.ids)),
             _tuples(self.position),
             _tuples(self.quat),
             _tuples(self.velocity),
@@ -108,7 +110,6 @@ class EntityColumns:
 
     def dicts(self) -> list[dict[str, Any]]:
         """One ``EntityState`` field dict per entity."""
-        kind = EntityKind.TRACKED_VEHICLE
         return [
             {
                 "id": eid,
@@ -123,7 +124,7 @@ class EntityColumns:
                 "slope_deg": sl,
                 "heading_deg": h,
             }
-            for eid, p, q, v, f, a, s, sp, sl, h in self.rows()
+            for eid, kind, p, q, v, f, a, s, sp, sl, h in self.rows()
         ]
 
 
@@ -246,24 +247,7 @@ def fast_manifest(
 
 def manifest_struct(columns: EntityColumns, extra: tuple[EntityState, ...], **fields: Any) -> Any:
     """The fast-codec struct of the manifest, made with its constructors: not validated."""
-    ent = icd_fast.struct_type(EntityState)
-    kind = EntityKind.TRACKED_VEHICLE
-    entities = [
-        ent(
-            id=eid,
-            kind=kind,
-            position_m=p,
-            quat_wxyz=q,
-            velocity_mps=v,
-            fuel_pct=f,
-            ammo=a,
-            status=s,
-            speed_mps=sp,
-            slope_deg=sl,
-            heading_deg=h,
-        )
-        for eid, p, q, v, f, a, s, sp, sl, h in columns.rows()
-    ]
+    entities = list(starmap(icd_fast.struct_type(EntityState), columns.rows()))
     entities += [_struct(e) for e in extra]
     parts = {k: _struct(v) if isinstance(v, BaseModel) else v for k, v in fields.items()}
     return icd_fast.struct_type(ScenarioManifest)(
