@@ -261,8 +261,10 @@ def _checks_of(model: type[BaseModel]) -> list[tuple[tuple[str, ...], Callable[[
     return _CHECKS[model]
 
 
-def _run_checks(model: type[BaseModel], msg: Any) -> None:
+def _run_checks(model: type[BaseModel], msg: Any, but: Callable[[Any], Any] | None = None) -> None:
     for path, fn in _CHECKS[model]:
+        if fn is but:
+            continue
         obj = msg
         for attr in path:
             obj = getattr(obj, attr)
@@ -421,13 +423,15 @@ def items_valid(owner: type[Message], field: str, columns: Mapping[str, Any]) ->
     return True
 
 
-def seal_items(msg: Any, field: str) -> tuple[Any, bytes]:
+def seal_items(msg: Any, field: str, columns: Mapping[str, Any] | None = None) -> tuple[Any, bytes]:
     """:func:`seal`, without decoding the items of the list ``field`` again.
 
     For a message whose items were each checked field by field: made by :func:`build` or
     ``msgspec.convert``, or with the constructors from columns that :func:`items_valid`
     accepted. The rest of the message is validated from its own bytes, and the message's rules
-    across fields and items run on the whole. Whatever is refused goes to :func:`seal`, which
+    across fields and items run on the whole, or, given the ``columns`` of every item (in
+    order) where the message's rules have a column form (a manifest's entities: ``id``,
+    ``quat_wxyz``, ``position_m``), on those. Whatever is refused goes to :func:`seal`, which
     names the rule; the bytes are :func:`seal`'s.
     """
     model = type(msg).MODEL
@@ -437,11 +441,55 @@ def seal_items(msg: Any, field: str) -> tuple[Any, bytes]:
     if info is not None and (info.max_length is None or len(items) <= info.max_length):
         try:
             decode(model, _ENCODER.encode(msgspec.structs.replace(msg, **{field: ()})))
-            _run_checks(model, msg)
+            hold = _COLUMN_RULES.get((model, field))
+            held = (
+                columns is not None
+                and hold is not None
+                and len(columns["id"]) == len(items)
+                and hold(msg, columns)
+            )
+            _run_checks(model, msg, but=model._check if held else None)
             return msg, data
         except (IcdParseError, ValidationError, ValueError, TypeError):
             pass
     return decode(model, data), data
+
+
+def _manifest_entities_hold(msg: Any, columns: Mapping[str, Any]) -> bool:
+    """Whether a manifest's entities, as the columns they were made from, surely pass the
+    manifest's rules across entities (``ScenarioManifest._check``: the id pattern, unit
+    quaternions, unique ids, inside ``world_bounds``): its decisions, on arrays. False: not
+    sure (the manifest's own check decides)."""
+    ids, quat, pos = columns["id"], columns["quat_wxyz"], columns["position_m"]
+    n = len(ids)
+    for a, width in ((quat, 4), (pos, 3)):
+        if type(a) is not np.ndarray or a.dtype != np.float64 or a.shape != (n, width):
+            return False
+    if n == 0:
+        return True
+    if not icd._ids_hold(list(ids)):
+        return False
+    w, x, y, z = quat.T
+    with np.errstate(over="ignore", invalid="ignore"):  # a huge component: inf, refused
+        norm = np.sqrt(w * w + x * x + y * y + z * z)  # _unit_quat's operations, in its order
+    if not (np.abs(norm - 1.0) <= icd.QUAT_NORM_TOLERANCE).all():
+        return False
+    (x0, y0, z0), (x1, y1, z1) = pos.min(axis=0).tolist(), pos.max(axis=0).tolist()
+    b = msg.world_bounds
+    return (
+        b.x_min_m <= x0
+        and x1 <= b.x_max_m
+        and b.y_min_m <= y0
+        and y1 <= b.y_max_m
+        and b.z_min_m <= z0
+        and z1 <= b.z_max_m
+    )
+
+
+# Lists whose owner's rules across items (its ``_check``) have a column form, for seal_items.
+_COLUMN_RULES: dict[tuple[type[BaseModel], str], Callable[[Any, Mapping[str, Any]], bool]] = {
+    (icd.ScenarioManifest, "entities"): _manifest_entities_hold,
+}
 
 
 _LIST_INFO: dict[tuple[type[BaseModel], str], Any] = {}

@@ -486,8 +486,8 @@ _GETTERS = {name: attrgetter(name) for name in ("id", "entity_id", "quat_wxyz", 
 def _check_items(title: str, items: tuple[Any, ...], field: str, quat: str, ident: str) -> None:
     """The unit-quaternion and id-pattern rules for every item, then unique ids."""
     ids = list(map(_GETTERS[ident], items))
-    joined = "".join(ids)
-    if not (joined.isascii() and joined.isprintable()) or " " in joined:
+    ids_hold = _ids_hold(ids)
+    if not ids_hold:
         for i, value in enumerate(ids):
             if _ID_FULL_RE.fullmatch(value) is None:
                 raise _item_error(
@@ -501,8 +501,32 @@ def _check_items(title: str, items: tuple[Any, ...], field: str, quat: str, iden
                 _unit_quat(q)
             except ValueError as exc:
                 raise _item_error(title, (field, i, quat), q, "value_error", error=exc) from None
-    if len(set(ids)) != len(ids):
+    if not ids_hold and len(set(ids)) != len(ids):
         _unique_ids(ids, field)
+
+
+_held_ids: list[str] = []
+"""The last ids that :func:`_ids_hold` passed (a sender's or receiver's ids rarely change)."""
+
+
+def _ids_hold(ids: list[str]) -> bool:
+    """Whether every id (a string) surely matches the id pattern and no id repeats: C-level
+    passes, skipped for the ids of the last list that held. False: not sure."""
+    global _held_ids
+    if ids == _held_ids:
+        return True
+    if set(map(type, ids)) != {str}:
+        return False
+    joined = "".join(ids)
+    if (
+        joined.isascii()
+        and joined.isprintable()
+        and " " not in joined
+        and len(set(ids)) == len(ids)
+    ):
+        _held_ids = list(ids)
+        return True
+    return False
 
 
 # --------------------------------------------------------------------------- manifest

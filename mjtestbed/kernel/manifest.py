@@ -229,7 +229,8 @@ def fast_manifest(
     The struct is made with its constructors (no checks) and encoded. Its entities are
     validated where they were built: the columns, by :func:`mjtestbed.icd.fast.items_valid`
     (every per-entity rule, read from the decoder's own struct), then the rest of the message
-    from its bytes and every rule across entities by :func:`mjtestbed.icd.fast.seal_items`.
+    from its bytes and every rule across entities (on the columns, with ``extra``'s) by
+    :func:`mjtestbed.icd.fast.seal_items`.
     Anything not surely valid is decoded from the very bytes that will be sent, as a receiver
     does (:func:`mjtestbed.icd.fast.seal`), which names the rule. The bytes are the same
     either way.
@@ -241,8 +242,17 @@ def fast_manifest(
     if len(columns.ids) >= COLUMN_CHECK_MIN_ENTITIES and icd_fast.items_valid(
         ScenarioManifest, "entities", columns.fields()
     ):
-        return icd_fast.seal_items(manifest, "entities")
+        every = {  # the columns of the rules across entities, with the extra ones
+            "id": [*columns.ids, *(e.id for e in extra)],
+            "quat_wxyz": _rows_with(columns.quat, [e.quat_wxyz for e in extra]),
+            "position_m": _rows_with(columns.position, [e.position_m for e in extra]),
+        }
+        return icd_fast.seal_items(manifest, "entities", every)
     return icd_fast.seal(manifest)
+
+
+def _rows_with(rows: np.ndarray, more: list[tuple[float, ...]]) -> np.ndarray:
+    return np.concatenate([rows, np.array(more, dtype=np.float64)]) if more else rows
 
 
 def manifest_struct(columns: EntityColumns, extra: tuple[EntityState, ...], **fields: Any) -> Any:

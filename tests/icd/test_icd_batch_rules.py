@@ -77,6 +77,24 @@ def test_every_batch_rule_holds_for_dicts_json_and_the_entity_alone(update, kind
     assert _errors(alone) == [(kind, (field,))]
 
 
+def test_ids_that_held_before_do_not_let_a_changed_id_set_through():
+    # The ids of the last manifest that held are remembered: a bad or repeated id after them,
+    # by the models or the fast codec, is still refused with its rule.
+    from mjtestbed.icd import fast as icd_fast
+
+    data = _manifest(3)
+    ScenarioManifest.model_validate(data)
+    icd_fast.decode(ScenarioManifest, json.dumps(data).encode())
+    for ident, rule in ((data["entities"][0]["id"], "duplicate"), ("has space", "pattern")):
+        bad = json.loads(json.dumps(data))
+        bad["entities"][2]["id"] = ident
+        with pytest.raises(ValidationError, match=rule):
+            ScenarioManifest.model_validate(bad)
+        with pytest.raises(IcdParseError, match=rule):
+            icd_fast.decode(ScenarioManifest, json.dumps(bad).encode())
+    ScenarioManifest.model_validate(data)  # and the first ids hold again
+
+
 def test_unknown_keys_are_refused_whatever_iterable_holds_the_entities():
     data = _manifest(3)
     data["entities"][2]["turret"] = 1

@@ -55,7 +55,7 @@ FLOAT_EDGES = [
     1e6,
 ]
 INT_EDGES = [-1, 0, 1, 2**31, 2**62, -(2**62)]
-ID_EDGES = ["", "a" * 64, "a" * 65, "a b", "é", "x\n", "vehicle-0", "ok-id", "\x7f", "~!"]
+ID_EDGES = ["", "a" * 64, "a" * 65, "a b", "é", "x\n", "vehicle-0", "ok-id", "\x7f", "~!", "goal"]
 STATUS_EDGES = ["NOMINAL", OperationalStatus.DISABLED, list(EntityKind)[-1], None, 1]
 
 
