@@ -412,15 +412,21 @@ def items_valid(owner: type[Message], field: str, columns: Mapping[str, Any]) ->
     quaternions, the id pattern, unique ids, world bounds) are the owner's: :func:`seal_items`
     runs them.
     """
-    info = _list_info(owner, field)
-    if info is None:
+    checks = _ITEM_CHECKS.get((owner, field))
+    if checks is None:
+        info = _list_info(owner, field)
+        checks = {} if info is None else {f.name: _column_check(f.type) for f in info.fields}
+        _ITEM_CHECKS[(owner, field)] = checks
+    if not checks:
         return False
-    fields = {f.name: f.type for f in info.fields}
     for name, values in columns.items():
-        tp = fields.get(name)
-        if tp is None or not _column_ok(tp, values):
+        check = checks.get(name)
+        if check is None or not check(values):
             return False
     return True
+
+
+_ITEM_CHECKS: dict[tuple[type[BaseModel], str], dict[str, Callable[[Any], bool]]] = {}
 
 
 def seal_items(msg: Any, field: str, columns: Mapping[str, Any] | None = None) -> tuple[Any, bytes]:
@@ -513,56 +519,110 @@ def _list_info(model: type[BaseModel], field: str, whole: bool = False) -> Any:
     return tp if tp is None or whole else tp.item_type
 
 
-def _in_range(lo: Any, hi: Any, tp: Any) -> bool:
-    return (
-        getattr(tp, "multiple_of", None) is None
-        and (tp.ge is None or lo >= tp.ge)
-        and (tp.gt is None or lo > tp.gt)
-        and (tp.le is None or hi <= tp.le)
-        and (tp.lt is None or hi < tp.lt)
-    )
+def _in_range(tp: Any) -> Callable[[Any, Any], bool] | None:
+    """``in_range(lo, hi)``: the smallest and largest value pass the bounds of ``tp``; None
+    for a rule other than bounds. A NaN fails every bound."""
+    if getattr(tp, "multiple_of", None) is not None:
+        return None
+    ge, gt, le, lt = tp.ge, tp.gt, tp.le, tp.lt
+
+    def in_range(lo: Any, hi: Any) -> bool:
+        return (
+            (ge is None or lo >= ge)
+            and (gt is None or lo > gt)
+            and (le is None or hi <= le)
+            and (lt is None or hi < lt)
+        )
+
+    return in_range
 
 
-def _column_ok(tp: Any, values: Any) -> bool:
-    """Every value of a column surely passes the rules of the msgspec type ``tp``."""
+def _never(values: Any) -> bool:
+    return False
+
+
+def _column_check(tp: Any) -> Callable[[Any], bool]:
+    """``check(values)``: every value of a column surely passes the rules of the msgspec type
+    ``tp`` (made once per item field; see :func:`items_valid` for the forms of a column)."""
     mi = msgspec.inspect
     if isinstance(tp, mi.UnionType):  # Optional[X]: a column of X (None is never in an array)
         others = [t for t in tp.types if not isinstance(t, mi.NoneType)]
-        return len(others) == 1 and len(tp.types) == 2 and _column_ok(others[0], values)
+        return _column_check(others[0]) if len(others) == 1 and len(tp.types) == 2 else _never
+    if isinstance(tp, mi.TupleType):
+        return _tuple_check(tp)
+    if isinstance(tp, mi.FloatType | mi.IntType):
+        return _number_check(tp)
+    if isinstance(tp, mi.EnumType):
+        kinds = {tp.cls}
+        return lambda values: _sequence(values, lambda v: set(map(type, v)) == kinds)
+    if isinstance(tp, mi.StrType):
+        return lambda values: _sequence(values, lambda v: _strings_ok(tp, v))
+    return lambda values: _sequence(values, _never)
+
+
+def _sequence(values: Any, check: Callable[[list[Any]], bool]) -> bool:
+    """A column of Python values (not an array): empty, or passing ``check`` as a list."""
     if isinstance(values, np.ndarray):
+        return values.size == 0
+    values = list(values)
+    return not values or check(values)
+
+
+def _number_check(tp: Any) -> Callable[[Any], bool]:
+    """A float64 (``FloatType``) or int64 (``IntType``: msgspec's range) array of shape (n,)."""
+    in_range = _in_range(tp)
+    floats = isinstance(tp, msgspec.inspect.FloatType)
+    dtype = np.dtype(np.float64 if floats else np.int64)
+
+    def check(values: Any) -> bool:
+        if not isinstance(values, np.ndarray):
+            return _sequence(values, _never)
         if values.size == 0:
             return True
-        if isinstance(tp, mi.TupleType):
-            items = tp.item_types
-            if values.ndim != 2 or values.shape[1] != len(items):
-                return False
-            return all(_column_ok(t, values[:, i]) for i, t in enumerate(items))
-        if values.ndim != 1:
+        if in_range is None or values.ndim != 1 or values.dtype != dtype:
             return False
-        if isinstance(tp, mi.FloatType) and values.dtype == np.float64:
-            return bool(np.isfinite(values).all()) and _in_range(values.min(), values.max(), tp)
-        if isinstance(tp, mi.IntType) and values.dtype == np.int64:  # int64: msgspec's range
-            return _in_range(int(values.min()), int(values.max()), tp)
+        if floats:
+            return bool(np.isfinite(values).all()) and in_range(values.min(), values.max())
+        return in_range(int(values.min()), int(values.max()))
+
+    return check
+
+
+def _tuple_check(tp: Any) -> Callable[[Any], bool]:
+    """A float64 array of shape (n, k) for a k-tuple; checked as one array when every item has
+    the same rules (a position, a quaternion), else column by column."""
+    items = tp.item_types
+    k = len(items)
+    per_item = [_column_check(t) for t in items]
+    same = all(t == items[0] for t in items)
+    whole = _column_check(items[0]) if same else None
+
+    def check(values: Any) -> bool:
+        if not isinstance(values, np.ndarray):
+            return _sequence(values, _never)
+        if values.size == 0:
+            return True
+        if values.ndim != 2 or values.shape[1] != k:
+            return False
+        if whole is not None:
+            return whole(values.reshape(-1))
+        return all(c(values[:, i]) for i, c in enumerate(per_item))
+
+    return check
+
+
+def _strings_ok(tp: Any, values: list[Any]) -> bool:
+    if set(map(type, values)) != {str}:
         return False
-    values = list(values)
-    if not values:
-        return True
-    kinds = set(map(type, values))
-    if isinstance(tp, mi.EnumType):
-        return kinds == {tp.cls}
-    if isinstance(tp, mi.StrType):
-        if kinds != {str}:
-            return False
-        lengths = list(map(len, values))
-        if (tp.min_length is not None and min(lengths) < tp.min_length) or (
-            tp.max_length is not None and max(lengths) > tp.max_length
-        ):
-            return False
-        if tp.pattern is not None:
-            search = re.compile(tp.pattern).search
-            return all(search(v) is not None for v in values)
-        return True
-    return False
+    lengths = list(map(len, values))
+    if (tp.min_length is not None and min(lengths) < tp.min_length) or (
+        tp.max_length is not None and max(lengths) > tp.max_length
+    ):
+        return False
+    if tp.pattern is not None:
+        search = re.compile(tp.pattern).search
+        return all(search(v) is not None for v in values)
+    return True
 
 
 def to_model(msg: Any) -> Any:
