@@ -191,22 +191,19 @@ def entity_columns(
         speed[n_phys:] = np.abs(follow.speed)
         slope[n_phys:] = _clamp(follow.slope, 0.0, 90.0)
     cols = logistics.columns()
-    if cols.entity_ids == ids:
-        fuel, ammo, status = cols.fuel_pct, cols.ammo, cols.status
-    else:
+    fuel, ammo, status = cols.fuel_pct, cols.ammo, cols.status
+    if cols.entity_ids != ids:
         at_id = {eid: i for i, eid in enumerate(cols.entity_ids)}
         order = [at_id[eid] for eid in ids]
-        fuel = [cols.fuel_pct[i] for i in order]
-        ammo = [cols.ammo[i] for i in order]
-        status = [cols.status[i] for i in order]
+        fuel, ammo, status = fuel[order], ammo[order], [status[i] for i in order]
     return EntityColumns(
         ids=ids,
         position=position,
         quat=quat,
         velocity=velocity,
-        fuel=np.array(fuel, dtype=np.float64),
-        ammo=np.array(ammo, dtype=np.int64),
-        status=list(status),
+        fuel=fuel,
+        ammo=ammo,
+        status=status,
         speed=speed,
         slope=slope,
         heading=heading,

@@ -22,7 +22,6 @@ import logging
 import math
 from collections import Counter
 from collections.abc import Mapping
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, NamedTuple
 
@@ -131,14 +130,12 @@ class LogisticsEvent(BaseModel):
 
 
 class LogisticsColumns(NamedTuple):
-    """Every entity's :class:`EntityLogistics` fields as lists in registration order."""
+    """Every entity's manifest fields (fuel, ammo, status) as columns in registration order."""
 
     entity_ids: list[str]
-    fuel_pct: list[float]
-    ammo: list[int]
+    fuel_pct: np.ndarray  # float64
+    ammo: np.ndarray  # int64
     status: list[OperationalStatus]
-    pending_delivery_tick: list[int | None]
-    cooldown_until_tick: list[int | None]
 
 
 # Status as an integer for the vectorised tick (same order as the checks of `_status_of`).
@@ -148,21 +145,61 @@ _STATUS_CODE = {
     OperationalStatus.CRITICAL: 2,
     OperationalStatus.NOMINAL: 3,
 }
+_STATUS_OF_CODE = np.array(sorted(_STATUS_CODE, key=_STATUS_CODE.__getitem__), dtype=object)
 
 
-@dataclass
 class _Entity:
-    entity_id: str
-    profile: PowertrainProfile
-    fuel_pct: float
-    ammo: int
-    status: OperationalStatus = OperationalStatus.NOMINAL
-    immobilised: bool = False
-    pending_due: int | None = None
-    pending_requested: int | None = None
-    cooldown_until: int | None = None
-    waiting: bool = False  # held for a rendezvous (RESUPPLYING without a due delivery)
-    index: int = -1  # registration order
+    """One entity's state; its fuel, ammo and immobilised flag are its row of the manager's
+    arrays (the vectorised tick reads and writes them for every entity at once)."""
+
+    __slots__ = (
+        "_m",
+        "cooldown_until",
+        "entity_id",
+        "index",
+        "pending_due",
+        "pending_requested",
+        "profile",
+        "status",
+        "waiting",
+    )
+
+    def __init__(
+        self, manager: LogisticsManager, entity_id: str, profile: PowertrainProfile, index: int
+    ) -> None:
+        self._m = manager
+        self.entity_id = entity_id
+        self.profile = profile
+        self.index = index  # registration order
+        self.status = OperationalStatus.NOMINAL
+        self.pending_due: int | None = None
+        self.pending_requested: int | None = None
+        self.cooldown_until: int | None = None
+        self.waiting = False  # held for a rendezvous (RESUPPLYING without a due delivery)
+
+    @property
+    def fuel_pct(self) -> float:
+        return float(self._m._fuel[self.index])
+
+    @fuel_pct.setter
+    def fuel_pct(self, value: float) -> None:
+        self._m._fuel[self.index] = value
+
+    @property
+    def ammo(self) -> int:
+        return int(self._m._ammo[self.index])
+
+    @ammo.setter
+    def ammo(self, value: int) -> None:
+        self._m._ammo[self.index] = value
+
+    @property
+    def immobilised(self) -> bool:
+        return bool(self._m._immob[self.index])
+
+    @immobilised.setter
+    def immobilised(self, value: bool) -> None:
+        self._m._immob[self.index] = value
 
 
 class LogisticsManager:
@@ -195,6 +232,10 @@ class LogisticsManager:
         self._code = np.zeros(0, dtype=np.int64)
         self._due = np.zeros(0)
         self._wait = np.zeros(0, dtype=bool)
+        # Each entity's fuel, ammo and immobilised flag (its _Entity reads and writes its row).
+        self._fuel = np.zeros(0)
+        self._ammo = np.zeros(0, dtype=np.int64)
+        self._immob = np.zeros(0, dtype=bool)
         self._log: list[LogisticsEvent] = []
 
     # -- entities -------------------------------------------------------------------------
@@ -222,10 +263,12 @@ class LogisticsManager:
         if rounds < 0:
             raise ConfigError(f"ammo={rounds} is below 0")
         prof = get_profile(profile if profile is not None else self.config.profile)
-        ent = _Entity(entity_id, prof, fuel, rounds)
+        ent = _Entity(self, entity_id, prof, len(self._list))
+        self._fuel = np.append(self._fuel, fuel)
+        self._ammo = np.append(self._ammo, np.int64(rounds))
+        self._immob = np.append(self._immob, False)
         ent.status = self._status_of(ent)
         self._entities[entity_id] = ent
-        ent.index = len(self._list)
         self._index[entity_id] = ent.index
         self._list.append(ent)
         self._rate_scale = np.append(self._rate_scale, prof.rate_scale)
@@ -285,25 +328,24 @@ class LogisticsManager:
     def may_request(self, below_pct: float, tick: int) -> list[str]:
         """Ids, in registration order, of the entities with fuel below ``below_pct`` that may ask
         for resupply at ``tick``: not DISABLED or RESUPPLYING, and not in a denial cooldown."""
-        waiting = (OperationalStatus.DISABLED, OperationalStatus.RESUPPLYING)
+        code = self._code
+        low = (self._fuel < below_pct) & (code != _STATUS_CODE[OperationalStatus.DISABLED])
+        low &= code != _STATUS_CODE[OperationalStatus.RESUPPLYING]
+        ents = self._list
         return [
             e.entity_id
-            for e in self._list
-            if e.fuel_pct < below_pct
-            and e.status not in waiting
-            and (e.cooldown_until is None or tick >= e.cooldown_until)
+            for e in map(ents.__getitem__, np.flatnonzero(low).tolist())
+            if e.cooldown_until is None or tick >= e.cooldown_until
         ]
 
     def columns(self) -> LogisticsColumns:
-        """Every entity's logistic state as columns in registration order (no snapshots)."""
-        ents = self._list
+        """Every entity's fuel, ammo and status as columns in registration order (new arrays
+        and lists: no snapshots)."""
         return LogisticsColumns(
-            entity_ids=[e.entity_id for e in ents],
-            fuel_pct=[e.fuel_pct for e in ents],
-            ammo=[e.ammo for e in ents],
-            status=[e.status for e in ents],
-            pending_delivery_tick=[e.pending_due for e in ents],
-            cooldown_until_tick=[e.cooldown_until for e in ents],
+            entity_ids=list(self._entities),
+            fuel_pct=self._fuel.copy(),
+            ammo=self._ammo.copy(),
+            status=_STATUS_OF_CODE[self._code].tolist(),
         )
 
     # -- the tick -------------------------------------------------------------------------
@@ -385,7 +427,7 @@ class LogisticsManager:
         # Entities that need the per-entity path: a delivery due now, or a SoC curve.
         slow = active & ((self._due <= tick) | self._curve)
         fast = active & ~slow
-        fuel = np.fromiter((e.fuel_pct for e in ents), np.float64, n)
+        fuel = self._fuel
         # burn_unchecked, vectorised: theta = min(|slope|, 90); moving = r·scale·|v|·(1+θ/ref)
         theta = np.abs(slope)
         theta = np.where(theta <= MAX_SLOPE_DEG, theta, MAX_SLOPE_DEG)
@@ -402,13 +444,11 @@ class LogisticsManager:
             np.where(pending, 1, np.where((new_fuel < cfg.critical_fuel_pct) | immob, 2, 3)),
         )
         changed = fast & (code != old_code)
-        fuel_list = new_fuel.tolist()
-        immob_list = immob.tolist()
-        for i in np.flatnonzero(fast & ~changed).tolist():
-            e = ents[i]
-            e.fuel_pct = fuel_list[i]
-            e.immobilised = immob_list[i]
+        unchanged = fast & ~changed
+        np.copyto(self._fuel, new_fuel, where=unchanged)
+        np.copyto(self._immob, immob, where=unchanged)
         if slow.any() or changed.any():
+            fuel_list, immob_list = new_fuel.tolist(), immob.tolist()
             speed_list, slope_list = speed.tolist(), slope.tolist()
             for i in np.flatnonzero(slow | changed).tolist():
                 e = ents[i]
