@@ -26,7 +26,7 @@ import re
 import sys
 import types
 import typing
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from enum import Enum
 from typing import Annotated, Any, Literal, TypeVar, get_args, get_origin
 
@@ -412,21 +412,84 @@ def items_valid(owner: type[Message], field: str, columns: Mapping[str, Any]) ->
     quaternions, the id pattern, unique ids, world bounds) are the owner's: :func:`seal_items`
     runs them.
     """
-    checks = _ITEM_CHECKS.get((owner, field))
-    if checks is None:
+    found = _ITEM_CHECKS.get((owner, field))
+    if found is None:
         info = _list_info(owner, field)
-        checks = {} if info is None else {f.name: _column_check(f.type) for f in info.fields}
-        _ITEM_CHECKS[(owner, field)] = checks
+        fields = () if info is None else info.fields
+        found = _ITEM_CHECKS[(owner, field)] = (
+            {f.name: _column_check(f.type) for f in fields},
+            {f.name: b for f in fields if (b := _float_bounds(f.type)) is not None},
+        )
+    checks, float_bounds = found
     if not checks:
         return False
+    # float64 columns of the same length: their bounds checked on one array (min, max)
+    arrays, ranges, shapes = [], [], set()
     for name, values in columns.items():
         check = checks.get(name)
-        if check is None or not check(values):
+        if check is None:
             return False
+        bounds = float_bounds.get(name)
+        if bounds is not None and type(values) is np.ndarray and values.dtype == np.float64:
+            width, in_ranges = bounds
+            if values.shape[1:] == width and values.size:
+                arrays.append(values.reshape(values.shape[0], -1))
+                ranges += in_ranges
+                shapes.add(values.shape[0])
+                continue
+        if not check(values):
+            return False
+    if len(shapes) > 1:  # of other lengths: each on its own
+        return all(_column_check_of(a, r) for a, r in _split(arrays, ranges))
+    if arrays:
+        m = np.concatenate(arrays, axis=1)
+        lo, hi = m.min(axis=0).tolist(), m.max(axis=0).tolist()
+        return all(map(_call, ranges, lo, hi))
     return True
 
 
-_ITEM_CHECKS: dict[tuple[type[BaseModel], str], dict[str, Callable[[Any], bool]]] = {}
+_ITEM_CHECKS: dict[
+    tuple[type[BaseModel], str],
+    tuple[dict[str, Callable[[Any], bool]], dict[str, tuple[tuple[int, ...], list[Any]]]],
+] = {}
+
+
+def _call(in_range: Callable[[Any, Any], bool], lo: Any, hi: Any) -> bool:
+    return in_range(lo, hi)
+
+
+def _split(arrays: list[np.ndarray], ranges: list[Any]) -> Iterator[tuple[np.ndarray, list[Any]]]:
+    at = 0
+    for a in arrays:
+        yield a, ranges[at : at + a.shape[1]]
+        at += a.shape[1]
+
+
+def _column_check_of(a: np.ndarray, ranges: list[Any]) -> bool:
+    lo, hi = a.min(axis=0).tolist(), a.max(axis=0).tolist()
+    return all(map(_call, ranges, lo, hi))
+
+
+def _float_bounds(tp: Any) -> tuple[tuple[int, ...], list[Any]] | None:
+    """For a float field (or a tuple of floats) bounded on both sides, the shape of a row of
+    its column (``()`` or ``(k,)``) and each item's ``in_range``; None for any other field. A
+    NaN fails both bounds, and an infinity one, so the bounds alone decide."""
+    mi = msgspec.inspect
+    if isinstance(tp, mi.UnionType):
+        others = [t for t in tp.types if not isinstance(t, mi.NoneType)]
+        return _float_bounds(others[0]) if len(others) == 1 and len(tp.types) == 2 else None
+    items = tp.item_types if isinstance(tp, mi.TupleType) else (tp,)
+    ranges = []
+    for t in items:
+        if not isinstance(t, mi.FloatType) or (t.ge is None and t.gt is None):
+            return None
+        if t.le is None and t.lt is None:
+            return None
+        in_range = _in_range(t)
+        if in_range is None:
+            return None
+        ranges.append(in_range)
+    return ((len(items),) if isinstance(tp, mi.TupleType) else ()), ranges
 
 
 def seal_items(msg: Any, field: str, columns: Mapping[str, Any] | None = None) -> tuple[Any, bytes]:
