@@ -16,6 +16,7 @@ import bisect
 import math
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from itertools import chain
 
 import numpy as np
 
@@ -294,7 +295,7 @@ class FleetStates(Mapping[str, VehicleState]):
         self.follower_ids = list(follower_ids)
         self.columns = columns
         self.trail = trail
-        self._pos = {eid: k for k, eid in enumerate(self.follower_ids)}
+        self._pos: dict[str, int] | None = None  # follower id -> row, made when first needed
         self._made: dict[str, VehicleState] = {}
 
     def __getitem__(self, entity_id: str) -> VehicleState:
@@ -303,14 +304,15 @@ class FleetStates(Mapping[str, VehicleState]):
             return st
         st = self._made.get(entity_id)
         if st is None:
+            if self._pos is None:
+                self._pos = {eid: k for k, eid in enumerate(self.follower_ids)}
             k = self._pos[entity_id]  # KeyError for an unknown id, as a dict
             assert self.trail is not None and self.columns is not None
             st = self._made[entity_id] = self.trail.follower_state(self.columns, k)
         return st
 
     def __iter__(self) -> Iterator[str]:
-        yield from self.physical
-        yield from self.follower_ids
+        return chain(self.physical, self.follower_ids)
 
     def __len__(self) -> int:
         return len(self.physical) + len(self.follower_ids)
