@@ -262,6 +262,15 @@ def manifest_struct(columns: EntityColumns, extra: tuple[EntityState, ...], **fi
     )
 
 
+_LAST_PART: dict[type[BaseModel], tuple[BaseModel, Any]] = {}
+
+
 def _struct(model: BaseModel) -> Any:
-    """The fast-codec struct of a part (checked when the whole manifest is sealed)."""
-    return msgspec.convert(model.model_dump(), icd_fast.struct_type(type(model)), strict=True)
+    """The fast-codec struct of a part (checked when the whole manifest is sealed). The last of
+    each type is kept for the same (frozen) instance: a kernel's world bounds and goal."""
+    last = _LAST_PART.get(type(model))
+    if last is not None and last[0] is model:
+        return last[1]
+    made = msgspec.convert(model.model_dump(), icd_fast.struct_type(type(model)), strict=True)
+    _LAST_PART[type(model)] = (model, made)
+    return made
