@@ -26,7 +26,7 @@ import re
 import sys
 import types
 import typing
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from enum import Enum
 from typing import Annotated, Any, Literal, TypeVar, get_args, get_origin
 
@@ -212,10 +212,13 @@ def _make(model: type[BaseModel], batch: bool) -> type[msgspec.Struct]:
             fields.append((name, tp))
         else:
             fields.append((name, tp, info.default))
+    # Positional too where no required field follows one with a default (EntityState: the
+    # kernel makes a manifest's entities with ``starmap``).
+    lengths = [len(f) for f in fields]
     return msgspec.defstruct(
         f"{model.__name__}Struct",
         fields,
-        kw_only=True,
+        kw_only=lengths != sorted(lengths),
         frozen=True,
         forbid_unknown_fields=True,
         omit_defaults=True,
@@ -258,8 +261,10 @@ def _checks_of(model: type[BaseModel]) -> list[tuple[tuple[str, ...], Callable[[
     return _CHECKS[model]
 
 
-def _run_checks(model: type[BaseModel], msg: Any) -> None:
+def _run_checks(model: type[BaseModel], msg: Any, but: Callable[[Any], Any] | None = None) -> None:
     for path, fn in _CHECKS[model]:
+        if fn is but:
+            continue
         obj = msg
         for attr in path:
             obj = getattr(obj, attr)
@@ -407,24 +412,95 @@ def items_valid(owner: type[Message], field: str, columns: Mapping[str, Any]) ->
     quaternions, the id pattern, unique ids, world bounds) are the owner's: :func:`seal_items`
     runs them.
     """
-    info = _list_info(owner, field)
-    if info is None:
+    found = _ITEM_CHECKS.get((owner, field))
+    if found is None:
+        info = _list_info(owner, field)
+        fields = () if info is None else info.fields
+        found = _ITEM_CHECKS[(owner, field)] = (
+            {f.name: _column_check(f.type) for f in fields},
+            {f.name: b for f in fields if (b := _float_bounds(f.type)) is not None},
+        )
+    checks, float_bounds = found
+    if not checks:
         return False
-    fields = {f.name: f.type for f in info.fields}
+    # float64 columns of the same length: their bounds checked on one array (min, max)
+    arrays, ranges, shapes = [], [], set()
     for name, values in columns.items():
-        tp = fields.get(name)
-        if tp is None or not _column_ok(tp, values):
+        check = checks.get(name)
+        if check is None:
             return False
+        bounds = float_bounds.get(name)
+        if bounds is not None and type(values) is np.ndarray and values.dtype == np.float64:
+            width, in_ranges = bounds
+            if values.shape[1:] == width and values.size:
+                arrays.append(values.reshape(values.shape[0], -1))
+                ranges += in_ranges
+                shapes.add(values.shape[0])
+                continue
+        if not check(values):
+            return False
+    if len(shapes) > 1:  # of other lengths: each on its own
+        return all(_column_check_of(a, r) for a, r in _split(arrays, ranges))
+    if arrays:
+        m = np.concatenate(arrays, axis=1)
+        lo, hi = m.min(axis=0).tolist(), m.max(axis=0).tolist()
+        return all(map(_call, ranges, lo, hi))
     return True
 
 
-def seal_items(msg: Any, field: str) -> tuple[Any, bytes]:
+_ITEM_CHECKS: dict[
+    tuple[type[BaseModel], str],
+    tuple[dict[str, Callable[[Any], bool]], dict[str, tuple[tuple[int, ...], list[Any]]]],
+] = {}
+
+
+def _call(in_range: Callable[[Any, Any], bool], lo: Any, hi: Any) -> bool:
+    return in_range(lo, hi)
+
+
+def _split(arrays: list[np.ndarray], ranges: list[Any]) -> Iterator[tuple[np.ndarray, list[Any]]]:
+    at = 0
+    for a in arrays:
+        yield a, ranges[at : at + a.shape[1]]
+        at += a.shape[1]
+
+
+def _column_check_of(a: np.ndarray, ranges: list[Any]) -> bool:
+    lo, hi = a.min(axis=0).tolist(), a.max(axis=0).tolist()
+    return all(map(_call, ranges, lo, hi))
+
+
+def _float_bounds(tp: Any) -> tuple[tuple[int, ...], list[Any]] | None:
+    """For a float field (or a tuple of floats) bounded on both sides, the shape of a row of
+    its column (``()`` or ``(k,)``) and each item's ``in_range``; None for any other field. A
+    NaN fails both bounds, and an infinity one, so the bounds alone decide."""
+    mi = msgspec.inspect
+    if isinstance(tp, mi.UnionType):
+        others = [t for t in tp.types if not isinstance(t, mi.NoneType)]
+        return _float_bounds(others[0]) if len(others) == 1 and len(tp.types) == 2 else None
+    items = tp.item_types if isinstance(tp, mi.TupleType) else (tp,)
+    ranges = []
+    for t in items:
+        if not isinstance(t, mi.FloatType) or (t.ge is None and t.gt is None):
+            return None
+        if t.le is None and t.lt is None:
+            return None
+        in_range = _in_range(t)
+        if in_range is None:
+            return None
+        ranges.append(in_range)
+    return ((len(items),) if isinstance(tp, mi.TupleType) else ()), ranges
+
+
+def seal_items(msg: Any, field: str, columns: Mapping[str, Any] | None = None) -> tuple[Any, bytes]:
     """:func:`seal`, without decoding the items of the list ``field`` again.
 
     For a message whose items were each checked field by field: made by :func:`build` or
     ``msgspec.convert``, or with the constructors from columns that :func:`items_valid`
     accepted. The rest of the message is validated from its own bytes, and the message's rules
-    across fields and items run on the whole. Whatever is refused goes to :func:`seal`, which
+    across fields and items run on the whole, or, given the ``columns`` of every item (in
+    order) where the message's rules have a column form (a manifest's entities: ``id``,
+    ``quat_wxyz``, ``position_m``), on those. Whatever is refused goes to :func:`seal`, which
     names the rule; the bytes are :func:`seal`'s.
     """
     model = type(msg).MODEL
@@ -434,11 +510,55 @@ def seal_items(msg: Any, field: str) -> tuple[Any, bytes]:
     if info is not None and (info.max_length is None or len(items) <= info.max_length):
         try:
             decode(model, _ENCODER.encode(msgspec.structs.replace(msg, **{field: ()})))
-            _run_checks(model, msg)
+            hold = _COLUMN_RULES.get((model, field))
+            held = (
+                columns is not None
+                and hold is not None
+                and len(columns["id"]) == len(items)
+                and hold(msg, columns)
+            )
+            _run_checks(model, msg, but=model._check if held else None)
             return msg, data
         except (IcdParseError, ValidationError, ValueError, TypeError):
             pass
     return decode(model, data), data
+
+
+def _manifest_entities_hold(msg: Any, columns: Mapping[str, Any]) -> bool:
+    """Whether a manifest's entities, as the columns they were made from, surely pass the
+    manifest's rules across entities (``ScenarioManifest._check``: the id pattern, unit
+    quaternions, unique ids, inside ``world_bounds``): its decisions, on arrays. False: not
+    sure (the manifest's own check decides)."""
+    ids, quat, pos = columns["id"], columns["quat_wxyz"], columns["position_m"]
+    n = len(ids)
+    for a, width in ((quat, 4), (pos, 3)):
+        if type(a) is not np.ndarray or a.dtype != np.float64 or a.shape != (n, width):
+            return False
+    if n == 0:
+        return True
+    if not icd._ids_hold(list(ids)):
+        return False
+    w, x, y, z = quat.T
+    with np.errstate(over="ignore", invalid="ignore"):  # a huge component: inf, refused
+        norm = np.sqrt(w * w + x * x + y * y + z * z)  # _unit_quat's operations, in its order
+    if not (np.abs(norm - 1.0) <= icd.QUAT_NORM_TOLERANCE).all():
+        return False
+    (x0, y0, z0), (x1, y1, z1) = pos.min(axis=0).tolist(), pos.max(axis=0).tolist()
+    b = msg.world_bounds
+    return (
+        b.x_min_m <= x0
+        and x1 <= b.x_max_m
+        and b.y_min_m <= y0
+        and y1 <= b.y_max_m
+        and b.z_min_m <= z0
+        and z1 <= b.z_max_m
+    )
+
+
+# Lists whose owner's rules across items (its ``_check``) have a column form, for seal_items.
+_COLUMN_RULES: dict[tuple[type[BaseModel], str], Callable[[Any, Mapping[str, Any]], bool]] = {
+    (icd.ScenarioManifest, "entities"): _manifest_entities_hold,
+}
 
 
 _LIST_INFO: dict[tuple[type[BaseModel], str], Any] = {}
@@ -462,56 +582,110 @@ def _list_info(model: type[BaseModel], field: str, whole: bool = False) -> Any:
     return tp if tp is None or whole else tp.item_type
 
 
-def _in_range(lo: Any, hi: Any, tp: Any) -> bool:
-    return (
-        getattr(tp, "multiple_of", None) is None
-        and (tp.ge is None or lo >= tp.ge)
-        and (tp.gt is None or lo > tp.gt)
-        and (tp.le is None or hi <= tp.le)
-        and (tp.lt is None or hi < tp.lt)
-    )
+def _in_range(tp: Any) -> Callable[[Any, Any], bool] | None:
+    """``in_range(lo, hi)``: the smallest and largest value pass the bounds of ``tp``; None
+    for a rule other than bounds. A NaN fails every bound."""
+    if getattr(tp, "multiple_of", None) is not None:
+        return None
+    ge, gt, le, lt = tp.ge, tp.gt, tp.le, tp.lt
+
+    def in_range(lo: Any, hi: Any) -> bool:
+        return (
+            (ge is None or lo >= ge)
+            and (gt is None or lo > gt)
+            and (le is None or hi <= le)
+            and (lt is None or hi < lt)
+        )
+
+    return in_range
 
 
-def _column_ok(tp: Any, values: Any) -> bool:
-    """Every value of a column surely passes the rules of the msgspec type ``tp``."""
+def _never(values: Any) -> bool:
+    return False
+
+
+def _column_check(tp: Any) -> Callable[[Any], bool]:
+    """``check(values)``: every value of a column surely passes the rules of the msgspec type
+    ``tp`` (made once per item field; see :func:`items_valid` for the forms of a column)."""
     mi = msgspec.inspect
     if isinstance(tp, mi.UnionType):  # Optional[X]: a column of X (None is never in an array)
         others = [t for t in tp.types if not isinstance(t, mi.NoneType)]
-        return len(others) == 1 and len(tp.types) == 2 and _column_ok(others[0], values)
+        return _column_check(others[0]) if len(others) == 1 and len(tp.types) == 2 else _never
+    if isinstance(tp, mi.TupleType):
+        return _tuple_check(tp)
+    if isinstance(tp, mi.FloatType | mi.IntType):
+        return _number_check(tp)
+    if isinstance(tp, mi.EnumType):
+        kinds = {tp.cls}
+        return lambda values: _sequence(values, lambda v: set(map(type, v)) == kinds)
+    if isinstance(tp, mi.StrType):
+        return lambda values: _sequence(values, lambda v: _strings_ok(tp, v))
+    return lambda values: _sequence(values, _never)
+
+
+def _sequence(values: Any, check: Callable[[list[Any]], bool]) -> bool:
+    """A column of Python values (not an array): empty, or passing ``check`` as a list."""
     if isinstance(values, np.ndarray):
+        return values.size == 0
+    values = list(values)
+    return not values or check(values)
+
+
+def _number_check(tp: Any) -> Callable[[Any], bool]:
+    """A float64 (``FloatType``) or int64 (``IntType``: msgspec's range) array of shape (n,)."""
+    in_range = _in_range(tp)
+    floats = isinstance(tp, msgspec.inspect.FloatType)
+    dtype = np.dtype(np.float64 if floats else np.int64)
+
+    def check(values: Any) -> bool:
+        if not isinstance(values, np.ndarray):
+            return _sequence(values, _never)
         if values.size == 0:
             return True
-        if isinstance(tp, mi.TupleType):
-            items = tp.item_types
-            if values.ndim != 2 or values.shape[1] != len(items):
-                return False
-            return all(_column_ok(t, values[:, i]) for i, t in enumerate(items))
-        if values.ndim != 1:
+        if in_range is None or values.ndim != 1 or values.dtype != dtype:
             return False
-        if isinstance(tp, mi.FloatType) and values.dtype == np.float64:
-            return bool(np.isfinite(values).all()) and _in_range(values.min(), values.max(), tp)
-        if isinstance(tp, mi.IntType) and values.dtype == np.int64:  # int64: msgspec's range
-            return _in_range(int(values.min()), int(values.max()), tp)
+        if floats:
+            return bool(np.isfinite(values).all()) and in_range(values.min(), values.max())
+        return in_range(int(values.min()), int(values.max()))
+
+    return check
+
+
+def _tuple_check(tp: Any) -> Callable[[Any], bool]:
+    """A float64 array of shape (n, k) for a k-tuple; checked as one array when every item has
+    the same rules (a position, a quaternion), else column by column."""
+    items = tp.item_types
+    k = len(items)
+    per_item = [_column_check(t) for t in items]
+    same = all(t == items[0] for t in items)
+    whole = _column_check(items[0]) if same else None
+
+    def check(values: Any) -> bool:
+        if not isinstance(values, np.ndarray):
+            return _sequence(values, _never)
+        if values.size == 0:
+            return True
+        if values.ndim != 2 or values.shape[1] != k:
+            return False
+        if whole is not None:
+            return whole(values.reshape(-1))
+        return all(c(values[:, i]) for i, c in enumerate(per_item))
+
+    return check
+
+
+def _strings_ok(tp: Any, values: list[Any]) -> bool:
+    if set(map(type, values)) != {str}:
         return False
-    values = list(values)
-    if not values:
-        return True
-    kinds = set(map(type, values))
-    if isinstance(tp, mi.EnumType):
-        return kinds == {tp.cls}
-    if isinstance(tp, mi.StrType):
-        if kinds != {str}:
-            return False
-        lengths = list(map(len, values))
-        if (tp.min_length is not None and min(lengths) < tp.min_length) or (
-            tp.max_length is not None and max(lengths) > tp.max_length
-        ):
-            return False
-        if tp.pattern is not None:
-            search = re.compile(tp.pattern).search
-            return all(search(v) is not None for v in values)
-        return True
-    return False
+    lengths = list(map(len, values))
+    if (tp.min_length is not None and min(lengths) < tp.min_length) or (
+        tp.max_length is not None and max(lengths) > tp.max_length
+    ):
+        return False
+    if tp.pattern is not None:
+        search = re.compile(tp.pattern).search
+        return all(search(v) is not None for v in values)
+    return True
 
 
 def to_model(msg: Any) -> Any:

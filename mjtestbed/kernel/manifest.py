@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
+from itertools import repeat, starmap
 from typing import Any
 
 import msgspec
@@ -90,10 +91,11 @@ class EntityColumns:
         }
 
     def rows(self) -> Iterator[tuple[Any, ...]]:
-        """Per entity, its Python values in ``EntityState`` field order (without ``kind``):
-        id, position, quat, velocity (tuples), fuel, ammo, status, speed, slope, heading."""
+        """Per entity, its Python values in ``EntityState`` field order: id, kind, position,
+        quat, velocity (tuples), fuel, ammo, status, speed, slope, heading."""
         return zip(
             self.ids,
+            repeat(EntityKind.TRACKED_VEHICLE, len(self.ids)),
             _tuples(self.position),
             _tuples(self.quat),
             _tuples(self.velocity),
@@ -108,7 +110,6 @@ class EntityColumns:
 
     def dicts(self) -> list[dict[str, Any]]:
         """One ``EntityState`` field dict per entity."""
-        kind = EntityKind.TRACKED_VEHICLE
         return [
             {
                 "id": eid,
@@ -123,7 +124,7 @@ class EntityColumns:
                 "slope_deg": sl,
                 "heading_deg": h,
             }
-            for eid, p, q, v, f, a, s, sp, sl, h in self.rows()
+            for eid, kind, p, q, v, f, a, s, sp, sl, h in self.rows()
         ]
 
 
@@ -190,22 +191,19 @@ def entity_columns(
         speed[n_phys:] = np.abs(follow.speed)
         slope[n_phys:] = _clamp(follow.slope, 0.0, 90.0)
     cols = logistics.columns()
-    if cols.entity_ids == ids:
-        fuel, ammo, status = cols.fuel_pct, cols.ammo, cols.status
-    else:
+    fuel, ammo, status = cols.fuel_pct, cols.ammo, cols.status
+    if cols.entity_ids != ids:
         at_id = {eid: i for i, eid in enumerate(cols.entity_ids)}
         order = [at_id[eid] for eid in ids]
-        fuel = [cols.fuel_pct[i] for i in order]
-        ammo = [cols.ammo[i] for i in order]
-        status = [cols.status[i] for i in order]
+        fuel, ammo, status = fuel[order], ammo[order], [status[i] for i in order]
     return EntityColumns(
         ids=ids,
         position=position,
         quat=quat,
         velocity=velocity,
-        fuel=np.array(fuel, dtype=np.float64),
-        ammo=np.array(ammo, dtype=np.int64),
-        status=list(status),
+        fuel=fuel,
+        ammo=ammo,
+        status=status,
         speed=speed,
         slope=slope,
         heading=heading,
@@ -228,7 +226,8 @@ def fast_manifest(
     The struct is made with its constructors (no checks) and encoded. Its entities are
     validated where they were built: the columns, by :func:`mjtestbed.icd.fast.items_valid`
     (every per-entity rule, read from the decoder's own struct), then the rest of the message
-    from its bytes and every rule across entities by :func:`mjtestbed.icd.fast.seal_items`.
+    from its bytes and every rule across entities (on the columns, with ``extra``'s) by
+    :func:`mjtestbed.icd.fast.seal_items`.
     Anything not surely valid is decoded from the very bytes that will be sent, as a receiver
     does (:func:`mjtestbed.icd.fast.seal`), which names the rule. The bytes are the same
     either way.
@@ -240,30 +239,22 @@ def fast_manifest(
     if len(columns.ids) >= COLUMN_CHECK_MIN_ENTITIES and icd_fast.items_valid(
         ScenarioManifest, "entities", columns.fields()
     ):
-        return icd_fast.seal_items(manifest, "entities")
+        every = {  # the columns of the rules across entities, with the extra ones
+            "id": [*columns.ids, *(e.id for e in extra)],
+            "quat_wxyz": _rows_with(columns.quat, [e.quat_wxyz for e in extra]),
+            "position_m": _rows_with(columns.position, [e.position_m for e in extra]),
+        }
+        return icd_fast.seal_items(manifest, "entities", every)
     return icd_fast.seal(manifest)
+
+
+def _rows_with(rows: np.ndarray, more: list[tuple[float, ...]]) -> np.ndarray:
+    return np.concatenate([rows, np.array(more, dtype=np.float64)]) if more else rows
 
 
 def manifest_struct(columns: EntityColumns, extra: tuple[EntityState, ...], **fields: Any) -> Any:
     """The fast-codec struct of the manifest, made with its constructors: not validated."""
-    ent = icd_fast.struct_type(EntityState)
-    kind = EntityKind.TRACKED_VEHICLE
-    entities = [
-        ent(
-            id=eid,
-            kind=kind,
-            position_m=p,
-            quat_wxyz=q,
-            velocity_mps=v,
-            fuel_pct=f,
-            ammo=a,
-            status=s,
-            speed_mps=sp,
-            slope_deg=sl,
-            heading_deg=h,
-        )
-        for eid, p, q, v, f, a, s, sp, sl, h in columns.rows()
-    ]
+    entities = list(starmap(icd_fast.struct_type(EntityState), columns.rows()))
     entities += [_struct(e) for e in extra]
     parts = {k: _struct(v) if isinstance(v, BaseModel) else v for k, v in fields.items()}
     return icd_fast.struct_type(ScenarioManifest)(
@@ -271,6 +262,15 @@ def manifest_struct(columns: EntityColumns, extra: tuple[EntityState, ...], **fi
     )
 
 
+_LAST_PART: dict[type[BaseModel], tuple[BaseModel, Any]] = {}
+
+
 def _struct(model: BaseModel) -> Any:
-    """The fast-codec struct of a part (checked when the whole manifest is sealed)."""
-    return msgspec.convert(model.model_dump(), icd_fast.struct_type(type(model)), strict=True)
+    """The fast-codec struct of a part (checked when the whole manifest is sealed). The last of
+    each type is kept for the same (frozen) instance: a kernel's world bounds and goal."""
+    last = _LAST_PART.get(type(model))
+    if last is not None and last[0] is model:
+        return last[1]
+    made = msgspec.convert(model.model_dump(), icd_fast.struct_type(type(model)), strict=True)
+    _LAST_PART[type(model)] = (model, made)
+    return made
