@@ -21,6 +21,7 @@ of a (config, seed) pair are byte-identical on every run.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -50,7 +51,6 @@ from mjtestbed.kernel.backends import (
     PhysicsBackend,
     Pose2D,
     VehicleState,
-    WorldsBackend,
 )
 from mjtestbed.kernel.config import EpisodeConfig
 from mjtestbed.kernel.convoy import ConvoyTrail, FleetStates
@@ -225,7 +225,7 @@ def _physics(
         groups.setdefault(id(w.backend), []).append(i)
     for rows in groups.values():
         backend = worlds[rows[0]].backend
-        if isinstance(backend, WorldsBackend):
+        if _steps_worlds(type(backend)):
             slots = [worlds[i].backend_slot for i in rows]
             call = backend.reset_worlds if reset else backend.step_worlds
             for i, states in zip(rows, call(slots, [args[i] for i in rows]), strict=True):
@@ -234,6 +234,13 @@ def _physics(
             for i in rows:
                 out[i] = backend.reset(args[i]) if reset else backend.step(args[i])
     return out
+
+
+@functools.cache
+def _steps_worlds(backend_type: type) -> bool:
+    """Whether a backend of this type is a :class:`WorldsBackend` (asked once per type: a
+    runtime-checkable protocol's ``isinstance`` walks its members every call)."""
+    return all(callable(getattr(backend_type, m, None)) for m in ("reset_worlds", "step_worlds"))
 
 
 class EnvironmentLogicKernel:
