@@ -141,19 +141,27 @@ def _click(page, label: str) -> None:
 
 def _pause_at(page, tick: int) -> None:
     """Stop playback at ``tick``, as a person would: the play/pause button, then the tick typed
-    into the time panel's "Current time" field."""
+    into the time panel's "Current time" field.
+
+    Each inspection is answered by a frame of the viewer's, so a tree read after an input is a
+    frame that took the input in (software WebGL draws a frame in about a second, far slower
+    under load): the steps wait for frames, not for fixed times."""
     for _ in range(2):  # the viewer plays a recording it opens: the first click pauses it
-        # one input a frame or so: software WebGL draws a few frames a second
         _click(page, "Toggle play/pause")
-        time.sleep(1.5)
-        _click(page, "Current time")
-        time.sleep(1.0)
+        _click(page, "Current time")  # (the frame whose tree this reads took the first click)
+        _tree(page)  # a frame took this click in: the field has the keyboard
         page.keyboard.press("Control+A")
         page.keyboard.type(str(tick))
         page.keyboard.press("Enter")
-        time.sleep(4.0)
-        if _node(page, "Current time").get("value") == f"#{tick}":
-            return
+        deadline = time.monotonic() + 30.0
+        while _node(page, "Current time").get("value") != f"#{tick}":
+            if time.monotonic() > deadline:
+                break
+        else:
+            # there; were it playing, the cursor would have moved on by the next read
+            time.sleep(2.0)
+            if _node(page, "Current time").get("value") == f"#{tick}":
+                return
     raise AssertionError(f"the time cursor did not stay at tick {tick}")
 
 
@@ -217,8 +225,41 @@ def test_replay_web_shows_the_recording_in_a_real_browser(short_rrd, rerun_env):
                 if drawn.sum() >= 150 or time.monotonic() > deadline_trail:
                     break
                 time.sleep(2)
+
+            # the Streams panel lists the recording's entities (scrolled through, as a person
+            # would: it shows a few rows at a time)
+            listed: set[str] = set()
+            for _ in range(60):
+                tree = _tree(page)
+                streams = _panes(tree).get(STREAMS_PANE)
+                if streams is None:
+                    continue
+                left, top, right, bottom = streams  # (the 3-D view's crop stays in x0 .. y1)
+                for role, p in tree:
+                    b = p.get("bounds")
+                    if role == "button" and p.get("label") and b and top <= b[1] and b[3] <= bottom:
+                        listed.add(p["label"].rstrip("/"))
+                if set(TOP_LEVEL) <= listed:
+                    break
+                page.mouse.move((left + right) / 2, (top + bottom) / 2)
+                # half the panel a step: shorter than the panel less a row (rows are 24 px
+                # high), so each row lies wholly inside the panel in some frame
+                page.mouse.wheel(0, (bottom - top) / 2)
+            assert set(TOP_LEVEL) <= listed, sorted(listed)
+            assert {"config", "seed"} <= listed  # episode/ opens expanded
+            # the recording is listed by its name ("supply-run, seed 3"), not "<unknown>" (in
+            # the last frame read)
+            names = {p.get("label") or p.get("value") or "" for _, p in tree}
+            assert "<unknown>" not in names
+            assert any(n.startswith("supply-ru") for n in names), sorted(n for n in names if n)
+            # the page asked the internet for nothing: no examples manifest (hence no error
+            # toast), no web font, no analytics
+            external = {u.split("?")[0] for u in asked if not u.startswith("http://127.0.0.1")}
+            assert not external, external
+
+            # then the same view at tick 0 (the Streams panel was read at the last tick)
             _pause_at(page, 0)
-            time.sleep(3.0)  # a frame at tick 0
+            _tree(page)  # a frame drawn at tick 0
             without = _screenshot(cdp)[y0:y1, x0:x1]
             along = _dilate(_near(without, ROUTE_COLOR), 4)  # the route, and a few pixels beside it
             assert along.sum() >= 200, "the planned route is not in the 3-D view"
@@ -230,35 +271,6 @@ def test_replay_web_shows_the_recording_in_a_real_browser(short_rrd, rerun_env):
             trail_cols = np.flatnonzero(trail_px.any(axis=0))
             # not a blob (the box): a line along a good part of the route
             assert np.ptp(trail_cols) >= 0.3 * np.ptp(route_cols), (trail_cols, route_cols)
-            _pause_at(page, 150)
-
-            # the Streams panel lists the recording's entities (scrolled through, as a person
-            # would: it shows a few rows at a time)
-            listed: set[str] = set()
-            for _ in range(60):  # small steps: a short panel must not scroll past a row
-                tree = _tree(page)
-                streams = _panes(tree).get(STREAMS_PANE)
-                if streams is None:
-                    continue
-                x0, y0, x1, y1 = streams
-                for role, p in tree:
-                    b = p.get("bounds")
-                    if role == "button" and p.get("label") and b and y0 <= b[1] and b[3] <= y1:
-                        listed.add(p["label"].rstrip("/"))
-                if set(TOP_LEVEL) <= listed:
-                    break
-                page.mouse.move((x0 + x1) / 2, (y0 + y1) / 2)
-                page.mouse.wheel(0, 40)
-            assert set(TOP_LEVEL) <= listed, sorted(listed)
-            assert {"config", "seed"} <= listed  # episode/ opens expanded
-            # the recording is listed by its name ("supply-run, seed 3"), not "<unknown>"
-            names = {p.get("label") or p.get("value") or "" for _, p in _tree(page)}
-            assert "<unknown>" not in names
-            assert any(n.startswith("supply-ru") for n in names), sorted(n for n in names if n)
-            # the page asked the internet for nothing: no examples manifest (hence no error
-            # toast), no web font, no analytics
-            external = {u.split("?")[0] for u in asked if not u.startswith("http://127.0.0.1")}
-            assert not external, external
 
             code, err = _end(proc, signal.SIGINT)
             assert code == 130, err  # Ctrl-C ends it
