@@ -439,7 +439,7 @@ class Rendezvous:
                 cooldown_ticks=self.cooldown_ticks,
             )
         elif isinstance(order, Route):
-            t = self._tanker(order.tanker, moving=True)
+            t = self._tanker(order.tanker)
             if t.state == TRANSFER:
                 raise OrderRefused(f"tanker: {t.unit.id!r} is pumping to {t.customer.id!r}")  # type: ignore[union-attr]
             points = [self._ground("waypoints", p) for p in order.waypoints]
@@ -449,12 +449,12 @@ class Rendezvous:
             else:
                 t.route, t.state = self._pursuit([here, *points]), MOVING
         elif isinstance(order, Hold):
-            t = self._tanker(order.tanker, moving=True)
+            t = self._tanker(order.tanker)
             if t.state == TRANSFER:
                 raise OrderRefused(f"tanker: {t.unit.id!r} is pumping to {t.customer.id!r}")  # type: ignore[union-attr]
             t.state = HELD
         elif isinstance(order, Restock):
-            t = self._tanker(order.tanker, moving=True)
+            t = self._tanker(order.tanker)
             if t.customer is not None:
                 raise OrderRefused(
                     f"tanker: {t.unit.id!r} serves {t.customer.id!r}; restock after the transfer"
@@ -470,7 +470,7 @@ class Rendezvous:
             t.base, t.route, t.state = depot, route, HOMEBOUND
 
     def _dispatch(self, order: Dispatch, tick: int, states: Any) -> None:
-        t = self._tanker(order.tanker, moving=True)
+        t = self._tanker(order.tanker)
         if t.customer is not None:
             raise OrderRefused(f"tanker: {t.unit.id!r} already serves {t.customer.id!r}")
         req = self._request(order.customer)
@@ -511,13 +511,14 @@ class Rendezvous:
             self._rv[u.id] = (walk, meet)
         self.logistics.hold(u.id, tick, f"waiting on tanker {t.unit.id}")
 
-    def _tanker(self, tid: str, *, moving: bool) -> Tanker:
+    def _tanker(self, tid: str) -> Tanker:
+        """The tanker ``tid`` that an order may move (known, not lost, not DISABLED)."""
         t = self._by_id.get(tid)
         if t is None:
             raise OrderRefused(f"tanker: {tid!r} is not one of the tankers {sorted(self._by_id)}")
-        if moving and t.unit.outcome is not None:
+        if t.unit.outcome is not None:
             raise OrderRefused(f"tanker: {tid!r} is lost ({t.unit.reason})")
-        if moving and self.logistics.status(tid) is OperationalStatus.DISABLED:
+        if self.logistics.status(tid) is OperationalStatus.DISABLED:
             raise OrderRefused(f"tanker: {tid!r} is DISABLED (its own tank ran dry)")
         return t
 
