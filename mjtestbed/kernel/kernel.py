@@ -759,17 +759,18 @@ class EnvironmentLogicKernel:
         lc = self.config.logistics
         leak = self.constraints.table.fuel_leak_pct_per_tick
         fuel_before, expected = [], []
+        lm = self.logistics
         for u, st in zip(units, physical, strict=False):
-            log_u = self.logistics.state(u.id)
-            fuel_before.append(log_u.fuel_pct)
+            fuel = lm.fuel_pct(u.id)
+            fuel_before.append(fuel)
             burn = 0.0
-            if log_u.status is not OperationalStatus.DISABLED:
+            if lm.status(u.id) is not OperationalStatus.DISABLED:
                 burn = consumption(
                     lc.r_base,
                     st.speed_mps,
                     st.slope_deg,
                     u.platform or lc.profile,
-                    soc_pct=log_u.fuel_pct,
+                    soc_pct=fuel,
                     idle_burn=lc.idle_burn_pct_per_tick,
                 )
                 burn += leak
@@ -785,11 +786,14 @@ class EnvironmentLogicKernel:
             self.rendezvous.step(k, states)
             svc.extend(self.logistics.entries_since(mark))
         burns = []
+        by_entity: dict[str, list] = {}
+        for e in svc:
+            by_entity.setdefault(e.entity_id, []).append(e)
         for u, st, st0, f0, exp in zip(
             units, physical, before, fuel_before, expected, strict=False
         ):
-            fuel_after = self.logistics.state(u.id).fuel_pct
-            mine = [e for e in svc if e.entity_id == u.id]
+            fuel_after = lm.fuel_pct(u.id)
+            mine = by_entity.get(u.id, [])
             refill = sum(1 for e in mine if e.kind in ("DELIVERY", "SERVICE", "TRANSFER"))
             delivered = any(e.kind == "DELIVERY" for e in mine)
             # The manager never burns below 0: clip, unless a delivery refilled the tank first.
@@ -940,7 +944,6 @@ class EnvironmentLogicKernel:
     def _unit_end(self, u: Unit, st: VehicleState) -> None:
         cfg = self.config
         gx, gy = u.goal_xy
-        log_u = self.logistics.state(u.id)
         x, y = st.position_m[0], st.position_m[1]
         reach = cfg.mission.goal_radius_m
         if u.follow is not None:  # a follower arrives with its leader, at its place behind it
@@ -954,8 +957,8 @@ class EnvironmentLogicKernel:
                 "the goal" if u.follow is None else f"its place behind {self.units[u.follow].id}"
             )
             u.end(EpisodeOutcome.COMPLETED, f"reached {where} at tick {self.tick}", self.tick)
-            u.arrival_fuel_pct = log_u.fuel_pct
-        elif log_u.status is OperationalStatus.DISABLED:
+            u.arrival_fuel_pct = self.logistics.fuel_pct(u.id)
+        elif self.logistics.status(u.id) is OperationalStatus.DISABLED:
             u.end(EpisodeOutcome.STARVED, f"fuel exhausted at tick {self.tick}", self.tick)
         elif st.immobilised:
             u.end(EpisodeOutcome.IMMOBILIZED, f"immobilised at tick {self.tick}", self.tick)
