@@ -58,23 +58,29 @@ class Nearest:
     """The nearest free tanker, at once, on the shortest route, to where the unit stands."""
 
     name = "nearest"
+    keep_pct = 0.0  # the cargo a dispatched tanker keeps
 
     def orders(self, view: LogisticsView) -> list[Any]:
-        """One dispatch or denial per waiting request."""
+        """One dispatch or denial per waiting request, oldest first."""
         out: list[Any] = []
         taken: set[str] = set()
         for req in view.requests:
-            free = free_tankers(view, req, 0.0, taken)
+            free = free_tankers(view, req, self.keep_pct, taken)
             if free:
                 taken.add(free[0].id)
-                out.append(Dispatch(op="dispatch", tanker=free[0].id, customer=req.customer))
+                out.append(self.dispatch(req, free[0].id))
             else:
                 out.append(Deny(op="deny", customer=req.customer, reason=NO_TANKER))
         return out
 
+    def dispatch(self, req: RequestView, tanker: str) -> Dispatch:
+        """The dispatch of ``tanker`` to ``req``: to where the unit stands, the shortest way."""
+        return Dispatch(op="dispatch", tanker=tanker, customer=req.customer)
 
-class Covered:
-    """Covered routes, a cargo reserve and rendezvous points on covered ground.
+
+class Covered(Nearest):
+    """Covered routes, a cargo reserve and rendezvous points on covered ground: the choice of
+    :class:`Nearest` among tankers with more than the reserve.
 
     Args:
         config: the ``[resupply]`` section (``reserve_pct``, ``rv_search_m``, ``radius_m``).
@@ -85,30 +91,19 @@ class Covered:
 
     def __init__(self, config: Any, routes: Any) -> None:
         self.config, self.routes = config, routes
+        self.keep_pct = float(config.reserve_pct)
 
-    def orders(self, view: LogisticsView) -> list[Any]:
-        """One dispatch or denial per waiting request."""
-        out: list[Any] = []
-        taken: set[str] = set()
-        reserve = float(self.config.reserve_pct)
-        for req in view.requests:
-            free = free_tankers(view, req, reserve, taken)
-            if not free:
-                out.append(Deny(op="deny", customer=req.customer, reason=NO_TANKER))
-                continue
-            taken.add(free[0].id)
-            meet = self.meeting_point(req.position_xy, req.goal_xy)
-            out.append(
-                Dispatch(
-                    op="dispatch",
-                    tanker=free[0].id,
-                    customer=req.customer,
-                    rendezvous_xy=meet,
-                    route="covered",
-                    keep_pct=reserve,
-                )
-            )
-        return out
+    def dispatch(self, req: RequestView, tanker: str) -> Dispatch:
+        """The dispatch of ``tanker`` to ``req`` on covered routes, keeping the reserve, to a
+        meeting point on covered ground when the unit stands in sight."""
+        return Dispatch(
+            op="dispatch",
+            tanker=tanker,
+            customer=req.customer,
+            rendezvous_xy=self.meeting_point(req.position_xy, req.goal_xy),
+            route="covered",
+            keep_pct=self.keep_pct,
+        )
 
     def meeting_point(
         self, here: tuple[float, float], goal: tuple[float, float]

@@ -269,10 +269,10 @@ class Rendezvous:
         self.threats: list[ThreatConfig] = []  # the configured ones, then those events place
         self.threat_xy: list[tuple[float, float]] = []
         self._sensors: list[SensorParams] = []
-        self._exposed: list[np.ndarray | None] = []
+        self._exposed: np.ndarray | None = None  # the exposure map, made when first asked
         for j, t in enumerate(config.threats):
             self._place(t, place_threat(t, j, scenario))
-        self.routes = RoutePlanner(scenario, config.exposure_weight, self._exposure)
+        self.routes = RoutePlanner(scenario, config.exposure_weight, lambda: self.exposed)
         self.planner = make_logistics_planner(config, self.routes)  # None: external
         self.pending: list[Request] = []
         self.refusals: list[Refusal] = []  # of the last orders (the next view shows them)
@@ -294,37 +294,31 @@ class Rendezvous:
                 max_range_m=threat.radius_m,
             )
         )
-        self._exposed.clear()  # the exposure map and the covered costs follow it
+        self._exposed = None  # the exposure map and the covered costs follow it
 
     def add_threat(self, event_id: int, xy: tuple[float, float], radius_m: float) -> ThreatConfig:
         """A threat an event placed (a ``THREAT_VECTOR`` event with ``position_m`` and
         ``radius_m``): id ``event-<event_id>``, lethality ``event_hazard_per_s``, interdicting
         from this tick on; the planners know it from the next view."""
+        where = (float(xy[0]), float(xy[1]))
         threat = ThreatConfig(
             id=f"event-{event_id}",
-            xy=(float(xy[0]), float(xy[1])),
+            xy=where,
             radius_m=float(radius_m),
             hazard_per_s=self.config.event_hazard_per_s,
             targets=self.config.event_targets,
         )
-        self._place(threat, (float(xy[0]), float(xy[1])))
+        self._place(threat, where)
         self.routes.forget("covered")
         return threat
 
-    def _exposure(self) -> np.ndarray | None:
-        """The cells a known threat sees (computed when first asked after a change), or None."""
-        if not self.threats:
-            return None
-        if not self._exposed:
-            self._exposed.append(
-                exposure_grid(self.scenario.heightmap, self.threat_xy, self._sensors)
-            )
-        return self._exposed[0]
-
     @property
     def exposed(self) -> np.ndarray | None:
-        """The cells a known threat sees, or None without threats."""
-        return self._exposure()
+        """The cells a known threat sees (made when first asked after a change), or None
+        without threats."""
+        if self.threats and self._exposed is None:
+            self._exposed = exposure_grid(self.scenario.heightmap, self.threat_xy, self._sensors)
+        return self._exposed
 
     # -------------------------------------------------------------------- the planner (stage 2)
     def start(self, states: Any) -> LogisticsStart:
@@ -402,8 +396,8 @@ class Rendezvous:
         """The planner's turn at the commands of ``tick``: the built-in planner's orders for
         the view, or ``orders`` (an external planner's, as JSON objects), carried out."""
         self.routes.new_tick()
-        if self.planner is not None:
-            orders = self.planner.orders(self.view(tick, states))
+        if self.planner is not None:  # the built-ins answer requests: no view without one
+            orders = self.planner.orders(self.view(tick, states)) if self.pending else ()
         self.execute(orders or (), tick, states)
 
     def execute(self, orders: Any, tick: int, states: Any) -> list[Refusal]:

@@ -738,8 +738,8 @@ class EnvironmentLogicKernel:
             if ev.topic == EventTopic.THREAT_VECTOR and pl.position_m and pl.radius_m:
                 self._threat_events.setdefault(ev.event_id, ev)
         for r in applied:
-            ev = self._threat_events.pop(r.event_id, None) if r.result != "DUPLICATE" else None
-            if ev is not None and r.result in ("APPLIED", "UNKNOWN"):
+            if r.result in ("APPLIED", "UNKNOWN") and r.event_id in self._threat_events:
+                ev = self._threat_events.pop(r.event_id)  # once, however many rules applied
                 self.rendezvous.add_threat(ev.event_id, ev.payload.position_m, ev.payload.radius_m)  # type: ignore[union-attr]
 
     def end_tick(self, physical: list[VehicleState]) -> TickRecord:
