@@ -206,8 +206,10 @@ class Immobilisation:
 
     A vehicle is *commanded to move* while a track command (``v ∓ ω·gauge/2``) exceeds
     ``command_mps``. It is immobilised when commanded to move yet slower than ``speed_mps`` for
-    ``time_s``, or commanded to move for the whole ``progress_window_s`` with under
-    ``progress_m`` of forward progress (``progress_m = 0`` disables the second rule).
+    ``time_s`` (slower in the hull and in the tracks' sweep of a turn on the spot,
+    ``|ω|·gauge/2``: a pivot turn is motion), or commanded to move for the whole
+    ``progress_window_s`` with under ``progress_m`` of forward progress (``progress_m = 0``
+    disables the second rule).
     """
 
     speed_mps: float = 0.1
@@ -455,8 +457,10 @@ class KinematicBackend:
             speed = math.copysign(dist / self.dt_s, fwd) if fwd else 0.0
             half = 0.5 * yaw_rate * TRACK_GAUGE_M
             commanded = max(abs(fwd - half), abs(fwd + half)) > self.immobilisation.command_mps
+            turned = self._w[i] if self.lookup is not None else yaw_rate  # achieved yaw rate
+            moving = max(abs(speed), abs(turned) * 0.5 * TRACK_GAUGE_M)  # a pivot moves tracks
             stuck = self._stuck[i].update(
-                self.dt_s, commanded, abs(speed), pose, 1.0 if fwd >= 0 else -1.0
+                self.dt_s, commanded, moving, pose, 1.0 if fwd >= 0 else -1.0
             )
             st = self._state(pose, speed, stuck, reading)
             if self.lookup is not None and self._slip[i]:

@@ -296,7 +296,8 @@ class TrackedVehicle:
         """Advance the stall timer and the progress sampler by ``dt_s`` seconds of sim time.
 
         Two rules, either of which immobilises: commanded to move yet slower than
-        ``immobile_speed_mps`` for ``immobile_time_s``; or commanded to move for the whole
+        ``immobile_speed_mps`` for ``immobile_time_s`` (slower both in the hull and in the
+        tracks' sweep of a turn on the spot, ``|ω|·gauge/2``); or commanded to move for the whole
         ``immobile_progress_window_s`` with less than ``immobile_progress_m`` of forward
         progress (hull displacement along its heading, negative when sliding back). The
         second catches a hull that slides and slews on a slope while its tracks spin.
@@ -306,7 +307,9 @@ class TrackedVehicle:
         commanded = max(abs(left), abs(right)) > self.config.immobile_command_mps
         lin = self._data.qvel[self.dof_adr : self.dof_adr + 3]
         speed = math.sqrt(float(lin[0] ** 2 + lin[1] ** 2 + lin[2] ** 2))
-        if commanded and speed < self.config.immobile_speed_mps:
+        # a hull turning on the spot moves its tracks over the ground: not stalled
+        turn = abs(float(self._data.qvel[self.dof_adr + 5])) * 0.5 * self.track_gauge_m
+        if commanded and max(speed, turn) < self.config.immobile_speed_mps:
             self._immobile_s += dt_s
         else:
             self._immobile_s = 0.0

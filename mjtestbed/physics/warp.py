@@ -459,8 +459,11 @@ class WarpWorld:
         commanded = np.maximum(np.abs(left), np.abs(right)) > cfg.immobile_command_mps
         lin = self._qvel[:, :3]
         speed = np.sqrt(lin[:, 0] ** 2 + lin[:, 1] ** 2 + lin[:, 2] ** 2)
+        turn = np.abs(self._qvel[:, 5]) * (0.5 * self.track_gauge_m)  # a pivot moves its tracks
         self._immobile_s = np.where(
-            commanded & (speed < cfg.immobile_speed_mps), self._immobile_s + dt, 0.0
+            commanded & (np.maximum(speed, turn) < cfg.immobile_speed_mps),
+            self._immobile_s + dt,
+            0.0,
         )
         self._commanded_s = np.where(commanded, self._commanded_s + dt, 0.0)
         interval = cfg.immobile_progress_window_s / cfg.immobile_progress_samples

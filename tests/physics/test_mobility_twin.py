@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from mjtestbed.kernel.backends import Immobilisation, KinematicBackend
@@ -75,3 +77,15 @@ def test_the_twin_turns_by_the_turning_table(table):
     w, _ = MobilityLookup(table).yaw(0.0, 0.8)
     assert rate == pytest.approx(w * table.scale("yaw_rate_scale"), rel=1e-3)
     assert rate < 0.5 * 0.8  # skid steering: well under the command
+
+
+@pytest.mark.parametrize("model", ["table", "linear"])
+def test_a_pivot_turn_longer_than_the_stall_time_is_not_immobilised(table, model):
+    """The twin's stall rule counts the tracks' sweep of a turn on the spot, as MuJoCo's does."""
+    an = analyze(plane_heightmap(0.0), slope_max_deg=30.0)
+    be = KinematicBackend(an, DT, model=model, table=table, immobilisation=Immobilisation())
+    be.reset([(10.0, 36.0, 0.0)])
+    states = [be.step([(0.0, 0.8)])[0] for _ in range(80)]  # 8 s > the 3 s stall time
+    assert not any(s.immobilised for s in states)
+    turned = [abs(math.remainder(s.yaw_rad - states[0].yaw_rad, math.tau)) for s in states]
+    assert max(turned) > 1.0  # it did turn

@@ -63,3 +63,16 @@ def test_progress_rule_can_be_disabled_and_is_validated(tmp_path):
     path.write_text("immobile_progress_samples = 1\n")
     with pytest.raises(ConfigError, match="immobile_progress_samples"):
         load_config(VehicleConfig, path)
+
+
+def test_a_pivot_turn_longer_than_the_stall_time_is_not_immobilised():
+    """Turning on the spot moves the tracks over the ground: the stall rule must not fire."""
+    hm = Heightmap.from_array(np.zeros((101, 101), np.float32), 1.0)
+    cfg = VehicleConfig()
+    world = PhysicsWorld(hm, [(50.0, 50.0, 0.0)], vehicle=cfg)
+    world.set_twist(0, 0.0, 0.8)
+    for _ in range(round((cfg.immobile_time_s + 3.0) / 0.1)):
+        world.advance(0.1)
+        t = world.telemetry()[0]
+        assert not t.immobilised, f"a pivot turn read as immobilised at t={t.sim_time_s:.1f} s"
+    assert t.speed_mps < cfg.immobile_speed_mps  # the hull itself stayed where it was
