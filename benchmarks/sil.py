@@ -53,6 +53,7 @@ import msgspec
 import numpy as np
 from machine import python_loop_s
 
+from mjtestbed.errors import ConfigError
 from mjtestbed.icd import ScenarioManifest
 from mjtestbed.icd import fast as icd_fast
 from mjtestbed.transport import ManifestPublisher
@@ -477,6 +478,13 @@ def main() -> None:
     )
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = parser.parse_args()
+    from mjtestbed.kernel import load_config
+
+    for n in args.entities:  # one line naming the field, not a traceback mid-run
+        try:
+            load_config(None).override({"entities": n})
+        except ConfigError as exc:
+            parser.error(f"--entities {n}: {exc}")
     duration = 10.0 if args.quick else 60.0
     results: dict[str, Any] = {
         "load_average_1min": os.getloadavg()[0],

@@ -47,3 +47,12 @@ def test_sil_benchmark_prints_the_cpu_budget_late_ticks_and_the_sleep_reference(
     assert re.search(r"CPU per tick [\d.]+ % of the period \(kernel [\d.]+ %, codec [\d.]+ %", line)
     assert re.search(r"late ticks \d+ of 30 \([\d.]+ %", line)
     assert re.search(r"a sleep loop alone: CPU [\d.]+ %, late ticks \d+ of 30$", line)
+
+
+def test_sil_benchmark_refuses_too_many_entities_in_one_line():
+    res = subprocess.run(
+        [sys.executable, str(BENCH / "sil.py"), "--entities", "1001", "--quick"],
+        capture_output=True, text=True, timeout=120, cwd=BENCH,
+    )  # fmt: skip
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert "--entities 1001: " in res.stderr and "less than or equal to 1000" in res.stderr
