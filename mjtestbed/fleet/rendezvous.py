@@ -281,6 +281,8 @@ class Rendezvous:
         # a customer's walk to its rendezvous point: its route and end point
         self._rv: dict[str, tuple[PurePursuit, tuple[float, float]]] = {}
         self.waits_s: list[float] = []  # each served request: request to transfer start, s
+        self._exposure_ticks: dict[str, int] = {u.id: 0 for u in self.units}  # seen by a threat
+        self.exposed_now: frozenset[str] = frozenset()  # the units a threat saw this tick
         self._waiting: dict[str, Tanker | None] = {}  # customer id -> its tanker
         self.start_total_pct = self._tanks() + self.stores.total()
 
@@ -697,6 +699,7 @@ class Rendezvous:
         self.stores.move(t.base, u.id, self.stores.stores[u.id].room(), self.dt_s)
 
     def _threats(self, tick: int, states: Any) -> list[LogisticsEvent]:
+        self.exposed_now = frozenset()
         if not self.threats:
             return []
         alive = [u for u in self.units if u.outcome is None]
@@ -704,8 +707,10 @@ class Rendezvous:
             return []
         xyz = np.array([states[u.id].position_m for u in alive], np.float64)
         hm = self.scenario.heightmap
+        seen_any = np.zeros(len(alive), bool)
         for threat, where, sensor in zip(self.threats, self.threat_xy, self._sensors, strict=True):
             seen = visible_entities(hm, np.asarray(where, np.float64), xyz, sensor)
+            seen_any |= seen
             p = 1.0 - math.exp(-threat.hazard_per_s * self.dt_s)
             for u, exposed in zip(alive, seen.tolist(), strict=True):
                 if not exposed or u.outcome is not None:
@@ -721,7 +726,22 @@ class Rendezvous:
                     u.interdicted = True
                     if u.role == "tanker":
                         self.stores.lose(u.id)
+        self.exposed_now = frozenset(
+            u.id for u, s in zip(alive, seen_any.tolist(), strict=True) if s
+        )
+        for uid in self.exposed_now:
+            self._exposure_ticks[uid] += 1
         return []
+
+    @property
+    def exposure_s(self) -> dict[str, float]:
+        """Each unit's time seen by a threat (line of sight within its radius) so far, s."""
+        return {uid: n * self.dt_s for uid, n in self._exposure_ticks.items()}
+
+    def tanker_routes(self) -> dict[str, np.ndarray | None]:
+        """Each tanker's route now (its waypoints, an (n, 2) array of x y in m: the same array
+        while the route is the same), or None while it has none."""
+        return {t.unit.id: None if t.route is None else t.route.route for t in self.tankers}
 
     # -------------------------------------------------------------------- results
     def balance(self, burnt_pct: float) -> dict[str, float]:

@@ -52,6 +52,12 @@ class VehicleSummary(BaseModel):
     refill_total_pct: float = Field(ge=0, description="Sum of fuel delivered to it, %.")
     start_xy: tuple[float, float] = Field(description="Spawn (x, y), m.")
     goal_xy: tuple[float, float] = Field(description="Goal (x, y), m.")
+    exposure_s: float | None = Field(
+        None,
+        ge=0,
+        description="Time a threat saw it (line of sight within its radius), s; rendezvous "
+        "episodes only.",
+    )
 
 
 class EpisodeSummary(BaseModel):

@@ -92,6 +92,27 @@ def follower_id(i: int) -> str:
     return f"vehicle-{i}"
 
 
+@dataclass(frozen=True)
+class SupplyTick:
+    """What a rendezvous episode's supply did in one tick, for the recording.
+
+    Attributes:
+        routes: each tanker's route (an (n, 2) array of x y, m; the same array while the
+            route is the same), or None while it has none.
+        exposed: the units a threat saw this tick (line of sight within its radius).
+        exposure_s: each unit's time seen by a threat so far, s.
+        threats: the threats placed so far (configured, then by events).
+        exposure_map: gives the cells the threats see (a bool grid, row 0 north), or None
+            without threats; made only when called.
+    """
+
+    routes: Mapping[str, np.ndarray | None]
+    exposed: frozenset[str]
+    exposure_s: Mapping[str, float]
+    threats: int
+    exposure_map: Callable[[], np.ndarray | None]
+
+
 @dataclass
 class TickRecord:
     """What one tick did (kept per tick when ``keep_trace``; the last one always).
@@ -106,6 +127,8 @@ class TickRecord:
         services: logistics log entries of this tick (all entities).
         events: trigger records of this tick.
         commands: every unit's command (capped), by entity id.
+        supply: a rendezvous episode's supply this tick (each tanker's route and the units a
+            threat saw), None under the paper's trial.
     """
 
     tick: int
@@ -117,6 +140,7 @@ class TickRecord:
     services: list = field(default_factory=list)
     events: list = field(default_factory=list)
     commands: dict[str, Command] = field(default_factory=dict)
+    supply: SupplyTick | None = None
 
     @property
     def lead_id(self) -> str:
@@ -828,6 +852,19 @@ class EnvironmentLogicKernel:
             services=svc,
             events=list(trig),
             commands={u.id: c for u, c in zip(units, cmds, strict=True)},
+            supply=self._supply_tick(),
+        )
+
+    def _supply_tick(self) -> SupplyTick | None:
+        rv = self.rendezvous
+        if rv is None:
+            return None
+        return SupplyTick(
+            rv.tanker_routes(),
+            rv.exposed_now,
+            rv.exposure_s,
+            len(rv.threats),
+            lambda: rv.exposed,
         )
 
     def _ask(self, u: Unit, k: int, states: Mapping[str, VehicleState]) -> list:
@@ -1135,8 +1172,13 @@ class EnvironmentLogicKernel:
         return self.rendezvous.balance(math.fsum(u.burn_total_pct for u in self.units))
 
     def vehicle_summaries(self) -> list[dict[str, Any]]:
-        """Each unit's line of the summary, with its final fuel."""
-        return [
+        """Each unit's line of the summary, with its final fuel (and, in a rendezvous
+        episode, its time seen by a threat)."""
+        rows = [
             {**u.summary(), "final_fuel_pct": self.logistics.state(u.id).fuel_pct}
             for u in self.units
         ]
+        if self.rendezvous is not None:
+            for row in rows:
+                row["exposure_s"] = self.rendezvous.exposure_s[row["id"]]
+        return rows

@@ -20,7 +20,11 @@ Entity paths (timeline ``tick``, sequence; and ``sim_time``, duration):
   episode plays), ``vehicle/0/{fuel_pct,slope_deg,speed_mps,slip_left,slip_right}``
   (Scalars), ``vehicle/command/<entity id>`` (each unit's command of the tick: Scalars
   ``[forward_mps, yaw_rate_rps]``, see :func:`command_path`), ``log/events`` and
-  ``log/service`` (TextLog);
+  ``log/service`` (TextLog); in a rendezvous episode also ``world/supply_depot/<id>`` and
+  ``world/threat/<id>`` (markers), ``supply/<id>/stock_pct`` (each depot's stock),
+  ``world/supply_route/<id>`` (each tanker's route, when it changes), ``map/exposure`` (the
+  cells a threat sees, when the threats change) and ``supply/<id>/exposure_s`` (each vehicle's
+  time seen by a threat);
 * at the end: ``episode/summary``, the last entry: a recording without it is incomplete (the
   run was interrupted), and ``mjtestbed replay --check`` says so.
 
@@ -104,6 +108,11 @@ SUPPLY_MARKERS: dict[str, tuple[tuple[int, int, int], float]] = {
 }
 """Colour and radius (m) of the markers of depots and threats (``world/supply_depot/<id>``,
 ``world/threat/<id>``)."""
+
+SUPPLY_ROUTE_COLOR = (255, 150, 30)
+"""Colour of the tankers' routes (``world/supply_route/<id>``)."""
+EXPOSURE_COLOR = (230, 40, 40, 110)
+"""Colour of the cells a threat sees on the map (``map/exposure``)."""
 
 
 def command_path(entity_id: str) -> str:
@@ -229,6 +238,19 @@ class RecordingScene:
         return x0, y0, x0 + (cols - 1) * dx, y0 + (rows - 1) * dy
 
 
+def ground_route(scene: RecordingScene, xy: np.ndarray) -> np.ndarray:
+    """``(n, 3)`` points of a route of ``(n, 2)`` world x y, 0.5 m above the nearest post."""
+    pts = np.asarray(xy, np.float64)
+    z = np.asarray(scene.elevation_m, np.float64)
+    rows, cols = z.shape
+    x0, y0 = scene.origin_m
+    dx, dy = scene.cell_size_m
+    c = np.clip(np.rint((pts[:, 0] - x0) / dx), 0, cols - 1).astype(int)
+    r = np.clip(rows - 1 - np.rint((pts[:, 1] - y0) / dy), 0, rows - 1).astype(int)
+    ground = np.nan_to_num(z[r, c], nan=0.0)
+    return np.column_stack([pts, ground + 0.5])
+
+
 def default_camera(scene: RecordingScene) -> tuple[np.ndarray, np.ndarray]:
     """Eye position and look target of the 3-D view: the whole terrain, the start in front.
 
@@ -350,6 +372,9 @@ class EpisodeRecorder:
         self._index: dict[str, int] = {}  # entity id -> vehicle index (the lead 0, then in order)
         self._boxed: set[int] = set()  # vehicles whose box is logged
         self._marked: set[str] = set()  # depots and threats whose marker is logged
+        self._routes: dict[str, Any] = {}  # each tanker's last logged route (the same array)
+        self._threats_mapped = 0  # threats the logged exposure map shows
+        self._scene = scene
         # A name the viewer shows instead of "<unknown>" (deterministic: no start time is sent).
         self.rec.send_recording_name(f"{scene.scenario_id}, seed {scene.seed}")
         self._log_static(scene)
@@ -391,6 +416,13 @@ class EpisodeRecorder:
         rec.log(
             "map/classes",
             rr.SegmentationImage((np.asarray(sc.classes) + _CLASS_OFFSET).astype(np.uint8)),
+            static=True,
+        )
+        rec.log(
+            "map/exposure",
+            rr.AnnotationContext(
+                [rr.AnnotationInfo(id=1, label="SEEN_BY_THREAT", color=EXPOSURE_COLOR)]
+            ),
             static=True,
         )
         rec.log(
@@ -478,6 +510,35 @@ class EpisodeRecorder:
             if kind == "SUPPLY_DEPOT":
                 self.rec.log(f"supply/{part}/stock_pct", rr.Scalars(float(e.fuel_pct)))
 
+    def _log_supply_tick(self, supply: Any) -> None:
+        """A rendezvous episode's tick: each tanker's route when it changes (the 3-D view shows
+        every route given up to the time cursor), each unit's time seen by a threat
+        (``supply/<id>/exposure_s``) and, when the threats change, the cells they see."""
+        rec = self.rec
+        for tid, route in supply.routes.items():
+            if route is self._routes.get(tid, False) or (route is None and tid not in self._routes):
+                continue
+            self._routes[tid] = route
+            path = f"world/supply_route/{rr.escape_entity_path_part(tid)}"
+            if route is None:
+                rec.log(path, rr.LineStrips3D([]))
+            else:
+                rec.log(
+                    path,
+                    rr.LineStrips3D(
+                        [ground_route(self._scene, route)],
+                        colors=[SUPPLY_ROUTE_COLOR],
+                        labels=[tid],
+                    ),
+                )
+        for uid, seconds in supply.exposure_s.items() if supply.threats else ():
+            rec.log(f"supply/{rr.escape_entity_path_part(uid)}/exposure_s", rr.Scalars(seconds))
+        if supply.threats != self._threats_mapped:
+            self._threats_mapped = supply.threats
+            seen = supply.exposure_map()
+            if seen is not None:
+                rec.log("map/exposure", rr.SegmentationImage(np.asarray(seen, np.uint8)))
+
     def log_start(self, manifest_json: str, lead: PoseLike | None) -> None:
         """Log tick 0: the spawn manifest (JSON text) and the lead's pose (``lead`` may be None)."""
         self._set_time(0)
@@ -515,6 +576,9 @@ class EpisodeRecorder:
         for eid, c in commands.items():
             rec.log(command_path(eid), rr.Scalars([float(c.forward_mps), float(c.yaw_rate_rps)]))
         self._log_supply(record.manifest.entities)
+        supply = getattr(record, "supply", None)
+        if supply is not None:
+            self._log_supply_tick(supply)
         for ev in record.events:
             rec.log(
                 "log/events",

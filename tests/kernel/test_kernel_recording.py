@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -158,10 +159,22 @@ def test_a_rendezvous_recording_shows_the_depots_stocks_and_the_threats(rerun_ho
     root = Path(__file__).resolve().parents[2]
     cfg = load_config(root / "experiments" / "rendezvous_default.toml")
     path = tmp_path / "rv.rrd"
-    s = run_episode(cfg.override({"mission.max_ticks": 60}), 3, record=path)
+    s = run_episode(cfg.override({"mission.max_ticks": 200}), 3, record=path)
     chunks = _by_entity(path)
     depot = _column(chunks["/world/supply_depot/depot-a"], "Points3D:labels")
     assert depot[0] == ["depot-a"]
     assert _column(chunks["/world/threat/t1"], "Points3D:positions")[0][0][:2] == [80.0, 80.0]
     stock = [v[0] for v in _column(chunks["/supply/depot-a/stock_pct"], "Scalars:scalars")]
     assert len(stock) == s.ticks and stock[-1] == pytest.approx(s.depots["depot-a"] / 10.0)
+    # the tanker's route, from its depot; each unit's time under a threat's eye; what it sees
+    (route,) = _column(chunks["/world/supply_route/tanker-1"], "LineStrips3D:strips")[0]
+    depot_xy = _column(chunks["/world/supply_depot/depot-a"], "Points3D:positions")[0][0][:2]
+    assert math.dist(route[0][:2], depot_xy) < cfg.resupply.radius_m
+    for v in s.vehicles:
+        seen = [x[0] for x in _column(chunks[f"/supply/{v.id}/exposure_s"], "Scalars:scalars")]
+        assert len(seen) == s.ticks and seen == sorted(seen) and seen[-1] == v.exposure_s
+    assert max(v.exposure_s for v in s.vehicles) > 0
+    image = next(b for b in chunks["/map/exposure"] if "SegmentationImage:buffer" in b.schema.names)
+    (fmt,) = image.column("SegmentationImage:format").to_pylist()[0]
+    (seen,) = image.column("SegmentationImage:buffer").to_pylist()[0]
+    assert (fmt["height"], fmt["width"]) == (161, 161) and 0 < sum(seen) < len(seen)
