@@ -10,6 +10,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from mjtestbed.cli import soil_options as soil_opt
 from mjtestbed.cli.options import (
     BBOX_CRS_HELP,
     BBOX_HELP,
@@ -111,8 +112,18 @@ def run(
     ] = None,
     bbox: Annotated[str | None, typer.Option("--bbox", help=BBOX_HELP)] = None,
     bbox_crs: Annotated[str, typer.Option("--bbox-crs", help=BBOX_CRS_HELP)] = "lonlat",
+    soil_climate: str | None = soil_opt.CLIMATE,
+    soil_file: Path | None = soil_opt.FILE,
+    soil_lookup: Path | None = soil_opt.LOOKUP,
+    soil_texture: str | None = soil_opt.TEXTURE,
+    soil_table: Path | None = soil_opt.TABLE,
+    soil_rain: str | None = soil_opt.RAIN,
 ) -> None:
-    """Run a campaign: sample the space, run the episodes, score the STL requirements."""
+    """Run a campaign: sample the space, run the episodes, score the STL requirements.
+
+    With a --soil-* option every case runs on that soil layer (docs/soil.md); a space that
+    searches the same soil field is refused (the option would lose to the sampled value).
+    """
     from pydantic import ValidationError
 
     from mjtestbed.campaigns.campaign import CampaignSettings
@@ -135,7 +146,9 @@ def run(
         sut_cmd, sut_endpoint, sut_deadline, sut_connect_timeout, sut_spin_us, sut=sut,
         start_timeout_s=sut_start_timeout,
     )  # fmt: skip
-    ao = ao_terrain(terrain_file, bbox, bbox_crs)
+    fixed = ao_overrides(ao_terrain(terrain_file, bbox, bbox_crs))
+    soil = (soil_climate, soil_file, soil_lookup, soil_texture, soil_table, soil_rain)
+    fixed.update(soil_opt.soil_overrides(*soil))
     try:
         settings = CampaignSettings(
             method=method,
@@ -156,7 +169,8 @@ def run(
         with saved_on_interrupt(out_dir, "episodes"):
             summary = _run_campaign(
                 space,
-                ao,
+                fixed,
+                soil_opt.fixed_soil_keys(*soil),
                 settings,
                 out_dir,
                 resume=resume,
@@ -197,24 +211,46 @@ def run(
     exit_on_sut_faults(["SUT_FAULT"] * summary["sut_faults"], fail_on_fault)
 
 
-def _run_campaign(space: str, ao: dict | None, settings, out_dir: Path, **run_options):
-    """``run_campaign``, with ``--terrain-file/--bbox`` as fixed overrides of every case."""
+def _run_campaign(
+    space: str, fixed: dict, fixed_keys: list[str], settings, out_dir: Path, **run_options
+):
+    """``run_campaign``, with the command line's terrain and soil as fixed overrides of every
+    case (``fixed_keys``: the soil fields the options set, refused when the space searches
+    one)."""
     from mjtestbed.campaigns.campaign import run_campaign
 
-    if ao is None:
+    if not fixed:
         return run_campaign(space, settings, out_dir, **run_options)
-    return campaign_on_ao(space, ao, settings, out_dir).run(**run_options)
+    return campaign_with(space, fixed, settings, out_dir, fixed_keys=fixed_keys).run(**run_options)
 
 
-def campaign_on_ao(space: str, ao: dict, settings, out_dir: Path):
-    """The :class:`Campaign` of a space whose every case runs on the AO of ``ao_terrain``."""
+def ao_overrides(ao: dict | None) -> dict:
+    """The dotted-key overrides that put every case on the AO of ``ao_terrain`` (``{}``: none)."""
+    if ao is None:
+        return {}
+    out = {"terrain.preset": None, "terrain.procedural": None, "terrain.size": None}
+    out.update({f"terrain.{k}": v for k, v in ao.items()})
+    return out
+
+
+def campaign_with(space: str, fixed: dict, settings, out_dir: Path, *, fixed_keys: list[str] = ()):
+    """The :class:`Campaign` of a space with ``fixed`` dotted-key overrides on every case.
+
+    Raises:
+        ConfigError: the space searches a key of ``fixed_keys``.
+    """
     from mjtestbed.campaigns.campaign import Campaign
     from mjtestbed.campaigns.space import load_space
 
     loaded, path = load_space(space)
-    extra = {"terrain.preset": None, "terrain.procedural": None, "terrain.size": None}
-    extra.update({f"terrain.{k}": v for k, v in ao.items()})
-    loaded = loaded.model_copy(update={"overrides": {**loaded.overrides, **extra}})
+    searched = [p.key for p in loaded.parameters if p.key in fixed_keys]
+    if searched:
+        flag = "--soil-rain" if searched[0].startswith("terrain.soil.rain") else "--soil-*"
+        raise ConfigError(
+            f"{flag}: the space {loaded.name!r} searches {searched[0]} itself; drop the option "
+            "or use a space that does not search it"
+        )
+    loaded = loaded.model_copy(update={"overrides": {**loaded.overrides, **fixed}})
     return Campaign(loaded, path, settings, out_dir)
 
 

@@ -160,11 +160,11 @@ def run(
             raise ConfigError("--preset and --terrain-file both name the map: give one")
         updates.update({"terrain.preset": None, "terrain.procedural": None, "terrain.size": None})
         updates.update({f"terrain.{k}": v for k, v in ao.items()})
-    soil = soil_opt.soil_spec(
-        soil_climate, soil_file, soil_lookup, soil_texture, soil_table, soil_rain
+    updates.update(
+        soil_opt.soil_overrides(
+            soil_climate, soil_file, soil_lookup, soil_texture, soil_table, soil_rain
+        )
     )
-    if soil is not None or soil_climate == "paper":
-        updates["terrain.soil"] = None if soil is None else soil.model_dump(mode="json")
     if sut is not None:
         updates["sut"] = sut
     if backend is not None:

@@ -93,6 +93,32 @@ def soil_spec(climate, soil_file, lookup, texture, table, rain):
         ) from None
 
 
+def soil_overrides(climate, soil_file, lookup, texture, table, rain) -> dict:
+    """The dotted-key episode override the options ask for: ``{"terrain.soil": ...}`` (None
+    for ``--soil-climate paper``), or ``{}`` without any soil option."""
+    spec = soil_spec(climate, soil_file, lookup, texture, table, rain)
+    if spec is None and climate != "paper":
+        return {}
+    return {
+        "terrain.soil": None if spec is None else spec.model_dump(mode="json", exclude_none=True)
+    }
+
+
+def fixed_soil_keys(climate, soil_file, lookup, texture, table, rain) -> list[str]:
+    """The ``terrain.soil.*`` keys the given options set (to refuse a scenario space that
+    searches one of them: the option would silently lose to the sampled value)."""
+    fields = {
+        "climate": climate,
+        "file": soil_file,
+        "lookup": lookup,
+        "texture": texture,
+        "table": table,
+        "rain_mm_h": rain,
+        "rain_h": rain,
+    }
+    return [f"terrain.soil.{k}" for k, v in fields.items() if v is not None]
+
+
 def with_soil(
     result, source: Path | None, seed: int, climate, soil_file, lookup, texture, table, rain
 ):

@@ -276,3 +276,22 @@ def test_external_sut_gives_the_same_cases(campaign, space_file, tmp_path):
     assert [{k: r[k] for k in keys} for r in ours] == [{k: r[k] for k in keys} for r in ref]
     case = (out / "cases" / "0000.toml").read_text()
     assert "[sut_link]" in case and "mjtestbed.sut.serve" in case
+
+
+def test_soil_options_put_every_case_on_that_soil_and_a_searched_field_is_refused(
+    space_file, tmp_path
+):
+    out = tmp_path / "soil"
+    args = _campaign_args(space_file, out, "--soil-climate", "wet", "--soil-rain", "10,8")
+    args[args.index("8")] = "1"  # one case
+    proc = _run(*args)
+    assert proc.returncode == 0, proc.stderr
+    (case,) = [json.loads(x) for x in (out / "cases.jsonl").read_text().splitlines()]
+    from mjtestbed.campaigns.cases import load_case
+
+    soil = load_case(out / "cases" / "0000.toml").episode["terrain"]["soil"]
+    assert (soil["climate"], soil["rain_mm_h"], soil["rain_h"]) == ("wet", 10.0, 8.0), case
+    clash = ("--soil-climate", "wet", "--out", str(tmp_path / "clash"))
+    res = _invoke("campaign", "run", "soil_weather", *clash)
+    assert isinstance(res.exception, ConfigError)
+    assert "searches terrain.soil.climate itself" in str(res.exception)

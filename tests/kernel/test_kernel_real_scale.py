@@ -100,14 +100,25 @@ def test_experiments_a_and_b_take_an_ao(tmp_path):
 
 def test_campaign_cases_run_on_the_ao(tmp_path):
     from mjtestbed.campaigns.campaign import CampaignSettings
-    from mjtestbed.cli.campaign import campaign_on_ao
+    from mjtestbed.cli.campaign import ao_overrides, campaign_with
 
-    camp = campaign_on_ao("supply_run", ao_terrain(DEM, BBOX, "lonlat"),
-                          CampaignSettings(budget=1), tmp_path)  # fmt: skip
-    task, _ = camp.task(0, np.full(camp.space.dims, 0.5))
+    camp = campaign_with("supply_run", ao_overrides(ao_terrain(DEM, BBOX, "lonlat")),
+                         CampaignSettings(budget=1), tmp_path)  # fmt: skip
+    task, overrides = camp.task(0, np.full(camp.space.dims, 0.5))
     terrain = task.params["episode"]["terrain"]
     assert terrain["file"] == str(DEM) and terrain["bbox"] == [float(v) for v in BBOX.split(",")]
     assert terrain["procedural"] is None and terrain["preset"] is None
+    # its case file holds the AO too (the fields it clears are null in the resolved episode)
+    from mjtestbed.campaigns.cases import load_case, write_case
+
+    info = {
+        "index": 0, "seed": task.seed, "space": "supply_run", "method": "random",
+        "robustness": 1.0, "outcome": "COMPLETED", "mode": "pass", "signals_digest": "0",
+    }  # fmt: skip
+    write_case(tmp_path / "0000.toml", info, {}, overrides, task.params)
+    case = load_case(tmp_path / "0000.toml")
+    assert case.episode["terrain"] == terrain and "terrain.preset" not in case.overrides
+    assert case.overrides["terrain.file"] == str(DEM)
 
 
 @pytest.mark.parametrize(
