@@ -37,8 +37,9 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("fleet", ("fleet",)),
     # the kernel ticks the subsystems
     ("kernel", ("kernel",)),
-    # consumers of the kernel: the 2-D twin, the gymnasium env, the experiments
-    ("consumers", ("twin", "envs", "experiments")),
+    # consumers of the kernel: the 2-D twin, the gymnasium env, the experiments, the real-time
+    # software-in-the-loop session
+    ("consumers", ("twin", "envs", "experiments", "sil")),
     # ROS 2 output: bags of recordings (read back with the twin's sources) and the core of the
     # live bridge (a lockstep SUT)
     ("ros2", ("ros2",)),
@@ -176,7 +177,7 @@ def cycles(edges: list[Edge]) -> list[list[str]]:
 
 
 def group_of(mod: str) -> str:
-    """``mjtestbed.kernel.sil`` -> ``kernel``; ``mjtestbed`` -> ``__init__``."""
+    """``mjtestbed.sil.session`` -> ``kernel``; ``mjtestbed`` -> ``__init__``."""
     parts = mod.split(".")
     return parts[1] if len(parts) > 1 else "__init__"
 

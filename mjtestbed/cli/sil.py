@@ -116,7 +116,7 @@ def sil(
     """Run the kernel in real time: physics telemetry in on UDP, manifests out, events in."""
     from mjtestbed.errors import ConfigError, TestbedError
     from mjtestbed.kernel import load_config
-    from mjtestbed.kernel.sil import SilSession
+    from mjtestbed.sil.session import SilSession
 
     if rerun not in (None, "native", "web"):
         raise ConfigError(f"--rerun {rerun}: must be native or web")

@@ -214,7 +214,7 @@ def _sil(listener: socket.socket, *extra: str) -> Run:
     )  # fmt: skip
     listener.settimeout(120)
     listener.recv(65536)  # the first manifest: the runner is up and the kernel ticks
-    assert wait_for(lambda: session.processes("mjtestbed.kernel.sil"), 10), "no runner seen"
+    assert wait_for(lambda: session.processes("mjtestbed.sil.session"), 10), "no runner seen"
     return session
 
 
@@ -228,7 +228,7 @@ def test_sil_runner_dies_with_a_killed_session_and_a_killed_runner_ends_it():
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as listener:  # no stale manifests
         listener.bind(("127.0.0.1", 0))
         session = _sil(listener, "--json")
-        os.kill(session.processes("mjtestbed.kernel.sil")[0].pid, signal.SIGKILL)
+        os.kill(session.processes("mjtestbed.sil.session")[0].pid, signal.SIGKILL)
         code, err = _finish(session, timeout=60)  # ends at once, not after --duration
         assert code == 0 and "the physics runner exited" in err, err
 

@@ -18,7 +18,7 @@ from mjtestbed.icd import ScenarioManifest, TelemetryPacket, TelemetrySource, ex
 from mjtestbed.icd import fast as icd_fast
 from mjtestbed.kernel import load_config
 from mjtestbed.kernel.backends import VehicleState
-from mjtestbed.kernel.sil import SilSession, to_entity_telemetry
+from mjtestbed.sil.session import SilSession, to_entity_telemetry
 from mjtestbed.transport import ManifestPublisher, ManifestReceiver, TelemetrySender
 
 

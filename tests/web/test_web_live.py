@@ -12,9 +12,9 @@ from urllib.request import urlopen
 import numpy as np
 
 from mjtestbed.kernel import load_config
-from mjtestbed.kernel.sil import SilSession
 from mjtestbed.recording.recorder import RecordingScene, default_camera, read_manifests
 from mjtestbed.recording.viewer import free_port, grpc_url, rerun_binary
+from mjtestbed.sil.session import SilSession
 from mjtestbed.transport.udp import ManifestReceiver
 
 SIL = [sys.executable, "-m", "mjtestbed", "sil", "--physics", "kinematic", "--rate", "20"]

@@ -7,7 +7,7 @@ Processes and sockets of a session (all loopback unless told otherwise)::
      Unreal Chaos                                    │   └── SutCommand, UDP 3002 (external SUT)
      client)                                         └────── Event, ZeroMQ SUB (injector)
 
-The runner (:func:`run_physics_runner`, started as ``python -m mjtestbed.kernel.sil``) builds
+The runner (:func:`run_physics_runner`, started as ``python -m mjtestbed.sil.session``) builds
 the same scenario from (config, seed), steps the physical vehicles in real time at the session
 rate, publishes one ``TelemetryPacket`` per step and drives them with the ``SutCommand``
 datagrams the kernel sends to its command port. The kernel consumes telemetry only from its
@@ -435,7 +435,7 @@ class SilSession:
         cmd = [
             sys.executable,
             "-m",
-            "mjtestbed.kernel.sil",
+            "mjtestbed.sil.session",
             "--config-json",
             path,
             "--seed",
