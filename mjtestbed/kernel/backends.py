@@ -12,13 +12,16 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from mjtestbed.enums import TerrainClass
 from mjtestbed.errors import ConfigError, PhysicsError
 from mjtestbed.terrain.analysis import TerrainAnalysis
+
+if TYPE_CHECKING:
+    from mjtestbed.terrain.soil.traction import SoilTraction
 
 
 @dataclass(frozen=True)
@@ -153,6 +156,13 @@ class SurfaceGrid:
             return ri, ci
         return None
 
+    def rc_arrays(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`rc_clamped` of arrays of world positions (the same rounding, half to even)."""
+        ri = np.rint((self.rows - 1) - (np.asarray(y) - self.y0) / self.dy)
+        ci = np.rint((np.asarray(x) - self.x0) / self.dx)
+        ri = np.clip(ri, 0, self.rows - 1).astype(np.intp)
+        return ri, np.clip(ci, 0, self.cols - 1).astype(np.intp)
+
     def rc_clamped(self, x: float, y: float) -> tuple[int, int]:
         """Nearest ``(row, col)``, clamped to the grid."""
         ri = round((self.rows - 1) - (y - self.y0) / self.dy)
@@ -170,6 +180,19 @@ class SurfaceGrid:
         top = e[r0, c0] * (1 - tc) + e[r0, c0 + 1] * tc
         bot = e[r0 + 1, c0] * (1 - tc) + e[r0 + 1, c0 + 1] * tc
         return float(top * (1 - tr) + bot * tr)
+
+
+def soil_traction(analysis: TerrainAnalysis) -> SoilTraction | None:
+    """The vehicle's traction on ``analysis.soil``; None on the paper's slope-only terrain
+    (the soil package is then not imported)."""
+    if analysis.soil is None:
+        return None
+    from mjtestbed.terrain.soil.traction import SoilTraction
+
+    soil = SoilTraction.of(analysis)
+    assert soil is not None
+    soil.check_shape(analysis.shape)
+    return soil
 
 
 def quat_from_ypr(yaw: float, pitch: float, roll: float) -> tuple[float, float, float, float]:
@@ -293,6 +316,14 @@ class KinematicBackend:
     under the vehicle, to ``(1 - slope_speed_factor)`` of ``max_speed_mps`` at θ_max, and a move
     into a NO_GO cell (or off the map) is refused (it slides along the wall).
 
+    On a soil-aware analysis (``analysis.soil``) each sub-step reads the cell's soil
+    (:class:`~mjtestbed.terrain.soil.traction.SoilTraction`): on firm soil nothing changes; on
+    soft soil the table is read at the equivalent firm grade (the climb stalls at the soil's
+    gradeability ``atan(D/W)``; the extra motion resistance slows it as a grade would), and
+    where RCI < VCI1 the vehicle is bogged (no ground speed, slip 1). The linear model takes
+    the same equivalent grade for its speed limit, and 0 where bogged. Without soil the code
+    path is the paper's. :meth:`update_soil` swaps the soil mid-episode.
+
     Both models flag ``immobilised`` by the :class:`Immobilisation` rule the MuJoCo vehicle
     uses. No randomness: the same commands give the same states.
 
@@ -378,11 +409,31 @@ class KinematicBackend:
             self._gx = uniform_filter(self._dzdx, size=size, mode="nearest")
             self._gy = uniform_filter(self._dzdy, size=size, mode="nearest")
             self._blocked = ~np.isfinite(elev) | np.asarray(self.hm.nodata, bool)
+        self._soil = soil_traction(analysis)
         self._poses: list[list[float]] = []
         self._stuck: list[_Stuck] = []
         self._v: list[float] = []
         self._w: list[float] = []
         self._slip: list[float] = []
+
+    def update_soil(self, analysis: TerrainAnalysis) -> None:
+        """Drive on the soil of ``analysis`` from the next step: a new soil-aware analysis of
+        the same terrain (rain reclassified it), or a slope-only one (no soil).
+
+        Raises:
+            ConfigError: ``analysis`` is of another terrain (its shape differs).
+        """
+        if analysis.shape != self.analysis.shape:
+            raise ConfigError(
+                f"update_soil: analysis.shape {analysis.shape} differs from the backend's "
+                f"terrain {self.analysis.shape}"
+            )
+        soil = soil_traction(analysis)
+        self.analysis = analysis
+        self.grid.classes = analysis.classes
+        if self.lookup is None:
+            self._blocked = analysis.classes == TerrainClass.NO_GO
+        self._soil = soil
 
     # geometry ---------------------------------------------------------------------------
     def _rc(self, x: float, y: float) -> tuple[int, int] | None:
@@ -473,6 +524,10 @@ class KinematicBackend:
             r, c = self._rc(x, y) or (0, 0)
             theta = min(float(self.analysis.slope_deg[r, c]), theta_max)
             v_lim = self.max_speed * (1.0 - self.slope_factor * theta / theta_max)
+            if self._soil is not None and self._soil.soft[r, c]:
+                soil_theta = min(self._soil.equivalent_grade_deg(r, c, theta), theta_max)
+                v_lim = self.max_speed * (1.0 - self.slope_factor * soil_theta / theta_max)
+                v_lim = 0.0 if self._soil.bogged(r, c) else v_lim
             v = max(-v_lim, min(v_lim, fwd))
             yaw = (yaw + yaw_rate * h + math.pi) % (2 * math.pi) - math.pi
             nx, ny = x + v * h * math.cos(yaw), y + v * h * math.sin(yaw)
@@ -517,6 +572,10 @@ class KinematicBackend:
             across = -gx * sh + gy * ch  # rise per metre to the left
             grade = math.degrees(math.atan(sign * along))
             side = math.degrees(math.atan(abs(across))) * self._side_scale
+            bogged = False
+            if self._soil is not None and self._soil.soft[r, c]:
+                bogged = self._soil.bogged(r, c)
+                grade = self._soil.equivalent_grade_deg(r, c, grade)
             if fwd != 0.0:
                 w = lk.weights(grade, side, fwd)
                 target = abs(fwd) * lk.interp(lk._ratio, w)
@@ -524,6 +583,8 @@ class KinematicBackend:
                 drift = lk.interp(lk._drift, w)
                 reading = lk.interp(lk._reading, w) * self._reading_scale
                 self._slip[i] = min(1.0, max(0.0, lk.interp(lk._slip, w)))
+                if bogged:  # the tracks spin in place: no ground speed, no drift
+                    target, drift, self._slip[i] = 0.0, 0.0, 1.0
             else:
                 target, rise, drift = 0.0, lk.interp(lk._rise, lk.weights(0.0, 0.0, 1.0)), 0.0
                 self._slip[i] = 0.0
