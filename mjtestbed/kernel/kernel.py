@@ -50,7 +50,9 @@ from mjtestbed.kernel.backends import (
     KinematicBackend,
     PhysicsBackend,
     Pose2D,
+    SurfaceGrid,
     VehicleState,
+    soil_traction,
 )
 from mjtestbed.kernel.config import EpisodeConfig
 from mjtestbed.kernel.convoy import ConvoyTrail, FleetStates
@@ -368,6 +370,7 @@ class EnvironmentLogicKernel:
             kind=EntityKind.GOAL,
             position_m=(float(gx), float(gy), float(sc.heightmap.elevation_at(gx, gy))),
         )
+        self._read_soil(sc.analysis)
         self._scripted = scripted_timeline(config)
         self._scripted_pos = 0
         self.tick = 0
@@ -376,6 +379,36 @@ class EnvironmentLogicKernel:
         self.outcome: EpisodeOutcome | None = None
         self.outcome_reason = ""
         self.sut_fault: str | None = None
+
+    def _read_soil(self, analysis: Any) -> None:
+        """The soil the fuel burn and the immobilised reasons read (None: no soil layer); call
+        it again with a reclassified soil-aware analysis (with ``backend.update_soil``)."""
+        self.soil = soil_traction(analysis)
+        self._soil_grid = SurfaceGrid(analysis) if self.soil is not None else None
+
+    def _soil_terms(self, states: Mapping[str, VehicleState]) -> np.ndarray | None:
+        """Every entity's soil burn term ``ΔR/R_firm`` under it, in registration order (None
+        without soil or where all of them stand on firm ground: the paper's burn)."""
+        if self.soil is None or self._soil_grid is None:
+            return None
+        n = len(self.entity_ids)
+        x, y = np.zeros(n), np.zeros(n)
+        physical = states.physical if isinstance(states, FleetStates) else states
+        for i, eid in enumerate(self.entity_ids[: len(physical)]):
+            x[i], y[i] = physical[eid].position_m[0], physical[eid].position_m[1]
+        if isinstance(states, FleetStates) and states.columns is not None:
+            x[len(physical) :] = states.columns.x
+            y[len(physical) :] = states.columns.y
+        terms = self.soil.burn_term[self._soil_grid.rc_arrays(x, y)]
+        return terms if terms.any() else None
+
+    def _soil_why(self, st: VehicleState) -> str:
+        """``", <why>"`` when the soil under ``st`` explains its stop, else ``""``."""
+        if self.soil is None or self._soil_grid is None:
+            return ""
+        r, c = self._soil_grid.rc_clamped(st.position_m[0], st.position_m[1])
+        why = self.soil.why_stopped(r, c, st.pitch_deg)
+        return f", {why}" if why else ""
 
     # ------------------------------------------------------------------------------ set-up
     def _plan_units(self, sut: Sut | str | None) -> list[Unit]:
@@ -760,7 +793,8 @@ class EnvironmentLogicKernel:
         leak = self.constraints.table.fuel_leak_pct_per_tick
         fuel_before, expected = [], []
         lm = self.logistics
-        for u, st in zip(units, physical, strict=False):
+        soil = self._soil_terms(states)
+        for i, (u, st) in enumerate(zip(units, physical, strict=False)):
             fuel = lm.fuel_pct(u.id)
             fuel_before.append(fuel)
             burn = 0.0
@@ -772,10 +806,12 @@ class EnvironmentLogicKernel:
                     u.platform or lc.profile,
                     soc_pct=fuel,
                     idle_burn=lc.idle_burn_pct_per_tick,
+                    soil_term=0.0 if soil is None else float(soil[i]),
                 )
                 burn += leak
             expected.append(burn)
-        svc = [*self._planned, *self.logistics.tick_arrays(k, *self._motion(states))]
+        motion = self._motion(states)
+        svc = [*self._planned, *self.logistics.tick_arrays(k, *motion, soil_term=soil)]
         # 6. services
         for u, cmd in zip(units, cmds, strict=True):
             if cmd.request_resupply:
@@ -961,7 +997,8 @@ class EnvironmentLogicKernel:
         elif self.logistics.status(u.id) is OperationalStatus.DISABLED:
             u.end(EpisodeOutcome.STARVED, f"fuel exhausted at tick {self.tick}", self.tick)
         elif st.immobilised:
-            u.end(EpisodeOutcome.IMMOBILIZED, f"immobilised at tick {self.tick}", self.tick)
+            why = self._soil_why(st)
+            u.end(EpisodeOutcome.IMMOBILIZED, f"immobilised at tick {self.tick}{why}", self.tick)
         elif not self._inside(st.position_m):
             u.end(EpisodeOutcome.IMMOBILIZED, f"left the map at tick {self.tick}", self.tick)
         elif self.tick >= cfg.mission.max_ticks:

@@ -9,6 +9,13 @@ Sign convention: the burn uses ``|θ|``. The slope the terrain analysis produces
 number for it; a caller that passes a signed pitch gets the same cost up and down hill. Nothing here
 ever returns fuel: driving backwards or downhill costs at least the flat-ground burn, and
 ``C_e ≥ 0`` always.
+
+On soil (``docs/soil.md``, "Fuel on soil") the bracket gains the soil's extra motion
+resistance: ``C_e = R_base · v · (1 + θ/30 + ΔR/R_firm)``, with ``ΔR = R/W(x) − R/W(x_firm)``
+the NRMM tracked motion resistance (Haley et al. 1979) above the firm ground's, over the firm
+ground's ``R/W(x_firm)`` (:class:`mjtestbed.terrain.soil.traction.SoilTraction`). The burn
+follows the work against the resistance and eq. 5's flat term is taken as the firm ground's, so
+a soil term of 0 (firm soil, or no soil) is eq. 5 exactly.
 """
 
 from __future__ import annotations
@@ -113,6 +120,7 @@ def consumption(
     *,
     soc_pct: float = 100.0,
     idle_burn: float = 0.0,
+    soil_term: float = 0.0,
 ) -> float:
     """Fuel burnt in one tick (paper eq. 5), in the units of ``r_base``.
 
@@ -123,9 +131,11 @@ def consumption(
         profile: a shipped profile name or a ``PowertrainProfile``.
         soc_pct: current fuel / state of charge in %, read by profiles with a ``soc_curve``.
         idle_burn: burn added every tick regardless of speed (engine running), fuel-% per tick.
+        soil_term: the soil's ``ΔR/R_firm`` under the vehicle (≥ 0; 0 on firm or no soil).
 
     Returns:
-        ``C_e ≥ 0``: ``idle_burn + r_base·rate_scale·|v|·(1 + |θ|/slope_ref)·soc_factor``.
+        ``C_e ≥ 0``: ``idle_burn + r_base·rate_scale·|v|·(1 + |θ|/slope_ref + soil_term)·
+        soc_factor``.
 
     Raises:
         ConfigError: a value is negative where it must not be, or not finite.
@@ -136,6 +146,7 @@ def consumption(
         ("slope_deg", slope_deg),
         ("soc_pct", soc_pct),
         ("idle_burn", idle_burn),
+        ("soil_term", soil_term),
     ):
         if not math.isfinite(value):
             raise ConfigError(f"{name}={value} is not a finite number")
@@ -143,7 +154,11 @@ def consumption(
         raise ConfigError(f"r_base={r_base} is below 0.0")
     if idle_burn < 0.0:
         raise ConfigError(f"idle_burn={idle_burn} is below 0.0")
-    return burn_unchecked(r_base, speed_mps, slope_deg, get_profile(profile), soc_pct, idle_burn)
+    if soil_term < 0.0:
+        raise ConfigError(f"soil_term={soil_term} is below 0.0")
+    return burn_unchecked(
+        r_base, speed_mps, slope_deg, get_profile(profile), soc_pct, idle_burn, soil_term
+    )
 
 
 def burn_unchecked(
@@ -153,10 +168,14 @@ def burn_unchecked(
     profile: PowertrainProfile,
     soc_pct: float,
     idle_burn: float,
+    soil_term: float = 0.0,
 ) -> float:
     """``consumption`` without argument checks, for callers that validated once (the manager)."""
     theta = min(abs(slope_deg), MAX_SLOPE_DEG)
-    moving = r_base * profile.rate_scale * abs(speed_mps) * (1.0 + theta / profile.slope_ref_deg)
+    bracket = 1.0 + theta / profile.slope_ref_deg
+    if soil_term:
+        bracket += soil_term
+    moving = r_base * profile.rate_scale * abs(speed_mps) * bracket
     if moving == 0.0:
         return idle_burn
     return idle_burn + moving * profile.soc_factor(soc_pct)

@@ -388,8 +388,12 @@ class LogisticsManager:
         speed_mps: np.ndarray,
         slope_deg: np.ndarray,
         immobilised: np.ndarray | None = None,
+        soil_term: np.ndarray | None = None,
     ) -> list[LogisticsEvent]:
         """:meth:`tick` with the motion of every entity as arrays in registration order.
+
+        ``soil_term`` is each entity's soil ``ΔR/R_firm`` (see :func:`consumption`); None on
+        firm ground or without soil (the paper's burn).
 
         The burn of entities whose profile has no state-of-charge curve is computed for all of
         them at once (the same operations in the same order as :func:`burn_unchecked`, so the
@@ -431,7 +435,18 @@ class LogisticsManager:
         # burn_unchecked, vectorised: theta = min(|slope|, 90); moving = r·scale·|v|·(1+θ/ref)
         theta = np.abs(slope)
         theta = np.where(theta <= MAX_SLOPE_DEG, theta, MAX_SLOPE_DEG)
-        moving = cfg.r_base * self._rate_scale * np.abs(speed) * (1.0 + theta / self._slope_ref)
+        bracket = 1.0 + theta / self._slope_ref
+        soil_list = None
+        if soil_term is not None:
+            soil = np.asarray(soil_term, dtype=np.float64)
+            if soil.shape != (n,) or not np.all(soil >= 0.0):
+                raise ConfigError(
+                    f"soil_term has shape {soil.shape} or a value below 0; it must be ({n},) "
+                    "values >= 0, one per registered entity"
+                )
+            bracket = bracket + soil
+            soil_list = soil.tolist()
+        moving = cfg.r_base * self._rate_scale * np.abs(speed) * bracket
         idle = cfg.idle_burn_pct_per_tick
         burn = np.where(moving == 0.0, idle, idle + moving)
         left = fuel - burn - leak
@@ -463,6 +478,7 @@ class LogisticsManager:
                         e.profile,
                         e.fuel_pct,
                         cfg.idle_burn_pct_per_tick,
+                        0.0 if soil_list is None else soil_list[i],
                     )
                     e.fuel_pct = max(0.0, e.fuel_pct - b - leak)
                 else:

@@ -4,6 +4,7 @@ climb stalls at the soil's gradeability, and update_soil swaps the soil mid-driv
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -86,3 +87,40 @@ def test_the_equivalent_grade_is_the_firm_one_where_the_soil_is_firm():
     assert soil.equivalent_grade_deg(0, 0, limit) == pytest.approx(30.0)
     assert math.isclose(soil.burn_term[0, 0], soil.extra_resistance[0, 0] / 0.1156, rel_tol=1e-2)
     assert np.all(soil.extra_resistance > 0.0)
+
+
+def test_the_episode_burns_the_soil_under_the_vehicle_and_names_a_bog():
+    from mjtestbed.kernel import EnvironmentLogicKernel, load_config
+    from mjtestbed.logistics import consumption
+
+    wet = {"climate": "wet", "rain_mm_h": 10.0, "rain_h": 8.0}
+    cfg = load_config(None).override({"backend": "kinematic", "terrain.soil": wet})
+    k = EnvironmentLogicKernel(cfg, 4)
+    k.reset()
+    lc, soft = cfg.logistics, 0
+    for _ in range(40):
+        fuel = k.logistics.fuel_pct(k.units[0].id)
+        rec = k.step()
+        st = rec.states[k.units[0].id]
+        r, c = k._soil_grid.rc_clamped(*st.position_m[:2])
+        term = float(k.soil.burn_term[r, c])
+        soft += term > 0.0
+        leak = k.constraints.table.fuel_leak_pct_per_tick
+        idle = lc.idle_burn_pct_per_tick
+        want = consumption(
+            lc.r_base,
+            st.speed_mps,
+            st.slope_deg,
+            lc.profile,
+            soc_pct=fuel,
+            idle_burn=idle,
+            soil_term=term,
+        )
+        assert rec.burn_pct == pytest.approx(want + leak, rel=1e-12, abs=1e-15)
+    assert soft > 0  # the route crosses soft soil
+    r, c = np.argwhere(k.soil.rci < k.soil.vci1)[0]
+    hm = k.scenario.heightmap
+    x, y = hm.rc_to_xy(r, c)
+    bog = replace(st, position_m=(float(x), float(y), 0.0))
+    assert k._soil_why(bog).startswith(", bogged: RCI ")
+    k.close()
