@@ -1,5 +1,8 @@
 """The kinematic vehicle's measured gradeability on each soil and moisture state, beside the
-classes' limit ``min(atan(D/W), θ_max)`` (``docs/soil.md``, "The vehicle on soil").
+classes' limit ``min(atan(D/W), θ_max)``, and its fuel per km there (``docs/soil.md``, "The
+vehicle on soil"). ``python -m mjtestbed.experiments.soil_gradeability [--soil ML,CL]
+[--moisture 0.9,1] [--no-fuel]`` prints both tables (all of them: ~15 s) and exits 1 when a
+measured value is below its limit or more than :data:`BAND_DEG` above it.
 
 A climb is the rule of :func:`mjtestbed.physics.climb.climb` on the kinematic twin: a planar
 ramp of uniform soil, the vehicle at rest facing up-slope and commanded ``speed_mps`` for
@@ -9,11 +12,14 @@ and was never immobilised. The gradeability is bisected to ``tol_deg``.
 
 from __future__ import annotations
 
+import argparse
 import math
+import sys
 from typing import Any
 
 import numpy as np
 
+from mjtestbed.errors import ConfigError
 from mjtestbed.kernel.backends import KinematicBackend
 from mjtestbed.physics.climb import ramp_heightmap
 from mjtestbed.terrain.analysis import TerrainAnalysis, analyze
@@ -24,8 +30,15 @@ from mjtestbed.terrain.soil.traction import SoilTraction
 
 RAMP_M = 120.0
 START = (20.0, 8.0, 0.0)
-MOISTURE = {"dry": 0.0, "w = 0.5": 0.5, "saturated": 1.0}
-"""The moisture states of the published table."""
+MOISTURE = (0.0, 0.5, 0.75, 0.9, 1.0)
+"""The moisture states w of the published table (0 dry, 1 saturated)."""
+BAND_DEG = 2.0
+"""The goal: measured gradeability within this much above the classes' limit, never below."""
+
+
+def moisture_label(w: float) -> str:
+    """``dry``, ``saturated`` or ``w = 0.5``."""
+    return {0.0: "dry", 1.0: "saturated"}.get(float(w), f"w = {w:g}")
 
 
 def uniform_soil(hm: Heightmap, table: SoilTable, soil: str, wetness: float) -> SoilLayer:
@@ -52,16 +65,55 @@ def climbs(
     min_progress: float = 0.2,
 ) -> bool:
     """Does the kinematic vehicle climb ``grade_deg`` on this soil (the module's rule)?"""
-    b = KinematicBackend(soil_ramp(grade_deg, table, soil, wetness), 0.1)
-    b.reset([START])
-    st = None
-    for _ in range(round(duration_s / b.dt_s)):
-        st = b.step([(speed_mps, 0.0)])[0]
-        if st.immobilised:
-            return False
-    assert st is not None
+    states = _drive(soil_ramp(grade_deg, table, soil, wetness), speed_mps, duration_s)
+    st = states[-1]
+    if st.immobilised:
+        return False
     progress = (st.position_m[0] - START[0]) / math.cos(math.radians(grade_deg))
     return progress >= min_progress * speed_mps * duration_s
+
+
+def _drive(analysis: TerrainAnalysis, speed_mps: float, duration_s: float):
+    """The kinematic vehicle at rest at :data:`START` facing east, then driven straight: its
+    states, one per tick, ending early when immobilised."""
+    b = KinematicBackend(analysis, 0.1)
+    b.reset([START])
+    states = []
+    for _ in range(round(duration_s / b.dt_s)):
+        states.append(b.step([(speed_mps, 0.0)])[0])
+        if states[-1].immobilised:
+            break
+    return states
+
+
+def burn_per_km(
+    table: SoilTable | None,
+    soil: str | None,
+    wetness: float,
+    *,
+    grade_deg: float = 0.0,
+    speed_mps: float = 3.0,
+    duration_s: float = 30.0,
+) -> float:
+    """Fuel (% of the tank) per horizontal km by eq. 5 with the soil term, on a ramp of uniform
+    soil (``soil=None``: no soil layer), the default episode's ``r_base`` and profile, no idle
+    burn or leak; NaN where the vehicle does not move."""
+    from mjtestbed.kernel.config import load_config
+    from mjtestbed.logistics import consumption
+
+    lc = load_config(None).logistics
+    if soil is None:
+        analysis = analyze(ramp_heightmap(grade_deg, length_m=RAMP_M))
+    else:
+        analysis = soil_ramp(grade_deg, table or load_soil_table(), soil, wetness)
+    traction = SoilTraction.of(analysis)
+    term = 0.0 if traction is None else float(traction.burn_term[0, 0])
+    states = _drive(analysis, speed_mps, duration_s)
+    fuel = math.fsum(
+        consumption(lc.r_base, s.speed_mps, s.slope_deg, lc.profile, soil_term=term) for s in states
+    )
+    metres = states[-1].position_m[0] - START[0]
+    return fuel / metres * 1000.0 if metres > 1.0 else math.nan
 
 
 def measured_gradeability(
@@ -77,22 +129,38 @@ def measured_gradeability(
     return lo
 
 
-def gradeability_rows(table: SoilTable | None = None) -> list[dict[str, Any]]:
-    """One row per soil type and moisture state: RCI, the classes' limit, the measured value."""
+def gradeability_rows(
+    table: SoilTable | None = None,
+    soils: list[str] | None = None,
+    moisture: tuple[float, ...] = MOISTURE,
+) -> list[dict[str, Any]]:
+    """One row per soil type and moisture state: RCI, the classes' limit (None: bogged), the
+    measured value and ``ok`` (within :data:`BAND_DEG` above the limit, or bogged and not
+    moving).
+
+    Raises:
+        ConfigError: a soil the table does not have.
+    """
     table = table or load_soil_table()
+    for soil in soils or ():
+        if soil not in table.types:
+            raise ConfigError(f"soil={soil!r} is not one of {', '.join(table.types)}")
     rows = []
-    for soil in table.types:
-        for label, w in MOISTURE.items():
+    for soil in soils or list(table.types):
+        for w in moisture:
             traction = SoilTraction.of(soil_ramp(0.0, table, soil, w))
             assert traction is not None
-            bogged = traction.bogged(0, 0)
+            limit = None if traction.bogged(0, 0) else traction.gradeability_deg(0, 0)
+            got = measured_gradeability(table, soil, w)
+            ok = got == 0.0 if limit is None else 0.0 <= got - limit <= BAND_DEG
             rows.append(
                 {
                     "soil": soil,
-                    "moisture": label,
+                    "moisture": moisture_label(w),
                     "rci_psi": float(traction.rci[0, 0]),
-                    "limit_deg": None if bogged else traction.gradeability_deg(0, 0),
-                    "measured_deg": measured_gradeability(table, soil, w),
+                    "limit_deg": limit,
+                    "measured_deg": got,
+                    "ok": ok,
                 }
             )
     return rows
@@ -106,7 +174,7 @@ def markdown(rows: list[dict[str, Any]]) -> str:
     ]
     for r in rows:
         if r["limit_deg"] is None:
-            limit, diff = "NO_GO (RCI < VCI1)", "bogged" if r["measured_deg"] == 0 else "?"
+            limit, diff = "NO_GO (RCI < VCI1)", "bogged" if r["ok"] else "moves!"
         else:
             limit, diff = f"{r['limit_deg']:.1f}°", f"{r['measured_deg'] - r['limit_deg']:+.1f}°"
         out.append(
@@ -116,11 +184,67 @@ def markdown(rows: list[dict[str, Any]]) -> str:
     return "\n".join(out)
 
 
+def fuel_markdown(soils: list[str], moisture: tuple[float, ...]) -> str:
+    """Fuel per km (% of the tank) on each soil and moisture state, level and 10°."""
+    table = load_soil_table()
+    base = {g: burn_per_km(None, None, 0.0, grade_deg=g) for g in (0.0, 10.0)}
+    out = [
+        "| soil | moisture | level %/km | × no soil | 10° %/km | × no soil |",
+        "|---|---|---|---|---|---|",
+        f"| no soil | | {base[0.0]:.0f} | 1.00 | {base[10.0]:.0f} | 1.00 |",
+    ]
+    for soil in soils:
+        for w in moisture:
+            cells = []
+            for g in (0.0, 10.0):
+                f = burn_per_km(table, soil, w, grade_deg=g)
+                cells += ["stalls", "–"] if math.isnan(f) else [f"{f:.0f}", f"{f / base[g]:.2f}"]
+            out.append(f"| {soil} | {moisture_label(w)} | " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Print the tables; 1 when a measured value is outside the band."""
+    p = argparse.ArgumentParser(
+        prog="python -m mjtestbed.experiments.soil_gradeability",
+        description="The kinematic vehicle's gradeability and fuel per km on each soil.",
+    )
+    p.add_argument("--soil", help="comma-separated soil types (default: all of the table)")
+    p.add_argument("--moisture", help="comma-separated moisture states w in [0, 1]")
+    p.add_argument("--no-fuel", action="store_true", help="skip the fuel table")
+    a = p.parse_args(argv)
+    soils = a.soil.split(",") if a.soil else list(load_soil_table().types)
+    try:
+        moisture = tuple(float(w) for w in a.moisture.split(",")) if a.moisture else MOISTURE
+    except ValueError:
+        moisture = (math.nan,)
+    try:
+        if not all(0.0 <= w <= 1.0 for w in moisture):
+            raise ConfigError(f"--moisture {a.moisture!r} must be numbers in [0, 1]")
+        rows = gradeability_rows(soils=soils, moisture=moisture)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(markdown(rows))
+    if not a.no_fuel:
+        print()
+        print(fuel_markdown(soils, moisture))
+    return 0 if all(r["ok"] for r in rows) else 1
+
+
 __all__ = [
+    "burn_per_km",
     "climbs",
+    "fuel_markdown",
     "gradeability_rows",
+    "main",
     "markdown",
     "measured_gradeability",
+    "moisture_label",
     "soil_ramp",
     "uniform_soil",
 ]
+
+
+if __name__ == "__main__":
+    sys.exit(main())
