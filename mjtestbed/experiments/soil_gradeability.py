@@ -60,29 +60,42 @@ def climbs(
     soil: str,
     wetness: float,
     *,
-    speed_mps: float = 3.0,
-    duration_s: float = 20.0,
+    physics: str = "kinematic",
     min_progress: float = 0.2,
 ) -> bool:
-    """Does the kinematic vehicle climb ``grade_deg`` on this soil (the module's rule)?"""
-    states = _drive(soil_ramp(grade_deg, table, soil, wetness), speed_mps, duration_s)
+    """Does the vehicle of ``physics`` climb ``grade_deg`` on this soil (the module's rule)?"""
+    speed, duration = PHYSICS.get(physics, (1.0, 1.0))
+    states = _drive(soil_ramp(grade_deg, table, soil, wetness), speed, duration, physics)
     st = states[-1]
     if st.immobilised:
         return False
     progress = (st.position_m[0] - START[0]) / math.cos(math.radians(grade_deg))
-    return progress >= min_progress * speed_mps * duration_s
+    return progress >= min_progress * speed * duration
 
 
-def _drive(analysis: TerrainAnalysis, speed_mps: float, duration_s: float):
-    """The kinematic vehicle at rest at :data:`START` facing east, then driven straight: its
-    states, one per tick, ending early when immobilised."""
-    b = KinematicBackend(analysis, 0.1)
+PHYSICS = {"kinematic": (3.0, 20.0), "mujoco": (2.0, 8.0)}
+"""The climb of each backend: ``(speed_mps, duration_s)`` (MuJoCo's is ``climb.climb``'s)."""
+
+
+def _drive(analysis: TerrainAnalysis, speed_mps: float, duration_s: float, physics: str):
+    """A vehicle of ``physics`` at rest at :data:`START` facing east, then driven straight: its
+    states, one per 0.1 s tick, ending early when immobilised."""
+    if physics == "mujoco":
+        from mjtestbed.kernel.mujoco_backend import MujocoBackend
+
+        soil = analysis if analysis.soil is not None else None
+        b = MujocoBackend(analysis.heightmap, 0.1, soil=soil)
+    elif physics == "kinematic":
+        b = KinematicBackend(analysis, 0.1)
+    else:
+        raise ConfigError(f"physics={physics!r} is not one of {', '.join(PHYSICS)}")
     b.reset([START])
     states = []
     for _ in range(round(duration_s / b.dt_s)):
         states.append(b.step([(speed_mps, 0.0)])[0])
         if states[-1].immobilised:
             break
+    b.close()
     return states
 
 
@@ -108,7 +121,7 @@ def burn_per_km(
         analysis = soil_ramp(grade_deg, table or load_soil_table(), soil, wetness)
     traction = SoilTraction.of(analysis)
     term = 0.0 if traction is None else float(traction.burn_term[0, 0])
-    states = _drive(analysis, speed_mps, duration_s)
+    states = _drive(analysis, speed_mps, duration_s, "kinematic")
     fuel = math.fsum(
         consumption(lc.r_base, s.speed_mps, s.slope_deg, lc.profile, soil_term=term) for s in states
     )
@@ -117,15 +130,20 @@ def burn_per_km(
 
 
 def measured_gradeability(
-    table: SoilTable, soil: str, wetness: float, tol_deg: float = 0.25, hi_deg: float = 40.0
+    table: SoilTable,
+    soil: str,
+    wetness: float,
+    tol_deg: float = 0.25,
+    hi_deg: float = 40.0,
+    physics: str = "kinematic",
 ) -> float:
     """The steepest ramp climbed, bisected to ``tol_deg``; 0 where the level is not climbed."""
-    if not climbs(0.0, table, soil, wetness):
+    if not climbs(0.0, table, soil, wetness, physics=physics):
         return 0.0
     lo, hi = 0.0, hi_deg
     while hi - lo > tol_deg:
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if climbs(mid, table, soil, wetness) else (lo, mid)
+        lo, hi = (mid, hi) if climbs(mid, table, soil, wetness, physics=physics) else (lo, mid)
     return lo
 
 
@@ -133,6 +151,7 @@ def gradeability_rows(
     table: SoilTable | None = None,
     soils: list[str] | None = None,
     moisture: tuple[float, ...] = MOISTURE,
+    physics: str = "kinematic",
 ) -> list[dict[str, Any]]:
     """One row per soil type and moisture state: RCI, the classes' limit (None: bogged), the
     measured value and ``ok`` (within :data:`BAND_DEG` above the limit, or bogged and not
@@ -151,7 +170,7 @@ def gradeability_rows(
             traction = SoilTraction.of(soil_ramp(0.0, table, soil, w))
             assert traction is not None
             limit = None if traction.bogged(0, 0) else traction.gradeability_deg(0, 0)
-            got = measured_gradeability(table, soil, w)
+            got = measured_gradeability(table, soil, w, physics=physics)
             ok = got == 0.0 if limit is None else 0.0 <= got - limit <= BAND_DEG
             rows.append(
                 {
@@ -212,6 +231,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--soil", help="comma-separated soil types (default: all of the table)")
     p.add_argument("--moisture", help="comma-separated moisture states w in [0, 1]")
     p.add_argument("--no-fuel", action="store_true", help="skip the fuel table")
+    p.add_argument("--physics", default="kinematic", help="kinematic (default) or mujoco")
     a = p.parse_args(argv)
     soils = a.soil.split(",") if a.soil else list(load_soil_table().types)
     try:
@@ -221,7 +241,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if not all(0.0 <= w <= 1.0 for w in moisture):
             raise ConfigError(f"--moisture {a.moisture!r} must be numbers in [0, 1]")
-        rows = gradeability_rows(soils=soils, moisture=moisture)
+        rows = gradeability_rows(soils=soils, moisture=moisture, physics=a.physics)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -7,11 +7,20 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mjtestbed.kernel.backends import DriveCommand, Pose2D, VehicleState
+from mjtestbed.errors import ConfigError
+from mjtestbed.kernel.backends import (
+    DriveCommand,
+    Pose2D,
+    SurfaceGrid,
+    VehicleState,
+    soil_traction,
+)
 from mjtestbed.kernel.config import EpisodeConfig
 from mjtestbed.kernel.scenario import Scenario
 from mjtestbed.physics import PhysicsConfig, PhysicsWorld, Spawn, VehicleConfig
 from mjtestbed.physics.paging import DEFAULT_WINDOW_POSTS, HeightfieldPager, needs_paging
+from mjtestbed.physics.vehicle import soil_forces
+from mjtestbed.terrain.analysis import TerrainAnalysis
 from mjtestbed.terrain.heightmap import Heightmap
 
 
@@ -31,6 +40,10 @@ class MujocoBackend:
         max_yaw_rate_rps: yaw-rate limit of the commands, rad/s.
         window_posts: page the hfield: a window of this many posts a side follows the
             vehicles over the map (:mod:`mjtestbed.physics.paging`); None builds the whole map.
+        soil: a soil-aware analysis of ``heightmap`` (None: slope alone, the paper's). Each
+            tick, a vehicle on soft soil gets its tracks' force capped and a motion
+            resistance on the hull (:func:`mjtestbed.physics.vehicle.soil_forces`, from the
+            soil of its cell); on firm soil nothing changes.
     """
 
     name = "mujoco"
@@ -45,6 +58,7 @@ class MujocoBackend:
         max_speed_mps: float = 5.0,
         max_yaw_rate_rps: float = 0.8,
         window_posts: int | None = None,
+        soil: TerrainAnalysis | None = None,
     ) -> None:
         self.heightmap = heightmap
         self.window_posts = window_posts
@@ -56,6 +70,41 @@ class MujocoBackend:
         self.max_yaw = float(max_yaw_rate_rps)
         self.world: PhysicsWorld | None = None
         self._k = 0
+        self._soil = None
+        self._on_soil: list[bool] = []
+        if soil is not None:
+            self.update_soil(soil)
+
+    def update_soil(self, analysis: TerrainAnalysis) -> None:
+        """Drive on the soil of ``analysis`` from the next step (a slope-only analysis removes
+        it; a vehicle on soft soil gets its firm-ground tracks back at its next step).
+
+        Raises:
+            ConfigError: ``analysis`` is of another terrain (its shape differs).
+        """
+        if analysis.shape != self.heightmap.shape:
+            raise ConfigError(
+                f"update_soil: analysis.shape {analysis.shape} differs from the backend's "
+                f"terrain {self.heightmap.shape}"
+            )
+        self._soil = soil_traction(analysis)
+        self._grid = SurfaceGrid(analysis)
+
+    def _apply_soil(self, world: PhysicsWorld) -> None:
+        """Each vehicle's track force limit and resistance from the soil of its cell."""
+        soil = self._soil
+        for i, v in enumerate(world.vehicles):
+            x, y, _ = v.position_m
+            r, c = self._grid.rc_clamped(float(x), float(y))
+            if soil is not None and soil.soft[r, c]:
+                g = 0.0 if soil.bogged(r, c) else soil.gradeability_deg(r, c)
+                slope = float(self._grid.slope[r, c])
+                pull, resist = soil_forces(v.config, g, float(soil.extra_resistance[r, c]), slope)
+                v.set_soil(pull, resist, self.dt_s)
+                self._on_soil[i] = True
+            elif self._on_soil[i]:
+                v.set_soil(None, 0.0)
+                self._on_soil[i] = False
 
     @classmethod
     def from_config(cls, config: EpisodeConfig, scenario: Scenario) -> MujocoBackend:
@@ -82,6 +131,7 @@ class MujocoBackend:
             max_speed_mps=v.max_speed_mps,
             max_yaw_rate_rps=v.max_yaw_rate_rps,
             window_posts=posts,
+            soil=scenario.analysis if scenario.analysis.soil is not None else None,
         )
 
     def reset(self, spawns: Sequence[Pose2D]) -> list[VehicleState]:
@@ -101,6 +151,7 @@ class MujocoBackend:
             terrain, spawn_list, vehicle=self.vehicle, config=physics, pager=self.pager
         )
         self._k = 0
+        self._on_soil = [False] * len(spawn_list)
         return self._states()
 
     def _states(self) -> list[VehicleState]:
@@ -121,6 +172,8 @@ class MujocoBackend:
         ts = world.timestep_s
         n = round((self._k + 1) * self.dt_s / ts) - round(self._k * self.dt_s / ts)
         self._k += 1
+        if self._soil is not None or any(self._on_soil):
+            self._apply_soil(world)
         if n > 0:
             world.step(n)
         return self._states()

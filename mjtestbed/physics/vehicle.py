@@ -82,6 +82,29 @@ def vehicle_mjcf(config: VehicleConfig | None = None, name: str = "tracked_vehic
     return model
 
 
+def soil_forces(
+    config: VehicleConfig, gradeability_deg: float, extra_resistance: float, slope_deg: float
+) -> tuple[float, float]:
+    """``(track force limit, hull resistance)`` in N on a soft soil (for
+    :meth:`TrackedVehicle.set_soil`).
+
+    The normal load is ``W cos θ`` (``θ = slope_deg``). The two tracks together pull at most
+    ``W cos θ (tan(g + margin) + ΔR)`` and the hull meets ``W cos θ ΔR``: net, the soil's pull
+    ``tan(g + margin)``, with ``g`` the gradeability on the soil and ``margin`` the traction
+    margin that firm ground's friction angle has over θ_max too; 0 where ``g`` is 0 (bogged).
+    """
+    w = config.mass_kg * GRAVITY_MPS2 * math.cos(math.radians(slope_deg))
+    if gradeability_deg <= 0.0:
+        return 0.0, w * extra_resistance
+    pull = math.tan(math.radians(min(gradeability_deg + config.traction_margin_deg, 89.0)))
+    return 0.5 * w * (pull + extra_resistance), w * extra_resistance
+
+
+RESISTANCE_SPEED_MPS = 0.1
+"""The least speed below which the soil's motion resistance falls in proportion
+(:meth:`TrackedVehicle.set_soil`)."""
+
+
 class TrackedVehicle:
     """Handle on one vehicle inside a compiled world: commands, state and telemetry inputs.
 
@@ -136,6 +159,10 @@ class TrackedVehicle:
         )
         self.actuator_ids = {
             side: _id(mujoco.mjtObj.mjOBJ_ACTUATOR, f"{side}_track") for side in SIDES
+        }
+        self._firm_forcerange = {
+            side: tuple(float(f) for f in model.actuator_forcerange[a])
+            for side, a in self.actuator_ids.items()
         }
         free = int(model.body_jntadr[model.body_rootid[self.hull_body_id]])
         if free < 0 or model.jnt_type[free] != mujoco.mjtJoint.mjJNT_FREE:
@@ -209,6 +236,37 @@ class TrackedVehicle:
                 f"needs track speeds ({left:.3g}, {right:.3g}) m/s, outside [-{vmax}, {vmax}] m/s"
             )
         self.set_tracks(float(np.clip(left, -vmax, vmax)), float(np.clip(right, -vmax, vmax)))
+
+    def set_soil(
+        self, force_limit_n: float | None, resistance_n: float = 0.0, hold_s: float = 0.0
+    ) -> None:
+        """The soil under the tracks: each track's force capped at ``force_limit_n`` (None:
+        the firm-ground limit; never above it), and a motion resistance of ``resistance_n`` on
+        the hull against its velocity. The resistance is set in ``xfrc_applied`` from the
+        velocity now and held for ``hold_s`` (the caller's tick; call it once a tick): below
+        ``max(RESISTANCE_SPEED_MPS, 2 · resistance_n · hold_s / m)`` it falls in proportion
+        to the speed, so that it stops a vehicle within a tick without reversing it and never
+        pushes one at rest.
+
+        Raises:
+            PhysicsError: a value that is negative or not finite.
+        """
+        for name, value in (("force_limit_n", force_limit_n), ("resistance_n", resistance_n)):
+            if value is not None and not (math.isfinite(value) and value >= 0.0):
+                raise PhysicsError(f"{self.name}: {name}={value!r} must be a finite number >= 0")
+        for side in SIDES:
+            lo, hi = self._firm_forcerange[side]
+            if force_limit_n is not None:
+                lo, hi = max(lo, -force_limit_n), min(hi, force_limit_n)
+            self._model.actuator_forcerange[self.actuator_ids[side]] = (lo, hi)
+        res = np.zeros(6)
+        mujoco.mj_objectVelocity(
+            self._model, self._data, mujoco.mjtObj.mjOBJ_BODY, self.hull_body_id, res, 0
+        )
+        vel = res[3:]  # the hull's linear velocity, world frame
+        floor = max(RESISTANCE_SPEED_MPS, 2.0 * resistance_n * hold_s / self.config.mass_kg)
+        scale = resistance_n / max(float(np.linalg.norm(vel)), floor)
+        self._data.xfrc_applied[self.hull_body_id, :3] = -scale * vel
 
     def stop(self) -> None:
         """Command both tracks to zero speed (the velocity actuators then brake)."""

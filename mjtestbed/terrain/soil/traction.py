@@ -11,12 +11,10 @@ and the NRMM curves of :mod:`mjtestbed.terrain.soil.nrmm`:
   and keeps the pull ``D/W(x)``. The vehicle drives as on firm ground at the **equivalent
   grade** θ' that asks the same share of its pull reserve:
   ``tan θ' = tan θ_max · (tan θ + ΔR) / (D/W + ΔR)`` while ``tan θ + ΔR > 0``, else
-  ``tan θ' = tan θ + ΔR``. So it stalls where ``tan θ = D/W`` would stall firm ground at θ_max
-  (the soil's gradeability maps to the firm one), and ΔR slows it as a grade of ``atan ΔR``
-  would on the level;
-* the fuel burn adds ``ΔR / R/W(x_firm)`` to eq. 5's ``1 + θ/30``
-  (:data:`burn_term`): the burn follows the work against the resistance, and eq. 5's flat
-  term is the firm ground's.
+  ``tan θ' = tan θ + ΔR``. So the grade that takes the soil's whole pull (``tan θ = D/W``)
+  reads as θ_max on firm ground, and on the level ΔR reads as a grade, which slows it;
+* the fuel burn adds ``ΔR / R/W(x_firm)`` (``burn_term``) to eq. 5's ``1 + θ/30``: the burn
+  follows the work against the resistance, and eq. 5's flat term is the firm ground's.
 """
 
 from __future__ import annotations
