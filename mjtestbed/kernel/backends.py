@@ -523,11 +523,12 @@ class KinematicBackend:
             x, y, yaw = pose
             r, c = self._rc(x, y) or (0, 0)
             theta = min(float(self.analysis.slope_deg[r, c]), theta_max)
+            soil = self._soil if self._soil is not None and self._soil.soft[r, c] else None
+            if soil is not None:
+                theta = min(soil.equivalent_grade_deg(r, c, theta), theta_max)
             v_lim = self.max_speed * (1.0 - self.slope_factor * theta / theta_max)
-            if self._soil is not None and self._soil.soft[r, c]:
-                soil_theta = min(self._soil.equivalent_grade_deg(r, c, theta), theta_max)
-                v_lim = self.max_speed * (1.0 - self.slope_factor * soil_theta / theta_max)
-                v_lim = 0.0 if self._soil.bogged(r, c) else v_lim
+            if soil is not None and soil.bogged(r, c):
+                v_lim = 0.0
             v = max(-v_lim, min(v_lim, fwd))
             yaw = (yaw + yaw_rate * h + math.pi) % (2 * math.pi) - math.pi
             nx, ny = x + v * h * math.cos(yaw), y + v * h * math.sin(yaw)
