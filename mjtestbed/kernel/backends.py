@@ -10,6 +10,7 @@ speed limited by slope, NO_GO impassable (the paper's "digital twin").
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
@@ -182,15 +183,22 @@ class SurfaceGrid:
         return float(top * (1 - tr) + bot * tr)
 
 
+_TRACTION: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def soil_traction(analysis: TerrainAnalysis) -> SoilTraction | None:
-    """The vehicle's traction on ``analysis.soil``; None on the paper's slope-only terrain
-    (the soil package is then not imported)."""
+    """The vehicle's traction on ``analysis.soil`` (computed once per soil and shared by the
+    kernel and its backend); None on the paper's slope-only terrain (the soil package is then
+    not imported)."""
     if analysis.soil is None:
         return None
-    from mjtestbed.terrain.soil.traction import SoilTraction
+    soil = _TRACTION.get(analysis.soil)
+    if soil is None:
+        from mjtestbed.terrain.soil.traction import SoilTraction
 
-    soil = SoilTraction.of(analysis)
-    assert soil is not None
+        soil = SoilTraction.of(analysis)
+        assert soil is not None
+        _TRACTION[analysis.soil] = soil
     soil.check_shape(analysis.shape)
     return soil
 

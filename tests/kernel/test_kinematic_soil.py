@@ -97,6 +97,7 @@ def test_the_episode_burns_the_soil_under_the_vehicle_and_names_a_bog():
     cfg = load_config(None).override({"backend": "kinematic", "terrain.soil": wet})
     k = EnvironmentLogicKernel(cfg, 4)
     k.reset()
+    assert k.soil is k.backend._soil  # one traction, shared
     lc, soft = cfg.logistics, 0
     for _ in range(40):
         fuel = k.logistics.fuel_pct(k.units[0].id)
