@@ -370,7 +370,7 @@ class EnvironmentLogicKernel:
             kind=EntityKind.GOAL,
             position_m=(float(gx), float(gy), float(sc.heightmap.elevation_at(gx, gy))),
         )
-        self._read_soil(sc.analysis)
+        self.read_soil(sc.analysis)
         self._scripted = scripted_timeline(config)
         self._scripted_pos = 0
         self.tick = 0
@@ -380,7 +380,7 @@ class EnvironmentLogicKernel:
         self.outcome_reason = ""
         self.sut_fault: str | None = None
 
-    def _read_soil(self, analysis: Any) -> None:
+    def read_soil(self, analysis: Any) -> None:
         """The soil the fuel burn and the immobilised reasons read (None: no soil layer); call
         it again with a reclassified soil-aware analysis (with ``backend.update_soil``)."""
         self.soil = soil_traction(analysis)

@@ -14,7 +14,7 @@ def test_the_soil_term_adds_to_eq5s_bracket_and_zero_is_eq5():
     assert consumption(0.01, 3.0, 12.0, soil_term=0.0) == paper
     assert consumption(0.01, 3.0, 12.0, soil_term=0.7) == pytest.approx(0.01 * 3.0 * (1.4 + 0.7))
     assert consumption(0.01, 0.0, 12.0, soil_term=0.7, idle_burn=0.2) == 0.2
-    with pytest.raises(ConfigError, match="soil_term=-0.1 is below 0.0"):
+    with pytest.raises(ConfigError, match=r"soil_term=-0\.1 is below 0\.0"):
         consumption(0.01, 3.0, 12.0, soil_term=-0.1)
 
 
