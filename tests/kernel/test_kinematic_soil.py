@@ -136,3 +136,15 @@ def test_the_gradeability_table_prints_and_names_bad_options(capsys):
     assert "| CH | saturated | 15 | NO_GO (RCI < VCI1) | 0.00° | bogged |" in out
     assert main(["--soil", "XX"]) == 2
     assert "error: soil='XX' is not one of rock" in capsys.readouterr().err
+
+
+def test_a_driver_straight_across_wet_clay_bogs_and_says_so():
+    from mjtestbed.kernel import load_config, run_episode
+
+    soil = {"climate": "wet", "rain_mm_h": 15.0, "rain_h": 12.0}
+    cfg = load_config(None).override(
+        {"backend": "kinematic", "sut": "direct", "terrain.soil": soil}
+    )
+    r = run_episode(cfg, 3).to_dict()
+    assert r["outcome"] == "IMMOBILIZED"
+    assert r["reason"] == "immobilised at tick 80, bogged: RCI 15.1 < VCI1 16.25 psi"
