@@ -512,12 +512,11 @@ class KinematicBackend:
             if self.lookup is not None:
                 dist, reading = self._step_table(i, pose, fwd, yaw_rate)
             else:
-                dist, reading = self._step_linear(pose, fwd, yaw_rate), 1.0
+                dist, reading = self._step_linear(i, pose, fwd, yaw_rate), 1.0
             speed = math.copysign(dist / self.dt_s, fwd) if fwd else 0.0
             half = 0.5 * yaw_rate * TRACK_GAUGE_M
             commanded = max(abs(fwd - half), abs(fwd + half)) > self.immobilisation.command_mps
-            turned = self._w[i] if self.lookup is not None else yaw_rate  # achieved yaw rate
-            moving = max(abs(speed), abs(turned) * 0.5 * TRACK_GAUGE_M)  # a pivot moves tracks
+            moving = max(abs(speed), abs(self._w[i]) * 0.5 * TRACK_GAUGE_M)  # a pivot moves
             stuck = self._stuck[i].update(
                 self.dt_s, commanded, moving, pose, 1.0 if fwd >= 0 else -1.0
             )
@@ -527,7 +526,7 @@ class KinematicBackend:
             out.append(st)
         return out
 
-    def _step_linear(self, pose: list[float], fwd: float, yaw_rate: float) -> float:
+    def _step_linear(self, i: int, pose: list[float], fwd: float, yaw_rate: float) -> float:
         h = self.dt_s / self.substeps
         theta_max = self.analysis.slope_max_deg
         dist = 0.0
@@ -539,10 +538,12 @@ class KinematicBackend:
             if soil is not None:
                 theta = min(soil.equivalent_grade_deg(r, c, theta), theta_max)
             v_lim = self.max_speed * (1.0 - self.slope_factor * theta / theta_max)
+            w = yaw_rate
             if soil is not None and soil.bogged(r, c):
-                v_lim = 0.0
+                v_lim, w = 0.0, 0.0  # the tracks spin in place: it neither moves nor turns
+            self._w[i] = w
             v = max(-v_lim, min(v_lim, fwd))
-            yaw = (yaw + yaw_rate * h + math.pi) % (2 * math.pi) - math.pi
+            yaw = (yaw + w * h + math.pi) % (2 * math.pi) - math.pi
             nx, ny = x + v * h * math.cos(yaw), y + v * h * math.sin(yaw)
             nx, ny = self._wall(x, y, nx, ny)
             dist += math.hypot(nx - x, ny - y)
@@ -572,10 +573,12 @@ class KinematicBackend:
             x, y, yaw = pose
             r, c = self._rc(x, y) or (0, 0)
             gx, gy = float(self._gx[r, c]), float(self._gy[r, c])
+            soft = self._soil is not None and self._soil.soft[r, c]
+            bogged = soft and self._soil.bogged(r, c)
             # Skid steering: the hull turns at the table's share of the commanded yaw rate
-            # (a dead band below ~0.2 rad/s), reached with its rise time.
+            # (a dead band below ~0.2 rad/s), reached with its rise time; bogged, not at all.
             w_target, w_rise = lk.yaw(fwd, yaw_rate)
-            w_target *= self._yaw_scale
+            w_target = 0.0 if bogged else w_target * self._yaw_scale
             w = self._w[i]
             w += (w_target - w) * (1.0 - math.exp(-h * 2.302585 / max(w_rise, h)))
             self._w[i] = w
@@ -585,9 +588,7 @@ class KinematicBackend:
             across = -gx * sh + gy * ch  # rise per metre to the left
             grade = math.degrees(math.atan(sign * along))
             side = math.degrees(math.atan(abs(across))) * self._side_scale
-            bogged = False
-            if self._soil is not None and self._soil.soft[r, c]:
-                bogged = self._soil.bogged(r, c)
+            if soft:
                 grade = self._soil.equivalent_grade_deg(r, c, grade)
             if fwd != 0.0:
                 w = lk.weights(grade, side, fwd)
