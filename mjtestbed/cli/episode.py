@@ -312,6 +312,15 @@ def human_summary(
     )
     if s.get("sut_fault"):
         lines.append(f"  SUT fault: {s['sut_fault']}")
+    w = s.get("weather")
+    if w is not None:
+        no_go = w["no_go_fraction"]
+        lines.append(
+            f"  weather:  {w['rain_mm']:.0f} mm of rain in {w['updates']} moisture updates; "
+            f"NO_GO {100 * no_go['start']:.1f} % -> {100 * no_go['end']:.1f} % of the map, "
+            f"{len(w['reclassifications'])} reclassifications (terrain revision "
+            f"{w['terrain_revision']})"
+        )
     if s.get("vehicles"):
         lines[0] = f"Fleet mission {outcome}: {s['reason']} after {s['ticks']} ticks"
         lines.append(

@@ -574,6 +574,10 @@ class GeoOrigin(_Part):
     )
 
 
+def _is_none(value: object) -> bool:
+    return value is None
+
+
 class EnvironmentState(_Part):
     """Environment of the operating area at this tick."""
 
@@ -592,6 +596,22 @@ class EnvironmentState(_Part):
     )
     threat_level: Annotated[ThreatLevel, _AS_STR] = _enum_field(
         ..., "Threat level of the operating area."
+    )
+    # Left out of every dump while None (exclude_if), so a manifest without weather is the
+    # same message, in every serialisation, as before these fields existed.
+    precipitation_mm_h: StrictFloat | None = Field(
+        None,
+        ge=0.0,
+        le=500.0,
+        exclude_if=_is_none,
+        description="Optional rain rate (mm/h), [0, 500]; sent by episodes with weather.",
+    )
+    terrain_revision: StrictInt | None = Field(
+        None,
+        ge=0,
+        exclude_if=_is_none,
+        description="Optional terrain revision: 0 at tick 0, +1 each time weather changed the "
+        "terrain classes; sent by episodes with weather.",
     )
 
 
@@ -879,6 +899,13 @@ class EventPayload(_Part):
     )
     interdiction_rate: StrictFloat | None = Field(
         None, ge=0.0, le=1.0, description="New interdiction rate p, [0, 1]."
+    )
+    precipitation_mm_h: StrictFloat | None = Field(
+        None,
+        ge=0.0,
+        le=500.0,
+        exclude_if=_is_none,  # events without it dump as before the field existed
+        description="New rain rate (mm/h), [0, 500].",
     )
     position_m: Vec2 | None = Field(None, description="Where the event happens [x, y], ENU (m).")
     radius_m: StrictFloat | None = Field(None, gt=0.0, description="Radius of effect (m), > 0.")

@@ -16,6 +16,7 @@ from mjtestbed.enums import EventTopic
 from mjtestbed.errors import ConfigError
 from mjtestbed.fleet.config import FleetConfig
 from mjtestbed.fleet.resupply import ResupplyConfig
+from mjtestbed.kernel.weather import WeatherConfig
 from mjtestbed.logistics.constraints import ConstraintConfig
 from mjtestbed.logistics.manager import LogisticsConfig as _ManagerLogisticsConfig
 from mjtestbed.paths import data_dir
@@ -391,6 +392,11 @@ class EpisodeConfig(BaseModel):
         default_factory=ResupplyConfig,
         description="The resupply model: the paper's trial, or tankers, depots and threats.",
     )
+    weather: WeatherConfig | None = Field(
+        None,
+        description="Rain during the episode, moving the soil's moisture (needs terrain.soil); "
+        "None: the moisture stays as it was at tick 0.",
+    )
 
     @model_validator(mode="before")
     @classmethod
@@ -419,6 +425,11 @@ class EpisodeConfig(BaseModel):
             raise ValueError(
                 f"unit {tankers[0].id!r} is a tanker: set resupply.model = 'rendezvous'"
             )
+        if self.weather is not None and (self.terrain.soil is None or not self.terrain.soil.active):
+            raise ValueError(
+                "weather moves the soil's moisture: give terrain.soil a climate other than "
+                "'paper' (arid, temperate, wet), or drop the [weather] section"
+            )
         depots = {d.id for d in self.resupply.depots}
         for u in tankers:
             if u.home not in depots:
@@ -435,10 +446,9 @@ class EpisodeConfig(BaseModel):
     def config_hash(self) -> str:
         """First 16 hex digits of the SHA-256 of the canonical JSON of this config.
 
-        ``sensing``, ``terrain.geo``, ``terrain.soil``, ``fleet`` and ``resupply`` are left out
-        while they have
-        their defaults,
-        so configs written before those sections existed keep their hash.
+        ``sensing``, ``terrain.geo``, ``terrain.soil``, ``fleet``, ``resupply`` and ``weather``
+        are left out while they have their defaults, so configs written before those sections
+        existed keep their hash.
         """
         data = self.model_dump(mode="json")
         if self.sensing == SensingConfig():
@@ -451,6 +461,8 @@ class EpisodeConfig(BaseModel):
             del data["fleet"]
         if self.resupply == ResupplyConfig():
             del data["resupply"]
+        if self.weather is None:
+            del data["weather"]
         for key, default in _AO_DEFAULTS.items():  # AO fields (issue 19), hashed when set
             if data["terrain"].get(key) == default:
                 del data["terrain"][key]

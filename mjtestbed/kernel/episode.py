@@ -117,10 +117,19 @@ class EpisodeSummary(BaseModel):
         description="resupply.model = rendezvous: the logistics planner's orders (orders), "
         "the refused ones (refused) and those by op (refused_by_op).",
     )
+    weather: dict[str, Any] | None = Field(
+        None,
+        description="[weather]: the moisture updates, rain (mm), terrain revision, NO_GO share "
+        "and mean wetness at the start and end, and each reclassification (tick, revision, "
+        "changed_cells, no_go_fraction); None (and left out of to_dict) without weather.",
+    )
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict (enums as strings)."""
-        return self.model_dump(mode="json")
+        """JSON-ready dict (enums as strings); ``weather`` only in episodes with weather."""
+        out = self.model_dump(mode="json")
+        if out["weather"] is None:
+            del out["weather"]
+        return out
 
 
 def summarise(kernel: EnvironmentLogicKernel) -> EpisodeSummary:
@@ -155,6 +164,7 @@ def summarise(kernel: EnvironmentLogicKernel) -> EpisodeSummary:
         depots=f["depots"],
         rendezvous_waits_s=f["rendezvous_waits_s"],
         logistics_orders=f["logistics_orders"],
+        weather=f["weather"],
     )
 
 

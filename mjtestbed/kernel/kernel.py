@@ -4,7 +4,10 @@ Each tick ``k`` (1, 2, ...) runs, in this order:
 
 1. **events**: scripted events due at ``k`` and those an external source (ZeroMQ subscriber)
    delivered are submitted to the :class:`TriggerManager`, which applies them in
-   ``(tick, event_id)`` order to the :class:`ConstraintManager` and the environment;
+   ``(tick, event_id)`` order to the :class:`ConstraintManager` and the environment; with
+   ``[weather]``, the tick's rain moves the soil's moisture every ``weather.update_s``
+   (:mod:`mjtestbed.kernel.weather`), and a change of the classes reaches the scenario, the
+   backend and the SUTs (:meth:`EnvironmentLogicKernel.weather_tick`);
 2. **commands**: the SUT observes the manifest of tick ``k-1`` and its own telemetry (or an
    external SUT's latest ``SutCommand`` is used); the speed is capped by the constraints;
 3. **physics**: the backend advances one control period with its sub-steps;
@@ -56,6 +59,7 @@ from mjtestbed.kernel.config import EpisodeConfig
 from mjtestbed.kernel.convoy import ConvoyTrail, FleetStates
 from mjtestbed.kernel.manifest import entity_columns, fast_manifest, pydantic_manifest
 from mjtestbed.kernel.scenario import Scenario, build_scenario
+from mjtestbed.kernel.weather import SoilWeather
 
 if TYPE_CHECKING:
     from mjtestbed.fleet.rendezvous import Rendezvous
@@ -317,6 +321,11 @@ class EnvironmentLogicKernel:
             fog_density=config.environment.fog_density,
         )
         self.triggers = TriggerManager(constraints=self.constraints, environment=self.environment)
+        self.weather = (
+            SoilWeather(config.weather, sc.base_analysis, sc.analysis, self.dt_s)
+            if config.weather is not None and sc.base_analysis is not None
+            else None
+        )
         self.logistics = LogisticsManager(
             config.logistics.manager_config(), self.constraints, rng=sc.streams.service
         )
@@ -691,6 +700,8 @@ class EnvironmentLogicKernel:
         trig = self.triggers.step(k)
         if self.rendezvous is not None:
             self._place_threats(events, trig)
+        if self.weather is not None:
+            self.weather_tick(k)
         # 2. commands: each manoeuvre unit's SUT (or an external command), each follower's
         # gap keeping; the constraints cap the speed
         limit = self.constraints.table.speed_limit_factor * self.config.vehicle.max_speed_mps
@@ -729,6 +740,37 @@ class EnvironmentLogicKernel:
         self._pending = (k, cmds, trig)
         drive.extend(self._follow_command(i) for i in range(len(self.units), self.n_physical))
         return drive
+
+    def weather_tick(self, k: int) -> None:
+        """Tick ``k``'s weather: the rain moves the moisture every ``weather.update_s``.
+
+        After each moisture update the scenario holds the new soil-aware analysis (the
+        planners, samplers and a later mission context read it), and a backend with an
+        ``update_soil(analysis)`` method is handed it: its ``soil.layer`` has the new wetness
+        and strength, its ``classes`` the new classes; the method may change how the backend
+        moves its vehicles from the next physics step on, and returns nothing. A backend shared
+        by several worlds is not told (its soil is not per world). When a class changed, every
+        SUT with a ``reclassify(event)`` method gets the
+        :class:`~mjtestbed.sut.protocol.Reclassification` before its next observation.
+        """
+        moved, event = self.weather.advance(k, self.environment.precipitation_mm_h)  # type: ignore[union-attr]
+        if not moved:
+            return
+        analysis = self.weather.analysis  # type: ignore[union-attr]
+        self.scenario = replace(self.scenario, analysis=analysis)
+        update = getattr(self.backend, "update_soil", None)
+        if update is not None and not _steps_worlds(type(self.backend)):
+            update(analysis)
+        if event is None:
+            return
+        log.info(
+            "episode %s seed %d: weather reclassified %d cells at tick %d (revision %d)",
+            self.config.scenario_id, self.seed, event.changed.size, k, event.revision,
+        )  # fmt: skip
+        for sut, _ in self._groups:
+            hook = getattr(sut, "reclassify", None)
+            if hook is not None:
+                hook(event)
 
     def _place_threats(self, events: list[Event], applied: Sequence[Any]) -> None:
         """A ``THREAT_VECTOR`` event with ``position_m`` and ``radius_m`` places a threat of
@@ -1013,6 +1055,13 @@ class EnvironmentLogicKernel:
         # A simple equinox sun at mid latitude: azimuth sweeps east -> south -> west.
         az = (t_h / 24.0 * 360.0 + 180.0) % 360.0
         el = 50.0 * math.sin(math.pi * (t_h - 6.0) / 12.0)
+        weather = {}
+        if self.weather is not None:  # the fields an episode without weather leaves out
+            rain = self.weather.rate_mm_h if tick else self.weather.spell_rate_mm_h(1)
+            weather = {
+                "precipitation_mm_h": float(rain),
+                "terrain_revision": self.weather.revision,
+            }
         return EnvironmentState(
             time_of_day_h=float(t_h),
             visibility_m=float(self.environment.visibility_m),
@@ -1020,6 +1069,7 @@ class EnvironmentLogicKernel:
             sun_azimuth_deg=float(az),
             sun_elevation_deg=float(el),
             threat_level=self.constraints.threat_level,
+            **weather,
         )
 
     def _fleet(
@@ -1125,6 +1175,7 @@ class EnvironmentLogicKernel:
             "logistics_orders": (
                 self.rendezvous.order_counts() if self.rendezvous is not None else None
             ),
+            "weather": self.weather.summary() if self.weather is not None else None,
         }
 
     def fuel_balance(self) -> dict[str, float] | None:

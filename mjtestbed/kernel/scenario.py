@@ -54,6 +54,8 @@ class Scenario:
         goal_xy: world goal (x, y) on KEY_TERRAIN in the start's component, m.
         streams: the seed streams.
         terrain_seed: the seed the terrain generator got (None for a file).
+        base_analysis: the slope-only analysis under a soil layer's classes (None without
+            soil: ``analysis`` is slope-only); weather rebuilds the soil classes from it.
     """
 
     heightmap: Heightmap
@@ -63,6 +65,7 @@ class Scenario:
     goal_xy: tuple[float, float]
     streams: SeedStreams
     terrain_seed: int | None
+    base_analysis: TerrainAnalysis | None = None
 
     @property
     def straight_distance_m(self) -> float:
@@ -112,11 +115,13 @@ def build_scenario(config: EpisodeConfig, seed: int) -> Scenario:
     analysis = mobility_analysis(
         hm, config.terrain.slope_max_deg, config.terrain.key_percentile, config.terrain.mobility
     )
+    base = None
     soil = config.terrain.soil
     if soil is not None and soil.active:  # soil- and moisture-aware classes for every layer
         from mjtestbed.terrain.soil.spec import dem_label, soil_analysis
 
         soil_seed = terrain_seed if terrain_seed is not None else seed
+        base = analysis
         analysis = soil_analysis(analysis, soil, soil_seed, dem_name=dem_label(config.terrain.file))
     sampler = TerrainSampler(hm, analysis, clearance_m=config.mission.clearance_m)
     try:
@@ -139,4 +144,4 @@ def build_scenario(config: EpisodeConfig, seed: int) -> Scenario:
             f"terrain.bbox or a shorter mission ({exc})"
         ) from exc
     yaw = math.atan2(goal[1] - start[1], goal[0] - start[0])
-    return Scenario(hm, analysis, start, yaw, goal, streams, terrain_seed)
+    return Scenario(hm, analysis, start, yaw, goal, streams, terrain_seed, base)

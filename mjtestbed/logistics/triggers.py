@@ -57,6 +57,9 @@ class TriggerRule(BaseModel):
     fog_density: float | None = Field(
         None, ge=0.0, le=1.0, description="ENVIRONMENT_CHANGE: fog density, [0, 1]."
     )
+    precipitation_mm_h: float | None = Field(
+        None, ge=0.0, le=500.0, description="ENVIRONMENT_CHANGE: rain rate, mm/h."
+    )
     use_payload: bool = Field(False, description="Payload values win over the rule's.")
     description: str = Field("", description="What the rule means, for people.")
 
@@ -68,9 +71,11 @@ class TriggerRule(BaseModel):
             self.command is CommandType.ENVIRONMENT_CHANGE
             and self.visibility_m is None
             and self.fog_density is None
+            and self.precipitation_mm_h is None
         ):
             raise ValueError(
-                f"rule for {self.event}: ENVIRONMENT_CHANGE needs visibility_m or fog_density"
+                f"rule for {self.event}: ENVIRONMENT_CHANGE needs visibility_m, fog_density or "
+                "precipitation_mm_h"
             )
         return self
 
@@ -99,6 +104,8 @@ class EnvironmentConditions:
 
     visibility_m: float = DEFAULT_VISIBILITY_M
     fog_density: float = DEFAULT_FOG_DENSITY
+    precipitation_mm_h: float = 0.0
+    """Rain rate the events set, mm/h (it moves the soil's moisture in episodes with weather)."""
 
 
 class TriggerRecord(BaseModel):
@@ -196,6 +203,7 @@ class TriggerManager:
             "threat_level": self.threat_level.value,
             "visibility_m": self.environment.visibility_m,
             "fog_density": self.environment.fog_density,
+            "precipitation_mm_h": self.environment.precipitation_mm_h,
             "counts": dict(self.counts),
             "unknown": dict(self.unknown_counts),
             "pending": self.pending,
@@ -279,4 +287,10 @@ class TriggerManager:
             env.visibility_m = float(vis)
         if fog is not None:
             env.fog_density = float(fog)
-        return f"visibility {env.visibility_m:g} m, fog {env.fog_density:g}"
+        detail = f"visibility {env.visibility_m:g} m, fog {env.fog_density:g}"
+        rain = pl.precipitation_mm_h if rule.use_payload else None
+        rain = rain if rain is not None else rule.precipitation_mm_h
+        if rain is not None and float(rain) != env.precipitation_mm_h:  # named when it changes
+            env.precipitation_mm_h = float(rain)
+            detail += f", rain {env.precipitation_mm_h:g} mm/h"
+        return detail

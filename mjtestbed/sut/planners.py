@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 from mjtestbed.enums import OperationalStatus
 from mjtestbed.errors import ConfigError
 from mjtestbed.sut.planning import (
+    PlanningError,
     PurePursuit,
     geometric_costs,
     plan_route,
@@ -17,6 +19,7 @@ from mjtestbed.sut.protocol import (
     STOP,
     Command,
     MissionContext,
+    Reclassification,
     Telemetry,
     own_entity,
     yaw_from_quat_wxyz,
@@ -37,24 +40,46 @@ class _RouteFollower:
 
     name = "base"
     halt_while_waiting_pct: float | None = None
+    replans = True  # on a reclassification (False: the route does not read the classes)
 
     def __init__(self) -> None:
         self.context: MissionContext | None = None
         self.route = None
         self._follower: PurePursuit | None = None
+        self._xy: tuple[float, float] | None = None  # where the last observation had it
+        self.reclassifications = 0
 
     def plan(self, context: MissionContext):  # pragma: no cover - overridden
         raise NotImplementedError
 
     def reset(self, context: MissionContext) -> None:
         self.context = context
-        self.route = self.plan(context)
+        self._xy = None
+        self.reclassifications = 0
+        self._follow(self.plan(context))
+
+    def _follow(self, route) -> None:
+        ctx = self.context
+        assert ctx is not None
+        self.route = route
         self._follower = PurePursuit(
-            self.route,
-            context.max_speed_mps,
-            context.max_yaw_rate_rps,
-            goal_radius_m=context.goal_radius_m,
+            route, ctx.max_speed_mps, ctx.max_yaw_rate_rps, goal_radius_m=ctx.goal_radius_m
         )
+
+    def reclassify(self, event: Reclassification) -> None:
+        """Weather changed the classes: plan again on them from where the vehicle is (the old
+        route stays when the new classes leave no route)."""
+        if self.context is None:
+            return
+        self.reclassifications += 1
+        self.context = replace(self.context, classes=event.classes)
+        if not self.replans:
+            return
+        try:
+            route = self.plan(replace(self.context, start_xy=self._xy or self.context.start_xy))
+        except PlanningError:
+            return
+        self._follow(route)
 
     def observe(self, manifest: Any, telemetry: Telemetry) -> Command:
         if self.context is None or self._follower is None:
@@ -64,6 +89,7 @@ class _RouteFollower:
         if status is OperationalStatus.DISABLED:
             return STOP
         x, y = float(telemetry.position_m[0]), float(telemetry.position_m[1])
+        self._xy = (x, y)
         speed, yaw_rate = self._follower.command(x, y, yaw_from_quat_wxyz(telemetry.quat_wxyz))
         waiting = status is OperationalStatus.RESUPPLYING
         request = fuel < ctx.request_pct and not waiting
@@ -124,6 +150,7 @@ class DirectSut(_RouteFollower):
     """A naive driver: a straight line to the goal whatever the terrain (for stress tests)."""
 
     name = "direct"
+    replans = False
 
     def plan(self, context: MissionContext):
         return straight_route(context.start_xy, context.goal_xy)

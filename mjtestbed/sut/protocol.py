@@ -91,6 +91,37 @@ class MissionContext:
     platform: str = "tracked_diesel"
 
 
+@dataclass(frozen=True, eq=False)
+class Reclassification:
+    """Weather changed the terrain classes during the episode: a new terrain revision.
+
+    The kernel hands it to a SUT's optional ``reclassify(event)`` before the SUT's next
+    ``observe`` (a lockstep SUT gets it in that observation's ``reclassified`` field).
+
+    Attributes:
+        tick: the tick whose moisture update changed the classes.
+        revision: the terrain revision, 1, 2, ... (0 is the map at tick 0).
+        classes: ``(rows, cols)`` uint8 :class:`~mjtestbed.enums.TerrainClass` codes now.
+        changed: flat (row-major) indices of the cells whose class changed, ascending.
+        no_go_fraction: share of the map that is NO_GO now.
+    """
+
+    tick: int
+    revision: int
+    classes: np.ndarray
+    changed: np.ndarray
+    no_go_fraction: float
+
+    def record(self) -> dict[str, Any]:
+        """The summary's line: ``tick``, ``revision``, ``changed_cells``, ``no_go_fraction``."""
+        return {
+            "tick": self.tick,
+            "revision": self.revision,
+            "changed_cells": int(self.changed.size),
+            "no_go_fraction": self.no_go_fraction,
+        }
+
+
 class SutFault(TestbedError):
     """The SUT failed as a participant (late, gone, malformed): its episode ends ``SUT_FAULT``.
 
@@ -110,8 +141,10 @@ class Sut(Protocol):
     """A planner under test. The kernel calls ``reset`` once, then ``observe`` every tick.
 
     Either may raise :class:`SutFault`; the kernel then ends the episode with ``SUT_FAULT``.
-    Two optional methods: ``prepare()``, called before ``reset`` (a remote SUT connects there
-    and learns its ``name``), and ``finish(summary: dict)``, called with the episode summary.
+    Three optional methods: ``prepare()``, called before ``reset`` (a remote SUT connects there
+    and learns its ``name``), ``reclassify(event: Reclassification)``, called when weather
+    changed the terrain classes (before the next ``observe``), and ``finish(summary: dict)``,
+    called with the episode summary.
     """
 
     name: str

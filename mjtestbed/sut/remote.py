@@ -28,6 +28,7 @@ from collections import Counter
 from dataclasses import asdict, dataclass
 from typing import Any
 
+import numpy as np
 import zmq
 from zmq.utils.monitor import recv_monitor_message
 
@@ -35,7 +36,14 @@ from mjtestbed.errors import ConfigError, ResourceError
 from mjtestbed.runtime.procs import die_with_parent
 from mjtestbed.runtime.resources import EXIT_PORT_IN_USE
 from mjtestbed.sut.logistics_protocol import LogisticsStart, LogisticsView
-from mjtestbed.sut.protocol import STOP, Command, MissionContext, SutFault, command_from_wire
+from mjtestbed.sut.protocol import (
+    STOP,
+    Command,
+    MissionContext,
+    Reclassification,
+    SutFault,
+    command_from_wire,
+)
 from mjtestbed.sut.spin import AdaptiveSpin
 from mjtestbed.sut.wire import (
     PROTOCOL,
@@ -48,6 +56,7 @@ from mjtestbed.sut.wire import (
     Hello,
     LockstepError,
     Ready,
+    Reclassified,
     Reject,
     Shutdown,
     TerrainHeader,
@@ -162,6 +171,7 @@ class RemoteSut:
         self._dropped_detail = ""
         self._context: MissionContext | None = None
         self._contexts: dict[str, MissionContext] = {}
+        self._reclassified: tuple[Reclassification, np.ndarray] | None = None  # not yet sent
         self.protocol = PROTOCOL
         self._closed = False
         self._last_fd: int | None = None
@@ -306,6 +316,7 @@ class RemoteSut:
         context = contexts[0]
         self._context = context
         self._contexts = {c.entity_id: c for c in contexts}
+        self._reclassified = None
         hm = context.heightmap
         fields = dict(
             episode=self._episode,
@@ -361,6 +372,27 @@ class RemoteSut:
             raise self._fault("protocol", f"expected ready for episode {self._episode}, got "
                               f"{type(reply).__name__}")  # fmt: skip
 
+    def reclassify(self, event: Reclassification) -> None:
+        """Weather changed the classes: the next observation carries the changed cells (those
+        of every event since the last observation) in its ``reclassified`` field."""
+        cells = event.changed
+        if self._reclassified is not None:
+            cells = np.union1d(self._reclassified[1], cells)
+        self._reclassified = (event, cells)
+
+    def _take_reclassified(self) -> Reclassified | None:
+        if self._reclassified is None:
+            return None
+        event, cells = self._reclassified
+        self._reclassified = None
+        return Reclassified(
+            revision=event.revision,
+            tick=event.tick,
+            no_go_fraction=float(event.no_go_fraction),
+            cells=tuple(cells.tolist()),
+            classes=tuple(event.classes.ravel()[cells].tolist()),
+        )
+
     def observe(self, manifest: Any, telemetry: Any) -> Command:
         """Send the observation of the next tick and return the SUT's command for it.
 
@@ -374,7 +406,9 @@ class RemoteSut:
         if self.protocol == PROTOCOL_FLEET:
             return self.observe_fleet(manifest, {ctx.entity_id: telemetry})[ctx.entity_id]
         tick = int(manifest.tick) + 1
-        frame = encode_observation(self._episode, tick, tick * ctx.dt_s, manifest, telemetry)
+        frame = encode_observation(
+            self._episode, tick, tick * ctx.dt_s, manifest, telemetry, self._take_reclassified()
+        )
         # a CommandReply (or its fast-path FastCommandReply)
         cmd = self._ask(frame, tick, "command").command
         if cmd.entity_id != ctx.entity_id:
@@ -412,8 +446,9 @@ class RemoteSut:
             return {eid: self.observe(manifest, st)}, []
         tick = int(manifest.tick) + 1
         frame = encode_fleet_observation(
-            self._episode, tick, tick * ctx.dt_s, manifest, telemetry, view
-        )
+            self._episode, tick, tick * ctx.dt_s, manifest, telemetry, view,
+            self._take_reclassified(),
+        )  # fmt: skip
         reply = self._ask(frame, tick, "fleet_command")
         got = [c.entity_id for c in reply.commands]
         if sorted(got) != sorted(telemetry) or len(set(got)) != len(got):

@@ -181,6 +181,32 @@ class SutTelemetry(_Frame):
     immobilised: StrictBool = Field(description="The physics judges the vehicle immobilised.")
 
 
+class Reclassified(_Frame):
+    """Weather changed the terrain classes since the last observation (episodes with
+    ``[weather]``): the new class of every cell that changed, and the terrain revision."""
+
+    revision: StrictInt = Field(
+        ge=1, description="Terrain revision now (the manifest's environment.terrain_revision)."
+    )
+    tick: StrictInt = Field(ge=1, description="The tick whose moisture update changed them.")
+    no_go_fraction: StrictFloat = Field(ge=0, le=1, description="Share of the map NO_GO now.")
+    cells: tuple[StrictInt, ...] = Field(
+        description="Flat row-major indices (row * cols + col, row 0 north) of the changed "
+        "cells, ascending."
+    )
+    classes: tuple[StrictInt, ...] = Field(
+        description="The new class code of each of those cells (0 NO_GO, 1 KEY_TERRAIN, "
+        "2 MOBILITY_CORRIDOR)."
+    )
+
+
+_RECLASSIFIED = Field(
+    None,
+    description="Only when weather changed the terrain classes since the SUT's last "
+    "observation: the changed cells and their new classes; absent otherwise.",
+)
+
+
 class Observation(_Frame):
     """One tick's question to the SUT: answer with a ``command`` for ``tick``."""
 
@@ -190,6 +216,7 @@ class Observation(_Frame):
     sim_time_s: StrictFloat = Field(ge=0, description="Simulated time of that tick, s.")
     manifest: ScenarioManifest = Field(description="The manifest of the previous tick.")
     telemetry: SutTelemetry = Field(description="The SUT's own vehicle telemetry.")
+    reclassified: Reclassified | None = _RECLASSIFIED
 
 
 class UnitStart(_Frame):
@@ -233,6 +260,7 @@ class FleetObservation(_Frame):
     logistics: LogisticsView | None = Field(
         None, description="What the logistics planner sees (resupply.planner = external)."
     )
+    reclassified: Reclassified | None = _RECLASSIFIED
 
 
 class EpisodeEnd(_Frame):
@@ -364,7 +392,12 @@ def encode(frame: BaseModel) -> bytes:
 
 
 def encode_observation(
-    episode: int, tick: int, sim_time_s: float, manifest: ScenarioManifest, telemetry: Any
+    episode: int,
+    tick: int,
+    sim_time_s: float,
+    manifest: ScenarioManifest,
+    telemetry: Any,
+    reclassified: Reclassified | None = None,
 ) -> bytes:
     """The ``observation`` frame, reusing the manifest's cached wire JSON (the hot path).
 
@@ -378,9 +411,14 @@ def encode_observation(
             manifest.to_json_bytes(),
             b',"telemetry":',
             telemetry_json(telemetry),
+            _reclassified_json(reclassified),
             b"}",
         )
     )
+
+
+def _reclassified_json(reclassified: Reclassified | None) -> bytes:
+    return b"" if reclassified is None else b',"reclassified":' + encode(reclassified)
 
 
 def encode_fleet_observation(
@@ -390,6 +428,7 @@ def encode_fleet_observation(
     manifest: ScenarioManifest,
     telemetry: dict[str, Any],
     logistics: LogisticsView | None = None,
+    reclassified: Reclassified | None = None,
 ) -> bytes:
     """The ``fleet_observation`` frame (protocol 2): the manifest's cached wire JSON and each
     unit's telemetry, in the order of ``telemetry`` (entity id to kernel ``VehicleState``),
@@ -407,6 +446,7 @@ def encode_fleet_observation(
             units,
             b"]",
             b"" if logistics is None else b',"logistics":' + encode(logistics),
+            _reclassified_json(reclassified),
             b"}",
         )
     )

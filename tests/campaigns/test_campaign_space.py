@@ -132,8 +132,11 @@ def test_dotted_keys_reach_list_items_without_touching_the_space():
 def test_shipped_spaces_are_valid(name):
     sp, path = load_space(name)
     check_space(sp, base_episode(sp, path))
-    if name == "soil_weather":  # the weather reaches the episode's soil layer
+    if name == "soil_weather":  # the weather reaches the episode's soil layer and its storm
         values = {"climate": "wet", "rain_rate": 12.0, "rain_hours": 6.0}
-        soil = episode_dict(base_episode(sp, path), sp.overrides_for(values))["terrain"]["soil"]
+        values |= {"storm_onset": 20.0, "storm_rate": 30.0}
+        ep = episode_dict(base_episode(sp, path), sp.overrides_for(values))
+        soil, storm = ep["terrain"]["soil"], ep["weather"]["rain"][0]
         assert (soil["climate"], soil["rain_mm_h"], soil["rain_h"]) == ("wet", 12.0, 6.0)
+        assert (storm["onset_s"], storm["rate_mm_h"]) == (20.0, 30.0)
     assert sp.requirements and all(p.unit is not None for p in sp.parameters)
