@@ -326,6 +326,16 @@ class ScriptedEvent(BaseModel):
         default_factory=dict, description="Event payload (threat_level, interdiction_rate, ...)."
     )
 
+    @model_validator(mode="after")
+    def _payload_is_an_event_payload(self) -> ScriptedEvent:
+        from mjtestbed.icd import EventPayload, format_validation_error
+
+        try:  # refused here, naming the field, rather than at its tick mid-episode
+            EventPayload.model_validate(self.payload, strict=False)
+        except ValidationError as exc:
+            raise ValueError(f"payload: {format_validation_error(exc)}") from None
+        return self
+
 
 class EpisodeConfig(BaseModel):
     """Everything that fixes a supply-run episode apart from the seed."""

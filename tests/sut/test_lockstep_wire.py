@@ -20,6 +20,7 @@ from mjtestbed.sut.wire import (
     FastCommandReply,
     LockstepError,
     Observation,
+    Reclassified,
     SutTelemetry,
     TerrainHeader,
     encode,
@@ -62,6 +63,12 @@ def test_encode_observation_parses_to_the_model(kernel):
     )
     assert obs == Observation.model_validate_json(encode(expected))
     assert obs.telemetry.position_m == tuple(float(v) for v in st.position_m)  # bit-exact
+    assert obs.reclassified is None and b"reclassified" not in data  # only when weather moved
+    re = Reclassified(revision=1, tick=2, no_go_fraction=0.5, cells=(3, 9), classes=(0, 2))
+    with_re = encode_observation(4, 2, 0.2, kernel.manifest, st, re)
+    assert Observation.model_validate_json(with_re) == expected.model_copy(
+        update={"reclassified": re}
+    )
 
 
 def test_episode_start_terrain_round_trips(kernel):

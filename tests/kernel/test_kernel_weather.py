@@ -1,0 +1,154 @@
+"""Weather during an episode: rain moves the soil's moisture, the classes follow, and the SUT,
+the manifest and the summary are told; without [weather] nothing moves."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjtestbed.enums import TerrainClass
+from mjtestbed.errors import ConfigError
+from mjtestbed.kernel import EnvironmentLogicKernel, load_config, run_episode
+from mjtestbed.kernel.episode import summarise
+from mjtestbed.terrain.soil import analyze_soil
+
+ROOT = Path(__file__).resolve().parents[2]
+STORM = ROOT / "experiments" / "storm_clay.toml"
+KIN = {"backend": "kinematic", "terrain.soil": {"climate": "temperate"}}
+# one weather hour a simulated second, an update every second: 3 h of rain, then 3 dry hours
+SHOWER = {"update_s": 1.0, "time_scale": 3600.0}
+
+
+def _run(cfg, seed=4):
+    """The kernel after its episode, and every tick's manifest environment."""
+    k = EnvironmentLogicKernel(cfg, seed)
+    k.reset()
+    envs, wet = [k.manifest.environment], [k.weather.mean_wetness()]
+    while not k.done:
+        rec = k.step()
+        envs.append(rec.manifest.environment)
+        if rec.tick % 10 == 0:
+            wet.append(k.weather.mean_wetness())
+    k.close()
+    return k, envs, wet
+
+
+def test_rain_wets_the_soil_and_dry_hours_dry_it():
+    rain = [{"onset_s": 0.0, "duration_s": 3.0, "rate_mm_h": 20.0}]
+    cfg = load_config(None).override({**KIN, "weather": {**SHOWER, "rain": rain}})
+    k, envs, wet = _run(cfg.override({"mission.max_ticks": 60}))
+    assert [e.precipitation_mm_h for e in envs[1:]] == [20.0] * 30 + [0.0] * 30
+    steps = np.diff(wet)
+    assert (steps[:3] > 0).all() and (steps[3:] < 0).all(), wet  # up in the rain, down after
+    w = summarise(k).weather
+    assert w["updates"] == 6 and w["rain_mm"] == pytest.approx(60.0)
+    assert w["wetness_mean"]["start"] == wet[0] and w["wetness_mean"]["end"] == wet[-1]
+    # the classes are the soil classes of the moved moisture on the slope-only analysis
+    sc = k.scenario
+    again = analyze_soil(sc.base_analysis, sc.analysis.soil.layer)
+    np.testing.assert_array_equal(again.classes, sc.analysis.classes)
+
+
+def test_a_storm_turns_the_clay_on_the_route_no_go_and_the_sut_replans():
+    cfg = load_config(STORM)
+    k = EnvironmentLogicKernel(cfg, 1)
+    k.reset()
+    hm, sut = k.scenario.heightmap, k.units[0].sut
+    route = {tuple(round(float(v)) for v in hm.xy_to_rc(x, y)) for x, y in sut.route}
+    before = k.scenario.analysis.classes.copy()
+    revisions = []
+    while not k.done:
+        revisions.append(k.step().manifest.environment.terrain_revision)
+    s = summarise(k).to_dict()
+    k.close()
+    w = s["weather"]
+    assert s["outcome"] == "COMPLETED"
+    assert w["no_go_fraction"]["end"] > w["no_go_fraction"]["start"] + 0.1
+    assert sut.reclassifications == len(w["reclassifications"]) == w["terrain_revision"] >= 3
+    assert revisions == sorted(revisions) and revisions[-1] == w["terrain_revision"]
+    after, types = k.scenario.analysis.classes, k.scenario.analysis.soil.layer.type_code
+    drowned = [rc for rc in route if before[rc] != TerrainClass.NO_GO == after[rc]]
+    assert len(drowned) > 20  # the valley the first route crossed
+    ch = k.scenario.analysis.soil.layer.table.types["CH"].code
+    assert sum(types[rc] == ch for rc in drowned) > 0.9 * len(drowned)  # fat clay, saturated
+    cells = [hm.xy_to_rc(x, y) for x, y in sut.route]  # the new route keeps off the drowned cells
+    assert not {tuple(round(float(v)) for v in rc) for rc in cells} & set(drowned)
+    assert run_episode(cfg, 1).to_dict() == s  # the same config and seed, the same episode
+
+
+def test_injected_rain_moves_the_moisture_and_clearing_stops_it():
+    events = [
+        {"tick": 1, "topic": "ENVIRONMENT_UPDATE", "event_type": "PRECIPITATION_CHANGE",
+         "payload": {"precipitation_mm_h": 30.0}},
+        {"tick": 21, "topic": "ENVIRONMENT_UPDATE", "event_type": "WEATHER_CLEARING"},
+    ]  # fmt: skip
+    cfg = load_config(None).override(
+        {**KIN, "weather": SHOWER, "events": events, "mission.max_ticks": 40}
+    )
+    k, envs, wet = _run(cfg)
+    assert [e.precipitation_mm_h for e in envs[1:]] == [30.0] * 20 + [0.0] * 20
+    assert wet[2] > wet[0] and wet[4] < wet[2]
+    assert summarise(k).weather["rain_mm"] == pytest.approx(60.0)
+    details = [r.detail for r in k.triggers.log]
+    assert details[0].endswith("rain 30 mm/h") and details[1].endswith("rain 0 mm/h")
+
+
+def test_without_weather_the_soil_and_the_manifest_stay_as_before():
+    cfg = load_config(None).override({**KIN, "mission.max_ticks": 30})
+    k = EnvironmentLogicKernel(cfg, 4)
+    k.reset()
+    first = k.scenario.analysis
+    while not k.done:
+        env = k.step().manifest.environment
+    assert k.weather is None and k.scenario.analysis is first
+    assert "precipitation_mm_h" not in env.model_dump_json() and env.terrain_revision is None
+    assert "weather" not in run_episode(cfg, 4).to_dict()
+    assert load_config(None).config_hash() == load_config(None).override({}).config_hash()
+
+
+@pytest.mark.parametrize(
+    ("weather", "soil", "message"),
+    [
+        ({"rain": [{"onset_s": 0, "duration_s": 1, "rate_mm_h": -1}]}, {"climate": "wet"},
+         r"weather\.rain\.0\.rate_mm_h: Input should be greater than or equal to 0"),
+        ({"rain": [{"onset_s": 0, "duration_s": 0, "rate_mm_h": 1}]}, {"climate": "wet"},
+         r"weather\.rain\.0\.duration_s: Input should be greater than 0"),
+        ({"update_s": 0}, {"climate": "wet"}, r"weather\.update_s: Input should be greater"),
+        ({}, None, r"weather moves the soil's moisture: give terrain\.soil a climate"),
+        ({}, {"climate": "paper"}, r"give terrain\.soil a climate other than 'paper'"),
+    ],
+)  # fmt: skip
+def test_bad_weather_is_refused_naming_the_field(weather, soil, message):
+    with pytest.raises(ConfigError, match=message):
+        load_config(None).override({"terrain.soil": soil, "weather": weather})
+
+
+def test_bad_weather_on_the_command_line_is_one_line(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(
+        f'base = "{STORM}"\n[[weather.rain]]\nonset_s = 1.0\nduration_s = 2.0\nrate_mm_h = 900.0\n'
+    )
+    got = subprocess.run(
+        [sys.executable, "-m", "mjtestbed", "episode", "run", "--config", str(bad)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    lines = got.stderr.strip().splitlines()
+    assert got.returncode == 2 and len(lines) == 1, got.stderr
+    assert "weather.rain.0.rate_mm_h: Input should be less than or equal to 500" in lines[0]
+
+
+def test_storm_summary_is_printed(tmp_path):
+    out = tmp_path / "s.json"
+    got = subprocess.run(
+        [sys.executable, "-m", "mjtestbed", "episode", "run", "--config", str(STORM),
+         "--seed", "1", "--json-out", str(out)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert got.returncode == 0, got.stderr
+    assert "NO_GO 23.4 % -> 35.6 % of the map, 6 reclassifications" in got.stdout
+    assert json.loads(out.read_text())["weather"]["terrain_revision"] == 6
