@@ -12,7 +12,8 @@ Both maps send [0, 1] into [0, 1], so w stays within [dry, saturated] under any 
 The exponential decay in dry weather is the antecedent precipitation index's (Kohler & Linsley
 1951, U.S. Weather Bureau Research Paper 34); the WES soil-moisture-strength models (SMSP, Smith
 & Meyer 1973; FASST, Frankenstein & Koenig 2004) resolve layers, drainage and evaporation and
-are the references for a finer model. The kernel calls :func:`step_wetness` once a tick.
+are the references for a finer model. The kernel calls :func:`step_wetness` once every
+``weather.update_s`` of an episode with weather (:mod:`mjtestbed.kernel.weather`).
 """
 
 from __future__ import annotations
@@ -55,15 +56,18 @@ def step_wetness(
         ConfigError: a negative or non-finite rate or time, or w outside [0, 1].
     """
     w = np.asarray(wetness, np.float64)
-    if not (np.isfinite(w).all() and (w >= 0.0).all() and (w <= 1.0).all()):
+    if w.size and not (w.min() >= 0.0 and w.max() <= 1.0):  # NaN fails both comparisons
         raise ConfigError("wetness must be finite and within [0, 1] (dry .. saturated)")
     rain = _check("rain_mm_h", rain_mm_h)
     dt = float(_check("dt_h", dt_h))
     s = float(_check("storage_mm", storage_mm, positive=True))
     tau = float(_check("drying_e_fold_h", drying_e_fold_h, positive=True))
-    wet = w + (1.0 - w) * -np.expm1(-rain * dt / s)
-    dry = w * np.exp(-dt / tau)
-    return np.clip(np.where(rain > 0.0, wet, dry), 0.0, 1.0)
+    if rain.ndim == 0:  # one rate for every cell (the kernel's case): only its branch
+        out = w + (1.0 - w) * -np.expm1(-rain * dt / s) if rain > 0.0 else w * np.exp(-dt / tau)
+    else:
+        wet = w + (1.0 - w) * -np.expm1(-rain * dt / s)
+        out = np.where(rain > 0.0, wet, w * np.exp(-dt / tau))
+    return np.clip(out, 0.0, 1.0, out=out) if out.ndim else np.clip(out, 0.0, 1.0)  # a new array
 
 
 def wetness_after(
