@@ -124,13 +124,17 @@ class RoutePlanner:
     """
 
     def __init__(self, scenario: Any, exposure_weight: float, exposed: Any) -> None:
-        hm = scenario.heightmap
-        self.heightmap = hm
-        self.classes = scenario.analysis.classes
-        self._fallback = geometric_costs(self.classes)
-        self._costs = {"shortest": geometric_costs(self.classes, hm.cell_size_m, clearance_m=1.5)}
+        self.heightmap = scenario.heightmap
         self._weight = exposure_weight
         self._exposed = exposed  # a callable giving the exposure grid (None: no threats)
+        self.reclassify(scenario.analysis.classes)
+
+    def reclassify(self, classes: np.ndarray) -> None:
+        """Route on these classes from now on (weather changed them): the costs and plans go."""
+        self.classes = classes
+        self._fallback = geometric_costs(classes)
+        cell = self.heightmap.cell_size_m
+        self._costs = {"shortest": geometric_costs(classes, cell, clearance_m=1.5)}
         self._memo: dict[tuple[Any, ...], np.ndarray | None] = {}
 
     @property
@@ -295,6 +299,11 @@ class Rendezvous:
             )
         )
         self._exposed = None  # the exposure map and the covered costs follow it
+
+    def reclassify(self, scenario: Any) -> None:
+        """Weather changed the world's classes: the tankers route on ``scenario``'s from now."""
+        self.scenario = scenario
+        self.routes.reclassify(scenario.analysis.classes)
 
     def add_threat(self, event_id: int, xy: tuple[float, float], radius_m: float) -> ThreatConfig:
         """A threat an event placed (a ``THREAT_VECTOR`` event with ``position_m`` and

@@ -745,13 +745,14 @@ class EnvironmentLogicKernel:
         """Tick ``k``'s weather: the rain moves the moisture every ``weather.update_s``.
 
         After each moisture update the scenario holds the new soil-aware analysis (the
-        planners, samplers and a later mission context read it), and a backend with an
+        samplers and a later mission context read it), and a backend with an
         ``update_soil(analysis)`` method is handed it: its ``soil.layer`` has the new wetness
         and strength, its ``classes`` the new classes; the method may change how the backend
         moves its vehicles from the next physics step on, and returns nothing. A backend shared
-        by several worlds is not told (its soil is not per world). When a class changed, every
-        SUT with a ``reclassify(event)`` method gets the
-        :class:`~mjtestbed.sut.protocol.Reclassification` before its next observation.
+        by several worlds is not told (its soil is not per world). When a class changed, the
+        tankers' route planner routes on the new classes, and every SUT with a
+        ``reclassify(event)`` method gets the :class:`~mjtestbed.sut.protocol.Reclassification`
+        before its next observation.
         """
         moved, event = self.weather.advance(k, self.environment.precipitation_mm_h)  # type: ignore[union-attr]
         if not moved:
@@ -767,6 +768,8 @@ class EnvironmentLogicKernel:
             "episode %s seed %d: weather reclassified %d cells at tick %d (revision %d)",
             self.config.scenario_id, self.seed, event.changed.size, k, event.revision,
         )  # fmt: skip
+        if self.rendezvous is not None:
+            self.rendezvous.reclassify(self.scenario)
         for sut, _ in self._groups:
             hook = getattr(sut, "reclassify", None)
             if hook is not None:

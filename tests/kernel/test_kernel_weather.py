@@ -152,3 +152,21 @@ def test_storm_summary_is_printed(tmp_path):
     assert got.returncode == 0, got.stderr
     assert "NO_GO 23.4 % -> 35.6 % of the map, 6 reclassifications" in got.stdout
     assert json.loads(out.read_text())["weather"]["terrain_revision"] == 6
+
+
+def test_the_backend_is_given_each_new_soil_and_the_tankers_route_on_it():
+    cfg = load_config(ROOT / "experiments" / "rendezvous_default.toml").override(
+        {**KIN, "weather": {**SHOWER, "rain": [{"onset_s": 0, "duration_s": 9, "rate_mm_h": 30}]},
+         "mission.max_ticks": 60}
+    )  # fmt: skip
+    k = EnvironmentLogicKernel(cfg, 3)
+    told = []
+    k.backend.update_soil = told.append  # the hook a backend with soil physics has
+    k.reset()
+    while not k.done:
+        k.step()
+    k.close()
+    assert len(told) == 6 and told[-1] is k.scenario.analysis
+    assert told[-1].soil.layer.wetness.mean() > told[0].soil.layer.wetness.mean()
+    assert k.weather.revision > 0
+    assert k.rendezvous.routes.classes is k.scenario.analysis.classes
