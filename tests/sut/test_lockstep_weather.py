@@ -1,5 +1,5 @@
 """A lockstep SUT is told when weather reclassifies the terrain: the changed cells it is sent
-rebuild the kernel's classes exactly, and the reference client drives the storm as ``direct``."""
+rebuild the kernel's classes exactly, and the reference clients drive the storm as ``direct``."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import json
 import sys
 from pathlib import Path
 
+import pytest
 from sut_helpers import PY_CLIENT, py_cmd
 
 from mjtestbed.kernel import EnvironmentLogicKernel, load_config, run_episode
@@ -39,8 +40,14 @@ def test_the_reclassified_cells_rebuild_the_kernels_classes(tmp_path):
     assert got["classes_sha256"] == want
 
 
-def test_the_reference_client_drives_the_storm_as_direct():
+@pytest.mark.parametrize("client", ["python", "cpp"])
+def test_the_reference_clients_drive_the_storm_as_direct(client, request):
+    exe = (
+        f"{sys.executable} {PY_CLIENT}"
+        if client == "python"
+        else request.getfixturevalue("cpp_client")
+    )
     cfg = load_config(STORM).override({"sut": "direct"})
-    ext = run_episode(cfg, 1, sut_link=SutLink(cmd=f"{sys.executable} {PY_CLIENT} {{endpoint}}"))
+    ext = run_episode(cfg, 1, sut_link=SutLink(cmd=f"{exe} {{endpoint}}"))
     builtin = run_episode(cfg, 1)
     assert ext.weather["reclassifications"] and ext.to_dict() == builtin.to_dict()

@@ -359,6 +359,12 @@ public:
         const Value* v = get(key, required);
         if (v) icd_int_value(errs_, loc(key), *v, r, out);
     }
+    void opt_int(const char* key, std::optional<std::int64_t>* out, const IntRange& r) {
+        const Value* v = get(key, false);
+        if (!v || v->is_null()) return;
+        std::int64_t i = 0;
+        if (icd_int_value(errs_, loc(key), *v, r, &i)) *out = i;
+    }
     void bool_field(const char* key, bool* out, bool required = true) {
         const Value* v = get(key, required);
         if (!v) return;
@@ -590,6 +596,8 @@ void icd_read_environment(const Value& v, Errors& errs, EnvironmentState* e) {
     r.float_field("sun_azimuth_deg", &e->sun_azimuth_deg, icd_ge_lt(0.0, 360.0));
     r.float_field("sun_elevation_deg", &e->sun_elevation_deg, icd_between(-90.0, 90.0));
     r.enum_field("threat_level", kThreatLevels, &e->threat_level);
+    r.opt_float("precipitation_mm_h", &e->precipitation_mm_h, icd_between(0.0, 500.0));
+    r.opt_int("terrain_revision", &e->terrain_revision, icd_int_ge(0));
     r.forbid_extra();
 }
 
@@ -851,6 +859,7 @@ Verdict validate_event(const json::Value& root, Event* out) {
         pr.opt_float("visibility_m", &e.payload.visibility_m, icd_gt(0.0));
         pr.opt_float("fog_density", &e.payload.fog_density, icd_between(0.0, 1.0));
         pr.opt_float("interdiction_rate", &e.payload.interdiction_rate, icd_between(0.0, 1.0));
+        pr.opt_float("precipitation_mm_h", &e.payload.precipitation_mm_h, icd_between(0.0, 500.0));
         pr.opt_vec2("position_m", &e.payload.position_m);
         pr.opt_float("radius_m", &e.payload.radius_m, icd_gt(0.0));
         if (const Value* n = pr.get("note", false)) {
@@ -941,6 +950,8 @@ json::Value to_json(const ScenarioManifest& m) {
     env.set("sun_azimuth_deg", Value::number(e.sun_azimuth_deg));
     env.set("sun_elevation_deg", Value::number(e.sun_elevation_deg));
     env.set("threat_level", Value::string(to_string(e.threat_level)));
+    if (e.precipitation_mm_h) env.set("precipitation_mm_h", Value::number(*e.precipitation_mm_h));
+    if (e.terrain_revision) env.set("terrain_revision", Value::integer(*e.terrain_revision));
     Value& ents = o.set("entities", Value::array());
     for (const EntityState& s : m.entities) {
         Value& x = ents.push_back(Value::object());

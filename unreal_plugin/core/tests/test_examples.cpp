@@ -98,14 +98,14 @@ MJT_TEST(core_knows_exactly_the_schema_fields) {
         {"ScenarioManifest", {"schema_version", "scenario_id", "tick", "sim_time_s", "world_bounds", "environment", "entities", "constraints", "geo_origin"}},
         {"GeoOrigin", {"lat_deg", "lon_deg", "alt_m", "crs"}},
         {"WorldBounds", {"x_min_m", "y_min_m", "x_max_m", "y_max_m", "z_min_m", "z_max_m"}},
-        {"EnvironmentState", {"time_of_day_h", "visibility_m", "fog_density", "sun_azimuth_deg", "sun_elevation_deg", "threat_level"}},
+        {"EnvironmentState", {"time_of_day_h", "visibility_m", "fog_density", "sun_azimuth_deg", "sun_elevation_deg", "threat_level", "precipitation_mm_h", "terrain_revision"}},
         {"ActiveConstraints", {"interdiction_rate", "latency_ticks", "fuel_leak_pct_per_tick", "speed_limit_factor"}},
         {"EntityState", {"id", "kind", "position_m", "quat_wxyz", "velocity_mps", "fuel_pct", "ammo", "status", "speed_mps", "slope_deg", "heading_deg"}},
         {"TelemetryPacket", {"schema_version", "scenario_id", "tick", "sim_time_s", "source", "entities"}},
         {"EntityTelemetry", {"entity_id", "position_m", "quat_wxyz", "velocity_mps", "speed_mps", "slope_deg", "pitch_deg", "roll_deg", "slip_left", "slip_right", "hull_collision_count", "hull_max_force_n", "hull_collision_geoms", "wheel_contacts", "immobilised"}},
         {"SutCommand", {"schema_version", "scenario_id", "tick", "sim_time_s", "entity_id", "left_track_mps", "right_track_mps", "speed_mps", "yaw_rate_rps", "waypoint_m", "request_resupply"}},
         {"Event", {"schema_version", "scenario_id", "tick", "sim_time_s", "event_id", "topic", "event_type", "payload"}},
-        {"EventPayload", {"threat_level", "visibility_m", "fog_density", "interdiction_rate", "position_m", "radius_m", "note"}},
+        {"EventPayload", {"threat_level", "visibility_m", "fog_density", "interdiction_rate", "precipitation_mm_h", "position_m", "radius_m", "note"}},
     };
     // Enum values the C++ validator accepts.
     const std::map<std::string, std::set<std::string>> enums = {

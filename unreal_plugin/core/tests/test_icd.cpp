@@ -77,6 +77,22 @@ MJT_TEST(round_trip_through_the_encoder) {
     MJT_CHECK(wire.find("\"speed_mps\"", wire.find("depot")) == std::string::npos);  // None omitted
 }
 
+MJT_TEST(weather_fields_are_optional_and_checked) {
+    icd::ScenarioManifest m;
+    MJT_CHECK(icd::parse_manifest(fixture::kManifest, &m).ok());
+    MJT_CHECK(!m.environment.precipitation_mm_h && !m.environment.terrain_revision);
+    MJT_CHECK(icd::encode_manifest(m).find("terrain_revision") == std::string::npos);  // omitted
+    m.environment.precipitation_mm_h = 12.5;
+    m.environment.terrain_revision = 3;
+    icd::ScenarioManifest back;
+    MJT_CHECK(icd::parse_manifest(icd::encode_manifest(m), &back).ok());
+    MJT_CHECK(*back.environment.precipitation_mm_h == 12.5 && *back.environment.terrain_revision == 3);
+    EXPECT_REJECT([](Value& v) { at(v, "environment").set("precipitation_mm_h", Value::number(501.0)); },
+                  SchemaInvalid, "environment.precipitation_mm_h=501.0: Input should be less than or equal to 500");
+    EXPECT_REJECT([](Value& v) { at(v, "environment").set("terrain_revision", Value::integer(-1)); }, SchemaInvalid,
+                  "environment.terrain_revision=-1: Input should be greater than or equal to 0");
+}
+
 MJT_TEST(rejects_logistics_out_of_range) {
     EXPECT_REJECT([](Value& v) { at(entity(v, 0), "fuel_pct") = Value::number(-3.0); }, SchemaInvalid,
                   "entities.0.fuel_pct=-3.0: Input should be greater than or equal to 0");

@@ -79,6 +79,8 @@ struct EnvironmentState {
     double sun_azimuth_deg = 0.0;     ///< [0, 360), clockwise from north
     double sun_elevation_deg = 45.0;  ///< [-90, 90]
     ThreatLevel threat_level = ThreatLevel::Low;
+    std::optional<double> precipitation_mm_h;     ///< [0, 500] mm/h; episodes with weather
+    std::optional<std::int64_t> terrain_revision; ///< >= 0; episodes with weather
 };
 
 struct ActiveConstraints {
@@ -153,7 +155,7 @@ struct SutCommand {
 
 struct EventPayload {
     std::optional<ThreatLevel> threat_level;
-    std::optional<double> visibility_m, fog_density, interdiction_rate;
+    std::optional<double> visibility_m, fog_density, interdiction_rate, precipitation_mm_h;
     std::optional<std::pair<double, double>> position_m;
     std::optional<double> radius_m;
     std::optional<std::string> note;
