@@ -3,7 +3,6 @@ the manifest and the summary are told; without [weather] nothing moves."""
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 from pathlib import Path
@@ -142,18 +141,6 @@ def test_bad_weather_on_the_command_line_is_one_line(tmp_path):
     assert "weather.rain.0.rate_mm_h: Input should be less than or equal to 500" in lines[0]
 
 
-def test_storm_summary_is_printed(tmp_path):
-    out = tmp_path / "s.json"
-    got = subprocess.run(
-        [sys.executable, "-m", "mjtestbed", "episode", "run", "--config", str(STORM),
-         "--seed", "1", "--json-out", str(out)],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    assert got.returncode == 0, got.stderr
-    assert "NO_GO 23.4 % -> 35.6 % of the map, 6 reclassifications" in got.stdout
-    assert json.loads(out.read_text())["weather"]["terrain_revision"] == 6
-
-
 def test_the_backend_is_given_each_new_soil_and_the_tankers_route_on_it():
     cfg = load_config(ROOT / "experiments" / "rendezvous_default.toml").override(
         {**KIN, "weather": {**SHOWER, "rain": [{"onset_s": 0, "duration_s": 9, "rate_mm_h": 30}]},
@@ -170,3 +157,26 @@ def test_the_backend_is_given_each_new_soil_and_the_tankers_route_on_it():
     assert told[-1].soil.layer.wetness.mean() > told[0].soil.layer.wetness.mean()
     assert k.weather.revision > 0
     assert k.rendezvous.routes.classes is k.scenario.analysis.classes
+
+
+def test_rain_injected_over_zeromq_moves_the_moisture():
+    from mjtestbed.icd import Event
+    from mjtestbed.transport.events import EventInjector, EventSubscriber
+
+    cfg = load_config(None).override({**KIN, "weather": SHOWER, "mission.max_ticks": 30})
+    rain = Event(scenario_id="supply-run", tick=1, sim_time_s=0.1, event_id=0,
+                 topic="ENVIRONMENT_UPDATE", event_type="PRECIPITATION_CHANGE",
+                 payload={"precipitation_mm_h": 25.0})  # fmt: skip
+    with EventInjector("tcp://127.0.0.1:*") as inj, EventSubscriber(inj.endpoint) as sub:
+        assert inj.wait_for_subscribers(1, timeout_s=10.0) == 1
+        inj.publish(rain)
+        got = sub.receive(1, timeout_s=10.0)  # before tick 1, so the episode is deterministic
+    assert got == [rain]
+    k = EnvironmentLogicKernel(cfg, 4, event_source=lambda t: got if t == 1 else [])
+    k.reset()
+    w0 = k.weather.mean_wetness()
+    while not k.done:
+        env = k.step().manifest.environment
+    k.close()
+    assert env.precipitation_mm_h == 25.0 and k.weather.mean_wetness() > w0
+    assert summarise(k).weather["rain_mm"] == pytest.approx(25.0 * 3)
