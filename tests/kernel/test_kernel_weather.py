@@ -180,3 +180,15 @@ def test_rain_injected_over_zeromq_moves_the_moisture():
     k.close()
     assert env.precipitation_mm_h == 25.0 and k.weather.mean_wetness() > w0
     assert summarise(k).weather["rain_mm"] == pytest.approx(25.0 * 3)
+
+
+def test_worlds_of_a_batch_keep_their_own_weather():
+    from mjtestbed.kernel.worlds import run_batch
+
+    storm = load_config(STORM)
+    calm = storm.override({"weather": None})  # the same map and seed: one shared scenario
+    batch = run_batch([storm, calm], [1, 1])
+    for b, cfg in zip(batch, (storm, calm), strict=True):
+        b.pop("service_sequence")
+        assert b == run_episode(cfg, 1).to_dict()
+    assert "weather" in batch[0] and "weather" not in batch[1]
