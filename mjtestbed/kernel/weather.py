@@ -7,8 +7,8 @@ the environment's ``precipitation_mm_h``; the two add up. The kernel calls
 ``update_s`` of simulated time steps the wetness of every cell once by the window's mean rate
 (:func:`~mjtestbed.terrain.soil.moisture.step_wetness`; ``time_scale`` weather hours pass per
 simulated hour) and rebuilds the soil-aware classes from the slope-only analysis. When a cell's
-class changes, the terrain gets a new revision: a :class:`~mjtestbed.sut.protocol.
-Reclassification`.
+class changes, the terrain gets a new revision: a
+:class:`~mjtestbed.sut.protocol.Reclassification`.
 """
 
 from __future__ import annotations
