@@ -192,3 +192,19 @@ def test_worlds_of_a_batch_keep_their_own_weather():
         b.pop("service_sequence")
         assert b == run_episode(cfg, 1).to_dict()
     assert "weather" in batch[0] and "weather" not in batch[1]
+
+
+def test_the_fast_manifest_carries_the_weather_fields_as_the_model_does():
+    from mjtestbed.icd import ScenarioManifest
+
+    rain = [{"onset_s": 0.0, "duration_s": 2.0, "rate_mm_h": 20.0}]
+    cfg = load_config(None).override({**KIN, "weather": {**SHOWER, "rain": rain}})
+    cfg = cfg.override({"mission.max_ticks": 30})
+    fast, model = EnvironmentLogicKernel(cfg, 4, fast_manifest=True), EnvironmentLogicKernel(cfg, 4)
+    fast.reset(), model.reset()
+    while not fast.done:
+        fast.step(), model.step()
+        assert ScenarioManifest.model_validate_json(fast.manifest_bytes) == model.manifest
+    assert b'"terrain_revision":' in fast.manifest_bytes
+    assert model.manifest.environment.precipitation_mm_h == 0.0  # the shower is over
+    fast.close(), model.close()
