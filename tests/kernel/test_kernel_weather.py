@@ -55,7 +55,7 @@ def test_rain_wets_the_soil_and_dry_hours_dry_it():
 
 def test_a_storm_turns_the_clay_on_the_route_no_go_and_the_sut_replans():
     cfg = load_config(STORM)
-    k = EnvironmentLogicKernel(cfg, 1)
+    k = EnvironmentLogicKernel(cfg, 3)
     k.reset()
     hm, sut = k.scenario.heightmap, k.units[0].sut
     route = {tuple(round(float(v)) for v in hm.xy_to_rc(x, y)) for x, y in sut.route}
@@ -77,7 +77,16 @@ def test_a_storm_turns_the_clay_on_the_route_no_go_and_the_sut_replans():
     assert sum(types[rc] == ch for rc in drowned) > 0.9 * len(drowned)  # fat clay, saturated
     cells = [hm.xy_to_rc(x, y) for x, y in sut.route]  # the new route keeps off the drowned cells
     assert not {tuple(round(float(v)) for v in rc) for rc in cells} & set(drowned)
-    assert run_episode(cfg, 1).to_dict() == s  # the same config and seed, the same episode
+    assert run_episode(cfg, 3).to_dict() == s  # the same config and seed, the same episode
+
+
+def test_a_vehicle_caught_in_the_valley_as_it_drowns_bogs_and_says_so():
+    """Seed 1: the greedy SUT is in the fat-clay valley when the storm drowns it; the cells
+    under it turn NO_GO (tick 250), every way out crosses drowned clay, and the soil gives way
+    under the vehicle."""
+    s = run_episode(load_config(STORM), 1)
+    assert s.outcome.value == "IMMOBILIZED" and "bogged: RCI" in s.reason
+    assert s.weather["terrain_revision"] >= 5
 
 
 def test_injected_rain_moves_the_moisture_and_clearing_stops_it():
