@@ -307,6 +307,16 @@ class _Stuck:
         return self.slow_s >= r.time_s - 1e-9 or self.no_progress
 
 
+def check_same_terrain(analysis: TerrainAnalysis, shape: tuple[int, ...]) -> None:
+    """Raise ConfigError unless ``analysis`` (a backend's new soil) is of a terrain of
+    ``shape``, the backend's."""
+    if analysis.shape != shape:
+        raise ConfigError(
+            f"update_soil: analysis.shape {analysis.shape} differs from the backend's terrain "
+            f"{shape}"
+        )
+
+
 class KinematicBackend:
     """2-D unicycle vehicles on the terrain (the paper's "digital twin"), two speed models.
 
@@ -433,11 +443,7 @@ class KinematicBackend:
         Raises:
             ConfigError: ``analysis`` is of another terrain (its shape differs).
         """
-        if analysis.shape != self.analysis.shape:
-            raise ConfigError(
-                f"update_soil: analysis.shape {analysis.shape} differs from the backend's "
-                f"terrain {self.analysis.shape}"
-            )
+        check_same_terrain(analysis, self.analysis.shape)
         soil = soil_traction(analysis)
         self.analysis = analysis
         self.grid.classes = analysis.classes

@@ -7,12 +7,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mjtestbed.errors import ConfigError
 from mjtestbed.kernel.backends import (
     DriveCommand,
     Pose2D,
     SurfaceGrid,
     VehicleState,
+    check_same_terrain,
     soil_traction,
 )
 from mjtestbed.kernel.config import EpisodeConfig
@@ -82,11 +82,7 @@ class MujocoBackend:
         Raises:
             ConfigError: ``analysis`` is of another terrain (its shape differs).
         """
-        if analysis.shape != self.heightmap.shape:
-            raise ConfigError(
-                f"update_soil: analysis.shape {analysis.shape} differs from the backend's "
-                f"terrain {self.heightmap.shape}"
-            )
+        check_same_terrain(analysis, self.heightmap.shape)
         self._soil = soil_traction(analysis)
         self._grid = SurfaceGrid(analysis)
 
