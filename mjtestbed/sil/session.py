@@ -487,6 +487,7 @@ class SilSession:
 
         geo = georeference_for(kernel.scenario.heightmap, self.config.terrain.geo)
         settings = self.dis_settings if self.dis_settings is not None else DisSettings()
+        settings = settings.with_tankers(u.id for u in kernel.units if u.role == "tanker")
         return DisBridge(settings, geo, send_to=self.dis_to, listen=self.dis_listen)
 
     @staticmethod

@@ -101,6 +101,11 @@ DEFAULT_ENTITY_TYPES: Mapping[str, DisEntityType] = {
 """SISO-REF-010 types by entity kind: platform (1), land (1), United States (225), category; a
 supply depot (a resupply-as-physics episode's) is a land cultural feature (5), category other."""
 
+TANKER_ENTITY_TYPE = DisEntityType(category=7, subcategory=19)
+"""A supply vehicle (a fleet unit with ``role = "tanker"``): SISO-REF-010 1.1.225.7.19, a large
+wheeled utility vehicle of the Oshkosh HEMTT 8x8 family, whose fuel servicing truck is the
+M978 (specific 0: the family)."""
+
 VEHICLE_KINDS = frozenset({EntityKind.TRACKED_VEHICLE, EntityKind.WHEELED_VEHICLE})
 """Our vehicles: a detonation near one of them raises a threat."""
 SENT_KINDS = VEHICLE_KINDS | {EntityKind.SUPPLY_DEPOT}
@@ -145,6 +150,14 @@ class DisSettings(BaseModel):
         default_factory=dict,
         description="Entity type by entity id or by entity kind (ids win); defaults by kind.",
     )
+
+    def with_tankers(self, tanker_ids: Iterable[str]) -> DisSettings:
+        """These settings with :data:`TANKER_ENTITY_TYPE` for each of ``tanker_ids`` that has
+        no ``entity_types`` entry of its own id (a type by id wins, as it does over kinds)."""
+        extra = {t: TANKER_ENTITY_TYPE for t in tanker_ids if t not in self.entity_types}
+        if not extra:
+            return self
+        return self.model_copy(update={"entity_types": {**self.entity_types, **extra}})
 
     def entity_type(self, entity_id: str, kind: str) -> DisEntityType:
         """The DIS entity type of one of our entities."""

@@ -225,3 +225,24 @@ def test_a_supply_depot_is_sent_as_a_land_cultural_feature_and_a_threat_is_not()
     finally:
         sender.close()
         rx.close()
+
+
+def test_a_tanker_is_sent_as_a_hemtt_and_a_type_given_by_id_wins():
+    from mjtestbed.kernel import EnvironmentLogicKernel, load_config
+    from mjtestbed.paths import data_dir
+    from mjtestbed.sil.session import SilSession
+    from mjtestbed.transport.dis import TANKER_ENTITY_TYPE
+
+    cfg = load_config(data_dir("experiments") / "rendezvous_default.toml")
+    kernel = EnvironmentLogicKernel(cfg.override({"backend": "kinematic"}), 3)
+    session = SilSession(cfg, 3, physics="kinematic", dis_to=["127.0.0.1:9"])
+    bridge = session._dis_bridge(kernel)  # what a SIL session with --dis-to sends
+    try:
+        s = bridge.sender.settings
+        assert s.entity_type("tanker-1", "TRACKED_VEHICLE") == TANKER_ENTITY_TYPE
+        assert TANKER_ENTITY_TYPE.as_tuple() == (1, 1, 225, 7, 19, 0, 0)
+        assert s.entity_type("alpha", "TRACKED_VEHICLE").as_tuple() == (1, 1, 225, 9, 0, 0, 0)
+    finally:
+        bridge.close()
+    mine = DisSettings(entity_types={"tanker-1": {"category": 7, "subcategory": 19, "specific": 2}})
+    assert mine.with_tankers(["tanker-1"]).entity_type("tanker-1", "TRACKED_VEHICLE").specific == 2
