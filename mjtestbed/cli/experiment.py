@@ -73,22 +73,23 @@ _FAIL_ON_FAULT = typer.Option(False, "--fail-on-fault", help=FAIL_ON_FAULT_HELP)
 _TERRAIN_FILE = typer.Option(None, "--terrain-file", help=TERRAIN_FILE_HELP)
 _BBOX = typer.Option(None, "--bbox", help=BBOX_HELP)
 _BBOX_CRS = typer.Option("lonlat", "--bbox-crs", help=BBOX_CRS_HELP)
-_EPISODE_AO = {"preset": None, "procedural": None, "size": None}
-"""Cleared in the episode's terrain when an AO replaces it (B and sensitivity)."""
 
 
 def _load(
     name: str, config: Path | None, seed: int | None, runs: int | None, ao: dict | None = None
 ) -> Any:
     from mjtestbed.experiments.config import deep_merge, load_experiment_config
+    from mjtestbed.experiments.episodes import AO_CLEARS
 
     cfg = load_experiment_config(name, config)
     updates: dict[str, Any] = {}
     if ao is not None:  # --terrain-file/--bbox: the AO replaces the map of every episode
         if hasattr(cfg, "terrain"):
             updates["terrain"] = {**cfg.terrain.model_dump(mode="json"), **ao}
-        if hasattr(cfg, "episode"):
-            updates["episode"] = deep_merge(cfg.episode, {"terrain": {**_EPISODE_AO, **ao}})
+        if hasattr(cfg, "terrains"):  # C: the AO is the one terrain of the axis
+            updates["terrains"] = [{"name": "ao", **ao}]
+        elif hasattr(cfg, "episode"):
+            updates["episode"] = deep_merge(cfg.episode, {"terrain": {**AO_CLEARS, **ao}})
     if seed is not None:
         if seed < 0:
             raise ConfigError(f"--seed={seed} is below 0")

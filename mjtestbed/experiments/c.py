@@ -25,61 +25,113 @@ from scipy import stats
 
 from mjtestbed.errors import ConfigError
 from mjtestbed.experiments.batch import run_supply_tasks
-from mjtestbed.experiments.config import ExperimentCConfig, deep_merge
-from mjtestbed.experiments.episodes import base_episode_dict, condition_tasks
+from mjtestbed.experiments.config import CTerrain, ExperimentCConfig, ThreatTemplate, deep_merge
+from mjtestbed.experiments.episodes import AO_CLEARS, base_episode_dict, condition_tasks
 from mjtestbed.experiments.runner import ERROR, Task, error_rows, is_error
 from mjtestbed.experiments.stats import judged
+from mjtestbed.paths import data_dir
 
 SHARE = (0.0, 1.0)
 LOST = ("IMMOBILIZED", "STARVED")
 """Tanker outcomes that count as a tanker lost (interdicted, stuck or run dry)."""
 
 
-def condition_name(planner: str, density: int) -> str:
-    """``covered-t4``: the key prefix of a (planner, threats) condition."""
-    return f"{planner}-t{density}"
+def condition_name(planner: str, density: int, terrain: str | None = None) -> str:
+    """``covered-t4`` (``jacksboro-covered-t4`` on a ``terrain`` after the first): the key
+    prefix of a condition."""
+    return f"{terrain + '-' if terrain else ''}{planner}-t{density}"
 
 
-def c_episode(base: dict[str, Any], cfg: ExperimentCConfig, planner: str, density: int,
-              physics: str) -> dict[str, Any]:  # fmt: skip
-    """The episode config of one condition (validated, JSON-ready)."""
+def conditions(cfg: ExperimentCConfig) -> list[tuple[CTerrain, str, int, str]]:
+    """``(terrain, planner, density, name)`` of every condition in task order: terrain by
+    terrain, density by density, planner by planner."""
+    return [
+        (terrain, planner, density, condition_name(planner, density, terrain.name if k else None))
+        for k, terrain in enumerate(cfg.terrains)
+        for density in cfg.threat_densities
+        for planner in cfg.planners
+    ]
+
+
+def terrain_episode(cfg: ExperimentCConfig, terrain: CTerrain) -> dict[str, Any]:
+    """The episode config on ``terrain`` before planner and threats (validated, JSON-ready):
+    the experiment's episode, the terrain's overrides and its AO.
+
+    Raises:
+        ConfigError: the DEM is not found, or the merged episode is invalid (named).
+    """
+    overrides = deep_merge(cfg.episode, terrain.episode)
+    if terrain.file is not None:
+        ao = {"file": dem_path(terrain), "bbox": terrain.bbox, "bbox_crs": terrain.bbox_crs}
+        if terrain.resample_m is not None:
+            ao["resample_m"] = terrain.resample_m
+        overrides = deep_merge(overrides, {"terrain": {**AO_CLEARS, **ao}})
+    try:
+        return base_episode_dict(overrides)
+    except ConfigError as exc:
+        raise ConfigError(f"experiment c terrains.{terrain.name}: {exc}") from None
+
+
+def dem_path(terrain: CTerrain) -> str:
+    """The terrain's DEM file: its path as given, else the DEM of that name in terrain/.
+
+    Raises:
+        ConfigError: neither exists.
+    """
+    path = Path(str(terrain.file))
+    if not path.is_file():
+        path = data_dir("terrain") / str(terrain.file)
+    if not path.is_file():
+        raise ConfigError(
+            f"experiment c terrains.{terrain.name}.file={terrain.file!r} is neither a file nor "
+            "a DEM shipped in terrain/"
+        )
+    return str(path.resolve())
+
+
+def c_episode(
+    base: dict[str, Any], threat: ThreatTemplate, planner: str, density: int, physics: str,
+    name: str,
+) -> Any:  # fmt: skip
+    """The episode config of condition ``name`` (validated)."""
     from mjtestbed.kernel.config import parse_config
 
-    threat = cfg.threat.model_dump(mode="json")
-    threats = [{"id": f"t{j + 1}", "xy": "sampled", **threat} for j in range(density)]
+    template = threat.model_dump(mode="json")
+    threats = [{"id": f"t{j + 1}", "xy": "sampled", **template} for j in range(density)]
     data = deep_merge(
         base,
         {"backend": physics, "resupply": {"planner": planner, "threats": threats}},
     )
-    return parse_config(data, source=f"experiment c condition {condition_name(planner, density)}")
+    return parse_config(data, source=f"experiment c condition {name}")
 
 
 def c_tasks(
     cfg: ExperimentCConfig, physics: str | None = None, sut_link: dict[str, Any] | None = None
 ) -> list[Task]:
-    """Every episode task of Experiment C, density by density, planner by planner
-    (``sut_link``: an external SUT that drives the first unit and plans as ``external``)."""
-    base = base_episode_dict(cfg.episode)  # validated: every section is there
-    model = base["resupply"]["model"]
-    if model != "rendezvous":
-        raise ConfigError(
-            "experiment c: episode.resupply.model must be 'rendezvous' (tankers that drive), "
-            f"got {model!r}"
-        )
+    """Every episode task of Experiment C in :func:`conditions`' order (``sut_link``: an
+    external SUT that drives the first unit and plans as ``external``)."""
+    bases = {}
+    for terrain in cfg.terrains:
+        bases[terrain.name] = base = terrain_episode(cfg, terrain)
+        model = base["resupply"]["model"]
+        if model != "rendezvous":
+            raise ConfigError(
+                "experiment c: episode.resupply.model must be 'rendezvous' (tankers that "
+                f"drive), got {model!r}"
+            )
     tasks: list[Task] = []
-    branch = 0
-    for density in cfg.threat_densities:
-        for planner in cfg.planners:
-            ep = c_episode(base, cfg, planner, density, physics or cfg.physics).model_dump(
-                mode="json"
-            )
-            name = condition_name(planner, density)
-            tasks += condition_tasks(
-                name, ep, cfg.runs, cfg.seed, paired=cfg.paired, branch=branch, sut_link=sut_link
-            )
-            for t in tasks[-cfg.runs :]:
-                t.params.update(planner=planner, threats=density)
-            branch += 1
+    for branch, (terrain, planner, density, name) in enumerate(conditions(cfg)):
+        threat = terrain.threat or cfg.threat
+        ep = c_episode(
+            bases[terrain.name], threat, planner, density, physics or cfg.physics, name
+        ).model_dump(mode="json")
+        runs = terrain.runs or cfg.runs
+        new = condition_tasks(
+            name, ep, runs, cfg.seed, paired=cfg.paired, branch=branch, sut_link=sut_link
+        )
+        for t in new:
+            t.params.update(terrain=terrain.name, planner=planner, threats=density)
+        tasks += new
     return tasks
 
 
@@ -221,32 +273,12 @@ def run_c(
         errors[name] = errors.get(name, 0) + (r is not None and is_error(r))
         if f is not None:
             figs[name][t.params["run"]] = f
-    conditions = []
-    for density in cfg.threat_densities:
-        for planner in cfg.planners:
-            name = condition_name(planner, density)
-            row = summarise_c(list(figs[name].values()), errors[name])
-            conditions.append({"name": name, "planner": planner, "threats": density, **row})
-    comparisons = []
-    first = cfg.planners[0]
-    for density in cfg.threat_densities:
-        base = {
-            i: f["units_completed"] / f["units"]
-            for i, f in figs[condition_name(first, density)].items()
-        }
-        for planner in cfg.planners[1:]:
-            other = {
-                i: f["units_completed"] / f["units"]
-                for i, f in figs[condition_name(planner, density)].items()
-            }
-            comparisons.append(
-                {
-                    "threats": density,
-                    "planner": planner,
-                    "against": first,
-                    "unit_completion_difference": paired_difference(base, other),
-                }
-            )
+    rows = []
+    for terrain, planner, density, name in conditions(cfg):
+        row = summarise_c(list(figs[name].values()), errors[name])
+        rows.append(
+            {"name": name, "terrain": terrain.name, "planner": planner, "threats": density, **row}
+        )
     out: dict[str, Any] = {
         "experiment": "c",
         "seed": cfg.seed,
@@ -256,8 +288,9 @@ def run_c(
         "planners": list(cfg.planners),
         "threat_densities": list(cfg.threat_densities),
         "threat": cfg.threat.model_dump(mode="json"),
-        "conditions": conditions,
-        "comparisons": comparisons,
+        "terrains": [_terrain_public(cfg, t) for t in cfg.terrains],
+        "conditions": rows,
+        "comparisons": _comparisons(cfg, figs),
         "errors": error_rows(tasks, results),
         "episode_base": base_episode_dict(cfg.episode),
     }
@@ -266,9 +299,47 @@ def run_c(
     return out
 
 
+def _terrain_public(cfg: ExperimentCConfig, terrain: CTerrain) -> dict[str, Any]:
+    """A terrain of the results: its config, with the runs and threat it takes."""
+    return {
+        **terrain.model_dump(mode="json"),
+        "runs": terrain.runs or cfg.runs,
+        "threat": (terrain.threat or cfg.threat).model_dump(mode="json"),
+    }
+
+
+def _comparisons(
+    cfg: ExperimentCConfig, figs: dict[str, dict[int, dict[str, Any]]]
+) -> list[dict[str, Any]]:
+    """Per terrain and density, each later planner's paired difference in unit completion
+    from the first planner's."""
+
+    def completion(name: str) -> dict[int, float]:
+        return {i: f["units_completed"] / f["units"] for i, f in figs[name].items()}
+
+    first = cfg.planners[0]
+    out = []
+    for k, terrain in enumerate(cfg.terrains):
+        prefix = terrain.name if k else None
+        for density in cfg.threat_densities:
+            base = completion(condition_name(first, density, prefix))
+            for planner in cfg.planners[1:]:
+                other = completion(condition_name(planner, density, prefix))
+                out.append(
+                    {
+                        "terrain": terrain.name,
+                        "threats": density,
+                        "planner": planner,
+                        "against": first,
+                        "unit_completion_difference": paired_difference(base, other),
+                    }
+                )
+    return out
+
+
 def checks_c(cfg: ExperimentCConfig, res: dict[str, Any]) -> list[dict[str, Any]]:
-    """The issue's goal as a check: at the highest threat density, each later planner's unit
-    completion exceeds the first's by a paired 95 % interval that excludes 0."""
+    """The issue's goal as a check, per terrain: at the highest threat density, each later
+    planner's unit completion exceeds the first's by a paired 95 % interval that excludes 0."""
     top = max(cfg.threat_densities)
     checks = []
     for comp in res["comparisons"]:
@@ -282,8 +353,8 @@ def checks_c(cfg: ExperimentCConfig, res: dict[str, Any]) -> list[dict[str, Any]
             else f"{d['n']} paired runs: too few for an interval"
         )
         check = {
-            "name": f"{comp['planner']}'s unit completion exceeds {comp['against']}'s at "
-            f"{top} threats (paired 95% CI of the difference above 0)",
+            "name": f"{comp['terrain']}: {comp['planner']}'s unit completion exceeds "
+            f"{comp['against']}'s at {top} threats (paired 95% CI of the difference above 0)",
             "passed": passed,
             "detail": detail,
         }
@@ -313,6 +384,7 @@ def _rows(
         if r is None:
             continue
         row = {
+            "terrain": t.params["terrain"],
             "condition": t.params["condition"],
             "planner": t.params["planner"],
             "threats": t.params["threats"],

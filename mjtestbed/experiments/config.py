@@ -7,7 +7,14 @@ import tomllib
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from mjtestbed.errors import ConfigError
 from mjtestbed.paths import data_dir
@@ -201,6 +208,51 @@ class ThreatTemplate(BaseModel):
     )
 
 
+class CTerrain(BaseModel):
+    """One terrain of Experiment C: the episode's own map, or an AO cut from a DEM."""
+
+    model_config = _FROZEN
+
+    name: str = Field(
+        pattern=r"^[a-z][a-z0-9_]*$",
+        description="Terrain name (lower case, digits, _): the condition prefix and the "
+        "episodes' terrain column.",
+    )
+    file: str | None = Field(
+        None,
+        description="A DEM (GeoTIFF, DTED, SRTM .hgt): a path, or the name of one shipped in "
+        "terrain/; None: the episode's own map (the supply run's procedural hills).",
+    )
+    bbox: tuple[float, float, float, float] | None = Field(
+        None, description="AO (W, S, E, N) of file, in bbox_crs units (deg for lonlat)."
+    )
+    bbox_crs: Literal["lonlat", "file"] = Field(
+        "lonlat", description="CRS of bbox: WGS-84 lon/lat degrees, or the file's own CRS."
+    )
+    resample_m: float | None = Field(
+        None, gt=0, description="Resample the AO to this analysis cell size, m."
+    )
+    runs: int | None = Field(
+        None, ge=1, description="Episodes per condition on this ground (None: the experiment's)."
+    )
+    threat: ThreatTemplate | None = Field(
+        None,
+        description="The threats on this ground (its omitted fields take ThreatTemplate's "
+        "defaults); None: the experiment's threat.",
+    )
+    episode: dict[str, Any] = Field(
+        default_factory=dict,
+        description="Episode overrides on this ground, merged over the experiment's episode "
+        "(mission distance, tick budget, logistics scale, rendezvous reach).",
+    )
+
+    @model_validator(mode="after")
+    def _ao_needs_a_file(self) -> CTerrain:
+        if self.file is None and (self.bbox is not None or self.resample_m is not None):
+            raise ValueError(f"terrain {self.name!r}: bbox and resample_m cut an AO from file")
+        return self
+
+
 class ExperimentCConfig(BaseModel):
     """Experiment C: the logistics stress test, logistics planners against threat densities."""
 
@@ -224,6 +276,12 @@ class ExperimentCConfig(BaseModel):
         (0, 2, 4), min_length=1, description="Threats on the map, one condition each."
     )
     threat: ThreatTemplate = Field(default_factory=ThreatTemplate)
+    terrains: tuple[CTerrain, ...] = Field(
+        (CTerrain(name="procedural"),),
+        min_length=1,
+        description="The ground, one set of conditions each (the first keeps the bare "
+        "condition names, the others are prefixed <name>-); the paired design holds within one.",
+    )
     episode: dict[str, Any] = Field(
         default_factory=dict,
         description="Overrides (nested tables) on top of the shipped supply-run episode "
@@ -242,6 +300,14 @@ class ExperimentCConfig(BaseModel):
     def _planners(cls, v: tuple[str, ...]) -> tuple[str, ...]:
         if len(set(v)) != len(v):
             raise ValueError(f"planners={list(v)} names a planner twice")
+        return v
+
+    @field_validator("terrains")
+    @classmethod
+    def _terrains(cls, v: tuple[CTerrain, ...]) -> tuple[CTerrain, ...]:
+        names = [t.name for t in v]
+        if len(set(names)) != len(names):
+            raise ValueError(f"terrains names {names} must be distinct")
         return v
 
 

@@ -22,6 +22,8 @@ OUTCOMES = ("COMPLETED", "STARVED", "IMMOBILIZED", "TIMEOUT", "SUT_FAULT")
 SERVICE = ("success", "denial", "latency")
 EXTERNAL_SUT = "external"
 """The planner label of conditions an external (lockstep) SUT drives."""
+AO_CLEARS = {"preset": None, "procedural": None, "size": None}
+"""The episode terrain fields an AO (``file``, ``bbox``) replaces: cleared beside it."""
 
 
 def base_episode_dict(overrides: dict[str, Any]) -> dict[str, Any]:

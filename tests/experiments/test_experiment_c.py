@@ -26,8 +26,10 @@ def _run(*args: str) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def small_c(tmp_path_factory) -> Path:
-    """The shipped Experiment C at 1 run, 0 and 2 threats (4 fleet episodes)."""
+    """The shipped Experiment C on its procedural map at 1 run, 0 and 2 threats (4 fleet
+    episodes): its terrain axis, the last tables, is cut (the default is that map alone)."""
     text = (data_dir("experiments") / "c.toml").read_text()
+    text = text[: text.index("[[terrains]]")]
     text = text.replace("runs = 40", "runs = 1").replace(
         "threat_densities = [0, 2, 4]", "threat_densities = [0, 2]"
     )

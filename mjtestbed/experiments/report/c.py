@@ -1,9 +1,12 @@
-"""Experiment C's report: the logistics planners' figures per threat density, with intervals."""
+"""Experiment C's report: the logistics planners' figures per terrain and threat density,
+with intervals."""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from mjtestbed.experiments.report.common import (
     checks_md,
@@ -14,7 +17,7 @@ from mjtestbed.experiments.report.common import (
     write_csv,
 )
 
-__all__ = ["figures_c", "tables_c", "write_c"]
+__all__ = ["figures_c", "tables_c", "terrain_line", "write_c"]
 
 
 def _ci(m: dict[str, Any], digits: int = 2, scale: float = 1.0) -> str:
@@ -27,60 +30,78 @@ def _ci(m: dict[str, Any], digits: int = 2, scale: float = 1.0) -> str:
     return f"{num(m['mean'] * scale, digits)} [{num(lo, digits)}, {num(hi, digits)}]"
 
 
+def terrain_line(t: dict[str, Any]) -> str:
+    """``jacksboro: jacksboro_fault_dem.tif, bbox (W, S, E, N) lonlat, 6 m cells`` of a
+    results terrain (``the episode's own map`` without a file)."""
+    if t["file"] is None:
+        return f"{t['name']}: the episode's own map"
+    where = f"bbox {tuple(t['bbox'])} {t['bbox_crs']}" if t["bbox"] is not None else "whole file"
+    cells = f", {t['resample_m']:g} m cells" if t["resample_m"] is not None else ""
+    return f"{t['name']}: {Path(t['file']).name}, {where}{cells}"
+
+
 def tables_c(res: dict[str, Any]) -> str:
-    """Markdown tables of Experiment C: one row per condition, then the paired comparisons."""
+    """Markdown tables of Experiment C: per terrain one row per condition, then the paired
+    comparisons."""
     out = [
-        f"## Experiment C: logistics stress ({res['runs']} runs a condition, {res['physics']} "
-        f"physics, {'paired' if res['paired'] else 'unpaired'})\n",
-        f"Threats: radius {res['threat']['radius_m']:g} m, {res['threat']['hazard_per_s']:g} "
-        "interdictions per second of exposure, drawn on the map. Unit completion is the mean "
-        "over runs of the share of manoeuvre units that arrive; brackets are 95 % intervals "
-        "(Student t over runs; the wait's over rendezvous).\n",
+        f"## Experiment C: logistics stress ({res['physics']} physics, "
+        f"{'paired' if res['paired'] else 'unpaired'})\n",
+        "Unit completion is the mean over runs of the share of manoeuvre units that arrive; "
+        "brackets are 95 % intervals (Student t over runs; the wait's over rendezvous).\n",
     ]
-    rows = [
-        [
-            c["threats"],
-            c["planner"],
-            c["runs"],
-            _ci(c["unit_completion"], 1, 100.0) + " %",
-            c["starvations"],
-            c["units_interdicted"],
-            c["units_stuck"],
-            c["units_timeout"],
-            f"{c['tankers_lost']} / {c['tankers']}",
-            _ci(c["fuel_delivered_pct"], 0),
-            _ci(c["wait_s"], 1),
-            c["denials"],
-        ]
-        for c in res["conditions"]
-    ]
-    out.append(
-        md_table(
-            [
-                "threats",
-                "planner",
-                "runs",
-                "unit completion",
-                "starved",
-                "interdicted",
-                "stuck",
-                "timed out",
-                "tankers lost",
-                "fuel delivered (% of a tank, per run)",
-                "wait at rendezvous (s)",
-                "denials",
-            ],
-            rows,
+    for t in res["terrains"]:
+        threat = t["threat"]
+        out.append(f"### {terrain_line(t)} ({t['runs']} runs a condition)\n")
+        out.append(
+            f"Threats: radius {threat['radius_m']:g} m, {threat['hazard_per_s']:g} "
+            "interdictions per second of exposure, drawn on the map.\n"
         )
-        + "\n"
-    )
+        rows = [
+            [
+                c["threats"],
+                c["planner"],
+                c["runs"],
+                _ci(c["unit_completion"], 1, 100.0) + " %",
+                c["starvations"],
+                c["units_interdicted"],
+                c["units_stuck"],
+                c["units_timeout"],
+                f"{c['tankers_lost']} / {c['tankers']}",
+                _ci(c["fuel_delivered_pct"], 0),
+                _ci(c["wait_s"], 1),
+                c["denials"],
+            ]
+            for c in res["conditions"]
+            if c["terrain"] == t["name"]
+        ]
+        out.append(
+            md_table(
+                [
+                    "threats",
+                    "planner",
+                    "runs",
+                    "unit completion",
+                    "starved",
+                    "interdicted",
+                    "stuck",
+                    "timed out",
+                    "tankers lost",
+                    "fuel delivered (% of a tank, per run)",
+                    "wait at rendezvous (s)",
+                    "denials",
+                ],
+                rows,
+            )
+            + "\n"
+        )
     if res["comparisons"]:
         out.append("### Paired differences in unit completion\n")
         out.append(
             md_table(
-                ["threats", "planner", "minus", "difference", "interval excludes 0"],
+                ["terrain", "threats", "planner", "minus", "difference", "interval excludes 0"],
                 [
                     [
+                        c["terrain"],
                         c["threats"],
                         c["planner"],
                         c["against"],
@@ -109,20 +130,25 @@ def _bars(cis: list[dict[str, Any]]) -> tuple[list[float], list[float], list[flo
 
 
 def figures_c(res: dict[str, Any], out_dir: Path) -> list[str]:
-    """Unit completion and tankers lost against the threat density, one line per planner."""
-    fig, (ax1, ax2) = figure(9.0, 3.6, ncols=2)
-    for planner in res["planners"]:
-        rows = [c for c in res["conditions"] if c["planner"] == planner]
-        xs = [c["threats"] for c in rows]
-        for ax, key in ((ax1, "unit_completion"), (ax2, "tanker_loss")):
-            ys, below, above = _bars([c[key] for c in rows])
-            ax.errorbar(xs, ys, yerr=[below, above], marker="o", capsize=3, label=planner)
-    for ax, what in ((ax1, "unit completion (%)"), (ax2, "tankers lost (%)")):
-        ax.set(xlabel="threats on the map", ylabel=what, ylim=(0, 105))
-        ax.set_xticks(res["threat_densities"])
-    ax1.set_title("manoeuvre units that arrive")
-    ax2.set_title("tankers lost")
-    ax1.legend()
+    """Unit completion and tankers lost against the threat density, one line per planner and
+    one row of panels per terrain."""
+    terrains = res["terrains"]
+    fig, axes = figure(9.0, 3.4 * len(terrains), ncols=2, nrows=len(terrains))
+    for (ax1, ax2), t in zip(np.asarray(axes).reshape(len(terrains), 2), terrains, strict=True):
+        for planner in res["planners"]:
+            rows = [
+                c for c in res["conditions"] if (c["planner"], c["terrain"]) == (planner, t["name"])
+            ]
+            xs = [c["threats"] for c in rows]
+            for ax, key in ((ax1, "unit_completion"), (ax2, "tanker_loss")):
+                ys, below, above = _bars([c[key] for c in rows])
+                ax.errorbar(xs, ys, yerr=[below, above], marker="o", capsize=3, label=planner)
+        for ax, what in ((ax1, "unit completion (%)"), (ax2, "tankers lost (%)")):
+            ax.set(xlabel="threats on the map", ylabel=what, ylim=(0, 105))
+            ax.set_xticks(res["threat_densities"])
+        ax1.set_title(f"{t['name']}: manoeuvre units that arrive")
+        ax2.set_title(f"{t['name']}: tankers lost")
+        ax1.legend()
     fig.savefig(out_dir / "fig_c_logistics.png")
     return ["fig_c_logistics.png"]
 

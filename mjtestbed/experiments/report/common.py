@@ -159,13 +159,13 @@ def manifest(
     }
 
 
-def figure(width: float, height: float, ncols: int = 1):
-    """A matplotlib Figure (no pyplot state) of ``width x height`` inches with ``ncols``
-    axes side by side; returns ``(fig, axes)``."""
+def figure(width: float, height: float, ncols: int = 1, nrows: int = 1):
+    """A matplotlib Figure (no pyplot state) of ``width x height`` inches with ``nrows x ncols``
+    axes; returns ``(fig, axes)`` (matplotlib's ``subplots`` shapes)."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(width, height), dpi=110, layout="constrained")
-    axes = fig.subplots(1, ncols)
+    axes = fig.subplots(nrows, ncols)
     return fig, axes
 
 
