@@ -300,12 +300,24 @@ def run_c(
 
 
 def _terrain_public(cfg: ExperimentCConfig, terrain: CTerrain) -> dict[str, Any]:
-    """A terrain of the results: its config, with the runs and threat it takes."""
-    return {
+    """A terrain of the results: its config, with the runs and threat it takes, and an AO's
+    size and grid (``ao``, from the file's metadata)."""
+    out = {
         **terrain.model_dump(mode="json"),
         "runs": terrain.runs or cfg.runs,
         "threat": (terrain.threat or cfg.threat).model_dump(mode="json"),
     }
+    if terrain.file is not None:
+        from mjtestbed.terrain.ao import area_manifest
+
+        ao = area_manifest(
+            dem_path(terrain),
+            bbox=terrain.bbox,
+            bbox_crs=terrain.bbox_crs,
+            resample_m=terrain.resample_m,
+        )
+        out["ao"] = {**ao, "file": terrain.file}  # as given: no path of this machine
+    return out
 
 
 def _comparisons(

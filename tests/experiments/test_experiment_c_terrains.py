@@ -85,7 +85,9 @@ def test_a_dem_episode_runs_end_to_end_and_its_tankers_meet_the_units():
     (row,) = res["_episodes"]
     assert (row["terrain"], row["condition"], row["threats"]) == ("jacksboro", "covered-t2", 2)
     assert row["rendezvous"] >= 1 and row["fuel_delivered_pct"] > 0, row
-    assert res["terrains"][0]["threat"]["radius_m"] == 180.0
+    (terrain,) = res["terrains"]
+    assert terrain["threat"]["radius_m"] == 180.0 and terrain["ao"]["grid"] == [155, 150]
+    assert terrain["ao"]["file"] == "jacksboro_fault_dem.tif"  # as given, no local path
     assert [c["terrain"] for c in res["conditions"]] == ["jacksboro"]
 
 

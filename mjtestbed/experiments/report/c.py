@@ -31,13 +31,17 @@ def _ci(m: dict[str, Any], digits: int = 2, scale: float = 1.0) -> str:
 
 
 def terrain_line(t: dict[str, Any]) -> str:
-    """``jacksboro: jacksboro_fault_dem.tif, bbox (W, S, E, N) lonlat, 6 m cells`` of a
-    results terrain (``the episode's own map`` without a file)."""
+    """``jacksboro: jacksboro_fault_dem.tif, bbox (W, S, E, N) lonlat, 0.89 x 0.93 km (150 x 155
+    posts)`` of a results terrain, east by north (``the episode's own map`` without a file)."""
     if t["file"] is None:
         return f"{t['name']}: the episode's own map"
     where = f"bbox {tuple(t['bbox'])} {t['bbox_crs']}" if t["bbox"] is not None else "whole file"
-    cells = f", {t['resample_m']:g} m cells" if t["resample_m"] is not None else ""
-    return f"{t['name']}: {Path(t['file']).name}, {where}{cells}"
+    line = f"{t['name']}: {Path(t['file']).name}, {where}"
+    ao = t.get("ao") or {}
+    if ao.get("size_km"):
+        (w, h), (rows, cols) = ao["size_km"], ao["grid"]
+        line += f", {w:.2f} x {h:.2f} km ({cols} x {rows} posts)"
+    return line
 
 
 def tables_c(res: dict[str, Any]) -> str:
