@@ -91,9 +91,10 @@ def dem_path(terrain: CTerrain) -> str:
 
 def c_episode(
     base: dict[str, Any], threat: ThreatTemplate, planner: str, density: int, physics: str,
-    name: str,
+    name: str | None = None,
 ) -> Any:  # fmt: skip
-    """The episode config of condition ``name`` (validated)."""
+    """The episode config of a condition (validated; ``name`` for errors, by default the
+    planner's and density's)."""
     from mjtestbed.kernel.config import parse_config
 
     template = threat.model_dump(mode="json")
@@ -102,6 +103,7 @@ def c_episode(
         base,
         {"backend": physics, "resupply": {"planner": planner, "threats": threats}},
     )
+    name = name or condition_name(planner, density)
     return parse_config(data, source=f"experiment c condition {name}")
 
 

@@ -27,7 +27,7 @@ SEED = 3  # at 4 threats: 9 orders, dispatches and denials, two units starve, a 
 def stress():
     """Experiment C's episode at its highest threat density, every unit driven as direct."""
     cfg = load_experiment_config("c")
-    ep = c_episode(base_episode_dict(cfg.episode), cfg, "nearest", 4, "kinematic")
+    ep = c_episode(base_episode_dict(cfg.episode), cfg.threat, "nearest", 4, "kinematic")
     return EpisodeConfig.model_validate(ep).override({"sut": "direct"})
 
 
