@@ -72,23 +72,39 @@ def test_the_procedural_rows_are_the_ones_committed_before_the_terrain_axis():
         assert new == old  # every committed column, as written
 
 
-def test_a_dem_episode_runs_end_to_end_and_its_tankers_meet_the_units():
+def test_a_dem_episode_runs_end_to_end_its_tankers_meet_the_units_and_both_terrains_report(
+    tmp_path,
+):
+    from mjtestbed.experiments.report import write_outputs
+
     cfg = _shipped(runs=1, planners=["covered"], threat_densities=[2])
-    dem = {**_dumped(cfg)[1]}
+    hills, dem = _dumped(cfg)
+    hills["episode"] = {"mission": {"max_ticks": 50}}
+    dem["runs"] = None  # the experiment's: 1
     dem["episode"] = {
         **dem["episode"],
         "mission": {**dem["episode"]["mission"], "max_ticks": 400},
         "logistics": {**dem["episode"]["logistics"], "initial_fuel_pct": 45.0},
     }
-    res = run_c(_shipped(runs=1, planners=["covered"], threat_densities=[2], terrains=[dem]),
-                workers=1, progress=False)  # fmt: skip
-    (row,) = res["_episodes"]
-    assert (row["terrain"], row["condition"], row["threats"]) == ("jacksboro", "covered-t2", 2)
+    cfg = _shipped(runs=1, planners=["covered"], threat_densities=[2], terrains=[hills, dem])
+    res = run_c(cfg, workers=1, progress=False)
+    _, row = res["_episodes"]
+    assert (row["terrain"], row["condition"], row["threats"]) == (
+        "jacksboro",
+        "jacksboro-covered-t2",
+        2,
+    )
     assert row["rendezvous"] >= 1 and row["fuel_delivered_pct"] > 0, row
-    (terrain,) = res["terrains"]
+    terrain = res["terrains"][1]
     assert terrain["threat"]["radius_m"] == 180.0 and terrain["ao"]["grid"] == [155, 150]
     assert terrain["ao"]["file"] == "jacksboro_fault_dem.tif"  # as given, no local path
-    assert [c["terrain"] for c in res["conditions"]] == ["jacksboro"]
+    assert [c["terrain"] for c in res["conditions"]] == ["procedural", "jacksboro"]
+    write_outputs("c", res, tmp_path, config=cfg.model_dump(mode="json"), run={})
+    tables = (tmp_path / "tables.md").read_text()
+    assert "### procedural: the episode's own map (1 runs a condition)" in tables
+    assert "### jacksboro: jacksboro_fault_dem.tif, bbox (-84.2912" in tables
+    assert "0.89 x 0.93 km (150 x 155 posts)" in tables
+    assert (tmp_path / "fig_c_logistics.png").stat().st_size > 0
 
 
 @pytest.mark.parametrize(
