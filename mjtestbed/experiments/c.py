@@ -331,14 +331,14 @@ def _comparisons(
     def completion(name: str) -> dict[int, float]:
         return {i: f["units_completed"] / f["units"] for i, f in figs[name].items()}
 
+    names = {(t.name, planner, density): name for t, planner, density, name in conditions(cfg)}
     first = cfg.planners[0]
     out = []
-    for k, terrain in enumerate(cfg.terrains):
-        prefix = terrain.name if k else None
+    for terrain in cfg.terrains:
         for density in cfg.threat_densities:
-            base = completion(condition_name(first, density, prefix))
+            base = completion(names[terrain.name, first, density])
             for planner in cfg.planners[1:]:
-                other = completion(condition_name(planner, density, prefix))
+                other = completion(names[terrain.name, planner, density])
                 out.append(
                     {
                         "terrain": terrain.name,
