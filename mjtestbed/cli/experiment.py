@@ -11,6 +11,7 @@ from typing import Any
 import typer
 from rich.console import Console
 
+from mjtestbed.cli import soil_options as soil_opt
 from mjtestbed.cli.options import (
     BBOX_CRS_HELP,
     BBOX_HELP,
@@ -76,8 +77,15 @@ _BBOX_CRS = typer.Option("lonlat", "--bbox-crs", help=BBOX_CRS_HELP)
 
 
 def _load(
-    name: str, config: Path | None, seed: int | None, runs: int | None, ao: dict | None = None
+    name: str,
+    config: Path | None,
+    seed: int | None,
+    runs: int | None,
+    ao: dict | None = None,
+    soil: dict | None = None,
 ) -> Any:
+    """The experiment's config with the command line's seed, runs, AO and soil (``soil``: the
+    ``{"terrain.soil": ...}`` override of the ``--soil-*`` options, or None)."""
     from mjtestbed.experiments.config import deep_merge, load_experiment_config
     from mjtestbed.experiments.episodes import AO_CLEARS
 
@@ -90,6 +98,14 @@ def _load(
             updates["terrains"] = [{"name": "ao", **ao}]
         elif hasattr(cfg, "episode"):
             updates["episode"] = deep_merge(cfg.episode, {"terrain": {**AO_CLEARS, **ao}})
+    if soil:  # --soil-*: every episode on that soil layer (None: the slope alone)
+        if not hasattr(cfg, "episode"):
+            raise ConfigError(
+                f"experiment {name} judges spawns on the slope classes of its own terrain (the "
+                "paper's Table 1); --soil-* apply to experiments b, c and sensitivity"
+            )
+        episode = updates.get("episode", cfg.episode)
+        updates["episode"] = deep_merge(episode, {"terrain": {"soil": soil["terrain.soil"]}})
     if seed is not None:
         if seed < 0:
             raise ConfigError(f"--seed={seed} is below 0")
@@ -129,6 +145,7 @@ def _run(
     ao: dict | None = None,
     retry_errors: bool = False,
     fail_on_fault: bool = False,
+    soil: dict | None = None,
 ) -> None:
     from mjtestbed.experiments import a, b, c, report, sensitivity
     from mjtestbed.sut.remote import close_worker_suts
@@ -149,7 +166,7 @@ def _run(
                     "or let the testbed launch one SUT per worker with --sut-cmd"
                 )
             workers = 1
-    cfg = _load(name, config, seed, runs, ao)
+    cfg = _load(name, config, seed, runs, ao, soil)
     out_dir = Path(out) if out is not None else Path("out") / "experiments" / name
     hold_output_folder(out_dir, f"experiment {name}")
     kwargs: dict[str, Any] = {
@@ -233,6 +250,12 @@ def _register_command(name: str, summary: str) -> None:
         bbox: str | None = _BBOX,
         bbox_crs: str = _BBOX_CRS,
         device: str | None = _DEVICE,
+        soil_climate: str | None = soil_opt.CLIMATE,
+        soil_file: Path | None = soil_opt.FILE,
+        soil_lookup: Path | None = soil_opt.LOOKUP,
+        soil_texture: str | None = soil_opt.TEXTURE,
+        soil_table: Path | None = soil_opt.TABLE,
+        soil_rain: str | None = soil_opt.RAIN,
     ) -> None:
         if device is not None:
             from mjtestbed.physics.warp_device import select_device
@@ -243,9 +266,12 @@ def _register_command(name: str, summary: str) -> None:
             start_timeout_s=sut_start_timeout,
         )  # fmt: skip
         ao = ao_terrain(terrain_file, bbox, bbox_crs)
+        soil = soil_opt.soil_overrides(
+            soil_climate, soil_file, soil_lookup, soil_texture, soil_table, soil_rain
+        )
         _run(
             name, config, seed, runs, workers, backend, ray_address, physics, out, resume,
-            as_json, progress, link, ao, retry_errors, fail_on_fault,
+            as_json, progress, link, ao, retry_errors, fail_on_fault, soil,
         )  # fmt: skip
 
     command.__doc__ = summary
