@@ -64,7 +64,8 @@ def run(
         Path | None, typer.Option(help="Output folder (default out/campaigns/<space>).")
     ] = None,
     sut: Annotated[
-        str | None, typer.Option(help="SUT: greedy, risk_aware or direct (default: space's).")
+        str | None,
+        typer.Option(help="SUT: greedy, replanning, risk_aware or direct (default: space's)."),
     ] = None,
     physics: Annotated[
         str | None,

@@ -76,7 +76,8 @@ def run(
     bbox_crs: Annotated[str, typer.Option("--bbox-crs", help=BBOX_CRS_HELP)] = "lonlat",
     seed: Annotated[int, typer.Option(min=0, help="Episode seed.")] = 0,
     sut: Annotated[
-        str | None, typer.Option(help="SUT: greedy, risk_aware or direct (default: the config's).")
+        str | None,
+        typer.Option(help="SUT: greedy, replanning, risk_aware or direct (default: the config's)."),
     ] = None,
     physics: Annotated[
         str | None,

@@ -21,14 +21,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
 from mjtestbed.errors import ConfigError
 from mjtestbed.experiments.batch import run_supply_tasks
 from mjtestbed.experiments.config import CTerrain, ExperimentCConfig, ThreatTemplate, deep_merge
 from mjtestbed.experiments.episodes import AO_CLEARS, base_episode_dict, condition_tasks
 from mjtestbed.experiments.runner import ERROR, Task, error_rows, is_error
-from mjtestbed.experiments.stats import judged
+from mjtestbed.experiments.stats import judged, mean_ci, paired_difference
 from mjtestbed.paths import data_dir
 
 SHARE = (0.0, 1.0)
@@ -161,24 +160,6 @@ def episode_figures(summary: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def mean_ci(
-    values: Sequence[float],
-    confidence: float = 0.95,
-    bounds: tuple[float, float] = (-math.inf, math.inf),
-) -> dict[str, Any]:
-    """Mean of ``values`` with its Student-t interval, clipped to ``bounds`` (a share's
-    interval stays in [0, 1]); ``None`` bounds below two values."""
-    x = np.asarray(values, np.float64)
-    if x.size == 0:
-        return {"n": 0, "mean": None, "ci_low": None, "ci_high": None}
-    mean = float(x.mean())
-    if x.size < 2:
-        return {"n": 1, "mean": mean, "ci_low": None, "ci_high": None}
-    half = float(stats.t.ppf(0.5 + confidence / 2, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
-    lo, hi = max(mean - half, bounds[0]), min(mean + half, bounds[1])
-    return {"n": int(x.size), "mean": mean, "ci_low": lo, "ci_high": hi}
-
-
 def summarise_c(figures: Sequence[dict[str, Any]], errors: int) -> dict[str, Any]:
     """A condition's figures over its runs (ERROR rows excluded, counted in ``errors``)."""
     units = sum(f["units"] for f in figures)
@@ -205,16 +186,6 @@ def summarise_c(figures: Sequence[dict[str, Any]], errors: int) -> dict[str, Any
         "denials": sum(f["denials"] for f in figures),
         "missions_completed": sum(f["outcome"] == "COMPLETED" for f in figures),
     }
-
-
-def paired_difference(
-    a: dict[int, float], b: dict[int, float], confidence: float = 0.95
-) -> dict[str, Any]:
-    """Mean of ``b[i] - a[i]`` over the runs both have, with its Student-t interval."""
-    runs = sorted(set(a) & set(b))
-    out = mean_ci([b[i] - a[i] for i in runs], confidence, bounds=(-1.0, 1.0))
-    excludes = out["ci_low"] is not None and (out["ci_low"] > 0 or out["ci_high"] < 0)
-    return {**out, "excludes_zero": bool(excludes)}
 
 
 def run_c(

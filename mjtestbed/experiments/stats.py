@@ -1,11 +1,14 @@
-"""Statistical checks of the experiments' shape: binomial confidence and monotone trends."""
+"""Statistics of the experiments: binomial checks, means and paired differences with their
+intervals, monotone trends."""
 
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
 from scipy import stats
 
 MIN_SAMPLES = 20
@@ -123,3 +126,31 @@ def trend(xs: Sequence[float], ys: Sequence[float]) -> dict[str, Any]:
         if (ys[i + 1] - ys[i]) * sign < 0
     ]
     return {"kendall_tau": float(res.statistic), "p_value": float(res.pvalue), "reversals": rev}
+
+
+def mean_ci(
+    values: Sequence[float],
+    confidence: float = 0.95,
+    bounds: tuple[float, float] = (-math.inf, math.inf),
+) -> dict[str, Any]:
+    """Mean of ``values`` with its Student-t interval, clipped to ``bounds`` (a share's
+    interval stays in [0, 1]); ``None`` bounds below two values."""
+    x = np.asarray(values, np.float64)
+    if x.size == 0:
+        return {"n": 0, "mean": None, "ci_low": None, "ci_high": None}
+    mean = float(x.mean())
+    if x.size < 2:
+        return {"n": 1, "mean": mean, "ci_low": None, "ci_high": None}
+    half = float(stats.t.ppf(0.5 + confidence / 2, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
+    lo, hi = max(mean - half, bounds[0]), min(mean + half, bounds[1])
+    return {"n": int(x.size), "mean": mean, "ci_low": lo, "ci_high": hi}
+
+
+def paired_difference(
+    a: dict[int, float], b: dict[int, float], confidence: float = 0.95
+) -> dict[str, Any]:
+    """Mean of ``b[i] - a[i]`` over the runs both have, with its Student-t interval."""
+    runs = sorted(set(a) & set(b))
+    out = mean_ci([b[i] - a[i] for i in runs], confidence, bounds=(-1.0, 1.0))
+    excludes = out["ci_low"] is not None and (out["ci_low"] > 0 or out["ci_high"] < 0)
+    return {**out, "excludes_zero": bool(excludes)}

@@ -50,7 +50,7 @@ class UnitConfig(BaseModel):
         400.0, gt=0.0, description="A tanker's cargo capacity, % of a vehicle's tank."
     )
     follow: str | None = Field(None, description="The unit a follower drives behind.")
-    sut: Literal["greedy", "risk_aware", "direct", "external"] | None = Field(
+    sut: Literal["greedy", "replanning", "risk_aware", "direct", "external"] | None = Field(
         None,
         description="Planner of a manoeuvre unit: a built-in one, or external (the SUT given "
         "to the kernel, e.g. over lockstep protocol 2, commands it with the first unit); "

@@ -343,7 +343,7 @@ class EpisodeConfig(BaseModel):
     model_config = _FROZEN
 
     scenario_id: str = Field("supply-run", min_length=1, description="Scenario identifier.")
-    sut: Literal["greedy", "risk_aware", "direct"] = Field(
+    sut: Literal["greedy", "replanning", "risk_aware", "direct"] = Field(
         "greedy", description="Built-in SUT driving the lead vehicle."
     )
     backend: Literal["mujoco", "kinematic", "warp"] = Field(

@@ -1,6 +1,7 @@
-"""Systems under test: the SUT protocol and the built-in planners (greedy, risk_aware, direct)."""
+"""Systems under test: the SUT protocol and the built-in planners (greedy, replanning,
+risk_aware, direct)."""
 
-from mjtestbed.sut.planners import DirectSut, GreedySut, RiskAwareSut, make_sut
+from mjtestbed.sut.planners import DirectSut, GreedySut, ReplanningSut, RiskAwareSut, make_sut
 from mjtestbed.sut.protocol import STOP, Command, MissionContext, Sut, Telemetry
 
 __all__ = [
@@ -9,6 +10,7 @@ __all__ = [
     "DirectSut",
     "GreedySut",
     "MissionContext",
+    "ReplanningSut",
     "RiskAwareSut",
     "Sut",
     "Telemetry",

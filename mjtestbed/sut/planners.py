@@ -1,4 +1,5 @@
-"""Built-in SUTs: the paper's greedy baseline, a risk-aware planner and a naive direct driver."""
+"""Built-in SUTs: the paper's greedy baseline, greedy that replans when weather changes the
+classes, a risk-aware planner and a naive direct driver."""
 
 from __future__ import annotations
 
@@ -109,10 +110,13 @@ class GreedySut(_RouteFollower):
     slope does not enter the plan. It asks for resupply below ``context.request_pct`` (10 % by
     default) and keeps driving while it waits. Its only concession to the terrain is a
     half-vehicle clearance from NO_GO, so it does not plan through gaps narrower than the hull.
+    It plans once: when weather reclassifies the map it keeps its route (:class:`ReplanningSut`
+    plans again).
     """
 
     name = "greedy"
     clearance_m = 1.5  # half the vehicle's width: the plan may not squeeze between NO_GO cells
+    replans = False
 
     def plan(self, context: MissionContext):
         hm = context.heightmap
@@ -123,6 +127,14 @@ class GreedySut(_RouteFollower):
             context.goal_xy,
             fallback_costs=geometric_costs(context.classes),
         )
+
+
+class ReplanningSut(GreedySut):
+    """Greedy that plans again, from where the vehicle is, whenever weather reclassifies the
+    map (the baseline against which greedy's one plan is judged in a storm)."""
+
+    name = "replanning"
+    replans = True
 
 
 class RiskAwareSut(_RouteFollower):
@@ -158,6 +170,7 @@ class DirectSut(_RouteFollower):
 
 SUTS: dict[str, type[_RouteFollower]] = {
     "greedy": GreedySut,
+    "replanning": ReplanningSut,
     "risk_aware": RiskAwareSut,
     "direct": DirectSut,
 }

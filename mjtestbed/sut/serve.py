@@ -169,7 +169,9 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m mjtestbed.sut.serve",
         description="Serve a Python SUT to an mjtestbed run over the lockstep protocol.",
     )
-    parser.add_argument("sut", help="greedy, risk_aware, direct, module:Class or file.py:Class")
+    parser.add_argument(
+        "sut", help="greedy, replanning, risk_aware, direct, module:Class or file.py:Class"
+    )
     parser.add_argument("endpoint", help="the testbed's endpoint, e.g. tcp://127.0.0.1:5600")
     parser.add_argument("--name", help="the name the SUT announces (default: its own)")
     args = parser.parse_args(argv)

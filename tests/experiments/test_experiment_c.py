@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from mjtestbed.experiments.c import episode_figures, mean_ci, paired_difference
+from mjtestbed.experiments.c import episode_figures
+from mjtestbed.experiments.stats import mean_ci, paired_difference
 from mjtestbed.paths import data_dir
 
 EXE = [sys.executable, "-m", "mjtestbed"]

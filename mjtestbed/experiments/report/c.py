@@ -21,7 +21,7 @@ __all__ = ["figures_c", "tables_c", "terrain_line", "write_c"]
 
 
 def _ci(m: dict[str, Any], digits: int = 2, scale: float = 1.0) -> str:
-    """``0.62 [0.51, 0.73]`` of a :func:`~mjtestbed.experiments.c.mean_ci` (— when empty)."""
+    """``0.62 [0.51, 0.73]`` of a :func:`~mjtestbed.experiments.stats.mean_ci` (— when empty)."""
     if m["mean"] is None:
         return "—"
     if m["ci_low"] is None:
