@@ -222,6 +222,7 @@ class Rendezvous:
         max_yaw_rate_rps: float,
         time_of_day_h: float,
         spacing_m: float,
+        discovery: SensorParams | None = None,
     ) -> None:
         from mjtestbed.fleet.logistics_planners import make_logistics_planner
 
@@ -273,6 +274,10 @@ class Rendezvous:
         self.threats: list[ThreatConfig] = []  # the configured ones, then those events place
         self.threat_xy: list[tuple[float, float]] = []
         self._sensors: list[SensorParams] = []
+        # With partial observability the planner knows a threat once a vehicle has seen it (or
+        # it has fired); otherwise it knows every threat from the start.
+        self._discovery = discovery
+        self.known: list[bool] = []
         self._exposed: np.ndarray | None = None  # the exposure map, made when first asked
         for j, t in enumerate(config.threats):
             self._place(t, place_threat(t, j, scenario))
@@ -293,6 +298,7 @@ class Rendezvous:
     def _place(self, threat: ThreatConfig, xy: tuple[float, float]) -> None:
         self.threats.append(threat)
         self.threat_xy.append(xy)
+        self.known.append(self._discovery is None)
         self._sensors.append(
             SensorParams(
                 sensor_height_m=threat.height_m,
@@ -320,16 +326,46 @@ class Rendezvous:
             targets=self.config.event_targets,
         )
         self._place(threat, where)
+        self.known[-1] = True  # reported: the planner knows it, observed or not
         self.routes.forget("covered")
         return threat
 
     @property
     def exposed(self) -> np.ndarray | None:
         """The cells a known threat sees (made when first asked after a change), or None
-        without threats."""
-        if self.threats and self._exposed is None:
-            self._exposed = exposure_grid(self.scenario.heightmap, self.threat_xy, self._sensors)
+        without a known threat."""
+        if any(self.known) and self._exposed is None:
+            known = [j for j, k in enumerate(self.known) if k]
+            self._exposed = exposure_grid(
+                self.scenario.heightmap,
+                [self.threat_xy[j] for j in known],
+                [self._sensors[j] for j in known],
+            )
         return self._exposed
+
+    def _learn(self, j: int) -> None:
+        """The planner learns threat ``j``: its exposure map and covered routes follow."""
+        if not self.known[j]:
+            self.known[j] = True
+            self._exposed = None
+            self.routes.forget("covered")
+
+    def discover(self, states: Any, visibility: Any = None) -> None:
+        """With partial observability: the threats a live vehicle of the fleet sees now (line
+        of sight, the kernel's sensor, ``visibility`` the environment's) become known."""
+        if self._discovery is None or all(self.known):
+            return
+        unknown = [j for j, k in enumerate(self.known) if not k]
+        hm = self.scenario.heightmap
+        where = np.array([(*self.threat_xy[j], 0.0) for j in unknown], np.float64)
+        for u in self.units:
+            if u.outcome is not None or not unknown:
+                continue
+            seen = visible_entities(hm, states[u.id].position_m, where, self._discovery, visibility)
+            for j in [j for j, s in zip(unknown, seen.tolist(), strict=True) if s]:
+                self._learn(j)
+            unknown = [j for j in unknown if not self.known[j]]
+            where = np.array([(*self.threat_xy[j], 0.0) for j in unknown], np.float64)
 
     # -------------------------------------------------------------------- the planner (stage 2)
     def start(self, states: Any) -> LogisticsStart:
@@ -393,7 +429,8 @@ class Rendezvous:
                 hazard_per_s=float(t.hazard_per_s),
                 targets=t.targets,
             )
-            for t, xy in zip(self.threats, self.threat_xy, strict=True)
+            for t, xy, known in zip(self.threats, self.threat_xy, self.known, strict=True)
+            if known
         ]
         return LogisticsView(
             requests=tuple(requests),
@@ -717,7 +754,9 @@ class Rendezvous:
         xyz = np.array([states[u.id].position_m for u in alive], np.float64)
         hm = self.scenario.heightmap
         seen_any = np.zeros(len(alive), bool)
-        for threat, where, sensor in zip(self.threats, self.threat_xy, self._sensors, strict=True):
+        for j, (threat, where, sensor) in enumerate(
+            zip(self.threats, self.threat_xy, self._sensors, strict=True)
+        ):
             seen = visible_entities(hm, np.asarray(where, np.float64), xyz, sensor)
             seen_any |= seen
             p = 1.0 - math.exp(-threat.hazard_per_s * self.dt_s)
@@ -727,6 +766,7 @@ class Rendezvous:
                 if threat.targets == "supply" and u.role != "tanker":
                     continue
                 if self._rng.random() < p:
+                    self._learn(j)  # it has fired: the planner knows it from now on
                     u.end(
                         EpisodeOutcome.IMMOBILIZED,
                         f"interdicted by threat {threat.id} at tick {tick}",

@@ -497,6 +497,7 @@ class EnvironmentLogicKernel:
             max_yaw_rate_rps=cfg.vehicle.max_yaw_rate_rps,
             time_of_day_h=cfg.environment.time_of_day_h,
             spacing_m=cfg.fleet.spacing_m,
+            discovery=self.sensor,  # partial observability: threats are known once seen
         )
 
     def _sut_groups(self) -> list[tuple[Sut, list[Unit]]]:
@@ -769,6 +770,7 @@ class EnvironmentLogicKernel:
         self._planned = []
         if self.rendezvous is not None:  # the logistics planner's orders, then the tankers' drives
             mark = self.logistics.log_size
+            self.rendezvous.discover(self.states, self.manifest.environment)
             self.rendezvous.plan(k, self.states, self._orders)
             self._planned = self.logistics.entries_since(mark)
             tankers = self.rendezvous.commands(self.states)

@@ -111,7 +111,10 @@ class LogisticsView(_Model):
     requests: tuple[RequestView, ...] = Field(description="Requests waiting, oldest first.")
     tankers: tuple[TankerView, ...] = Field(description="Every tanker, in fleet order.")
     depots: tuple[DepotView, ...] = Field(description="Every depot, in config order.")
-    threats: tuple[ThreatView, ...] = Field(description="The threats the planner knows.")
+    threats: tuple[ThreatView, ...] = Field(
+        description="The threats the planner knows (with partial observability: those seen "
+        "by a vehicle of the fleet or that have fired)."
+    )
     refusals: tuple[Refusal, ...] = Field(description="Refusals of the last tick's orders.")
 
 

@@ -367,3 +367,26 @@ def test_a_threat_vector_event_with_a_place_puts_a_threat_on_the_ground(placed):
         assert tid.startswith("event-") and tanker.interdicted and tid in tanker.reason
     else:  # no place, no geometry: the event only raises the threat level
         assert ids == [] and not tanker.interdicted
+
+
+@pytest.mark.parametrize(("alpha_xy", "learnt"), [((120.0, 20.0), False), ((120.0, 80.0), True)])
+def test_with_partial_observability_the_planner_knows_a_threat_once_a_vehicle_sees_it(
+    alpha_xy, learnt
+):
+    threat = {"id": "t", "xy": [60.0, 88.0], "radius_m": 90.0, "hazard_per_s": 0.0}
+    units = [
+        {"id": "alpha", "spawn": list(alpha_xy), "goal": [190.0, alpha_xy[1]]},
+        {"id": "tanker", "role": "tanker", "home": "d"},
+    ]
+    seen = {"sensing.partial_observability": True, "sensing.max_range_m": 150.0}
+    k = _kernel(units, depot_xy=(20.0, 20.0), threats=[threat], max_ticks=3, overrides=seen)
+    k.reset()
+    rv = k.rendezvous
+    assert rv.known == [False] and rv.view(0, k.states).threats == () and rv.exposed is None
+    k.step()  # the planner's turn: what the fleet sees now (the wall hides the north from y = 20)
+    assert rv.known == [learnt]
+    assert [t.id for t in rv.view(1, k.states).threats] == (["t"] if learnt else [])
+    assert (rv.exposed is not None) is learnt
+    everything = _kernel(units, depot_xy=(20.0, 20.0), threats=[threat], max_ticks=3)
+    everything.reset()  # without partial observability it knows every threat from the start
+    assert everything.rendezvous.known == [True]
