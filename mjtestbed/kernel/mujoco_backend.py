@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,6 +23,9 @@ from mjtestbed.physics.paging import DEFAULT_WINDOW_POSTS, HeightfieldPager, nee
 from mjtestbed.physics.vehicle import soil_forces
 from mjtestbed.terrain.analysis import TerrainAnalysis
 from mjtestbed.terrain.heightmap import Heightmap
+
+if TYPE_CHECKING:
+    from mjtestbed.terrain.soil.traction import SoilTraction
 
 
 class MujocoBackend:
@@ -71,6 +75,7 @@ class MujocoBackend:
         self.world: PhysicsWorld | None = None
         self._k = 0
         self._soil = None
+        self._grid: SurfaceGrid | None = None
         self._on_soil: list[bool] = []
         if soil is not None:
             self.update_soil(soil)
@@ -89,22 +94,6 @@ class MujocoBackend:
             )
         self._soil = soil_traction(analysis)
         self._grid = SurfaceGrid(analysis)
-
-    def _apply_soil(self, world: PhysicsWorld) -> None:
-        """Each vehicle's track force limit and resistance from the soil of its cell."""
-        soil = self._soil
-        for i, v in enumerate(world.vehicles):
-            x, y, _ = v.position_m
-            r, c = self._grid.rc_clamped(float(x), float(y))
-            if soil is not None and soil.soft[r, c]:
-                g = 0.0 if soil.bogged(r, c) else soil.gradeability_deg(r, c)
-                slope = float(self._grid.slope[r, c])
-                pull, resist = soil_forces(v.config, g, float(soil.extra_resistance[r, c]), slope)
-                v.set_soil(pull, resist, self.dt_s)
-                self._on_soil[i] = True
-            elif self._on_soil[i]:
-                v.set_soil(None, 0.0)
-                self._on_soil[i] = False
 
     @classmethod
     def from_config(cls, config: EpisodeConfig, scenario: Scenario) -> MujocoBackend:
@@ -172,14 +161,45 @@ class MujocoBackend:
         ts = world.timestep_s
         n = round((self._k + 1) * self.dt_s / ts) - round(self._k * self.dt_s / ts)
         self._k += 1
-        if self._soil is not None or any(self._on_soil):
-            self._apply_soil(world)
+        apply_soil(world, self._soil, self._grid, self._on_soil, self.dt_s)
         if n > 0:
             world.step(n)
         return self._states()
 
     def close(self) -> None:
         self.world = None
+
+
+def apply_soil(
+    world: PhysicsWorld,
+    soil: SoilTraction | None,
+    grid: SurfaceGrid | None,
+    on_soil: list[bool],
+    dt_s: float,
+) -> None:
+    """Before a control tick of ``dt_s``: each vehicle's track force limit and motion
+    resistance from the soil of its cell (:func:`mjtestbed.physics.vehicle.soil_forces`).
+
+    ``soil`` is :func:`~mjtestbed.kernel.backends.soil_traction` of the analysis ``grid`` reads
+    (None: no soil); ``on_soil[i]`` says vehicle ``i`` is on soft soil now (updated here), so a
+    vehicle leaving soft soil, or a soil removed, gives it its firm-ground tracks back.
+    """
+    if soil is None and not any(on_soil):
+        return
+    for i, v in enumerate(world.vehicles):
+        if soil is not None and grid is not None:
+            x, y, _ = v.position_m
+            r, c = grid.rc_clamped(float(x), float(y))
+            if soil.soft[r, c]:
+                g = 0.0 if soil.bogged(r, c) else soil.gradeability_deg(r, c)
+                slope = float(grid.slope[r, c])
+                pull, resist = soil_forces(v.config, g, float(soil.extra_resistance[r, c]), slope)
+                v.set_soil(pull, resist, dt_s)
+                on_soil[i] = True
+                continue
+        if on_soil[i]:
+            v.set_soil(None, 0.0)
+            on_soil[i] = False
 
 
 def _state(t) -> VehicleState:
