@@ -467,6 +467,8 @@ class EpisodeConfig(BaseModel):
             del data["terrain"]["geo"]
         if self.terrain.soil is None:
             del data["terrain"]["soil"]
+        elif self.terrain.soil.wetness is None:  # issue 29's field, hashed when set
+            del data["terrain"]["soil"]["wetness"]
         if self.fleet == FleetConfig():
             del data["fleet"]
         if self.resupply == ResupplyConfig():

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from mjtestbed.terrain.analysis import TerrainAnalysis
@@ -18,7 +19,8 @@ _FROZEN = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class SoilSpec(BaseModel):
-    """A soil layer: its source, climate and the rain on its initial moisture."""
+    """A soil layer: its source, climate and the rain on its initial moisture (or one moisture
+    state on every cell)."""
 
     model_config = _FROZEN
 
@@ -39,11 +41,20 @@ class SoilSpec(BaseModel):
     table: str | None = Field(None, description="Soil table TOML (None: the shipped one).")
     rain_mm_h: float = Field(0.0, ge=0.0, description="Rain before the episode, mm/h.")
     rain_h: float = Field(0.0, ge=0.0, description="Hours of that rain before the episode.")
+    wetness: float | None = Field(
+        None,
+        ge=0.0,
+        le=1.0,
+        description="Moisture state of the whole map (0 dry ... 1 saturated): every cell at "
+        "this wetness, instead of the climate's initial moisture and rain (None: those).",
+    )
 
     @model_validator(mode="after")
     def _sources(self) -> SoilSpec:
         if self.climate == "paper" and (self.file or self.lookup or self.texture or self.table):
             raise ValueError("climate='paper' means no soil layer: drop file, lookup, texture")
+        if self.wetness is not None and (self.rain_mm_h or self.rain_h):
+            raise ValueError("wetness sets every cell's moisture: drop rain_mm_h and rain_h")
         why = broken_source_rule(self.file, self.lookup, self.texture)
         if why is not None:
             raise ValueError(why)
@@ -59,7 +70,8 @@ def soil_analysis(
     analysis: TerrainAnalysis, spec: SoilSpec, seed: int, *, dem_name: str = "the DEM"
 ) -> TerrainAnalysis:
     """``analysis`` with soil- and moisture-aware classes from ``spec`` (unchanged for
-    ``paper``); a procedural layer draws from ``soil_rng(seed)``.
+    ``paper``); a procedural layer draws from ``soil_rng(seed)``; ``spec.wetness`` puts every
+    cell at that moisture state.
 
     Raises:
         ConfigError: a bad source combination or climate.
@@ -79,7 +91,9 @@ def soil_analysis(
         rng=soil_rng(seed),
         dem_name=dem_name,
     )
-    if spec.rain_h > 0.0:
+    if spec.wetness is not None:
+        layer = layer.with_wetness(np.full(layer.type_code.shape, spec.wetness, np.float32))
+    elif spec.rain_h > 0.0:
         steps = max(1, round(spec.rain_h))
         layer = layer.after_weather([spec.rain_mm_h] * steps, spec.rain_h / steps)
     return analyze_soil(analysis, layer)
