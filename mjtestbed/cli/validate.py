@@ -11,6 +11,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from mjtestbed.cli import soil_options as soil_opts
 from mjtestbed.cli.options import (
     RETRY_ERRORS_HELP,
     SET_HELP,
@@ -48,6 +49,53 @@ def register(root: typer.Typer) -> None:
     root.add_typer(app, name="validate")
 
 
+_STATE_NAMES = {"dry": 0.0, "saturated": 1.0}
+
+
+def parse_states(text: str) -> list[float]:
+    """``--soil-states``: comma-separated wetness values in [0, 1] or ``dry``/``saturated``.
+
+    Raises:
+        ConfigError: an empty list, a value that is neither, or a state given twice.
+    """
+    out: list[float] = []
+    for part in (p.strip() for p in text.split(",")):
+        try:
+            w = _STATE_NAMES[part] if part in _STATE_NAMES else float(part)
+        except ValueError:
+            w = float("nan")
+        if not 0.0 <= w <= 1.0:
+            raise ConfigError(
+                f"--soil-states={text!r}: {part!r} is not a wetness in [0, 1] (or dry, saturated)"
+            )
+        if w in out:
+            raise ConfigError(f"--soil-states={text!r}: {part!r} is given twice")
+        out.append(w)
+    return out
+
+
+def _states_report(res: dict) -> list[str]:
+    """Report lines of the per-state and per-soil breakdown (none without moisture states)."""
+    if "by_state" not in res:
+        return []
+    lines = [
+        "| state | wetness | runs | testbed failures | by cause | outcomes |",
+        "|---|---|---|---|---|---|",
+    ]
+    for key, s in res["by_state"].items():
+        causes = ", ".join(f"{k} {v}" for k, v in s["by_cause"].items() if v) or "-"
+        outcomes = ", ".join(f"{k} {v}" for k, v in s["by_outcome"].items())
+        lines.append(
+            f"| {key} | {s['wetness']:g} | {s['runs']} | {s['testbed_failures']} | {causes} "
+            f"| {outcomes} |"
+        )
+    lines += ["", "| state | soil | route cells | testbed failures |", "|---|---|---|---|"]
+    for key, s in res["by_state"].items():
+        for soil, row in s["by_soil"].items():
+            lines.append(f"| {key} | {soil} | {row['route_cells']} | {row['failures']} |")
+    return [*lines, ""]
+
+
 def _report(res: dict, cfg_path: str, workers: int | None) -> str:
     by_cause = ", ".join(f"{k} {v}" for k, v in res["by_cause"].items())
     outcomes = ", ".join(f"{k} {v}" for k, v in res["by_outcome"].items())
@@ -72,12 +120,21 @@ def _report(res: dict, cfg_path: str, workers: int | None) -> str:
             f"- **{len(res['errors'])} run(s) raised (ERROR rows, left out; tracebacks in "
             "errors.log)**",
         )
+    if "by_state" in res:
+        lines.insert(3, f"- soil: {res['soil']}; moisture states {', '.join(res['by_state'])}")
+    lines += _states_report(res)
+    fields = _failure_fields(res)
     if res["failures"]:
-        lines.append("| " + " | ".join(_FAILURE_FIELDS) + " |")
-        lines.append("|" + "---|" * len(_FAILURE_FIELDS))
+        lines.append("| " + " | ".join(fields) + " |")
+        lines.append("|" + "---|" * len(fields))
         for f in res["failures"]:
-            lines.append("| " + " | ".join(str(f[k]) for k in _FAILURE_FIELDS) + " |")
+            lines.append("| " + " | ".join(str(f.get(k)) for k in fields) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _failure_fields(res: dict) -> tuple[str, ...]:
+    """Columns of failures.csv: with moisture states, the state first and the soil type last."""
+    return ("state", *_FAILURE_FIELDS, "soil") if "by_state" in res else _FAILURE_FIELDS
 
 
 def _audit_setup(
@@ -142,6 +199,20 @@ def consistency(
     progress: Annotated[
         bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")
     ] = True,
+    soil_climate: str | None = soil_opts.CLIMATE,
+    soil_file: Path | None = soil_opts.FILE,
+    soil_lookup: Path | None = soil_opts.LOOKUP,
+    soil_texture: str | None = soil_opts.TEXTURE,
+    soil_table: Path | None = soil_opts.TABLE,
+    soil_states: Annotated[
+        str | None,
+        typer.Option(
+            "--soil-states",
+            help="Moisture states to audit, the whole map at each wetness: comma-separated "
+            "values in [0, 1] or dry, saturated (needs a soil layer; default with one: "
+            "0,0.5,0.75,0.9,1).",
+        ),
+    ] = None,
 ) -> None:
     """Drive the MuJoCo vehicle along routes planned on the classes; count the stops.
 
@@ -149,28 +220,55 @@ def consistency(
     is a testbed failure: written with its location, slope, heading from the fall line and
     cause (traction, side_slip, hull_contact, rollover, spawn) to failures.csv and report.md.
     Exit status 1 when any testbed failure was found, else 3 when a run raised (an ERROR row).
+    With a soil layer (--soil-* or the config's [terrain.soil]) the audit runs once per
+    moisture state (--soil-states), each in --out/<state>/, and breaks the result down by
+    state and USCS soil type.
     """
-    from mjtestbed.experiments.consistency import run_consistency
+    from mjtestbed.experiments.consistency import (
+        run_consistency,
+        run_consistency_states,
+        soil_moisture_states,
+    )
     from mjtestbed.kernel.config import default_config_path
 
     check_retry(retry_errors, resume)
+    states = None if soil_states is None else parse_states(soil_states)
+    soil_set = soil_opts.soil_overrides(
+        soil_climate, soil_file, soil_lookup, soil_texture, soil_table, None
+    )
     cfg, out_dir = _audit_setup(runs, seed, workers, config, set_, out, "validate", "consistency")
-    with saved_on_interrupt(out_dir, "runs"):
-        res = run_consistency(
-            cfg.model_dump(mode="json"),
-            runs=runs,
-            seed=seed,
-            sut=sut,
-            out_dir=out_dir,
-            resume=resume,
-            retry_errors=retry_errors,
-            workers=workers,
-            progress=progress and not as_json,
+    if soil_set:
+        cfg = cfg.override(soil_set)
+    soil = cfg.terrain.soil if cfg.terrain.soil is not None and cfg.terrain.soil.active else None
+    if states is not None and soil is None:
+        raise ConfigError(
+            "--soil-states needs a soil layer: give --soil-climate (or another "
+            "--soil-* option) or [terrain.soil] in --config"
         )
+    kwargs = {
+        "runs": runs,
+        "seed": seed,
+        "sut": sut,
+        "resume": resume,
+        "retry_errors": retry_errors,
+        "workers": workers,
+        "progress": progress and not as_json,
+    }
+    with saved_on_interrupt(out_dir, "runs"):
+        if soil is None:
+            res = run_consistency(cfg.model_dump(mode="json"), out_dir=out_dir, **kwargs)
+            res.pop("episodes")
+        else:
+            res = run_consistency_states(
+                cfg.model_dump(mode="json"),
+                states if states is not None else soil_moisture_states(),
+                out_dir=out_dir,
+                **kwargs,
+            )
+            res["soil"] = soil.model_dump(mode="json", exclude_none=True)
     res["mobility"] = cfg.terrain.mobility.model_dump(mode="json")
-    res.pop("episodes")
     with (out_dir / "failures.csv").open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=_FAILURE_FIELDS, extrasaction="ignore")
+        w = csv.DictWriter(fh, fieldnames=_failure_fields(res), extrasaction="ignore")
         w.writeheader()
         w.writerows(res["failures"])
     (out_dir / "results.json").write_text(json.dumps(res, indent=2) + "\n")
@@ -182,6 +280,7 @@ def consistency(
     (out_dir / "report.md").write_text(_report(res, shown, workers))
     if as_json:
         keys = ("runs", "testbed_failures", "by_cause", "by_outcome", "failures", "skipped_draws")
+        keys += ("by_state",) if "by_state" in res else ()
         sys.stdout.write(json.dumps({k: res[k] for k in keys}, indent=2) + "\n")
     else:
         _err.print(f"wrote failures.csv, results.json, report.md to {out_dir}")

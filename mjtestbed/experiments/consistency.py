@@ -88,11 +88,21 @@ def stop_cause(history: list[Any]) -> str:
 def _point_info(analysis: TerrainAnalysis, x: float, y: float) -> dict[str, Any]:
     r, c = analysis._nearest_rc(x, y)
     fp = analysis.mobility_slope_deg[r, c]
-    return {
+    out = {
         "cls": TerrainClass(int(analysis.classes[r, c])).name,
         "slope_deg": round(float(analysis.slope_deg[r, c]), 3),
         "footprint_slope_deg": round(float(fp), 3),
     }
+    if analysis.soil is not None:
+        out["soil"] = soil_type_names(analysis, np.array([r]), np.array([c]))[0]
+    return out
+
+
+def soil_type_names(analysis: TerrainAnalysis, rows: np.ndarray, cols: np.ndarray) -> list[str]:
+    """USCS type names of cells of a soil-aware analysis (``none`` on nodata)."""
+    layer = analysis.soil.layer
+    names = layer.table.name_by_code()
+    return [names.get(int(t), "none") for t in layer.type_code[rows, cols]]
 
 
 def drive_route(
@@ -110,6 +120,10 @@ def drive_route(
 ) -> dict[str, Any]:
     """Drive the MuJoCo vehicle along ``route`` with pure pursuit and report how it ended.
 
+    On a soil-aware ``analysis`` the vehicle drives on its soil as in an episode (each tick,
+    :func:`~mjtestbed.kernel.mujoco_backend.apply_soil_to_tracks`, the MuJoCo backend's), and
+    a failure also names the USCS type under it (``soil``).
+
     Args:
         analysis: the classes the route was planned on (and its heightmap, the terrain).
         route: ``(n, 2)`` world (x, y) waypoints, start first.
@@ -126,6 +140,8 @@ def drive_route(
         ``cls``, ``slope_deg``, ``footprint_slope_deg``, ``heading_from_fall_line_deg``,
         ``roll_deg``, ``pitch_deg``, ``slip``, ``route_progress``.
     """
+    from mjtestbed.kernel.backends import SurfaceGrid, soil_traction
+    from mjtestbed.kernel.mujoco_backend import apply_soil_to_tracks
     from mjtestbed.physics import PhysicsConfig, PhysicsWorld, Spawn, VehicleConfig
     from mjtestbed.sut.planning import PurePursuit
 
@@ -158,6 +174,9 @@ def drive_route(
         }
         return {"outcome": "stopped", "ticks": 0, "distance_m": 0.0, "failure": failure}
     follower = PurePursuit(route, max_speed_mps, max_yaw_rate_rps, goal_radius_m=goal_radius_m)
+    soil = soil_traction(analysis)
+    grid = SurfaceGrid(analysis) if soil is not None else None
+    on_soil = [False]
     goal = route[-1]
     window: deque = deque(maxlen=max(2, round(_WINDOW_S / dt_s)))
     t = world.telemetry()[0]
@@ -171,6 +190,7 @@ def drive_route(
         v = max(-max_speed_mps, min(max_speed_mps, v))
         w = max(-max_yaw_rate_rps, min(max_yaw_rate_rps, w))
         world.set_twist(0, v, w)
+        apply_soil_to_tracks(world, soil, grid, on_soil, dt_s)
         world.advance(dt_s)
         t = world.telemetry()[0]
         xy = np.asarray(t.position_m[:2], np.float64)
@@ -305,7 +325,7 @@ def audit_episode(params: dict[str, Any], seed: int) -> dict[str, Any]:
         max_ticks=cfg.mission.max_ticks,
         start_yaw_rad=sc.start_yaw_rad,  # as the kernel places it: facing the goal
     )
-    return {
+    out = {
         **base,
         **res,
         "route_points": len(route),
@@ -313,6 +333,11 @@ def audit_episode(params: dict[str, Any], seed: int) -> dict[str, Any]:
         "route_max_slope_deg": round(float(an.slope_deg[r, c].max()), 3),
         "route_max_footprint_slope_deg": round(float(an.mobility_slope_deg[r, c].max()), 3),
     }
+    if an.soil is not None:  # the distinct cells the route crosses, by USCS type
+        cells = np.unique(np.column_stack([r, c]), axis=0)
+        names = soil_type_names(an, cells[:, 0], cells[:, 1])
+        out["route_soil_cells"] = {n: names.count(n) for n in sorted(set(names))}
+    return out
 
 
 def audit_tasks(
@@ -353,7 +378,7 @@ def summarise(results: list[dict[str, Any] | None]) -> dict[str, Any]:
         for r in done
         for d in r.get("skipped_draws", [])
     ]
-    return {
+    out = {
         "runs": len(done),
         "testbed_failures": len(failures),
         "by_cause": by_cause,
@@ -363,6 +388,29 @@ def summarise(results: list[dict[str, Any] | None]) -> dict[str, Any]:
         "skipped_runs": sum(1 for r in done if r["outcome"] == "skipped"),
         "skips": skips,
     }
+    if any("route_soil_cells" in r for r in done):
+        out["by_soil"] = by_soil(done, failures)
+    return out
+
+
+def by_soil(done: list[dict[str, Any]], failures: list[dict[str, Any]]) -> dict[str, Any]:
+    """``{type: {"route_cells", "failures", "by_cause"}}`` by USCS type: the distinct cells the
+    routes crossed, and the failures on that type (by cause)."""
+    out: dict[str, Any] = {}
+
+    def row(name: str) -> dict[str, Any]:
+        return out.setdefault(
+            name, {"route_cells": 0, "failures": 0, "by_cause": dict.fromkeys(CAUSES, 0)}
+        )
+
+    for r in done:
+        for name, n in r.get("route_soil_cells", {}).items():
+            row(name)["route_cells"] += n
+    for f in failures:
+        rec = row(f.get("soil", "none"))
+        rec["failures"] += 1
+        rec["by_cause"][f["cause"]] += 1
+    return dict(sorted(out.items()))
 
 
 def run_consistency(
@@ -407,3 +455,80 @@ def run_consistency(
         }
     )
     return out
+
+
+def state_key(wetness: float) -> str:
+    """The name of a moisture state in the results and its folder: ``w0``, ``w0.5``, ``w1``."""
+    return f"w{float(wetness):g}"
+
+
+def run_consistency_states(
+    config: dict[str, Any],
+    states: list[float],
+    *,
+    out_dir: Path | None = None,
+    **kwargs: Any,
+) -> dict[str, Any]:
+    """Run the audit once per moisture state: the whole map at each wetness of ``states``.
+
+    Each state is :func:`run_consistency` on ``config`` with ``terrain.soil.wetness`` set (the
+    same run seeds in every state), its ``episodes.jsonl`` in ``out_dir/<state_key>/``. Returns
+    the totals over the states (``runs``, ``testbed_failures``, ``by_cause``, ``by_outcome``,
+    ``failures`` and ``skips`` with their ``state``, ...) and ``by_state``: per state its
+    ``wetness`` and :func:`summarise`'s counts with ``by_soil``.
+
+    Raises:
+        ConfigError: ``config`` has no soil layer, or a state is not in [0, 1].
+    """
+    from mjtestbed.kernel.config import as_config
+
+    cfg = as_config(config)
+    if cfg.terrain.soil is None or not cfg.terrain.soil.active:
+        raise ConfigError("moisture states need a soil layer (terrain.soil, --soil-climate)")
+    if not states:
+        raise ConfigError("moisture states: none given")
+    keys = ("runs", "testbed_failures", "by_cause", "by_outcome", "skipped_draws", "skipped_runs")
+    by_state: dict[str, Any] = {}
+    failures: list[dict[str, Any]] = []
+    skips: list[dict[str, Any]] = []
+    errors: list[dict[str, Any]] = []
+    for w in states:
+        key = state_key(w)
+        state_cfg = cfg.override({"terrain.soil.wetness": float(w)}).model_dump(mode="json")
+        res = run_consistency(
+            state_cfg, out_dir=None if out_dir is None else Path(out_dir) / key, **kwargs
+        )
+        by_state[key] = {
+            "wetness": float(w),
+            **{k: res[k] for k in keys},
+            "by_soil": res.get("by_soil", {}),
+        }
+        failures += [{"state": key, **f} for f in res["failures"]]
+        skips += [{"state": key, **s} for s in res["skips"]]
+        errors += [{**e, "key": f"{key}/{e['key']}"} for e in res["errors"]]
+    by_outcome: dict[str, int] = {}
+    for s in by_state.values():
+        for k, n in s["by_outcome"].items():
+            by_outcome[k] = by_outcome.get(k, 0) + n
+    return {
+        "runs": sum(s["runs"] for s in by_state.values()),
+        "testbed_failures": len(failures),
+        "by_cause": {c: sum(s["by_cause"][c] for s in by_state.values()) for c in CAUSES},
+        "by_outcome": dict(sorted(by_outcome.items())),
+        "failures": failures,
+        "skipped_draws": len(skips),
+        "skipped_runs": sum(s["skipped_runs"] for s in by_state.values()),
+        "skips": skips,
+        "by_state": by_state,
+        "seed": res["seed"],
+        "sut": res["sut"],
+        "errors": errors,
+    }
+
+
+def soil_moisture_states() -> list[float]:
+    """The default moisture states: those of the measured gradeability table (dry ...
+    saturated, :data:`mjtestbed.experiments.soil_gradeability.MOISTURE`)."""
+    from mjtestbed.experiments.soil_gradeability import MOISTURE
+
+    return list(MOISTURE)

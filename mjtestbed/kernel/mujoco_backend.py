@@ -161,7 +161,7 @@ class MujocoBackend:
         ts = world.timestep_s
         n = round((self._k + 1) * self.dt_s / ts) - round(self._k * self.dt_s / ts)
         self._k += 1
-        apply_soil(world, self._soil, self._grid, self._on_soil, self.dt_s)
+        apply_soil_to_tracks(world, self._soil, self._grid, self._on_soil, self.dt_s)
         if n > 0:
             world.step(n)
         return self._states()
@@ -170,7 +170,7 @@ class MujocoBackend:
         self.world = None
 
 
-def apply_soil(
+def apply_soil_to_tracks(
     world: PhysicsWorld,
     soil: SoilTraction | None,
     grid: SurfaceGrid | None,
