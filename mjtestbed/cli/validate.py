@@ -181,7 +181,11 @@ def consistency(
         Path | None, typer.Option("--out", help="Output folder (default out/validate).")
     ] = None,
     as_json: Annotated[
-        bool, typer.Option("--json", help='Print {"runs", "testbed_failures", "by_cause"}.')
+        bool,
+        typer.Option(
+            "--json",
+            help='Print {"runs", "testbed_failures", "by_cause", ...} ("by_state" too on soil).',
+        ),
     ] = False,
     config: Annotated[
         Path | None,
@@ -220,7 +224,7 @@ def consistency(
     is a testbed failure: written with its location, slope, heading from the fall line and
     cause (traction, side_slip, hull_contact, rollover, spawn) to failures.csv and report.md.
     Exit status 1 when any testbed failure was found, else 3 when a run raised (an ERROR row).
-    With a soil layer (--soil-* or the config's [terrain.soil]) the audit runs once per
+    With a soil layer (--soil-* or the config's terrain.soil table) the audit runs once per
     moisture state (--soil-states), each in --out/<state>/, and breaks the result down by
     state and USCS soil type.
     """
@@ -243,7 +247,7 @@ def consistency(
     if states is not None and soil is None:
         raise ConfigError(
             "--soil-states needs a soil layer: give --soil-climate (or another "
-            "--soil-* option) or [terrain.soil] in --config"
+            "--soil-* option) or a terrain.soil table in --config"
         )
     kwargs = {
         "runs": runs,
