@@ -8,8 +8,10 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from mjtestbed.enums import TerrainClass
+from mjtestbed.errors import ConfigError
 from mjtestbed.experiments.consistency import drive_route, summarise
 from mjtestbed.kernel.config import load_config
 from mjtestbed.kernel.scenario import build_scenario
@@ -64,6 +66,18 @@ def test_the_wetness_field_is_hashed_only_when_set():
     cfg = load_config(None).override({"terrain.soil.climate": "wet"})
     assert cfg.config_hash() == "d9f920a5f7a28663"  # as before the field existed
     assert cfg.override({"terrain.soil.wetness": 1.0}).config_hash() != cfg.config_hash()
+    with pytest.raises(ConfigError, match="wetness sets every cell's moisture"):
+        cfg.override({"terrain.soil.wetness": 1.0, "terrain.soil.rain_h": 2.0})
+
+
+def test_a_moisture_state_puts_every_soil_cell_at_its_wetness():
+    from mjtestbed.terrain.analysis import analyze
+    from mjtestbed.terrain.soil.spec import SoilSpec, soil_analysis
+
+    hm = Heightmap.from_array(np.zeros((40, 40), np.float32), 2.0)
+    layer = soil_analysis(analyze(hm), SoilSpec(climate="wet", wetness=0.9), 3).soil.layer
+    soil = layer.type_code != 0
+    assert soil.any() and np.all(layer.wetness[soil] == np.float32(0.9))
 
 
 def _cli(*args: str, tmp_path) -> subprocess.CompletedProcess:
