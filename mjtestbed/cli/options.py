@@ -358,7 +358,10 @@ def check_retry(retry_errors: bool, resume: bool) -> None:
 
 
 def exit_if_errors(
-    errors: list[dict[str, Any]], out_dir: Path | str, what: str = "episode"
+    errors: list[dict[str, Any]],
+    out_dir: Path | str,
+    what: str = "episode",
+    log: Path | str | None = None,
 ) -> None:
     """End a sweep that finished with ERROR rows: one line naming them, exit status 3.
 
@@ -366,15 +369,17 @@ def exit_if_errors(
         errors: the sweep's ERROR rows (``runner.error_rows``); nothing happens when empty.
         out_dir: the run's folder (its ``errors.log`` holds the tracebacks).
         what: the noun of a row (``episode``, ``case``, ``run``).
+        log: where the tracebacks are, when not ``out_dir/errors.log`` (e.g. one log a part).
     """
     from mjtestbed.runtime.resources import EXIT_FINISHED_WITH_ERRORS
 
     if not errors:
         return
     keys = ", ".join(e["key"] for e in errors[:3]) + (", ..." if len(errors) > 3 else "")
+    where = log or Path(out_dir) / "errors.log"
     Console(stderr=True, soft_wrap=True).print(
         f"[yellow]finished with errors:[/] {len(errors)} {what}(s) raised ({keys}); they are "
-        f"ERROR rows, excluded from the results; tracebacks in {Path(out_dir) / 'errors.log'}; "
+        f"ERROR rows, excluded from the results; tracebacks in {where}; "
         "rerun them with --resume --retry-errors",
         highlight=False,
     )

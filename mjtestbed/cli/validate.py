@@ -291,7 +291,8 @@ def consistency(
         sys.stdout.write((out_dir / "report.md").read_text())
     if res["testbed_failures"]:
         raise typer.Exit(1)
-    exit_if_errors(res["errors"], out_dir, "run")
+    per_state = Path(out_dir) / "<state>" / "errors.log" if "by_state" in res else None
+    exit_if_errors(res["errors"], out_dir, "run", log=per_state)  # a state keeps its own log
 
 
 _CALIBRATION_NOTE = (

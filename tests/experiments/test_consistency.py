@@ -175,3 +175,20 @@ def test_a_run_that_raises_is_an_error_row_and_the_audit_exits_3(tmp_path):
     assert res["runs"] == 1 and [e["key"] for e in res["errors"]] == ["consistency/greedy/00001"]
     assert "1 run(s) raised (ERROR rows" in (out / "report.md").read_text()
     assert "PlantedFault" in (out / "errors.log").read_text()
+
+
+def test_in_the_soil_states_an_error_row_points_at_its_states_log(tmp_path):
+    from mjtestbed.experiments.runner import PLANT_FAULT_ENV
+
+    out = tmp_path / "audit"
+    env = {**os.environ, "MUJOCO_GL": "disable", PLANT_FAULT_ENV: "consistency/greedy/00001"}
+    p = subprocess.run(
+        [sys.executable, "-m", "mjtestbed", "validate", "consistency", "--runs", "2",
+         "--set", "mission.min_distance_m=1000", *_TIGHT, "--soil-climate", "wet",
+         "--soil-states", "0", "--out", str(out)],
+        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300,
+    )  # fmt: skip
+    assert p.returncode == 3, p.stderr
+    assert f"tracebacks in {out / '<state>' / 'errors.log'}" in " ".join(p.stderr.split())
+    (log,) = out.glob("*/errors.log")
+    assert "PlantedFault" in log.read_text() and not (out / "errors.log").exists()
