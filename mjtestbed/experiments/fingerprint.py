@@ -7,7 +7,9 @@ no result) would refuse every older run folder. So the config dicts inside a tas
 compared by their *non-default* values: each is validated by today's model (a field it lacks
 takes its default) and reduced to the leaves that differ from the model's defaults. Every other
 param is compared as it is. :data:`RESULTS_VERSION` covers a code change that alters results
-for the same parameters: a record of another version is refused.
+for the same parameters: a record of another version is refused. A DEM file (``terrain.file``)
+counts as what it holds, its name and the SHA-256 of its bytes, not as its path: a run folder
+resumes from another checkout or machine that holds the same DEM.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import functools
 import hashlib
 import json
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from pydantic import BaseModel, ValidationError
@@ -110,7 +113,8 @@ def _reduce(key: str, blob: str) -> str:
 
 
 def deciding_params(params: dict[str, Any]) -> dict[str, Any]:
-    """``params`` with each config dict of :data:`CONFIG_MODELS` reduced to its non-defaults.
+    """``params`` with each config dict of :data:`CONFIG_MODELS` reduced to its non-defaults
+    (a DEM file by :func:`dem_identity`).
 
     Raises:
         StaleParams: a config dict that today's model refuses (a removed or renamed field).
@@ -118,8 +122,33 @@ def deciding_params(params: dict[str, Any]) -> dict[str, Any]:
     out = dict(params)
     for key in CONFIG_MODELS:
         if isinstance(out.get(key), dict):
-            out[key] = json.loads(_reduce(key, json.dumps(out[key], sort_keys=True)))
+            reduced = json.loads(_reduce(key, json.dumps(out[key], sort_keys=True)))
+            terrain = reduced.get("terrain") if key != "terrain" else reduced
+            if isinstance(terrain, dict) and isinstance(terrain.get("file"), str):
+                terrain["file"] = dem_identity(terrain["file"])
+            out[key] = reduced
     return out
+
+
+def dem_identity(path: str) -> str | dict[str, str]:
+    """A DEM by what it holds: ``{"dem": name, "sha256": first 16 hex digits of its bytes}``;
+    the path as given when no file is there (it cannot be told apart from another)."""
+    p = Path(path)
+    try:
+        st = p.stat()
+    except OSError:
+        return path
+    return {"dem": p.name, "sha256": _file_digest(str(p.resolve()), st.st_size, st.st_mtime_ns)}
+
+
+@functools.lru_cache(maxsize=32)
+def _file_digest(path: str, size: int, mtime_ns: int) -> str:
+    """SHA-256 (first 16 hex digits) of a file's bytes (cached while its size and time hold)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()[:16]
 
 
 def fingerprint(params: dict[str, Any], seed: int) -> str:

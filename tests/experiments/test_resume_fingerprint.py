@@ -190,3 +190,28 @@ def test_a_rendezvous_record_of_an_older_model_version_is_refused_and_others_are
     today = {**old, "model_versions": {"rendezvous": now}, "fingerprint": fingerprint(rv, seed)}
     assert resume_mismatch(today, rv, seed) is None
     assert fingerprint(rv, seed) != fingerprint({**rv, "episode": params["episode"]}, seed)
+
+
+def test_a_dem_counts_as_what_it_holds_so_a_moved_run_folder_resumes(tmp_path):
+    from mjtestbed.experiments.fingerprint import fingerprint
+    from mjtestbed.paths import data_dir
+
+    dem = data_dir("terrain") / "jacksboro_fault_dem.tif"
+    here, there = tmp_path / "a" / dem.name, tmp_path / "b" / dem.name
+    for p in (here, there):
+        p.parent.mkdir()
+        shutil.copy(dem, p)
+
+    def params(path):
+        return {"episode": {"terrain": {"file": str(path), "preset": None}}, "run": 0}
+
+    stored = {"seed": 5, "params": params(here), "fingerprint": fingerprint(params(here), 5)}
+    assert fingerprint(params(there), 5) == stored["fingerprint"]  # another checkout, same DEM
+    assert resume_mismatch(stored, params(there), 5) is None
+    here.unlink()  # a record of today's format, whose old folder is gone, still matches by print
+    assert resume_mismatch(stored, params(there), 5) is None
+    data = bytearray(there.read_bytes())
+    data[-1] ^= 1
+    there.write_bytes(bytes(data))  # another DEM under the same name: refused, named
+    why = resume_mismatch(stored, params(there), 5)
+    assert why is not None and why.startswith("episode.terrain.file")
