@@ -40,6 +40,7 @@ from scipy import stats
 from scipy.stats import qmc
 
 from mjtestbed.errors import ConfigError
+from mjtestbed.experiments.stats import wilson
 
 METHODS = ("random", "sobol", "lhs", "optuna-tpe", "optuna-cmaes", "local", "cross-entropy")
 ALIASES = {
@@ -67,18 +68,6 @@ def zero_hit_upper(k: int, n: int, confidence: float = 0.95) -> float:
     if k >= n:
         return 1.0
     return float(stats.beta.ppf(confidence, k + 1, n - k))
-
-
-def wilson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
-    """Wilson score interval of a binomial share ``k / n``."""
-    if n == 0:
-        return 0.0, 1.0
-    z = stats.norm.ppf(0.5 + confidence / 2)
-    p = k / n
-    den = 1 + z * z / n
-    mid = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return float(max(0.0, mid - half)), float(min(1.0, mid + half))
 
 
 @dataclass

@@ -27,12 +27,11 @@ from typing import Any
 import numpy as np
 
 from mjtestbed.enums import TerrainClass
-from mjtestbed.experiments.soil_gradeability import moisture_label
-from mjtestbed.experiments.storm import wilson
+from mjtestbed.experiments.soil_gradeability import moisture_label, soil_layer
+from mjtestbed.experiments.stats import wilson
 from mjtestbed.terrain.analysis import TerrainAnalysis, analyze
 from mjtestbed.terrain.heightmap import Heightmap
-from mjtestbed.terrain.soil import SoilLayer, SoilTable, analyze_soil, load_soil_table
-from mjtestbed.terrain.soil.layer import rci_of
+from mjtestbed.terrain.soil import SoilTable, analyze_soil, load_soil_table
 
 LENGTH_M, WIDTH_M = 100.0, 40.0
 BAND_X = (40.0, 55.0)
@@ -53,9 +52,8 @@ def band_analysis(table: SoilTable, wetness: float, soil: str = "CH") -> Terrain
     codes = np.full(hm.shape, table.types["GW"].code, np.uint8)
     x = np.arange(cols, dtype=np.float64)
     codes[:, (x >= BAND_X[0]) & (x <= BAND_X[1])] = table.types[soil].code
-    wet = np.where(codes == table.types[soil].code, wetness, 0.0).astype(np.float32)
-    layer = SoilLayer(codes, wet, rci_of(codes, wet, table), table, "temperate", "crossing band")
-    return analyze_soil(analyze(hm), layer)
+    wet = np.where(codes == table.types[soil].code, wetness, 0.0)
+    return analyze_soil(analyze(hm), soil_layer(codes, wet, table, "crossing band"))
 
 
 def band_class(analysis: TerrainAnalysis) -> str:

@@ -41,11 +41,16 @@ def moisture_label(w: float) -> str:
     return {0.0: "dry", 1.0: "saturated"}.get(float(w), f"w = {w:g}")
 
 
+def soil_layer(codes: np.ndarray, wetness: np.ndarray, table: SoilTable, source: str) -> SoilLayer:
+    """A layer of given type codes and wetness per cell (the strength from the table)."""
+    codes, wet = np.asarray(codes, np.uint8), np.asarray(wetness, np.float32)
+    return SoilLayer(codes, wet, rci_of(codes, wet, table), table, "temperate", source)
+
+
 def uniform_soil(hm: Heightmap, table: SoilTable, soil: str, wetness: float) -> SoilLayer:
     """A layer of one soil type at one moisture state on every cell of ``hm``."""
     codes = np.full(hm.shape, table.types[soil].code, np.uint8)
-    wet = np.full(hm.shape, wetness, np.float32)
-    return SoilLayer(codes, wet, rci_of(codes, wet, table), table, "temperate", "uniform")
+    return soil_layer(codes, np.full(hm.shape, wetness), table, "uniform")
 
 
 def soil_ramp(grade_deg: float, table: SoilTable, soil: str, wetness: float) -> TerrainAnalysis:

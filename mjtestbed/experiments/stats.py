@@ -154,3 +154,15 @@ def paired_difference(
     out = mean_ci([b[i] - a[i] for i in runs], confidence, bounds=(-1.0, 1.0))
     excludes = out["ci_low"] is not None and (out["ci_low"] > 0 or out["ci_high"] < 0)
     return {**out, "excludes_zero": bool(excludes)}
+
+
+def wilson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a binomial share ``k / n``."""
+    if n == 0:
+        return 0.0, 1.0
+    z = stats.norm.ppf(0.5 + confidence / 2)
+    p = k / n
+    den = 1 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return float(max(0.0, mid - half)), float(min(1.0, mid + half))

@@ -21,12 +21,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from scipy import stats
-
 from mjtestbed.enums import TerrainClass
 from mjtestbed.errors import ConfigError
 from mjtestbed.experiments.runner import Task, is_error, run_tasks, task_seed
-from mjtestbed.experiments.stats import mean_ci, paired_difference
+from mjtestbed.experiments.stats import mean_ci, paired_difference, wilson
 from mjtestbed.paths import data_dir
 
 SUTS = ("greedy", "replanning")
@@ -68,14 +66,6 @@ def storm_tasks(episode: dict[str, Any], suts: Sequence[str], runs: int, seed: i
         for sut in suts
         for i in range(runs)
     ]
-
-
-def wilson(k: int, n: int, confidence: float = 0.95) -> tuple[float | None, float | None]:
-    """The Wilson interval of ``k`` successes in ``n`` trials (None, None when ``n`` is 0)."""
-    if n == 0:
-        return None, None
-    ci = stats.binomtest(k, n).proportion_ci(confidence_level=confidence, method="wilson")
-    return float(ci.low), float(ci.high)
 
 
 def summarise_storm(rows: Sequence[dict[str, Any]], suts: Sequence[str]) -> dict[str, Any]:

@@ -291,7 +291,6 @@ class Rendezvous:
         self._rv: dict[str, tuple[PurePursuit, tuple[float, float]]] = {}
         self.waits_s: list[float] = []  # each served request: request to transfer start, s
         self._exposure_ticks: dict[str, int] = {u.id: 0 for u in self.units}  # seen by a threat
-        self.exposed_now: frozenset[str] = frozenset()  # the units a threat saw this tick
         self._waiting: dict[str, Tanker | None] = {}  # customer id -> its tanker
         self.start_total_pct = self._tanks() + self.stores.total()
 
@@ -744,13 +743,12 @@ class Rendezvous:
             return
         self.stores.move(t.base, u.id, self.stores.stores[u.id].room(), self.dt_s)
 
-    def _threats(self, tick: int, states: Any) -> list[LogisticsEvent]:
-        self.exposed_now = frozenset()
-        if not self.threats:
-            return []
+    def _threats(self, tick: int, states: Any) -> None:
+        """Each threat's sight of the live vehicles this tick: the exposure it adds, and the
+        interdictions its hazard draws."""
         alive = [u for u in self.units if u.outcome is None]
-        if not alive:
-            return []
+        if not self.threats or not alive:
+            return
         xyz = np.array([states[u.id].position_m for u in alive], np.float64)
         hm = self.scenario.heightmap
         seen_any = np.zeros(len(alive), bool)
@@ -775,12 +773,8 @@ class Rendezvous:
                     u.interdicted = True
                     if u.role == "tanker":
                         self.stores.lose(u.id)
-        self.exposed_now = frozenset(
-            u.id for u, s in zip(alive, seen_any.tolist(), strict=True) if s
-        )
-        for uid in self.exposed_now:
-            self._exposure_ticks[uid] += 1
-        return []
+        for u, seen in zip(alive, seen_any.tolist(), strict=True):
+            self._exposure_ticks[u.id] += seen
 
     @property
     def exposure_s(self) -> dict[str, float]:

@@ -105,15 +105,14 @@ class SupplyTick:
     Attributes:
         routes: each tanker's route (an (n, 2) array of x y, m; the same array while the
             route is the same), or None while it has none.
-        exposed: the units a threat saw this tick (line of sight within its radius).
-        exposure_s: each unit's time seen by a threat so far, s.
+        exposure_s: each unit's time seen by a threat (line of sight within its radius) so
+            far, s.
         threats: the threats placed so far (configured, then by events).
         exposure_map: gives the cells the threats see (a bool grid, row 0 north), or None
             without threats; made only when called.
     """
 
     routes: Mapping[str, np.ndarray | None]
-    exposed: frozenset[str]
     exposure_s: Mapping[str, float]
     threats: int
     exposure_map: Callable[[], np.ndarray | None]
@@ -133,8 +132,8 @@ class TickRecord:
         services: logistics log entries of this tick (all entities).
         events: trigger records of this tick.
         commands: every unit's command (capped), by entity id.
-        supply: a rendezvous episode's supply this tick (each tanker's route and the units a
-            threat saw), None under the paper's trial.
+        supply: a rendezvous episode's supply this tick (each tanker's route, each unit's
+            exposure), None under the paper's trial.
     """
 
     tick: int
@@ -945,7 +944,6 @@ class EnvironmentLogicKernel:
             return None
         return SupplyTick(
             rv.tanker_routes(),
-            rv.exposed_now,
             rv.exposure_s,
             len(rv.threats),
             lambda: rv.exposed,

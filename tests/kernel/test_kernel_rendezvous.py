@@ -390,3 +390,20 @@ def test_with_partial_observability_the_planner_knows_a_threat_once_a_vehicle_se
     everything = _kernel(units, depot_xy=(20.0, 20.0), threats=[threat], max_ticks=3)
     everything.reset()  # without partial observability it knows every threat from the start
     assert everything.rendezvous.known == [True]
+
+
+def test_with_partial_observability_a_threat_that_fires_becomes_known():
+    """Beyond the fleet's sensor range, the threat is unknown until it interdicts a vehicle."""
+    threat = {"id": "t", "xy": [60.0, 88.0], "radius_m": 90.0, "hazard_per_s": 0.5}
+    units = [
+        {"id": "alpha", "spawn": [120.0, 80.0], "goal": [190.0, 80.0]},
+        {"id": "tanker", "role": "tanker", "home": "d"},
+    ]
+    blind = {"sensing.partial_observability": True, "sensing.max_range_m": 10.0}
+    k = _kernel(units, depot_xy=(20.0, 20.0), threats=[threat], max_ticks=300, overrides=blind)
+    k.reset()
+    while not k.done and k.units[0].outcome is None:
+        assert k.rendezvous.known == [False]  # alpha does not see it at 62 m
+        k.step()
+    assert "interdicted by threat t" in k.units[0].reason and k.tick > 1
+    assert k.rendezvous.known == [True]
