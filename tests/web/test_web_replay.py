@@ -104,6 +104,11 @@ def _tree(page) -> list[tuple[str, dict]]:
     return list(_nodes(msgpack.unpackb(bytes(raw), strict_map_key=False)))
 
 
+def _names(tree) -> set[str]:
+    """Every widget's label or value in one frame's tree."""
+    return {p.get("label") or p.get("value") or "" for _, p in tree}
+
+
 def _panes(tree) -> dict[str, tuple[float, float, float, float]]:
     return {
         p["label"]: tuple(p["bounds"])
@@ -229,8 +234,10 @@ def test_replay_web_shows_the_recording_in_a_real_browser(short_rrd, rerun_env):
             # the Streams panel lists the recording's entities (scrolled through, as a person
             # would: it shows a few rows at a time)
             listed: set[str] = set()
+            names: set[str] = set()  # every label and value read, in any frame
             for _ in range(60):
                 tree = _tree(page)
+                names |= _names(tree)
                 streams = _panes(tree).get(STREAMS_PANE)
                 if streams is None:
                     continue
@@ -247,11 +254,15 @@ def test_replay_web_shows_the_recording_in_a_real_browser(short_rrd, rerun_env):
                 page.mouse.wheel(0, (bottom - top) / 2)
             assert set(TOP_LEVEL) <= listed, sorted(listed)
             assert {"config", "seed"} <= listed  # episode/ opens expanded
-            # the recording is listed by its name ("supply-run, seed 3"), not "<unknown>" (in
-            # the last frame read)
-            names = {p.get("label") or p.get("value") or "" for _, p in tree}
+            # the recording is listed by its name ("supply-run, seed 3"), never "<unknown>", in
+            # every frame read; under load the panel that names it can lag a few frames behind
+            # the Streams panel, so wait for it
+            deadline_name = time.monotonic() + 60
+            while not any(n.startswith("supply-ru") for n in names):
+                assert time.monotonic() < deadline_name, sorted(n for n in names if n)
+                time.sleep(1)
+                names |= _names(_tree(page))
             assert "<unknown>" not in names
-            assert any(n.startswith("supply-ru") for n in names), sorted(n for n in names if n)
             # the page asked the internet for nothing: no examples manifest (hence no error
             # toast), no web font, no analytics
             external = {u.split("?")[0] for u in asked if not u.startswith("http://127.0.0.1")}
