@@ -51,6 +51,18 @@ std::string num(double v) {
   return s;
 }
 
+// What the follower reads of one tick: the observation's head, the unit's manifest entity and
+// its telemetry.
+struct Reading {
+  std::string schema_version;
+  long long episode = 0, tick = 0;
+  double sim_time_s = 0.0;
+  double fuel = 100.0;
+  std::string status = "NOMINAL";
+  double x = 0.0, y = 0.0;
+  double quat[4] = {1.0, 0.0, 0.0, 0.0};
+};
+
 struct Direct {
   json start;
   double route[2][2];
@@ -98,35 +110,144 @@ struct Direct {
   }
 
   // The SutCommand object of one tick (the telemetry is the observation's or a fleet unit's).
-  std::string sut_command(const json& obs, const json& tel) {
-    double fuel = 100.0;
-    std::string status = "NOMINAL";
-    for (const auto& ent : obs["manifest"]["entities"]) {
-      if (ent["id"] == start["entity_id"]) {
-        fuel = ent.value("fuel_pct", 100.0);
-        status = ent.value("status", std::string("NOMINAL"));
-      }
-    }
+  std::string sut_command(const Reading& r) {
     double speed = 0.0, yaw_rate = 0.0;
     bool request = false;
-    if (status != "DISABLED") {
-      const json& q = tel["quat_wxyz"];
-      double w = q[0], qx = q[1], qy = q[2], qz = q[3];
+    if (r.status != "DISABLED") {
+      const double w = r.quat[0], qx = r.quat[1], qy = r.quat[2], qz = r.quat[3];
       double yaw = std::atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz));
-      steer(tel["position_m"][0], tel["position_m"][1], yaw, &speed, &yaw_rate);
-      request = fuel < start["request_pct"].get<double>() && status != "RESUPPLYING";
+      steer(r.x, r.y, yaw, &speed, &yaw_rate);
+      request = r.fuel < start["request_pct"].get<double>() && r.status != "RESUPPLYING";
     }
-    return std::string("{\"schema_version\":") + obs["manifest"]["schema_version"].dump() +
-           ",\"scenario_id\":" + start["scenario_id"].dump() + ",\"tick\":" + obs["tick"].dump() +
-           ",\"sim_time_s\":" + num(obs["sim_time_s"].get<double>()) +
+    return std::string("{\"schema_version\":") + json(r.schema_version).dump() +
+           ",\"scenario_id\":" + start["scenario_id"].dump() +
+           ",\"tick\":" + std::to_string(r.tick) + ",\"sim_time_s\":" + num(r.sim_time_s) +
            ",\"entity_id\":" + start["entity_id"].dump() + ",\"speed_mps\":" + num(speed) +
            ",\"yaw_rate_rps\":" + num(yaw_rate) +
            ",\"request_resupply\":" + (request ? "true" : "false") + "}";
   }
 
-  std::string command(const json& obs) {
-    return std::string("{\"type\":\"command\",\"episode\":") + obs["episode"].dump() +
-           ",\"command\":" + sut_command(obs, obs["telemetry"]) + "}";
+  std::string command(const Reading& r) {
+    return std::string("{\"type\":\"command\",\"episode\":") + std::to_string(r.episode) +
+           ",\"command\":" + sut_command(r) + "}";
+  }
+};
+
+// One unit's Reading from a parsed fleet_observation (its manifest entity and telemetry).
+Reading reading_of(const json& obs, const json& tel, const json& own_id) {
+  Reading r;
+  r.schema_version = obs["manifest"]["schema_version"].get<std::string>();
+  r.episode = obs["episode"].get<long long>();
+  r.tick = obs["tick"].get<long long>();
+  r.sim_time_s = obs["sim_time_s"].get<double>();
+  for (const auto& ent : obs["manifest"]["entities"]) {
+    if (ent["id"] == own_id) {
+      r.fuel = ent.value("fuel_pct", 100.0);
+      r.status = ent.value("status", std::string("NOMINAL"));
+    }
+  }
+  r.x = tel["position_m"][0];
+  r.y = tel["position_m"][1];
+  for (int i = 0; i < 4; ++i) r.quat[i] = tel["quat_wxyz"][i];
+  return r;
+}
+
+// Reads an `observation` frame (protocol 1, every tick) as it is parsed, keeping only what the
+// follower uses: no document is built, so a tick costs the parse alone (nlohmann's SAX
+// interface). Other frames are parsed into a json document instead.
+class ObservationReader : public nlohmann::json_sax<json> {
+ public:
+  explicit ObservationReader(std::string own_id) : own_id_(std::move(own_id)) {}
+  std::string type;
+  Reading reading;
+
+  bool null() override { return value(); }
+  bool boolean(bool) override { return value(); }
+  bool number_integer(number_integer_t v) override { return number(double(v), v); }
+  bool number_unsigned(number_unsigned_t v) override { return number(double(v), (long long)v); }
+  bool number_float(number_float_t v, const string_t&) override { return number(v, 0); }
+  bool binary(binary_t&) override { return value(); }
+  bool string(string_t& v) override {
+    const Role parent = where();
+    if (parent == Role::kRoot && key_ == "type") type = v;
+    if (parent == Role::kManifest && key_ == "schema_version") reading.schema_version = v;
+    if (parent == Role::kEntity && key_ == "id") entity_id_ = v;
+    if (parent == Role::kEntity && key_ == "status") entity_status_ = v;
+    return value();
+  }
+  bool key(string_t& k) override {
+    key_ = k;
+    return true;
+  }
+  bool start_object(std::size_t) override { return open(false); }
+  bool start_array(std::size_t) override { return open(true); }
+  bool end_object() override {
+    if (stack_.back().role == Role::kEntity && entity_id_ == own_id_) {
+      reading.fuel = entity_fuel_;
+      reading.status = entity_status_;
+    }
+    return close();
+  }
+  bool end_array() override { return close(); }
+  bool parse_error(std::size_t, const std::string&, const nlohmann::detail::exception&) override {
+    return false;
+  }
+
+ private:
+  enum class Role { kNone, kRoot, kManifest, kEntities, kEntity, kTelemetry, kPosition, kQuat, kOther };
+  struct Frame {
+    Role role;
+    bool array;
+    int index;
+  };
+  std::vector<Frame> stack_;
+  std::string own_id_, key_, entity_id_, entity_status_;
+  double entity_fuel_ = 100.0;
+
+  Role where() const { return stack_.empty() ? Role::kNone : stack_.back().role; }
+  // The array index of the value being read (-1 in an object); advances the array's count.
+  int next_index() {
+    if (stack_.empty() || !stack_.back().array) return -1;
+    return stack_.back().index++;
+  }
+  bool value() {
+    next_index();
+    return true;
+  }
+  bool number(double v, long long whole) {
+    const Role parent = where();
+    const int i = next_index();
+    if (parent == Role::kRoot && key_ == "episode") reading.episode = whole;
+    if (parent == Role::kRoot && key_ == "tick") reading.tick = whole;
+    if (parent == Role::kRoot && key_ == "sim_time_s") reading.sim_time_s = v;
+    if (parent == Role::kEntity && key_ == "fuel_pct") entity_fuel_ = v;
+    if (parent == Role::kPosition && i == 0) reading.x = v;
+    if (parent == Role::kPosition && i == 1) reading.y = v;
+    if (parent == Role::kQuat && i >= 0 && i < 4) reading.quat[i] = v;
+    return true;
+  }
+  bool open(bool array) {
+    const Role parent = where();
+    next_index();
+    Role role = Role::kOther;
+    if (parent == Role::kNone) role = Role::kRoot;
+    if (parent == Role::kRoot && key_ == "manifest") role = Role::kManifest;
+    if (parent == Role::kRoot && key_ == "telemetry") role = Role::kTelemetry;
+    if (parent == Role::kManifest && key_ == "entities" && array) role = Role::kEntities;
+    if (parent == Role::kEntities && !array) role = Role::kEntity;
+    if (parent == Role::kTelemetry && key_ == "position_m" && array) role = Role::kPosition;
+    if (parent == Role::kTelemetry && key_ == "quat_wxyz" && array) role = Role::kQuat;
+    if (role == Role::kEntity) {
+      entity_id_.clear();
+      entity_status_ = "NOMINAL";
+      entity_fuel_ = 100.0;
+    }
+    stack_.push_back({role, array, 0});
+    return true;
+  }
+  bool close() {
+    stack_.pop_back();
+    return true;
   }
 };
 
@@ -189,7 +310,7 @@ std::string fleet_command(std::vector<std::pair<std::string, Direct>>& drivers, 
     for (auto& [id, d] : drivers) {
       if (id == unit["entity_id"].get<std::string>()) {
         if (!cmds.empty()) cmds += ",";
-        cmds += d.sut_command(obs, unit["telemetry"]);
+        cmds += d.sut_command(reading_of(obs, unit["telemetry"], unit["entity_id"]));
       }
     }
   }
@@ -248,6 +369,13 @@ int main(int argc, char** argv) {
   int code = 1;
   std::string head;
   while (recv_head(sock, &head)) {
+    if (!driver.empty()) {  // in an episode of protocol 1: read an observation as it parses
+      ObservationReader obs(driver[0].start["entity_id"].get<std::string>());
+      if (json::sax_parse(head, &obs) && obs.type == "observation") {
+        send(sock, driver[0].command(obs.reading));
+        continue;
+      }
+    }
     json msg = json::parse(head, nullptr, false);
     if (msg.is_discarded() || !msg.contains("type")) continue;
     const std::string kind = msg["type"];
@@ -257,8 +385,6 @@ int main(int argc, char** argv) {
     } else if (kind == "fleet_episode_start") {
       drivers = unit_drivers(msg);
       send(sock, "{\"type\":\"ready\",\"episode\":" + msg["episode"].dump() + "}");
-    } else if (kind == "observation" && !driver.empty()) {
-      send(sock, driver[0].command(msg));
     } else if (kind == "fleet_observation") {
       send(sock, fleet_command(drivers, msg, flag == "--logistics"));
     } else if (kind == "shutdown") {
