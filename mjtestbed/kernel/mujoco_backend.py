@@ -20,7 +20,7 @@ from mjtestbed.kernel.config import EpisodeConfig
 from mjtestbed.kernel.scenario import Scenario
 from mjtestbed.physics import PhysicsConfig, PhysicsWorld, Spawn, VehicleConfig
 from mjtestbed.physics.paging import DEFAULT_WINDOW_POSTS, HeightfieldPager, needs_paging
-from mjtestbed.physics.vehicle import soil_forces
+from mjtestbed.physics.vehicle import soil_forces, soil_friction
 from mjtestbed.terrain.analysis import TerrainAnalysis
 from mjtestbed.terrain.heightmap import Heightmap
 
@@ -189,8 +189,9 @@ def apply_soil_to_tracks(
             if soil.soft[r, c]:
                 g = 0.0 if soil.bogged(r, c) else soil.gradeability_deg(r, c)
                 slope = float(grid.slope[r, c])
-                pull, resist = soil_forces(v.config, g, float(soil.extra_resistance[r, c]), slope)
-                v.set_soil(pull, resist, dt_s)
+                extra = float(soil.extra_resistance[r, c])
+                pull, resist = soil_forces(v.config, g, extra, slope)
+                v.set_soil(pull, resist, dt_s, soil_friction(v.config, g, extra))
                 on_soil[i] = True
                 continue
         if on_soil[i]:

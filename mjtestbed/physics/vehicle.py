@@ -100,6 +100,27 @@ def soil_forces(
     return 0.5 * w * (pull + extra_resistance), w * extra_resistance
 
 
+def soil_friction(
+    config: VehicleConfig, gradeability_deg: float, extra_resistance: float
+) -> float | None:
+    """The friction coefficient of the track wheels on a soft soil (for
+    :meth:`TrackedVehicle.set_soil`): the soil's gross traction ``tan(g + margin) + ΔR``,
+    capped at the firm ground's μ; None where ``g`` is 0 (bogged: the tracks pull nothing, and
+    the ground keeps its friction).
+
+    Soil fails in shear the same way whichever way the track pushes it (Mohr-Coulomb
+    ``τ = c + σ tan φ``; Bekker 1969, Wong 2008 ch. 2), so the shear the tracks can mobilise
+    sideways, which resists a skid-steer turn, is bounded by the same strength as the shear
+    they mobilise forwards, ``W cos θ (tan(g + margin) + ΔR)`` (:func:`soil_forces`). Without it
+    the lateral resistance stayed the rock's μ while the tracks' force fell to the soil's, and
+    a vehicle on fat clay at w = 0.9 could not turn (``docs/soil.md``).
+    """
+    if gradeability_deg <= 0.0:
+        return None
+    pull = math.tan(math.radians(min(gradeability_deg + config.traction_margin_deg, 89.0)))
+    return min(pull + extra_resistance, config.friction)
+
+
 RESISTANCE_SPEED_MPS = 0.1
 """The least speed below which the soil's motion resistance falls in proportion
 (:meth:`TrackedVehicle.set_soil`)."""
@@ -164,6 +185,10 @@ class TrackedVehicle:
             side: tuple(float(f) for f in model.actuator_forcerange[a])
             for side, a in self.actuator_ids.items()
         }
+        first = self.wheel_geom_ids["left"][0]
+        self._firm_friction = float(model.geom_friction[first, 0])
+        self._firm_priority = int(model.geom_priority[first])
+        self._soil_friction = False
         free = int(model.body_jntadr[model.body_rootid[self.hull_body_id]])
         if free < 0 or model.jnt_type[free] != mujoco.mjtJoint.mjJNT_FREE:
             raise PhysicsError(f"{name} has no free joint on its attachment frame")
@@ -238,12 +263,18 @@ class TrackedVehicle:
         self.set_tracks(float(np.clip(left, -vmax, vmax)), float(np.clip(right, -vmax, vmax)))
 
     def set_soil(
-        self, force_limit_n: float | None, resistance_n: float = 0.0, hold_s: float = 0.0
+        self,
+        force_limit_n: float | None,
+        resistance_n: float = 0.0,
+        hold_s: float = 0.0,
+        friction: float | None = None,
     ) -> None:
         """The soil under the tracks: each track's force capped at ``force_limit_n`` (None:
-        the firm-ground limit; never above it), and a motion resistance of ``resistance_n`` on
-        the hull against its velocity. The resistance is set in ``xfrc_applied`` from the
-        velocity now and held for ``hold_s`` (the caller's tick; call it once a tick): below
+        the firm-ground limit; never above it), the track wheels' sliding friction set to
+        ``friction`` (:func:`soil_friction`; their contacts then take it over the terrain's μ;
+        None: the compiled μ back), and a motion resistance of ``resistance_n`` on the hull
+        against its velocity. The resistance is set in ``xfrc_applied`` from the velocity now
+        and held for ``hold_s`` (the caller's tick; call it once a tick): below
         ``max(RESISTANCE_SPEED_MPS, 2 · resistance_n · hold_s / m)`` it falls in proportion
         to the speed, so that it stops a vehicle within a tick without reversing it and never
         pushes one at rest.
@@ -251,9 +282,14 @@ class TrackedVehicle:
         Raises:
             PhysicsError: a value that is negative or not finite.
         """
-        for name, value in (("force_limit_n", force_limit_n), ("resistance_n", resistance_n)):
+        for name, value in (
+            ("force_limit_n", force_limit_n),
+            ("resistance_n", resistance_n),
+            ("friction", friction),
+        ):
             if value is not None and not (math.isfinite(value) and value >= 0.0):
                 raise PhysicsError(f"{self.name}: {name}={value!r} must be a finite number >= 0")
+        self._set_wheel_friction(friction)
         for side in SIDES:
             lo, hi = self._firm_forcerange[side]
             if force_limit_n is not None:
@@ -267,6 +303,24 @@ class TrackedVehicle:
         floor = max(RESISTANCE_SPEED_MPS, 2.0 * resistance_n * hold_s / self.config.mass_kg)
         scale = resistance_n / max(float(np.linalg.norm(vel)), floor)
         self._data.xfrc_applied[self.hull_body_id, :3] = -scale * vel
+
+    def _set_wheel_friction(self, friction: float | None) -> None:
+        """The track wheels' sliding friction (None: the compiled μ and priority back).
+
+        A contact takes its parameters from the geom of higher ``priority``, else the larger
+        friction of the two (MuJoCo's contact parameter mixing); raising the wheels' priority
+        above the terrain's makes their lower, soil-limited μ the contact's.
+        """
+        if friction is None and not self._soil_friction:
+            return
+        for ids in self.wheel_geom_ids.values():
+            if friction is None:
+                self._model.geom_friction[ids, 0] = self._firm_friction
+                self._model.geom_priority[ids] = self._firm_priority
+            else:
+                self._model.geom_friction[ids, 0] = friction
+                self._model.geom_priority[ids] = self._firm_priority + 1
+        self._soil_friction = friction is not None
 
     def stop(self) -> None:
         """Command both tracks to zero speed (the velocity actuators then brake)."""
