@@ -807,7 +807,8 @@ class EnvironmentLogicKernel:
         ``update_soil(analysis)`` method is handed it: its ``soil.layer`` has the new wetness
         and strength, its ``classes`` the new classes; the method may change how the backend
         moves its vehicles from the next physics step on, and returns nothing. A backend shared
-        by several worlds is not told (its soil is not per world). When a class changed, the
+        by several worlds is told through ``update_world_soil(slot, analysis)`` (this world's
+        slot), when it has one. When a class changed, the
         tankers' route planner routes on the new classes, and every SUT with a
         ``reclassify(event)`` method gets the :class:`~mjtestbed.sut.protocol.Reclassification`
         before its next observation.
@@ -818,8 +819,11 @@ class EnvironmentLogicKernel:
         analysis = self.weather.analysis  # type: ignore[union-attr]
         self.scenario = replace(self.scenario, analysis=analysis)
         self.read_soil(analysis)  # the burn's soil term and the immobilised reasons follow it
-        update = getattr(self.backend, "update_soil", None)
-        if update is not None and not _steps_worlds(type(self.backend)):
+        if _steps_worlds(type(self.backend)):
+            update_world = getattr(self.backend, "update_world_soil", None)
+            if update_world is not None:
+                update_world(self.backend_slot, analysis)
+        elif (update := getattr(self.backend, "update_soil", None)) is not None:
             update(analysis)
         if event is None:
             return

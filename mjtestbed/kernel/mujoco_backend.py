@@ -187,16 +187,26 @@ def apply_soil_to_tracks(
             x, y, _ = v.position_m
             r, c = grid.rc_clamped(float(x), float(y))
             if soil.soft[r, c]:
-                g = 0.0 if soil.bogged(r, c) else soil.gradeability_deg(r, c)
-                slope = float(grid.slope[r, c])
-                extra = float(soil.extra_resistance[r, c])
-                pull, resist = soil_forces(v.config, g, extra, slope)
-                v.set_soil(pull, resist, dt_s, soil_friction(v.config, g, extra))
+                pull, resist, friction = soft_soil_effect(soil, grid, v.config, r, c)
+                v.set_soil(pull, resist, dt_s, friction)
                 on_soil[i] = True
                 continue
         if on_soil[i]:
             v.set_soil(None, 0.0)
             on_soil[i] = False
+
+
+def soft_soil_effect(
+    soil: SoilTraction, grid: SurfaceGrid, config: VehicleConfig, r: int, c: int
+) -> tuple[float, float, float | None]:
+    """What the soft soil of cell ``(r, c)`` does to a vehicle of ``config``: ``(track force
+    limit N, hull resistance N, track wheels' friction or None)``, the arguments of
+    :meth:`~mjtestbed.physics.vehicle.TrackedVehicle.set_soil` (both MuJoCo backends use it)."""
+    g = 0.0 if soil.bogged(r, c) else soil.gradeability_deg(r, c)
+    slope = float(grid.slope[r, c])
+    extra = float(soil.extra_resistance[r, c])
+    pull, resist = soil_forces(config, g, extra, slope)
+    return pull, resist, soil_friction(config, g, extra)
 
 
 def _state(t) -> VehicleState:

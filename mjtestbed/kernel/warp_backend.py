@@ -4,8 +4,10 @@
 (:class:`~mjtestbed.kernel.worlds.Worlds`, Experiment B with ``--physics warp``) shares one
 for all of its worlds: it is a :class:`~mjtestbed.kernel.backends.WorldsBackend`. Each
 (world, vehicle) runs in a Warp world of its own on its kernel world's map (so a world's
-vehicles do not collide with each other here, unlike ``mujoco``); commands, sub-step schedule
-and telemetry are those of :class:`~mjtestbed.kernel.mujoco_backend.MujocoBackend`.
+vehicles do not collide with each other here, unlike ``mujoco``); commands, sub-step schedule,
+telemetry and the soil under the tracks (a world's soft soil caps its tracks' force and
+friction and resists its hull, :func:`~mjtestbed.kernel.mujoco_backend.soft_soil_effect`) are
+those of :class:`~mjtestbed.kernel.mujoco_backend.MujocoBackend`.
 """
 
 from __future__ import annotations
@@ -17,9 +19,10 @@ import numpy as np
 from mjtestbed.errors import ConfigError
 from mjtestbed.kernel.backends import DriveCommand, Pose2D, VehicleState
 from mjtestbed.kernel.config import EpisodeConfig
-from mjtestbed.kernel.mujoco_backend import MujocoBackend
+from mjtestbed.kernel.mujoco_backend import MujocoBackend, soft_soil_effect
 from mjtestbed.kernel.scenario import Scenario
 from mjtestbed.physics.warp import BatchTelemetry, WarpWorld, ticks_substeps
+from mjtestbed.terrain.analysis import TerrainAnalysis
 
 
 def vehicle_states(tel: BatchTelemetry, rows: Sequence[int] | None = None) -> list[VehicleState]:
@@ -81,6 +84,7 @@ class WarpWorlds:
             if not same:
                 raise ConfigError("the warp worlds differ in vehicle or physics settings")
         self.template = t0
+        self.templates = list(templates)
         self.dt_s = t0.dt_s
         self.device = device
         maps, index, seen = [], [], {}
@@ -143,9 +147,48 @@ class WarpWorlds:
             vehicle=t.vehicle,
             config=t.physics,
             device=self.device,
+            soil=self._has_soil(),
         )
         self._k = 0
         return self._states(slots)
+
+    def _has_soil(self) -> bool:
+        return any(t._soil is not None for t in self.templates)
+
+    def update_world_soil(self, slot: int, analysis: TerrainAnalysis) -> None:
+        """Drive slot ``slot``'s vehicles on the soil of ``analysis`` from the next step (a new
+        soil-aware analysis of its terrain, or a slope-only one), as
+        :meth:`MujocoBackend.update_soil` does for its world.
+
+        Raises:
+            ConfigError: ``analysis`` is of another terrain, or it brings soil to Warp worlds
+                built without any (build them on a soil-aware analysis).
+        """
+        template = self.templates[slot]
+        template.update_soil(analysis)
+        if self.world is not None and not self.world.soil and template._soil is not None:
+            raise ConfigError(
+                "update_world_soil: these Warp worlds were built without soil; start the "
+                "episode on a soil-aware terrain"
+            )
+
+    def _apply_soil(self, world: WarpWorld) -> None:
+        """Each vehicle's soil for the next tick, from the cell it stands on (NaN: firm)."""
+        n = world.nworld
+        limit, resist, mu = np.full(n, np.nan), np.zeros(n), np.full(n, np.nan)
+        xyz = world.positions_m
+        for slot, rows in enumerate(self._rows):
+            t = self.templates[slot]
+            if t._soil is None or t._grid is None or not len(rows):
+                continue
+            sel = np.asarray(rows)
+            ri, ci = t._grid.rc_arrays(xyz[sel, 0], xyz[sel, 1])
+            for k in np.flatnonzero(t._soil.soft[ri, ci]).tolist():
+                f, r, m = soft_soil_effect(t._soil, t._grid, t.vehicle, int(ri[k]), int(ci[k]))
+                i = sel[k]
+                limit[i], resist[i] = f, r
+                mu[i] = np.nan if m is None else m
+        world.set_soil(limit, resist, self.dt_s, mu)
 
     def step_worlds(
         self, slots: Sequence[int], commands: Sequence[Sequence[DriveCommand]]
@@ -164,6 +207,8 @@ class WarpWorlds:
         )
         n = ticks_substeps(self._k, self.dt_s, world.timestep_s)
         self._k += 1
+        if world.soil:
+            self._apply_soil(world)
         if n > 0:
             world.step(n)
         return self._states(slots)

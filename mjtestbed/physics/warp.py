@@ -23,12 +23,14 @@ import numpy as np
 
 from mjtestbed.errors import PhysicsError
 from mjtestbed.physics import PhysicsConfig, PhysicsWorld, Spawn, VehicleConfig
+from mjtestbed.physics.vehicle import RESISTANCE_SPEED_MPS
 from mjtestbed.physics.warp_device import free_memory_bytes, import_warp, resolve_device
 from mjtestbed.terrain.heightmap import Heightmap
 
 _ROLE_HULL = 1
 _ROLE_WHEEL = 2
 _PER_WORLD_GEOM_FIELDS = ("geom_pos", "geom_size", "geom_aabb", "geom_rbound", "geom_quat")
+_PER_WORLD_SOIL_FIELDS = ("geom_friction", "actuator_forcerange")
 BYTES_PER_WORLD_FLOOR = 2_000_000
 """Device memory one world of the vehicle scene needs at least (contacts, constraints), bytes."""
 
@@ -82,6 +84,8 @@ class WarpWorld:
         config: physics settings (timestep, solver, cell size, settle time).
         device: ``cpu``, ``cuda`` or None (cuda when present, else cpu with a note).
         settle: simulate ``config.settle_time_s`` with the tracks braked after placing.
+        soil: give every world its own track force range, track wheels' friction and hull
+            force, for :meth:`set_soil` (each world's soil; off, the model is the paper's).
 
     Raises:
         PhysicsError: a spawn outside its map or on nodata, or a batch too large for the
@@ -99,6 +103,7 @@ class WarpWorld:
         config: PhysicsConfig | None = None,
         device: str | None = None,
         settle: bool = True,
+        soil: bool = False,
     ) -> None:
         spawns = np.asarray(spawns, np.float64).reshape(-1, 3)
         self.nworld = n = len(spawns)
@@ -157,6 +162,15 @@ class WarpWorld:
         for ids in v.wheel_geom_ids.values():
             self._geom_role[ids[1:-1]] = _ROLE_WHEEL
         self._terrain_geom = 0  # the scene builder adds the hfield geom first
+        self._wheel_geoms = np.concatenate([np.asarray(i) for i in v.wheel_geom_ids.values()])
+        self.soil = bool(soil)
+        if self.soil:
+            # The wheels' contacts take the wheels' μ, the soil's where it is soft (the CPU
+            # vehicle raises their priority only on soft soil; priority is not per world here,
+            # and on firm ground both give the same contact, the wheels' μ being the terrain's).
+            mjm.geom_priority[self._wheel_geoms] += 1
+        self._firm_friction = np.array(mjm.geom_friction, np.float64)
+        self._firm_forcerange = np.array(mjm.actuator_forcerange, np.float64)
         mjd = mujoco.MjData(mjm)
         mjd.qpos[:] = qpos0[0]
         mujoco.mj_forward(mjm, mjd)
@@ -167,6 +181,8 @@ class WarpWorld:
                     if len(maps) > 1
                     else {}
                 )
+                if self.soil:
+                    batch |= {f: n for f in _PER_WORLD_SOIL_FIELDS}
                 self.m = mjw.put_model(mjm, batch_sizes=batch)
                 self.d = mjw.put_data(mjm, mjd, nworld=n)
             except (RuntimeError, MemoryError) as exc:
@@ -279,6 +295,62 @@ class WarpWorld:
         self._ctrl[:] = 0.0
         self.d.ctrl.assign(self._ctrl)
 
+    def set_soil(
+        self,
+        force_limit_n: np.ndarray,
+        resistance_n: np.ndarray,
+        hold_s: float,
+        friction: np.ndarray,
+    ) -> None:
+        """Every world's soil under its tracks, (W,) arrays, as
+        :meth:`~mjtestbed.physics.vehicle.TrackedVehicle.set_soil` for each: the tracks' force
+        capped at ``force_limit_n`` (NaN: the firm-ground range), the track wheels' friction
+        ``friction`` (NaN: the compiled μ) and a motion resistance ``resistance_n`` on the hull
+        against its velocity now, held for ``hold_s`` (falling in proportion below the same
+        speed floor).
+
+        Raises:
+            PhysicsError: the batch was built without ``soil``, an array is not (W,), or a value
+                is negative or infinite.
+        """
+        if not self.soil:
+            raise PhysicsError("set_soil on a batch built without soil=True")
+        n = self.nworld
+        arrays = {"force_limit_n": force_limit_n, "resistance_n": resistance_n}
+        arrays["friction"] = friction
+        for name in list(arrays):
+            a = arrays[name] = np.asarray(arrays[name], np.float64)
+            if a.shape != (n,):
+                raise PhysicsError(f"set_soil: {name} must be a ({n},) array, got {a.shape}")
+            if (np.isinf(a) | (a < 0.0)).any():
+                raise PhysicsError(f"set_soil: {name} holds a value that is negative or infinite")
+        limit, resist, mu = arrays.values()
+        if np.isnan(resist).any():
+            raise PhysicsError("set_soil: resistance_n holds NaN")
+        soft = ~np.isnan(limit)
+        rng = np.repeat(self._firm_forcerange[None], n, axis=0)
+        for a in (self.act_left, self.act_right):
+            rng[soft, a, 0] = np.maximum(rng[soft, a, 0], -limit[soft])
+            rng[soft, a, 1] = np.minimum(rng[soft, a, 1], limit[soft])
+        fr = np.repeat(self._firm_friction[None], n, axis=0)
+        wet = ~np.isnan(mu)
+        fr[np.ix_(wet, self._wheel_geoms, [0])] = mu[wet, None, None]
+        vel = self._hull_velocity()
+        mass = self.vehicle_config.mass_kg
+        floor = np.maximum(RESISTANCE_SPEED_MPS, 2.0 * resist * hold_s / mass)
+        scale = resist / np.maximum(np.linalg.norm(vel, axis=1), floor)
+        xfrc = np.zeros((n, self.mjm.nbody, 6))
+        xfrc[:, self.hull_body, :3] = -scale[:, None] * vel
+        with self._wp.ScopedDevice(self.device):
+            self.m.actuator_forcerange.assign(rng.astype(np.float32))
+            self.m.geom_friction.assign(fr.astype(np.float32))
+            self.d.xfrc_applied.assign(xfrc.astype(np.float32))
+
+    @property
+    def positions_m(self) -> np.ndarray:
+        """(W, 3) every world's hull position after the last step (a copy)."""
+        return self._xpos.copy()
+
     # stepping -----------------------------------------------------------------------------
     def step(self, n_substeps: int = 1) -> None:
         """Advance every world ``n_substeps`` physics steps; updates the immobilisation state."""
@@ -378,9 +450,8 @@ class WarpWorld:
         """Every world's telemetry now (after the last :meth:`step`)."""
         rot = self._xmat
         lin = self._qvel[:, :3]
-        ang_world = np.einsum("wij,wj->wi", self._root_xmat, self._qvel[:, 3:])
-        # Velocity of the hull origin (the free joint sits on the root frame's origin).
-        v_hull = lin + np.cross(ang_world, self._xpos - self._root_xpos)
+        ang_world = self._angular_velocity()
+        v_hull = self._hull_velocity()
         vx_local = np.einsum("wi,wi->w", rot[:, :, 0], v_hull)
         wz_local = np.einsum("wi,wi->w", rot[:, :, 2], ang_world)
         ground_l = vx_local - wz_local * self.side_y[0]
@@ -410,6 +481,15 @@ class WarpWorld:
             | tipped,
             tipped_over=tipped,
         )
+
+    def _angular_velocity(self) -> np.ndarray:
+        """(W, 3) the hull's angular velocity, world frame."""
+        return np.einsum("wij,wj->wi", self._root_xmat, self._qvel[:, 3:])
+
+    def _hull_velocity(self) -> np.ndarray:
+        """(W, 3) the velocity of the hull origin, world frame (the free joint sits on the root
+        frame's origin)."""
+        return self._qvel[:, :3] + np.cross(self._angular_velocity(), self._xpos - self._root_xpos)
 
     def slope_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Slope (deg) of the nearest source-map sample under each world's (x, y); 0 off the map."""
