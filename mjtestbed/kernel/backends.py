@@ -22,6 +22,7 @@ from mjtestbed.errors import ConfigError, PhysicsError
 from mjtestbed.terrain.analysis import TerrainAnalysis
 
 if TYPE_CHECKING:
+    from mjtestbed.physics.soil_mobility import SoilMobility
     from mjtestbed.terrain.soil.traction import SoilTraction
 
 
@@ -339,8 +340,10 @@ class KinematicBackend:
     On a soil-aware analysis (``analysis.soil``) each sub-step reads the cell's soil
     (:class:`~mjtestbed.terrain.soil.traction.SoilTraction`): on firm soil nothing changes; on
     soft soil the table is read at the equivalent firm grade (the climb stalls at the soil's
-    gradeability ``atan(D/W)``; the extra motion resistance slows it as a grade would), and
-    where RCI < VCI1 the vehicle is bogged (no ground speed, slip 1). The linear model takes
+    gradeability ``atan(D/W)``; the extra motion resistance slows it as a grade would), its
+    target speed and yaw rate are scaled by the soil calibration measured in MuJoCo
+    (:mod:`mjtestbed.physics.soil_mobility`), and where RCI < VCI1 the vehicle is bogged (no
+    ground speed, slip 1). The linear model takes
     the same equivalent grade for its speed limit, and 0 where bogged. Without soil the code
     path is the paper's. :meth:`update_soil` swaps the soil mid-episode.
 
@@ -359,6 +362,8 @@ class KinematicBackend:
         model: ``"table"`` or ``"linear"``.
         table: the mobility table (default: the shipped vehicle's); table model only.
         immobilisation: the full rule (overrides the two ``immobilised_*`` arguments).
+        soil_mobility: the twin's soil calibration (default: the shipped vehicle's,
+            :mod:`mjtestbed.physics.soil_mobility`); table model on soft soil only.
     """
 
     name = "kinematic"
@@ -377,6 +382,7 @@ class KinematicBackend:
         model: str = "table",
         table: Any = None,
         immobilisation: Immobilisation | None = None,
+        soil_mobility: SoilMobility | None = None,
     ) -> None:
         limits = {
             "dt_s": dt_s,
@@ -430,6 +436,7 @@ class KinematicBackend:
             self._gy = uniform_filter(self._dzdy, size=size, mode="nearest")
             self._blocked = ~np.isfinite(elev) | np.asarray(self.hm.nodata, bool)
         self._soil = soil_traction(analysis)
+        self._soil_twin = soil_mobility
         self._poses: list[list[float]] = []
         self._stuck: list[_Stuck] = []
         self._v: list[float] = []
@@ -556,6 +563,14 @@ class KinematicBackend:
             pose[:] = [nx, ny, yaw]
         return dist
 
+    def _soil_mobility(self) -> SoilMobility:
+        """The twin's soil calibration (the shipped vehicle's, loaded on first use)."""
+        if self._soil_twin is None:
+            from mjtestbed.physics.soil_mobility import cached_soil_mobility
+
+            self._soil_twin = cached_soil_mobility()
+        return self._soil_twin
+
     def _wall(self, x: float, y: float, nx: float, ny: float) -> tuple[float, float]:
         """The end of a move that meets a wall: slide along it if one axis is free."""
         if self._free(nx, ny):
@@ -585,6 +600,11 @@ class KinematicBackend:
             # (a dead band below ~0.2 rad/s), reached with its rise time; bogged, not at all.
             w_target, w_rise = lk.yaw(fwd, yaw_rate)
             w_target = 0.0 if bogged else w_target * self._yaw_scale
+            speed_factor = None  # the twin's soil calibration, on a soft cell that carries it
+            if soft and not bogged:
+                twin, share = self._soil_mobility(), self._soil.excess_share(r, c)
+                speed_factor = twin.speed_factor(share, fwd)
+                w_target *= twin.yaw_factor(share, fwd, yaw_rate)
             w = self._w[i]
             w += (w_target - w) * (1.0 - math.exp(-h * 2.302585 / max(w_rise, h)))
             self._w[i] = w
@@ -605,6 +625,8 @@ class KinematicBackend:
                 self._slip[i] = min(1.0, max(0.0, lk.interp(lk._slip, w)))
                 if bogged:  # the tracks spin in place: no ground speed, no drift
                     target, drift, self._slip[i] = 0.0, 0.0, 1.0
+                elif speed_factor is not None:
+                    target *= speed_factor
             else:
                 target, rise, drift = 0.0, lk.interp(lk._rise, lk.weights(0.0, 0.0, 1.0)), 0.0
                 self._slip[i] = 0.0

@@ -132,7 +132,7 @@ def test_the_gradeability_table_prints_and_names_bad_options(capsys):
 
     assert main(["--soil", "CH", "--moisture", "0.9,1", "--no-fuel"]) == 0
     out = capsys.readouterr().out
-    assert "| CH | w = 0.9 | 19 | 8.4° | 9.06° | +0.6° |" in out
+    assert "| CH | w = 0.9 | 19 | 8.4° | 9.22° | +0.8° |" in out
     assert "| CH | saturated | 15 | NO_GO (RCI < VCI1) | 0.00° | bogged |" in out
     assert main(["--soil", "XX"]) == 2
     assert "error: soil='XX' is not one of rock" in capsys.readouterr().err

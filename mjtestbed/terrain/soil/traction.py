@@ -94,6 +94,11 @@ class SoilTraction:
         """RCI < VCI1 at cell ``(r, c)``: the soil cannot carry the vehicle one pass."""
         return bool(self.rci[r, c] < self.vci1)
 
+    def excess_share(self, r: int, c: int) -> float:
+        """``(RCI - VCI1) / x_firm`` at ``(r, c)``: 0 where the soil just carries the vehicle,
+        1 and above on firm soil (the axis of the twin's soil calibration)."""
+        return (float(self.rci[r, c]) - self.vci1) / self.firm_excess
+
     def gradeability_deg(self, r: int, c: int) -> float:
         """The classes' limit at ``(r, c)``: ``min(atan(D/W), θ_max)`` (0 where bogged)."""
         return min(math.degrees(math.atan(float(self.pull[r, c]))), self.firm_limit_deg)
