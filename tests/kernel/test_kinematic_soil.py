@@ -145,6 +145,6 @@ def test_a_driver_straight_across_wet_clay_bogs_and_says_so():
     cfg = load_config(None).override(
         {"backend": "kinematic", "sut": "direct", "terrain.soil": soil}
     )
-    r = run_episode(cfg, 3).to_dict()
+    r = run_episode(cfg, 1).to_dict()  # docs/soil.md, "In an episode"
     assert r["outcome"] == "IMMOBILIZED"
-    assert r["reason"] == "immobilised at tick 80, bogged: RCI 15.1 < VCI1 16.25 psi"
+    assert r["reason"] == "immobilised at tick 211, bogged: RCI 15.3 < VCI1 16.25 psi"

@@ -44,7 +44,7 @@ def test_soil_climate_writes_the_layer_and_the_causes(tmp_path):
     assert soil["source"] == "procedural" and soil["climate"] == "wet"
     assert soil["vehicle"]["vci1"] == pytest.approx(16.25, abs=0.01)
     causes = soil["no_go_by_cause"]
-    assert set(causes) == {"nodata", "slope", "soil_strength", "soil_slope"}
+    assert set(causes) == {"nodata", "slope", "soil_strength", "soil_slope", "soil_margin"}
     assert sum(causes.values()) == pytest.approx(s["fractions"]["NO_GO"])
     assert causes["soil_strength"] > 0.0
     assert set(soil["gradeability_deg"]["types"]) == {"rock", "GW", "SP", "SM", "ML", "CL", "CH"}

@@ -226,3 +226,33 @@ def test_a_bad_soil_table_names_the_field(tmp_path):
     path.write_text(src.replace("ci_saturated = 30.0", "ci_saturated = -30.0"))
     with pytest.raises(ConfigError, match=r"types\.CH\.ci_saturated=-30\.0"):
         load_soil_table(path)
+
+
+def test_soil_no_go_gets_the_footprint_margin_of_the_slope_classes():
+    # Flat rock with a 4 x 4 bog of saturated fat clay in the middle (RCI < VCI1). The footprint
+    # classifier keeps a GO cell's whole footprint (radius 2.45 m) off slope NO_GO; it keeps it
+    # off soil NO_GO too. The point classifier judges each cell alone.
+    from scipy import ndimage
+
+    from mjtestbed.terrain.mobility import MobilityConfig, _disk, mobility_analysis
+
+    hm = _plane(0.0, 40)
+    codes = _codes(hm, "rock")
+    codes[18:22, 18:22] = TABLE.code_of("CH")
+    layer = layer_from_codes(hm, codes, TABLE, "wet", "test").with_wetness(
+        np.ones(hm.shape, np.float32)
+    )
+    bog = codes == TABLE.code_of("CH")
+    fp = analyze_soil(mobility_analysis(hm), layer)
+    near = ndimage.binary_dilation(bog, structure=_disk(2.45, 1.0, 1.0)) & ~bog
+    assert (fp.soil.cause[bog] == CAUSES.index("soil_strength")).all()
+    assert (fp.soil.cause[near] == CAUSES.index("soil_margin")).all()
+    assert (fp.classes[near] == TerrainClass.NO_GO).all()
+    inner = np.zeros(hm.shape, bool)
+    inner[6:-6, 6:-6] = True  # inside the map-edge band
+    assert (fp.classes[inner & ~bog & ~near] != TerrainClass.NO_GO).all()
+    counts = np.bincount(fp.soil.cause.ravel(), minlength=len(CAUSES))
+    assert np.array_equal(fp.soil.cause_counts, counts)
+    assert fp.soil.no_go_by_cause()["soil_margin"] == pytest.approx(near.sum() / bog.size)
+    point = analyze_soil(mobility_analysis(hm, mobility=MobilityConfig(classifier="point")), layer)
+    assert np.array_equal(point.classes == TerrainClass.NO_GO, bog)
