@@ -91,6 +91,13 @@ class MujocoBackend:
         self._soil = soil_traction(analysis)
         self._grid = SurfaceGrid(analysis)
 
+    @property
+    def soil(self) -> tuple[SoilTraction, SurfaceGrid] | None:
+        """The soil its vehicles drive on and the grid that reads it (None: slope alone)."""
+        if self._soil is None or self._grid is None:
+            return None
+        return self._soil, self._grid
+
     @classmethod
     def from_config(cls, config: EpisodeConfig, scenario: Scenario) -> MujocoBackend:
         """The backend an episode config asks for."""

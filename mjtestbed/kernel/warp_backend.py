@@ -153,7 +153,7 @@ class WarpWorlds:
         return self._states(slots)
 
     def _has_soil(self) -> bool:
-        return any(t._soil is not None for t in self.templates)
+        return any(t.soil is not None for t in self.templates)
 
     def update_world_soil(self, slot: int, analysis: TerrainAnalysis) -> None:
         """Drive slot ``slot``'s vehicles on the soil of ``analysis`` from the next step (a new
@@ -164,13 +164,12 @@ class WarpWorlds:
             ConfigError: ``analysis`` is of another terrain, or it brings soil to Warp worlds
                 built without any (build them on a soil-aware analysis).
         """
-        template = self.templates[slot]
-        template.update_soil(analysis)
-        if self.world is not None and not self.world.soil and template._soil is not None:
+        if self.world is not None and not self.world.soil and analysis.soil is not None:
             raise ConfigError(
                 "update_world_soil: these Warp worlds were built without soil; start the "
                 "episode on a soil-aware terrain"
             )
+        self.templates[slot].update_soil(analysis)
 
     def _apply_soil(self, world: WarpWorld) -> None:
         """Each vehicle's soil for the next tick, from the cell it stands on (NaN: firm)."""
@@ -179,12 +178,13 @@ class WarpWorlds:
         xyz = world.positions_m
         for slot, rows in enumerate(self._rows):
             t = self.templates[slot]
-            if t._soil is None or t._grid is None or not len(rows):
+            if t.soil is None or not len(rows):
                 continue
+            soil, grid = t.soil
             sel = np.asarray(rows)
-            ri, ci = t._grid.rc_arrays(xyz[sel, 0], xyz[sel, 1])
-            for k in np.flatnonzero(t._soil.soft[ri, ci]).tolist():
-                f, r, m = soft_soil_effect(t._soil, t._grid, t.vehicle, int(ri[k]), int(ci[k]))
+            ri, ci = grid.rc_arrays(xyz[sel, 0], xyz[sel, 1])
+            for k in np.flatnonzero(soil.soft[ri, ci]).tolist():
+                f, r, m = soft_soil_effect(soil, grid, t.vehicle, int(ri[k]), int(ci[k]))
                 i = sel[k]
                 limit[i], resist[i] = f, r
                 mu[i] = np.nan if m is None else m
