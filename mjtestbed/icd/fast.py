@@ -28,6 +28,7 @@ import types
 import typing
 from collections.abc import Callable, Iterator, Mapping
 from enum import Enum
+from operator import is_
 from typing import Annotated, Any, Literal, TypeVar, get_args, get_origin
 
 import annotated_types as at
@@ -619,8 +620,25 @@ def _column_check(tp: Any) -> Callable[[Any], bool]:
         kinds = {tp.cls}
         return lambda values: _sequence(values, lambda v: set(map(type, v)) == kinds)
     if isinstance(tp, mi.StrType):
-        return lambda values: _sequence(values, lambda v: _strings_ok(tp, v))
+        return _string_check(tp)
     return lambda values: _sequence(values, _never)
+
+
+def _string_check(tp: Any) -> Callable[[Any], bool]:
+    """A column of strings; a list whose items are the very objects of the last list that
+    passed (a kernel's ids, the same every tick) passes without checking them again."""
+    held: list[tuple[str, ...]] = [()]
+
+    def check(values: Any) -> bool:
+        last = held[0]
+        if type(values) is list and len(values) == len(last) and all(map(is_, values, last)):
+            return True
+        ok = _sequence(values, lambda v: _strings_ok(tp, v))
+        if ok and type(values) is list:
+            held[0] = tuple(values)  # exact str objects (``_strings_ok`` checked the types)
+        return ok
+
+    return check
 
 
 def _sequence(values: Any, check: Callable[[list[Any]], bool]) -> bool:

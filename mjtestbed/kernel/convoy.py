@@ -24,6 +24,11 @@ from mjtestbed.kernel.backends import SurfaceGrid, VehicleState, quat_from_ypr
 from mjtestbed.terrain.analysis import TerrainAnalysis
 
 
+def heading_deg(yaw_rad: float) -> float:
+    """Compass heading of a yaw (0 = east, counter-clockwise), degrees clockwise from north."""
+    return float((90.0 - math.degrees(yaw_rad)) % 360.0) % 360.0
+
+
 @dataclass(frozen=True)
 class FollowerColumns:
     """Kinematic followers of one tick as columns (follower ``first + k`` at index ``k``).
@@ -66,6 +71,18 @@ class FollowerColumns:
             slope=pick(self.slope, previous.slope),
             seg=pick(self.seg, previous.seg),
         )
+
+
+_GROWN = (
+    ("_ax", ()),
+    ("_ay", ()),
+    ("_as", ()),
+    ("_cos", ()),
+    ("_sin", ()),
+    ("_seg_quat", (4,)),
+    ("_seg_heading", ()),
+)
+"""The trail's arrays (name, shape of a row), grown together by ``ConvoyTrail._grow``."""
 
 
 class ConvoyTrail:
@@ -114,16 +131,19 @@ class ConvoyTrail:
         self._last_s = {i: max(0.0, seg - i * self.spacing) for i in range(1, self.n + 1)}
         self._yaw0 = float(start_yaw_rad)
         # The trail as growing arrays (for follower_columns), and per segment j (points j-1 to
-        # j; j = 0 is unused): yaw, cos/sin of it, quaternion, and the quaternion's yaw.
+        # j; j = 0 is unused): yaw, cos/sin of it, quaternion, the quaternion's yaw and the
+        # manifest's heading of it (as lists, and the quaternion and heading as arrays too).
         self._cap = 0
         self._n_pts = 0
         self.segment_yaw: list[float] = [self._yaw0]
         self.segment_quat: list[tuple[float, float, float, float]] = [(1.0, 0.0, 0.0, 0.0)]
         self.segment_quat_yaw: list[float] = [0.0]
+        self.segment_heading: list[float] = [heading_deg(0.0)]
         for _ in range(len(self._s)):
             self._grow()
         k = np.arange(self.first_kinematic, self.n + 1, dtype=np.int64)
         self._col_index = k.astype(np.float64)
+        self._col_back = self._col_index * self.spacing  # each follower's arc length behind
         self._col_last_s = np.array([self._last_s[int(i)] for i in k], dtype=np.float64)
 
     def _grow(self) -> None:
@@ -131,9 +151,9 @@ class ConvoyTrail:
         j = self._n_pts
         if j >= self._cap:
             cap = max(64, 2 * self._cap)
-            for name in ("_ax", "_ay", "_as", "_cos", "_sin"):
-                old = getattr(self, name, np.zeros(0))
-                new = np.zeros(cap)
+            for name, width in _GROWN:
+                old = getattr(self, name, np.zeros((0, *width)))
+                new = np.zeros((cap, *width))
                 new[: old.shape[0]] = old
                 setattr(self, name, new)
             self._cap = cap
@@ -142,6 +162,8 @@ class ConvoyTrail:
         self._n_pts = j + 1
         if j == 0:
             self._cos[0], self._sin[0] = 1.0, 0.0  # no segment ends at point 0
+            self._seg_quat[0] = self.segment_quat[0]
+            self._seg_heading[0] = self.segment_heading[0]
             return
         (ax, ay), (bx, by) = self._pts[j - 1], self._pts[j]
         seg = self._s[j] - self._s[j - 1]
@@ -151,7 +173,10 @@ class ConvoyTrail:
         self.segment_quat.append(q)
         at_rest = VehicleState((0.0, 0.0, 0.0), q, (0.0, 0.0, 0.0), 0.0, 0.0)
         self.segment_quat_yaw.append(at_rest.yaw_rad)
+        self.segment_heading.append(heading_deg(at_rest.yaw_rad))
         self._cos[j], self._sin[j] = math.cos(yaw), math.sin(yaw)
+        self._seg_quat[j] = q
+        self._seg_heading[j] = self.segment_heading[j]
 
     def update(self, lead_xy: tuple[float, float]) -> None:
         """Append the lead's new position when it moved more than 0.25 m."""
@@ -184,31 +209,37 @@ class ConvoyTrail:
         """
         n = self._n_pts
         s_arr = self._as[:n]
-        head = self._s[-1]
-        s = head - self._col_index * self.spacing
+        s = self._s[-1] - self._col_back
         s = np.where(s > 0.0, s, 0.0)  # max(0.0, s)
         moved = s - self._col_last_s
         speed = np.where(moved > 0.0, moved, 0.0) / self.dt_s
         self._col_last_s = s
         # _at(s), vectorised: bisect_left, clamp, interpolate on the segment
         j = np.searchsorted(s_arr, s, side="left")
-        j = np.minimum(np.maximum(j, 1), n - 1)
-        s0, s1 = s_arr[j - 1], s_arr[j]
-        seg = s1 - s0
+        np.maximum(j, 1, out=j)
+        np.minimum(j, n - 1, out=j)
+        jm = j - 1
+        s0 = s_arr[jm]
+        seg = s_arr[j] - s0
         with np.errstate(divide="ignore", invalid="ignore"):
             f = (s - s0) / seg
         f = np.where(0.0 > f, 0.0, f)  # max(f, 0.0)
         f = np.where(1.0 < f, 1.0, f)  # min(f, 1.0)
         f = np.where(seg <= 0, 0.0, f)
-        ax, ay = self._ax[j - 1], self._ay[j - 1]
+        ax, ay = self._ax[jm], self._ay[jm]
         x = ax + f * (self._ax[j] - ax)
         y = ay + f * (self._ay[j] - ay)
         g = self.grid
-        # SurfaceGrid.rc_clamped and .elevation, vectorised
+        # SurfaceGrid.rc_clamped and .elevation, vectorised (the cells read as flat indices:
+        # the same values as the grid's [row, col])
         vr = (g.rows - 1) - (y - g.y0) / g.dy
         vc = (x - g.x0) / g.dx
-        ri = np.minimum(np.maximum(np.rint(vr), 0), g.rows - 1).astype(np.int64)
-        ci = np.minimum(np.maximum(np.rint(vc), 0), g.cols - 1).astype(np.int64)
+        ri = np.rint(vr)
+        np.maximum(ri, 0, out=ri)
+        np.minimum(ri, g.rows - 1, out=ri)
+        ci = np.rint(vc)
+        np.maximum(ci, 0, out=ci)
+        np.minimum(ci, g.cols - 1, out=ci)
         fr = np.where(0.0 > vr, 0.0, vr)
         fr = np.where(g.rows - 1.0 < fr, g.rows - 1.0, fr)
         fc = np.where(0.0 > vc, 0.0, vc)
@@ -216,11 +247,16 @@ class ConvoyTrail:
         r0 = np.minimum(fr.astype(np.int64), g.rows - 2)
         c0 = np.minimum(fc.astype(np.int64), g.cols - 2)
         tr, tc = fr - r0, fc - c0
-        e = g.elev
-        top = e[r0, c0] * (1 - tc) + e[r0, c0 + 1] * tc
-        bot = e[r0 + 1, c0] * (1 - tc) + e[r0 + 1, c0 + 1] * tc
+        e = g.elev.ravel()
+        at = r0 * g.cols + c0
+        below = at + g.cols
+        left = 1 - tc
+        top = e[at] * left + e[at + 1] * tc
+        bot = e[below] * left + e[below + 1] * tc
         z = top * (1 - tr) + bot * tr
-        slope = np.asarray(self.analysis.slope_deg[ri, ci], dtype=np.float64)
+        slopes = self.analysis.slope_deg
+        cell = ri.astype(np.int64) * slopes.shape[1] + ci.astype(np.int64)
+        slope = slopes.ravel()[cell].astype(np.float64)
         cos, sin = self._cos[j], self._sin[j]
         return FollowerColumns(
             first=self.first_kinematic,
@@ -232,6 +268,21 @@ class ConvoyTrail:
             vy=speed * sin,
             slope=slope,
             seg=j,
+        )
+
+    def segment_arrays(self, seg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The quaternion (``(n, 4)``) and the manifest's heading (``(n,)``, degrees) of each
+        trail segment in ``seg`` (float64 arrays of :attr:`segment_quat` and
+        :attr:`segment_heading`)."""
+        return self._seg_quat[seg], self._seg_heading[seg]
+
+    def segment_values(self, seg: np.ndarray) -> tuple[list[tuple[float, ...]], list[float]]:
+        """:meth:`segment_arrays` as the segments' own Python values (one quaternion tuple and
+        one heading float per segment, shared by every follower on it)."""
+        at = seg.tolist()
+        return (
+            list(map(self.segment_quat.__getitem__, at)),
+            list(map(self.segment_heading.__getitem__, at)),
         )
 
     def follower_state(self, cols: FollowerColumns, k: int) -> VehicleState:

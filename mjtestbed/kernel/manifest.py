@@ -20,9 +20,8 @@ Both give the same message: ``fast.to_model() == pydantic``.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from itertools import repeat, starmap
 from typing import Any
 
@@ -34,7 +33,7 @@ from mjtestbed.enums import OperationalStatus
 from mjtestbed.icd import SCHEMA_VERSION, EntityKind, EntityState, ScenarioManifest, WorldBounds
 from mjtestbed.icd import fast as icd_fast
 from mjtestbed.kernel.backends import VehicleState
-from mjtestbed.kernel.convoy import FleetStates
+from mjtestbed.kernel.convoy import FleetStates, heading_deg
 from mjtestbed.logistics import LogisticsManager
 
 __all__ = [
@@ -53,15 +52,17 @@ entities (the checks cost about 0.1 ms whatever the count; decoding 100 entities
 1000 about ten times more)."""
 
 
-def heading_deg(yaw_rad: float) -> float:
-    """Compass heading of a yaw (0 = east, counter-clockwise), degrees clockwise from north."""
-    return float((90.0 - math.degrees(yaw_rad)) % 360.0) % 360.0
-
-
 @dataclass
 class EntityColumns:
     """The manifest's vehicle entities as columns, in manifest order: ids and statuses as
-    lists, the numbers as arrays (float64; ammo int64; vectors one row per entity)."""
+    lists, the numbers as arrays (float64; ammo int64; vectors one row per entity).
+
+    :func:`entity_columns` also keeps the quaternions and headings as the Python values they
+    came from (``quat_rows``, ``heading_rows``: a follower's are its trail segment's, one
+    tuple and one float per segment, not one per entity), which :meth:`rows` hands out instead
+    of converting those arrays again; they equal the arrays' rows. A copy made with
+    ``dataclasses.replace`` has none (its arrays may be new), so its rows come from its arrays.
+    """
 
     ids: list[str]
     position: np.ndarray
@@ -73,6 +74,8 @@ class EntityColumns:
     speed: np.ndarray
     slope: np.ndarray
     heading: np.ndarray
+    quat_rows: list[tuple[float, ...]] | None = field(default=None, init=False, repr=False)
+    heading_rows: list[float] | None = field(default=None, init=False, repr=False)
 
     def fields(self) -> dict[str, Any]:
         """The columns by ``EntityState`` field name (what ``icd_fast.items_valid`` checks)."""
@@ -93,18 +96,19 @@ class EntityColumns:
     def rows(self) -> Iterator[tuple[Any, ...]]:
         """Per entity, its Python values in ``EntityState`` field order: id, kind, position,
         quat, velocity (tuples), fuel, ammo, status, speed, slope, heading."""
+        quat, heading = self.quat_rows, self.heading_rows
         return zip(
             self.ids,
             repeat(EntityKind.TRACKED_VEHICLE, len(self.ids)),
             _tuples(self.position),
-            _tuples(self.quat),
+            _tuples(self.quat) if quat is None else quat,
             _tuples(self.velocity),
             self.fuel.tolist(),
             self.ammo.tolist(),
             self.status,
             self.speed.tolist(),
             self.slope.tolist(),
-            self.heading.tolist(),
+            self.heading.tolist() if heading is None else heading,
             strict=True,
         )
 
@@ -173,18 +177,19 @@ def entity_columns(
         position[i], quat[i], velocity[i], speed[i], slope[i], heading[i] = _one(
             physical[eid], bounds
         )
+    quat_rows = heading_rows = None
     if follow is not None and len(follow):
         trail = states.trail  # type: ignore[union-attr]
         b = bounds
         position[n_phys:, 0] = _clamp(follow.x, b.x_min_m, b.x_max_m)
         position[n_phys:, 1] = _clamp(follow.y, b.y_min_m, b.y_max_m)
         position[n_phys:, 2] = _clamp(follow.z, b.z_min_m, b.z_max_m)
-        # per trail segment once: the quaternion and the heading of its yaw
-        segments, at = np.unique(follow.seg, return_inverse=True)
-        quats, yaw = trail.segment_quat, trail.segment_quat_yaw
-        seg = segments.tolist()
-        quat[n_phys:] = np.array([quats[j] for j in seg], dtype=np.float64)[at]
-        heading[n_phys:] = np.array([heading_deg(yaw[j]) for j in seg], dtype=np.float64)[at]
+        # the quaternion and the heading of each follower's trail segment (made once per
+        # segment), as arrays and as the segment's own Python values
+        quat[n_phys:], heading[n_phys:] = trail.segment_arrays(follow.seg)
+        quats, headings = trail.segment_values(follow.seg)
+        quat_rows = [*_tuples(quat[:n_phys]), *quats]
+        heading_rows = [*heading[:n_phys].tolist(), *headings]
         velocity[n_phys:, 0] = follow.vx
         velocity[n_phys:, 1] = follow.vy
         velocity[n_phys:, 2] = 0.0
@@ -196,7 +201,7 @@ def entity_columns(
         at_id = {eid: i for i, eid in enumerate(cols.entity_ids)}
         order = [at_id[eid] for eid in ids]
         fuel, ammo, status = fuel[order], ammo[order], [status[i] for i in order]
-    return EntityColumns(
+    out = EntityColumns(
         ids=ids,
         position=position,
         quat=quat,
@@ -208,6 +213,8 @@ def entity_columns(
         slope=slope,
         heading=heading,
     )
+    out.quat_rows, out.heading_rows = quat_rows, heading_rows
+    return out
 
 
 def pydantic_manifest(
