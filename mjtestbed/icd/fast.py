@@ -424,7 +424,8 @@ def items_valid(owner: type[Message], field: str, columns: Mapping[str, Any]) ->
     checks, float_bounds = found
     if not checks:
         return False
-    # float64 columns of the same length: their bounds checked on one array (min, max)
+    # float64 columns of the same length: their bounds checked on one array (min, max), one
+    # row per item field (numpy reduces a contiguous row far faster than a column)
     arrays, ranges, shapes = [], [], set()
     for name, values in columns.items():
         check = checks.get(name)
@@ -434,7 +435,7 @@ def items_valid(owner: type[Message], field: str, columns: Mapping[str, Any]) ->
         if bounds is not None and type(values) is np.ndarray and values.dtype == np.float64:
             width, in_ranges = bounds
             if values.shape[1:] == width and values.size:
-                arrays.append(values.reshape(values.shape[0], -1))
+                arrays.append(values.reshape(values.shape[0], -1).T)
                 ranges += in_ranges
                 shapes.add(values.shape[0])
                 continue
@@ -443,8 +444,7 @@ def items_valid(owner: type[Message], field: str, columns: Mapping[str, Any]) ->
     if len(shapes) > 1:  # of other lengths: each on its own
         return all(_column_check_of(a, r) for a, r in _split(arrays, ranges))
     if arrays:
-        m = np.concatenate(arrays, axis=1)
-        lo, hi = m.min(axis=0).tolist(), m.max(axis=0).tolist()
+        lo, hi = _row_bounds(np.concatenate(arrays, axis=0))
         return all(map(_call, ranges, lo, hi))
     return True
 
@@ -462,13 +462,21 @@ def _call(in_range: Callable[[Any, Any], bool], lo: Any, hi: Any) -> bool:
 def _split(arrays: list[np.ndarray], ranges: list[Any]) -> Iterator[tuple[np.ndarray, list[Any]]]:
     at = 0
     for a in arrays:
-        yield a, ranges[at : at + a.shape[1]]
-        at += a.shape[1]
+        yield a, ranges[at : at + a.shape[0]]
+        at += a.shape[0]
 
 
 def _column_check_of(a: np.ndarray, ranges: list[Any]) -> bool:
-    lo, hi = a.min(axis=0).tolist(), a.max(axis=0).tolist()
+    lo, hi = _row_bounds(a)
     return all(map(_call, ranges, lo, hi))
+
+
+def _row_bounds(rows: np.ndarray) -> tuple[list[Any], list[Any]]:
+    """The smallest and largest value of each row of a 2-D array (as Python lists), reduced
+    over a contiguous copy: the same values as along the columns of its transpose, at a
+    fraction of the cost (a NaN in a row gives NaN, which fails every bound)."""
+    c = np.ascontiguousarray(rows)
+    return c.min(axis=1).tolist(), c.max(axis=1).tolist()
 
 
 def _float_bounds(tp: Any) -> tuple[tuple[int, ...], list[Any]] | None:
@@ -539,12 +547,12 @@ def _manifest_entities_hold(msg: Any, columns: Mapping[str, Any]) -> bool:
         return True
     if not icd._ids_hold(list(ids)):
         return False
-    w, x, y, z = quat.T
+    w, x, y, z = np.ascontiguousarray(quat.T)
     with np.errstate(over="ignore", invalid="ignore"):  # a huge component: inf, refused
         norm = np.sqrt(w * w + x * x + y * y + z * z)  # _unit_quat's operations, in its order
     if not (np.abs(norm - 1.0) <= icd.QUAT_NORM_TOLERANCE).all():
         return False
-    (x0, y0, z0), (x1, y1, z1) = pos.min(axis=0).tolist(), pos.max(axis=0).tolist()
+    (x0, y0, z0), (x1, y1, z1) = _row_bounds(pos.T)
     b = msg.world_bounds
     return (
         b.x_min_m <= x0
