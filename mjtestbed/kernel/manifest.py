@@ -46,10 +46,10 @@ __all__ = [
 ]
 
 
-COLUMN_CHECK_MIN_ENTITIES = 200
+COLUMN_CHECK_MIN_ENTITIES = 50
 """From this many entities on, :func:`fast_manifest` checks the columns instead of decoding the
-entities (the checks cost about 0.1 ms whatever the count; decoding 100 entities costs as much,
-1000 about ten times more)."""
+entities (on a 2-core VM the checks cost about 0.06 ms plus 0.1 µs an entity; decoding 50
+entities costs as much, 100 entities 0.1-0.15 ms, 1000 about 1 ms)."""
 
 
 @dataclass

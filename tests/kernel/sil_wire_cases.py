@@ -7,7 +7,7 @@ live session runs it (``stop_at_outcome=False``, kinematic physics). What is pin
 the SHA-256 of every tick's wire bytes in order (``kernel.manifest_bytes`` for ``fast``, the
 model's JSON for ``pydantic``) and the kernel's summary fields at the end.
 
-The cases cover what the SIL hot path does differently: 101 and 1001 entities (below and above
+The cases cover what the SIL hot path does differently: 13 to 1001 entities (on both sides of
 ``COLUMN_CHECK_MIN_ENTITIES``), followers running dry (their columns stopped where they were),
 denials, latency deliveries and status changes, physical followers next to kinematic ones, a
 fleet with trails and a rendezvous episode with depots.
