@@ -343,7 +343,7 @@ class FleetStates(Mapping[str, VehicleState]):
         trail: ConvoyTrail | None = None,
     ) -> None:
         self.physical = dict(physical)
-        self.follower_ids = list(follower_ids)
+        self.follower_ids = tuple(follower_ids)  # a tuple given is kept (the kernel's, every tick)
         self.columns = columns
         self.trail = trail
         self._pos: dict[str, int] | None = None  # follower id -> row, made when first needed

@@ -370,6 +370,7 @@ class EnvironmentLogicKernel:
             else:
                 self.logistics.add_entity(eid, fuel_pct=u.fuel_pct, profile=u.platform)
         self.physical_ids = self.entity_ids[: self.n_physical]
+        self._follower_ids = tuple(self.entity_ids[self.n_physical :])  # the convoy's, in order
         self.rendezvous = self._new_rendezvous()
         self._plans_logistics = self.rendezvous is not None and self.rendezvous.planner is None
         if self._plans_logistics:  # the SUT is the logistics planner too (protocol 2)
@@ -1162,7 +1163,7 @@ class EnvironmentLogicKernel:
         if trail is None:
             return FleetStates(phys)
         cols = trail.follower_columns()
-        ids = self.entity_ids[self.n_physical :]
+        ids = self._follower_ids
         if isinstance(before, FleetStates) and before.columns is not None:
             # The logistics registered every entity in this order (see __init__).
             stopped = self.logistics.disabled()[self.n_physical :]

@@ -136,7 +136,7 @@ def _tuples(rows: np.ndarray) -> Iterator[tuple[float, ...]]:
     return zip(*rows.T.tolist(), strict=True)  # one tuple of Python floats per row
 
 
-def _clamp(v: np.ndarray, lo: float, hi: float) -> np.ndarray:
+def _clamp(v: np.ndarray, lo: float | np.ndarray, hi: float | np.ndarray) -> np.ndarray:
     w = np.where(lo > v, lo, v)  # max(v, lo)
     return np.where(hi < w, hi, w)  # min(w, hi)
 
@@ -181,9 +181,13 @@ def entity_columns(
     if follow is not None and len(follow):
         trail = states.trail  # type: ignore[union-attr]
         b = bounds
-        position[n_phys:, 0] = _clamp(follow.x, b.x_min_m, b.x_max_m)
-        position[n_phys:, 1] = _clamp(follow.y, b.y_min_m, b.y_max_m)
-        position[n_phys:, 2] = _clamp(follow.z, b.z_min_m, b.z_max_m)
+        pos = position[n_phys:]
+        pos[:, 0], pos[:, 1], pos[:, 2] = follow.x, follow.y, follow.z
+        pos[:] = _clamp(
+            pos,
+            np.array((b.x_min_m, b.y_min_m, b.z_min_m)),
+            np.array((b.x_max_m, b.y_max_m, b.z_max_m)),
+        )
         # the quaternion and the heading of each follower's trail segment (made once per
         # segment), as arrays and as the segment's own Python values
         quat[n_phys:], heading[n_phys:] = trail.segment_arrays(follow.seg)
