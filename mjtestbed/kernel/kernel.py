@@ -387,6 +387,7 @@ class EnvironmentLogicKernel:
         self._trails = self._new_trails()
         self._led = {u.id: i in self._trails for i, u in enumerate(self.units)}  # others follow it
         self._spawn_manifest: ScenarioManifest | None = None
+        self._constraints_part: tuple[tuple[Any, ...], ActiveConstraints] | None = None
         x0, y0, x1, y1 = sc.heightmap.extent_m
         z0, z1 = sc.heightmap.valid_range_m
         self.bounds = WorldBounds(
@@ -1151,6 +1152,30 @@ class EnvironmentLogicKernel:
             **weather,
         )
 
+    def _active_constraints(self) -> ActiveConstraints:
+        """The manifest's constraints part; the same (frozen) instance while its values are
+        the same to the bit, so the fast manifest converts it once (``manifest._struct``)."""
+        snap = self.constraints.snapshot()
+        values = (
+            float(snap.interdiction_p),
+            int(snap.latency_ticks),
+            float(snap.fuel_leak_pct_per_tick),
+            float(snap.speed_limit_factor),
+        )
+        key = tuple(v.hex() if isinstance(v, float) else v for v in values)  # -0.0 is not 0.0
+        last = self._constraints_part
+        if last is None or last[0] != key:
+            last = self._constraints_part = (
+                key,
+                ActiveConstraints(
+                    interdiction_rate=values[0],
+                    latency_ticks=values[1],
+                    fuel_leak_pct_per_tick=values[2],
+                    speed_limit_factor=values[3],
+                ),
+            )
+        return last[1]
+
     def _fleet(
         self, physical: list[VehicleState], before: Mapping[str, VehicleState] | None = None
     ) -> FleetStates:
@@ -1193,19 +1218,13 @@ class EnvironmentLogicKernel:
         states = self.states if states is None else states
         tick = self.tick if tick is None else tick
         cols = entity_columns(states, self.logistics, self.bounds)
-        snap = self.constraints.snapshot()
         fields = {
             "scenario_id": self.config.scenario_id,
             "tick": tick,
             "sim_time_s": float(tick * self.dt_s),
             "world_bounds": self.bounds,
             "environment": self._environment(tick),
-            "constraints": ActiveConstraints(
-                interdiction_rate=float(snap.interdiction_p),
-                latency_ticks=int(snap.latency_ticks),
-                fuel_leak_pct_per_tick=float(snap.fuel_leak_pct_per_tick),
-                speed_limit_factor=float(snap.speed_limit_factor),
-            ),
+            "constraints": self._active_constraints(),
         }
         extra = (self._goal_entity,)
         if self.rendezvous is not None:  # the depots and threats
