@@ -144,6 +144,9 @@ class ConvoyTrail:
         k = np.arange(self.first_kinematic, self.n + 1, dtype=np.int64)
         self._col_index = k.astype(np.float64)
         self._col_back = self._col_index * self.spacing  # each follower's arc length behind
+        # The places of the last follower_columns and the trail's length then (a trail changes
+        # only by a point appended): read again while the trail has not grown.
+        self._col_placed: tuple[int, tuple[np.ndarray, ...]] | None = None
         self._col_last_s = np.array([self._last_s[int(i)] for i in k], dtype=np.float64)
 
     def _grow(self) -> None:
@@ -205,7 +208,9 @@ class ConvoyTrail:
 
         The same numbers as :meth:`followers` (each step is the same IEEE operation on each
         follower; the trigonometry is done once per trail segment with :mod:`math`). Use one of
-        the two per trail: each keeps its own record of where the followers were.
+        the two per trail: each keeps its own record of where the followers were. While the
+        trail has not grown (the lead has not moved 0.25 m) the places are the last call's: the
+        same arrays, with this call's speeds.
         """
         n = self._n_pts
         s_arr = self._as[:n]
@@ -214,6 +219,20 @@ class ConvoyTrail:
         moved = s - self._col_last_s
         speed = np.where(moved > 0.0, moved, 0.0) / self.dt_s
         self._col_last_s = s
+        if self._col_placed is not None and self._col_placed[0] == n:
+            # the trail has not grown since the last call: the same places (a stopped lead)
+            x, y, z, slope, j, cos, sin = self._col_placed[1]
+            return FollowerColumns(
+                first=self.first_kinematic,
+                x=x,
+                y=y,
+                z=z,
+                speed=speed,
+                vx=speed * cos,
+                vy=speed * sin,
+                slope=slope,
+                seg=j,
+            )
         # _at(s), vectorised: bisect_left, clamp, interpolate on the segment
         j = np.searchsorted(s_arr, s, side="left")
         np.maximum(j, 1, out=j)
@@ -258,6 +277,7 @@ class ConvoyTrail:
         cell = ri.astype(np.int64) * slopes.shape[1] + ci.astype(np.int64)
         slope = slopes.ravel()[cell].astype(np.float64)
         cos, sin = self._cos[j], self._sin[j]
+        self._col_placed = (n, (x, y, z, slope, j, cos, sin))
         return FollowerColumns(
             first=self.first_kinematic,
             x=x,
