@@ -147,6 +147,7 @@ class ConvoyTrail:
         # The places of the last follower_columns and the trail's length then (a trail changes
         # only by a point appended): read again while the trail has not grown.
         self._col_placed: tuple[int, tuple[np.ndarray, ...]] | None = None
+        self._seg_values: tuple[np.ndarray, tuple[list, list]] | None = None  # the last call's
         self._col_last_s = np.array([self._last_s[int(i)] for i in k], dtype=np.float64)
 
     def _grow(self) -> None:
@@ -298,12 +299,19 @@ class ConvoyTrail:
 
     def segment_values(self, seg: np.ndarray) -> tuple[list[tuple[float, ...]], list[float]]:
         """:meth:`segment_arrays` as the segments' own Python values (one quaternion tuple and
-        one heading float per segment, shared by every follower on it)."""
+        one heading float per segment, shared by every follower on it). For the very ``seg``
+        array of the last call (the followers' places did not change), the same lists: read
+        them, do not change them."""
+        last = self._seg_values
+        if last is not None and last[0] is seg:  # the same segments as the last call's
+            return last[1]
         at = seg.tolist()
-        return (
+        out = (
             list(map(self.segment_quat.__getitem__, at)),
             list(map(self.segment_heading.__getitem__, at)),
         )
+        self._seg_values = (seg, out)
+        return out
 
     def follower_state(self, cols: FollowerColumns, k: int) -> VehicleState:
         """The :class:`VehicleState` of the ``k``-th follower of ``cols``."""
