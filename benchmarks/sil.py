@@ -30,7 +30,9 @@ Five measurements, every process separate and on loopback:
   codec (building, encoding and validating the manifest's wire bytes, then fragmenting and
   sending them) as a share of the period, and the late ticks; beside it, as the reference, a
   loop that only sleeps until each deadline at the same rate (its CPU share and late ticks: what
-  pacing alone costs and misses on this machine now), and the load average before and after.
+  pacing alone costs and misses on this machine now), and the load average before and after
+  (and its range during the run, read every 10 s). ``--budget-duration 600 --entities 1000``
+  is the 10-minute late-tick measurement (20 minutes of wall time with its sleep loop).
 """
 
 from __future__ import annotations
@@ -259,6 +261,8 @@ def budget(n: int, rate: float, duration: float) -> dict[str, Any]:
     ticks = max(2, round(duration * rate))
     step_cpu, codec_cpu = [], []
     load_before = os.getloadavg()
+    load_during = [load_before[0]]
+    every = max(1, round(10.0 * rate))  # the 1-minute load average every 10 s of the run
     try:
         kernel.reset()
         publisher.send_bytes(kernel.manifest_bytes, kernel.manifest)
@@ -276,6 +280,8 @@ def budget(n: int, rate: float, duration: float) -> dict[str, Any]:
             c3 = time.thread_time()
             step_cpu.append(c1 - c0 - encode_cpu[0])
             codec_cpu.append(encode_cpu[0] + (c3 - c2))
+            if len(step_cpu) % every == 0:  # after the tick's CPU was read: not counted
+                load_during.append(os.getloadavg()[0])
         wall = time.monotonic() - t0
     finally:
         collector.stop()
@@ -302,6 +308,11 @@ def budget(n: int, rate: float, duration: float) -> dict[str, Any]:
         "sleep_loop": _sleep_loop(rate, ticks),
         "load_average_before": list(load_before),
         "load_average_after": list(os.getloadavg()),
+        "load_average_1min_during": {
+            "min": min(load_during),
+            "mean": float(np.mean(load_during)),
+            "max": max(load_during),
+        },
     }
 
 
@@ -576,11 +587,12 @@ def main() -> None:
             f"nobody {c['nobody']['mean_ms']:.3f} ms (p99 {c['nobody']['p99_ms']:.3f})"
         )
     for b in results.get("budget", []):
-        ref = b["sleep_loop"]
+        ref, load = b["sleep_loop"], b["load_average_1min_during"]
         print(
             f"budget, {b['entities']} entities at {b['rate_hz']:.0f} Hz for {b['wall_s']:.0f} s "
             f"(load average {b['load_average_before'][0]:.2f} before, "
-            f"{b['load_average_after'][0]:.2f} after): CPU per tick {100 * b['cpu_share']:.1f} % "
+            f"{b['load_average_after'][0]:.2f} after, {load['min']:.2f}-{load['max']:.2f} "
+            f"during): CPU per tick {100 * b['cpu_share']:.1f} % "
             f"of the period (kernel {100 * b['kernel_cpu_share']:.1f} %, codec "
             f"{100 * b['codec_cpu_share']:.1f} %; p99 {100 * b['cpu_share_p99']:.1f} %), late "
             f"ticks {b['late_ticks']} of {b['ticks']} ({100 * b['late_share']:.2f} %, max "
