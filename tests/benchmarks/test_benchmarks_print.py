@@ -43,7 +43,7 @@ def test_sil_benchmark_prints_the_cpu_budget_late_ticks_and_the_sleep_reference(
     )  # fmt: skip
     assert re.search(r"machine: \d+ CPUs, load average [\d.]+ before", out)
     line = next(x for x in out.splitlines() if x.startswith("budget, 21 entities at 60 Hz"))
-    assert re.search(r"load average [\d.]+ before, [\d.]+ after", line)
+    assert re.search(r"load average [\d.]+ before, [\d.]+ after, [\d.]+-[\d.]+ during\)", line)
     assert re.search(r"CPU per tick [\d.]+ % of the period \(kernel [\d.]+ %, codec [\d.]+ %", line)
     assert re.search(r"late ticks \d+ of 30 \([\d.]+ %", line)
     assert re.search(r"a sleep loop alone: CPU [\d.]+ %, late ticks \d+ of 30$", line)
