@@ -28,6 +28,7 @@ import types
 import typing
 from collections.abc import Callable, Iterator, Mapping
 from enum import Enum
+from operator import is_
 from typing import Annotated, Any, Literal, TypeVar, get_args, get_origin
 
 import annotated_types as at
@@ -423,7 +424,8 @@ def items_valid(owner: type[Message], field: str, columns: Mapping[str, Any]) ->
     checks, float_bounds = found
     if not checks:
         return False
-    # float64 columns of the same length: their bounds checked on one array (min, max)
+    # float64 columns of the same length: their bounds checked on one array (min, max), one
+    # row per item field (numpy reduces a contiguous row far faster than a column)
     arrays, ranges, shapes = [], [], set()
     for name, values in columns.items():
         check = checks.get(name)
@@ -433,7 +435,7 @@ def items_valid(owner: type[Message], field: str, columns: Mapping[str, Any]) ->
         if bounds is not None and type(values) is np.ndarray and values.dtype == np.float64:
             width, in_ranges = bounds
             if values.shape[1:] == width and values.size:
-                arrays.append(values.reshape(values.shape[0], -1))
+                arrays.append(values.reshape(values.shape[0], -1).T)
                 ranges += in_ranges
                 shapes.add(values.shape[0])
                 continue
@@ -442,8 +444,7 @@ def items_valid(owner: type[Message], field: str, columns: Mapping[str, Any]) ->
     if len(shapes) > 1:  # of other lengths: each on its own
         return all(_column_check_of(a, r) for a, r in _split(arrays, ranges))
     if arrays:
-        m = np.concatenate(arrays, axis=1)
-        lo, hi = m.min(axis=0).tolist(), m.max(axis=0).tolist()
+        lo, hi = _row_bounds(np.concatenate(arrays, axis=0))
         return all(map(_call, ranges, lo, hi))
     return True
 
@@ -461,13 +462,21 @@ def _call(in_range: Callable[[Any, Any], bool], lo: Any, hi: Any) -> bool:
 def _split(arrays: list[np.ndarray], ranges: list[Any]) -> Iterator[tuple[np.ndarray, list[Any]]]:
     at = 0
     for a in arrays:
-        yield a, ranges[at : at + a.shape[1]]
-        at += a.shape[1]
+        yield a, ranges[at : at + a.shape[0]]
+        at += a.shape[0]
 
 
 def _column_check_of(a: np.ndarray, ranges: list[Any]) -> bool:
-    lo, hi = a.min(axis=0).tolist(), a.max(axis=0).tolist()
+    lo, hi = _row_bounds(a)
     return all(map(_call, ranges, lo, hi))
+
+
+def _row_bounds(rows: np.ndarray) -> tuple[list[Any], list[Any]]:
+    """The smallest and largest value of each row of a 2-D array (as Python lists), reduced
+    over a contiguous copy: the same values as along the columns of its transpose, at a
+    fraction of the cost (a NaN in a row gives NaN, which fails every bound)."""
+    c = np.ascontiguousarray(rows)
+    return c.min(axis=1).tolist(), c.max(axis=1).tolist()
 
 
 def _float_bounds(tp: Any) -> tuple[tuple[int, ...], list[Any]] | None:
@@ -538,12 +547,12 @@ def _manifest_entities_hold(msg: Any, columns: Mapping[str, Any]) -> bool:
         return True
     if not icd._ids_hold(list(ids)):
         return False
-    w, x, y, z = quat.T
+    w, x, y, z = np.ascontiguousarray(quat.T)
     with np.errstate(over="ignore", invalid="ignore"):  # a huge component: inf, refused
         norm = np.sqrt(w * w + x * x + y * y + z * z)  # _unit_quat's operations, in its order
     if not (np.abs(norm - 1.0) <= icd.QUAT_NORM_TOLERANCE).all():
         return False
-    (x0, y0, z0), (x1, y1, z1) = pos.min(axis=0).tolist(), pos.max(axis=0).tolist()
+    (x0, y0, z0), (x1, y1, z1) = _row_bounds(pos.T)
     b = msg.world_bounds
     return (
         b.x_min_m <= x0
@@ -619,8 +628,25 @@ def _column_check(tp: Any) -> Callable[[Any], bool]:
         kinds = {tp.cls}
         return lambda values: _sequence(values, lambda v: set(map(type, v)) == kinds)
     if isinstance(tp, mi.StrType):
-        return lambda values: _sequence(values, lambda v: _strings_ok(tp, v))
+        return _string_check(tp)
     return lambda values: _sequence(values, _never)
+
+
+def _string_check(tp: Any) -> Callable[[Any], bool]:
+    """A column of strings; a list whose items are the very objects of the last list that
+    passed (a kernel's ids, the same every tick) passes without checking them again."""
+    held: list[tuple[str, ...]] = [()]
+
+    def check(values: Any) -> bool:
+        last = held[0]
+        if type(values) is list and len(values) == len(last) and all(map(is_, values, last)):
+            return True
+        ok = _sequence(values, lambda v: _strings_ok(tp, v))
+        if ok and type(values) is list:
+            held[0] = tuple(values)  # exact str objects (``_strings_ok`` checked the types)
+        return ok
+
+    return check
 
 
 def _sequence(values: Any, check: Callable[[list[Any]], bool]) -> bool:
