@@ -214,27 +214,33 @@ class ConvoyTrail:
         same arrays, with this call's speeds.
         """
         n = self._n_pts
-        s_arr = self._as[:n]
         s = self._s[-1] - self._col_back
         s = np.where(s > 0.0, s, 0.0)  # max(0.0, s)
         moved = s - self._col_last_s
         speed = np.where(moved > 0.0, moved, 0.0) / self.dt_s
         self._col_last_s = s
-        if self._col_placed is not None and self._col_placed[0] == n:
-            # the trail has not grown since the last call: the same places (a stopped lead)
-            x, y, z, slope, j, cos, sin = self._col_placed[1]
-            return FollowerColumns(
-                first=self.first_kinematic,
-                x=x,
-                y=y,
-                z=z,
-                speed=speed,
-                vx=speed * cos,
-                vy=speed * sin,
-                slope=slope,
-                seg=j,
-            )
-        # _at(s), vectorised: bisect_left, clamp, interpolate on the segment
+        if self._col_placed is None or self._col_placed[0] != n:
+            # the trail grew (or first call): place the followers again
+            self._col_placed = (n, self._place(n, s))
+        # else the same places as the last call (a stopped lead)
+        x, y, z, slope, j, cos, sin = self._col_placed[1]
+        return FollowerColumns(
+            first=self.first_kinematic,
+            x=x,
+            y=y,
+            z=z,
+            speed=speed,
+            vx=speed * cos,
+            vy=speed * sin,
+            slope=slope,
+            seg=j,
+        )
+
+    def _place(self, n: int, s: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The followers at trail distances ``s`` over the first ``n`` trail points: x, y, z,
+        slope, segment and the segment's cos and sin (``_at(s)`` and the grid's reads,
+        vectorised)."""
+        s_arr = self._as[:n]
         j = np.searchsorted(s_arr, s, side="left")
         np.maximum(j, 1, out=j)
         np.minimum(j, n - 1, out=j)
@@ -277,19 +283,7 @@ class ConvoyTrail:
         slopes = self.analysis.slope_deg
         cell = ri.astype(np.int64) * slopes.shape[1] + ci.astype(np.int64)
         slope = slopes.ravel()[cell].astype(np.float64)
-        cos, sin = self._cos[j], self._sin[j]
-        self._col_placed = (n, (x, y, z, slope, j, cos, sin))
-        return FollowerColumns(
-            first=self.first_kinematic,
-            x=x,
-            y=y,
-            z=z,
-            speed=speed,
-            vx=speed * cos,
-            vy=speed * sin,
-            slope=slope,
-            seg=j,
-        )
+        return x, y, z, slope, j, self._cos[j], self._sin[j]
 
     def segment_arrays(self, seg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The quaternion (``(n, 4)``) and the manifest's heading (``(n,)``, degrees) of each
