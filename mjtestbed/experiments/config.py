@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import tomllib
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import (
     BaseModel,
@@ -27,6 +27,20 @@ Physics = Literal["mujoco", "kinematic", "warp"]
 """The physics backend of supply-run episodes."""
 
 
+AoBbox = Annotated[
+    tuple[float, float, float, float] | None,
+    Field(description="AO (W, S, E, N) of file, in bbox_crs units (deg for lonlat)."),
+]
+AoBboxCrs = Annotated[
+    Literal["lonlat", "file"],
+    Field(description="CRS of bbox: WGS-84 lon/lat degrees, or the file's own CRS."),
+]
+AoResample = Annotated[
+    float | None, Field(gt=0, description="Resample the AO to this analysis cell size, m.")
+]
+"""The fields of an area of operations cut from a DEM (Experiment A's terrain and C's)."""
+
+
 class TerrainSpec(BaseModel):
     """The one synthetic map an experiment runs on (paper section 7: one heightmap for all)."""
 
@@ -43,15 +57,9 @@ class TerrainSpec(BaseModel):
     file: str | None = Field(
         None, description="An AO from a DEM instead of the preset (GeoTIFF, DTED, SRTM .hgt)."
     )
-    bbox: tuple[float, float, float, float] | None = Field(
-        None, description="AO (W, S, E, N) of file, in bbox_crs units (deg for lonlat)."
-    )
-    bbox_crs: Literal["lonlat", "file"] = Field(
-        "lonlat", description="CRS of bbox: WGS-84 lon/lat degrees, or the file's own CRS."
-    )
-    resample_m: float | None = Field(
-        None, gt=0, description="Resample the AO to this analysis cell size, m."
-    )
+    bbox: AoBbox = None
+    bbox_crs: AoBboxCrs = "lonlat"
+    resample_m: AoResample = None
 
 
 class PhysicsCheckConfig(BaseModel):
@@ -223,15 +231,9 @@ class CTerrain(BaseModel):
         description="A DEM (GeoTIFF, DTED, SRTM .hgt): a path, or the name of one shipped in "
         "terrain/; None: the episode's own map (the supply run's procedural hills).",
     )
-    bbox: tuple[float, float, float, float] | None = Field(
-        None, description="AO (W, S, E, N) of file, in bbox_crs units (deg for lonlat)."
-    )
-    bbox_crs: Literal["lonlat", "file"] = Field(
-        "lonlat", description="CRS of bbox: WGS-84 lon/lat degrees, or the file's own CRS."
-    )
-    resample_m: float | None = Field(
-        None, gt=0, description="Resample the AO to this analysis cell size, m."
-    )
+    bbox: AoBbox = None
+    bbox_crs: AoBboxCrs = "lonlat"
+    resample_m: AoResample = None
     runs: int | None = Field(
         None, ge=1, description="Episodes per condition on this ground (None: the experiment's)."
     )

@@ -433,6 +433,19 @@ def cached_table(path: str | Path | None = None) -> MobilityTable:
     return _CACHE[key]
 
 
+def interval(axis: list[float], x: float) -> tuple[int, int, float]:
+    """``(i, j, t)``: ``x`` lies between ``axis[i]`` and ``axis[j]`` at share ``t`` (clamped to
+    the axis' ends, where ``i == j`` and ``t == 0``): a linear interpolation's corners."""
+    if x <= axis[0] or len(axis) == 1:
+        return 0, 0, 0.0
+    if x >= axis[-1]:
+        n = len(axis) - 1
+        return n, n, 0.0
+    j = bisect.bisect_right(axis, x)
+    i = j - 1
+    return i, j, (x - axis[i]) / (axis[j] - axis[i])
+
+
 class MobilityLookup:
     """Fast scalar look-ups of a table: linear interpolation in grade, side slope and command.
 
@@ -465,8 +478,8 @@ class MobilityLookup:
     def yaw(self, speed_mps: float, yaw_command_rps: float) -> tuple[float, float]:
         """``(achieved yaw rate, rise time)`` for a commanded twist (bilinear, clamped; below
         the lowest yaw command the ratio of the lowest is used)."""
-        v0, v1, tv = self._w(self.tv, abs(speed_mps))
-        w0, w1, tw = self._w(self.tw, abs(yaw_command_rps))
+        v0, v1, tv = interval(self.tv, abs(speed_mps))
+        w0, w1, tw = interval(self.tw, abs(yaw_command_rps))
 
         def bil(a: np.ndarray) -> float:
             lo = float(a[v0, w0]) * (1.0 - tw) + float(a[v0, w1]) * tw
@@ -475,23 +488,12 @@ class MobilityLookup:
 
         return yaw_command_rps * bil(self._yaw), bil(self._yaw_rise)
 
-    @staticmethod
-    def _w(axis: list[float], x: float) -> tuple[int, int, float]:
-        if x <= axis[0] or len(axis) == 1:
-            return 0, 0, 0.0
-        if x >= axis[-1]:
-            n = len(axis) - 1
-            return n, n, 0.0
-        j = bisect.bisect_right(axis, x)
-        i = j - 1
-        return i, j, (x - axis[i]) / (axis[j] - axis[i])
-
     def weights(self, grade_deg: float, side_deg: float, command_mps: float) -> tuple:
         """Interpolation corners of a query (pass to :meth:`interp`)."""
         return (
-            self._w(self.g, grade_deg),
-            self._w(self.s, abs(side_deg)),
-            self._w(self.c, abs(command_mps)),
+            interval(self.g, grade_deg),
+            interval(self.s, abs(side_deg)),
+            interval(self.c, abs(command_mps)),
         )
 
     @staticmethod

@@ -31,7 +31,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from mjtestbed.errors import ConfigError, format_validation_error
 from mjtestbed.paths import data_dir
-from mjtestbed.physics.mobility import MobilityLookup
+from mjtestbed.physics.mobility import interval
 from mjtestbed.runtime.tomlio import toml_value
 
 FORMAT = "mjtestbed.soil_mobility"
@@ -126,8 +126,8 @@ class SoilMobility:
 
     def speed_factor(self, share: float, command_mps: float) -> float:
         """The target-speed factor at excess share ``share`` and command ``|command_mps|``."""
-        s0, s1, ts = MobilityLookup._w(self._s, share)
-        c0, c1, tc = MobilityLookup._w(self._c, abs(command_mps))
+        s0, s1, ts = interval(self._s, share)
+        c0, c1, tc = interval(self._c, abs(command_mps))
         f = self.table.speed_factor
         lo = f[s0][c0] * (1.0 - tc) + f[s0][c1] * tc
         hi = f[s1][c0] * (1.0 - tc) + f[s1][c1] * tc
@@ -135,9 +135,9 @@ class SoilMobility:
 
     def yaw_factor(self, share: float, speed_mps: float, yaw_command_rps: float) -> float:
         """The yaw-rate factor at ``share``, ``|speed_mps|`` and ``|yaw_command_rps|``."""
-        s0, s1, ts = MobilityLookup._w(self._s, share)
-        v0, v1, tv = MobilityLookup._w(self._v, abs(speed_mps))
-        w0, w1, tw = MobilityLookup._w(self._w, abs(yaw_command_rps))
+        s0, s1, ts = interval(self._s, share)
+        v0, v1, tv = interval(self._v, abs(speed_mps))
+        w0, w1, tw = interval(self._w, abs(yaw_command_rps))
         f = self.table.yaw_factor
 
         def at(si: int) -> float:

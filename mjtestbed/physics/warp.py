@@ -171,6 +171,8 @@ class WarpWorld:
             mjm.geom_priority[self._wheel_geoms] += 1
         self._firm_friction = np.array(mjm.geom_friction, np.float64)
         self._firm_forcerange = np.array(mjm.actuator_forcerange, np.float64)
+        firm = np.full(n, np.nan)
+        self._soil_tracks = (firm, firm)  # the force limits and frictions the model holds
         mjd = mujoco.MjData(mjm)
         mjd.qpos[:] = qpos0[0]
         mujoco.mj_forward(mjm, mjd)
@@ -315,36 +317,47 @@ class WarpWorld:
         """
         if not self.soil:
             raise PhysicsError("set_soil on a batch built without soil=True")
-        n = self.nworld
-        arrays = {"force_limit_n": force_limit_n, "resistance_n": resistance_n}
-        arrays["friction"] = friction
-        for name in list(arrays):
-            a = arrays[name] = np.asarray(arrays[name], np.float64)
-            if a.shape != (n,):
-                raise PhysicsError(f"set_soil: {name} must be a ({n},) array, got {a.shape}")
-            if (np.isinf(a) | (a < 0.0)).any():
-                raise PhysicsError(f"set_soil: {name} holds a value that is negative or infinite")
-        limit, resist, mu = arrays.values()
+        limit = self._per_world("force_limit_n", force_limit_n)
+        resist = self._per_world("resistance_n", resistance_n)
+        mu = self._per_world("friction", friction)
         if np.isnan(resist).any():
             raise PhysicsError("set_soil: resistance_n holds NaN")
-        soft = ~np.isnan(limit)
-        rng = np.repeat(self._firm_forcerange[None], n, axis=0)
-        for a in (self.act_left, self.act_right):
-            rng[soft, a, 0] = np.maximum(rng[soft, a, 0], -limit[soft])
-            rng[soft, a, 1] = np.minimum(rng[soft, a, 1], limit[soft])
-        fr = np.repeat(self._firm_friction[None], n, axis=0)
-        wet = ~np.isnan(mu)
-        fr[np.ix_(wet, self._wheel_geoms, [0])] = mu[wet, None, None]
-        vel = self._hull_velocity()
-        mass = self.vehicle_config.mass_kg
-        floor = np.maximum(RESISTANCE_SPEED_MPS, 2.0 * resist * hold_s / mass)
-        scale = resist / np.maximum(np.linalg.norm(vel, axis=1), floor)
-        xfrc = np.zeros((n, self.mjm.nbody, 6))
-        xfrc[:, self.hull_body, :3] = -scale[:, None] * vel
         with self._wp.ScopedDevice(self.device):
-            self.m.actuator_forcerange.assign(rng.astype(np.float32))
-            self.m.geom_friction.assign(fr.astype(np.float32))
+            last_limit, last_mu = self._soil_tracks
+            # the tracks' model fields change only when a world's cell changes its soil
+            if not np.array_equal(limit, last_limit, equal_nan=True):
+                rng = np.repeat(self._firm_forcerange[None], self.nworld, axis=0)
+                soft = ~np.isnan(limit)
+                for a in (self.act_left, self.act_right):
+                    rng[soft, a, 0] = np.maximum(rng[soft, a, 0], -limit[soft])
+                    rng[soft, a, 1] = np.minimum(rng[soft, a, 1], limit[soft])
+                self.m.actuator_forcerange.assign(rng.astype(np.float32))
+            if not np.array_equal(mu, last_mu, equal_nan=True):
+                fr = np.repeat(self._firm_friction[None], self.nworld, axis=0)
+                wet = ~np.isnan(mu)
+                fr[np.ix_(wet, self._wheel_geoms, [0])] = mu[wet, None, None]
+                self.m.geom_friction.assign(fr.astype(np.float32))
+            self._soil_tracks = (limit, mu)
+            vel = self._hull_velocity()
+            mass = self.vehicle_config.mass_kg
+            floor = np.maximum(RESISTANCE_SPEED_MPS, 2.0 * resist * hold_s / mass)
+            scale = resist / np.maximum(np.linalg.norm(vel, axis=1), floor)
+            xfrc = np.zeros((self.nworld, self.mjm.nbody, 6))
+            xfrc[:, self.hull_body, :3] = -scale[:, None] * vel
             self.d.xfrc_applied.assign(xfrc.astype(np.float32))
+
+    def _per_world(self, name: str, values: np.ndarray) -> np.ndarray:
+        """``values`` as a (W,) float64 array of :meth:`set_soil`'s argument ``name``.
+
+        Raises:
+            PhysicsError: another shape, or a value that is negative or infinite.
+        """
+        a = np.array(values, np.float64)
+        if a.shape != (self.nworld,):
+            raise PhysicsError(f"set_soil: {name} must be a ({self.nworld},) array, got {a.shape}")
+        if (np.isinf(a) | (a < 0.0)).any():
+            raise PhysicsError(f"set_soil: {name} holds a value that is negative or infinite")
+        return a
 
     @property
     def positions_m(self) -> np.ndarray:

@@ -110,6 +110,12 @@ def _disk(radius_m: float, dx: float, dy: float) -> np.ndarray:
     return k
 
 
+def footprint_disk(hm: Heightmap, radius_m: float) -> np.ndarray:
+    """The boolean disk of the posts within ``radius_m`` on ``hm``'s grid (its mean column
+    spacing and its row spacing): the structure a footprint margin is dilated with."""
+    return _disk(radius_m, float(np.mean(hm.dx_m)), float(hm.dy_m))
+
+
 def footprint_slope_deg(
     hm: Heightmap,
     radius_m: float = FOOTPRINT_RADIUS_M,
@@ -249,7 +255,7 @@ def mobility_analysis(
     no_go = fp > np.float32(slope_max_deg)
     if mobility.max_relief_m is not None:
         no_go |= footprint_relief_m(hm, mobility.footprint_radius_m) > mobility.max_relief_m
-    disk = _disk(mobility.footprint_radius_m, float(np.mean(hm.dx_m)), float(hm.dy_m))
+    disk = footprint_disk(hm, mobility.footprint_radius_m)
     if hm.nodata.any():
         no_go |= ndimage.binary_dilation(hm.nodata, structure=disk)
     # A footprint that leaves the map stands on unknown ground, and the physics rings the map

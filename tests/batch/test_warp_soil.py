@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from mjtestbed.errors import ConfigError
+from mjtestbed.errors import ConfigError, PhysicsError
 from mjtestbed.experiments.soil_gradeability import START, soil_ramp
 from mjtestbed.kernel.mujoco_backend import MujocoBackend
 from mjtestbed.kernel.warp_backend import WarpWorlds
@@ -80,7 +80,13 @@ def test_a_slots_new_soil_reaches_its_warp_worlds(ramps):
     assert _moved(state) > 2.0
     with pytest.raises(ConfigError, match=r"update_soil: analysis\.shape"):
         backend.update_world_soil(0, analyze(generate_preset("rolling", seed=3, size=32)))
+    with pytest.raises(PhysicsError, match=r"friction must be a \(1,\) array"):
+        backend.world.set_soil([0.0], [0.0], 0.1, [0.5, 0.5])
+    with pytest.raises(PhysicsError, match="resistance_n holds a value that is negative"):
+        backend.world.set_soil([0.0], [-1.0], 0.1, [np.nan])
     bare = WarpWorlds([MujocoBackend(bog.heightmap, 0.1)], device="cpu")
     bare.reset([START])
     with pytest.raises(ConfigError, match="built without soil"):
         bare.update_world_soil(0, bog)
+    with pytest.raises(PhysicsError, match="built without soil=True"):
+        bare.world.set_soil([np.nan], [0.0], 0.1, [np.nan])

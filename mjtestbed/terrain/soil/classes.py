@@ -153,7 +153,7 @@ def _soil_margin(
     (cause ``soil_margin``), as :func:`~mjtestbed.terrain.mobility.mobility_analysis` keeps the
     footprint clear of slope NO_GO. Only the bounding box of the soil NO_GO cells (plus the
     disk) is dilated."""
-    from mjtestbed.terrain.mobility import _disk
+    from mjtestbed.terrain.mobility import footprint_disk
 
     soil_no_go = (cause == _STRENGTH) | (cause == _SOIL_SLOPE)
     rows, cols = (
@@ -162,8 +162,7 @@ def _soil_margin(
     )
     if rows.size == 0:
         return
-    hm = analysis.heightmap
-    disk = _disk(analysis.footprint_radius_m, float(np.mean(hm.dx_m)), float(hm.dy_m))
+    disk = footprint_disk(analysis.heightmap, analysis.footprint_radius_m)
     hr, hc = disk.shape[0] // 2, disk.shape[1] // 2
     box = (
         slice(max(rows[0] - hr, 0), rows[-1] + hr + 1),
