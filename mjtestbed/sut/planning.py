@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 from skimage.graph import MCP_Geometric
 
@@ -180,14 +181,9 @@ class PurePursuit:
     def command(self, x: float, y: float, yaw: float) -> tuple[float, float]:
         """``(forward_mps, yaw_rate_rps)`` toward the route from pose (x, y, yaw)."""
         pts = self.route
-        # Progress is monotone: search a window ahead of the last closest point.
-        hi = min(len(pts), self._idx + 60)
-        d2 = (pts[self._idx : hi, 0] - x) ** 2 + (pts[self._idx : hi, 1] - y) ** 2
-        self._idx += int(np.argmin(d2))
-        s_target = self._s[self._idx] + self.lookahead
-        j = int(np.searchsorted(self._s, s_target))
-        tx, ty = pts[min(j, len(pts) - 1)]
-        gx, gy = pts[-1]
+        self._idx, j = _progress(pts, self._s, self._idx, float(x), float(y), self.lookahead)
+        tx, ty = float(pts[j, 0]), float(pts[j, 1])
+        gx, gy = float(pts[-1, 0]), float(pts[-1, 1])
         err = _wrap(math.atan2(ty - y, tx - x) - yaw)
         yaw_rate = max(-self.max_yaw, min(self.max_yaw, self.yaw_gain * err))
         # sqrt of the sum of squares, not hypot: IEEE-exact in every language, so an external
@@ -198,6 +194,41 @@ class PurePursuit:
             speed = 0.0  # turn on the spot rather than drive wide
         speed = min(speed, self.max_speed * max(0.25, dist_goal / (3.0 * self.goal_radius)))
         return speed, yaw_rate
+
+
+PROGRESS_WINDOW = 60
+"""Waypoints ahead of the last closest one that :class:`PurePursuit` searches each command."""
+
+
+@njit(cache=True)
+def _progress(pts, s, idx, x, y, lookahead):  # pragma: no cover - compiled
+    """``(closest, target)`` route indices: the closest waypoint to (x, y) in the window of
+    ``PROGRESS_WINDOW`` waypoints from ``idx`` (progress is monotone; the first of equals), and
+    the first waypoint at least ``lookahead`` metres of route beyond it (the last one when the
+    route ends sooner)."""
+    n = pts.shape[0]
+    hi = min(n, idx + PROGRESS_WINDOW)
+    best, arg = np.inf, 0
+    for i in range(idx, hi):
+        dx, dy = pts[i, 0] - x, pts[i, 1] - y
+        d2 = dx * dx + dy * dy
+        if d2 != d2:  # NaN: np.argmin's answer, the first NaN
+            arg = i - idx
+            break
+        if d2 < best or i == idx:
+            best, arg = d2, i - idx
+    idx += arg
+    target = s[idx] + lookahead
+    lo, up = 0, s.shape[0]
+    if target != target:
+        lo = up  # np.searchsorted puts NaN after every number
+    while lo < up:  # np.searchsorted(s, target), side "left"
+        mid = (lo + up) // 2
+        if s[mid] < target:
+            lo = mid + 1
+        else:
+            up = mid
+    return idx, min(lo, n - 1)
 
 
 def _wrap(a: float) -> float:

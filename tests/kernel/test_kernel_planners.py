@@ -98,3 +98,35 @@ def test_resupply_policies():
     halted = r.observe(_Manifest(10.0, "RESUPPLYING"), _Tel())
     assert halted.forward_mps == 0.0  # station-keeps while waiting on a delivery
     assert g.observe(_Manifest(10.0, "RESUPPLYING"), _Tel()).forward_mps >= 0.0
+
+
+def _numpy_progress(pts, s, idx, x, y, lookahead):
+    """The follower's window search as it was written in numpy (the oracle)."""
+    hi = min(len(pts), idx + 60)
+    d2 = (pts[idx:hi, 0] - x) ** 2 + (pts[idx:hi, 1] - y) ** 2
+    idx += int(np.argmin(d2))
+    j = int(np.searchsorted(s, s[idx] + lookahead))
+    return idx, min(j, len(pts) - 1)
+
+
+def test_pure_pursuit_progress_matches_numpy_argmin_and_searchsorted():
+    from mjtestbed.sut.planning import PurePursuit, _progress
+
+    rng = np.random.default_rng(5)
+    checked = 0
+    for n in (2, 3, 59, 60, 61, 400):
+        route = np.cumsum(rng.normal(0.0, 2.0, (n, 2)), axis=0)
+        route[n // 2] = route[n // 2 - 1]  # a repeated waypoint: equal distances, first wins
+        s = PurePursuit(route, 5.0, 0.8)._s
+        for _ in range(300):
+            idx = int(rng.integers(0, n))
+            x, y = route[rng.integers(0, n)] + rng.normal(0.0, 3.0, 2)
+            if rng.random() < 0.1:
+                x, y = route[idx]  # on a waypoint exactly
+            for ahead in (0.0, 4.0, 1e9):
+                got = _progress(route, s, idx, float(x), float(y), ahead)
+                assert got == _numpy_progress(route, s, idx, float(x), float(y), ahead)
+                checked += 1
+        nan = _progress(route, s, 0, float("nan"), 0.0, 4.0)
+        assert nan == _numpy_progress(route, s, 0, float("nan"), 0.0, 4.0)
+    assert checked == 6 * 300 * 3
