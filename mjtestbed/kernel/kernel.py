@@ -65,7 +65,7 @@ from mjtestbed.kernel.weather import SoilWeather
 
 if TYPE_CHECKING:
     from mjtestbed.fleet.rendezvous import Rendezvous
-from mjtestbed.logistics import ConstraintManager, LogisticsManager, consumption
+from mjtestbed.logistics import ConstraintManager, LogisticsManager
 from mjtestbed.logistics.constraints import ConstraintConfig
 from mjtestbed.logistics.triggers import EnvironmentConditions, TriggerManager
 from mjtestbed.sensing import SensorParams, observed_manifest
@@ -865,30 +865,14 @@ class EnvironmentLogicKernel:
             trail.update((physical[i].position_m[0], physical[i].position_m[1]))
         states = self._fleet(physical, self.states)
         self.states = states
-        # 5. fuel
-        lc = self.config.logistics
-        leak = self.constraints.table.fuel_leak_pct_per_tick
-        fuel_before, expected = [], []
+        # 5. fuel: each unit is charged its burn at the fuel it had (the manager's record)
         lm = self.logistics
+        n = len(units)
+        fuel_before = lm.fuel_column()[:n].tolist()
         soil = self._soil_terms(states)
-        for i, (u, st) in enumerate(zip(units, physical, strict=False)):
-            fuel = lm.fuel_pct(u.id)
-            fuel_before.append(fuel)
-            burn = 0.0
-            if lm.status(u.id) is not OperationalStatus.DISABLED:
-                burn = consumption(
-                    lc.r_base,
-                    st.speed_mps,
-                    st.slope_deg,
-                    u.platform or lc.profile,
-                    soc_pct=fuel,
-                    idle_burn=lc.idle_burn_pct_per_tick,
-                    soil_term=0.0 if soil is None else float(soil[i]),
-                )
-                burn += leak
-            expected.append(burn)
         motion = self._motion(states)
-        svc = [*self._planned, *self.logistics.tick_arrays(k, *motion, soil_term=soil)]
+        svc = [*self._planned, *lm.tick_arrays(k, *motion, soil_term=soil)]
+        expected = lm.tick_burns()[:n].tolist()
         # 6. services
         for u, cmd in zip(units, cmds, strict=True):
             if cmd.request_resupply:
@@ -902,22 +886,25 @@ class EnvironmentLogicKernel:
         by_entity: dict[str, list] = {}
         for e in svc:
             by_entity.setdefault(e.entity_id, []).append(e)
-        for u, st, st0, f0, exp in zip(
-            units, physical, before, fuel_before, expected, strict=False
+        fuel_after_all = lm.fuel_column()[:n].tolist()
+        for u, st, st0, f0, exp, fuel_after in zip(
+            units, physical, before, fuel_before, expected, fuel_after_all, strict=False
         ):
-            fuel_after = lm.fuel_pct(u.id)
-            mine = by_entity.get(u.id, [])
-            refill = sum(1 for e in mine if e.kind in ("DELIVERY", "SERVICE", "TRANSFER"))
-            delivered = any(e.kind == "DELIVERY" for e in mine)
-            # The manager never burns below 0: clip, unless a delivery refilled the tank first.
-            burn = exp if delivered else min(exp, f0)
-            refill_pct = max(0.0, fuel_after - (f0 - burn)) if refill else 0.0
+            mine = by_entity.get(u.id)
+            if mine is None:  # the common case: no service entry, the manager burnt exp
+                burn, refill_pct = min(exp, f0), 0.0
+            else:
+                refill = any(e.kind in ("DELIVERY", "SERVICE", "TRANSFER") for e in mine)
+                delivered = any(e.kind == "DELIVERY" for e in mine)
+                # The manager never burns below 0: clip, unless a delivery refilled the tank.
+                burn = exp if delivered else min(exp, f0)
+                refill_pct = max(0.0, fuel_after - (f0 - burn)) if refill else 0.0
+                for e in mine:
+                    if e.kind == "SERVICE" and e.outcome is not None:
+                        u.services[ServiceOutcome(e.outcome).value.lower()] += 1
             burns.append((burn, refill_pct))
             u.burn_total_pct += burn
             u.refill_total_pct += refill_pct
-            for e in mine:
-                if e.kind == "SERVICE" and e.outcome is not None:
-                    u.services[ServiceOutcome(e.outcome).value.lower()] += 1
             # bookkeeping for the summary (a fleet's unit stops counting at its outcome)
             if u.outcome is None or not self.config.fleet.active:
                 u.distance_m += math.dist(st0.position_m[:2], st.position_m[:2])

@@ -237,6 +237,7 @@ class LogisticsManager:
         self._ammo = np.zeros(0, dtype=np.int64)
         self._immob = np.zeros(0, dtype=bool)
         self._log: list[LogisticsEvent] = []
+        self._tick_burn = np.zeros(0)  # what the last tick charged each entity (see tick_burns)
 
     # -- entities -------------------------------------------------------------------------
 
@@ -337,6 +338,16 @@ class LogisticsManager:
             for e in map(ents.__getitem__, np.flatnonzero(low).tolist())
             if e.cooldown_until is None or tick >= e.cooldown_until
         ]
+
+    def fuel_column(self) -> np.ndarray:
+        """Every entity's fuel, %, in registration order (a new array)."""
+        return self._fuel.copy()
+
+    def tick_burns(self) -> np.ndarray:
+        """What the last :meth:`tick_arrays` charged each entity, % (a new array in registration
+        order): the burn of eq. 5 at the fuel it had before the tick, plus the leak; 0 for an
+        entity that was DISABLED. A delivery that tick neither changes it nor is netted in."""
+        return self._tick_burn.copy()
 
     def columns(self) -> LogisticsColumns:
         """Every entity's fuel, ammo and status as columns in registration order (new arrays
@@ -458,6 +469,20 @@ class LogisticsManager:
             0,
             np.where(pending, 1, np.where((new_fuel < cfg.critical_fuel_pct) | immob, 2, 3)),
         )
+        # What each entity is charged at its fuel before the tick (the kernel's burn record).
+        charged = burn.copy()
+        for i in np.flatnonzero(active & self._curve).tolist():
+            e = ents[i]
+            charged[i] = burn_unchecked(
+                cfg.r_base,
+                float(speed[i]),
+                float(slope[i]),
+                e.profile,
+                e.fuel_pct,
+                idle,
+                0.0 if soil_list is None else soil_list[i],
+            )
+        self._tick_burn = np.where(active, charged + leak, 0.0)
         changed = fast & (code != old_code)
         unchanged = fast & ~changed
         np.copyto(self._fuel, new_fuel, where=unchanged)

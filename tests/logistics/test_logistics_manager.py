@@ -263,3 +263,36 @@ def test_may_request_lists_exactly_who_the_rule_lets_ask():
             asked.add(lm.request_service(eid, t).outcome)
         lm.tick(t, {e: (1.0, 5.0) for e in lm.entity_ids})
     assert {ServiceOutcome.SUCCESS, ServiceOutcome.DENIAL} <= asked  # cooldowns were exercised
+
+
+def test_tick_burns_are_eq5_at_the_fuel_before_the_tick_plus_the_leak():
+    from mjtestbed.logistics import consumption
+
+    cfg = LogisticsConfig(r_base=0.5, idle_burn_pct_per_tick=0.01)
+    lm = LogisticsManager(cfg, _constraints(p=1.0, latency=1, leak=0.02), rng=11)
+    profiles = {"diesel": "tracked_diesel", "hybrid": "hybrid_electric", "dry": "tracked_diesel"}
+    profiles |= {f"due{i}": "hybrid_electric" for i in range(6)}  # a SoC curve, a delivery due
+    fuel = {"diesel": 50.0, "hybrid": 12.0, "dry": 0.0} | {f"due{i}": 8.0 for i in range(6)}
+    for eid, prof in profiles.items():
+        lm.add_entity(eid, fuel_pct=fuel[eid], profile=prof)
+    lm.tick(0, {})
+    assert lm.state("dry").status is OperationalStatus.DISABLED
+    outcomes = [lm.request_service(f"due{i}", 0).outcome for i in range(6)]
+    assert ServiceOutcome.LATENCY in outcomes  # due at tick 1
+    before = lm.fuel_column()
+    motion = {eid: (1.0 + 0.5 * i, 4.0 * i) for i, eid in enumerate(profiles)}
+    lm.tick(1, motion)
+    burns = lm.tick_burns().tolist()
+    assert lm.entity_ids == list(profiles)
+    for i, eid in enumerate(profiles):
+        if eid == "dry":
+            assert burns[i] == 0.0
+            continue
+        v, slope = motion[eid]
+        want = consumption(0.5, v, slope, profiles[eid], soc_pct=float(before[i]), idle_burn=0.01)
+        assert burns[i] == want + 0.02, eid  # bit for bit: the kernel's burn record reads it
+    late = 3 + outcomes.index(ServiceOutcome.LATENCY)  # delivered this tick, then burnt
+    assert lm.state(lm.entity_ids[late]).fuel_pct > 90.0
+    v, slope = motion[lm.entity_ids[late]]
+    at_full = consumption(0.5, v, slope, "hybrid_electric", soc_pct=100.0, idle_burn=0.01)
+    assert burns[late] > at_full + 0.02  # charged at the low fuel it had (the curve's 1.25x)
