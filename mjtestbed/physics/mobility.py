@@ -30,7 +30,6 @@ a :class:`~mjtestbed.errors.ConfigError` naming the field.
 
 from __future__ import annotations
 
-import bisect
 import itertools
 import math
 import tomllib
@@ -39,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numba import njit
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from mjtestbed.errors import ConfigError
@@ -433,24 +433,114 @@ def cached_table(path: str | Path | None = None) -> MobilityTable:
     return _CACHE[key]
 
 
-def interval(axis: list[float], x: float) -> tuple[int, int, float]:
+@njit(cache=True)
+def interval(axis: np.ndarray, x: float) -> tuple[int, int, float]:
     """``(i, j, t)``: ``x`` lies between ``axis[i]`` and ``axis[j]`` at share ``t`` (clamped to
-    the axis' ends, where ``i == j`` and ``t == 0``): a linear interpolation's corners."""
-    if x <= axis[0] or len(axis) == 1:
+    the axis' ends, where ``i == j`` and ``t == 0``): a linear interpolation's corners.
+
+    Compiled (numba, no fast-math), so the kinematic backend's kernel and the Python look-ups
+    share it; ``axis`` is a strictly increasing ``(n,)`` float64 array.
+
+    Raises:
+        ValueError: ``x`` is NaN.
+    """
+    n = len(axis)
+    if x <= axis[0] or n == 1:
         return 0, 0, 0.0
-    if x >= axis[-1]:
-        n = len(axis) - 1
-        return n, n, 0.0
-    j = bisect.bisect_right(axis, x)
-    i = j - 1
-    return i, j, (x - axis[i]) / (axis[j] - axis[i])
+    if x >= axis[n - 1]:
+        return n - 1, n - 1, 0.0
+    if x != x:
+        raise ValueError("interval: x is NaN")
+    lo, hi = 0, n  # bisect.bisect_right: the first index whose value is above x
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if x < axis[mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    i = lo - 1
+    return i, lo, (x - axis[i]) / (axis[lo] - axis[i])
+
+
+@njit(cache=True)
+def bilinear(a: np.ndarray, i0: int, i1: int, ti: float, j0: int, j1: int, tj: float) -> float:
+    """Linear interpolation of the ``(n, m)`` array ``a`` between rows ``i0``, ``i1`` at share
+    ``ti`` and columns ``j0``, ``j1`` at ``tj`` (the columns first)."""
+    lo = a[i0, j0] * (1.0 - tj) + a[i0, j1] * tj
+    hi = a[i1, j0] * (1.0 - tj) + a[i1, j1] * tj
+    return lo * (1.0 - ti) + hi * ti
+
+
+@njit(cache=True)
+def trilinear(
+    a: np.ndarray,
+    i0: int,
+    i1: int,
+    ti: float,
+    j0: int,
+    j1: int,
+    tj: float,
+    k0: int,
+    k1: int,
+    tk: float,
+) -> float:
+    """Linear interpolation of the ``(n, m, p)`` array ``a`` at the corners of its three axes
+    (the last axis first, then the middle one, then the first)."""
+    lo = bilinear(a[i0], j0, j1, tj, k0, k1, tk)
+    hi = bilinear(a[i1], j0, j1, tj, k0, k1, tk)
+    return lo * (1.0 - ti) + hi * ti
+
+
+@njit(cache=True)
+def turn_rate(
+    speeds: np.ndarray,
+    commands: np.ndarray,
+    ratio: np.ndarray,
+    rise: np.ndarray,
+    speed_mps: float,
+    yaw_command_rps: float,
+) -> tuple[float, float]:
+    """``(achieved yaw rate, rise time)`` of a commanded twist on the turning table (axes
+    ``speeds``, ``commands``; fields ``ratio``, ``rise``): :meth:`MobilityLookup.yaw`."""
+    v0, v1, tv = interval(speeds, abs(speed_mps))
+    w0, w1, tw = interval(commands, abs(yaw_command_rps))
+    return (
+        yaw_command_rps * bilinear(ratio, v0, v1, tv, w0, w1, tw),
+        bilinear(rise, v0, v1, tv, w0, w1, tw),
+    )
+
+
+@njit(cache=True)
+def corners(
+    grades: np.ndarray,
+    sides: np.ndarray,
+    commands: np.ndarray,
+    grade_deg: float,
+    side_deg: float,
+    command_mps: float,
+) -> tuple:
+    """Interpolation corners of a query on the axes of a table: :meth:`MobilityLookup.weights`."""
+    return (
+        interval(grades, grade_deg),
+        interval(sides, abs(side_deg)),
+        interval(commands, abs(command_mps)),
+    )
+
+
+@njit(cache=True)
+def at_corners(a: np.ndarray, w: tuple) -> float:
+    """Trilinear interpolation of ``a`` at the corners ``w`` of :func:`corners`."""
+    (g0, g1, tg), (s0, s1, ts), (c0, c1, tc) = w
+    return trilinear(a, g0, g1, tg, s0, s1, ts, c0, c1, tc)
 
 
 class MobilityLookup:
     """Fast scalar look-ups of a table: linear interpolation in grade, side slope and command.
 
     Values outside an axis are clamped to its ends (the grade axis reaches past the
-    gradeability, so a steeper grade reads the stalled row).
+    gradeability, so a steeper grade reads the stalled row). The arithmetic is the compiled
+    :func:`interval`, :func:`turn_rate`, :func:`corners` and :func:`at_corners`, the ones the
+    kinematic backend's kernel reads the table with.
 
     Args:
         table: the mobility table.
@@ -458,9 +548,9 @@ class MobilityLookup:
 
     def __init__(self, table: MobilityTable) -> None:
         self.table = table
-        self.g = list(table.grade_deg)
-        self.s = list(table.side_slope_deg)
-        self.c = list(table.command_mps)
+        self.g = np.asarray(table.grade_deg, np.float64)
+        self.s = np.asarray(table.side_slope_deg, np.float64)
+        self.c = np.asarray(table.command_mps, np.float64)
         stopped = table.array("stopped").astype(bool)
         # The measured ratio already is the stall: it creeps near the gradeability and turns
         # negative (slides back) above it; a side-slope "stop" (drift off the line) still moves.
@@ -470,44 +560,24 @@ class MobilityLookup:
         self._rise = table.array("rise_time_s")
         self._slip = table.array("slip")
         self._stopped = stopped.astype(np.float64)
-        self.tv = list(table.turn_speed_mps)
-        self.tw = list(table.yaw_command_rps)
+        self.tv = np.asarray(table.turn_speed_mps, np.float64)
+        self.tw = np.asarray(table.yaw_command_rps, np.float64)
         self._yaw = np.asarray(table.yaw_rate_ratio, dtype=np.float64)
         self._yaw_rise = np.asarray(table.yaw_rise_time_s, dtype=np.float64)
 
     def yaw(self, speed_mps: float, yaw_command_rps: float) -> tuple[float, float]:
         """``(achieved yaw rate, rise time)`` for a commanded twist (bilinear, clamped; below
         the lowest yaw command the ratio of the lowest is used)."""
-        v0, v1, tv = interval(self.tv, abs(speed_mps))
-        w0, w1, tw = interval(self.tw, abs(yaw_command_rps))
-
-        def bil(a: np.ndarray) -> float:
-            lo = float(a[v0, w0]) * (1.0 - tw) + float(a[v0, w1]) * tw
-            hi = float(a[v1, w0]) * (1.0 - tw) + float(a[v1, w1]) * tw
-            return lo * (1.0 - tv) + hi * tv
-
-        return yaw_command_rps * bil(self._yaw), bil(self._yaw_rise)
+        return turn_rate(self.tv, self.tw, self._yaw, self._yaw_rise, speed_mps, yaw_command_rps)
 
     def weights(self, grade_deg: float, side_deg: float, command_mps: float) -> tuple:
         """Interpolation corners of a query (pass to :meth:`interp`)."""
-        return (
-            interval(self.g, grade_deg),
-            interval(self.s, abs(side_deg)),
-            interval(self.c, abs(command_mps)),
-        )
+        return corners(self.g, self.s, self.c, grade_deg, side_deg, command_mps)
 
     @staticmethod
     def interp(a: np.ndarray, w: tuple) -> float:
         """Trilinear interpolation of ``a`` at the corners ``w`` of :meth:`weights`."""
-        (g0, g1, tg), (s0, s1, ts), (c0, c1, tc) = w
-
-        def cmd(gi: int, si: int) -> float:
-            return float(a[gi, si, c0]) * (1.0 - tc) + float(a[gi, si, c1]) * tc
-
-        def side(gi: int) -> float:
-            return cmd(gi, s0) * (1.0 - ts) + cmd(gi, s1) * ts
-
-        return side(g0) * (1.0 - tg) + side(g1) * tg
+        return at_corners(a, w)
 
     def query(self, grade_deg: float, side_deg: float, command_mps: float) -> dict[str, float]:
         """All look-ups at one point: ``speed_ratio``, ``drift_mps``, ``speed_reading_ratio``,

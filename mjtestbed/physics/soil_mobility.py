@@ -27,11 +27,13 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+from numba import njit
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from mjtestbed.errors import ConfigError, format_validation_error
 from mjtestbed.paths import data_dir
-from mjtestbed.physics.mobility import interval
+from mjtestbed.physics.mobility import bilinear, interval, trilinear
 from mjtestbed.runtime.tomlio import toml_value
 
 FORMAT = "mjtestbed.soil_mobility"
@@ -114,38 +116,67 @@ def load_soil_mobility(path: str | Path | None = None) -> SoilMobilityTable:
         raise ConfigError(f"soil mobility table {path}: {format_validation_error(exc)}") from None
 
 
+@njit(cache=True)
+def speed_factor_at(
+    shares: np.ndarray, commands: np.ndarray, factor: np.ndarray, share: float, command_mps: float
+) -> float:
+    """The target-speed factor of ``factor[share][command]`` (axes ``shares``, ``commands``)
+    at ``share`` and ``|command_mps|``: :meth:`SoilMobility.speed_factor`."""
+    s0, s1, ts = interval(shares, share)
+    c0, c1, tc = interval(commands, abs(command_mps))
+    return bilinear(factor, s0, s1, ts, c0, c1, tc)
+
+
+@njit(cache=True)
+def yaw_factor_at(
+    shares: np.ndarray,
+    speeds: np.ndarray,
+    commands: np.ndarray,
+    factor: np.ndarray,
+    share: float,
+    speed_mps: float,
+    yaw_command_rps: float,
+) -> float:
+    """The yaw-rate factor of ``factor[share][turn_speed][yaw_command]`` at ``share``,
+    ``|speed_mps|`` and ``|yaw_command_rps|``: :meth:`SoilMobility.yaw_factor`."""
+    s0, s1, ts = interval(shares, share)
+    v0, v1, tv = interval(speeds, abs(speed_mps))
+    w0, w1, tw = interval(commands, abs(yaw_command_rps))
+    return trilinear(factor, s0, s1, ts, v0, v1, tv, w0, w1, tw)
+
+
 class SoilMobility:
-    """Scalar look-ups of a :class:`SoilMobilityTable` (clamped linear interpolation)."""
+    """Scalar look-ups of a :class:`SoilMobilityTable` (clamped linear interpolation).
+
+    The axes and factors are also float64 arrays (what the kinematic backend's kernel reads):
+    ``shares``, ``commands``, ``turn_speeds``, ``yaw_commands`` (``(n,)``), ``speed``
+    (``(share, command)``) and ``yaw`` (``(share, turn_speed, yaw_command)``).
+    """
 
     def __init__(self, table: SoilMobilityTable) -> None:
         self.table = table
-        self._s = list(table.excess_share)
-        self._c = list(table.command_mps)
-        self._v = list(table.turn_speed_mps)
-        self._w = list(table.yaw_command_rps)
+        self.shares = np.asarray(table.excess_share, np.float64)
+        self.commands = np.asarray(table.command_mps, np.float64)
+        self.turn_speeds = np.asarray(table.turn_speed_mps, np.float64)
+        self.yaw_commands = np.asarray(table.yaw_command_rps, np.float64)
+        self.speed = np.asarray(table.speed_factor, np.float64)
+        self.yaw = np.asarray(table.yaw_factor, np.float64)
 
     def speed_factor(self, share: float, command_mps: float) -> float:
         """The target-speed factor at excess share ``share`` and command ``|command_mps|``."""
-        s0, s1, ts = interval(self._s, share)
-        c0, c1, tc = interval(self._c, abs(command_mps))
-        f = self.table.speed_factor
-        lo = f[s0][c0] * (1.0 - tc) + f[s0][c1] * tc
-        hi = f[s1][c0] * (1.0 - tc) + f[s1][c1] * tc
-        return lo * (1.0 - ts) + hi * ts
+        return speed_factor_at(self.shares, self.commands, self.speed, share, command_mps)
 
     def yaw_factor(self, share: float, speed_mps: float, yaw_command_rps: float) -> float:
         """The yaw-rate factor at ``share``, ``|speed_mps|`` and ``|yaw_command_rps|``."""
-        s0, s1, ts = interval(self._s, share)
-        v0, v1, tv = interval(self._v, abs(speed_mps))
-        w0, w1, tw = interval(self._w, abs(yaw_command_rps))
-        f = self.table.yaw_factor
-
-        def at(si: int) -> float:
-            lo = f[si][v0][w0] * (1.0 - tw) + f[si][v0][w1] * tw
-            hi = f[si][v1][w0] * (1.0 - tw) + f[si][v1][w1] * tw
-            return lo * (1.0 - tv) + hi * tv
-
-        return at(s0) * (1.0 - ts) + at(s1) * ts
+        return yaw_factor_at(
+            self.shares,
+            self.turn_speeds,
+            self.yaw_commands,
+            self.yaw,
+            share,
+            speed_mps,
+            yaw_command_rps,
+        )
 
 
 _CACHE: dict[str, SoilMobility] = {}

@@ -23,6 +23,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from mjtestbed.errors import TerrainError
 from mjtestbed.terrain.soil.nrmm import (
@@ -30,6 +31,21 @@ from mjtestbed.terrain.soil.nrmm import (
     pull_coefficient,
     required_excess,
 )
+
+
+@njit(cache=True)
+def equivalent_grade(grade_deg: float, extra: float, pull: float, firm_limit_deg: float) -> float:
+    """The firm-ground grade, degrees, felt at ``grade_deg`` on a soft cell of extra resistance
+    ``extra`` (``ΔR``) and pull ``pull`` (``D/W``), θ_max ``firm_limit_deg`` (the module's rule).
+
+    Compiled (numba, no fast-math): :meth:`SoilTraction.equivalent_grade_deg` and the
+    kinematic backend's kernel share it.
+    """
+    demand = math.tan(math.radians(grade_deg)) + extra
+    if demand > 0.0:
+        reserve = pull + extra
+        demand *= math.tan(math.radians(firm_limit_deg)) / reserve
+    return math.degrees(math.atan(demand))
 
 
 @dataclass(frozen=True, eq=False)
@@ -110,12 +126,8 @@ class SoilTraction:
         """
         if not self.soft[r, c]:
             return grade_deg
-        extra = float(self.extra_resistance[r, c])
-        demand = math.tan(math.radians(grade_deg)) + extra
-        if demand > 0.0:
-            reserve = float(self.pull[r, c]) + extra
-            demand *= math.tan(math.radians(self.firm_limit_deg)) / reserve
-        return math.degrees(math.atan(demand))
+        extra, pull = float(self.extra_resistance[r, c]), float(self.pull[r, c])
+        return equivalent_grade(grade_deg, extra, pull, self.firm_limit_deg)
 
     def why_stopped(self, r: int, c: int, grade_deg: float) -> str | None:
         """Why soil stops a vehicle at ``(r, c)`` on ``grade_deg``: bogged, or too steep for
