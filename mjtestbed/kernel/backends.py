@@ -4,7 +4,8 @@ Both backends take one ``(forward_mps, yaw_rate_rps)`` command per vehicle per t
 one :class:`VehicleState` per vehicle, with the telemetry field names of the physics
 ``VehicleTelemetry`` and the wire ``TelemetryPacket``. ``mujoco`` (the reference) lives in
 :mod:`mjtestbed.kernel.mujoco_backend`; ``kinematic`` is a 2-D unicycle over the same terrain:
-speed limited by slope, NO_GO impassable (the paper's "digital twin").
+speed limited by slope, NO_GO impassable (the paper's "digital twin"), every vehicle stepped in
+one call of a compiled kernel (:mod:`mjtestbed.kernel._kinematic`).
 """
 
 from __future__ import annotations
@@ -12,13 +13,15 @@ from __future__ import annotations
 import math
 import weakref
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from mjtestbed.enums import TerrainClass
 from mjtestbed.errors import ConfigError, PhysicsError
+from mjtestbed.kernel import _kinematic as _k
+from mjtestbed.kernel._kinematic import quat_from_ypr as quat_from_ypr  # re-exported
 from mjtestbed.terrain.analysis import TerrainAnalysis
 
 if TYPE_CHECKING:
@@ -137,6 +140,11 @@ class WorldsBackend(Protocol):
 class SurfaceGrid:
     """Fast scalar look-ups on a heightmap (cached geometry; the Heightmap API is vectorised).
 
+    The kinematic kernel's :func:`~mjtestbed.kernel._kinematic.cell` and
+    :func:`~mjtestbed.kernel._kinematic.elevation` are :meth:`rc` and :meth:`elevation` in
+    compiled form, the same arithmetic (``tests/kernel/test_kinematic_kernel.py`` compares
+    them): change both or neither.
+
     Args:
         analysis: the terrain analysis; its heightmap gives the grid.
     """
@@ -204,19 +212,6 @@ def soil_traction(analysis: TerrainAnalysis) -> SoilTraction | None:
     return soil
 
 
-def quat_from_ypr(yaw: float, pitch: float, roll: float) -> tuple[float, float, float, float]:
-    """(w, x, y, z) of yaw about +z, then nose-up pitch, then roll (left side up positive)."""
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    # Nose-up pitch is a negative rotation about the body +y (left) axis in ENU.
-    cp, sp = math.cos(-pitch / 2), math.sin(-pitch / 2)
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    w = cy * cp * cr + sy * sp * sr
-    x = cy * cp * sr - sy * sp * cr
-    y = cy * sp * cr + sy * cp * sr
-    z = sy * cp * cr - cy * sp * sr
-    return (w, x, y, z)
-
-
 TRACK_GAUGE_M = 2.31
 """Distance between the track centre lines of the shipped vehicle, m (``vehicle.xml``): the
 kinematic backend derives the track commands of a twist from it, as the MuJoCo vehicle does,
@@ -265,49 +260,6 @@ class Immobilisation:
             raise ConfigError(f"immobilised_progress_samples={self.progress_samples} is below 2")
 
 
-class _Stuck:
-    """Per-vehicle state of the :class:`Immobilisation` rule (mirrors the MuJoCo vehicle's)."""
-
-    def __init__(self, rule: Immobilisation) -> None:
-        self.rule = rule
-        self.slow_s = 0.0
-        self.commanded_s = 0.0
-        self.clock_s = 0.0
-        self.inc = [0.0] * rule.progress_samples
-        self.k = 0
-        self.filled = 0
-        self.last: tuple[float, float, float] | None = None
-        self.no_progress = False
-
-    def update(self, dt: float, commanded: bool, speed: float, pose, sign: float) -> bool:
-        r = self.rule
-        self.slow_s = self.slow_s + dt if commanded and speed < r.speed_mps else 0.0
-        self.commanded_s = self.commanded_s + dt if commanded else 0.0
-        interval = r.progress_window_s / r.progress_samples
-        self.clock_s += dt
-        if self.last is None or self.clock_s >= interval - 1e-9:
-            self.clock_s = max(0.0, self.clock_s - interval)
-            x, y, yaw = pose
-            if self.last is not None:
-                lx, ly, lyaw = self.last
-                ux, uy = math.cos(yaw) + math.cos(lyaw), math.sin(yaw) + math.sin(lyaw)
-                n = math.hypot(ux, uy)
-                ux, uy = (ux / n, uy / n) if n > 1e-6 else (math.cos(yaw), math.sin(yaw))
-                self.inc[self.k] = sign * ((x - lx) * ux + (y - ly) * uy)
-                self.k = (self.k + 1) % len(self.inc)
-                self.filled = min(self.filled + 1, len(self.inc))
-            self.last = (x, y, yaw)
-            self.no_progress = (
-                r.progress_m > 0.0
-                and self.filled == len(self.inc)
-                and self.commanded_s >= r.progress_window_s - 1e-9
-                and sum(self.inc) < r.progress_m
-            )
-        if not commanded:
-            self.no_progress = False
-        return self.slow_s >= r.time_s - 1e-9 or self.no_progress
-
-
 def check_same_terrain(analysis: TerrainAnalysis, shape: tuple[int, ...]) -> None:
     """Raise ConfigError unless ``analysis`` (a backend's new soil) is of a terrain of
     ``shape``, the backend's."""
@@ -350,6 +302,12 @@ class KinematicBackend:
     Both models flag ``immobilised`` by the :class:`Immobilisation` rule the MuJoCo vehicle
     uses. No randomness: the same commands give the same states.
 
+    The vehicles live in arrays, and :meth:`step` advances all of them in one call of a
+    compiled kernel (:mod:`mjtestbed.kernel._kinematic`: numba, cached on disk, no
+    fast-math), which gives the states of the per-vehicle Python it replaced bit for bit
+    (``tests/kernel/test_kinematic_states_fixture.py``). The soil calibration is loaded with
+    the first soil-aware analysis (table model).
+
     Args:
         analysis: the terrain analysis (its heightmap is the ground).
         dt_s: control tick, s.
@@ -363,7 +321,7 @@ class KinematicBackend:
         table: the mobility table (default: the shipped vehicle's); table model only.
         immobilisation: the full rule (overrides the two ``immobilised_*`` arguments).
         soil_mobility: the twin's soil calibration (default: the shipped vehicle's,
-            :mod:`mjtestbed.physics.soil_mobility`); table model on soft soil only.
+            :mod:`mjtestbed.physics.soil_mobility`); read by the table model on soft soil only.
     """
 
     name = "kinematic"
@@ -435,13 +393,37 @@ class KinematicBackend:
             self._gx = uniform_filter(self._dzdx, size=size, mode="nearest")
             self._gy = uniform_filter(self._dzdy, size=size, mode="nearest")
             self._blocked = ~np.isfinite(elev) | np.asarray(self.hm.nodata, bool)
-        self._soil = soil_traction(analysis)
+        self._terrain_base = (
+            _readonly(self._gx if self.lookup is not None else self._dzdx),
+            _readonly(self._gy if self.lookup is not None else self._dzdy),
+            _readonly(self.grid.elev),
+        )
+        self._table = _table_arrays(self.lookup)
         self._soil_twin = soil_mobility
-        self._poses: list[list[float]] = []
-        self._stuck: list[_Stuck] = []
-        self._v: list[float] = []
-        self._w: list[float] = []
-        self._slip: list[float] = []
+        self._twin = _NO_TWIN
+        self._ip = np.zeros(_k.N_IP, np.int64)
+        self._fp = np.zeros(_k.N_FP, np.float64)
+        self._ip[[_k.SUBSTEPS, _k.ROWS, _k.COLS]] = self.substeps, self.grid.rows, self.grid.cols
+        self._ip[_k.TABLE] = self.lookup is not None
+        fp = self._fp
+        fp[_k.DT], fp[_k.H] = self.dt_s, self.dt_s / self.substeps
+        fp[_k.MAX_SPEED], fp[_k.MAX_YAW] = self.max_speed, self.max_yaw
+        fp[_k.SLOPE_FACTOR] = self.slope_factor
+        if self.lookup is not None:
+            fp[_k.SIDE_SCALE], fp[_k.YAW_SCALE] = self._side_scale, self._yaw_scale
+            fp[_k.READING_SCALE] = self._reading_scale
+        fp[_k.X0], fp[_k.Y0] = self.grid.x0, self.grid.y0
+        fp[_k.DX], fp[_k.DY] = self.grid.dx, self.grid.dy
+        rule = immobilisation
+        fp[_k.STUCK_SPEED], fp[_k.STUCK_TIME] = rule.speed_mps, rule.time_s
+        fp[_k.COMMAND_MPS], fp[_k.PROGRESS_M] = rule.command_mps, rule.progress_m
+        fp[_k.PROGRESS_WINDOW] = rule.progress_window_s
+        fp[_k.PROGRESS_INTERVAL] = rule.progress_window_s / rule.progress_samples
+        fp[_k.GAUGE] = TRACK_GAUGE_M
+        self._set_analysis(analysis)
+        self._vehicles = _vehicle_arrays(0, rule.progress_samples)
+        self._out = np.zeros((0, _k.N_OUT))
+        self._immobilised = np.zeros(0, bool)
 
     def update_soil(self, analysis: TerrainAnalysis) -> None:
         """Drive on the soil of ``analysis`` from the next step: a new soil-aware analysis of
@@ -451,199 +433,184 @@ class KinematicBackend:
             ConfigError: ``analysis`` is of another terrain (its shape differs).
         """
         check_same_terrain(analysis, self.analysis.shape)
+        self._set_analysis(analysis)
+
+    def _set_analysis(self, analysis: TerrainAnalysis) -> None:
+        """Read the soil, slope, θ_max and (linear model) the NO_GO walls of ``analysis``."""
         soil = soil_traction(analysis)
         self.analysis = analysis
         self.grid.classes = analysis.classes
         if self.lookup is None:
             self._blocked = analysis.classes == TerrainClass.NO_GO
         self._soil = soil
-
-    # geometry ---------------------------------------------------------------------------
-    def _rc(self, x: float, y: float) -> tuple[int, int] | None:
-        return self.grid.rc(x, y)
-
-    def _free(self, x: float, y: float) -> bool:
-        rc = self._rc(x, y)
-        return rc is not None and not self._blocked[rc]
-
-    def _state(
-        self, pose: list[float], speed: float, immobilised: bool, reading: float = 1.0
-    ) -> VehicleState:
-        x, y, yaw = pose
-        rc = self._rc(x, y)
-        if rc is None:
-            raise PhysicsError(f"vehicle at ({x:.1f}, {y:.1f}) left the map {self.hm.extent_m}")
-        r, c = rc
-        if self.lookup is not None:
-            gx, gy = self._gx[r, c], self._gy[r, c]
-        else:
-            gx, gy = self._dzdx[r, c], self._dzdy[r, c]
-        ch, sh = math.cos(yaw), math.sin(yaw)
-        pitch = math.atan(gx * ch + gy * sh)
-        roll = math.atan(-gx * sh + gy * ch)
-        z = self.grid.elevation(x, y)
-        cp = math.cos(pitch)
-        # speed is the horizontal ground speed (signed by the direction of travel)
-        vel = (speed * ch, speed * sh, speed * math.tan(pitch))
-        shown = abs(speed) * reading if self.lookup is not None else abs(speed)
-        if self.lookup is None:
-            vel = (speed * cp * ch, speed * cp * sh, speed * math.sin(pitch))
-        return VehicleState(
-            position_m=(x, y, z),
-            quat_wxyz=quat_from_ypr(yaw, pitch, roll),
-            velocity_mps=vel,
-            speed_mps=shown,
-            slope_deg=float(self.analysis.slope_deg[r, c]),
-            pitch_deg=math.degrees(pitch),
-            roll_deg=math.degrees(roll),
-            immobilised=immobilised,
+        slope = _readonly(analysis.slope_deg)
+        self._terrain = (*self._terrain_base, slope, _readonly(self._blocked))
+        self._fp[_k.THETA_MAX] = analysis.slope_max_deg
+        self._ip[_k.SOIL] = soil is not None
+        if soil is None:
+            self._soil_arrays = _NO_SOIL
+            return
+        self._soil_arrays = tuple(
+            _readonly(a) for a in (soil.soft, soil.rci, soil.pull, soil.extra_resistance)
         )
+        self._fp[[_k.VCI1, _k.FIRM_EXCESS, _k.FIRM_LIMIT]] = (
+            soil.vci1,
+            soil.firm_excess,
+            soil.firm_limit_deg,
+        )
+        if self.lookup is not None and self._twin is _NO_TWIN:
+            twin = self._soil_twin
+            if twin is None:  # the shipped vehicle's calibration, loaded on first soil
+                from mjtestbed.physics.soil_mobility import cached_soil_mobility
+
+                twin = self._soil_twin = cached_soil_mobility()
+            self._twin = tuple(
+                _readonly(a)
+                for a in (
+                    twin.shares,
+                    twin.commands,
+                    twin.turn_speeds,
+                    twin.yaw_commands,
+                    twin.speed,
+                    twin.yaw,
+                )
+            )
 
     # protocol ---------------------------------------------------------------------------
     def reset(self, spawns: Sequence[Pose2D]) -> list[VehicleState]:
-        self._poses = []
+        """Place one vehicle per spawn pose at rest on the surface; return their states.
+
+        Raises:
+            PhysicsError: a spawn is off the map.
+        """
+        poses = []
         for x, y, yaw in spawns:
-            if self._rc(x, y) is None:
+            if self.grid.rc(x, y) is None:
                 raise PhysicsError(
                     f"spawn ({x:.1f}, {y:.1f}) is outside the map {self.hm.extent_m}"
                 )
-            self._poses.append([float(x), float(y), float(yaw)])
-        self._stuck = [_Stuck(self.immobilisation) for _ in self._poses]
-        self._v = [0.0] * len(self._poses)
-        self._w = [0.0] * len(self._poses)
-        self._slip = [0.0] * len(self._poses)
-        return [self._state(p, 0.0, False) for p in self._poses]
+            poses.append((float(x), float(y), float(yaw)))
+        n = len(poses)
+        self._vehicles = _vehicle_arrays(n, self.immobilisation.progress_samples)
+        self._vehicles[0][:] = np.array(poses, np.float64).reshape(n, 3)
+        self._out = np.zeros((n, _k.N_OUT))
+        self._immobilised = np.zeros(n, bool)
+        self._check(_k.states(self._vehicles[0], self._terrain, self._ip, self._fp, self._out))
+        return _vehicle_states(self._out, self._immobilised)
 
     def step(self, commands: Sequence[DriveCommand]) -> list[VehicleState]:
-        if len(commands) != len(self._poses):
-            raise PhysicsError(f"got {len(commands)} commands for {len(self._poses)} vehicles")
-        out = []
-        for i, (fwd, yaw_rate) in enumerate(commands):
-            pose = self._poses[i]
-            fwd = max(-self.max_speed, min(self.max_speed, float(fwd)))
-            yaw_rate = max(-self.max_yaw, min(self.max_yaw, float(yaw_rate)))
-            if self.lookup is not None:
-                dist, reading = self._step_table(i, pose, fwd, yaw_rate)
-            else:
-                dist, reading = self._step_linear(i, pose, fwd, yaw_rate), 1.0
-            speed = math.copysign(dist / self.dt_s, fwd) if fwd else 0.0
-            half = 0.5 * yaw_rate * TRACK_GAUGE_M
-            commanded = max(abs(fwd - half), abs(fwd + half)) > self.immobilisation.command_mps
-            moving = max(abs(speed), abs(self._w[i]) * 0.5 * TRACK_GAUGE_M)  # a pivot moves
-            stuck = self._stuck[i].update(
-                self.dt_s, commanded, moving, pose, 1.0 if fwd >= 0 else -1.0
+        """Advance one control tick (``dt_s``, with sub-steps) under one command per vehicle
+        (clamped to the top speed and yaw rate): every vehicle in one call of the kernel.
+
+        Raises:
+            PhysicsError: not one command per vehicle.
+        """
+        n = len(self._out)
+        if len(commands) != n:
+            raise PhysicsError(f"got {len(commands)} commands for {n} vehicles")
+        cmds = np.array(commands, np.float64, order="C").reshape(n, 2)
+        self._check(
+            _k.step(
+                cmds,
+                self._vehicles,
+                self._terrain,
+                self._soil_arrays,
+                self._table,
+                self._twin,
+                self._ip,
+                self._fp,
+                self._out,
+                self._immobilised,
             )
-            st = self._state(pose, speed, stuck, reading)
-            if self.lookup is not None and self._slip[i]:
-                st = replace(st, slip_left=self._slip[i], slip_right=self._slip[i])
-            out.append(st)
-        return out
+        )
+        return _vehicle_states(self._out, self._immobilised)
 
-    def _step_linear(self, i: int, pose: list[float], fwd: float, yaw_rate: float) -> float:
-        h = self.dt_s / self.substeps
-        theta_max = self.analysis.slope_max_deg
-        dist = 0.0
-        for _ in range(self.substeps):
-            x, y, yaw = pose
-            r, c = self._rc(x, y) or (0, 0)
-            theta = min(float(self.analysis.slope_deg[r, c]), theta_max)
-            soil = self._soil if self._soil is not None and self._soil.soft[r, c] else None
-            if soil is not None:
-                theta = min(soil.equivalent_grade_deg(r, c, theta), theta_max)
-            v_lim = self.max_speed * (1.0 - self.slope_factor * theta / theta_max)
-            w = yaw_rate
-            if soil is not None and soil.bogged(r, c):
-                v_lim, w = 0.0, 0.0  # the tracks spin in place: it neither moves nor turns
-            self._w[i] = w
-            v = max(-v_lim, min(v_lim, fwd))
-            yaw = (yaw + w * h + math.pi) % (2 * math.pi) - math.pi
-            nx, ny = x + v * h * math.cos(yaw), y + v * h * math.sin(yaw)
-            nx, ny = self._wall(x, y, nx, ny)
-            dist += math.hypot(nx - x, ny - y)
-            pose[:] = [nx, ny, yaw]
-        return dist
-
-    def _soil_mobility(self) -> SoilMobility:
-        """The twin's soil calibration (the shipped vehicle's, loaded on first use)."""
-        if self._soil_twin is None:
-            from mjtestbed.physics.soil_mobility import cached_soil_mobility
-
-            self._soil_twin = cached_soil_mobility()
-        return self._soil_twin
-
-    def _wall(self, x: float, y: float, nx: float, ny: float) -> tuple[float, float]:
-        """The end of a move that meets a wall: slide along it if one axis is free."""
-        if self._free(nx, ny):
-            return nx, ny
-        if abs(nx - x) >= abs(ny - y):
-            order = ((nx, y), (x, ny))
-        else:
-            order = ((x, ny), (nx, y))
-        return next((p for p in order if self._free(*p)), (x, y))
-
-    def _step_table(
-        self, i: int, pose: list[float], fwd: float, yaw_rate: float
-    ) -> tuple[float, float]:
-        lk = self.lookup
-        assert lk is not None
-        h = self.dt_s / self.substeps
-        dist = 0.0
-        reading = 1.0
-        sign = 1.0 if fwd >= 0.0 else -1.0
-        for _ in range(self.substeps):
-            x, y, yaw = pose
-            r, c = self._rc(x, y) or (0, 0)
-            gx, gy = float(self._gx[r, c]), float(self._gy[r, c])
-            soft = self._soil is not None and self._soil.soft[r, c]
-            bogged = soft and self._soil.bogged(r, c)
-            # Skid steering: the hull turns at the table's share of the commanded yaw rate
-            # (a dead band below ~0.2 rad/s), reached with its rise time; bogged, not at all.
-            w_target, w_rise = lk.yaw(fwd, yaw_rate)
-            w_target = 0.0 if bogged else w_target * self._yaw_scale
-            speed_factor = None  # the twin's soil calibration, on a soft cell that carries it
-            if soft and not bogged:
-                twin, share = self._soil_mobility(), self._soil.excess_share(r, c)
-                speed_factor = twin.speed_factor(share, fwd)
-                w_target *= twin.yaw_factor(share, fwd, yaw_rate)
-            w = self._w[i]
-            w += (w_target - w) * (1.0 - math.exp(-h * 2.302585 / max(w_rise, h)))
-            self._w[i] = w
-            yaw = (yaw + w * h + math.pi) % (2 * math.pi) - math.pi
-            ch, sh = math.cos(yaw), math.sin(yaw)
-            along = gx * ch + gy * sh  # rise per metre along the heading
-            across = -gx * sh + gy * ch  # rise per metre to the left
-            grade = math.degrees(math.atan(sign * along))
-            side = math.degrees(math.atan(abs(across))) * self._side_scale
-            if soft:
-                grade = self._soil.equivalent_grade_deg(r, c, grade)
-            if fwd != 0.0:
-                w = lk.weights(grade, side, fwd)
-                target = abs(fwd) * lk.interp(lk._ratio, w)
-                rise = max(lk.interp(lk._rise, w), h)
-                drift = lk.interp(lk._drift, w)
-                reading = lk.interp(lk._reading, w) * self._reading_scale
-                self._slip[i] = min(1.0, max(0.0, lk.interp(lk._slip, w)))
-                if bogged:  # the tracks spin in place: no ground speed, no drift
-                    target, drift, self._slip[i] = 0.0, 0.0, 1.0
-                elif speed_factor is not None:
-                    target *= speed_factor
-            else:
-                target, rise, drift = 0.0, lk.interp(lk._rise, lk.weights(0.0, 0.0, 1.0)), 0.0
-                self._slip[i] = 0.0
-            # First-order lag toward the table's steady speed (90 % after the rise time).
-            v = self._v[i]
-            v += (target - v) * (1.0 - math.exp(-h * 2.302585 / rise))
-            self._v[i] = v
-            dx, dy = sign * v * h * ch, sign * v * h * sh
-            if drift > 0.0:
-                # down-slope, across the heading: against the side slope's rise to the left
-                s = -1.0 if across > 0.0 else 1.0
-                dx += s * drift * h * -sh
-                dy += s * drift * h * ch
-            nx, ny = self._wall(x, y, x + dx, y + dy)
-            dist += math.hypot(nx - x, ny - y)
-            pose[:] = [nx, ny, yaw]
-        return dist, reading
+    def _check(self, off_map: int) -> None:
+        """Raise PhysicsError when the kernel says vehicle ``off_map`` (not -1) left the map."""
+        if off_map >= 0:
+            x, y, _ = self._vehicles[0][off_map].tolist()
+            raise PhysicsError(f"vehicle at ({x:.1f}, {y:.1f}) left the map {self.hm.extent_m}")
 
     def close(self) -> None:
-        self._poses = []
+        """Forget the vehicles (a later :meth:`reset` places new ones)."""
+        self._vehicles = _vehicle_arrays(0, self.immobilisation.progress_samples)
+        self._out = np.zeros((0, _k.N_OUT))
+        self._immobilised = np.zeros(0, bool)
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    """A C-ordered, read-only view of ``a`` (a copy only where it is not C-ordered): the
+    kernel is compiled for one layout and one flag of each argument, not one per caller."""
+    view = np.ascontiguousarray(a).view()
+    view.flags.writeable = False
+    return view
+
+
+def _vehicle_arrays(n: int, samples: int) -> tuple[np.ndarray, ...]:
+    """The kernel's per-vehicle state at rest: ``(pose, dyn, timers, counters, last, inc)``
+    (see :func:`mjtestbed.kernel._kinematic.step`)."""
+    f = np.zeros
+    return f((n, 3)), f((n, 3)), f((n, 3)), f((n, 4), np.int64), f((n, 3)), f((n, samples))
+
+
+_NO_SOIL = tuple(_readonly(np.zeros((1, 1), t)) for t in (bool, float, float, float))
+"""The kernel's soil arrays on slope-only terrain (never read)."""
+_NO_TWIN = tuple(_readonly(np.zeros((1,) * d)) for d in (1, 1, 1, 1, 2, 3))
+"""The kernel's soil calibration before any soil (never read)."""
+
+
+def _table_arrays(lookup: Any) -> tuple[np.ndarray, ...]:
+    """The mobility table as the kernel reads it (placeholders for the linear model)."""
+    if lookup is None:
+        return tuple(_readonly(np.zeros((1,) * d)) for d in (1, 1, 1, 3, 3, 3, 3, 3, 1, 1, 2, 2))
+    lk = lookup
+    arrays = (
+        lk.g,
+        lk.s,
+        lk.c,
+        lk._ratio,
+        lk._rise,
+        lk._drift,
+        lk._reading,
+        lk._slip,
+        lk.tv,
+        lk.tw,
+        lk._yaw,
+        lk._yaw_rise,
+    )
+    return tuple(_readonly(a) for a in arrays)
+
+
+_new = object.__new__
+_set = object.__setattr__
+
+
+def _vehicle_states(out: np.ndarray, immobilised: np.ndarray) -> list[VehicleState]:
+    """The kernel's state rows as :class:`VehicleState` objects (built without the frozen
+    dataclass' ``__init__``, a third of the cost: the same fields, the same Python floats)."""
+    states = []
+    for (x, y, z, qw, qx, qy, qz, vx, vy, vz, speed, slope, pitch, roll, slip), stuck in zip(
+        out.tolist(), immobilised.tolist(), strict=True
+    ):
+        s = _new(VehicleState)
+        _set(
+            s,
+            "__dict__",
+            {
+                "position_m": (x, y, z),
+                "quat_wxyz": (qw, qx, qy, qz),
+                "velocity_mps": (vx, vy, vz),
+                "speed_mps": speed,
+                "slope_deg": slope,
+                "pitch_deg": pitch,
+                "roll_deg": roll,
+                "slip_left": slip,
+                "slip_right": slip,
+                "hull_collision_count": 0,
+                "hull_max_force_n": 0.0,
+                "wheel_contacts": 0,
+                "immobilised": stuck,
+            },
+        )
+        states.append(s)
+    return states
