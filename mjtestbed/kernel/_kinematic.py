@@ -15,6 +15,10 @@ built-ins whose semantics differ from C's are ported: ``min``/``max`` (the first
 wins ties and NaNs), float ``%`` (floor modulo), ``round`` (half to even; NaN and infinities
 raise), ``sum`` (left to right from 0, Python 3.11) and ``math.hypot`` (Python 3.11's
 ``vector_norm``, not the C library's ``hypot``).
+
+Numba's cache follows this file only: after editing one of the compiled look-ups it calls in
+another module, touch this file (or delete ``mjtestbed/kernel/__pycache__/_kinematic*.nb*``),
+or the kernel keeps the old machine code.
 """
 
 from __future__ import annotations
