@@ -33,7 +33,8 @@ def entity_fuel_status(manifest: Any, entity_id: str) -> tuple[float, Operationa
     if ent is None:
         return 100.0, OperationalStatus.NOMINAL
     fuel = getattr(ent, "fuel_pct", getattr(ent, "fuel", 100.0))
-    return float(fuel), OperationalStatus(getattr(ent, "status", OperationalStatus.NOMINAL))
+    status = getattr(ent, "status", OperationalStatus.NOMINAL)
+    return float(fuel), status if type(status) is OperationalStatus else OperationalStatus(status)
 
 
 class _RouteFollower:

@@ -181,7 +181,7 @@ def command_from_wire(c: Any) -> Command:
 
 def yaw_from_quat_wxyz(q: Any) -> float:
     """Heading (yaw about +z, rad, 0 = east, counter-clockwise) of a (w, x, y, z) quaternion."""
-    w, x, y, z = (float(v) for v in q)
+    w, x, y, z = map(float, q)
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
