@@ -22,11 +22,12 @@ models' JSON and parses to the same message.
 from __future__ import annotations
 
 import logging
+import operator
 import re
 import sys
 import types
 import typing
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Mapping
 from enum import Enum
 from operator import is_
 from typing import Annotated, Any, Literal, TypeVar, get_args, get_origin
@@ -57,6 +58,7 @@ __all__ = [
     "encode",
     "items_valid",
     "seal",
+    "seal_columns",
     "seal_items",
     "struct_type",
     "to_model",
@@ -405,14 +407,32 @@ def items_valid(owner: type[Message], field: str, columns: Mapping[str, Any]) ->
 
     ``columns`` maps item field names to the values of all the items: a float64 array (``(n,)``,
     or ``(n, k)`` for a k-tuple of floats), an int64 array, or a sequence of strings or enum
-    members. Every rule of the field's items is checked (finite floats, ranges, string lengths,
-    enum members), read from the very struct the decoder uses, so the two cannot drift; a
-    field left out must be at its default. True means a receiver decoding the items accepts
-    them; False means not sure (a value breaks a rule, or a column of another form), and the
-    caller seals the message, which decides and names the rule. The rules across items (unit
+    members; or a tuple of names of float fields to one float64 array of their rows, ``(k, n)``,
+    in that order (a k-tuple field takes k rows; the form of a kernel's columns: its values are
+    reduced as one array). Every rule of the field's items is checked (finite floats, ranges,
+    string lengths, enum members), read from the very struct the decoder uses, so the two cannot
+    drift; a field left out must be at its default. True means a receiver decoding the items
+    accepts them; False means not sure (a value breaks a rule, or a column of another form), and
+    the caller seals the message, which decides and names the rule. The rules across items (unit
     quaternions, the id pattern, unique ids, world bounds) are the owner's: :func:`seal_items`
-    runs them.
+    and :func:`seal_columns` run them.
     """
+    return _item_bounds(owner, field, columns) is not None
+
+
+_ITEM_CHECKS: dict[
+    tuple[type[BaseModel], str],
+    tuple[dict[str, Callable[[Any], bool]], dict[str, tuple[tuple[int, ...], list[Any]]]],
+] = {}
+
+_Found = dict[str, tuple[list[Any], list[Any], np.ndarray, int, int]]
+"""What :func:`_item_bounds` reduced, per float field: the smallest and largest value of each
+row of the array it was part of, that array (``(rows, n)``) and the field's rows in it."""
+
+
+def _item_bounds(owner: type[Message], field: str, columns: Mapping[str, Any]) -> _Found | None:
+    """:func:`items_valid`'s decision, and what it found on the way: for each float field
+    checked by its bounds, the row bounds it was checked by (:data:`_Found`). None: not sure."""
     found = _ITEM_CHECKS.get((owner, field))
     if found is None:
         info = _list_info(owner, field)
@@ -423,52 +443,98 @@ def items_valid(owner: type[Message], field: str, columns: Mapping[str, Any]) ->
         )
     checks, float_bounds = found
     if not checks:
-        return False
+        return None
+    out: _Found = {}
     # float64 columns of the same length: their bounds checked on one array (min, max), one
     # row per item field (numpy reduces a contiguous row far faster than a column)
-    arrays, ranges, shapes = [], [], set()
+    names: list[str] = []
+    arrays: list[np.ndarray] = []
     for name, values in columns.items():
+        if type(name) is tuple:  # float fields' rows as one array
+            stack = _stack(owner, field, float_bounds, name)
+            if (
+                stack is None
+                or type(values) is not np.ndarray
+                or values.dtype != np.float64
+                or values.ndim != 2
+                or values.shape[0] != stack[2]
+            ):
+                return None
+            if values.shape[1] and not _stack_holds(stack, values, out):
+                return None
+            continue
         check = checks.get(name)
         if check is None:
-            return False
+            return None
         bounds = float_bounds.get(name)
         if bounds is not None and type(values) is np.ndarray and values.dtype == np.float64:
-            width, in_ranges = bounds
-            if values.shape[1:] == width and values.size:
+            if values.shape[1:] == bounds[0] and values.size:
+                names.append(name)
                 arrays.append(values.reshape(values.shape[0], -1).T)
-                ranges += in_ranges
-                shapes.add(values.shape[0])
                 continue
         if not check(values):
-            return False
-    if len(shapes) > 1:  # of other lengths: each on its own
-        return all(_column_check_of(a, r) for a, r in _split(arrays, ranges))
-    if arrays:
-        lo, hi = _row_bounds(np.concatenate(arrays, axis=0))
-        return all(map(_call, ranges, lo, hi))
+            return None
+    if len({a.shape[1] for a in arrays}) > 1:  # of other lengths: each on its own
+        for name, a in zip(names, arrays, strict=True):
+            stack = _stack(owner, field, float_bounds, (name,))
+            if not _stack_holds(stack, a, out):  # type: ignore[arg-type]
+                return None
+    elif arrays:
+        stack = _stack(owner, field, float_bounds, tuple(names))
+        rows = arrays[0] if len(arrays) == 1 else np.concatenate(arrays, axis=0)
+        if not _stack_holds(stack, rows, out):  # type: ignore[arg-type]
+            return None
+    return out
+
+
+_Stack = tuple[tuple[list[Any], list[Any], list[Any], list[Any]], list[tuple[str, int, int]], int]
+
+_STACKS: dict[tuple[type[BaseModel], str, tuple[str, ...]], _Stack | None] = {}
+
+
+def _stack(
+    owner: type[BaseModel],
+    field: str,
+    float_bounds: dict[str, tuple[tuple[int, ...], list[Any]]],
+    names: tuple[str, ...],
+) -> _Stack | None:
+    """The bounds of the rows of the float fields ``names`` stacked in that order (``ge``,
+    ``gt``, ``le``, ``lt`` per row), each field's rows and their number; None when a name is no
+    float field bounded on both sides (made once per ``names``)."""
+    key = (owner, field, names)
+    if key in _STACKS:
+        return _STACKS[key]
+    stack: _Stack | None = None
+    if all(type(n) is str and n in float_bounds for n in names) and len(set(names)) == len(names):
+        limits: tuple[list[Any], list[Any], list[Any], list[Any]] = ([], [], [], [])
+        at, row = [], 0
+        for name in names:
+            for item in float_bounds[name][1]:
+                for side, value in zip(limits, item, strict=True):
+                    side.append(value)
+            k = len(float_bounds[name][1])
+            at.append((name, row, row + k))
+            row += k
+        stack = (limits, at, row)
+    _STACKS[key] = stack
+    return stack
+
+
+def _stack_holds(stack: _Stack, rows: np.ndarray, out: _Found) -> bool:
+    """Whether every row of ``rows`` (one per stacked row of ``stack``) lies within its bounds;
+    the row bounds go into ``out`` by field name. A NaN fails every bound."""
+    (ge, gt, le, lt), at, _ = stack
+    lo, hi = _row_bounds(rows)
+    if not (
+        all(map(operator.ge, lo, ge))
+        and all(map(operator.gt, lo, gt))
+        and all(map(operator.le, hi, le))
+        and all(map(operator.lt, hi, lt))
+    ):
+        return False
+    for name, a, b in at:
+        out[name] = (lo, hi, rows, a, b)
     return True
-
-
-_ITEM_CHECKS: dict[
-    tuple[type[BaseModel], str],
-    tuple[dict[str, Callable[[Any], bool]], dict[str, tuple[tuple[int, ...], list[Any]]]],
-] = {}
-
-
-def _call(in_range: Callable[[Any, Any], bool], lo: Any, hi: Any) -> bool:
-    return in_range(lo, hi)
-
-
-def _split(arrays: list[np.ndarray], ranges: list[Any]) -> Iterator[tuple[np.ndarray, list[Any]]]:
-    at = 0
-    for a in arrays:
-        yield a, ranges[at : at + a.shape[0]]
-        at += a.shape[0]
-
-
-def _column_check_of(a: np.ndarray, ranges: list[Any]) -> bool:
-    lo, hi = _row_bounds(a)
-    return all(map(_call, ranges, lo, hi))
 
 
 def _row_bounds(rows: np.ndarray) -> tuple[list[Any], list[Any]]:
@@ -476,29 +542,34 @@ def _row_bounds(rows: np.ndarray) -> tuple[list[Any], list[Any]]:
     over a contiguous copy: the same values as along the columns of its transpose, at a
     fraction of the cost (a NaN in a row gives NaN, which fails every bound)."""
     c = np.ascontiguousarray(rows)
-    return c.min(axis=1).tolist(), c.max(axis=1).tolist()
+    return np.minimum.reduce(c, axis=1).tolist(), np.maximum.reduce(c, axis=1).tolist()
 
 
-def _float_bounds(tp: Any) -> tuple[tuple[int, ...], list[Any]] | None:
+def _float_bounds(tp: Any) -> tuple[tuple[int, ...], list[tuple[Any, Any, Any, Any]]] | None:
     """For a float field (or a tuple of floats) bounded on both sides, the shape of a row of
-    its column (``()`` or ``(k,)``) and each item's ``in_range``; None for any other field. A
-    NaN fails both bounds, and an infinity one, so the bounds alone decide."""
+    its column (``()`` or ``(k,)``) and each item's ``(ge, gt, le, lt)``; None for any other
+    field. A bound the rule leaves out is an infinity: with the bound on the same side it
+    refuses nothing more (that bound is finite: it refuses the infinity too), so the four
+    bounds decide as the rule does; a NaN fails both sides, and an infinity one."""
     mi = msgspec.inspect
     if isinstance(tp, mi.UnionType):
         others = [t for t in tp.types if not isinstance(t, mi.NoneType)]
         return _float_bounds(others[0]) if len(others) == 1 and len(tp.types) == 2 else None
     items = tp.item_types if isinstance(tp, mi.TupleType) else (tp,)
-    ranges = []
+    limits = []
+    inf = float("inf")
     for t in items:
         if not isinstance(t, mi.FloatType) or (t.ge is None and t.gt is None):
             return None
         if t.le is None and t.lt is None:
             return None
-        in_range = _in_range(t)
-        if in_range is None:
+        if t.multiple_of is not None:
             return None
-        ranges.append(in_range)
-    return ((len(items),) if isinstance(tp, mi.TupleType) else ()), ranges
+        limits.append(
+            tuple(-inf if v is None else v for v in (t.ge, t.gt))
+            + tuple(inf if v is None else v for v in (t.le, t.lt))
+        )
+    return ((len(items),) if isinstance(tp, mi.TupleType) else ()), limits
 
 
 def seal_items(msg: Any, field: str, columns: Mapping[str, Any] | None = None) -> tuple[Any, bytes]:
@@ -512,6 +583,50 @@ def seal_items(msg: Any, field: str, columns: Mapping[str, Any] | None = None) -
     ``quat_wxyz``, ``position_m``), on those. Whatever is refused goes to :func:`seal`, which
     names the rule; the bytes are :func:`seal`'s.
     """
+    hold = _COLUMN_RULES.get((type(msg).MODEL, field))
+
+    def held(items: tuple[Any, ...]) -> bool:
+        return (
+            columns is not None
+            and hold is not None
+            and len(columns["id"]) == len(items)
+            and hold(msg, columns)
+        )
+
+    return _seal_checked(msg, field, held)
+
+
+def seal_columns(msg: Any, field: str, columns: Mapping[str, Any]) -> tuple[Any, bytes]:
+    """:func:`seal` of a message whose list ``field`` begins with items made with the
+    constructors from ``columns`` (in :func:`items_valid`'s forms, ``id`` among them) and ends
+    with items each checked field by field (made by :func:`build` or ``msgspec.convert``: a
+    manifest's goal marker and depots).
+
+    The columns are checked by every per-item rule (:func:`items_valid`); the message's rules
+    across items, where they have a column form (a manifest's entities: the id pattern, unique
+    ids, unit quaternions, inside ``world_bounds``), run on the columns, reusing the row bounds
+    the per-item rules found, and on the last items; the rest of the message is validated from
+    its own bytes. Whatever is not surely valid goes to :func:`seal`, which decodes the bytes
+    and names the rule; the bytes are :func:`seal`'s.
+    """
+    model = type(msg).MODEL
+    found = _item_bounds(model, field, columns)
+    if found is None:
+        return seal(msg)
+    hold = _LEADING_COLUMN_RULES.get((model, field))
+
+    def held(items: tuple[Any, ...]) -> bool:
+        return hold is not None and hold(msg, columns, found)
+
+    return _seal_checked(msg, field, held)
+
+
+def _seal_checked(
+    msg: Any, field: str, held: Callable[[tuple[Any, ...]], bool]
+) -> tuple[Any, bytes]:
+    """:func:`seal` of a message whose items of the list ``field`` each pass their own rules:
+    the rest from its bytes, then the message's rules (its rules across items only unless
+    ``held(items)``)."""
     model = type(msg).MODEL
     data = _ENCODER.encode(msg)
     info = _list_info(model, field, whole=True)
@@ -519,14 +634,7 @@ def seal_items(msg: Any, field: str, columns: Mapping[str, Any] | None = None) -
     if info is not None and (info.max_length is None or len(items) <= info.max_length):
         try:
             decode(model, _ENCODER.encode(msgspec.structs.replace(msg, **{field: ()})))
-            hold = _COLUMN_RULES.get((model, field))
-            held = (
-                columns is not None
-                and hold is not None
-                and len(columns["id"]) == len(items)
-                and hold(msg, columns)
-            )
-            _run_checks(model, msg, but=model._check if held else None)
+            _run_checks(model, msg, but=model._check if held(items) else None)
             return msg, data
         except (IcdParseError, ValidationError, ValueError, TypeError):
             pass
@@ -553,7 +661,10 @@ def _manifest_entities_hold(msg: Any, columns: Mapping[str, Any]) -> bool:
     if not (np.abs(norm - 1.0) <= icd.QUAT_NORM_TOLERANCE).all():
         return False
     (x0, y0, z0), (x1, y1, z1) = _row_bounds(pos.T)
-    b = msg.world_bounds
+    return _inside(msg.world_bounds, x0, y0, z0, x1, y1, z1)
+
+
+def _inside(b: Any, x0: float, y0: float, z0: float, x1: float, y1: float, z1: float) -> bool:
     return (
         b.x_min_m <= x0
         and x1 <= b.x_max_m
@@ -564,9 +675,66 @@ def _manifest_entities_hold(msg: Any, columns: Mapping[str, Any]) -> bool:
     )
 
 
-# Lists whose owner's rules across items (its ``_check``) have a column form, for seal_items.
+def _manifest_columns_hold(msg: Any, columns: Mapping[str, Any], found: _Found) -> bool:
+    """:func:`_manifest_entities_hold` for a manifest whose first entities were made from
+    ``columns`` (checked by :func:`_item_bounds`, which ``found`` their row bounds) and whose
+    others were checked field by field: the manifest's rules across entities, on the columns
+    (the positions' smallest and largest values are those the per-item rules found) and on the
+    others one by one. False: not sure (the manifest's own check decides)."""
+    ids = columns.get("id")
+    items = msg.entities
+    if ids is None or len(items) < len(ids):
+        return False
+    n = len(ids)
+    rest = items[n:]
+    if not icd._ids_hold([*ids, *(e.id for e in rest)]):
+        return False
+    b = msg.world_bounds
+    if n:
+        quat, pos = found.get("quat_wxyz"), found.get("position_m")
+        if quat is None or pos is None:
+            return False
+        lo, hi, rows, at, to = quat
+        if min(lo[at:to]) < -2.0 or max(hi[at:to]) > 2.0:
+            return False  # no unit quaternion has such a part (and no square overflows below)
+        if not _unit_rows(rows[at:to]):
+            return False
+        lo, hi, _, at, to = pos
+        if not _inside(b, *lo[at:to], *hi[at:to]):
+            return False
+    for e in rest:
+        try:
+            icd._unit_quat(e.quat_wxyz)
+        except ValueError:
+            return False
+        x, y, z = e.position_m
+        if not _inside(b, x, y, z, x, y, z):
+            return False
+    return True
+
+
+def _unit_rows(q: np.ndarray) -> bool:
+    """Whether the quaternions given as rows ``(4, n)`` (w, x, y, z; every part within
+    [-2, 2]) are all unit ones by ``_unit_quat``'s rule: its operations, in its order."""
+    sq = q * q
+    norm = sq[0] + sq[1]
+    norm += sq[2]
+    norm += sq[3]
+    np.sqrt(norm, out=norm)
+    norm -= 1.0
+    np.abs(norm, out=norm)
+    return bool((norm <= icd.QUAT_NORM_TOLERANCE).all())
+
+
+# Lists whose owner's rules across items (its ``_check``) have a column form, for seal_items
+# (the columns of every item) and seal_columns (of the first items, with their row bounds).
 _COLUMN_RULES: dict[tuple[type[BaseModel], str], Callable[[Any, Mapping[str, Any]], bool]] = {
     (icd.ScenarioManifest, "entities"): _manifest_entities_hold,
+}
+_LEADING_COLUMN_RULES: dict[
+    tuple[type[BaseModel], str], Callable[[Any, Mapping[str, Any], _Found], bool]
+] = {
+    (icd.ScenarioManifest, "entities"): _manifest_columns_hold,
 }
 
 

@@ -46,6 +46,18 @@ __all__ = [
 ]
 
 
+BLOCK_ROWS = (
+    "position_m",
+    "quat_wxyz",
+    "velocity_mps",
+    "fuel_pct",
+    "speed_mps",
+    "slope_deg",
+    "heading_deg",
+)
+"""The float fields of :attr:`EntityColumns.block`, in its row order: 14 rows (x, y, z; w, x,
+y, z; vx, vy, vz; fuel, speed, slope, heading), one column per entity."""
+
 COLUMN_CHECK_MIN_ENTITIES = 50
 """From this many entities on, :func:`fast_manifest` checks the columns instead of decoding the
 entities (on a 2-core VM the checks cost about 0.06 ms plus 0.1 µs an entity; decoding 50
@@ -57,11 +69,14 @@ class EntityColumns:
     """The manifest's vehicle entities as columns, in manifest order: ids and statuses as
     lists, the numbers as arrays (float64; ammo int64; vectors one row per entity).
 
-    :func:`entity_columns` also keeps the quaternions and headings as the Python values they
-    came from (``quat_rows``, ``heading_rows``: a follower's are its trail segment's, one
+    :func:`entity_columns` makes the float arrays as views of one array, ``block``: a row per
+    float (:data:`BLOCK_ROWS`), a column per entity; its rules are checked on it at once and its
+    rows converted at once. It also keeps the quaternions and headings as the Python values
+    they came from (``quat_rows``, ``heading_rows``: a follower's are its trail segment's, one
     tuple and one float per segment, not one per entity), which :meth:`rows` hands out instead
     of converting those arrays again; they equal the arrays' rows. A copy made with
-    ``dataclasses.replace`` has none (its arrays may be new), so its rows come from its arrays.
+    ``dataclasses.replace`` has none of the three (its arrays may be new), so its rows come
+    from its arrays.
     """
 
     ids: list[str]
@@ -76,9 +91,19 @@ class EntityColumns:
     heading: np.ndarray
     quat_rows: list[tuple[float, ...]] | None = field(default=None, init=False, repr=False)
     heading_rows: list[float] | None = field(default=None, init=False, repr=False)
+    block: np.ndarray | None = field(default=None, init=False, repr=False)
 
-    def fields(self) -> dict[str, Any]:
-        """The columns by ``EntityState`` field name (what ``icd_fast.items_valid`` checks)."""
+    def fields(self) -> dict[Any, Any]:
+        """The columns by ``EntityState`` field name (what ``icd_fast.items_valid`` checks); the
+        float fields as ``block`` under the tuple of their names, where there is one."""
+        if self.block is not None:
+            return {
+                "id": self.ids,
+                "kind": (EntityKind.TRACKED_VEHICLE,),
+                BLOCK_ROWS: self.block,
+                "ammo": self.ammo,
+                "status": self.status,
+            }
         return {
             "id": self.ids,
             "kind": (EntityKind.TRACKED_VEHICLE,),
@@ -96,7 +121,24 @@ class EntityColumns:
     def rows(self) -> Iterator[tuple[Any, ...]]:
         """Per entity, its Python values in ``EntityState`` field order: id, kind, position,
         quat, velocity (tuples), fuel, ammo, status, speed, slope, heading."""
-        quat, heading = self.quat_rows, self.heading_rows
+        quat, heading, block = self.quat_rows, self.heading_rows, self.block
+        if block is not None:  # its rows at once (the same values as the arrays' rows)
+            n = len(self.ids)
+            position, (vx, vy, vz, fuel, speed, slope) = block[0:3].tolist(), block[7:13].tolist()
+            return zip(
+                self.ids,
+                repeat(EntityKind.TRACKED_VEHICLE, n),
+                zip(*position, strict=True),
+                zip(*block[3:7].tolist(), strict=True) if quat is None else quat,
+                zip(vx, vy, vz, strict=True),
+                fuel,
+                self.ammo.tolist(),
+                self.status,
+                speed,
+                slope,
+                block[13].tolist() if heading is None else heading,
+                strict=True,
+            )
         return zip(
             self.ids,
             repeat(EntityKind.TRACKED_VEHICLE, len(self.ids)),
@@ -136,11 +178,6 @@ def _tuples(rows: np.ndarray) -> Iterator[tuple[float, ...]]:
     return zip(*rows.T.tolist(), strict=True)  # one tuple of Python floats per row
 
 
-def _clamp(v: np.ndarray, lo: float | np.ndarray, hi: float | np.ndarray) -> np.ndarray:
-    w = np.where(lo > v, lo, v)  # max(v, lo)
-    return np.where(hi < w, hi, w)  # min(w, hi)
-
-
 def _one(st: VehicleState, b: WorldBounds) -> tuple[Any, ...]:
     p = st.position_m
     pos = (
@@ -171,54 +208,74 @@ def entity_columns(
     follow = states.columns if isinstance(states, FleetStates) else None
     n = len(ids)
     n_phys = n - (len(follow) if follow is not None else 0)
-    position, quat, velocity = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3))
-    speed, slope, heading = np.empty(n), np.empty(n), np.empty(n)
+    block = np.empty((14, n))  # the rows of BLOCK_ROWS: 3 + 4 + 3 + 1 + 1 + 1 + 1
     for i, eid in enumerate(ids[:n_phys]):
-        position[i], quat[i], velocity[i], speed[i], slope[i], heading[i] = _one(
-            physical[eid], bounds
-        )
+        col = block[:, i]
+        col[0:3], col[3:7], col[7:10], col[11], col[12], col[13] = _one(physical[eid], bounds)
     quat_rows = heading_rows = None
     if follow is not None and len(follow):
         trail = states.trail  # type: ignore[union-attr]
-        b = bounds
-        pos = position[n_phys:]
-        pos[:, 0], pos[:, 1], pos[:, 2] = follow.x, follow.y, follow.z
-        pos[:] = _clamp(
-            pos,
-            np.array((b.x_min_m, b.y_min_m, b.z_min_m)),
-            np.array((b.x_max_m, b.y_max_m, b.z_max_m)),
-        )
+        p = n_phys
+        pos = block[0:3, p:]
+        pos[0], pos[1], pos[2] = follow.x, follow.y, follow.z
+        lo, hi = _bounds_columns(bounds)
+        _clamp_in_place(pos, lo, hi)
         # the quaternion and the heading of each follower's trail segment (made once per
         # segment), as arrays and as the segment's own Python values
-        quat[n_phys:], heading[n_phys:] = trail.segment_arrays(follow.seg)
+        quats_at, headings_at = trail.segment_arrays(follow.seg)
+        block[3:7, p:] = quats_at.T
+        block[13, p:] = headings_at
         quats, headings = trail.segment_values(follow.seg)
-        quat_rows = [*_tuples(quat[:n_phys]), *quats]
-        heading_rows = [*heading[:n_phys].tolist(), *headings]
-        velocity[n_phys:, 0] = follow.vx
-        velocity[n_phys:, 1] = follow.vy
-        velocity[n_phys:, 2] = 0.0
-        speed[n_phys:] = np.abs(follow.speed)
-        slope[n_phys:] = _clamp(follow.slope, 0.0, 90.0)
+        quat_rows = [*zip(*block[3:7, :p].tolist(), strict=True), *quats]
+        heading_rows = [*block[13, :p].tolist(), *headings]
+        block[7, p:] = follow.vx
+        block[8, p:] = follow.vy
+        block[9, p:] = 0.0
+        np.abs(follow.speed, out=block[11, p:])
+        slope = block[12, p:]
+        slope[:] = follow.slope
+        _clamp_in_place(slope, 0.0, 90.0)
     cols = logistics.columns()
     fuel, ammo, status = cols.fuel_pct, cols.ammo, cols.status
     if cols.entity_ids != ids:
         at_id = {eid: i for i, eid in enumerate(cols.entity_ids)}
         order = [at_id[eid] for eid in ids]
         fuel, ammo, status = fuel[order], ammo[order], [status[i] for i in order]
+    block[10] = fuel
     out = EntityColumns(
         ids=ids,
-        position=position,
-        quat=quat,
-        velocity=velocity,
-        fuel=fuel,
+        position=block[0:3].T,
+        quat=block[3:7].T,
+        velocity=block[7:10].T,
+        fuel=block[10],
         ammo=ammo,
         status=status,
-        speed=speed,
-        slope=slope,
-        heading=heading,
+        speed=block[11],
+        slope=block[12],
+        heading=block[13],
     )
-    out.quat_rows, out.heading_rows = quat_rows, heading_rows
+    out.quat_rows, out.heading_rows, out.block = quat_rows, heading_rows, block
     return out
+
+
+_LAST_BOUNDS: list[Any] = [None, None, None]
+
+
+def _bounds_columns(b: WorldBounds) -> tuple[np.ndarray, np.ndarray]:
+    """The world's smallest and largest x, y, z as ``(3, 1)`` arrays (those of the last bounds
+    kept for the same, frozen, instance: a kernel's)."""
+    if _LAST_BOUNDS[0] is not b:
+        lo = np.array(((b.x_min_m,), (b.y_min_m,), (b.z_min_m,)))
+        hi = np.array(((b.x_max_m,), (b.y_max_m,), (b.z_max_m,)))
+        _LAST_BOUNDS[:] = b, lo, hi
+    return _LAST_BOUNDS[1], _LAST_BOUNDS[2]
+
+
+def _clamp_in_place(v: np.ndarray, lo: float | np.ndarray, hi: float | np.ndarray) -> None:
+    """``v`` clamped to ``[lo, hi]`` in place: ``max(v, lo)`` then ``min(that, hi)``, as
+    ``np.where`` would (a NaN stays NaN, -0.0 stays -0.0)."""
+    np.copyto(v, lo, where=lo > v)  # max(v, lo)
+    np.copyto(v, hi, where=hi < v)  # min(v, hi)
 
 
 def pydantic_manifest(
@@ -235,10 +292,10 @@ def fast_manifest(
     """The validated fast-codec struct of the same manifest, and its wire bytes.
 
     The struct is made with its constructors (no checks) and encoded. Its entities are
-    validated where they were built: the columns, by :func:`mjtestbed.icd.fast.items_valid`
-    (every per-entity rule, read from the decoder's own struct), then the rest of the message
-    from its bytes and every rule across entities (on the columns, with ``extra``'s) by
-    :func:`mjtestbed.icd.fast.seal_items`.
+    validated where they were built, by :func:`mjtestbed.icd.fast.seal_columns`: the columns
+    by every per-entity rule (read from the decoder's own struct; the floats of ``block`` at
+    once), every rule across entities on the columns (reusing the bounds just found) and on
+    ``extra``'s, then the rest of the message from its bytes.
     Anything not surely valid is decoded from the very bytes that will be sent, as a receiver
     does (:func:`mjtestbed.icd.fast.seal`), which names the rule. The bytes are the same
     either way.
@@ -247,20 +304,9 @@ def fast_manifest(
         mjtestbed.icd.IcdParseError: a value breaks a rule (the reason and field named).
     """
     manifest = manifest_struct(columns, extra, **fields)
-    if len(columns.ids) >= COLUMN_CHECK_MIN_ENTITIES and icd_fast.items_valid(
-        ScenarioManifest, "entities", columns.fields()
-    ):
-        every = {  # the columns of the rules across entities, with the extra ones
-            "id": [*columns.ids, *(e.id for e in extra)],
-            "quat_wxyz": _rows_with(columns.quat, [e.quat_wxyz for e in extra]),
-            "position_m": _rows_with(columns.position, [e.position_m for e in extra]),
-        }
-        return icd_fast.seal_items(manifest, "entities", every)
+    if len(columns.ids) >= COLUMN_CHECK_MIN_ENTITIES:
+        return icd_fast.seal_columns(manifest, "entities", columns.fields())
     return icd_fast.seal(manifest)
-
-
-def _rows_with(rows: np.ndarray, more: list[tuple[float, ...]]) -> np.ndarray:
-    return np.concatenate([rows, np.array(more, dtype=np.float64)]) if more else rows
 
 
 def manifest_struct(columns: EntityColumns, extra: tuple[EntityState, ...], **fields: Any) -> Any:
