@@ -38,6 +38,7 @@ from mjtestbed.logistics.energy import (
     burn_unchecked,
     get_profile,
 )
+from mjtestbed.logistics.kernels import burn_tick
 from mjtestbed.logistics.service import resupply_trial
 from mjtestbed.runtime.tomlio import read_toml, validate
 
@@ -146,6 +147,7 @@ _STATUS_CODE = {
     OperationalStatus.NOMINAL: 3,
 }
 _STATUS_OF_CODE = np.array(sorted(_STATUS_CODE, key=_STATUS_CODE.__getitem__), dtype=object)
+_NO_SOIL = np.zeros(0)  # the compiled tick's soil term on firm ground
 
 
 class _Entity:
@@ -236,6 +238,10 @@ class LogisticsManager:
         self._fuel = np.zeros(0)
         self._ammo = np.zeros(0, dtype=np.int64)
         self._immob = np.zeros(0, dtype=bool)
+        # The compiled tick's work lists (see kernels.burn_tick), one slot per entity.
+        self._todo = np.zeros(0, dtype=np.int64)
+        self._todo_slow = np.zeros(0, dtype=bool)
+        self._new_fuel = np.zeros(0)
         self._log: list[LogisticsEvent] = []
 
     # -- entities -------------------------------------------------------------------------
@@ -396,9 +402,10 @@ class LogisticsManager:
         firm ground or without soil (the paper's burn).
 
         The burn of entities whose profile has no state-of-charge curve is computed for all of
-        them at once (the same operations in the same order as :func:`burn_unchecked`, so the
-        same bits); entities with a delivery due, a curve, or a status change go through the
-        per-entity path in registration order, so the log is the same as one entity at a time.
+        them in one compiled pass (:func:`mjtestbed.logistics.kernels.burn_tick`: the same
+        operations in the same order as :func:`burn_unchecked`, so the same bits); entities
+        with a delivery due, a curve, or a status change go through the per-entity path in
+        registration order, so the log is the same as one entity at a time.
 
         Raises:
             ConfigError: the arrays are not one value per entity, or a value of an entity that
@@ -419,73 +426,83 @@ class LogisticsManager:
             return []
         leak = self.constraints.table.fuel_leak_pct_per_tick
         cfg = self.config
-        old_code = self._code.copy()
-        active = old_code != _STATUS_CODE[OperationalStatus.DISABLED]
-        bad = active & ~(np.isfinite(speed) & np.isfinite(slope))
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise ConfigError(
-                f"motion[{ents[i].entity_id!r}] speed_mps={float(speed[i])}, "
-                f"slope_deg={float(slope[i])}: both must be finite"
-            )
-        # Entities that need the per-entity path: a delivery due now, or a SoC curve.
-        slow = active & ((self._due <= tick) | self._curve)
-        fast = active & ~slow
-        fuel = self._fuel
-        # burn_unchecked, vectorised: theta = min(|slope|, 90); moving = r·scale·|v|·(1+θ/ref)
-        theta = np.abs(slope)
-        theta = np.where(theta <= MAX_SLOPE_DEG, theta, MAX_SLOPE_DEG)
-        bracket = 1.0 + theta / self._slope_ref
-        soil_list = None
+        soil = _NO_SOIL
         if soil_term is not None:
             soil = np.asarray(soil_term, dtype=np.float64)
             if soil.shape != (n,) or not np.all(soil >= 0.0):
+                self._check_motion(speed, slope)  # the motion's error comes first
                 raise ConfigError(
                     f"soil_term has shape {soil.shape} or a value below 0; it must be ({n},) "
                     "values >= 0, one per registered entity"
                 )
-            bracket = bracket + soil
-            soil_list = soil.tolist()
-        moving = cfg.r_base * self._rate_scale * np.abs(speed) * bracket
-        idle = cfg.idle_burn_pct_per_tick
-        burn = np.where(moving == 0.0, idle, idle + moving)
-        left = fuel - burn - leak
-        new_fuel = np.where(left > 0.0, left, 0.0)  # max(0.0, left)
-        # The status each fast entity would have after the burn; a change goes the slow way.
-        pending = np.isfinite(self._due) | self._wait
-        code = np.where(
-            new_fuel <= 0.0,
-            0,
-            np.where(pending, 1, np.where((new_fuel < cfg.critical_fuel_pct) | immob, 2, 3)),
+        if self._todo.shape[0] != n:
+            self._todo = np.empty(n, dtype=np.int64)
+            self._todo_slow = np.empty(n, dtype=bool)
+            self._new_fuel = np.empty(n)
+        todo, todo_slow, new_fuel = self._todo, self._todo_slow, self._new_fuel
+        # The entities whose burn needs no per-entity path: burnt at once (compiled), the others
+        # (a delivery due now, a SoC curve, or a status change) listed in registration order.
+        m = burn_tick(
+            tick,
+            speed,
+            slope,
+            immob,
+            soil,
+            self._code,
+            self._due,
+            self._curve,
+            self._wait,
+            self._rate_scale,
+            self._slope_ref,
+            float(cfg.r_base),
+            float(cfg.idle_burn_pct_per_tick),
+            float(leak),
+            float(cfg.critical_fuel_pct),
+            MAX_SLOPE_DEG,
+            self._fuel,
+            self._immob,
+            new_fuel,
+            todo,
+            todo_slow,
         )
-        changed = fast & (code != old_code)
-        unchanged = fast & ~changed
-        np.copyto(self._fuel, new_fuel, where=unchanged)
-        np.copyto(self._immob, immob, where=unchanged)
-        if slow.any() or changed.any():
-            fuel_list, immob_list = new_fuel.tolist(), immob.tolist()
-            speed_list, slope_list = speed.tolist(), slope.tolist()
-            for i in np.flatnonzero(slow | changed).tolist():
-                e = ents[i]
-                if slow[i]:
-                    if e.pending_due is not None and tick >= e.pending_due:
-                        self._deliver(e, tick)
-                    e.immobilised = immob_list[i]
-                    b = burn_unchecked(
-                        cfg.r_base,
-                        speed_list[i],
-                        slope_list[i],
-                        e.profile,
-                        e.fuel_pct,
-                        cfg.idle_burn_pct_per_tick,
-                        0.0 if soil_list is None else soil_list[i],
-                    )
-                    e.fuel_pct = max(0.0, e.fuel_pct - b - leak)
-                else:
-                    e.fuel_pct = fuel_list[i]
-                    e.immobilised = immob_list[i]
-                self._update_status(e, tick)
+        if m < 0:
+            self._check_motion(speed, slope)
+        for i, slow in zip(todo[:m].tolist(), todo_slow[:m].tolist(), strict=True):
+            e = ents[i]
+            if slow:
+                if e.pending_due is not None and tick >= e.pending_due:
+                    self._deliver(e, tick)
+                e.immobilised = bool(immob[i])
+                b = burn_unchecked(
+                    cfg.r_base,
+                    float(speed[i]),
+                    float(slope[i]),
+                    e.profile,
+                    e.fuel_pct,
+                    cfg.idle_burn_pct_per_tick,
+                    0.0 if soil is _NO_SOIL else float(soil[i]),
+                )
+                e.fuel_pct = max(0.0, e.fuel_pct - b - leak)
+            else:
+                e.fuel_pct = float(new_fuel[i])
+                e.immobilised = bool(immob[i])
+            self._update_status(e, tick)
         return self._log[start:]
+
+    def _check_motion(self, speed: np.ndarray, slope: np.ndarray) -> None:
+        """Refuse the first entity that is not DISABLED with a speed or slope not finite.
+
+        Raises:
+            ConfigError: names that entity and its values.
+        """
+        active = self._code != _STATUS_CODE[OperationalStatus.DISABLED]
+        bad = active & ~(np.isfinite(speed) & np.isfinite(slope))
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ConfigError(
+                f"motion[{self._list[i].entity_id!r}] speed_mps={float(speed[i])}, "
+                f"slope_deg={float(slope[i])}: both must be finite"
+            )
 
     # -- services -------------------------------------------------------------------------
 
