@@ -715,7 +715,11 @@ def _manifest_columns_hold(msg: Any, columns: Mapping[str, Any], found: _Found) 
 
 def _unit_rows(q: np.ndarray) -> bool:
     """Whether the quaternions given as rows ``(4, n)`` (w, x, y, z; every part within
-    [-2, 2]) are all unit ones by ``_unit_quat``'s rule: its operations, in its order."""
+    [-2, 2]) are all unit ones by ``_unit_quat``'s rule: its operations, in its order
+    (compiled; the same with numpy where numba is missing)."""
+    compiled = _compiled()
+    if compiled is not None:
+        return bool(compiled.unit_rows(q, icd.QUAT_NORM_TOLERANCE))
     sq = q * q
     norm = sq[0] + sq[1]
     norm += sq[2]
@@ -724,6 +728,20 @@ def _unit_rows(q: np.ndarray) -> bool:
     norm -= 1.0
     np.abs(norm, out=norm)
     return bool((norm <= icd.QUAT_NORM_TOLERANCE).all())
+
+
+_COMPILED: list[Any] = []
+
+
+def _compiled() -> Any:
+    """:mod:`mjtestbed.icd.compiled`, imported on first use; None without numba."""
+    if not _COMPILED:
+        try:
+            from mjtestbed.icd import compiled
+        except ImportError:  # pragma: no cover - numba is a dependency
+            compiled = None
+        _COMPILED.append(compiled)
+    return _COMPILED[0]
 
 
 # Lists whose owner's rules across items (its ``_check``) have a column form, for seal_items

@@ -291,6 +291,13 @@ class ConvoyTrail:
         :attr:`segment_heading`)."""
         return self._seg_quat[seg], self._seg_heading[seg]
 
+    def segment_tables(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every segment's quaternion (``(m, 4)``) and manifest heading (``(m,)``) by segment
+        number, as float64 arrays (at least as many rows as segments: index them with a
+        follower's ``seg``). The trail's own arrays, replaced as it grows: read them, do not
+        change them."""
+        return self._seg_quat, self._seg_heading
+
     def segment_values(self, seg: np.ndarray) -> tuple[list[tuple[float, ...]], list[float]]:
         """:meth:`segment_arrays` as the segments' own Python values (one quaternion tuple and
         one heading float per segment, shared by every follower on it). For the very ``seg``

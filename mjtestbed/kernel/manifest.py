@@ -33,6 +33,7 @@ from mjtestbed.enums import OperationalStatus
 from mjtestbed.icd import SCHEMA_VERSION, EntityKind, EntityState, ScenarioManifest, WorldBounds
 from mjtestbed.icd import fast as icd_fast
 from mjtestbed.kernel.backends import VehicleState
+from mjtestbed.kernel.compiled import follower_block
 from mjtestbed.kernel.convoy import FleetStates, heading_deg
 from mjtestbed.logistics import LogisticsManager
 
@@ -216,25 +217,30 @@ def entity_columns(
     if follow is not None and len(follow):
         trail = states.trail  # type: ignore[union-attr]
         p = n_phys
-        pos = block[0:3, p:]
-        pos[0], pos[1], pos[2] = follow.x, follow.y, follow.z
+        quat_table, heading_table = trail.segment_tables()
         lo, hi = _bounds_columns(bounds)
-        _clamp_in_place(pos, lo, hi)
-        # the quaternion and the heading of each follower's trail segment (made once per
-        # segment), as arrays and as the segment's own Python values
-        quats_at, headings_at = trail.segment_arrays(follow.seg)
-        block[3:7, p:] = quats_at.T
-        block[13, p:] = headings_at
+        # the followers' rows at once (compiled): positions clamped to the world, the
+        # quaternion and heading of each one's trail segment (made once per segment), ...
+        follower_block(
+            block,
+            p,
+            follow.x,
+            follow.y,
+            follow.z,
+            follow.seg,
+            quat_table,
+            heading_table,
+            follow.vx,
+            follow.vy,
+            follow.speed,
+            follow.slope,
+            lo,
+            hi,
+        )
+        # ... and the segments' quaternions and headings as their own Python values
         quats, headings = trail.segment_values(follow.seg)
         quat_rows = [*zip(*block[3:7, :p].tolist(), strict=True), *quats]
         heading_rows = [*block[13, :p].tolist(), *headings]
-        block[7, p:] = follow.vx
-        block[8, p:] = follow.vy
-        block[9, p:] = 0.0
-        np.abs(follow.speed, out=block[11, p:])
-        slope = block[12, p:]
-        slope[:] = follow.slope
-        _clamp_in_place(slope, 0.0, 90.0)
     cols = logistics.columns()
     fuel, ammo, status = cols.fuel_pct, cols.ammo, cols.status
     if cols.entity_ids != ids:
@@ -262,20 +268,13 @@ _LAST_BOUNDS: list[Any] = [None, None, None]
 
 
 def _bounds_columns(b: WorldBounds) -> tuple[np.ndarray, np.ndarray]:
-    """The world's smallest and largest x, y, z as ``(3, 1)`` arrays (those of the last bounds
-    kept for the same, frozen, instance: a kernel's)."""
+    """The world's smallest and largest x, y, z as arrays (those of the last bounds kept for
+    the same, frozen, instance: a kernel's)."""
     if _LAST_BOUNDS[0] is not b:
-        lo = np.array(((b.x_min_m,), (b.y_min_m,), (b.z_min_m,)))
-        hi = np.array(((b.x_max_m,), (b.y_max_m,), (b.z_max_m,)))
+        lo = np.array((b.x_min_m, b.y_min_m, b.z_min_m))
+        hi = np.array((b.x_max_m, b.y_max_m, b.z_max_m))
         _LAST_BOUNDS[:] = b, lo, hi
     return _LAST_BOUNDS[1], _LAST_BOUNDS[2]
-
-
-def _clamp_in_place(v: np.ndarray, lo: float | np.ndarray, hi: float | np.ndarray) -> None:
-    """``v`` clamped to ``[lo, hi]`` in place: ``max(v, lo)`` then ``min(that, hi)``, as
-    ``np.where`` would (a NaN stays NaN, -0.0 stays -0.0)."""
-    np.copyto(v, lo, where=lo > v)  # max(v, lo)
-    np.copyto(v, hi, where=hi < v)  # min(v, hi)
 
 
 def pydantic_manifest(

@@ -135,7 +135,10 @@ def _mutate(cols, rng: random.Random) -> None:
             cols.position[i, rng.randrange(3)] += rng.choice([1e4, -1e4, 1e-9, -1e-9])
 
 
-def test_mutated_blocks_give_the_decoders_verdict(kernel):
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
+def test_mutated_blocks_give_the_decoders_verdict(kernel, compiled, monkeypatch):
+    if not compiled:  # the checks' numpy form (where numba is missing) decides the same
+        monkeypatch.setattr(icd_fast, "_COMPILED", [None])
     extra = (kernel._goal_entity,)
     _, fields = _parts(kernel)
     rng = random.Random(20261225)

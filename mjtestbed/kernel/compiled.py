@@ -1,0 +1,59 @@
+"""Compiled loops of the SIL hot path (numba, cached on disk, no fast-math).
+
+Each replaces a dozen or more numpy calls on arrays of about a hundred values (where a call
+costs more than its arithmetic) by one pass. They only copy, compare, take absolute values,
+multiply and add, in the order of the numpy code they replace, so every value has the same
+bits (``tests/kernel/test_kernel_sil_wire_fixture.py`` pins the manifests' bytes).
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+
+@njit(cache=True)
+def follower_block(
+    block, first, x, y, z, seg, seg_quat, seg_heading, vx, vy, speed, slope, lo, hi
+):  # pragma: no cover - compiled (its Python body is not what runs)
+    """The manifest rows of the kinematic followers, into the columns ``first..`` of the
+    manifest's ``(14, n)`` block (``manifest.BLOCK_ROWS``; the fuel row is left as it is).
+
+    Follower ``k``: its position clamped to ``[lo, hi]`` (``max(v, lo)`` then ``min(., hi)``,
+    per axis), its trail segment's quaternion and heading (``seg_quat[seg[k]]``,
+    ``seg_heading[seg[k]]``), its velocity ``(vx, vy, 0)``, ``|speed|`` and its slope
+    clamped to [0, 90] the same way. A NaN stays NaN (every comparison with it is false).
+    """
+    for k in range(x.shape[0]):
+        c = first + k
+        v = x[k]
+        if lo[0] > v:
+            v = lo[0]
+        if hi[0] < v:
+            v = hi[0]
+        block[0, c] = v
+        v = y[k]
+        if lo[1] > v:
+            v = lo[1]
+        if hi[1] < v:
+            v = hi[1]
+        block[1, c] = v
+        v = z[k]
+        if lo[2] > v:
+            v = lo[2]
+        if hi[2] < v:
+            v = hi[2]
+        block[2, c] = v
+        j = seg[k]
+        for part in range(4):
+            block[3 + part, c] = seg_quat[j, part]
+        block[7, c] = vx[k]
+        block[8, c] = vy[k]
+        block[9, c] = 0.0
+        block[11, c] = abs(speed[k])
+        v = slope[k]
+        if 0.0 > v:
+            v = 0.0
+        if 90.0 < v:
+            v = 90.0
+        block[12, c] = v
+        block[13, c] = seg_heading[j]
