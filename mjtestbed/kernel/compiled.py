@@ -1,13 +1,15 @@
 """Compiled loops of the SIL hot path (numba, cached on disk, no fast-math).
 
 Each replaces a dozen or more numpy calls on arrays of about a hundred values (where a call
-costs more than its arithmetic) by one pass. They only copy, compare, take absolute values,
-multiply and add, in the order of the numpy code they replace, so every value has the same
-bits (``tests/kernel/test_kernel_sil_wire_fixture.py`` pins the manifests' bytes).
+costs more than its arithmetic) by one pass. They copy, compare, and do the numpy code's
+arithmetic operation by operation in its order (IEEE double), so every value has the same
+bits (``tests/kernel/test_kernel_sil_wire_fixture.py`` pins the manifests' bytes,
+``tests/transport/test_wire_scale.py`` the followers against their one-at-a-time reference).
 """
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 
@@ -57,3 +59,34 @@ def follower_block(
             v = 90.0
         block[12, c] = v
         block[13, c] = seg_heading[j]
+
+
+@njit(cache=True)
+def follower_speeds(head, back, last_s, dt, cos, sin):  # pragma: no cover - compiled
+    """Each kinematic follower's trail distance now, its speed and its velocity.
+
+    Follower ``k`` is ``back[k]`` behind the trail's end ``head`` (never before its start):
+    ``s = max(head - back[k], 0)``; it moved ``s - last_s[k]`` since, so its speed is
+    ``max(that, 0) / dt`` and its velocity that times its segment's ``cos[k]``, ``sin[k]``.
+
+    Returns:
+        ``(s, speed, vx, vy)``, new float64 arrays.
+    """
+    n = back.shape[0]
+    s = np.empty(n)
+    speed = np.empty(n)
+    vx = np.empty(n)
+    vy = np.empty(n)
+    for k in range(n):
+        at = head - back[k]
+        if not at > 0.0:
+            at = 0.0
+        s[k] = at
+        moved = at - last_s[k]
+        if not moved > 0.0:
+            moved = 0.0
+        v = moved / dt
+        speed[k] = v
+        vx[k] = v * cos[k]
+        vy[k] = v * sin[k]
+    return s, speed, vx, vy

@@ -21,6 +21,7 @@ from itertools import chain
 import numpy as np
 
 from mjtestbed.kernel.backends import SurfaceGrid, VehicleState, quat_from_ypr
+from mjtestbed.kernel.compiled import follower_speeds
 from mjtestbed.terrain.analysis import TerrainAnalysis
 
 
@@ -214,24 +215,26 @@ class ConvoyTrail:
         same arrays, with this call's speeds.
         """
         n = self._n_pts
-        s = self._s[-1] - self._col_back
-        s = np.where(s > 0.0, s, 0.0)  # max(0.0, s)
-        moved = s - self._col_last_s
-        speed = np.where(moved > 0.0, moved, 0.0) / self.dt_s
-        self._col_last_s = s
         if self._col_placed is None or self._col_placed[0] != n:
             # the trail grew (or first call): place the followers again
+            s = self._s[-1] - self._col_back
+            s = np.where(s > 0.0, s, 0.0)  # max(0.0, s)
             self._col_placed = (n, self._place(n, s))
         # else the same places as the last call (a stopped lead)
         x, y, z, slope, j, cos, sin = self._col_placed[1]
+        # max(0, s) and the speeds as above, at once (compiled: the same operations)
+        s, speed, vx, vy = follower_speeds(
+            self._s[-1], self._col_back, self._col_last_s, self.dt_s, cos, sin
+        )
+        self._col_last_s = s
         return FollowerColumns(
             first=self.first_kinematic,
             x=x,
             y=y,
             z=z,
             speed=speed,
-            vx=speed * cos,
-            vy=speed * sin,
+            vx=vx,
+            vy=vy,
             slope=slope,
             seg=j,
         )
