@@ -334,8 +334,11 @@ class LogisticsManager:
     def may_request(self, below_pct: float, tick: int) -> list[str]:
         """Ids, in registration order, of the entities with fuel below ``below_pct`` that may ask
         for resupply at ``tick``: not DISABLED or RESUPPLYING, and not in a denial cooldown."""
+        fuel = self._fuel
+        if not fuel.size or np.minimum.reduce(fuel) >= below_pct:
+            return []  # no tank that low (the common tick: one reduction, no mask)
         code = self._code
-        low = (self._fuel < below_pct) & (code != _STATUS_CODE[OperationalStatus.DISABLED])
+        low = (fuel < below_pct) & (code != _STATUS_CODE[OperationalStatus.DISABLED])
         low &= code != _STATUS_CODE[OperationalStatus.RESUPPLYING]
         ents = self._list
         return [
