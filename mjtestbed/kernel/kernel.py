@@ -1159,12 +1159,13 @@ class EnvironmentLogicKernel:
     def _active_constraints(self) -> ActiveConstraints:
         """The manifest's constraints part; the same (frozen) instance while its values are
         the same to the bit, so the fast manifest converts it once (``manifest._struct``)."""
-        snap = self.constraints.snapshot()
+        c = self.constraints  # the values of c.snapshot(), without building it every tick
+        row = c.table
         values = (
-            float(snap.interdiction_p),
-            int(snap.latency_ticks),
-            float(snap.fuel_leak_pct_per_tick),
-            float(snap.speed_limit_factor),
+            float(c.interdiction_p),
+            int(row.latency_ticks),
+            float(row.fuel_leak_pct_per_tick),
+            float(row.speed_limit_factor),
         )
         key = tuple(v.hex() if isinstance(v, float) else v for v in values)  # -0.0 is not 0.0
         last = self._constraints_part

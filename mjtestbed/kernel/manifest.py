@@ -26,6 +26,7 @@ from itertools import repeat, starmap
 from typing import Any
 
 import msgspec
+import msgspec.inspect
 import numpy as np
 from pydantic import BaseModel
 
@@ -312,7 +313,7 @@ def manifest_struct(columns: EntityColumns, extra: tuple[EntityState, ...], **fi
     """The fast-codec struct of the manifest, made with its constructors: not validated."""
     entities = list(starmap(icd_fast.struct_type(EntityState), columns.rows()))
     entities += [_struct(e) for e in extra]
-    parts = {k: _struct(v) if isinstance(v, BaseModel) else v for k, v in fields.items()}
+    parts = {k: _part(v) if isinstance(v, BaseModel) else v for k, v in fields.items()}
     return icd_fast.struct_type(ScenarioManifest)(
         schema_version=SCHEMA_VERSION, entities=tuple(entities), **parts
     )
@@ -330,3 +331,43 @@ def _struct(model: BaseModel) -> Any:
     made = msgspec.convert(model.model_dump(), icd_fast.struct_type(type(model)), strict=True)
     _LAST_PART[type(model)] = (model, made)
     return made
+
+
+_DIRECT: dict[type[BaseModel], bool] = {}
+
+
+def _part(model: BaseModel) -> Any:
+    """The fast-codec struct of a field of the manifest other than its entities (validated with
+    the rest of the message, from its bytes, when the manifest is sealed).
+
+    A flat part whose every default is None (an environment: made anew every tick) is made
+    with the struct's constructor from its values, without converting a dump of it: the same
+    struct (no value of it can stand for a default by identity, which the encoder would leave
+    out). Any other part as :func:`_struct` (the last of each type is kept for the same,
+    frozen, instance either way).
+    """
+    cls = type(model)
+    direct = _DIRECT.get(cls)
+    if direct is None:
+        direct = _DIRECT[cls] = _flat_none_defaults(icd_fast.struct_type(cls))
+    last = _LAST_PART.get(cls)
+    if not direct or (last is not None and last[0] is model):
+        return _struct(model)
+    made = icd_fast.struct_type(cls)(**model.__dict__)
+    _LAST_PART[cls] = (model, made)
+    return made
+
+
+def _flat_none_defaults(struct: type) -> bool:
+    """Whether no field of ``struct`` holds a struct and every field's default is None."""
+    mi = msgspec.inspect
+    for f in mi.type_info(struct).fields:  # type: ignore[union-attr]
+        types = f.type.types if isinstance(f.type, mi.UnionType) else (f.type,)
+        if any(
+            not isinstance(t, mi.FloatType | mi.IntType | mi.StrType | mi.EnumType | mi.NoneType)
+            for t in types
+        ):
+            return False
+        if not f.required and f.default is not None:
+            return False
+    return True
