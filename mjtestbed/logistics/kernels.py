@@ -1,7 +1,9 @@
-"""The compiled loop of :meth:`LogisticsManager.tick_arrays` (numba, cached on disk).
+"""The compiled loops of :class:`LogisticsManager`'s tick (numba, cached on disk).
 
 One pass over the entities instead of some forty numpy calls on arrays of a hundred values
-(each call costs more than its arithmetic there). The arithmetic is
+(each call costs more than its arithmetic there): the burn of
+:meth:`~LogisticsManager.tick_arrays` and the search of :meth:`~LogisticsManager.may_request`.
+The arithmetic is
 :func:`~mjtestbed.logistics.energy.burn_unchecked`'s, operation by operation in its order
 (IEEE double, no fast-math, no fused multiply-add), so the fuel has the same bits as the
 per-entity path; ``tests/transport/test_wire_scale.py`` holds it to the one-at-a-time loop.
@@ -91,4 +93,16 @@ def burn_tick(
         else:
             fuel[i] = after
             immob_now[i] = immob[i]
+    return m
+
+
+@njit(cache=True)
+def below(fuel, code, below_pct, out):  # pragma: no cover - compiled
+    """The indices, in registration order, of the entities with fuel below ``below_pct`` that
+    are neither DISABLED (status code 0) nor RESUPPLYING (1), into ``out``; their number."""
+    m = 0
+    for i in range(fuel.shape[0]):
+        if fuel[i] < below_pct and code[i] != 0 and code[i] != 1:
+            out[m] = i
+            m += 1
     return m

@@ -38,7 +38,7 @@ from mjtestbed.logistics.energy import (
     burn_unchecked,
     get_profile,
 )
-from mjtestbed.logistics.kernels import burn_tick
+from mjtestbed.logistics.kernels import below, burn_tick
 from mjtestbed.logistics.service import resupply_trial
 from mjtestbed.runtime.tomlio import read_toml, validate
 
@@ -242,6 +242,7 @@ class LogisticsManager:
         self._todo = np.zeros(0, dtype=np.int64)
         self._todo_slow = np.zeros(0, dtype=bool)
         self._new_fuel = np.zeros(0)
+        self._low = np.zeros(0, dtype=np.int64)
         self._log: list[LogisticsEvent] = []
 
     # -- entities -------------------------------------------------------------------------
@@ -334,16 +335,14 @@ class LogisticsManager:
     def may_request(self, below_pct: float, tick: int) -> list[str]:
         """Ids, in registration order, of the entities with fuel below ``below_pct`` that may ask
         for resupply at ``tick``: not DISABLED or RESUPPLYING, and not in a denial cooldown."""
-        fuel = self._fuel
-        if not fuel.size or np.minimum.reduce(fuel) >= below_pct:
-            return []  # no tank that low (the common tick: one reduction, no mask)
-        code = self._code
-        low = (fuel < below_pct) & (code != _STATUS_CODE[OperationalStatus.DISABLED])
-        low &= code != _STATUS_CODE[OperationalStatus.RESUPPLYING]
+        n = len(self._list)
+        if self._todo.shape[0] != n:
+            self._work_lists(n)
+        m = below(self._fuel, self._code, float(below_pct), self._low)
         ents = self._list
         return [
             e.entity_id
-            for e in map(ents.__getitem__, np.flatnonzero(low).tolist())
+            for e in map(ents.__getitem__, self._low[:m].tolist())
             if e.cooldown_until is None or tick >= e.cooldown_until
         ]
 
@@ -439,9 +438,7 @@ class LogisticsManager:
                     "values >= 0, one per registered entity"
                 )
         if self._todo.shape[0] != n:
-            self._todo = np.empty(n, dtype=np.int64)
-            self._todo_slow = np.empty(n, dtype=bool)
-            self._new_fuel = np.empty(n)
+            self._work_lists(n)
         todo, todo_slow, new_fuel = self._todo, self._todo_slow, self._new_fuel
         # The entities whose burn needs no per-entity path: burnt at once (compiled), the others
         # (a delivery due now, a SoC curve, or a status change) listed in registration order.
@@ -491,6 +488,13 @@ class LogisticsManager:
                 e.immobilised = bool(immob[i])
             self._update_status(e, tick)
         return self._log[start:]
+
+    def _work_lists(self, n: int) -> None:
+        """The compiled passes' work lists, one slot per entity (see :mod:`.kernels`)."""
+        self._todo = np.empty(n, dtype=np.int64)
+        self._todo_slow = np.empty(n, dtype=bool)
+        self._new_fuel = np.empty(n)
+        self._low = np.empty(n, dtype=np.int64)
 
     def _check_motion(self, speed: np.ndarray, slope: np.ndarray) -> None:
         """Refuse the first entity that is not DISABLED with a speed or slope not finite.
