@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 
@@ -26,3 +27,33 @@ def unit_rows(q, tol):  # pragma: no cover - compiled (its Python body is not wh
         if not abs(norm - 1.0) <= tol:
             return False
     return True
+
+
+@njit(cache=True)
+def rows_within(rows, ge, gt, le, lt):  # pragma: no cover - compiled
+    """The smallest and largest value of each row of ``rows`` (``(k, n)``, ``n >= 1``), and
+    whether each row lies within its bounds: ``lo >= ge``, ``lo > gt``, ``hi <= le``,
+    ``hi < lt`` (a NaN fails every bound).
+
+    Returns:
+        ``(within, lo, hi)``; ``lo`` and ``hi`` are complete only when ``within``.
+    """
+    k, n = rows.shape
+    lo = np.empty(k)
+    hi = np.empty(k)
+    for r in range(k):
+        a = rows[r, 0]
+        b = a
+        for c in range(n):
+            v = rows[r, c]
+            if v != v:
+                return False, lo, hi
+            if v < a:
+                a = v
+            elif v > b:
+                b = v
+        if not (a >= ge[r] and a > gt[r] and b <= le[r] and b < lt[r]):
+            return False, lo, hi
+        lo[r] = a
+        hi[r] = b
+    return True, lo, hi

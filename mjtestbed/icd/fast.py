@@ -487,7 +487,12 @@ def _item_bounds(owner: type[Message], field: str, columns: Mapping[str, Any]) -
     return out
 
 
-_Stack = tuple[tuple[list[Any], list[Any], list[Any], list[Any]], list[tuple[str, int, int]], int]
+_Stack = tuple[
+    tuple[list[Any], list[Any], list[Any], list[Any]],
+    list[tuple[str, int, int]],
+    int,
+    tuple[np.ndarray, ...],
+]
 
 _STACKS: dict[tuple[type[BaseModel], str, tuple[str, ...]], _Stack | None] = {}
 
@@ -499,8 +504,9 @@ def _stack(
     names: tuple[str, ...],
 ) -> _Stack | None:
     """The bounds of the rows of the float fields ``names`` stacked in that order (``ge``,
-    ``gt``, ``le``, ``lt`` per row), each field's rows and their number; None when a name is no
-    float field bounded on both sides (made once per ``names``)."""
+    ``gt``, ``le``, ``lt`` per row, as lists and as float64 arrays), each field's rows and
+    their number; None when a name is no float field bounded on both sides (made once per
+    ``names``)."""
     key = (owner, field, names)
     if key in _STACKS:
         return _STACKS[key]
@@ -515,15 +521,27 @@ def _stack(
             k = len(float_bounds[name][1])
             at.append((name, row, row + k))
             row += k
-        stack = (limits, at, row)
+        stack = (limits, at, row, tuple(np.array(side, dtype=np.float64) for side in limits))
     _STACKS[key] = stack
     return stack
 
 
 def _stack_holds(stack: _Stack, rows: np.ndarray, out: _Found) -> bool:
     """Whether every row of ``rows`` (one per stacked row of ``stack``) lies within its bounds;
-    the row bounds go into ``out`` by field name. A NaN fails every bound."""
-    (ge, gt, le, lt), at, _ = stack
+    the row bounds go into ``out`` by field name. A NaN fails every bound. Compiled
+    (:func:`mjtestbed.icd.compiled.rows_within`), or with numpy where numba is missing."""
+    (ge, gt, le, lt), at, _, arrays = stack
+    if not rows.shape[1]:
+        return True  # no items: no bounds to find
+    compiled = _compiled()
+    if compiled is not None:
+        within, lo_at, hi_at = compiled.rows_within(rows, *arrays)
+        if not within:
+            return False
+        lo, hi = lo_at.tolist(), hi_at.tolist()
+        for name, a, b in at:
+            out[name] = (lo, hi, rows, a, b)
+        return True
     lo, hi = _row_bounds(rows)
     if not (
         all(map(operator.ge, lo, ge))
