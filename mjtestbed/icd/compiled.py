@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 
@@ -30,30 +29,25 @@ def unit_rows(q, tol):  # pragma: no cover - compiled (its Python body is not wh
 
 
 @njit(cache=True)
-def rows_within(rows, ge, gt, le, lt):  # pragma: no cover - compiled
-    """The smallest and largest value of each row of ``rows`` (``(k, n)``, ``n >= 1``), and
-    whether each row lies within its bounds: ``lo >= ge``, ``lo > gt``, ``hi <= le``,
-    ``hi < lt`` (a NaN fails every bound).
-
-    Returns:
-        ``(within, lo, hi)``; ``lo`` and ``hi`` are complete only when ``within``.
-    """
+def rows_within(rows, ge, gt, le, lt, found):  # pragma: no cover - compiled
+    """Whether each row of ``rows`` (``(k, n)``, ``n >= 1``) lies within its bounds: its
+    smallest value ``lo >= ge`` and ``lo > gt``, its largest ``hi <= le`` and ``hi < lt`` (a
+    NaN fails every bound). ``found`` (``(2, k)``) gets each row's ``lo`` and ``hi``
+    (complete only when True)."""
     k, n = rows.shape
-    lo = np.empty(k)
-    hi = np.empty(k)
     for r in range(k):
         a = rows[r, 0]
         b = a
         for c in range(n):
             v = rows[r, c]
             if v != v:
-                return False, lo, hi
+                return False
             if v < a:
                 a = v
             elif v > b:
                 b = v
         if not (a >= ge[r] and a > gt[r] and b <= le[r] and b < lt[r]):
-            return False, lo, hi
-        lo[r] = a
-        hi[r] = b
-    return True, lo, hi
+            return False
+        found[0, r] = a
+        found[1, r] = b
+    return True

@@ -535,10 +535,10 @@ def _stack_holds(stack: _Stack, rows: np.ndarray, out: _Found) -> bool:
         return True  # no items: no bounds to find
     compiled = _compiled()
     if compiled is not None:
-        within, lo_at, hi_at = compiled.rows_within(rows, *arrays)
-        if not within:
+        found = np.empty((2, rows.shape[0]))
+        if not compiled.rows_within(rows, *arrays, found):
             return False
-        lo, hi = lo_at.tolist(), hi_at.tolist()
+        lo, hi = found.tolist()
         for name, a, b in at:
             out[name] = (lo, hi, rows, a, b)
         return True
@@ -874,9 +874,10 @@ def _number_check(tp: Any) -> Callable[[Any], bool]:
             return True
         if in_range is None or values.ndim != 1 or values.dtype != dtype:
             return False
+        lo, hi = np.minimum.reduce(values), np.maximum.reduce(values)  # values.min(), .max()
         if floats:
-            return bool(np.isfinite(values).all()) and in_range(values.min(), values.max())
-        return in_range(int(values.min()), int(values.max()))
+            return bool(np.isfinite(values).all()) and in_range(lo, hi)
+        return in_range(int(lo), int(hi))
 
     return check
 

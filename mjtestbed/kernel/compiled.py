@@ -9,7 +9,6 @@ bits (``tests/kernel/test_kernel_sil_wire_fixture.py`` pins the manifests' bytes
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit
 
 
@@ -62,31 +61,23 @@ def follower_block(
 
 
 @njit(cache=True)
-def follower_speeds(head, back, last_s, dt, cos, sin):  # pragma: no cover - compiled
-    """Each kinematic follower's trail distance now, its speed and its velocity.
+def follower_speeds(head, back, last_s, dt, cos, sin, out):  # pragma: no cover - compiled
+    """Each kinematic follower's trail distance now, its speed and its velocity, into the rows
+    of ``out`` (``(4, n)``: s, speed, vx, vy).
 
     Follower ``k`` is ``back[k]`` behind the trail's end ``head`` (never before its start):
     ``s = max(head - back[k], 0)``; it moved ``s - last_s[k]`` since, so its speed is
     ``max(that, 0) / dt`` and its velocity that times its segment's ``cos[k]``, ``sin[k]``.
-
-    Returns:
-        ``(s, speed, vx, vy)``, new float64 arrays.
     """
-    n = back.shape[0]
-    s = np.empty(n)
-    speed = np.empty(n)
-    vx = np.empty(n)
-    vy = np.empty(n)
-    for k in range(n):
+    for k in range(back.shape[0]):
         at = head - back[k]
         if not at > 0.0:
             at = 0.0
-        s[k] = at
+        out[0, k] = at
         moved = at - last_s[k]
         if not moved > 0.0:
             moved = 0.0
         v = moved / dt
-        speed[k] = v
-        vx[k] = v * cos[k]
-        vy[k] = v * sin[k]
-    return s, speed, vx, vy
+        out[1, k] = v
+        out[2, k] = v * cos[k]
+        out[3, k] = v * sin[k]

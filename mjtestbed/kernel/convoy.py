@@ -54,7 +54,7 @@ class FollowerColumns:
     def stopped(self, mask: np.ndarray, previous: FollowerColumns) -> FollowerColumns:
         """These columns with the followers in ``mask`` left where ``previous`` had them, at
         rest (a follower out of fuel stays where it stopped; the trail moves on)."""
-        if not mask.any():
+        if not np.logical_or.reduce(mask):  # mask.any(), without its Python wrapper
             return self
         keep = np.asarray(mask, dtype=bool)
 
@@ -223,9 +223,9 @@ class ConvoyTrail:
         # else the same places as the last call (a stopped lead)
         x, y, z, slope, j, cos, sin = self._col_placed[1]
         # max(0, s) and the speeds as above, at once (compiled: the same operations)
-        s, speed, vx, vy = follower_speeds(
-            self._s[-1], self._col_back, self._col_last_s, self.dt_s, cos, sin
-        )
+        out = np.empty((4, self._col_back.shape[0]))  # new arrays: the last tick's are kept
+        follower_speeds(self._s[-1], self._col_back, self._col_last_s, self.dt_s, cos, sin, out)
+        s, speed, vx, vy = out
         self._col_last_s = s
         return FollowerColumns(
             first=self.first_kinematic,

@@ -27,6 +27,7 @@ from __future__ import annotations
 import functools
 import logging
 import math
+import struct
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
@@ -73,6 +74,8 @@ from mjtestbed.sut.planners import default_request_pct, make_sut
 from mjtestbed.sut.protocol import Command, MissionContext, Sut, SutFault, command_from_wire
 
 log = logging.getLogger(__name__)
+
+_F64X3 = struct.Struct("<3d")  # three floats' bits (the constraints part's key)
 
 LEAD_ID = "vehicle-0"
 """Entity id of the SUT's vehicle."""
@@ -387,7 +390,7 @@ class EnvironmentLogicKernel:
         self._trails = self._new_trails()
         self._led = {u.id: i in self._trails for i, u in enumerate(self.units)}  # others follow it
         self._spawn_manifest: ScenarioManifest | None = None
-        self._constraints_part: tuple[tuple[Any, ...], ActiveConstraints] | None = None
+        self._constraints_part: tuple[tuple[bytes, int], ActiveConstraints] | None = None
         x0, y0, x1, y1 = sc.heightmap.extent_m
         z0, z1 = sc.heightmap.valid_range_m
         self.bounds = WorldBounds(
@@ -1167,7 +1170,7 @@ class EnvironmentLogicKernel:
             float(row.fuel_leak_pct_per_tick),
             float(row.speed_limit_factor),
         )
-        key = tuple(v.hex() if isinstance(v, float) else v for v in values)  # -0.0 is not 0.0
+        key = (_F64X3.pack(values[0], values[2], values[3]), values[1])  # -0.0 is not 0.0
         last = self._constraints_part
         if last is None or last[0] != key:
             last = self._constraints_part = (
