@@ -9,6 +9,7 @@ bits (``tests/kernel/test_kernel_sil_wire_fixture.py`` pins the manifests' bytes
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 
@@ -81,3 +82,74 @@ def follower_speeds(head, back, last_s, dt, cos, sin, out):  # pragma: no cover 
         out[1, k] = v
         out[2, k] = v * cos[k]
         out[3, k] = v * sin[k]
+
+
+@njit(cache=True)
+def place_followers(
+    s, s_arr, ax, ay, cos_at, sin_at, rows, cols, x0, y0, dx, dy, elev, slopes, slope_cols, out, seg
+):  # pragma: no cover - compiled
+    """The kinematic followers at trail distances ``s`` on the trail's points ``(ax, ay)``
+    (cumulative arc length ``s_arr``, at least two points): ``ConvoyTrail._at`` and the
+    surface grid's clamped cell and bilinear elevation (``SurfaceGrid.rc_clamped``,
+    ``.elevation``), as ``ConvoyTrail._place`` computes them with numpy.
+
+    ``out`` (``(6, n)``) gets x, y, z (``elev``: the grid's elevations, flat, ``cols`` a
+    row), the slope of the nearest cell (``slopes``, flat, ``slope_cols`` a row) and the
+    segment's cos and sin (``cos_at``, ``sin_at`` by segment); ``seg`` each follower's segment
+    (its end point's index).
+    """
+    n = s_arr.shape[0]
+    for k in range(s.shape[0]):
+        sk = s[k]
+        lo, hi = 0, n  # bisect_left: the first point at or past sk (np.searchsorted, left)
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if s_arr[mid] < sk:
+                lo = mid + 1
+            else:
+                hi = mid
+        j = max(lo, 1)
+        j = min(j, n - 1)
+        s0 = s_arr[j - 1]
+        length = s_arr[j] - s0
+        f = 0.0
+        if not length <= 0:
+            f = (sk - s0) / length
+            if 0.0 > f:
+                f = 0.0
+            if 1.0 < f:
+                f = 1.0
+        px = ax[j - 1]
+        py = ay[j - 1]
+        x = px + f * (ax[j] - px)
+        y = py + f * (ay[j] - py)
+        vr = (rows - 1) - (y - y0) / dy
+        vc = (x - x0) / dx
+        ri = min(max(np.rint(vr), 0), rows - 1)
+        ci = min(max(np.rint(vc), 0), cols - 1)
+        fr = vr
+        if 0.0 > fr:
+            fr = 0.0
+        if rows - 1.0 < fr:
+            fr = rows - 1.0
+        fc = vc
+        if 0.0 > fc:
+            fc = 0.0
+        if cols - 1.0 < fc:
+            fc = cols - 1.0
+        r0 = min(np.int64(fr), rows - 2)
+        c0 = min(np.int64(fc), cols - 2)
+        tr = fr - r0
+        tc = fc - c0
+        at = r0 * cols + c0
+        below = at + cols
+        left = 1 - tc
+        top = elev[at] * left + elev[at + 1] * tc
+        bot = elev[below] * left + elev[below + 1] * tc
+        out[0, k] = x
+        out[1, k] = y
+        out[2, k] = top * (1 - tr) + bot * tr
+        out[3, k] = slopes[np.int64(ri) * slope_cols + np.int64(ci)]
+        out[4, k] = cos_at[j]
+        out[5, k] = sin_at[j]
+        seg[k] = j

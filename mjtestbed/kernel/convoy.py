@@ -21,7 +21,7 @@ from itertools import chain
 import numpy as np
 
 from mjtestbed.kernel.backends import SurfaceGrid, VehicleState, quat_from_ypr
-from mjtestbed.kernel.compiled import follower_speeds
+from mjtestbed.kernel.compiled import follower_speeds, place_followers
 from mjtestbed.terrain.analysis import TerrainAnalysis
 
 
@@ -241,52 +241,33 @@ class ConvoyTrail:
 
     def _place(self, n: int, s: np.ndarray) -> tuple[np.ndarray, ...]:
         """The followers at trail distances ``s`` over the first ``n`` trail points: x, y, z,
-        slope, segment and the segment's cos and sin (``_at(s)`` and the grid's reads,
-        vectorised)."""
-        s_arr = self._as[:n]
-        j = np.searchsorted(s_arr, s, side="left")
-        np.maximum(j, 1, out=j)
-        np.minimum(j, n - 1, out=j)
-        jm = j - 1
-        s0 = s_arr[jm]
-        seg = s_arr[j] - s0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            f = (s - s0) / seg
-        f = np.where(0.0 > f, 0.0, f)  # max(f, 0.0)
-        f = np.where(1.0 < f, 1.0, f)  # min(f, 1.0)
-        f = np.where(seg <= 0, 0.0, f)
-        ax, ay = self._ax[jm], self._ay[jm]
-        x = ax + f * (self._ax[j] - ax)
-        y = ay + f * (self._ay[j] - ay)
+        slope, segment and the segment's cos and sin (``_at(s)`` and the grid's reads, in
+        one compiled pass: :func:`mjtestbed.kernel.compiled.place_followers`)."""
         g = self.grid
-        # SurfaceGrid.rc_clamped and .elevation, vectorised (the cells read as flat indices:
-        # the same values as the grid's [row, col])
-        vr = (g.rows - 1) - (y - g.y0) / g.dy
-        vc = (x - g.x0) / g.dx
-        ri = np.rint(vr)
-        np.maximum(ri, 0, out=ri)
-        np.minimum(ri, g.rows - 1, out=ri)
-        ci = np.rint(vc)
-        np.maximum(ci, 0, out=ci)
-        np.minimum(ci, g.cols - 1, out=ci)
-        fr = np.where(0.0 > vr, 0.0, vr)
-        fr = np.where(g.rows - 1.0 < fr, g.rows - 1.0, fr)
-        fc = np.where(0.0 > vc, 0.0, vc)
-        fc = np.where(g.cols - 1.0 < fc, g.cols - 1.0, fc)
-        r0 = np.minimum(fr.astype(np.int64), g.rows - 2)
-        c0 = np.minimum(fc.astype(np.int64), g.cols - 2)
-        tr, tc = fr - r0, fc - c0
-        e = g.elev.ravel()
-        at = r0 * g.cols + c0
-        below = at + g.cols
-        left = 1 - tc
-        top = e[at] * left + e[at + 1] * tc
-        bot = e[below] * left + e[below + 1] * tc
-        z = top * (1 - tr) + bot * tr
         slopes = self.analysis.slope_deg
-        cell = ri.astype(np.int64) * slopes.shape[1] + ci.astype(np.int64)
-        slope = slopes.ravel()[cell].astype(np.float64)
-        return x, y, z, slope, j, self._cos[j], self._sin[j]
+        out = np.empty((6, s.shape[0]))
+        seg = np.empty(s.shape[0], dtype=np.int64)
+        place_followers(
+            s,
+            self._as[:n],
+            self._ax,
+            self._ay,
+            self._cos,
+            self._sin,
+            g.rows,
+            g.cols,
+            float(g.x0),
+            float(g.y0),
+            g.dx,
+            g.dy,
+            g.elev.ravel(),
+            slopes.ravel(),
+            slopes.shape[1],
+            out,
+            seg,
+        )
+        x, y, z, slope, cos, sin = out
+        return x, y, z, slope, seg, cos, sin
 
     def segment_arrays(self, seg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The quaternion (``(n, 4)``) and the manifest's heading (``(n,)``, degrees) of each
