@@ -48,6 +48,7 @@ from mjtestbed.icd import (
     SutCommand,
     WorldBounds,
 )
+from mjtestbed.icd import fast as icd_fast
 from mjtestbed.kernel.backends import (
     DriveCommand,
     Immobilisation,
@@ -1137,6 +1138,10 @@ class EnvironmentLogicKernel:
 
     # ------------------------------------------------------------------------------ manifest
     def _environment(self, tick: int) -> EnvironmentState:
+        return EnvironmentState(**self._environment_values(tick))
+
+    def _environment_values(self, tick: int) -> dict[str, Any]:
+        """The fields of tick ``tick``'s :class:`EnvironmentState` (not validated)."""
         env = self.config.environment
         t_h = (env.time_of_day_h + tick * self.dt_s / 3600.0) % 24.0
         # A simple equinox sun at mid latitude: azimuth sweeps east -> south -> west.
@@ -1149,15 +1154,15 @@ class EnvironmentLogicKernel:
                 "precipitation_mm_h": float(rain),
                 "terrain_revision": self.weather.revision,
             }
-        return EnvironmentState(
-            time_of_day_h=float(t_h),
-            visibility_m=float(self.environment.visibility_m),
-            fog_density=float(self.environment.fog_density),
-            sun_azimuth_deg=float(az),
-            sun_elevation_deg=float(el),
-            threat_level=self.constraints.threat_level,
+        return {
+            "time_of_day_h": float(t_h),
+            "visibility_m": float(self.environment.visibility_m),
+            "fog_density": float(self.environment.fog_density),
+            "sun_azimuth_deg": float(az),
+            "sun_elevation_deg": float(el),
+            "threat_level": self.constraints.threat_level,
             **weather,
-        )
+        }
 
     def _active_constraints(self) -> ActiveConstraints:
         """The manifest's constraints part; the same (frozen) instance while its values are
@@ -1226,21 +1231,32 @@ class EnvironmentLogicKernel:
         states = self.states if states is None else states
         tick = self.tick if tick is None else tick
         cols = entity_columns(states, self.logistics, self.bounds)
+        env = self._environment_values(tick)
+        if not (self.fast_manifest if fast is None else fast):
+            return pydantic_manifest(cols, **self._manifest_fields(tick, EnvironmentState(**env)))
+        try:  # the environment's struct is validated with the rest, from the message's bytes
+            made = icd_fast.struct_type(EnvironmentState)(**env)
+            manifest, self.manifest_bytes = fast_manifest(cols, **self._manifest_fields(tick, made))
+        except Exception:
+            EnvironmentState(**env)  # a bad environment: the model's error, first, as before
+            raise
+        return manifest
+
+    def _manifest_fields(self, tick: int, environment: Any) -> dict[str, Any]:
+        """The manifest's fields but its vehicles: ``extra`` (the goal marker, a rendezvous's
+        depots and threats) and the message's other fields (``environment`` given)."""
+        extra = (self._goal_entity,)
         fields = {
             "scenario_id": self.config.scenario_id,
             "tick": tick,
             "sim_time_s": float(tick * self.dt_s),
             "world_bounds": self.bounds,
-            "environment": self._environment(tick),
+            "environment": environment,
             "constraints": self._active_constraints(),
         }
-        extra = (self._goal_entity,)
         if self.rendezvous is not None:  # the depots and threats
             extra += self.rendezvous.entities()
-        if self.fast_manifest if fast is None else fast:
-            manifest, self.manifest_bytes = fast_manifest(cols, extra, **fields)
-            return manifest
-        return pydantic_manifest(cols, extra, **fields)
+        return {"extra": extra, **fields}
 
     def close(self) -> None:
         """Release the backend."""

@@ -15,6 +15,7 @@ import random
 
 import numpy as np
 import pytest
+from pydantic import ValidationError
 
 import mjtestbed.kernel.manifest as manifest_module
 from mjtestbed.enums import OperationalStatus
@@ -174,3 +175,23 @@ def test_a_block_of_another_form_is_not_sure():
     both = {("position_m", "fuel_pct"): np.zeros((4, 3)), "speed_mps": np.zeros(3)}
     assert valid(both)
     assert not valid({**both, "speed_mps": np.array([-1.0, 0.0, 0.0])})
+
+
+@pytest.mark.parametrize("what", ["visibility_m", "fog_density"])
+def test_a_bad_environment_is_the_models_error_on_both_paths(what):
+    """The fast path makes the environment's struct unchecked (its bytes are checked with the
+    rest); a bad one still raises the model's error first, as the models' path does."""
+    errors = []
+    for fast in (True, False):
+        cfg = load_config(None).override({"entities": 60})
+        kernel = EnvironmentLogicKernel(
+            cfg, 1, backend="kinematic", stop_at_outcome=False, fast_manifest=fast
+        )
+        kernel.reset()
+        kernel.step()
+        setattr(kernel.environment, what, -1.0)
+        with pytest.raises(ValidationError) as caught:
+            kernel.step()
+        errors.append(str(caught.value))
+        kernel.close()
+    assert errors[0] == errors[1] and what in errors[0]
