@@ -26,14 +26,19 @@ from mjtestbed.sut.protocol import (
     yaw_from_quat_wxyz,
 )
 
+_MISSING = object()
+
 
 def entity_fuel_status(manifest: Any, entity_id: str) -> tuple[float, OperationalStatus]:
     """``(fuel_pct, status)`` of ``entity_id`` in a manifest; ``(100, NOMINAL)`` before tick 0."""
     ent = own_entity(manifest, entity_id)
     if ent is None:
         return 100.0, OperationalStatus.NOMINAL
-    fuel = getattr(ent, "fuel_pct", getattr(ent, "fuel", 100.0))
-    return float(fuel), OperationalStatus(getattr(ent, "status", OperationalStatus.NOMINAL))
+    fuel = getattr(ent, "fuel_pct", _MISSING)
+    if fuel is _MISSING:
+        fuel = getattr(ent, "fuel", 100.0)
+    status = getattr(ent, "status", OperationalStatus.NOMINAL)
+    return float(fuel), status if type(status) is OperationalStatus else OperationalStatus(status)
 
 
 class _RouteFollower:

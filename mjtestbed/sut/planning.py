@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from scipy import ndimage
@@ -176,18 +177,30 @@ class PurePursuit:
         self.goal_radius = float(goal_radius_m)
         self.yaw_gain = float(yaw_gain)
         self._idx = 0
+        # the route's points as Python floats (the compiled search's targets); None for a
+        # route of another shape, which the numpy search takes (and refuses) as before
+        shaped = self.route.ndim == 2 and self.route.shape[1:] == (2,)
+        self._points = list(map(tuple, self.route.tolist())) if shaped else None
 
     def command(self, x: float, y: float, yaw: float) -> tuple[float, float]:
         """``(forward_mps, yaw_rate_rps)`` toward the route from pose (x, y, yaw)."""
         pts = self.route
-        # Progress is monotone: search a window ahead of the last closest point.
-        hi = min(len(pts), self._idx + 60)
-        d2 = (pts[self._idx : hi, 0] - x) ** 2 + (pts[self._idx : hi, 1] - y) ** 2
-        self._idx += int(np.argmin(d2))
-        s_target = self._s[self._idx] + self.lookahead
-        j = int(np.searchsorted(self._s, s_target))
-        tx, ty = pts[min(j, len(pts) - 1)]
-        gx, gy = pts[-1]
+        search = _pursuit_target()
+        if search is not None and len(pts) and self._points is not None:
+            # the window's closest point and the look-ahead target at once (compiled: the
+            # numpy code below, the same operations), the points as Python floats
+            self._idx, j = search(pts, self._s, self._idx, x, y, self.lookahead)
+            tx, ty = self._points[min(j, len(pts) - 1)]
+            gx, gy = self._points[-1]
+        else:
+            # Progress is monotone: search a window ahead of the last closest point.
+            hi = min(len(pts), self._idx + 60)
+            d2 = (pts[self._idx : hi, 0] - x) ** 2 + (pts[self._idx : hi, 1] - y) ** 2
+            self._idx += int(np.argmin(d2))
+            s_target = self._s[self._idx] + self.lookahead
+            j = int(np.searchsorted(self._s, s_target))
+            tx, ty = pts[min(j, len(pts) - 1)]
+            gx, gy = pts[-1]
         err = _wrap(math.atan2(ty - y, tx - x) - yaw)
         yaw_rate = max(-self.max_yaw, min(self.max_yaw, self.yaw_gain * err))
         # sqrt of the sum of squares, not hypot: IEEE-exact in every language, so an external
@@ -198,6 +211,21 @@ class PurePursuit:
             speed = 0.0  # turn on the spot rather than drive wide
         speed = min(speed, self.max_speed * max(0.25, dist_goal / (3.0 * self.goal_radius)))
         return speed, yaw_rate
+
+
+_SEARCH: list[Any] = []
+
+
+def _pursuit_target() -> Any:
+    """:func:`mjtestbed.sut.compiled.pursuit_target`, imported on first use; None without
+    numba (the numpy search then)."""
+    if not _SEARCH:
+        try:
+            from mjtestbed.sut.compiled import pursuit_target
+        except ImportError:  # pragma: no cover - numba is a dependency
+            pursuit_target = None
+        _SEARCH.append(pursuit_target)
+    return _SEARCH[0]
 
 
 def _wrap(a: float) -> float:

@@ -185,6 +185,9 @@ def yaw_from_quat_wxyz(q: Any) -> float:
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
+_MISSING = object()
+
+
 class _EntityIndex:
     """The entries of one manifest by id, filled in as far as lookups have scanned: a lead
     found first costs one step, and a fleet whose every unit looks itself up costs one pass."""
@@ -199,7 +202,8 @@ class _EntityIndex:
         if found is not None:
             return found
         for ent in self._entities:
-            key = str(getattr(ent, "entity_id", getattr(ent, "id", None)))
+            key = getattr(ent, "entity_id", _MISSING)  # a telemetry entry's, else a manifest's
+            key = str(getattr(ent, "id", None) if key is _MISSING else key)
             self._seen.setdefault(key, ent)  # the first entry of an id, as a scan finds it
             if key == entity_id:
                 return self._seen[key]
