@@ -23,6 +23,7 @@ from __future__ import annotations
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from itertools import repeat, starmap
+from operator import is_
 from typing import Any
 
 import msgspec
@@ -75,10 +76,11 @@ class EntityColumns:
     float (:data:`BLOCK_ROWS`), a column per entity; its rules are checked on it at once and its
     rows converted at once. It also keeps the quaternions and headings as the Python values
     they came from (``quat_rows``, ``heading_rows``: a follower's are its trail segment's, one
-    tuple and one float per segment, not one per entity), which :meth:`rows` hands out instead
-    of converting those arrays again; they equal the arrays' rows. A copy made with
-    ``dataclasses.replace`` has none of the three (its arrays may be new), so its rows come
-    from its arrays.
+    tuple and one float per segment, not one per entity), and the positions and slopes
+    (``position_rows``, ``slope_rows``: the followers' those of the last columns while their
+    places are the same arrays), which :meth:`rows` hands out instead of converting those
+    arrays again; they equal the arrays' rows. A copy made with ``dataclasses.replace`` has
+    none of these (its arrays may be new), so its rows come from its arrays.
     """
 
     ids: list[str]
@@ -94,6 +96,8 @@ class EntityColumns:
     quat_rows: list[tuple[float, ...]] | None = field(default=None, init=False, repr=False)
     heading_rows: list[float] | None = field(default=None, init=False, repr=False)
     block: np.ndarray | None = field(default=None, init=False, repr=False)
+    position_rows: list[tuple[float, ...]] | None = field(default=None, init=False, repr=False)
+    slope_rows: list[float] | None = field(default=None, init=False, repr=False)
 
     def fields(self) -> dict[Any, Any]:
         """The columns by ``EntityState`` field name (what ``icd_fast.items_valid`` checks); the
@@ -126,18 +130,19 @@ class EntityColumns:
         quat, heading, block = self.quat_rows, self.heading_rows, self.block
         if block is not None:  # its rows at once (the same values as the arrays' rows)
             n = len(self.ids)
-            position, (vx, vy, vz, fuel, speed, slope) = block[0:3].tolist(), block[7:13].tolist()
+            position, slope = self.position_rows, self.slope_rows
+            vx, vy, vz, fuel, speed = block[7:12].tolist()
             return zip(
                 self.ids,
                 repeat(EntityKind.TRACKED_VEHICLE, n),
-                zip(*position, strict=True),
+                zip(*block[0:3].tolist(), strict=True) if position is None else position,
                 zip(*block[3:7].tolist(), strict=True) if quat is None else quat,
                 zip(vx, vy, vz, strict=True),
                 fuel,
                 self.ammo.tolist(),
                 self.status,
                 speed,
-                slope,
+                block[12].tolist() if slope is None else slope,
                 block[13].tolist() if heading is None else heading,
                 strict=True,
             )
@@ -214,7 +219,7 @@ def entity_columns(
     for i, eid in enumerate(ids[:n_phys]):
         col = block[:, i]
         col[0:3], col[3:7], col[7:10], col[11], col[12], col[13] = _one(physical[eid], bounds)
-    quat_rows = heading_rows = None
+    quat_rows = heading_rows = position_rows = slope_rows = None
     if follow is not None and len(follow):
         trail = states.trail  # type: ignore[union-attr]
         p = n_phys
@@ -242,6 +247,18 @@ def entity_columns(
         quats, headings = trail.segment_values(follow.seg)
         quat_rows = [*zip(*block[3:7, :p].tolist(), strict=True), *quats]
         heading_rows = [*block[13, :p].tolist(), *headings]
+        # the followers' positions and slopes as Python values: the last columns' while the
+        # followers' places are the same arrays (the trail did not grow) in the same world
+        places = (follow.x, follow.y, follow.z, follow.slope, lo, hi)
+        last = _LAST_PLACES
+        if last[0] is None or not all(map(is_, last[0], places)):
+            last[:] = (
+                places,
+                list(zip(*block[0:3, p:].tolist(), strict=True)),
+                block[12, p:].tolist(),
+            )
+        position_rows = [*zip(*block[0:3, :p].tolist(), strict=True), *last[1]]
+        slope_rows = [*block[12, :p].tolist(), *last[2]]
     cols = logistics.columns()
     fuel, ammo, status = cols.fuel_pct, cols.ammo, cols.status
     if cols.entity_ids != ids:
@@ -262,8 +279,13 @@ def entity_columns(
         heading=block[13],
     )
     out.quat_rows, out.heading_rows, out.block = quat_rows, heading_rows, block
+    out.position_rows, out.slope_rows = position_rows, slope_rows
     return out
 
+
+_LAST_PLACES: list[Any] = [None, None, None]
+"""The followers' places (their x, y, z and slope arrays and the world's bounds) of the last
+columns, and their positions and slopes as Python values (made again once any differs)."""
 
 _LAST_BOUNDS: list[Any] = [None, None, None]
 

@@ -93,8 +93,13 @@ def test_the_block_holds_the_columns_and_their_python_values(kernel):
     assert cols.block is not None and cols.block.shape == (14, len(cols.ids))
     assert all(np.shares_memory(a, cols.block) for a in (cols.position, cols.quat, cols.fuel))
     rows = list(cols.rows())
+    assert [r[2] for r in rows] == [tuple(p) for p in cols.position.tolist()]
     assert [r[3] for r in rows] == [tuple(q) for q in cols.quat.tolist()]
+    assert [r[9] for r in rows] == cols.slope.tolist()
     assert [r[10] for r in rows] == cols.heading.tolist()
+    again = _parts(kernel)[0]  # the same places: the followers' positions are the last ones
+    assert again.position_rows[-1] is cols.position_rows[-1]
+    assert list(again.rows()) == rows
     assert cols.fields()[BLOCK_ROWS] is cols.block
 
 
@@ -115,7 +120,7 @@ def test_the_block_gives_the_bytes_of_the_separate_columns(kernel, monkeypatch):
 def _mutate(cols, rng: random.Random) -> None:
     """One to three random edits of the block (the rows then come from it), ids, status or
     ammo, in place."""
-    cols.quat_rows = cols.heading_rows = None
+    cols.quat_rows = cols.heading_rows = cols.position_rows = cols.slope_rows = None
     n = len(cols.ids)
     for _ in range(rng.randint(1, 3)):
         i = rng.randrange(n)
