@@ -78,8 +78,9 @@ class EntityColumns:
     they came from (``quat_rows``, ``heading_rows``: a follower's are its trail segment's, one
     tuple and one float per segment, not one per entity), and the positions and slopes
     (``position_rows``, ``slope_rows``: the followers' those of the last columns while their
-    places are the same arrays), which :meth:`rows` hands out instead of converting those
-    arrays again; they equal the arrays' rows. A copy made with ``dataclasses.replace`` has
+    places are the same arrays; ``velocity_rows``, ``speed_rows`` too while they all stand),
+    which :meth:`rows` hands out instead of converting those arrays again; they equal the
+    arrays' rows. A copy made with ``dataclasses.replace`` has
     none of these (its arrays may be new), so its rows come from its arrays.
     """
 
@@ -98,6 +99,8 @@ class EntityColumns:
     block: np.ndarray | None = field(default=None, init=False, repr=False)
     position_rows: list[tuple[float, ...]] | None = field(default=None, init=False, repr=False)
     slope_rows: list[float] | None = field(default=None, init=False, repr=False)
+    velocity_rows: list[tuple[float, ...]] | None = field(default=None, init=False, repr=False)
+    speed_rows: list[float] | None = field(default=None, init=False, repr=False)
 
     def fields(self) -> dict[Any, Any]:
         """The columns by ``EntityState`` field name (what ``icd_fast.items_valid`` checks); the
@@ -131,17 +134,17 @@ class EntityColumns:
         if block is not None:  # its rows at once (the same values as the arrays' rows)
             n = len(self.ids)
             position, slope = self.position_rows, self.slope_rows
-            vx, vy, vz, fuel, speed = block[7:12].tolist()
+            velocity, speed = self.velocity_rows, self.speed_rows
             return zip(
                 self.ids,
                 repeat(EntityKind.TRACKED_VEHICLE, n),
                 zip(*block[0:3].tolist(), strict=True) if position is None else position,
                 zip(*block[3:7].tolist(), strict=True) if quat is None else quat,
-                zip(vx, vy, vz, strict=True),
-                fuel,
+                zip(*block[7:10].tolist(), strict=True) if velocity is None else velocity,
+                block[10].tolist(),
                 self.ammo.tolist(),
                 self.status,
-                speed,
+                block[11].tolist() if speed is None else speed,
                 block[12].tolist() if slope is None else slope,
                 block[13].tolist() if heading is None else heading,
                 strict=True,
@@ -219,7 +222,7 @@ def entity_columns(
     for i, eid in enumerate(ids[:n_phys]):
         col = block[:, i]
         col[0:3], col[3:7], col[7:10], col[11], col[12], col[13] = _one(physical[eid], bounds)
-    quat_rows = heading_rows = position_rows = slope_rows = None
+    quat_rows = heading_rows = position_rows = slope_rows = velocity_rows = speed_rows = None
     if follow is not None and len(follow):
         trail = states.trail  # type: ignore[union-attr]
         p = n_phys
@@ -248,7 +251,9 @@ def entity_columns(
         quat_rows = [*zip(*block[3:7, :p].tolist(), strict=True), *quats]
         heading_rows = [*block[13, :p].tolist(), *headings]
         # the followers' positions and slopes as Python values: the last columns' while the
-        # followers' places are the same arrays (the trail did not grow) in the same world
+        # followers' places are the same arrays (the trail did not grow) in the same world;
+        # their velocities (0 times the segment's cos and sin, and 0) and speeds too while
+        # they all stand (none stopped: a stopped one's columns are new arrays every tick)
         places = (follow.x, follow.y, follow.z, follow.slope, lo, hi)
         last = _LAST_PLACES
         if last[0] is None or not all(map(is_, last[0], places)):
@@ -256,9 +261,17 @@ def entity_columns(
                 places,
                 list(zip(*block[0:3, p:].tolist(), strict=True)),
                 block[12, p:].tolist(),
+                None,
+                None,
             )
         position_rows = [*zip(*block[0:3, :p].tolist(), strict=True), *last[1]]
         slope_rows = [*block[12, :p].tolist(), *last[2]]
+        if not np.logical_or.reduce(follow.speed):  # every follower stands
+            if last[3] is None:
+                last[3] = list(zip(*block[7:10, p:].tolist(), strict=True))
+                last[4] = block[11, p:].tolist()
+            velocity_rows = [*zip(*block[7:10, :p].tolist(), strict=True), *last[3]]
+            speed_rows = [*block[11, :p].tolist(), *last[4]]
     cols = logistics.columns()
     fuel, ammo, status = cols.fuel_pct, cols.ammo, cols.status
     if cols.entity_ids != ids:
@@ -280,12 +293,14 @@ def entity_columns(
     )
     out.quat_rows, out.heading_rows, out.block = quat_rows, heading_rows, block
     out.position_rows, out.slope_rows = position_rows, slope_rows
+    out.velocity_rows, out.speed_rows = velocity_rows, speed_rows
     return out
 
 
-_LAST_PLACES: list[Any] = [None, None, None]
+_LAST_PLACES: list[Any] = [None, None, None, None, None]
 """The followers' places (their x, y, z and slope arrays and the world's bounds) of the last
-columns, and their positions and slopes as Python values (made again once any differs)."""
+columns, and their positions and slopes as Python values (made again once any differs), then
+their velocities and speeds standing there (None until they stood)."""
 
 _LAST_BOUNDS: list[Any] = [None, None, None]
 

@@ -95,11 +95,13 @@ def test_the_block_holds_the_columns_and_their_python_values(kernel):
     rows = list(cols.rows())
     assert [r[2] for r in rows] == [tuple(p) for p in cols.position.tolist()]
     assert [r[3] for r in rows] == [tuple(q) for q in cols.quat.tolist()]
+    assert [r[4] for r in rows] == [tuple(v) for v in cols.velocity.tolist()]
+    assert [r[8] for r in rows] == cols.speed.tolist()
     assert [r[9] for r in rows] == cols.slope.tolist()
     assert [r[10] for r in rows] == cols.heading.tolist()
     again = _parts(kernel)[0]  # the same places: the followers' positions are the last ones
     assert again.position_rows[-1] is cols.position_rows[-1]
-    assert list(again.rows()) == rows
+    assert repr(list(again.rows())) == repr(rows)  # signed zeros included
     assert cols.fields()[BLOCK_ROWS] is cols.block
 
 
@@ -120,7 +122,8 @@ def test_the_block_gives_the_bytes_of_the_separate_columns(kernel, monkeypatch):
 def _mutate(cols, rng: random.Random) -> None:
     """One to three random edits of the block (the rows then come from it), ids, status or
     ammo, in place."""
-    cols.quat_rows = cols.heading_rows = cols.position_rows = cols.slope_rows = None
+    for kept in ("quat", "heading", "position", "slope", "velocity", "speed"):
+        setattr(cols, f"{kept}_rows", None)
     n = len(cols.ids)
     for _ in range(rng.randint(1, 3)):
         i = rng.randrange(n)
