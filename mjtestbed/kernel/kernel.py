@@ -27,6 +27,7 @@ from __future__ import annotations
 import functools
 import logging
 import math
+import struct
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
@@ -47,6 +48,7 @@ from mjtestbed.icd import (
     SutCommand,
     WorldBounds,
 )
+from mjtestbed.icd import fast as icd_fast
 from mjtestbed.kernel.backends import (
     DriveCommand,
     Immobilisation,
@@ -73,6 +75,8 @@ from mjtestbed.sut.planners import default_request_pct, make_sut
 from mjtestbed.sut.protocol import Command, MissionContext, Sut, SutFault, command_from_wire
 
 log = logging.getLogger(__name__)
+
+_F64X3 = struct.Struct("<3d")  # three floats' bits (the constraints part's key)
 
 LEAD_ID = "vehicle-0"
 """Entity id of the SUT's vehicle."""
@@ -387,7 +391,7 @@ class EnvironmentLogicKernel:
         self._trails = self._new_trails()
         self._led = {u.id: i in self._trails for i, u in enumerate(self.units)}  # others follow it
         self._spawn_manifest: ScenarioManifest | None = None
-        self._constraints_part: tuple[tuple[Any, ...], ActiveConstraints] | None = None
+        self._constraints_part: tuple[tuple[bytes, int], ActiveConstraints] | None = None
         x0, y0, x1, y1 = sc.heightmap.extent_m
         z0, z1 = sc.heightmap.valid_range_m
         self.bounds = WorldBounds(
@@ -1121,6 +1125,10 @@ class EnvironmentLogicKernel:
 
     # ------------------------------------------------------------------------------ manifest
     def _environment(self, tick: int) -> EnvironmentState:
+        return EnvironmentState(**self._environment_values(tick))
+
+    def _environment_values(self, tick: int) -> dict[str, Any]:
+        """The fields of tick ``tick``'s :class:`EnvironmentState` (not validated)."""
         env = self.config.environment
         t_h = (env.time_of_day_h + tick * self.dt_s / 3600.0) % 24.0
         # A simple equinox sun at mid latitude: azimuth sweeps east -> south -> west.
@@ -1133,27 +1141,28 @@ class EnvironmentLogicKernel:
                 "precipitation_mm_h": float(rain),
                 "terrain_revision": self.weather.revision,
             }
-        return EnvironmentState(
-            time_of_day_h=float(t_h),
-            visibility_m=float(self.environment.visibility_m),
-            fog_density=float(self.environment.fog_density),
-            sun_azimuth_deg=float(az),
-            sun_elevation_deg=float(el),
-            threat_level=self.constraints.threat_level,
+        return {
+            "time_of_day_h": float(t_h),
+            "visibility_m": float(self.environment.visibility_m),
+            "fog_density": float(self.environment.fog_density),
+            "sun_azimuth_deg": float(az),
+            "sun_elevation_deg": float(el),
+            "threat_level": self.constraints.threat_level,
             **weather,
-        )
+        }
 
     def _active_constraints(self) -> ActiveConstraints:
         """The manifest's constraints part; the same (frozen) instance while its values are
         the same to the bit, so the fast manifest converts it once (``manifest._struct``)."""
-        snap = self.constraints.snapshot()
+        c = self.constraints  # the values of c.snapshot(), without building it every tick
+        row = c.table
         values = (
-            float(snap.interdiction_p),
-            int(snap.latency_ticks),
-            float(snap.fuel_leak_pct_per_tick),
-            float(snap.speed_limit_factor),
+            float(c.interdiction_p),
+            int(row.latency_ticks),
+            float(row.fuel_leak_pct_per_tick),
+            float(row.speed_limit_factor),
         )
-        key = tuple(v.hex() if isinstance(v, float) else v for v in values)  # -0.0 is not 0.0
+        key = (_F64X3.pack(values[0], values[2], values[3]), values[1])  # -0.0 is not 0.0
         last = self._constraints_part
         if last is None or last[0] != key:
             last = self._constraints_part = (
@@ -1209,21 +1218,32 @@ class EnvironmentLogicKernel:
         states = self.states if states is None else states
         tick = self.tick if tick is None else tick
         cols = entity_columns(states, self.logistics, self.bounds)
+        env = self._environment_values(tick)
+        if not (self.fast_manifest if fast is None else fast):
+            return pydantic_manifest(cols, **self._manifest_fields(tick, EnvironmentState(**env)))
+        try:  # the environment's struct is validated with the rest, from the message's bytes
+            made = icd_fast.struct_type(EnvironmentState)(**env)
+            manifest, self.manifest_bytes = fast_manifest(cols, **self._manifest_fields(tick, made))
+        except Exception:
+            EnvironmentState(**env)  # a bad environment: the model's error, first, as before
+            raise
+        return manifest
+
+    def _manifest_fields(self, tick: int, environment: Any) -> dict[str, Any]:
+        """The manifest's fields but its vehicles: ``extra`` (the goal marker, a rendezvous's
+        depots and threats) and the message's other fields (``environment`` given)."""
+        extra = (self._goal_entity,)
         fields = {
             "scenario_id": self.config.scenario_id,
             "tick": tick,
             "sim_time_s": float(tick * self.dt_s),
             "world_bounds": self.bounds,
-            "environment": self._environment(tick),
+            "environment": environment,
             "constraints": self._active_constraints(),
         }
-        extra = (self._goal_entity,)
         if self.rendezvous is not None:  # the depots and threats
             extra += self.rendezvous.entities()
-        if self.fast_manifest if fast is None else fast:
-            manifest, self.manifest_bytes = fast_manifest(cols, extra, **fields)
-            return manifest
-        return pydantic_manifest(cols, extra, **fields)
+        return {"extra": extra, **fields}
 
     def close(self) -> None:
         """Release the backend."""

@@ -1,0 +1,155 @@
+"""Compiled loops of the SIL hot path (numba, cached on disk, no fast-math).
+
+Each replaces a dozen or more numpy calls on arrays of about a hundred values (where a call
+costs more than its arithmetic) by one pass. They copy, compare, and do the numpy code's
+arithmetic operation by operation in its order (IEEE double), so every value has the same
+bits (``tests/kernel/test_kernel_sil_wire_fixture.py`` pins the manifests' bytes,
+``tests/transport/test_wire_scale.py`` the followers against their one-at-a-time reference).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def follower_block(
+    block, first, x, y, z, seg, seg_quat, seg_heading, vx, vy, speed, slope, lo, hi
+):  # pragma: no cover - compiled (its Python body is not what runs)
+    """The manifest rows of the kinematic followers, into the columns ``first..`` of the
+    manifest's ``(14, n)`` block (``manifest.BLOCK_ROWS``; the fuel row is left as it is).
+
+    Follower ``k``: its position clamped to ``[lo, hi]`` (``max(v, lo)`` then ``min(., hi)``,
+    per axis), its trail segment's quaternion and heading (``seg_quat[seg[k]]``,
+    ``seg_heading[seg[k]]``), its velocity ``(vx, vy, 0)``, ``|speed|`` and its slope
+    clamped to [0, 90] the same way. A NaN stays NaN (every comparison with it is false).
+    """
+    for k in range(x.shape[0]):
+        c = first + k
+        v = x[k]
+        if lo[0] > v:
+            v = lo[0]
+        if hi[0] < v:
+            v = hi[0]
+        block[0, c] = v
+        v = y[k]
+        if lo[1] > v:
+            v = lo[1]
+        if hi[1] < v:
+            v = hi[1]
+        block[1, c] = v
+        v = z[k]
+        if lo[2] > v:
+            v = lo[2]
+        if hi[2] < v:
+            v = hi[2]
+        block[2, c] = v
+        j = seg[k]
+        for part in range(4):
+            block[3 + part, c] = seg_quat[j, part]
+        block[7, c] = vx[k]
+        block[8, c] = vy[k]
+        block[9, c] = 0.0
+        block[11, c] = abs(speed[k])
+        v = slope[k]
+        if 0.0 > v:
+            v = 0.0
+        if 90.0 < v:
+            v = 90.0
+        block[12, c] = v
+        block[13, c] = seg_heading[j]
+
+
+@njit(cache=True)
+def follower_speeds(head, back, last_s, dt, cos, sin, out):  # pragma: no cover - compiled
+    """Each kinematic follower's trail distance now, its speed and its velocity, into the rows
+    of ``out`` (``(4, n)``: s, speed, vx, vy).
+
+    Follower ``k`` is ``back[k]`` behind the trail's end ``head`` (never before its start):
+    ``s = max(head - back[k], 0)``; it moved ``s - last_s[k]`` since, so its speed is
+    ``max(that, 0) / dt`` and its velocity that times its segment's ``cos[k]``, ``sin[k]``.
+    """
+    for k in range(back.shape[0]):
+        at = head - back[k]
+        if not at > 0.0:
+            at = 0.0
+        out[0, k] = at
+        moved = at - last_s[k]
+        if not moved > 0.0:
+            moved = 0.0
+        v = moved / dt
+        out[1, k] = v
+        out[2, k] = v * cos[k]
+        out[3, k] = v * sin[k]
+
+
+@njit(cache=True)
+def place_followers(
+    s, s_arr, ax, ay, cos_at, sin_at, rows, cols, x0, y0, dx, dy, elev, slopes, slope_cols, out, seg
+):  # pragma: no cover - compiled
+    """The kinematic followers at trail distances ``s`` on the trail's points ``(ax, ay)``
+    (cumulative arc length ``s_arr``, at least two points): ``ConvoyTrail._at`` and the
+    surface grid's clamped cell and bilinear elevation (``SurfaceGrid.rc_clamped``,
+    ``.elevation``), as ``ConvoyTrail._place`` computes them with numpy.
+
+    ``out`` (``(6, n)``) gets x, y, z (``elev``: the grid's elevations, flat, ``cols`` a
+    row), the slope of the nearest cell (``slopes``, flat, ``slope_cols`` a row) and the
+    segment's cos and sin (``cos_at``, ``sin_at`` by segment); ``seg`` each follower's segment
+    (its end point's index).
+    """
+    n = s_arr.shape[0]
+    for k in range(s.shape[0]):
+        sk = s[k]
+        lo, hi = 0, n  # bisect_left: the first point at or past sk (np.searchsorted, left)
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if s_arr[mid] < sk:
+                lo = mid + 1
+            else:
+                hi = mid
+        j = max(lo, 1)
+        j = min(j, n - 1)
+        s0 = s_arr[j - 1]
+        length = s_arr[j] - s0
+        f = 0.0
+        if not length <= 0:
+            f = (sk - s0) / length
+            if 0.0 > f:
+                f = 0.0
+            if 1.0 < f:
+                f = 1.0
+        px = ax[j - 1]
+        py = ay[j - 1]
+        x = px + f * (ax[j] - px)
+        y = py + f * (ay[j] - py)
+        vr = (rows - 1) - (y - y0) / dy
+        vc = (x - x0) / dx
+        ri = min(max(np.rint(vr), 0), rows - 1)
+        ci = min(max(np.rint(vc), 0), cols - 1)
+        fr = vr
+        if 0.0 > fr:
+            fr = 0.0
+        if rows - 1.0 < fr:
+            fr = rows - 1.0
+        fc = vc
+        if 0.0 > fc:
+            fc = 0.0
+        if cols - 1.0 < fc:
+            fc = cols - 1.0
+        r0 = min(np.int64(fr), rows - 2)
+        c0 = min(np.int64(fc), cols - 2)
+        tr = fr - r0
+        tc = fc - c0
+        at = r0 * cols + c0
+        below = at + cols
+        left = 1 - tc
+        top = elev[at] * left + elev[at + 1] * tc
+        bot = elev[below] * left + elev[below + 1] * tc
+        out[0, k] = x
+        out[1, k] = y
+        out[2, k] = top * (1 - tr) + bot * tr
+        out[3, k] = slopes[np.int64(ri) * slope_cols + np.int64(ci)]
+        out[4, k] = cos_at[j]
+        out[5, k] = sin_at[j]
+        seg[k] = j
