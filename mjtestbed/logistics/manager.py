@@ -148,6 +148,21 @@ _STATUS_CODE = {
 }
 _STATUS_OF_CODE = np.array(sorted(_STATUS_CODE, key=_STATUS_CODE.__getitem__), dtype=object)
 _NO_SOIL = np.zeros(0)  # the compiled tick's soil term on firm ground
+_LOADED: list[bool] = []
+
+
+def _load_kernels() -> None:
+    """Run the compiled passes once on one DISABLED entity (nothing to do), with the types the
+    tick gives them: the first manager of a process loads them from numba's cache (or compiles
+    them) when it is made, not in its first tick, which a live session paces."""
+    if _LOADED:
+        return
+    one, flag, index = np.zeros(1), np.zeros(1, dtype=bool), np.zeros(1, dtype=np.int64)
+    code, due = np.zeros(1, dtype=np.int64), np.full(1, math.inf)
+    burn_tick(0, one, one, flag, _NO_SOIL, code, due, flag, flag, one, np.ones(1),
+              0.0, 0.0, 0.0, 0.0, MAX_SLOPE_DEG, one, flag, one, index, flag)  # fmt: skip
+    below(one, code, 0.0, index)
+    _LOADED.append(True)
 
 
 class _Entity:
@@ -244,6 +259,7 @@ class LogisticsManager:
         self._new_fuel = np.zeros(0)
         self._low = np.zeros(0, dtype=np.int64)
         self._log: list[LogisticsEvent] = []
+        _load_kernels()
 
     # -- entities -------------------------------------------------------------------------
 

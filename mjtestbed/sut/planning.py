@@ -181,6 +181,7 @@ class PurePursuit:
         # route of another shape, which the numpy search takes (and refuses) as before
         shaped = self.route.ndim == 2 and self.route.shape[1:] == (2,)
         self._points = list(map(tuple, self.route.tolist())) if shaped else None
+        _pursuit_target()  # the compiled search ready before the first command
 
     def command(self, x: float, y: float, yaw: float) -> tuple[float, float]:
         """``(forward_mps, yaw_rate_rps)`` toward the route from pose (x, y, yaw)."""
@@ -224,6 +225,8 @@ def _pursuit_target() -> Any:
             from mjtestbed.sut.compiled import pursuit_target
         except ImportError:  # pragma: no cover - numba is a dependency
             pursuit_target = None
+        else:  # loaded from numba's cache (or compiled) now, not in the first command
+            pursuit_target(np.zeros((1, 2)), np.zeros(1), 0, 0.0, 0.0, 1.0)
         _SEARCH.append(pursuit_target)
     return _SEARCH[0]
 
