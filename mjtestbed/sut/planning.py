@@ -168,7 +168,11 @@ class PurePursuit:
         goal_radius_m: float = 4.0,
         yaw_gain: float = 2.0,
     ) -> None:
-        self.route = np.asarray(route, np.float64)
+        self.route = np.ascontiguousarray(route, np.float64)
+        if self.route.ndim != 2 or self.route.shape[1:] != (2,) or len(self.route) == 0:
+            raise PlanningError(
+                f"route has shape {self.route.shape}; it must be (n, 2) waypoints, n >= 1"
+            )
         seg = np.hypot(*np.diff(self.route, axis=0).T) if len(self.route) > 1 else np.zeros(0)
         self._s = np.concatenate([[0.0], np.cumsum(seg)])
         self.max_speed = float(max_speed_mps)
@@ -177,6 +181,9 @@ class PurePursuit:
         self.goal_radius = float(goal_radius_m)
         self.yaw_gain = float(yaw_gain)
         self._idx = 0
+        if not _PROGRESS_LOADED:  # from numba's cache (or compiled) now, not in a paced tick
+            _progress(self.route[:1], self._s[:1], 0, 0.0, 0.0, 0.0)
+            _PROGRESS_LOADED.append(True)
 
     def command(self, x: float, y: float, yaw: float) -> tuple[float, float]:
         """``(forward_mps, yaw_rate_rps)`` toward the route from pose (x, y, yaw)."""
@@ -198,6 +205,7 @@ class PurePursuit:
 
 PROGRESS_WINDOW = 60
 """Waypoints ahead of the last closest one that :class:`PurePursuit` searches each command."""
+_PROGRESS_LOADED: list[bool] = []
 
 
 @njit(cache=True)

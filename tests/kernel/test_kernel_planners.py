@@ -130,3 +130,14 @@ def test_pure_pursuit_progress_matches_numpy_argmin_and_searchsorted():
         nan = _progress(route, s, 0, float("nan"), 0.0, 4.0)
         assert nan == _numpy_progress(route, s, 0, float("nan"), 0.0, 4.0)
     assert checked == 6 * 300 * 3
+
+
+def test_pure_pursuit_refuses_a_route_that_is_not_waypoints():
+    from mjtestbed.sut.planning import PurePursuit
+
+    for bad in (np.zeros((0, 2)), np.zeros(4), np.zeros((3, 3))):
+        with pytest.raises(PlanningError, match=r"must be \(n, 2\) waypoints"):
+            PurePursuit(bad, 5.0, 0.8)
+    follower = PurePursuit(np.asfortranarray([[0.0, 0.0], [10.0, 0.0]]), 5.0, 0.8)
+    assert follower.route.flags.c_contiguous  # one compiled search for every route
+    assert follower.command(0.0, 0.0, 0.0)[0] > 0.0
