@@ -11,6 +11,7 @@ import numpy as np
 from gymnasium import spaces
 
 from mjtestbed.enums import EpisodeOutcome, OperationalStatus
+from mjtestbed.errors import SamplingError
 from mjtestbed.kernel.config import EpisodeConfig, as_config
 from mjtestbed.kernel.kernel import EnvironmentLogicKernel
 from mjtestbed.sut.protocol import Command, MissionContext
@@ -52,6 +53,10 @@ class _AgentSut:
         return self.command
 
 
+RESET_DRAWS = 32
+"""Episode seeds that :meth:`SupplyRunEnv.reset` draws at most to find a start and goal."""
+
+
 class SupplyRunEnv(gym.Env):
     """Drive a tracked vehicle from a corridor start to key terrain on a limited fuel tank.
 
@@ -67,6 +72,11 @@ class SupplyRunEnv(gym.Env):
     Reward per tick: metres of progress toward the goal / 10, minus the fuel burnt (% / 10);
     +10 on arrival, -10 when starved or immobilised. ``terminated`` on COMPLETED, STARVED or
     IMMOBILIZED; ``truncated`` at the mission's ``max_ticks``.
+
+    ``reset`` draws the episode seed from the environment's generator; a seed whose terrain
+    admits no start and goal (``SamplingError``) is passed over for the next draw, up to
+    ``RESET_DRAWS`` of them, so a seeded reset is reproducible and an unseeded one never fails
+    on an unlucky map. ``info["episode_seed"]`` is the seed the episode runs.
 
     Args:
         config: episode config (model, mapping, TOML path or None for the shipped default).
@@ -98,10 +108,18 @@ class SupplyRunEnv(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        episode_seed = int(self.np_random.integers(0, 2**31 - 1))
         if self.kernel is not None:
             self.kernel.close()
-        self.kernel = EnvironmentLogicKernel(self.config, episode_seed, sut=self._agent)
+            self.kernel = None
+        for draw in range(RESET_DRAWS):
+            episode_seed = int(self.np_random.integers(0, 2**31 - 1))
+            try:
+                self.kernel = EnvironmentLogicKernel(self.config, episode_seed, sut=self._agent)
+                break
+            except SamplingError:
+                if draw == RESET_DRAWS - 1:
+                    raise
+        assert self.kernel is not None
         self.kernel.reset()
         sc = self.kernel.scenario
         x0, y0, x1, y1 = sc.heightmap.extent_m

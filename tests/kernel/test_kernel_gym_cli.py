@@ -9,6 +9,7 @@ import sys
 
 import gymnasium as gym
 import numpy as np
+import pytest
 from gymnasium.utils.env_checker import check_env
 from kernel_expected import EPISODE_SUMMARY_KEYS
 
@@ -80,3 +81,30 @@ def test_episode_run_bad_input_is_one_clear_line(tmp_path):
     )
     assert missing.returncode == 2
     assert "does not exist" in " ".join(missing.stderr.split())  # rich may wrap the line
+
+
+def test_reset_passes_over_an_episode_seed_whose_map_has_no_start_and_goal():
+    from gymnasium.utils import seeding
+
+    from mjtestbed.envs.supply_run import RESET_DRAWS, SupplyRunEnv
+    from mjtestbed.errors import SamplingError
+    from mjtestbed.kernel.kernel import EnvironmentLogicKernel
+
+    env = SupplyRunEnv(overrides={"mission.min_distance_m": 200.0})  # ~1 map in 10 has no pair
+    for reset_seed in range(60):
+        first = int(seeding.np_random(reset_seed)[0].integers(0, 2**31 - 1))
+        try:
+            EnvironmentLogicKernel(env.config, first)
+        except SamplingError:
+            break
+    else:
+        pytest.fail("no reset seed in 0..59 draws a map without a start and goal first")
+    obs, info = env.reset(seed=reset_seed)
+    assert info["episode_seed"] != first and env.observation_space.contains(obs)
+    again, info_again = env.reset(seed=reset_seed)
+    assert info_again == info and np.array_equal(again, obs)  # still reproducible
+    env.close()
+    hopeless = SupplyRunEnv(overrides={"mission.min_distance_m": 5000.0})
+    with pytest.raises(SamplingError):
+        hopeless.reset(seed=1)  # after RESET_DRAWS maps, the last one's reason
+    assert RESET_DRAWS == 32
