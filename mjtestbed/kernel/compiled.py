@@ -13,6 +13,16 @@ import numpy as np
 from numba import njit
 
 
+@njit(cache=True, inline="always")
+def _clamp(v, lo, hi):  # pragma: no cover - compiled
+    """``max(v, lo)`` then ``min(., hi)``, by comparisons: a NaN stays NaN."""
+    if lo > v:
+        v = lo
+    if hi < v:
+        v = hi
+    return v
+
+
 @njit(cache=True)
 def follower_block(
     block, first, x, y, z, seg, seg_quat, seg_heading, vx, vy, speed, slope, lo, hi
@@ -27,24 +37,9 @@ def follower_block(
     """
     for k in range(x.shape[0]):
         c = first + k
-        v = x[k]
-        if lo[0] > v:
-            v = lo[0]
-        if hi[0] < v:
-            v = hi[0]
-        block[0, c] = v
-        v = y[k]
-        if lo[1] > v:
-            v = lo[1]
-        if hi[1] < v:
-            v = hi[1]
-        block[1, c] = v
-        v = z[k]
-        if lo[2] > v:
-            v = lo[2]
-        if hi[2] < v:
-            v = hi[2]
-        block[2, c] = v
+        block[0, c] = _clamp(x[k], lo[0], hi[0])
+        block[1, c] = _clamp(y[k], lo[1], hi[1])
+        block[2, c] = _clamp(z[k], lo[2], hi[2])
         j = seg[k]
         for part in range(4):
             block[3 + part, c] = seg_quat[j, part]
@@ -52,12 +47,7 @@ def follower_block(
         block[8, c] = vy[k]
         block[9, c] = 0.0
         block[11, c] = abs(speed[k])
-        v = slope[k]
-        if 0.0 > v:
-            v = 0.0
-        if 90.0 < v:
-            v = 90.0
-        block[12, c] = v
+        block[12, c] = _clamp(slope[k], 0.0, 90.0)
         block[13, c] = seg_heading[j]
 
 
