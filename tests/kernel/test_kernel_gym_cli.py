@@ -83,7 +83,7 @@ def test_episode_run_bad_input_is_one_clear_line(tmp_path):
     assert "does not exist" in " ".join(missing.stderr.split())  # rich may wrap the line
 
 
-def test_reset_passes_over_an_episode_seed_whose_map_has_no_start_and_goal():
+def test_reset_passes_over_an_episode_seed_whose_map_has_no_start_and_goal(monkeypatch):
     from gymnasium.utils import seeding
 
     from mjtestbed.envs.supply_run import RESET_DRAWS, SupplyRunEnv
@@ -104,7 +104,16 @@ def test_reset_passes_over_an_episode_seed_whose_map_has_no_start_and_goal():
     again, info_again = env.reset(seed=reset_seed)
     assert info_again == info and np.array_equal(again, obs)  # still reproducible
     env.close()
+    from mjtestbed.envs import supply_run
+
+    tried = []
+
+    def counted(config, seed, **kw):
+        tried.append(seed)
+        return EnvironmentLogicKernel(config, seed, **kw)
+
     hopeless = SupplyRunEnv(overrides={"mission.min_distance_m": 5000.0})
+    monkeypatch.setattr(supply_run, "EnvironmentLogicKernel", counted)
     with pytest.raises(SamplingError):
         hopeless.reset(seed=1)  # after RESET_DRAWS maps, the last one's reason
-    assert RESET_DRAWS == 32
+    assert len(tried) == RESET_DRAWS == len(set(tried))  # that many, each a new seed

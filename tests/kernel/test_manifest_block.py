@@ -16,6 +16,7 @@ import random
 import numpy as np
 import pytest
 from pydantic import ValidationError
+from wire_edges import FLOAT_EDGES
 
 import mjtestbed.kernel.manifest as manifest_module
 from mjtestbed.enums import OperationalStatus
@@ -24,28 +25,6 @@ from mjtestbed.icd import fast as icd_fast
 from mjtestbed.kernel import load_config
 from mjtestbed.kernel.kernel import EnvironmentLogicKernel
 from mjtestbed.kernel.manifest import BLOCK_ROWS, entity_columns, fast_manifest, manifest_struct
-
-FLOAT_EDGES = [
-    float("nan"),
-    float("inf"),
-    -float("inf"),
-    -0.0,
-    0.0,
-    5e-324,
-    1.0,
-    2.0,
-    2.0000000000000004,
-    -2.0000000000000004,
-    90.0,
-    90.00000000000001,
-    100.0,
-    100.00000000000001,
-    359.99999999999994,
-    360.0,
-    -1.0,
-    1e200,
-    -1e308,
-]
 
 
 @pytest.fixture(scope="module")

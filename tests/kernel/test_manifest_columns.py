@@ -17,6 +17,7 @@ import random
 import msgspec
 import numpy as np
 import pytest
+from wire_edges import FLOAT_EDGES
 
 import mjtestbed.kernel.manifest as manifest_module
 from mjtestbed.enums import OperationalStatus
@@ -33,27 +34,6 @@ from mjtestbed.kernel.kernel import EnvironmentLogicKernel
 from mjtestbed.kernel.manifest import entity_columns, fast_manifest, manifest_struct
 
 ENTITIES = tuple[icd_fast.struct_type(EntityState), ...]
-FLOAT_EDGES = [
-    float("nan"),
-    float("inf"),
-    -float("inf"),
-    -0.0,
-    0.0,
-    -1e-300,
-    5e-324,
-    1.0,
-    89.99999999999999,
-    90.0,
-    90.00000000000001,
-    100.0,
-    100.00000000000001,
-    359.99999999999994,
-    360.0,
-    -1.0,
-    1e308,
-    -1e308,
-    1e6,
-]
 INT_EDGES = [-1, 0, 1, 2**31, 2**62, -(2**62)]
 ID_EDGES = ["", "a" * 64, "a" * 65, "a b", "é", "x\n", "vehicle-0", "ok-id", "\x7f", "~!", "goal"]
 STATUS_EDGES = ["NOMINAL", OperationalStatus.DISABLED, list(EntityKind)[-1], None, 1]
