@@ -6,12 +6,15 @@ free for the SUT meanwhile. :class:`AdaptiveSpin` therefore turns the spin off
 
 - while the machine's load average is at or above the cores this process may use (the SUT
   needs the core the spin would burn), checked once a second, and
-- for :data:`BACKOFF_WAITS` waits after a window of :data:`WINDOW` spins in which fewer than
-  :data:`MIN_CATCH_RATE` caught the reply (the SUT answers slower than the spin lasts), then
-  tries again.
+- after a window of :data:`WINDOW` spins in which fewer than :data:`MIN_CATCH_RATE` caught the
+  reply (the SUT answers slower than the spin lasts), for :data:`BACKOFF_FIRST` waits, then
+  tries again; each further bad window in a row doubles the back-off, up to
+  :data:`BACKOFF_WAITS`, and a good window starts it again from :data:`BACKOFF_FIRST`.
 
 So on a loaded machine, or with a slow SUT, it costs what no spin costs, plus one window of
-spins every :data:`BACKOFF_WAITS` waits. It changes timing only, never results.
+spins every :data:`BACKOFF_WAITS` waits once the back-off has grown; a burst of late replies (a
+SUT that was idle for seconds answers its first ticks late and cold) costs one short back-off.
+It changes timing only, never results.
 """
 
 from __future__ import annotations
@@ -23,8 +26,11 @@ WINDOW = 32
 """Spins judged together."""
 MIN_CATCH_RATE = 0.5
 """Share of a window's spins that must catch the reply for the spin to stay on."""
+BACKOFF_FIRST = 32
+"""Waits without a spin after a window that caught too few replies (after a good one)."""
 BACKOFF_WAITS = 512
-"""Waits without a spin after a window that caught too few replies."""
+"""The longest back-off, waits: it doubles from :data:`BACKOFF_FIRST` with each bad window in
+a row."""
 LOAD_CHECK_S = 1.0
 """How often the load average is read, s."""
 
@@ -67,6 +73,7 @@ class AdaptiveSpin:
         self._window_spins = 0
         self._window_caught = 0
         self._backoff_left = 0
+        self._backoff_next = BACKOFF_FIRST
 
     def budget(self) -> float:
         """How long the next wait may spin, s."""
@@ -94,5 +101,8 @@ class AdaptiveSpin:
         self._window_caught += caught
         if self._window_spins >= WINDOW:
             if self._window_caught < MIN_CATCH_RATE * self._window_spins:
-                self._backoff_left = BACKOFF_WAITS
+                self._backoff_left = self._backoff_next
+                self._backoff_next = min(BACKOFF_WAITS, 2 * self._backoff_next)
+            else:
+                self._backoff_next = BACKOFF_FIRST
             self._window_spins = self._window_caught = 0

@@ -9,18 +9,47 @@ from mjtestbed.sut import spin
 from mjtestbed.sut.remote import RemoteSut, SutLink
 
 
+def _backoffs(spin_: spin.AdaptiveSpin, windows: str) -> list[int]:
+    """The waits skipped after each window of ``windows`` ("g" caught, "b" missed)."""
+    skipped = []
+    for w in windows:
+        for i in range(spin.WINDOW):
+            assert i == 0 or spin_.budget() > 0
+            spin_.record(w == "g")
+        n = 0
+        while spin_.budget() == 0:
+            n += 1
+        skipped.append(n)  # (the probe that ended the loop spins: the next window's first)
+    return skipped
+
+
+def test_the_back_off_doubles_with_each_bad_window_and_a_good_one_resets_it(monkeypatch):
+    monkeypatch.setattr(spin, "load_average", lambda: 0.0)
+    skipped = _backoffs(spin.AdaptiveSpin(0.001), "bbbbbbbgbgb")
+    first, most = spin.BACKOFF_FIRST, spin.BACKOFF_WAITS
+    assert skipped == [first, 2 * first, 4 * first, 8 * first, most, most, most, 0, first, 0, first]
+    # a burst of late replies (one bad window among good ones) costs one short back-off
+    assert _backoffs(spin.AdaptiveSpin(0.001), "gggbggg") == [0, 0, 0, first, 0, 0, 0]
+
+
 def test_spins_that_never_catch_the_reply_back_off(direct_config, monkeypatch):
-    """A SUT that always answers 3 ms late: one window of 1 ms spins misses, then none spin."""
+    """A SUT that always answers 3 ms late: its 1 ms spins miss, and the back-off grows."""
     monkeypatch.setenv("FAULTY_SUT_SLEEP_S", "0.003")
+    monkeypatch.setattr(spin, "load_average", lambda: 0.0)
     with RemoteSut(SutLink(cmd=py_cmd(FAULTY, "slow_every"), spin_s=0.001)) as sut:
         summary = run_episode(direct_config, 10, sut=sut)
         stats = dict(sut.spin.stats)
     assert summary.to_dict() == run_episode(direct_config, 10).to_dict()
     assert stats["caught"] == 0  # it never answers within the spin
-    assert stats["missed"] <= spin.WINDOW  # one window, then the back-off covers the episode
     waits = stats["missed"] + stats["skipped_load"] + stats["skipped_backoff"]
     assert waits == summary.ticks
-    assert stats["skipped_backoff"] >= summary.ticks - spin.WINDOW - stats["skipped_load"]
+    # each window of misses is followed by a back-off twice as long: W spins, then B, 2B, 4B ...
+    spun, skipped, backoff = 0, 0, spin.BACKOFF_FIRST
+    while spun + skipped < summary.ticks:
+        spun += min(spin.WINDOW, summary.ticks - spun - skipped)
+        skipped += min(backoff, summary.ticks - spun - skipped)
+        backoff = min(spin.BACKOFF_WAITS, 2 * backoff)
+    assert (stats["missed"], stats["skipped_backoff"]) == (spun, skipped)
 
 
 def test_no_spin_while_the_load_average_reaches_the_cores(direct_config, monkeypatch):
