@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -40,8 +41,14 @@ def test_shell_completion_completes_commands_and_flags():
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                        timeout=60, check=False)  # fmt: skip
     assert r.returncode == 0 and r.stdout.split() == ["--physics"], r
-    script = mjt("--show-completion", "bash")
-    assert script.returncode == 0 and "complete" in script.stdout, script
+    # the script is for the shell the command runs in (typer asks the process tree, so a
+    # detached pytest, with no shell above it, would get "Shell not supported"): run it in bash
+    # (a command after it, so that bash does not exec python in its place)
+    script = subprocess.run(
+        ["bash", "-c", f"{shlex.quote(sys.executable)} -m mjtestbed --show-completion; exit $?"],
+        env=ENV, capture_output=True, text=True, timeout=180, check=False,
+    )  # fmt: skip
+    assert script.returncode == 0 and "complete -o default" in script.stdout, script
 
 
 def _commands(group, path=()):
