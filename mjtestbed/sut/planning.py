@@ -182,24 +182,16 @@ class PurePursuit:
         self.yaw_gain = float(yaw_gain)
         self._idx = 0
         if not _PROGRESS_LOADED:  # from numba's cache (or compiled) now, not in a paced tick
-            _progress(self.route[:1], self._s[:1], 0, 0.0, 0.0, 0.0)
+            self.command(0.0, 0.0, 0.0)
+            self._idx = 0
             _PROGRESS_LOADED.append(True)
 
     def command(self, x: float, y: float, yaw: float) -> tuple[float, float]:
         """``(forward_mps, yaw_rate_rps)`` toward the route from pose (x, y, yaw)."""
-        pts = self.route
-        self._idx, j = _progress(pts, self._s, self._idx, float(x), float(y), self.lookahead)
-        tx, ty = float(pts[j, 0]), float(pts[j, 1])
-        gx, gy = float(pts[-1, 0]), float(pts[-1, 1])
-        err = _wrap(math.atan2(ty - y, tx - x) - yaw)
-        yaw_rate = max(-self.max_yaw, min(self.max_yaw, self.yaw_gain * err))
-        # sqrt of the sum of squares, not hypot: IEEE-exact in every language, so an external
-        # client re-implementing this follower reproduces it bit for bit.
-        dist_goal = math.sqrt((gx - x) * (gx - x) + (gy - y) * (gy - y))
-        speed = self.max_speed * max(0.0, math.cos(err)) ** 2
-        if abs(err) > math.radians(35):
-            speed = 0.0  # turn on the spot rather than drive wide
-        speed = min(speed, self.max_speed * max(0.25, dist_goal / (3.0 * self.goal_radius)))
+        self._idx, speed, yaw_rate = _pursue(
+            self.route, self._s, self._idx, float(x), float(y), float(yaw), self.max_speed,
+            self.max_yaw, self.lookahead, self.goal_radius, self.yaw_gain, _SQUARE,
+        )  # fmt: skip
         return speed, yaw_rate
 
 
@@ -239,5 +231,33 @@ def _progress(pts, s, idx, x, y, lookahead):  # pragma: no cover - compiled
     return idx, min(lo, n - 1)
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+_TURN_IN_PLACE_RAD = math.radians(35)
+"""Heading error beyond which the follower turns on the spot."""
+_SQUARE = np.array([2.0])
+"""The exponent of the speed's cos² read at run time, so that the compiled follower calls the C
+library's ``pow`` as Python's ``x ** 2`` does (a constant 2 would be folded into ``x * x``)."""
+
+
+@njit(cache=True)
+def _pursue(  # pragma: no cover - compiled
+    pts, s, idx, x, y, yaw, max_speed, max_yaw, lookahead, goal_radius, yaw_gain, square
+):
+    """``(closest index, forward_mps, yaw_rate_rps)`` of :meth:`PurePursuit.command`: Python's
+    float arithmetic (its ``min``/``max`` ties, ``%``, ``**``), operation for operation."""
+    idx, j = _progress(pts, s, idx, x, y, lookahead)
+    tx, ty = pts[j, 0], pts[j, 1]
+    gx, gy = pts[pts.shape[0] - 1, 0], pts[pts.shape[0] - 1, 1]
+    err = (math.atan2(ty - y, tx - x) - yaw + math.pi) % (2.0 * math.pi) - math.pi
+    g = yaw_gain * err
+    g = g if g < max_yaw else max_yaw  # min(max_yaw, g)
+    yaw_rate = g if g > -max_yaw else -max_yaw  # max(-max_yaw, ...)
+    # sqrt of the sum of squares, not hypot: IEEE-exact in every language, so an external
+    # client re-implementing this follower reproduces it bit for bit.
+    dist_goal = math.sqrt((gx - x) * (gx - x) + (gy - y) * (gy - y))
+    c = math.cos(err)
+    speed = max_speed * math.pow(c if c > 0.0 else 0.0, square[0])  # max(0, cos)²
+    if abs(err) > _TURN_IN_PLACE_RAD:
+        speed = 0.0  # turn on the spot rather than drive wide
+    r = dist_goal / (3.0 * goal_radius)
+    cap = max_speed * (r if r > 0.25 else 0.25)
+    return idx, (cap if cap < speed else speed), yaw_rate

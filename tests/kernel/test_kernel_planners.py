@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from kernel_scenarios import designed, flat, ridge
@@ -141,3 +143,50 @@ def test_pure_pursuit_refuses_a_route_that_is_not_waypoints():
     follower = PurePursuit(np.asfortranarray([[0.0, 0.0], [10.0, 0.0]]), 5.0, 0.8)
     assert follower.route.flags.c_contiguous  # one compiled search for every route
     assert follower.command(0.0, 0.0, 0.0)[0] > 0.0
+
+
+def _python_command(f, x, y, yaw):
+    """The follower's command as it was written in Python (the oracle), from its own window
+    search: Python's math, min, max, % and ** on Python floats."""
+    f._idx, j = _numpy_progress(f.route, f._s, f._idx, float(x), float(y), f.lookahead)
+    tx, ty = float(f.route[j, 0]), float(f.route[j, 1])
+    gx, gy = float(f.route[-1, 0]), float(f.route[-1, 1])
+    err = (math.atan2(ty - y, tx - x) - yaw + math.pi) % (2.0 * math.pi) - math.pi
+    yaw_rate = max(-f.max_yaw, min(f.max_yaw, f.yaw_gain * err))
+    dist_goal = math.sqrt((gx - x) * (gx - x) + (gy - y) * (gy - y))
+    speed = f.max_speed * max(0.0, math.cos(err)) ** 2
+    if abs(err) > math.radians(35):
+        speed = 0.0
+    speed = min(speed, f.max_speed * max(0.25, dist_goal / (3.0 * f.goal_radius)))
+    return speed, yaw_rate
+
+
+def test_compiled_pursuit_equals_the_python_follower_bit_for_bit():
+    """`PurePursuit.command` (compiled) gives the Python follower's floats exactly: random
+    routes, parameters and poses, poses at the goal, NaN; the closest indices advance alike.
+    (Python's ``c ** 2`` is the C library's ``pow``, which differs from ``c * c`` in about one
+    value in a thousand: the compiled follower calls ``pow`` too.)"""
+    from mjtestbed.sut.planning import PurePursuit
+
+    rng = np.random.default_rng(11)
+    specs = [
+        (np.cumsum(rng.normal(0.0, 3.0, (n, 2)), axis=0), *rng.uniform((0.5, 0.1, 0.5), (12, 2, 8)))
+        for n in (1, 2, 5, 61, 300)
+    ]
+    compiled = [PurePursuit(r, v, w, goal_radius_m=g) for r, v, w, g in specs]
+    oracle = [PurePursuit(r, v, w, goal_radius_m=g) for r, v, w, g in specs]
+    checked = 0
+    for step in range(2000):
+        for f, o in zip(compiled, oracle, strict=True):
+            x, y = o.route[rng.integers(0, len(o.route))] + rng.normal(0.0, 4.0, 2)
+            yaw = float(rng.uniform(-7.0, 7.0))
+            if step % 50 == 7:
+                x, y = o.route[-1]  # at the goal
+            if step == 123:
+                x = float("nan")
+            want = _python_command(o, float(x), float(y), yaw)
+            got = f.command(float(x), float(y), yaw)
+            assert np.array_equal(want, got, equal_nan=True), (want, got)
+            assert f._idx == o._idx
+            checked += 1
+    assert checked == 2000 * 5
