@@ -585,10 +585,38 @@ _new = object.__new__
 _set = object.__setattr__
 
 
-def _vehicle_states(out: np.ndarray, immobilised: np.ndarray) -> list[VehicleState]:
+STATE_ROWS = ("x", "y", "z", "qw", "qx", "qy", "qz", "vx", "vy", "vz", "speed", "slope")
+"""The columns of :func:`state_rows`: a vehicle's position, quaternion (w, x, y, z), velocity,
+speed and slope, in this order (the first of the kinematic kernel's state rows)."""
+
+
+class VehicleStates(list):
+    """A backend's states of one tick (a list of :class:`VehicleState`), with ``rows``: the same
+    numbers as the ``(n, >= 12)`` float array of :data:`STATE_ROWS` when the backend has them
+    (None: :func:`state_rows` makes them)."""
+
+    rows: np.ndarray | None = None
+
+
+def state_rows(states: Sequence[VehicleState]) -> np.ndarray:
+    """The ``(n, 12)`` float rows (:data:`STATE_ROWS`) of ``states``: their ``rows`` when they
+    carry them, else gathered from each."""
+    rows = getattr(states, "rows", None)
+    if rows is not None:
+        return rows
+    out = np.empty((len(states), len(STATE_ROWS)))
+    for i, st in enumerate(states):
+        out[i, 0:3], out[i, 3:7], out[i, 7:10] = st.position_m, st.quat_wxyz, st.velocity_mps
+        out[i, 10], out[i, 11] = st.speed_mps, st.slope_deg
+    return out
+
+
+def _vehicle_states(out: np.ndarray, immobilised: np.ndarray) -> VehicleStates:
     """The kernel's state rows as :class:`VehicleState` objects (built without the frozen
-    dataclass' ``__init__``, a third of the cost: the same fields, the same Python floats)."""
-    states = []
+    dataclass' ``__init__``, a third of the cost: the same fields, the same Python floats),
+    carrying a copy of the rows."""
+    states = VehicleStates()
+    states.rows = out.copy()
     for (x, y, z, qw, qx, qy, qz, vx, vy, vz, speed, slope, pitch, roll, slip), stuck in zip(
         out.tolist(), immobilised.tolist(), strict=True
     ):

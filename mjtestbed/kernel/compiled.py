@@ -9,6 +9,8 @@ bits (``tests/kernel/test_kernel_sil_wire_fixture.py`` pins the manifests' bytes
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -21,6 +23,35 @@ def _clamp(v, lo, hi):  # pragma: no cover - compiled
     if hi < v:
         v = hi
     return v
+
+
+_DEGREES = 180.0 / math.pi
+"""Python's ``math.degrees`` factor (``x * (180 / pi)``, CPython's ``radToDeg``)."""
+
+
+@njit(cache=True)
+def physical_block(block, rows, lo, hi):  # pragma: no cover - compiled
+    """The manifest rows of the physical vehicles, into the first columns of the manifest's
+    ``(14, n)`` block (``manifest.BLOCK_ROWS``; the fuel row is left as it is), from their
+    state rows (``backends.STATE_ROWS``).
+
+    Vehicle ``k``: its position clamped to ``[lo, hi]`` (``max(v, lo)`` then ``min(., hi)``,
+    per axis), its quaternion and velocity, ``|speed|``, its slope clamped to [0, 90] the same
+    way, and its compass heading (``convoy.heading_deg`` of the quaternion's yaw, as
+    ``VehicleState.yaw_rad``: Python's ``atan2``, ``degrees`` and float ``%``).
+    """
+    for k in range(rows.shape[0]):
+        r = rows[k]
+        block[0, k] = _clamp(r[0], lo[0], hi[0])
+        block[1, k] = _clamp(r[1], lo[1], hi[1])
+        block[2, k] = _clamp(r[2], lo[2], hi[2])
+        for part in range(7):
+            block[3 + part, k] = r[3 + part]
+        block[11, k] = abs(r[10])
+        block[12, k] = _clamp(r[11], 0.0, 90.0)
+        w, x, y, z = r[3], r[4], r[5], r[6]
+        yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        block[13, k] = ((90.0 - yaw * _DEGREES) % 360.0) % 360.0
 
 
 @njit(cache=True)

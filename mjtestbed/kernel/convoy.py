@@ -346,6 +346,8 @@ class FleetStates(Mapping[str, VehicleState]):
         follower_ids: ids of the followers in ``columns``, in order.
         columns: the followers' columns (or None without followers).
         trail: the trail the columns came from (its per-segment quaternions).
+        rows: the physical states' numbers as rows, in their order
+            (:func:`~mjtestbed.kernel.backends.state_rows`), or None.
     """
 
     def __init__(
@@ -354,8 +356,10 @@ class FleetStates(Mapping[str, VehicleState]):
         follower_ids: Sequence[str] = (),
         columns: FollowerColumns | None = None,
         trail: ConvoyTrail | None = None,
+        rows: np.ndarray | None = None,
     ) -> None:
         self.physical = dict(physical)
+        self.rows = rows
         self.follower_ids = tuple(follower_ids)  # a tuple given is kept (the kernel's, every tick)
         self.columns = columns
         self.trail = trail

@@ -1184,16 +1184,17 @@ class EnvironmentLogicKernel:
         A follower out of fuel stays where it stopped, at rest (the trail moves on without it).
         """
         phys = dict(zip(self.physical_ids, physical, strict=True))
+        rows = getattr(physical, "rows", None)
         trail = self._convoy
         if trail is None:
-            return FleetStates(phys)
+            return FleetStates(phys, rows=rows)
         cols = trail.follower_columns()
         ids = self._follower_ids
         if isinstance(before, FleetStates) and before.columns is not None:
             # The logistics registered every entity in this order (see __init__).
             stopped = self.logistics.disabled()[self.n_physical :]
             cols = cols.stopped(stopped, before.columns)
-        return FleetStates(phys, ids, cols, trail)
+        return FleetStates(phys, ids, cols, trail, rows)
 
     def _motion(self, states: Mapping[str, VehicleState]) -> tuple[np.ndarray, ...]:
         """Speed, slope and the immobilised flag of every entity, in registration order."""

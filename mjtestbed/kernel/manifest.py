@@ -34,16 +34,15 @@ from pydantic import BaseModel
 from mjtestbed.enums import OperationalStatus
 from mjtestbed.icd import SCHEMA_VERSION, EntityKind, EntityState, ScenarioManifest, WorldBounds
 from mjtestbed.icd import fast as icd_fast
-from mjtestbed.kernel.backends import VehicleState
-from mjtestbed.kernel.compiled import follower_block
-from mjtestbed.kernel.convoy import FleetStates, heading_deg
+from mjtestbed.kernel.backends import VehicleState, state_rows
+from mjtestbed.kernel.compiled import follower_block, physical_block
+from mjtestbed.kernel.convoy import FleetStates
 from mjtestbed.logistics import LogisticsManager
 
 __all__ = [
     "EntityColumns",
     "entity_columns",
     "fast_manifest",
-    "heading_deg",
     "manifest_struct",
     "pydantic_manifest",
 ]
@@ -188,23 +187,6 @@ def _tuples(rows: np.ndarray) -> Iterator[tuple[float, ...]]:
     return zip(*rows.T.tolist(), strict=True)  # one tuple of Python floats per row
 
 
-def _one(st: VehicleState, b: WorldBounds) -> tuple[Any, ...]:
-    p = st.position_m
-    pos = (
-        min(max(float(p[0]), b.x_min_m), b.x_max_m),
-        min(max(float(p[1]), b.y_min_m), b.y_max_m),
-        min(max(float(p[2]), b.z_min_m), b.z_max_m),
-    )
-    return (
-        pos,
-        st.quat_wxyz,
-        st.velocity_mps,
-        float(abs(st.speed_mps)),
-        float(min(max(st.slope_deg, 0.0), 90.0)),
-        heading_deg(st.yaw_rad),
-    )
-
-
 def entity_columns(
     states: Mapping[str, VehicleState], logistics: LogisticsManager, bounds: WorldBounds
 ) -> EntityColumns:
@@ -219,15 +201,18 @@ def entity_columns(
     n = len(ids)
     n_phys = n - (len(follow) if follow is not None else 0)
     block = np.empty((14, n))  # the rows of BLOCK_ROWS: 3 + 4 + 3 + 1 + 1 + 1 + 1
-    for i, eid in enumerate(ids[:n_phys]):
-        col = block[:, i]
-        col[0:3], col[3:7], col[7:10], col[11], col[12], col[13] = _one(physical[eid], bounds)
+    rows = states.rows if isinstance(states, FleetStates) else None
+    if rows is None:
+        rows = state_rows([physical[eid] for eid in ids[:n_phys]])
+    lo, hi = _bounds_columns(bounds)
+    # the vehicles' rows at once (compiled): positions clamped to the world, |speed|, the slope
+    # clamped to [0, 90], the heading from the quaternion
+    physical_block(block, rows, lo, hi)
     quat_rows = heading_rows = position_rows = slope_rows = velocity_rows = speed_rows = None
     if follow is not None and len(follow):
         trail = states.trail  # type: ignore[union-attr]
         p = n_phys
         quat_table, heading_table = trail.segment_tables()
-        lo, hi = _bounds_columns(bounds)
         # the followers' rows at once (compiled): positions clamped to the world, the
         # quaternion and heading of each one's trail segment (made once per segment), ...
         follower_block(

@@ -174,3 +174,56 @@ def test_items_valid_reads_the_rules_from_the_struct():
     assert not valid({"colour": ["red"]})
     assert not valid({"fuel_pct": [50.0]})  # a list: not sure, the bytes decide
     assert not icd_fast.items_valid(ScenarioManifest, "world_bounds", {})  # not a list of items
+
+
+def _python_rows(st, b):
+    """A vehicle's manifest fields as the kernel wrote them one at a time in Python (the
+    oracle of the compiled ``physical_block``)."""
+    from mjtestbed.kernel.convoy import heading_deg
+
+    p = st.position_m
+    pos = (
+        min(max(float(p[0]), b.x_min_m), b.x_max_m),
+        min(max(float(p[1]), b.y_min_m), b.y_max_m),
+        min(max(float(p[2]), b.z_min_m), b.z_max_m),
+    )
+    speed, slope = float(abs(st.speed_mps)), float(min(max(st.slope_deg, 0.0), 90.0))
+    return (*pos, *st.quat_wxyz, *st.velocity_mps, speed, slope, heading_deg(st.yaw_rad))
+
+
+def test_physical_rows_are_the_python_fields_bit_for_bit():
+    """The compiled rows of the physical vehicles (from a backend's state rows, or gathered
+    from its VehicleStates) equal the Python fields: random and edge positions, quaternions,
+    speeds and slopes, NaN and signed zeros included."""
+    from mjtestbed.icd import WorldBounds
+    from mjtestbed.kernel.backends import VehicleState, VehicleStates, state_rows
+    from mjtestbed.kernel.compiled import physical_block
+    from mjtestbed.kernel.manifest import _bounds_columns
+
+    rng = np.random.default_rng(3)
+    bounds = WorldBounds(x_min_m=-50.0, x_max_m=50.0, y_min_m=-40.0, y_max_m=40.0,
+                         z_min_m=-5.0, z_max_m=30.0)  # fmt: skip
+    edges = np.array(FLOAT_EDGES)
+    n = 4000
+    values = rng.normal(0.0, 60.0, (n, 12))
+    values[:, 3:7] = rng.normal(0.0, 1.0, (n, 4))
+    values[:, 3:7] /= np.linalg.norm(values[:, 3:7], axis=1, keepdims=True)
+    pick = rng.random((n, 12)) < 0.08
+    values[pick] = rng.choice(edges, int(pick.sum()))
+    values[: n // 8, 3:7] = rng.choice([0.0, -0.0, 1.0, -1.0], (n // 8, 4))  # yaw's edge cases
+    states = VehicleStates(
+        VehicleState(tuple(r[0:3]), tuple(r[3:7]), tuple(r[7:10]), r[10], r[11])
+        for r in values.tolist()
+    )
+    want = np.array([_python_rows(st, bounds) for st in states])
+    lo, hi = _bounds_columns(bounds)
+    for rows in (state_rows(states), values):  # gathered; a backend's own rows
+        block = np.full((14, n), 7.0)
+        physical_block(block, rows, lo, hi)
+        got = np.delete(block, 10, axis=0).T  # every row but the fuel's
+        # the same bits (signed zeros included); a NaN is a NaN (its sign bit never reaches a
+        # receiver: the wire has no NaN, and the manifest's rules refuse it by name)
+        nan = np.isnan(want)
+        assert (np.isnan(got) == nan).all()
+        assert np.array_equal(got[~nan].view(np.int64), want[~nan].view(np.int64))
+        assert (block[10] == 7.0).all()  # the fuel row is the caller's
