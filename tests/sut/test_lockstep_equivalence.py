@@ -7,9 +7,11 @@ The reference clients (Python without mjtestbed, C++) against the built-in ``dir
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from sut_helpers import PY_CLIENT, py_cmd
 
@@ -67,3 +69,48 @@ def test_cli_json_is_byte_identical(cpp_client, tmp_path):
     )
     assert remote.stdout == local.stdout
     assert json.loads(remote.stdout)["outcome"] == "COMPLETED"
+
+
+def _hard_poses(sut, n: int) -> list[tuple[float, float, float]]:
+    """Poses near the route's start where the follower's ``max(0, cos e) ** 2`` (the C
+    library's ``pow``) is not ``c * c`` (about one value in a thousand), its speed not capped."""
+    ctx = sut.context
+    rng = np.random.default_rng(4)
+    (x0, y0), (gx, gy) = ctx.start_xy, ctx.goal_xy
+    poses = []
+    while len(poses) < n:
+        x, y = x0 + rng.normal(0.0, 0.5), y0 + rng.normal(0.0, 0.5)
+        err = float(rng.uniform(-0.6, 0.6))
+        c = math.cos(err)
+        if c**2 != c * c:
+            # the yaw that leaves heading error `err` toward the look-ahead point (the route's
+            # far end on a straight two-point route of the direct driver)
+            poses.append((float(x), float(y), math.atan2(gy - y, gx - x) - err))
+    return poses
+
+
+def test_cpp_client_squares_the_speed_as_python_does(direct_config, cpp_client):
+    """The C++ client's speed is Python's ``c ** 2`` (the C library's ``pow``) to the last bit,
+    also where that is not ``c * c``, which a compiler folds ``pow(c, 2.0)`` into."""
+    from mjtestbed.kernel.backends import VehicleState
+    from mjtestbed.kernel.kernel import EnvironmentLogicKernel
+    from mjtestbed.sut.planners import DirectSut
+    from mjtestbed.sut.remote import RemoteSut
+
+    kernel = EnvironmentLogicKernel(direct_config, 3)
+    kernel.reset()
+    context = kernel.units[0].sut.context
+    local = DirectSut()
+    local.reset(context)
+    with RemoteSut(SutLink(cmd=f"{cpp_client} {{endpoint}}")) as remote:
+        remote.reset(context)
+        checked = 0
+        for x, y, yaw in _hard_poses(local, 40):
+            half = yaw / 2.0
+            tel = VehicleState((x, y, 0.0), (math.cos(half), 0.0, 0.0, math.sin(half)),
+                               (0.0, 0.0, 0.0), 0.0, 0.0)  # fmt: skip
+            want, got = local.observe(kernel.manifest, tel), remote.observe(kernel.manifest, tel)
+            assert (got.forward_mps, got.yaw_rate_rps) == (want.forward_mps, want.yaw_rate_rps)
+            checked += want.forward_mps > 0.0
+    kernel.close()
+    assert checked >= 20  # most of them drive (the others turn on the spot)

@@ -28,6 +28,10 @@ constexpr double kPi = 3.141592653589793;
 constexpr double kLookaheadM = 4.0;
 constexpr double kYawGain = 2.0;
 const double kTurnInPlaceRad = 35.0 * (kPi / 180.0);  // as Python's math.radians(35)
+// Python's `c ** 2` is the C library's pow(c, 2.0), which is not c * c in about one value in a
+// thousand; a compiler folds pow(c, 2.0) with a constant 2 into c * c, so the 2 is read at run
+// time.
+volatile double kTwo = 2.0;
 
 // Python's float modulo: the result takes the divisor's sign (std::fmod keeps the dividend's).
 double py_mod(double a, double b) {
@@ -104,7 +108,7 @@ struct Direct {
     *yaw_rate = py_max(-max_yaw, py_min(max_yaw, kYawGain * err));
     double dist_goal = std::sqrt((gx - x) * (gx - x) + (gy - y) * (gy - y));
     double c = py_max(0.0, std::cos(err));
-    double v = max_speed * std::pow(c, 2.0);
+    double v = max_speed * std::pow(c, kTwo);  // Python's c ** 2: the C library's pow
     if (std::fabs(err) > kTurnInPlaceRad) v = 0.0;  // turn on the spot rather than drive wide
     *speed = py_min(v, max_speed * py_max(0.25, dist_goal / (3.0 * goal_radius)));
   }
