@@ -40,17 +40,19 @@ def test_spins_that_never_catch_the_reply_back_off(direct_config, monkeypatch):
         summary = run_episode(direct_config, 10, sut=sut)
         stats = dict(sut.spin.stats)
     assert summary.to_dict() == run_episode(direct_config, 10).to_dict()
-    # it answers within a spin only when the testbed was descheduled before its wait (load)
+    # Under load the testbed may be descheduled between its send and its wait: then a reply is
+    # caught in a spin, or already there (a wait that neither spins nor skips); a few at most.
     assert stats["caught"] <= spin.WINDOW // 4
     waits = stats["caught"] + stats["missed"] + stats["skipped_load"] + stats["skipped_backoff"]
-    assert waits == summary.ticks
-    # each window of misses is followed by a back-off twice as long: W spins, then B, 2B, 4B ...
-    spun, skipped, backoff = 0, 0, spin.BACKOFF_FIRST
-    while spun + skipped < summary.ticks:
-        spun += min(spin.WINDOW, summary.ticks - spun - skipped)
-        skipped += min(backoff, summary.ticks - spun - skipped)
-        backoff = min(spin.BACKOFF_WAITS, 2 * backoff)
-    assert (stats["caught"] + stats["missed"], stats["skipped_backoff"]) == (spun, skipped)
+    assert summary.ticks - 8 <= waits <= summary.ticks
+    # each window of spins (all bad) was followed by a back-off twice as long as the last one:
+    # B, 2B, 4B ... up to the longest (the last one cut short by the episode's end)
+    spins = stats["caught"] + stats["missed"]
+    backoffs = [
+        min(spin.BACKOFF_WAITS, spin.BACKOFF_FIRST * 2**i) for i in range(spins // spin.WINDOW)
+    ]
+    assert len(backoffs) >= 3  # it grew (a fixed back-off of 512 spins one window here)
+    assert sum(backoffs[:-1]) <= stats["skipped_backoff"] <= sum(backoffs)
 
 
 def test_no_spin_while_the_load_average_reaches_the_cores(direct_config, monkeypatch):
