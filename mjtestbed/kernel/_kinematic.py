@@ -157,11 +157,12 @@ def cell(ip, fp, x, y):
 
 
 @njit(cache=True)
-def elevation(elev, ip, fp, x, y):
-    """Bilinear elevation at world (x, y), clamped to the grid edge: ``SurfaceGrid.elevation``."""
-    rows, cols = ip[ROWS], ip[COLS]
-    fr = py_min(py_max((rows - 1) - (y - fp[Y0]) / fp[DY], 0.0), rows - 1.0)
-    fc = py_min(py_max((x - fp[X0]) / fp[DX], 0.0), cols - 1.0)
+def elevation(elev, rows, cols, x0, y0, dx, dy, x, y):
+    """Bilinear elevation at world (x, y) of the ``(rows, cols)`` grid ``elev`` (its post
+    (0, 0) at ``(x0, y0 + (rows - 1) dy)``), clamped to the grid edge:
+    ``SurfaceGrid.elevation``."""
+    fr = py_min(py_max((rows - 1) - (y - y0) / dy, 0.0), rows - 1.0)
+    fc = py_min(py_max((x - x0) / dx, 0.0), cols - 1.0)
     r0 = min(int(fr), rows - 2)
     c0 = min(int(fc), cols - 2)
     tr, tc = fr - r0, fc - c0
@@ -218,7 +219,7 @@ def _state(terrain, ip, fp, x, y, yaw, speed, reading, out):
     ch, sh = math.cos(yaw), math.sin(yaw)
     pitch = math.atan(gx * ch + gy * sh)
     roll = math.atan(-gx * sh + gy * ch)
-    z = elevation(elev, ip, fp, x, y)
+    z = elevation(elev, ip[ROWS], ip[COLS], fp[X0], fp[Y0], fp[DX], fp[DY], x, y)
     cp = math.cos(pitch)
     # speed is the horizontal ground speed (signed by the direction of travel)
     if ip[TABLE]:

@@ -14,6 +14,8 @@ import math
 import numpy as np
 from numba import njit
 
+from mjtestbed.kernel._kinematic import elevation
+
 
 @njit(cache=True, inline="always")
 def _clamp(v, lo, hi):  # pragma: no cover - compiled
@@ -25,8 +27,11 @@ def _clamp(v, lo, hi):  # pragma: no cover - compiled
     return v
 
 
-_DEGREES = 180.0 / math.pi
-"""Python's ``math.degrees`` factor (``x * (180 / pi)``, CPython's ``radToDeg``)."""
+@njit(cache=True)
+def heading_deg(yaw_rad):  # pragma: no cover - compiled
+    """Compass heading of a yaw (0 = east, counter-clockwise), degrees clockwise from north
+    (Python's ``math.degrees`` and float ``%``: the same bits called from Python or here)."""
+    return ((90.0 - math.degrees(yaw_rad)) % 360.0) % 360.0
 
 
 @njit(cache=True)
@@ -37,8 +42,8 @@ def physical_block(block, rows, lo, hi):  # pragma: no cover - compiled
 
     Vehicle ``k``: its position clamped to ``[lo, hi]`` (``max(v, lo)`` then ``min(., hi)``,
     per axis), its quaternion and velocity, ``|speed|``, its slope clamped to [0, 90] the same
-    way, and its compass heading (``convoy.heading_deg`` of the quaternion's yaw, as
-    ``VehicleState.yaw_rad``: Python's ``atan2``, ``degrees`` and float ``%``).
+    way, and its compass heading (:func:`heading_deg` of the quaternion's yaw, as
+    ``VehicleState.yaw_rad`` computes it).
     """
     for k in range(rows.shape[0]):
         r = rows[k]
@@ -51,7 +56,7 @@ def physical_block(block, rows, lo, hi):  # pragma: no cover - compiled
         block[12, k] = _clamp(r[11], 0.0, 90.0)
         w, x, y, z = r[3], r[4], r[5], r[6]
         yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-        block[13, k] = ((90.0 - yaw * _DEGREES) % 360.0) % 360.0
+        block[13, k] = heading_deg(yaw)
 
 
 @njit(cache=True)
@@ -107,17 +112,17 @@ def follower_speeds(head, back, last_s, dt, cos, sin, out):  # pragma: no cover 
 
 @njit(cache=True)
 def place_followers(
-    s, s_arr, ax, ay, cos_at, sin_at, rows, cols, x0, y0, dx, dy, elev, slopes, slope_cols, out, seg
+    s, s_arr, ax, ay, cos_at, sin_at, rows, cols, x0, y0, dx, dy, elev, slopes, out, seg
 ):  # pragma: no cover - compiled
     """The kinematic followers at trail distances ``s`` on the trail's points ``(ax, ay)``
     (cumulative arc length ``s_arr``, at least two points): ``ConvoyTrail._at`` and the
     surface grid's clamped cell and bilinear elevation (``SurfaceGrid.rc_clamped``,
-    ``.elevation``), as ``ConvoyTrail._place`` computes them with numpy.
+    ``.elevation``: the kinematic kernel's :func:`~mjtestbed.kernel._kinematic.elevation`).
 
-    ``out`` (``(6, n)``) gets x, y, z (``elev``: the grid's elevations, flat, ``cols`` a
-    row), the slope of the nearest cell (``slopes``, flat, ``slope_cols`` a row) and the
-    segment's cos and sin (``cos_at``, ``sin_at`` by segment); ``seg`` each follower's segment
-    (its end point's index).
+    ``out`` (``(6, n)``) gets x, y, z (``elev``: the grid's ``(rows, cols)`` elevations), the
+    slope of the nearest cell (``slopes``, the analysis' grid) and the segment's cos and sin
+    (``cos_at``, ``sin_at`` by segment); ``seg`` each follower's segment (its end point's
+    index).
     """
     n = s_arr.shape[0]
     for k in range(s.shape[0]):
@@ -135,42 +140,17 @@ def place_followers(
         length = s_arr[j] - s0
         f = 0.0
         if not length <= 0:
-            f = (sk - s0) / length
-            if 0.0 > f:
-                f = 0.0
-            if 1.0 < f:
-                f = 1.0
+            f = _clamp((sk - s0) / length, 0.0, 1.0)
         px = ax[j - 1]
         py = ay[j - 1]
         x = px + f * (ax[j] - px)
         y = py + f * (ay[j] - py)
-        vr = (rows - 1) - (y - y0) / dy
-        vc = (x - x0) / dx
-        ri = min(max(np.rint(vr), 0), rows - 1)
-        ci = min(max(np.rint(vc), 0), cols - 1)
-        fr = vr
-        if 0.0 > fr:
-            fr = 0.0
-        if rows - 1.0 < fr:
-            fr = rows - 1.0
-        fc = vc
-        if 0.0 > fc:
-            fc = 0.0
-        if cols - 1.0 < fc:
-            fc = cols - 1.0
-        r0 = min(np.int64(fr), rows - 2)
-        c0 = min(np.int64(fc), cols - 2)
-        tr = fr - r0
-        tc = fc - c0
-        at = r0 * cols + c0
-        below = at + cols
-        left = 1 - tc
-        top = elev[at] * left + elev[at + 1] * tc
-        bot = elev[below] * left + elev[below + 1] * tc
+        ri = min(max(np.rint((rows - 1) - (y - y0) / dy), 0), rows - 1)
+        ci = min(max(np.rint((x - x0) / dx), 0), cols - 1)
         out[0, k] = x
         out[1, k] = y
-        out[2, k] = top * (1 - tr) + bot * tr
-        out[3, k] = slopes[np.int64(ri) * slope_cols + np.int64(ci)]
+        out[2, k] = elevation(elev, rows, cols, x0, y0, dx, dy, x, y)
+        out[3, k] = slopes[np.int64(ri), np.int64(ci)]
         out[4, k] = cos_at[j]
         out[5, k] = sin_at[j]
         seg[k] = j

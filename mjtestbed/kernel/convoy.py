@@ -21,13 +21,8 @@ from itertools import chain
 import numpy as np
 
 from mjtestbed.kernel.backends import SurfaceGrid, VehicleState, quat_from_ypr
-from mjtestbed.kernel.compiled import follower_speeds, place_followers
+from mjtestbed.kernel.compiled import follower_speeds, heading_deg, place_followers
 from mjtestbed.terrain.analysis import TerrainAnalysis
-
-
-def heading_deg(yaw_rad: float) -> float:
-    """Compass heading of a yaw (0 = east, counter-clockwise), degrees clockwise from north."""
-    return float((90.0 - math.degrees(yaw_rad)) % 360.0) % 360.0
 
 
 @dataclass(frozen=True)
@@ -260,9 +255,8 @@ class ConvoyTrail:
             float(g.y0),
             g.dx,
             g.dy,
-            g.elev.ravel(),
-            slopes.ravel(),
-            slopes.shape[1],
+            g.elev,
+            slopes,
             out,
             seg,
         )

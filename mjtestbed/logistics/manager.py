@@ -509,11 +509,12 @@ class LogisticsManager:
                     cfg.idle_burn_pct_per_tick,
                     0.0 if soil is _NO_SOIL else float(soil[i]),
                 )
-                charged[i] = burn_unchecked(*args) + leak  # at the fuel before a delivery
+                b = burn_unchecked(*args)  # at the fuel before a delivery: what is charged
+                charged[i] = b + leak
                 if e.pending_due is not None and tick >= e.pending_due:
                     self._deliver(e, tick)
+                    b = burn_unchecked(*args[:4], e.fuel_pct, *args[5:])  # at the new fuel
                 e.immobilised = bool(immob[i])
-                b = burn_unchecked(*args[:4], e.fuel_pct, *args[5:])
                 e.fuel_pct = max(0.0, e.fuel_pct - b - leak)
             else:
                 e.fuel_pct = float(new_fuel[i])

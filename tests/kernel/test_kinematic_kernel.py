@@ -147,7 +147,8 @@ def test_cells_and_elevations_are_the_surface_grids(geographic):
     ys += [grid.y0 + (r + 0.5) * grid.dy for r in range(-1, 64)]
     for x, y in zip(xs, ys, strict=True):
         assert k.cell(ip, fp, x, y) == (grid.rc(x, y) or (-1, -1))
-        got, want = k.elevation(elev, ip, fp, x, y), grid.elevation(x, y)
+        geometry = ip[k.ROWS], ip[k.COLS], fp[k.X0], fp[k.Y0], fp[k.DX], fp[k.DY]
+        got, want = k.elevation(elev, *geometry, x, y), grid.elevation(x, y)
         assert got == want and type(want) is float
     for bad, error in ((math.nan, ValueError), (math.inf, OverflowError)):
         with pytest.raises(error):

@@ -12,6 +12,7 @@ and never an accepted column set that a receiver would refuse.
 from __future__ import annotations
 
 import dataclasses
+import math
 import random
 
 import msgspec
@@ -178,9 +179,7 @@ def test_items_valid_reads_the_rules_from_the_struct():
 
 def _python_rows(st, b):
     """A vehicle's manifest fields as the kernel wrote them one at a time in Python (the
-    oracle of the compiled ``physical_block``)."""
-    from mjtestbed.kernel.convoy import heading_deg
-
+    oracle of the compiled ``physical_block`` and ``heading_deg``)."""
     p = st.position_m
     pos = (
         min(max(float(p[0]), b.x_min_m), b.x_max_m),
@@ -188,7 +187,8 @@ def _python_rows(st, b):
         min(max(float(p[2]), b.z_min_m), b.z_max_m),
     )
     speed, slope = float(abs(st.speed_mps)), float(min(max(st.slope_deg, 0.0), 90.0))
-    return (*pos, *st.quat_wxyz, *st.velocity_mps, speed, slope, heading_deg(st.yaw_rad))
+    heading = float((90.0 - math.degrees(st.yaw_rad)) % 360.0) % 360.0
+    return (*pos, *st.quat_wxyz, *st.velocity_mps, speed, slope, heading)
 
 
 def test_physical_rows_are_the_python_fields_bit_for_bit():

@@ -80,12 +80,14 @@ def _hard_poses(sut, n: int) -> list[tuple[float, float, float]]:
     poses = []
     while len(poses) < n:
         x, y = x0 + rng.normal(0.0, 0.5), y0 + rng.normal(0.0, 0.5)
-        err = float(rng.uniform(-0.6, 0.6))
-        c = math.cos(err)
+        # the yaw that leaves about this heading error toward the look-ahead point (the route's
+        # far end on a straight two-point route of the direct driver) ...
+        yaw = math.atan2(gy - y, gx - x) - float(rng.uniform(-0.6, 0.6))
+        # ... and the error the follower computes from it
+        err = (math.atan2(gy - y, gx - x) - yaw + math.pi) % (2.0 * math.pi) - math.pi
+        c = max(0.0, math.cos(err))
         if c**2 != c * c:
-            # the yaw that leaves heading error `err` toward the look-ahead point (the route's
-            # far end on a straight two-point route of the direct driver)
-            poses.append((float(x), float(y), math.atan2(gy - y, gx - x) - err))
+            poses.append((float(x), float(y), yaw))
     return poses
 
 
